@@ -1,0 +1,1 @@
+"""racepath estimation layer (see docs/architecture.md)."""

@@ -1,0 +1,186 @@
+"""Kinematic airplane model of the paper (Chiella et al., eq. 3-9).
+
+Every function is vectorised: a state array of shape (..., 16) and an input
+array of shape (..., 6) broadcast against each other, so the UKF evaluates the
+model on all sigma points at once and the simulator on all its samples.
+
+State (eq. 3-4): ``[u v w e0 e1 e2 e3 x_E y_E z_E b_Ax b_Ay b_Az b_p b_q b_r]``
+Input (eq. 5):  ``[A_x,m A_y,m A_z,m p_m q_m r_m]`` (specific force in body FRD
+[m/s^2], body rates [rad/s]).  Quaternion scalar first, rotating body -> NED.
+
+Quaternion normalisation policy: the continuous dynamics keep |e| constant, RK4
+does not exactly; :func:`rk4_step` renormalises e after every step, and the
+filters renormalise the weighted mean of sigma points (a weighted mean of unit
+quaternions is not a unit quaternion).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+GRAVITY = 9.80665  # m/s^2, standard gravity
+
+N_STATE = 16
+N_INPUT = 6
+VEL = slice(0, 3)  # u v w, body-axis velocity [m/s]
+QUAT = slice(3, 7)  # e0 e1 e2 e3
+POS = slice(7, 10)  # x_E y_E z_E, NED [m]
+BIAS_ACC = slice(10, 13)  # b_Ax b_Ay b_Az [m/s^2]
+BIAS_GYRO = slice(13, 16)  # b_p b_q b_r [rad/s]
+STATE_NAMES = (
+    "u", "v", "w", "e0", "e1", "e2", "e3", "x_E", "y_E", "z_E",
+    "b_Ax", "b_Ay", "b_Az", "b_p", "b_q", "b_r",
+)
+INPUT_NAMES = ("A_x", "A_y", "A_z", "p", "q", "r")
+
+
+def rotation_body_to_ned(e: np.ndarray) -> np.ndarray:
+    """R_B^NED(e) (Beard & McLain), shape (..., 3, 3), for unit quaternions e (..., 4)."""
+    e0, e1, e2, e3 = np.moveaxis(np.asarray(e, dtype=float), -1, 0)
+    r = np.empty(np.shape(e0) + (3, 3))
+    r[..., 0, 0] = e0 * e0 + e1 * e1 - e2 * e2 - e3 * e3
+    r[..., 0, 1] = 2.0 * (e1 * e2 - e0 * e3)
+    r[..., 0, 2] = 2.0 * (e1 * e3 + e0 * e2)
+    r[..., 1, 0] = 2.0 * (e1 * e2 + e0 * e3)
+    r[..., 1, 1] = e0 * e0 - e1 * e1 + e2 * e2 - e3 * e3
+    r[..., 1, 2] = 2.0 * (e2 * e3 - e0 * e1)
+    r[..., 2, 0] = 2.0 * (e1 * e3 - e0 * e2)
+    r[..., 2, 1] = 2.0 * (e2 * e3 + e0 * e1)
+    r[..., 2, 2] = e0 * e0 - e1 * e1 - e2 * e2 + e3 * e3
+    return r
+
+
+def gravity_body(e: np.ndarray, g: float = GRAVITY) -> np.ndarray:
+    """Gravity in body axes, R^T [0 0 g] (the gravity column of eq. 7, sign-corrected)."""
+    e0, e1, e2, e3 = np.moveaxis(np.asarray(e, dtype=float), -1, 0)
+    return g * np.stack(
+        [
+            2.0 * (e1 * e3 - e0 * e2),  # eq. (7) row 1: printed as -2g(...), must be +2g(...)
+            2.0 * (e2 * e3 + e0 * e1),
+            e0 * e0 - e1 * e1 - e2 * e2 + e3 * e3,
+        ],
+        axis=-1,
+    )
+
+
+def quaternion_derivative(e: np.ndarray, omega: np.ndarray) -> np.ndarray:
+    """e_dot = 1/2 Omega(omega) e, eq. (7) rows 4-7; omega = [p q r] (..., 3)."""
+    e0, e1, e2, e3 = np.moveaxis(e, -1, 0)
+    p, q, r = np.moveaxis(omega, -1, 0)
+    return 0.5 * np.stack(
+        [
+            -(p * e1 + q * e2 + r * e3),
+            p * e0 + r * e2 - q * e3,
+            q * e0 - r * e1 + p * e3,
+            r * e0 + q * e1 - p * e2,
+        ],
+        axis=-1,
+    )
+
+
+def state_derivative(
+    x: np.ndarray, u_m: np.ndarray, w1: np.ndarray | None = None, g: float = GRAVITY
+) -> np.ndarray:
+    """x_dot of eq. (7)-(8) without the additive noise w_2.
+
+    The inputs are corrected for the estimated biases and the input noise w1
+    (paper: ``r = r_m - b_r - w_r``).  Shapes broadcast: x (..., 16), u_m (..., 6),
+    w1 (..., 6) or None.
+    """
+    x = np.asarray(x, dtype=float)
+    u_m = np.asarray(u_m, dtype=float)
+    corrected = u_m - x[..., 10:16]
+    if w1 is not None:
+        corrected = corrected - w1
+    acc, omega = corrected[..., :3], corrected[..., 3:]
+    vel, e = x[..., VEL], x[..., QUAT]
+    xdot = np.zeros(np.broadcast_shapes(x.shape[:-1], corrected.shape[:-1]) + (N_STATE,))
+    # eq. (7) rows 1-3: omega x V with the sign of body-axis kinematics, gravity, specific force
+    xdot[..., VEL] = np.cross(vel, omega) + gravity_body(e, g) + acc
+    xdot[..., QUAT] = quaternion_derivative(e, omega)  # eq. (7) rows 4-7
+    xdot[..., POS] = np.einsum("...ij,...j->...i", rotation_body_to_ned(e), vel)  # rows 8-10
+    # eq. (8): the biases are random walks, zero mean derivative
+    return xdot
+
+
+def normalize_quaternion(x: np.ndarray) -> np.ndarray:
+    """Return a copy of x (..., 16) with its quaternion scaled to unit norm."""
+    x = np.array(x, dtype=float, copy=True)
+    x[..., QUAT] /= np.linalg.norm(x[..., QUAT], axis=-1, keepdims=True)
+    return x
+
+
+def rk4_step(
+    x: np.ndarray,
+    u_start: np.ndarray,
+    u_end: np.ndarray,
+    dt: float,
+    w1: np.ndarray | None = None,
+    g: float = GRAVITY,
+) -> np.ndarray:
+    """Discretise eq. (7)-(8) over [t, t + dt] by RK4 (dt may be negative: eq. 15).
+
+    The input is interpolated linearly from ``u_start`` (at t) to ``u_end`` (at
+    t + dt); a zero-order hold costs degrees of attitude in fast rolls.  For the
+    backward filter pass dt < 0 with ``u_start`` at the later and ``u_end`` at the
+    earlier instant.  The quaternion is renormalised after the step.
+    """
+    u_mid = 0.5 * (u_start + u_end)
+    k1 = state_derivative(x, u_start, w1, g)
+    k2 = state_derivative(x + 0.5 * dt * k1, u_mid, w1, g)
+    k3 = state_derivative(x + 0.5 * dt * k2, u_mid, w1, g)
+    k4 = state_derivative(x + dt * k3, u_end, w1, g)
+    return normalize_quaternion(x + (dt / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4))
+
+
+# ---- measurement functions, eq. (9): each maps x (..., 16) to y (..., m) ----
+
+
+def h_quaternion(x: np.ndarray) -> np.ndarray:
+    """AHRS attitude as a quaternion e_m."""
+    return x[..., QUAT]
+
+
+def h_tas(x: np.ndarray) -> np.ndarray:
+    """Pitot true airspeed sqrt(u^2 + v^2 + w^2) (no wind in the paper's model)."""
+    return np.linalg.norm(x[..., VEL], axis=-1, keepdims=True)
+
+
+def h_gps(x: np.ndarray) -> np.ndarray:
+    """GPS horizontal position [x_E, y_E]."""
+    return x[..., 7:9]
+
+
+def h_baro(x: np.ndarray) -> np.ndarray:
+    """Barometric altitude H = -z_E."""
+    return -x[..., 9:10]
+
+
+def h_camera(x: np.ndarray) -> np.ndarray:
+    """Camera gate fix [x_E,g, y_E,g]: the CG's horizontal position at the passage."""
+    return x[..., 7:9]
+
+
+def euler_to_quaternion(roll, pitch, yaw) -> np.ndarray:
+    """ZYX (yaw-pitch-roll) Euler angles [rad] -> scalar-first quaternion (..., 4)."""
+    cr, sr = np.cos(0.5 * np.asarray(roll)), np.sin(0.5 * np.asarray(roll))
+    cp, sp = np.cos(0.5 * np.asarray(pitch)), np.sin(0.5 * np.asarray(pitch))
+    cy, sy = np.cos(0.5 * np.asarray(yaw)), np.sin(0.5 * np.asarray(yaw))
+    return np.stack(
+        [
+            cr * cp * cy + sr * sp * sy,
+            sr * cp * cy - cr * sp * sy,
+            cr * sp * cy + sr * cp * sy,
+            cr * cp * sy - sr * sp * cy,
+        ],
+        axis=-1,
+    )
+
+
+def quaternion_to_euler(e: np.ndarray) -> np.ndarray:
+    """Scalar-first quaternion (..., 4) -> [roll, pitch, yaw] (..., 3), ZYX convention."""
+    e0, e1, e2, e3 = np.moveaxis(np.asarray(e, dtype=float), -1, 0)
+    roll = np.arctan2(2.0 * (e0 * e1 + e2 * e3), e0 * e0 + e3 * e3 - e1 * e1 - e2 * e2)
+    pitch = np.arcsin(np.clip(2.0 * (e0 * e2 - e1 * e3), -1.0, 1.0))
+    yaw = np.arctan2(2.0 * (e0 * e3 + e1 * e2), e0 * e0 + e1 * e1 - e2 * e2 - e3 * e3)
+    return np.stack([roll, pitch, yaw], axis=-1)

@@ -1,0 +1,1 @@
+"""racepath pipeline layer (see docs/architecture.md)."""

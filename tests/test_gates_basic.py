@@ -1,0 +1,25 @@
+"""The embedded default track loads and has the geometry the issue asks for."""
+
+import numpy as np
+
+from pipeline.gates import default_track_path, load_track
+
+
+def test_default_track_has_nine_gates_two_laps_realistic_widths():
+    track = load_track(default_track_path())
+    assert len(track.order) == 9 and track.laps == 2
+    for gid in track.order:
+        gate = track.gate(gid)
+        assert 12.0 <= gate.width <= 15.0
+        assert gate.height == 25.0
+        assert np.isclose(np.linalg.norm(track.normal(gid)), 1.0)
+    maneuvers = {track.gate(g).maneuver_after for g in track.order}
+    assert {"high_g_turn", "vertical_turn"} <= maneuvers
+
+
+def test_geodetic_ned_round_trip_below_one_millimetre_over_5_km():
+    track = load_track(default_track_path())
+    rng = np.random.default_rng(0)
+    ned = rng.uniform([-5000, -5000, -300], [5000, 5000, 50], size=(200, 3))
+    back = track.origin.to_ned(*track.origin.to_geodetic(ned).T)
+    assert np.max(np.abs(back - ned)) < 1e-3

@@ -1,0 +1,1 @@
+"""racepath vision layer (see docs/architecture.md)."""
