@@ -23,3 +23,18 @@ def test_geodetic_ned_round_trip_below_one_millimetre_over_5_km():
     ned = rng.uniform([-5000, -5000, -300], [5000, 5000, 50], size=(200, 3))
     back = track.origin.to_ned(*track.origin.to_geodetic(ned).T)
     assert np.max(np.abs(back - ned)) < 1e-3
+
+
+def test_atomic_write_leaves_no_partial_file_on_failure(tmp_path):
+    import pytest
+
+    from pipeline.io import atomic_path, write_text
+
+    target = tmp_path / "out.txt"
+    write_text(target, "first")
+    with pytest.raises(RuntimeError):
+        with atomic_path(target) as tmp:
+            tmp.write_text("half")
+            raise RuntimeError("crash mid-write")
+    assert target.read_text() == "first"
+    assert [p.name for p in tmp_path.iterdir()] == ["out.txt"]
