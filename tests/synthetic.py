@@ -28,7 +28,7 @@ def truth_path(trk, rate=50.0, speed=80.0):
     pts = np.array([trk.gate(g).centre + np.array([0, 0, -20.0]) for _, g in seq])
     seg = np.linalg.norm(np.diff(pts, axis=0), axis=1)
     t_nodes = np.concatenate([[0.0], np.cumsum(seg / speed)]) + 2.0
-    t = np.arange(0.0, t_nodes[-1] + 2.0, 1.0 / rate)
+    t = np.union1d(np.arange(0.0, t_nodes[-1] + 2.0, 1.0 / rate), t_nodes)  # exact at the passages
     ned = np.stack([np.interp(t, t_nodes, pts[:, i]) for i in range(3)], axis=1)
     passages = SimpleNamespace(lap=np.array([lap for lap, _ in seq]), gate_id=np.array([g for _, g in seq]),
                                time=t_nodes, ned=pts)
