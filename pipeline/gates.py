@@ -7,15 +7,16 @@ from pathlib import Path
 
 import numpy as np
 import pymap3d
-import yaml
 
 from pipeline.errors import RacepathError
+from pipeline.io import read_yaml
 
 TOP_KEYS = {"track", "origin", "laps", "order", "pylon_height", "gates"}
 GATE_KEYS = {"id", "colour", "pylons", "height", "maneuver_after", "heading"}
-PYLON_KEYS = {"lat", "lon", "north", "east", "height", "colour"}
+PYLON_KEYS = {"lat", "lon", "north", "east"}
 MANEUVERS = {"high_g_turn", "vertical_turn", "level_turn"}
 MIN_PYLON_SEPARATION = 2.0  # m: closer pylons are a typo, not a gate
+MAX_ORIGIN_DISTANCE = 20e3  # m: a course spans ~2 km; a pylon farther from the origin is a typo (0.2 deg)
 
 
 @dataclass(frozen=True)
@@ -105,6 +106,8 @@ def _check_keys(src, where, mapping, allowed, required):
 
 def _pylon_ned(src, where, pylon, origin: Origin) -> np.ndarray:
     _check_keys(src, where, pylon, PYLON_KEYS, ())
+    if ("lat" in pylon or "lon" in pylon) and ("north" in pylon or "east" in pylon):
+        raise _fail(src, where, "give either 'lat'/'lon' or 'north'/'east', not both")
     if "lat" in pylon or "lon" in pylon:
         if "lat" not in pylon or "lon" not in pylon:
             raise _fail(src, where, "a geodetic pylon needs both 'lat' and 'lon'")
@@ -113,7 +116,9 @@ def _pylon_ned(src, where, pylon, origin: Origin) -> np.ndarray:
         ned = origin.to_ned(lat, lon, origin.alt)
         ned[2] = 0.0  # pylon bases stand on the origin's level (the ground/water plane)
         return ned
-    if "north" in pylon and "east" in pylon:
+    if "north" in pylon or "east" in pylon:
+        if "north" not in pylon or "east" not in pylon:
+            raise _fail(src, where, "a local pylon needs both 'north' and 'east'")
         return np.array([_number(src, where, "north", pylon["north"]), _number(src, where, "east", pylon["east"]), 0.0])
     raise _fail(src, where, "a pylon needs 'lat'/'lon' or 'north'/'east'")
 
@@ -139,7 +144,11 @@ def _flight_directions(order, gates, headings) -> dict[str, np.ndarray]:
 
 def parse_track(data, src: str = "<gates>") -> Track:
     """Validate a parsed gates.yaml mapping and build the Track in local NED."""
+    if data is None:
+        raise RacepathError(f"{src}: empty file, expected a track (schema: docs/gates.md)")
     _check_keys(src, "top level", data, TOP_KEYS, ("origin", "order", "gates"))
+    if not isinstance(data.get("track", ""), str):
+        raise _fail(src, "top level", f"key 'track' must be a string, got {type(data['track']).__name__}")
     o = data["origin"]
     _check_keys(src, "origin", o, {"lat", "lon", "alt"}, ("lat", "lon"))
     origin = Origin(
@@ -159,6 +168,8 @@ def parse_track(data, src: str = "<gates>") -> Track:
     for i, g in enumerate(data["gates"]):
         where = f"gate #{i + 1}"
         _check_keys(src, where, g, GATE_KEYS, ("id", "pylons"))
+        if isinstance(g["id"], bool) or not isinstance(g["id"], (str, int)):
+            raise _fail(src, where, f"key 'id' must be a string, got {type(g['id']).__name__} {g['id']!r}")
         gid = str(g["id"])
         where = f"gate '{gid}'"
         if gid in gates:
@@ -166,8 +177,16 @@ def parse_track(data, src: str = "<gates>") -> Track:
         pylons = g["pylons"]
         if not isinstance(pylons, list) or len(pylons) != 2:
             count = len(pylons) if isinstance(pylons, list) else type(pylons).__name__
-            raise _fail(src, where, f"key 'pylons' needs exactly 2 pylons, got {count}")
+            what = "missing pylon" if isinstance(pylons, list) and len(pylons) < 2 else "wrong pylon count"
+            raise _fail(src, where, f"{what}: key 'pylons' needs exactly 2 pylons, got {count}")
         ned = np.stack([_pylon_ned(src, f"{where} pylon {k + 1}", p, origin) for k, p in enumerate(pylons)])
+        far = float(np.max(np.hypot(ned[:, 0], ned[:, 1])))
+        if far > MAX_ORIGIN_DISTANCE:
+            raise _fail(
+                src,
+                where,
+                f"pylon {far / 1e3:.1f} km from the origin (limit {MAX_ORIGIN_DISTANCE / 1e3:.0f} km): typo?",
+            )
         sep = float(np.linalg.norm(ned[1, :2] - ned[0, :2]))
         if sep < MIN_PYLON_SEPARATION:
             raise _fail(src, where, f"pylons only {sep:.2f} m apart (minimum {MIN_PYLON_SEPARATION} m)")
@@ -188,25 +207,17 @@ def parse_track(data, src: str = "<gates>") -> Track:
     order = tuple(str(x) for x in order)
     for gid in order:
         if gid not in gates:
-            raise _fail(src, "order", f"names unknown gate '{gid}'")
-    if len(set(order)) != len(order):
-        raise _fail(src, "order", "a gate appears twice in one lap")
+            raise _fail(src, "order", f"names unknown gate '{gid}' (gates: {', '.join(gates)})")
+    twice = sorted({g for g in order if order.count(g) > 1})
+    if twice:
+        raise _fail(src, "order", f"gate '{twice[0]}' appears twice in one lap")
     name = str(data.get("track", Path(src).stem))
     return Track(name, origin, laps, order, gates, _flight_directions(order, gates, headings), src)
 
 
 def load_track(path: str | Path) -> Track:
     """Read and validate a gates.yaml file; every problem is one RacepathError naming file and key."""
-    path = Path(path)
-    try:
-        text = path.read_text()
-    except OSError as exc:
-        raise RacepathError(f"{path}: cannot read: {exc.strerror}") from None
-    try:
-        data = yaml.safe_load(text)
-    except yaml.YAMLError as exc:
-        raise RacepathError(f"{path}: not valid YAML: {exc}") from None
-    return parse_track(data, str(path))
+    return parse_track(read_yaml(path), str(path))
 
 
 def default_track_path() -> Path:
