@@ -167,6 +167,8 @@ def parse_track(data, src: str = "<gates>") -> Track:
     headings: dict[str, float] = {}
     for i, g in enumerate(data["gates"]):
         where = f"gate #{i + 1}"
+        if isinstance(g, dict) and isinstance(g.get("id"), (str, int)) and not isinstance(g["id"], bool):
+            where = f"gate '{g['id']}'"  # name the gate by its id as soon as it has a usable one
         _check_keys(src, where, g, GATE_KEYS, ("id", "pylons"))
         if isinstance(g["id"], bool) or not isinstance(g["id"], (str, int)):
             raise _fail(src, where, f"key 'id' must be a string, got {type(g['id']).__name__} {g['id']!r}")
