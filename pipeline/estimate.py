@@ -27,7 +27,6 @@ import numpy as np
 import pandas as pd
 
 from estimation import model
-from estimation.measurements import ahrs_stream, baro_stream, camera_stream, gps_stream, tas_stream
 from pipeline.errors import RacepathError
 from pipeline.results import VARIANTS, Estimate, Innovations, Series, Variant
 from pipeline.sensors import SensorSpecs
@@ -88,6 +87,8 @@ def _finite_rows(series) -> np.ndarray:
 
 def build_problem(tel, fixes: pd.DataFrame | None, specs: SensorSpecs) -> Problem:
     """Inputs, measurement streams and the initial state of a telemetry log (+ camera fixes)."""
+    from estimation.measurements import ahrs_stream, baro_stream, camera_stream, gps_stream, tas_stream
+
     for name in ("imu", "ahrs", "baro", "tas", "gps"):
         if len(getattr(tel, name)) < 2:
             raise RacepathError(f"{tel.source}: sensor '{name}' has fewer than 2 samples; cannot estimate")
