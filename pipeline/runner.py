@@ -108,7 +108,8 @@ def record_run(path: Path, run_id: str, track, tel, vision: VisionOutput, estima
                               zip(fx["gate_id"], fx["lap"], fx["time"], strict=True)])
         if truth is not None:
             p = truth.passages
-            rec.log_truth(truth.time, truth.ned, p["time"].to_numpy(float), p[["north", "east", "down"]].to_numpy(float),
+            rec.log_truth(truth.time, truth.ned, p["time"].to_numpy(float),
+                          p[["north", "east", "down"]].to_numpy(float),
                           [f"{g} lap {lap}" for g, lap in zip(p["gate_id"], p["lap"], strict=True)])
         for est in estimates.values():
             if truth is not None:
