@@ -8,9 +8,10 @@ converted into :class:`pipeline.results.Estimate`.
 
 Initial state at the first instant where IMU, AHRS, baro and GPS all have data:
 attitude from the AHRS sample there; NED velocity from a straight-line fit of the
-GPS track (and the baro altitude) over the first ``INIT_WINDOW`` seconds, rotated
-into body axes (TAS along body x when GPS has too few fixes); position from the
-same fits evaluated at the start.  Biases start at zero.  P0 = 5 Q2 (paper).
+GPS track (and the baro altitude) over the first ``INIT_WINDOW`` seconds, turned by
+the AHRS heading change over the window and rotated into body axes (TAS along body
+x when GPS has too few fixes); position from a quadratic fit of the GPS track and
+the baro line evaluated at the start.  Biases start at zero.  P0 = 5 Q2 (paper).
 
 One forward run per filter serves both "Filter i" and "Smoother i"; the runs are
 independent, so they can go to a process pool (``jobs``).
@@ -57,8 +58,9 @@ def _fit_line(t, y, t0):
 def initial_state(tel, t0: float) -> np.ndarray:
     """x_0|0 from the first samples (module docstring)."""
     x0 = np.zeros(model.N_STATE)
-    k = int(np.searchsorted(tel.ahrs.time, t0))
-    roll, pitch, yaw = tel.ahrs.values[min(k, len(tel.ahrs) - 1)]
+    ahrs_t, ahrs_v = tel.ahrs.time, tel.ahrs.values
+    k = min(int(np.searchsorted(ahrs_t, t0)), len(ahrs_t) - 1)
+    roll, pitch, yaw = ahrs_v[k]
     e = model.euler_to_quaternion(roll, pitch, yaw)
     x0[model.QUAT] = e
     g = (tel.gps.time >= t0) & (tel.gps.time <= t0 + INIT_WINDOW) & np.all(np.isfinite(tel.gps.values), axis=1)
@@ -69,9 +71,17 @@ def initial_state(tel, t0: float) -> np.ndarray:
         alt0, climb = float(np.interp(t0, tel.baro.time, tel.baro.values[:, 0])), 0.0
     R = model.rotation_body_to_ned(e)
     if g.sum() >= MIN_INIT_FIXES:
-        ne0, v_ne = _fit_line(tel.gps.time[g], tel.gps.values[g], t0)
-        v_ned = np.array([v_ne[0], v_ne[1], -climb])
-        x0[model.VEL] = R.T @ v_ned
+        tg = tel.gps.time[g]
+        ne0, v_ne = _fit_line(tg, tel.gps.values[g], t0)
+        if len(tg) >= 5:  # a quadratic removes the chord's offset from a curving path at t0
+            ne0 = np.polynomial.polynomial.polyfit(tg - t0, tel.gps.values[g], 2)[0]
+        # the fitted slope is the mean velocity over the window; turn it by the AHRS heading change
+        # from the window's mean time back to t0 (the airplane may be turning already)
+        yaw_mid = np.unwrap(ahrs_v[(ahrs_t >= t0) & (ahrs_t <= tg[-1]), 2])
+        dpsi = (yaw_mid[0] - yaw_mid.mean()) if len(yaw_mid) else 0.0
+        c, s = np.cos(dpsi), np.sin(dpsi)
+        v_ne = np.array([c * v_ne[0] - s * v_ne[1], s * v_ne[0] + c * v_ne[1]])
+        x0[model.VEL] = R.T @ np.array([v_ne[0], v_ne[1], -climb])
     else:
         first = int(np.argmax(np.all(np.isfinite(tel.gps.values), axis=1)))
         ne0 = tel.gps.values[first]
@@ -100,7 +110,6 @@ def build_problem(tel, fixes: pd.DataFrame | None, specs: SensorSpecs) -> Proble
     t_u, u = tel.imu.time[imu_ok], tel.imu.values[imu_ok]
     if len(t_u) < 2:
         raise RacepathError(f"{tel.source}: no IMU samples after the first GPS fix at t = {t0:.3f} s")
-    t_u = t_u - 0.0
     x0 = initial_state(tel, t_u[0])
     streams = [
         ahrs_stream(tel.ahrs.time, tel.ahrs.values, specs.ahrs_cov()),
