@@ -1,0 +1,92 @@
+"""Interacting Multiple Model estimator with a bank of UKFs (Bar-Shalom et al. 2004, pp. 453-460).
+
+Paper setting: two models that differ only in R: model 1 trusts the GPS, model 2 has
+the GPS variances x100; Pi = [[0.96, 0.04], [0.04, 0.96]], gamma_0 = [0.5, 0.5].
+
+Choices stated (and why):
+
+* **Cycle = one GPS epoch.**  The paper runs the adaptive machinery "whenever a new
+  GPS measurement is available"; Pi is therefore a per-GPS-epoch transition matrix.
+  Between GPS epochs both model-matched filters propagate and assimilate the other
+  sensors identically (their R are equal there).
+* **Mixing right after the probability update** at a GPS epoch, i.e. at the start
+  of the next cycle (Bar-Shalom's step 1 applied to the k-1|k-1 estimates).  The
+  combined output between epochs is the combination of the mixed estimates with the
+  predicted probabilities c_j = sum_i Pi_ij mu_i, which equals the combination of
+  the unmixed ones with mu (law of total covariance).
+* **Likelihood from the GPS block only.**  At a GPS epoch the model-matched filters
+  assimilate the whole measurement vector of that instant, but rho_j is the Gaussian
+  density of the GPS part of the innovation under the GPS block of P_yy^j: the other
+  sensors have the same model in both filters and would only add noise to the model
+  comparison.
+* **Quaternions** are sign-aligned to the most probable model's quaternion before any
+  weighted average, the mean quaternion is renormalised, and the spread terms use the
+  aligned quaternions.
+* The model probabilities are computed from log-likelihoods shifted by their maximum
+  (no underflow when a jammed GPS is hundreds of sigma off).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from estimation import model
+
+PAPER_TRANSITION = np.array([[0.96, 0.04], [0.04, 0.96]])
+PAPER_PRIOR = np.array([0.5, 0.5])
+PAPER_GPS_SCALE = 100.0  # model 2: GPS variances x100
+
+
+def _aligned(xs: np.ndarray, ref: np.ndarray) -> np.ndarray:
+    """Copy of states xs (r, 16) with each quaternion flipped into the hemisphere of ref (4,)."""
+    xs = np.array(xs, dtype=float, copy=True)
+    flip = xs[:, model.QUAT] @ ref < 0.0
+    xs[flip, model.QUAT] *= -1.0
+    return xs
+
+
+def imm_combine(xs: np.ndarray, Ps: np.ndarray, weights: np.ndarray):
+    """Moment-matched combination sum_j w_j N(x_j, P_j) -> (x, P), quaternion-aware."""
+    weights = np.asarray(weights, dtype=float)
+    xs = _aligned(xs, xs[int(np.argmax(weights)), model.QUAT])
+    x = weights @ xs
+    x[model.QUAT] /= np.linalg.norm(x[model.QUAT])
+    D = xs - x
+    P = np.einsum("j,jab->ab", weights, Ps) + (D.T * weights) @ D
+    return x, 0.5 * (P + P.T)
+
+
+def imm_mix(xs: np.ndarray, Ps: np.ndarray, mu: np.ndarray, Pi: np.ndarray):
+    """Bar-Shalom step 1: mixing.  Returns mixed states (r, 16), covariances (r, 16, 16), c_j (r,).
+
+    c_j = sum_i Pi_ij mu_i (predicted model probabilities), mixing weights
+    mu_{i|j} = Pi_ij mu_i / c_j.
+    """
+    c = Pi.T @ mu
+    W = (Pi * mu[:, None]) / c[None, :]  # W[i, j] = mu_{i|j}
+    x0 = np.empty_like(xs)
+    P0 = np.empty_like(Ps)
+    for j in range(xs.shape[0]):  # r = 2 models, not a loop over sigma points
+        x0[j], P0[j] = imm_combine(xs, Ps, W[:, j])
+    return x0, P0, c
+
+
+def gaussian_log_likelihood(nu: np.ndarray, S: np.ndarray) -> float:
+    """log N(nu; 0, S) (Bar-Shalom step 3, the model likelihood rho_j)."""
+    S = 0.5 * (S + S.T)
+    try:
+        L = np.linalg.cholesky(S)
+        z = np.linalg.solve(L, nu)
+        maha, logdet = z @ z, 2.0 * np.sum(np.log(np.diag(L)))
+    except np.linalg.LinAlgError:  # same fallback as estimation.ukf: clipped eigenvalues
+        w, V = np.linalg.eigh(S)
+        w = np.maximum(w, max(1e-12 * max(float(w[-1]), 0.0), 1e-30))
+        maha, logdet = np.sum((V.T @ nu) ** 2 / w), np.sum(np.log(w))
+    return float(-0.5 * maha - 0.5 * logdet - 0.5 * nu.shape[0] * np.log(2.0 * np.pi))
+
+
+def imm_update_probabilities(c: np.ndarray, log_lik: np.ndarray) -> np.ndarray:
+    """Bar-Shalom step 4: mu_j = rho_j c_j / sum_i rho_i c_i, from log-likelihoods."""
+    log_lik = np.asarray(log_lik, dtype=float)
+    w = c * np.exp(log_lik - np.max(log_lik))
+    return w / np.sum(w)

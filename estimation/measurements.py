@@ -1,0 +1,199 @@
+"""Measurement streams: each carries its stamps, values, covariances and its model of eq. (9).
+
+The idea is navlie's / pyins': a measurement knows its own function h, so the filter
+only has to "propagate to the stamp, then correct" with whatever samples share that
+instant.  Builders turn plain sensor arrays into streams:
+
+=========  ==========================  =========================================
+name       values                      h (estimation.model)
+=========  ==========================  =========================================
+``ahrs``   unit quaternion e_m (4)     ``h_quaternion``; Euler -> quaternion and
+                                       its covariance by the unscented transform
+                                       (Terra et al. 2014), q/-q resolved against
+                                       the prediction when assimilated
+``tas``    true airspeed (1)           ``h_tas``; R inflated for unmodelled wind
+``baro``   altitude H = -z_E (1)       ``h_baro``
+``gps``    north, east (2)             ``h_gps``
+``camera`` north, east of a gate (2)   ``h_camera``, per-fix 2x2 covariance
+=========  ==========================  =========================================
+
+A sample whose value or covariance is not finite is skipped by the filter and
+counted (``FilterResult.n_skipped``); wrong shapes raise ValueError here.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from estimation import model
+from estimation.ukf import CUBATURE, SigmaRule, sigma_points_from_sqrt
+
+# rms along-track component of a 5 m/s horizontal wind seen from a random heading: 5/sqrt(2)
+DEFAULT_WIND_SIGMA = 3.5  # m/s
+
+
+@dataclass(frozen=True, eq=False)
+class MeasurementStream:
+    """One sensor: ``times (n,)``, ``values (n, m)``, ``R (n, m, m)`` and ``h: x (..., 16) -> (..., m)``.
+
+    ``quaternion=True`` marks a stream whose values are quaternions (sign resolved
+    against the prediction at assimilation).  The adaptive filters act on the stream
+    named by their ``adaptive_stream`` option (default ``"gps"``).
+    """
+
+    name: str
+    times: np.ndarray
+    values: np.ndarray
+    R: np.ndarray
+    h: Callable[[np.ndarray], np.ndarray]
+    quaternion: bool = False
+
+    def __post_init__(self):
+        times = np.asarray(self.times, dtype=float)
+        values = np.asarray(self.values, dtype=float)
+        if times.ndim != 1:
+            raise ValueError(f"stream {self.name!r}: times must have shape (n,), got {times.shape}")
+        if values.ndim == 1:
+            values = values[:, None]
+        if values.ndim != 2 or values.shape[0] != times.shape[0]:
+            raise ValueError(
+                f"stream {self.name!r}: values must have shape ({times.shape[0]}, m), got {np.shape(self.values)}"
+            )
+        m = values.shape[1]
+        R = np.asarray(self.R, dtype=float)
+        if R.shape == (m, m):
+            R = np.broadcast_to(R, (times.shape[0], m, m))
+        if R.shape != (times.shape[0], m, m):
+            raise ValueError(
+                f"stream {self.name!r}: R must have shape ({m}, {m}) or ({times.shape[0]}, {m}, {m}), got {R.shape}"
+            )
+        if not np.all(np.isfinite(times)):
+            raise ValueError(f"stream {self.name!r}: times must be finite")
+        probe = np.asarray(self.h(np.zeros((2, model.N_STATE)) + np.eye(1, model.N_STATE, 3)))
+        if probe.shape != (2, m):
+            raise ValueError(f"stream {self.name!r}: h returns shape {probe.shape[1:]} for values of width {m}")
+        object.__setattr__(self, "times", times)
+        object.__setattr__(self, "values", values)
+        object.__setattr__(self, "R", R)
+
+    @property
+    def dim(self) -> int:
+        return self.values.shape[1]
+
+    def __len__(self) -> int:
+        return self.times.shape[0]
+
+
+def _cov(cov, n: int, m: int, name: str) -> np.ndarray:
+    """Accept a scalar sigma, per-axis sigmas (m,), a covariance (m, m) or (n, m, m)."""
+    c = np.asarray(cov, dtype=float)
+    if c.ndim == 0:
+        return np.eye(m) * c**2
+    if c.shape == (m,):
+        return np.diag(c**2)
+    if c.shape in ((m, m), (n, m, m)):
+        return c
+    raise ValueError(
+        f"{name}: noise must be a sigma, ({m},) sigmas or a ({m},{m})/({n},{m},{m}) covariance, got {c.shape}"
+    )
+
+
+def euler_to_quaternion_ut(euler: np.ndarray, cov: np.ndarray, rule: SigmaRule = CUBATURE):
+    """AHRS Euler angles [roll pitch yaw] (n, 3) with covariance (3, 3) or (n, 3, 3) -> e_m (n, 4), R (n, 4, 4).
+
+    Unscented transform of the ZYX Euler -> quaternion map (Terra et al. 2014), all
+    samples at once.  e_m is the quaternion of the measured angles; R is the sigma
+    point covariance about it (rank 3: the spread is tangent to the unit sphere, to
+    first order).  The sigma quaternions are sign-aligned to e_m first.
+    """
+    euler = np.asarray(euler, dtype=float)
+    if euler.ndim != 2 or euler.shape[1] != 3:
+        raise ValueError(f"AHRS Euler angles must have shape (n, 3), got {euler.shape}")
+    n = euler.shape[0]
+    C = np.broadcast_to(_cov(cov, n, 3, "ahrs"), (n, 3, 3))
+    q_m = model.euler_to_quaternion(euler[:, 0], euler[:, 1], euler[:, 2])
+    finite = np.all(np.isfinite(euler), axis=1) & np.all(np.isfinite(C), axis=(1, 2))
+    R = np.full((n, 4, 4), np.nan)
+    if np.any(finite):
+        S = np.linalg.cholesky(C[finite])  # (k, 3, 3)
+        unit, _, wc = sigma_points_from_sqrt(np.zeros(3), np.eye(3), rule)  # (npts, 3) offsets
+        pts = euler[finite][:, None, :] + np.einsum("kij,pj->kpi", S, unit)
+        qs = model.euler_to_quaternion(pts[..., 0], pts[..., 1], pts[..., 2])  # (k, npts, 4)
+        qc = q_m[finite][:, None, :]
+        qs = np.where(np.sum(qs * qc, axis=-1, keepdims=True) < 0.0, -qs, qs)
+        D = qs - qc
+        R[finite] = np.einsum("p,kpi,kpj->kij", wc, D, D)
+    return q_m, R
+
+
+def ahrs_stream(times, euler, cov, name: str = "ahrs", rule: SigmaRule = CUBATURE) -> MeasurementStream:
+    """AHRS attitude stream: Euler angles [rad] (n, 3) and their noise -> quaternion measurement."""
+    q_m, R = euler_to_quaternion_ut(euler, cov, rule)
+    return MeasurementStream(name, times, q_m, R, model.h_quaternion, quaternion=True)
+
+
+def tas_stream(times, tas, sigma: float, wind_sigma: float = DEFAULT_WIND_SIGMA, name: str = "tas"):
+    """Pitot TAS stream, R = sigma^2 + wind_sigma^2.
+
+    Eq. (9) models TAS as the norm of the body velocity, i.e. no wind; the filter's
+    velocity is ground-relative, so the real TAS differs by the along-track wind.
+    ``wind_sigma`` [m/s] inflates R for that unmodelled error; the default 3.5 m/s is
+    the rms along-track component of a 5 m/s wind over random headings (5/sqrt(2)).
+    Set it to 0 for the paper's model or for windless synthetic data.
+    """
+    tas = np.asarray(tas, dtype=float).reshape(-1, 1)
+    R = np.array([[float(sigma) ** 2 + float(wind_sigma) ** 2]])
+    return MeasurementStream(name, times, tas, R, model.h_tas)
+
+
+def baro_stream(times, altitude, sigma: float, name: str = "baro") -> MeasurementStream:
+    """Barometric altitude H = -z_E [m] above the origin."""
+    alt = np.asarray(altitude, dtype=float).reshape(-1, 1)
+    return MeasurementStream(name, times, alt, np.array([[float(sigma) ** 2]]), model.h_baro)
+
+
+def gps_stream(times, north_east, noise, name: str = "gps") -> MeasurementStream:
+    """GPS horizontal position (n, 2) [m, NED]; noise a sigma, (2,) sigmas, (2,2) or (n,2,2) covariance."""
+    ne = np.asarray(north_east, dtype=float)
+    return MeasurementStream(name, times, ne, _cov(noise, ne.shape[0], 2, name), model.h_gps)
+
+
+def camera_stream(times, north_east, cov, name: str = "camera") -> MeasurementStream:
+    """Camera gate fixes: CG north/east at the passage (n, 2) with their covariance (n, 2, 2) or (2, 2)."""
+    ne = np.asarray(north_east, dtype=float)
+    return MeasurementStream(name, times, ne, _cov(cov, ne.shape[0], 2, name), model.h_camera)
+
+
+@dataclass(frozen=True)
+class Events:
+    """Time-ordered measurement events: ``time (E,)`` and per event the (stream, sample) pairs."""
+
+    time: np.ndarray
+    items: list[list[tuple[int, int]]]
+
+
+def merge_streams(streams: Sequence[MeasurementStream], tol: float = 1e-9) -> Events:
+    """Merge streams into time-ordered events; samples within ``tol`` seconds share one event.
+
+    The event time is the earliest stamp of the group; inside an event the samples
+    keep the order of ``streams``.
+    """
+    if not streams:
+        return Events(np.zeros(0), [])
+    t = np.concatenate([s.times for s in streams])
+    sid = np.concatenate([np.full(len(s), i) for i, s in enumerate(streams)])
+    jid = np.concatenate([np.arange(len(s)) for s in streams])
+    order = np.lexsort((jid, sid, t))
+    t, sid, jid = t[order], sid[order], jid[order]
+    times, items = [], []
+    start = None
+    for k in range(t.shape[0]):
+        if start is None or t[k] - start > tol:
+            start = t[k]
+            times.append(start)
+            items.append([])
+        items[-1].append((int(sid[k]), int(jid[k])))
+    return Events(np.asarray(times), items)

@@ -1,0 +1,224 @@
+"""Sigma-point Kalman filter steps of the paper: forecast (eq. 10) and data assimilation (eq. 11).
+
+Pure functions, arrays in and arrays out; the time loop lives in :mod:`estimation.run`.
+
+Sigma points
+    The default is the cubature rule of Arasaratnam & Haykin (2009), as the paper
+    sets "the UKF parameters as in (Arasaratnam and Haykin, 2009)": 2n points
+    ``x +- sqrt(n) * S[:, i]`` (S S^T = P) with equal weights 1/(2n).  The scaled
+    unscented transform (Julier & Uhlmann 2004; alpha, beta, kappa) is selectable
+    with ``SigmaRule("unscented", ...)``; alpha=1, beta=0, kappa=0 gives the
+    cubature points plus a zero-weight centre point.
+
+Input noise Q1
+    The input noise w1 enters the dynamics nonlinearly (``r = r_m - b_r - w_r``), so
+    :func:`forecast` augments the state with w1: sigma points are drawn in 16 + 6
+    dimensions from blockdiag(P, Q1), w1 is held constant over the step and passed
+    to :func:`estimation.model.rk4_step`.  Q2 is added to the propagated covariance
+    (additive form).  Both are used as given; the run loop scales them for partial
+    steps (see :mod:`estimation.run`).
+
+Square roots and positive definiteness
+    :func:`robust_sqrt` returns the lower Cholesky factor; if Cholesky fails it
+    symmetrises, clips the eigenvalues to ``1e-12 * max(eig)`` (at least 1e-30) and
+    returns ``V sqrt(w)``, a valid (non-triangular) square root.  Every covariance
+    leaving a function here is symmetrised.  The innovation covariance is inverted
+    through its Cholesky factor with the same fallback, so a step never produces NaN
+    from a finite input.
+
+Quaternion policy
+    ``normalize=True`` (default) renormalises the quaternion of the weighted sigma
+    point mean in :func:`forecast` and of the updated mean in
+    :func:`data_assimilation`; the covariance is taken about the reported mean.
+    A quaternion measurement and its prediction are sign-aligned (q and -q are the
+    same attitude) before the innovation is formed, see :func:`data_assimilation`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from functools import lru_cache
+
+import numpy as np
+import scipy.linalg
+
+from estimation import model
+
+_CLIP_REL = 1e-12
+_CLIP_ABS = 1e-30
+
+
+@dataclass(frozen=True)
+class SigmaRule:
+    """Which sigma points: ``kind`` = "cubature" (default) or "unscented" (scaled UT)."""
+
+    kind: str = "cubature"
+    alpha: float = 1.0
+    beta: float = 0.0
+    kappa: float = 0.0
+
+    def __post_init__(self):
+        if self.kind not in ("cubature", "unscented"):
+            raise ValueError(f"SigmaRule.kind must be 'cubature' or 'unscented', got {self.kind!r}")
+
+
+CUBATURE = SigmaRule()
+
+
+@lru_cache(maxsize=64)
+def sigma_weights(rule: SigmaRule, n: int) -> tuple[np.ndarray, np.ndarray, float]:
+    """Mean weights wm, covariance weights wc and the square-root scale c for n dimensions.
+
+    The points are ``x``, ``x + c S[:, i]``, ``x - c S[:, i]`` (unscented, 2n+1) or
+    ``x + c S[:, i]``, ``x - c S[:, i]`` (cubature, 2n, c = sqrt(n)).
+    """
+    if rule.kind == "cubature":
+        w = np.full(2 * n, 1.0 / (2 * n))
+        w.setflags(write=False)
+        return w, w, float(np.sqrt(n))
+    lam = rule.alpha**2 * (n + rule.kappa) - n
+    wm = np.full(2 * n + 1, 1.0 / (2.0 * (n + lam)))
+    wc = wm.copy()
+    wm[0] = lam / (n + lam)
+    wc[0] = wm[0] + 1.0 - rule.alpha**2 + rule.beta
+    wm.setflags(write=False)
+    wc.setflags(write=False)
+    return wm, wc, float(np.sqrt(n + lam))
+
+
+def symmetrize(P: np.ndarray) -> np.ndarray:
+    """(P + P^T) / 2 over the last two axes."""
+    return 0.5 * (P + np.swapaxes(P, -1, -2))
+
+
+def robust_sqrt(P: np.ndarray) -> np.ndarray:
+    """A square root S with S S^T = P: lower Cholesky, else the clipped-eigenvalue fallback."""
+    try:
+        return np.linalg.cholesky(P)
+    except np.linalg.LinAlgError:
+        w, V = np.linalg.eigh(symmetrize(P))
+        floor = max(_CLIP_REL * max(float(w[-1]), 0.0), _CLIP_ABS)
+        return V * np.sqrt(np.maximum(w, floor))
+
+
+def sigma_points_from_sqrt(x: np.ndarray, S: np.ndarray, rule: SigmaRule = CUBATURE):
+    """Sigma points (npts, n) of mean x (n,) and square root S (n, n), with wm and wc."""
+    n = x.shape[-1]
+    wm, wc, c = sigma_weights(rule, n)
+    cs = c * S.T  # rows are the scaled columns of S
+    parts = [x + cs, x - cs]
+    if rule.kind == "unscented":
+        parts.insert(0, x[None, :])
+    return np.concatenate(parts, axis=0), wm, wc
+
+
+def sigma_points(x: np.ndarray, P: np.ndarray, rule: SigmaRule = CUBATURE):
+    """Sigma points (npts, n) of N(x, P) and their mean and covariance weights."""
+    return sigma_points_from_sqrt(np.asarray(x, dtype=float), robust_sqrt(P), rule)
+
+
+def _weighted_mean_cov(X: np.ndarray, wm: np.ndarray, wc: np.ndarray, normalize: bool):
+    xm = wm @ X
+    if normalize:
+        xm[model.QUAT] /= np.linalg.norm(xm[model.QUAT])
+    D = X - xm
+    return xm, D, (D.T * wc) @ D
+
+
+def forecast(
+    x: np.ndarray,
+    P: np.ndarray,
+    u_start: np.ndarray,
+    u_end: np.ndarray,
+    dt: float,
+    Q1: np.ndarray | None,
+    Q2: np.ndarray | None,
+    rule: SigmaRule = CUBATURE,
+    normalize: bool = True,
+) -> tuple[np.ndarray, np.ndarray]:
+    """State part of eq. (10): propagate N(x, P) over dt with input noise Q1 and additive Q2.
+
+    ``u_start``/``u_end`` are the measured inputs at the two ends of the step (linear
+    interpolation inside RK4); dt may be negative (backward filter, eq. 15).  Q1 (6, 6)
+    is the covariance of the input error held over this step (None or all zero: no
+    augmentation), Q2 (16, 16) the additive noise of this step.  All sigma points go
+    through :func:`estimation.model.rk4_step` in one vectorised call.
+    Returns the predicted mean (16,) and covariance (16, 16).
+    """
+    S = robust_sqrt(P)
+    if Q1 is not None and np.any(Q1):
+        n = x.shape[0]
+        m = Q1.shape[0]
+        Sa = np.zeros((n + m, n + m))
+        Sa[:n, :n] = S
+        Sa[n:, n:] = robust_sqrt(Q1)
+        Xa, wm, wc = sigma_points_from_sqrt(np.concatenate([x, np.zeros(m)]), Sa, rule)
+        Xf = model.rk4_step(Xa[:, :n], u_start, u_end, dt, w1=Xa[:, n:])
+    else:
+        X, wm, wc = sigma_points_from_sqrt(x, S, rule)
+        Xf = model.rk4_step(X, u_start, u_end, dt)
+    x_pred, _, P_pred = _weighted_mean_cov(Xf, wm, wc, normalize)
+    if Q2 is not None:
+        P_pred = P_pred + Q2
+    return x_pred, symmetrize(P_pred)
+
+
+def predict_measurements(x_pred: np.ndarray, P_pred: np.ndarray, hs, rule: SigmaRule = CUBATURE):
+    """Measurement part of eq. (10): y_hat, P_yy (without R) and P_xy for the functions hs.
+
+    ``hs`` is a sequence of vectorised measurement functions x (..., 16) -> (..., m_i);
+    sigma points are redrawn from (x_pred, P_pred) (cubature Kalman filter, so that the
+    added Q2 is reflected) and every h sees all of them at once.  The stacked
+    prediction has dimension sum(m_i).
+    """
+    X, wm, wc = sigma_points(x_pred, P_pred, rule)
+    Y = np.concatenate([h(X) for h in hs], axis=-1)
+    y_hat = wm @ Y
+    DY = Y - y_hat
+    DX = X - wm @ X
+    P_yy = (DY.T * wc) @ DY
+    P_xy = (DX.T * wc) @ DY
+    return y_hat, symmetrize(P_yy), P_xy
+
+
+def _solve_spd(A: np.ndarray, B: np.ndarray) -> np.ndarray:
+    """Solve A Z = B for symmetric positive definite A: Cholesky, else clipped eigenvalues."""
+    try:
+        return scipy.linalg.cho_solve((np.linalg.cholesky(A), True), B, check_finite=False)
+    except np.linalg.LinAlgError:
+        w, V = np.linalg.eigh(symmetrize(A))
+        w = np.maximum(w, max(_CLIP_REL * max(float(w[-1]), 0.0), _CLIP_ABS))
+        return V @ ((V.T @ B) / w[:, None])
+
+
+def align_quaternion_sign(y: np.ndarray, y_hat: np.ndarray, quat_slices) -> np.ndarray:
+    """Copy of y with each quaternion block flipped to the hemisphere of its prediction."""
+    y = np.array(y, dtype=float, copy=True)
+    for sl in quat_slices:
+        if float(y[sl] @ y_hat[sl]) < 0.0:
+            y[sl] = -y[sl]
+    return y
+
+
+def data_assimilation(
+    x_pred: np.ndarray,
+    P_pred: np.ndarray,
+    y: np.ndarray,
+    y_hat: np.ndarray,
+    P_yy: np.ndarray,
+    P_xy: np.ndarray,
+    normalize: bool = True,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Eq. (11): update with measurement y given the forecast; returns x, P and the innovation.
+
+    ``P_yy`` must already include R.  Quaternion blocks of y must already be sign-aligned
+    (:func:`align_quaternion_sign`).  Gain K = P_xy P_yy^-1 through a Cholesky solve,
+    P = P_pred - K P_yy K^T, symmetrised.
+    """
+    nu = y - y_hat  # eq. (12), the innovation
+    K = _solve_spd(P_yy, P_xy.T).T
+    x = x_pred + K @ nu
+    if normalize:
+        x[model.QUAT] /= np.linalg.norm(x[model.QUAT])
+    P = symmetrize(P_pred - K @ P_yy @ K.T)
+    return x, P, nu
