@@ -1,0 +1,207 @@
+"""Two-filter smoother combination, paper eq. (17)-(18) (Fraser & Potter 1969).
+
+The smoothed estimate at t_k fuses a forward and a backward estimate of x_k that
+must rest on *disjoint* sets of measurements:
+
+* correct Fraser-Potter (default everywhere in racepath): forward *filtered*
+  x^f_{k|k} (y_1..y_k) with backward *predicted* x^b_{k|k+1} (y_{k+1}..y_N);
+* the paper's literal eq. (17)-(18): forward filtered with backward *filtered*
+  x^b_{k|k} (y_k..y_N), which counts y_k twice and is overconfident.
+
+Which backward estimate is passed in is the caller's choice; this module only
+fuses.  Eq. (17)-(18) are evaluated in the algebraically equal covariance form
+
+    K   = P^f (P^f + P^b)^-1
+    x^s = x^f + K (x^b - x^f)                                   # eq. (18)
+    P^s = (I - K) P^f (I - K)^T + K P^b K^T                     # eq. (17), Joseph form
+
+which needs no inverse of P^f or P^b themselves (a backward filter started from a
+huge prior has P^b ~ 1e8, a quaternion block is nearly singular along its norm),
+only of the well-conditioned sum, and is PSD by construction.
+
+Quaternions (state slice ``quat``): an information-form fusion of the 4 raw
+components would weight the unit-norm direction, which carries no attitude
+information, by whatever tiny variance the filters happen to leave there.  We fuse
+in a 3-dof attitude error instead: each estimate's quaternion covariance is mapped
+to the body-frame rotation-vector tangent at its own mean (the map annihilates the
+norm direction), the backward attitude is expressed relative to the (sign-aligned)
+forward one, e = Log(q_f^* (x) q_b), with the right Jacobian J_r^-1(e) for its
+covariance, the n-1 dimensional error states are fused, and the result is mapped
+back: q_s = q_f (x) Exp(delta_s), renormalised by construction.  The returned P^s
+has rank n-1 (zero variance along q_s itself, the unit-norm constraint); its
+attitude block is ``Xi(q_s)/2 P_theta Xi(q_s)^T/2``.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+__all__ = [
+    "two_filter_combine",
+    "information_combine",
+    "quaternion_tangent",
+    "quaternion_tangent_inverse",
+    "attitude_error_covariance",
+]
+
+
+def _sym(P: np.ndarray) -> np.ndarray:
+    return 0.5 * (P + np.swapaxes(P, -1, -2))
+
+
+def _combine_vector_space(x_f, P_f, x_b, P_b):
+    """Eq. (17)-(18) in covariance (Joseph) form on (..., n), (..., n, n)."""
+    S = P_f + P_b
+    KT = np.linalg.solve(S, P_f)  # K^T = S^-1 P_f (S, P_f symmetric)
+    K = np.swapaxes(KT, -1, -2)
+    x_s = x_f + np.einsum("...ij,...j->...i", K, x_b - x_f)  # eq. (18)
+    I_K = np.eye(P_f.shape[-1]) - K
+    P_s = I_K @ P_f @ np.swapaxes(I_K, -1, -2) + K @ P_b @ KT  # eq. (17)
+    return x_s, _sym(P_s)
+
+
+def information_combine(x_f, P_f, y_b, Y_b):
+    """Eq. (17)-(18) with the backward estimate in information form.
+
+    ``Y_b`` (..., n, n) is the backward information matrix (``P_b^-1``, may be
+    singular: a diffuse backward filter starts from ``Y_b = 0``), ``y_b = Y_b x_b``.
+    Returns ``x_s, P_s`` with ``P_s = (P_f^-1 + Y_b)^-1 = (I + P_f Y_b)^-1 P_f`` and
+    ``x_s = P_s (P_f^-1 x_f + y_b) = x_f + P_s (y_b - Y_b x_f)``.
+    """
+    n = P_f.shape[-1]
+    P_s = _sym(np.linalg.solve(np.eye(n) + P_f @ Y_b, P_f))  # eq. (17)
+    x_s = x_f + np.einsum("...ij,...j->...i", P_s, y_b - np.einsum("...ij,...j->...i", Y_b, x_f))  # eq. (18)
+    return x_s, P_s
+
+
+# ---- quaternion tangent maps (scalar-first, body -> NED, right/body perturbation q = q_ref (x) Exp(theta)) ----
+
+
+def _skew(v: np.ndarray) -> np.ndarray:
+    z = np.zeros(v.shape[:-1])
+    a, b, c = np.moveaxis(v, -1, 0)
+    return np.stack([np.stack([z, -c, b], -1), np.stack([c, z, -a], -1), np.stack([-b, a, z], -1)], -2)
+
+
+def quaternion_tangent(q: np.ndarray) -> np.ndarray:
+    """G(q) (..., 3, 4): d theta / d q at q for theta = 2 vec(q^* (x) q'); G(q) q = 0."""
+    w, v = q[..., :1], q[..., 1:]
+    eye = np.eye(3)
+    return 2.0 * np.concatenate([-v[..., :, None], w[..., None] * eye - _skew(v)], axis=-1)
+
+
+def quaternion_tangent_inverse(q: np.ndarray) -> np.ndarray:
+    """Xi(q)/2 (..., 4, 3): d q / d theta of q (x) Exp(theta) at theta = 0; G(q) Xi(q)/2 = I."""
+    w, v = q[..., :1], q[..., 1:]
+    top = -v[..., None, :]
+    bottom = w[..., None] * np.eye(3) + _skew(v)
+    return 0.5 * np.concatenate([top, bottom], axis=-2)
+
+
+def _right_jacobian(phi: np.ndarray, inverse: bool) -> np.ndarray:
+    """SO(3) right Jacobian J_r(phi) or its inverse, (..., 3, 3)."""
+    th = np.linalg.norm(phi, axis=-1)[..., None, None]
+    W = _skew(phi)
+    W2 = W @ W
+    small = th < 1e-6
+    ths = np.where(small, 1.0, th)
+    if inverse:  # J_r^-1 = I + W/2 + (1/th^2 - (1 + cos th) / (2 th sin th)) W^2
+        c2 = np.where(small, 1.0 / 12.0, 1.0 / ths**2 - (1.0 + np.cos(ths)) / (2.0 * ths * np.sin(ths)))
+        return np.eye(3) + 0.5 * W + c2 * W2
+    c1 = np.where(small, 0.5, (1.0 - np.cos(ths)) / ths**2)
+    c2 = np.where(small, 1.0 / 6.0, (ths - np.sin(ths)) / ths**3)
+    return np.eye(3) - c1 * W + c2 * W2
+
+
+def _error_state_map(q: np.ndarray, n: int, quat: slice) -> np.ndarray:
+    """T (..., n-1, n): identity on the non-quaternion states, G(q) on the quaternion block."""
+    i0 = quat.start
+    T = np.zeros(q.shape[:-1] + (n - 1, n))
+    other_x = np.r_[0:i0, i0 + 4 : n]
+    other_e = np.r_[0:i0, i0 + 3 : n - 1]
+    T[..., other_e, other_x] = 1.0
+    T[..., i0 : i0 + 3, i0 : i0 + 4] = quaternion_tangent(q)
+    return T
+
+
+def attitude_error_covariance(x: np.ndarray, P: np.ndarray, quat: slice) -> np.ndarray:
+    """Map a state covariance with a quaternion to the (n-1)-dim error-state covariance T P T^T.
+
+    Use it for NEES on the full state: the 16x16 quaternion covariance is rank-deficient
+    (or nearly so) along the norm direction, the 15x15 error covariance is not.
+    """
+    T = _error_state_map(x[..., quat], x.shape[-1], quat)
+    return T @ P @ np.swapaxes(T, -1, -2)
+
+
+def _rot(q):
+    return Rotation.from_quat(np.reshape(q, (-1, 4)), scalar_first=True)
+
+
+def two_filter_combine(x_f, P_f, x_b, P_b, quat: slice | None = None):
+    """Fuse forward and backward estimates, eq. (17)-(18), optionally with a quaternion.
+
+    Parameters
+    ----------
+    x_f, x_b : (..., n) forward and backward means at the same instants.
+    P_f, P_b : (..., n, n) their covariances.  Pass the backward *predicted* estimate
+        for the correct Fraser-Potter smoother, the backward *filtered* one for the
+        paper's literal form (module docstring).
+    quat : slice of 4 quaternion components (``estimation.model.QUAT``) or None for a
+        plain vector space.  With a quaternion the backward q is sign-aligned to the
+        forward one (q and -q are the same attitude), fusion happens in a 3-dof attitude
+        error, and q_s comes back unit-norm.
+
+    Returns
+    -------
+    x_s (..., n), P_s (..., n, n).
+    """
+    x_f, P_f, x_b, P_b = (np.asarray(a, dtype=float) for a in (x_f, P_f, x_b, P_b))
+    if quat is None:
+        return _combine_vector_space(x_f, P_f, x_b, P_b)
+    n = x_f.shape[-1]
+    batch = x_f.shape[:-1]
+    i0 = quat.start
+    q_f = x_f[..., quat] / np.linalg.norm(x_f[..., quat], axis=-1, keepdims=True)
+    q_b = x_b[..., quat] / np.linalg.norm(x_b[..., quat], axis=-1, keepdims=True)
+    # align q / -q of the backward estimate with the forward one; the sign flip of q_b
+    # flips the quaternion rows/columns of P_b, which G(q_b) P G(q_b)^T absorbs
+    sign = np.where(np.sum(q_f * q_b, axis=-1, keepdims=True) < 0.0, -1.0, 1.0)
+    q_b = sign * q_b
+    D = np.ones(batch + (n,))
+    D[..., quat] = sign
+    P_b = D[..., :, None] * P_b * D[..., None, :]
+
+    # backward attitude relative to the forward one, in the forward body tangent
+    d = (_rot(q_f).inv() * _rot(q_b)).as_rotvec().reshape(batch + (3,))
+    T_f = _error_state_map(q_f, n, quat)
+    T_b = _error_state_map(q_b, n, quat)
+    Jb = np.broadcast_to(np.eye(n - 1), batch + (n - 1, n - 1)).copy()
+    Jb[..., i0 : i0 + 3, i0 : i0 + 3] = _right_jacobian(d, inverse=True)  # Log(Exp(d)Exp(eps)) ~ d + J_r^-1 eps
+    Pe_f = T_f @ P_f @ np.swapaxes(T_f, -1, -2)
+    Tb = Jb @ T_b
+    Pe_b = Tb @ P_b @ np.swapaxes(Tb, -1, -2)
+    other = np.r_[0:i0, i0 + 4 : n]
+    e_f = np.zeros(batch + (n - 1,))
+    e_b = np.zeros(batch + (n - 1,))
+    e_f[..., np.r_[0:i0, i0 + 3 : n - 1]] = x_f[..., other]
+    e_b[..., np.r_[0:i0, i0 + 3 : n - 1]] = x_b[..., other]
+    e_b[..., i0 : i0 + 3] = d
+
+    e_s, Pe_s = _combine_vector_space(e_f, Pe_f, e_b, Pe_b)  # eq. (17)-(18) on the error state
+
+    delta = e_s[..., i0 : i0 + 3]
+    q_s = (_rot(q_f) * Rotation.from_rotvec(delta.reshape(-1, 3))).as_quat(scalar_first=True).reshape(batch + (4,))
+    q_s = np.where(np.sum(q_s * q_f, axis=-1, keepdims=True) < 0.0, -q_s, q_s)
+    # re-centre the attitude error at q_s: q_f Exp(delta + eta) ~ q_s Exp(J_r(delta) eta)
+    Js = np.broadcast_to(np.eye(n - 1), batch + (n - 1, n - 1)).copy()
+    Js[..., i0 : i0 + 3, i0 : i0 + 3] = _right_jacobian(delta, inverse=False)
+    Pe_s = Js @ Pe_s @ np.swapaxes(Js, -1, -2)
+    U = np.swapaxes(_error_state_map(q_s, n, quat), -1, -2)  # (n, n-1) with the wrong quaternion block
+    U[..., i0 : i0 + 4, i0 : i0 + 3] = quaternion_tangent_inverse(q_s)
+    x_s = np.empty(batch + (n,))
+    x_s[..., other] = e_s[..., np.r_[0:i0, i0 + 3 : n - 1]]
+    x_s[..., quat] = q_s
+    P_s = U @ Pe_s @ np.swapaxes(U, -1, -2)
+    return x_s, _sym(P_s)
