@@ -1,0 +1,430 @@
+"""Smoothers for every filter variant: the paper's two-filter smoother (eq. 15-18) and the
+unscented RTS smoother (Särkkä 2008).  One entry point: :func:`smooth`.
+
+Two-filter smoother (``method="two_filter"``)
+    1. The forward filter (UKF, AUKF-CS or IMM: :func:`estimation.run.run_filter`).
+    2. The *same* filter run backward in time on the time-reversed model (eq. 15-16):
+       inputs and measurements in reverse order, RK4 with negative dt, the same grid
+       (union of input and measurement stamps) and the same partial-step noise as the
+       forward run, from its own prior at the final time (:func:`default_backward_prior`).
+    3. At every grid point t_k, eq. (17)-(18) (:func:`estimation.two_filter.two_filter_combine`)
+       fuse the forward *filtered* estimate (measurements at t <= t_k) with the backward
+       *predicted* one (t > t_k): every measurement is used exactly once (Fraser &
+       Potter 1969).  ``literal_paper=True`` fuses forward filtered with backward
+       filtered as eq. (17)-(18) are printed, which counts the measurements at t_k twice.
+
+    The backward pass combines block by block as it goes, so it keeps no (K, 16, 16)
+    array of its own: the backward run's covariance is never stored, only its mean,
+    position covariance, diagonal and innovations (for the report).
+
+IMM (Filter 3 / Smoother 3)
+    As in the paper, the forward and backward IMM *combined* (moment-matched) estimates
+    are fused by eq. (17)-(18); the backward IMM runs the same two models with the same
+    Pi (symmetric, so the time-reversed Markov chain has the same transition matrix)
+    from gamma_0 = [0.5, 0.5] (its stationary distribution).  Smoothed model
+    probabilities: mu^s_k(j) ~ mu^f_k(j) c^b_k(j) / pi(j), with mu^f the forward
+    posterior and c^b the backward predicted probabilities (data after t_k) and pi the
+    stationary distribution -- the two-filter rule for a discrete state, which neglects
+    the coupling through the continuous state (Helmick, Blair & Hoffman 1995 do better).
+
+Unscented RTS (``method="urts"``)
+    :func:`estimation.urts.urts_pass` over the forward filter's estimates, recomputing
+    each forecast.  For the IMM it runs over the combined estimates: both IMM models
+    share f and Q (they differ only in R), so the combined Gaussian's forecast is the
+    mixture forecast up to the moment matching.
+
+Memory (1 h at 100 Hz = 360 000 grid points; float64 16 x 16 = 2 kB)
+    forward run x, P (2.2 kB per point) + smoothed x, P (2.2 kB; written into the
+    forward's P buffer when :func:`smooth` ran the forward itself) + slim forward /
+    backward signals (x, position covariance, diagonal: ~0.6 kB each) + innovations.
+    ``tests/test_smoother_memory.py`` measures it: see docs/smoother.md.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, fields
+
+import numpy as np
+
+from estimation import model
+from estimation.measurements import MeasurementStream, merge_streams
+from estimation.run import (
+    _ENGINES,
+    VARIANTS,
+    FilterConfig,
+    FilterResult,
+    InnovationRecord,
+    _check_inputs,
+    _interp_inputs,
+    _make_batch,
+    run_filter,
+)
+from estimation.two_filter import quaternion_tangent_inverse, two_filter_combine
+from estimation.urts import urts_pass
+
+__all__ = [
+    "METHODS",
+    "BackwardPrior",
+    "FilterSignals",
+    "SmootherResult",
+    "default_backward_prior",
+    "smooth",
+    "smoothed_model_probabilities",
+]
+
+METHODS = ("two_filter", "urts")
+BLOCK = 512  # grid points combined per vectorised eq. (17)-(18) call in the backward pass
+
+
+# ---------------------------------------------------------------------------------------------
+# results
+
+
+@dataclass
+class FilterSignals:
+    """What the report needs of one filter run, without its (K, 16, 16) covariance.
+
+    ``x (K, 16)``, ``P_pos (K, 3, 3)`` (NED position block), ``P_diag (K, 16)``,
+    ``innovations[name]``, AUKF-CS ``s_k``/``s_k_time``, IMM ``model_prob (K, 2)``;
+    ``direction`` +1 forward, -1 backward (arrays always in ascending time).
+    """
+
+    direction: int
+    x: np.ndarray
+    P_pos: np.ndarray
+    P_diag: np.ndarray
+    innovations: dict[str, InnovationRecord]
+    n_skipped: int = 0
+    s_k: np.ndarray | None = None
+    s_k_time: np.ndarray | None = None
+    model_prob: np.ndarray | None = None
+
+    @classmethod
+    def of(cls, res: FilterResult) -> FilterSignals:
+        return cls(
+            direction=res.direction,
+            x=res.x.copy(),
+            P_pos=res.P[:, model.POS, model.POS].copy(),
+            P_diag=np.diagonal(res.P, axis1=1, axis2=2).copy(),
+            innovations=res.innovations,
+            n_skipped=res.n_skipped,
+            s_k=res.s_k,
+            s_k_time=res.s_k_time,
+            model_prob=res.model_prob,
+        )
+
+
+@dataclass
+class SmootherResult:
+    """Smoothed estimates over the forward filter's grid, plus both runs' signals.
+
+    ``time (K,)``, ``x (K, 16)``, ``P (K, 16, 16)`` smoothed (two-filter: rank 15, no
+    variance along the unit quaternion, see :mod:`estimation.two_filter`);
+    ``at_input``/``at_measurement (K,)`` of the forward grid; ``model_prob (K, 2)``
+    smoothed IMM probabilities (two-filter IMM only); ``forward``/``backward``
+    :class:`FilterSignals` (``backward`` None for the URTS); ``backward_prior`` the
+    (x, P) the backward run started from at ``time[-1]``.
+    """
+
+    method: str
+    variant: str
+    literal_paper: bool
+    time: np.ndarray
+    x: np.ndarray
+    P: np.ndarray
+    at_input: np.ndarray
+    at_measurement: np.ndarray
+    forward: FilterSignals
+    backward: FilterSignals | None = None
+    model_prob: np.ndarray | None = None
+    backward_prior: tuple[np.ndarray, np.ndarray] | None = None
+
+    def nbytes(self) -> int:
+        """Bytes held by the numpy arrays of this result (innovations included)."""
+        return _nbytes(self)
+
+
+def _nbytes(obj, seen=None) -> int:
+    seen = set() if seen is None else seen
+    if id(obj) in seen:
+        return 0
+    seen.add(id(obj))
+    if isinstance(obj, np.ndarray):
+        return obj.nbytes if obj.base is None or id(obj.base) not in seen else 0
+    if isinstance(obj, dict):
+        return sum(_nbytes(v, seen) for v in obj.values())
+    if isinstance(obj, (list, tuple)):
+        return sum(_nbytes(v, seen) for v in obj)
+    if hasattr(obj, "__dataclass_fields__"):
+        return sum(_nbytes(getattr(obj, f.name), seen) for f in fields(obj))
+    return 0
+
+
+# ---------------------------------------------------------------------------------------------
+# backward prior
+
+
+@dataclass(frozen=True)
+class BackwardPrior:
+    """Prior of the backward filter at the final time (see :func:`default_backward_prior`).
+
+    Standard deviations: ``velocity`` [m/s], ``attitude`` [rad, body rotation vector],
+    ``position`` [m]; ``bias_inflation`` multiplies the forward P0's bias variances.
+    """
+
+    velocity: float = 10.0
+    attitude: float = np.radians(5.0)
+    position: float = 100.0
+    bias_inflation: float = 100.0
+
+
+def default_backward_prior(x_end, P0_forward, prior: BackwardPrior = BackwardPrior()):
+    """(x_b, P_b) at t_N for the backward filter: the final forward mean, a very wide covariance.
+
+    A UKF needs a proper mean to place sigma points on, so the backward run cannot start
+    from zero information like the linear information filter; we centre it on the final
+    forward mean and make it uninformative in practice: 10 m/s, 100 m, 100x the forward
+    prior's bias variances.  The information it injects (P_b^-1) is what the fusion then
+    counts twice; these values are >= 1e4 (position, velocity) and 1e2 (biases) times the
+    smoothed variances of a GPS/TAS-aided race, so the double counting is <= 1e-4 resp. 1 %.
+    Attitude gets 5 deg (1 sigma) only: the unscented transform of the normalised
+    quaternion is accurate only for a small attitude spread, and the AHRS re-determines
+    attitude within a few samples, so the prior's attitude information is forgotten
+    after a fraction of a second (its double counting is confined to the last samples).
+    """
+    x = np.array(x_end, dtype=float)
+    x[model.QUAT] /= np.linalg.norm(x[model.QUAT])
+    P = np.zeros((model.N_STATE, model.N_STATE))
+    P[model.VEL, model.VEL] = prior.velocity**2 * np.eye(3)
+    Xi = quaternion_tangent_inverse(x[model.QUAT])
+    # rank-3 attitude spread plus a tiny radial variance so that P has a Cholesky factor
+    P[model.QUAT, model.QUAT] = prior.attitude**2 * Xi @ Xi.T + 1e-12 * np.outer(x[model.QUAT], x[model.QUAT])
+    P[model.POS, model.POS] = prior.position**2 * np.eye(3)
+    b = np.r_[model.BIAS_ACC.start : model.BIAS_GYRO.stop]
+    P[b, b] = prior.bias_inflation * np.diag(np.asarray(P0_forward, dtype=float))[b]
+    return x, P
+
+
+def smoothed_model_probabilities(mu_forward, c_backward, stationary=None) -> np.ndarray:
+    """mu^s ~ mu^f * c^b / pi, normalised (module docstring); arrays (K, r)."""
+    mu_forward, c_backward = np.asarray(mu_forward, float), np.asarray(c_backward, float)
+    pi = np.full(mu_forward.shape[-1], 1.0 / mu_forward.shape[-1]) if stationary is None else np.asarray(stationary)
+    w = mu_forward * c_backward / pi
+    return w / np.sum(w, axis=-1, keepdims=True)
+
+
+# ---------------------------------------------------------------------------------------------
+# the grid of estimation.run.run_filter, rebuilt so that the backward and RTS passes can step it
+# without storing every covariance (tests hold it equal to run_filter's)
+
+
+@dataclass
+class _Grid:
+    time: np.ndarray
+    at_input: np.ndarray
+    row_items: dict
+    u_grid: np.ndarray
+    T_in: np.ndarray
+    streams: list
+    Q1: np.ndarray | None
+    Q2: np.ndarray
+    cfg: FilterConfig
+
+    def step(self, prev: int, r: int):
+        """(u_start, u_end, dt, Q1s, Q2s) of the step from row prev to row r (either direction)."""
+        dt = self.time[r] - self.time[prev]
+        a = min(r, prev)
+        Q1s = None if self.Q1 is None else self.Q1 / (abs(dt) / self.T_in[a])
+        Q2s = self.Q2 * (abs(dt) / self.cfg.q2_period)
+        return self.u_grid[prev], self.u_grid[r], dt, Q1s, Q2s
+
+
+def _build_grid(t_u, u, streams, Q1, Q2, cfg: FilterConfig) -> _Grid:
+    tol = cfg.time_tol
+    events = merge_streams(streams, tol)
+    inside = (events.time >= t_u[0] - tol) & (events.time <= t_u[-1] + tol)
+    ev_time = events.time[inside]
+    ev_items = [it for it, ok in zip(events.items, inside, strict=True) if ok]
+    k = np.clip(np.searchsorted(t_u, ev_time), 1, t_u.shape[0] - 1)
+    near = np.where(np.abs(t_u[k - 1] - ev_time) <= np.abs(t_u[k] - ev_time), k - 1, k)
+    ev_time = np.where(np.abs(t_u[near] - ev_time) <= tol, t_u[near], np.clip(ev_time, t_u[0], t_u[-1]))
+    grid = np.union1d(t_u, ev_time)
+    at_input = np.zeros(grid.shape[0], dtype=bool)
+    at_input[np.searchsorted(grid, t_u)] = True
+    row_items: dict[int, list] = {}
+    for r, it in zip(np.searchsorted(grid, ev_time), ev_items, strict=True):
+        row_items.setdefault(int(r), []).extend(it)
+    seg = np.clip(np.searchsorted(t_u, grid[:-1], side="right") - 1, 0, t_u.shape[0] - 2)
+    return _Grid(grid, at_input, row_items, _interp_inputs(t_u, u, grid), t_u[seg + 1] - t_u[seg],
+                 list(streams), Q1, Q2, cfg)
+
+
+def _good_batch(g: _Grid, r: int, skipped: dict):
+    items = g.row_items.get(r)
+    if not items:
+        return None
+    good = []
+    for s_idx, j in items:
+        s = g.streams[s_idx]
+        if np.all(np.isfinite(s.values[j])) and np.all(np.isfinite(s.R[j])):
+            good.append((s_idx, j))
+        else:
+            skipped[s.name] += 1
+    return _make_batch(g.streams, good, g.cfg.adaptive_stream)
+
+
+# ---------------------------------------------------------------------------------------------
+# backward pass with on-the-fly eq. (17)-(18)
+
+
+def _backward_pass(g: _Grid, variant: str, xb0, Pb0, x_f, P_f, out_x, out_P, literal_paper: bool,
+                   mu_f=None, block: int = BLOCK):
+    """Run the backward filter over the grid and fuse it with the forward estimates as it goes.
+
+    Returns (FilterSignals of the backward run, smoothed model probabilities or None).
+    ``out_P`` may be ``P_f`` itself (each row is read before it is written).
+    """
+    K = g.time.shape[0]
+    engine = _ENGINES[variant](xb0, Pb0, g.cfg)
+    xb = np.empty((K, model.N_STATE))
+    Pb_pos = np.empty((K, 3, 3))
+    Pb_diag = np.empty((K, model.N_STATE))
+    prob_b = np.empty((K, 2)) if variant == "imm" else None
+    c_b = np.empty((K, 2)) if variant == "imm" else None
+    skipped = {s.name: 0 for s in g.streams}
+    rec: dict[str, list] = {s.name: [] for s in g.streams}
+    buf_x = np.empty((block, model.N_STATE))
+    buf_P = np.empty((block, model.N_STATE, model.N_STATE))
+    n_buf, hi = 0, K  # buffer holds rows [hi - n_buf, hi) in reverse order of arrival
+
+    def flush():
+        lo = hi - n_buf
+        bx, bP = buf_x[:n_buf][::-1], buf_P[:n_buf][::-1]
+        out_x[lo:hi], out_P[lo:hi] = two_filter_combine(x_f[lo:hi], P_f[lo:hi], bx, bP, quat=model.QUAT)
+
+    prev = None
+    for r in range(K - 1, -1, -1):
+        if prev is not None:
+            engine.forecast(*g.step(prev, r))  # eq. (10) with dt < 0: the time-reversed model, eq. (15)
+        if not literal_paper:
+            buf_x[n_buf], buf_P[n_buf] = engine.state()  # backward predicted: data after t_r
+        if c_b is not None:
+            c_b[r] = engine.c
+        batch = _good_batch(g, r, skipped)
+        if batch is not None:
+            nu, S, R = engine.assimilate(g.time[r], batch)  # eq. (11) with y_{-k}, eq. (16)
+            for name, j, sl in zip(batch.names, batch.indices, batch.slices, strict=True):
+                rec[name].append((g.time[r], j, r, nu[sl], S[sl, sl], R[sl, sl]))
+        xr, Pr = engine.state()
+        if not (np.all(np.isfinite(xr)) and np.all(np.isfinite(Pr))):
+            raise FloatingPointError(f"backward {variant}: non-finite state at t = {g.time[r]:.6f} s")
+        if literal_paper:
+            buf_x[n_buf], buf_P[n_buf] = xr, Pr  # backward filtered: the paper's literal eq. (17)-(18)
+        xb[r], Pb_pos[r], Pb_diag[r] = xr, Pr[model.POS, model.POS], np.diagonal(Pr)
+        if prob_b is not None:
+            prob_b[r] = engine.mu
+        n_buf += 1
+        if n_buf == block or r == 0:
+            flush()
+            hi -= n_buf
+            n_buf = 0
+        prev = r
+
+    innovations = {}
+    for s in g.streams:
+        lst = sorted(rec[s.name], key=lambda e: e[0])
+        m = s.dim
+        innovations[s.name] = InnovationRecord(
+            time=np.array([e[0] for e in lst], dtype=float),
+            index=np.array([e[1] for e in lst], dtype=int),
+            row=np.array([e[2] for e in lst], dtype=int),
+            nu=np.array([e[3] for e in lst], dtype=float).reshape(-1, m),
+            S=np.array([e[4] for e in lst], dtype=float).reshape(-1, m, m),
+            R=np.array([e[5] for e in lst], dtype=float).reshape(-1, m, m),
+        )
+    sig = FilterSignals(-1, xb, Pb_pos, Pb_diag, innovations, int(sum(skipped.values())), model_prob=prob_b)
+    if variant == "aukf":
+        o = np.argsort(engine.s_k_time, kind="stable")
+        sig.s_k = np.asarray(engine.s_k, dtype=float)[o]
+        sig.s_k_time = np.asarray(engine.s_k_time, dtype=float)[o]
+    mu_s = None
+    if variant == "imm" and mu_f is not None:
+        other = c_b if not literal_paper else prob_b
+        mu_s = smoothed_model_probabilities(mu_f, other, _stationary(g.cfg.imm_transition))
+    return sig, mu_s
+
+
+def _stationary(Pi) -> np.ndarray:
+    w, V = np.linalg.eig(np.asarray(Pi, dtype=float).T)
+    v = np.real(V[:, np.argmin(np.abs(w - 1.0))])
+    return v / v.sum()
+
+
+# ---------------------------------------------------------------------------------------------
+# entry point
+
+
+def smooth(
+    variant: str,
+    t_u,
+    u,
+    streams: list[MeasurementStream],
+    x0,
+    P0=None,
+    Q1=None,
+    Q2=None,
+    *,
+    method: str = "two_filter",
+    config: FilterConfig | None = None,
+    literal_paper: bool = False,
+    backward_prior: tuple | BackwardPrior | None = None,
+    forward: FilterResult | None = None,
+) -> SmootherResult:
+    """Smoother i of Table 1: ``variant`` = "ukf" | "aukf" | "imm" (Filter 1/2/3), ``method`` =
+    "two_filter" (paper eq. 15-18, default) | "urts" (Särkkä 2008).
+
+    Arguments as :func:`estimation.run.run_filter` (x0, P0 at ``t_u[0]``).
+    ``literal_paper``: two-filter fusion of forward filtered with backward filtered
+    (eq. 17-18 as printed; counts y_k twice) instead of backward predicted.
+    ``backward_prior``: (x, P) of the backward filter at ``t_u[-1]``, or a
+    :class:`BackwardPrior` of standard deviations; default :func:`default_backward_prior`.
+    ``forward``: a forward :class:`FilterResult` of the same variant and data, to reuse
+    (it is not modified); otherwise the forward filter is run here and its covariance
+    buffer becomes the smoothed covariance (saves 2 kB per grid point).
+    """
+    if variant not in VARIANTS:
+        raise ValueError(f"variant must be one of {VARIANTS}, got {variant!r}")
+    if method not in METHODS:
+        raise ValueError(f"method must be one of {METHODS}, got {method!r}")
+    cfg = config or FilterConfig()
+    t_u, u, streams, x0, P0, Q1, Q2 = _check_inputs(
+        t_u, u, streams, x0, cfg.P0 if P0 is None else P0, Q1, cfg.Q2 if Q2 is None else Q2
+    )
+    g = _build_grid(t_u, u, streams, Q1, Q2, cfg)
+    if forward is None:
+        fwd = run_filter(t_u, u, streams, x0, P0, Q1, Q2, variant=variant, config=cfg)
+        out_P = fwd.P  # reused: every row is read before the smoothed row is written
+    else:
+        fwd = forward
+        if fwd.direction != 1 or fwd.variant != variant or not np.array_equal(fwd.time, g.time):
+            raise ValueError("forward result does not match this variant and data (direction, variant or grid differ)")
+        out_P = np.empty_like(fwd.P)
+    signals = FilterSignals.of(fwd)
+    out_x = np.empty_like(fwd.x)
+    result = SmootherResult(method, variant, literal_paper, g.time, out_x, out_P, fwd.at_input.copy(),
+                            fwd.at_measurement.copy(), signals)
+    if method == "urts":
+        urts_pass(fwd.x, fwd.P, lambda k: g.step(k, k + 1), cfg.sigma, cfg.normalize_quaternion, out_x, out_P)
+        return result
+    if isinstance(backward_prior, BackwardPrior) or backward_prior is None:
+        xb0, Pb0 = default_backward_prior(fwd.x[-1], P0, backward_prior or BackwardPrior())
+    else:
+        xb0, Pb0 = (np.array(a, dtype=float) for a in backward_prior)
+        if xb0.shape != (model.N_STATE,) or Pb0.shape != (model.N_STATE, model.N_STATE):
+            raise ValueError("backward_prior must be (x (16,), P (16, 16))")
+    result.backward, result.model_prob = _backward_pass(
+        g, variant, xb0, Pb0, fwd.x, fwd.P, out_x, out_P, literal_paper, mu_f=signals.model_prob
+    )
+    result.backward_prior = (xb0, Pb0)
+    return result
+
