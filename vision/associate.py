@@ -1,0 +1,103 @@
+"""Which gate of which lap each detected passage is: an order-preserving alignment.
+
+The race is a known sequence of (lap, gate) slots (Course.sequence); the video gives
+a time-ordered list of passage candidates, each with its pylon colour and, when
+telemetry is given, the AHRS heading and a GPS position at the passage time.  A
+dynamic programme aligns the two in order, so that
+
+- a slot takes at most one candidate (never two passages of one gate in one lap),
+- a slot without a candidate is a gap (a missed gate is not invented),
+- a candidate that fits no slot is dropped (a false detection),
+- a candidate only fits a slot of its colour, whose flight direction agrees with the
+  AHRS heading (when known), and consecutive matches are at least the straight-line
+  gate distance apart at the maximum speed,
+- GPS (when given) adds a robust log-likelihood of the distance to the gate: GPS is
+  jammed near gates, so a far GPS fix costs at most a bounded amount.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from vision.course import Course
+
+
+@dataclass(frozen=True)
+class AssociationParams:
+    reward_match: float = 6.0  # score of explaining a candidate by a slot [log-likelihood units]
+    cost_skip_slot: float = 3.0  # a gate of the sequence without passage (missed)
+    cost_drop_candidate: float = 4.0  # a candidate explained by no gate (false detection)
+    max_speed: float = 120.0  # [m/s] fastest plausible ground speed between gates (RBAR ~ 100 m/s)
+    max_heading_error: float = np.radians(50.0)  # [rad] AHRS heading vs gate flight direction at passage
+    gps_sigma: float = 15.0  # [m] GPS scatter near gates (jamming inflates it; the term is bounded)
+    gps_cost_cap: float = 4.0  # bound on the GPS term, so jammed GPS cannot veto a passage
+
+
+@dataclass(frozen=True)
+class Candidate:
+    time: float  # [s] telemetry clock
+    colour: str
+    heading: float = np.nan  # AHRS track heading at the passage [rad from north], NaN if unknown
+    gps: np.ndarray | None = None  # (2,) GPS north/east at the passage [m], None if unknown
+
+
+def _match_score(c: Candidate, gate, p: AssociationParams) -> float:
+    if c.colour != gate.colour:
+        return -np.inf
+    score = p.reward_match
+    if np.isfinite(c.heading):
+        err = np.arctan2(np.sin(c.heading - np.arctan2(gate.normal[1], gate.normal[0])),
+                         np.cos(c.heading - np.arctan2(gate.normal[1], gate.normal[0])))
+        if abs(err) > p.max_heading_error:
+            return -np.inf
+    if c.gps is not None and np.all(np.isfinite(c.gps)):
+        dist2 = float(np.sum((np.asarray(c.gps) - gate.centre) ** 2))
+        score -= min(0.5 * dist2 / p.gps_sigma**2, p.gps_cost_cap)
+    return score
+
+
+def associate(candidates: list[Candidate], course: Course, params: AssociationParams | None = None) -> list[int]:
+    """Slot index into ``course.sequence`` for each candidate (time-ordered), or -1 if dropped."""
+    p = params or AssociationParams()
+    m, k = len(candidates), len(course.sequence)
+    if m == 0 or k == 0:
+        return [-1] * m
+    times = np.array([c.time for c in candidates])
+    if np.any(np.diff(times) < 0):
+        raise ValueError("candidates must be time-ordered")
+    gates = [course.gates[g] for _, g in course.sequence]
+    centres = np.array([g.centre for g in gates])
+    hop = np.r_[0.0, np.linalg.norm(np.diff(centres, axis=0), axis=1)]
+    along = np.cumsum(hop)  # straight-line course distance to each slot [m]
+    match = np.array([[_match_score(c, g, p) for g in gates] for c in candidates])
+
+    # best[i, j]: best score with candidate i matched to slot j, candidates before i all decided
+    best = np.full((m, k), -np.inf)
+    back = np.full((m, k, 2), -1, dtype=int)
+    for i in range(m):
+        # start: every earlier candidate dropped, every earlier slot skipped
+        best[i] = match[i] - p.cost_drop_candidate * i - p.cost_skip_slot * np.arange(k)
+        for i0 in range(i):
+            dt = times[i] - times[i0]
+            drop = p.cost_drop_candidate * (i - i0 - 1)
+            for j in range(1, k):
+                prev = best[i0, :j]
+                feasible = (along[j] - along[:j]) <= p.max_speed * dt
+                cand = np.where(feasible, prev - p.cost_skip_slot * (j - 1 - np.arange(j)) - drop, -np.inf)
+                j0 = int(np.argmax(cand))
+                score = cand[j0] + match[i, j]
+                if score > best[i, j]:
+                    best[i, j] = score
+                    back[i, j] = (i0, j0)
+    # end: the remaining candidates dropped, the remaining slots skipped
+    final = best - p.cost_drop_candidate * (m - 1 - np.arange(m))[:, None] - p.cost_skip_slot * (k - 1 - np.arange(k))
+    result = [-1] * m
+    if not np.isfinite(final.max()) or final.max() < -p.cost_drop_candidate * m - p.cost_skip_slot * k:
+        return result
+    i, j = np.unravel_index(int(np.argmax(final)), final.shape)
+    while i >= 0:
+        result[i] = int(j)
+        i, j = back[i, j]
+    return result

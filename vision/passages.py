@@ -1,0 +1,76 @@
+"""Gate passages from gate tracks: the looming fit on the last frames before the pylons leave.
+
+A gate track is a passage when, at its end, the fitted distance to the gate line is
+a few metres (the pylons left the image on both sides because the camera reached
+the gate, not because the aircraft turned away), the crossing lies at most a short
+extrapolation after the last frame, and the camera's lateral position is between
+the pylons.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from vision.params import TimingParams
+from vision.timing import PassageFit, fit_passage
+from vision.track import GateTrack, PylonObs
+
+
+@dataclass(frozen=True)
+class PassageWindow:
+    """The bearings a passage is timed from."""
+
+    times: np.ndarray  # (n,) [s]
+    azimuths: np.ndarray  # (n, 2) left, right [rad]
+    frames: np.ndarray  # (n,)
+    confidence: float  # mean detection confidence over the window
+    last_frame: int  # last frame with either pylon detected
+
+
+def passage_window(gate: GateTrack, p: TimingParams) -> PassageWindow | None:
+    """Common, unbiased bearings of the two pylons within ``p.window`` before the last such frame."""
+    left = {o.frame: o for o in gate.left.obs}
+    pairs: list[tuple[PylonObs, PylonObs]] = [(left[o.frame], o) for o in gate.right.obs if o.frame in left]
+    pairs = [(a, b) for a, b in pairs if a.usable and b.usable]
+    if len(pairs) < p.min_frames:
+        return None
+    t_end = 0.5 * (pairs[-1][0].time + pairs[-1][1].time)
+    pairs = [(a, b) for a, b in pairs if 0.5 * (a.time + b.time) >= t_end - p.window]
+    if len(pairs) < p.min_frames:
+        return None
+    times = np.array([0.5 * (a.time + b.time) for a, b in pairs])
+    az = np.array([[a.azimuth, b.azimuth] for a, b in pairs])
+    az = np.unwrap(az, axis=0)
+    conf = float(np.mean([0.5 * (a.confidence + b.confidence) for a, b in pairs]))
+    last = max(gate.left.obs[-1].frame, gate.right.obs[-1].frame)
+    return PassageWindow(times, az, np.array([a.frame for a, _ in pairs]), conf, last)
+
+
+def fit_window(
+    w: PassageWindow, width: float, sigma_bearing: float, heading: float | None, p: TimingParams
+) -> PassageFit | None:
+    """Looming fit; ``heading`` = gate flight-direction azimuth when the azimuths are true (AHRS), else None."""
+    if heading is not None:
+        beta = w.azimuths - heading
+        beta = np.angle(np.exp(1j * beta))
+        psi = np.zeros(len(w.times))
+    else:
+        beta, psi = w.azimuths, None
+    try:
+        return fit_passage(w.times, beta, width, sigma_bearing, psi)
+    except (ValueError, np.linalg.LinAlgError):
+        return None
+
+
+def is_passage(fit: PassageFit | None, w: PassageWindow, width: float, fps: float, p: TimingParams) -> bool:
+    """The fitted camera crosses the gate line between the pylons shortly after the last frame."""
+    if fit is None or not np.isfinite(fit.t_cross) or not 10.0 < fit.speed < 200.0:
+        return False
+    dt = fit.t_cross - w.times[-1]
+    return (
+        -1.0 / max(fps, 1.0) <= dt <= p.max_extrapolation
+        and fit.range_last <= p.max_exit_range
+        and abs(fit.lateral) <= (1.0 + p.lateral_margin) * 0.5 * width
+    )

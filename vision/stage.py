@@ -1,0 +1,270 @@
+"""The vision stage, top to bottom: decode -> detect -> bearings -> tracks -> gates -> passages
+-> association -> camera fixes.
+
+Inputs are plain objects (vision.course.Course, the camera model, optional attitude and
+GPS arrays from the telemetry); the pipeline command converts its Track and Telemetry.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from vision.associate import AssociationParams, Candidate, associate
+from vision.course import Course
+from vision.decode import DecodeStats, iter_frames
+from vision.detect import Detection, detect_blobs, score_blob, segmentation_image
+from vision.geometry import View, estimate_roll, pylon_bearing, rotation_from_euler
+from vision.params import DetectorParams, TimingParams, TrackerParams
+from vision.passages import PassageWindow, fit_window, is_passage, passage_window
+from vision.timing import PassageFit, lever_arm_correction
+from vision.track import GateTrack, PylonObs, build_tracks, pair_tracks
+
+
+@dataclass(frozen=True)
+class Attitude:
+    """AHRS Euler angles [rad] at times [s] (telemetry clock), interpolated on unwrapped angles."""
+
+    time: np.ndarray
+    roll: np.ndarray
+    pitch: np.ndarray
+    yaw: np.ndarray
+
+    def __post_init__(self):
+        for name in ("roll", "pitch", "yaw"):
+            object.__setattr__(self, name, np.unwrap(np.asarray(getattr(self, name), dtype=float)))
+        object.__setattr__(self, "time", np.asarray(self.time, dtype=float))
+
+    def at(self, t: float) -> tuple[float, float, float]:
+        return (
+            float(np.interp(t, self.time, self.roll)),
+            float(np.interp(t, self.time, self.pitch)),
+            float(np.interp(t, self.time, self.yaw)),
+        )
+
+    def covers(self, t: float) -> bool:
+        return self.time.size > 0 and self.time[0] <= t <= self.time[-1]
+
+
+@dataclass(frozen=True)
+class Positions:
+    """GPS north/east [m] at times [s]; used only as a hint for association."""
+
+    time: np.ndarray
+    north: np.ndarray
+    east: np.ndarray
+    max_gap: float = 1.0  # [s] no hint when the nearest fix is farther in time
+
+    def at(self, t: float) -> np.ndarray | None:
+        if self.time.size == 0:
+            return None
+        i = int(np.searchsorted(self.time, t))
+        near = min(abs(self.time[min(i, self.time.size - 1)] - t), abs(self.time[max(i - 1, 0)] - t))
+        if near > self.max_gap:
+            return None
+        return np.array([np.interp(t, self.time, self.north), np.interp(t, self.time, self.east)])
+
+
+@dataclass(frozen=True)
+class VisionParams:
+    detector: DetectorParams = field(default_factory=DetectorParams)
+    tracker: TrackerParams = field(default_factory=TrackerParams)
+    timing: TimingParams = field(default_factory=TimingParams)
+    association: AssociationParams = field(default_factory=AssociationParams)
+
+
+@dataclass(frozen=True)
+class CameraFix:
+    time: float  # CG crossing [s, telemetry clock]
+    gate_id: str
+    lap: int
+    north: float
+    east: float
+    cov: np.ndarray  # (2, 2) [m^2]
+    frame_first: int
+    frame_last: int
+    confidence: float
+    lateral_offset: float  # CG lateral position in the gate, + right of the flight direction [m]
+    sigma_time: float  # [s]
+    speed: float  # [m/s]
+
+
+@dataclass(frozen=True)
+class PassageCandidate:
+    gate: GateTrack
+    window: PassageWindow
+    fit: PassageFit  # the course-free fit (nominal width, heading fitted)
+    heading: float  # [rad] flight direction through the gate (true with attitude, NaN without)
+
+
+@dataclass
+class VisionResult:
+    fixes: list[CameraFix]
+    candidates: list[PassageCandidate]
+    detections: dict[int, list[Detection]]  # frame -> detections (kept when asked)
+    frame_times: dict[int, float]
+    stats: DecodeStats
+    frames_with_pylons: int = 0
+    messages: list[str] = field(default_factory=list)
+
+
+def frame_observations(
+    hsv, colours, camera, attitude_rpy, t_frame, frame, p: DetectorParams, prior_roll
+) -> tuple[list[Detection], list[PylonObs], float | None]:
+    """Detections and their level-frame bearings in one frame.  Returns also the roll used."""
+    view = View.from_attitude(camera, *attitude_rpy) if attitude_rpy is not None else None
+    blobs = detect_blobs(hsv, colours, p, view.vertical_at if view is not None else None)
+    if not blobs:
+        return [], [], prior_roll
+    if view is not None:
+        roll = attitude_rpy[0]
+    else:
+        thin = [b for b in blobs if b.length >= 3.0 * b.thickness]
+        roll = estimate_roll(thin or blobs, camera, prior_roll) if (thin or blobs) else 0.0
+        view = View(camera, rotation_from_euler(roll, 0.0, 0.0) @ camera.rotation)
+    verticals = view.vertical_at(np.array([b.centre for b in blobs]))
+    dets, obs = [], []
+    for blob, vert in zip(blobs, verticals, strict=True):
+        conf = score_blob(blob, p, vert)
+        if conf < 0.3:
+            continue
+        b = pylon_bearing(blob, view)
+        if not np.isfinite(b.azimuth):
+            continue
+        t = t_frame + camera.readout_time * (blob.centre[1] + 0.5) / camera.height  # rolling shutter row
+        dets.append(Detection(blob, conf))
+        obs.append(
+            PylonObs(frame, t, blob.colour, b.azimuth, b.tan_top, b.tan_base, b.full_height, b.usable, conf,
+                     blob.box, len(dets) - 1)
+        )
+    return dets, obs, roll
+
+
+def _widths(course: Course) -> dict[str, tuple[float, float]]:
+    out: dict[str, list[float]] = {}
+    for g in course.gates.values():
+        out.setdefault(g.colour, []).append(g.width)
+    return {c: (min(w), max(w)) for c, w in out.items()}
+
+
+def find_candidates(
+    frames_obs: list[list[PylonObs]], course: Course, camera, fps: float, with_attitude: bool, params: VisionParams
+) -> list[PassageCandidate]:
+    """Tracks -> gate pairs -> passage fits with the course-free model (nominal width, heading fitted)."""
+    widths = _widths(course)
+    heights = [g.height for g in course.gates.values()] or [params.detector.pylon_height]
+    tracks = build_tracks(frames_obs, params.tracker)
+    painted = float(np.median(heights)) * (params.detector.paint_to - params.detector.paint_from)
+    gates = pair_tracks(tracks, widths, painted, params.tracker)
+    sigma = params.timing.sigma_bearing_px / float(camera.K[0, 0])
+    out = []
+    for g in gates:
+        if len(g.frames) < params.tracker.min_pair_frames:
+            continue
+        w = passage_window(g, params.timing)
+        if w is None:
+            continue
+        width = float(np.mean(widths[g.colour]))
+        fit = fit_window(w, width, sigma, None, params.timing)
+        if not is_passage(fit, w, width, fps, params.timing):
+            continue
+        heading = float(np.angle(np.exp(-1j * fit.heading))) if with_attitude else np.nan
+        out.append(PassageCandidate(g, w, fit, heading))
+    out.sort(key=lambda c: c.fit.t_cross)
+    return out
+
+
+def make_fix(
+    cand: PassageCandidate, gate, lap: int, camera, attitude: Attitude | None, params: VisionParams
+) -> CameraFix | None:
+    """Refit with the identified gate (its width; its true flight direction when azimuths are true),
+    correct for the lever arm, and build the fix with its covariance."""
+    sigma = params.timing.sigma_bearing_px / float(camera.K[0, 0])
+    heading = float(np.arctan2(gate.normal[1], gate.normal[0])) if attitude is not None else None
+    fit = fit_window(cand.window, gate.width, sigma, heading, params.timing) or cand.fit
+    if attitude is not None:
+        r_bn = rotation_from_euler(*attitude.at(fit.t_cross))
+        lever = r_bn @ camera.lever_arm
+    else:
+        n, r = gate.normal, gate.right
+        lever = np.r_[camera.lever_arm[0] * n + camera.lever_arm[1] * r, camera.lever_arm[2]]
+    t_cg, lat_cg = lever_arm_correction(fit.t_cross, fit.lateral, fit.speed, lever, gate.normal)
+    point = gate.centre + lat_cg * gate.right
+    s_along = fit.speed * fit.sigma_t
+    cov = s_along**2 * np.outer(gate.normal, gate.normal) + fit.sigma_lateral**2 * np.outer(gate.right, gate.right)
+    if not (np.all(np.isfinite(point)) and np.all(np.isfinite(cov)) and np.isfinite(t_cg)):
+        return None
+    return CameraFix(
+        t_cg, gate.id, lap, float(point[0]), float(point[1]), cov, int(cand.window.frames[0]),
+        int(cand.window.last_frame), cand.window.confidence, float(lat_cg), fit.sigma_t, fit.speed,
+    )
+
+
+def run_vision(
+    video,
+    course: Course,
+    camera,
+    video_offset: float = 0.0,
+    attitude: Attitude | None = None,
+    gps: Positions | None = None,
+    params: VisionParams | None = None,
+    keep_detections: bool = False,
+    max_frames: int | None = None,
+) -> VisionResult:
+    """Camera fixes of a video (see the module docstring).  Raises vision.decode.VideoError for a file
+    that is not a readable video."""
+    params = params or VisionParams()
+    stats = DecodeStats()
+    colours = sorted(c for c in course.colours if c in params.detector.colours)
+    messages = []
+    unknown = sorted(course.colours - set(colours))
+    if unknown:
+        messages.append(f"no colour model for pylon colour(s) {', '.join(unknown)}: their gates are not detected")
+    frames_obs: list[list[PylonObs]] = []
+    detections: dict[int, list[Detection]] = {}
+    frame_times: dict[int, float] = {}
+    prior_roll = None
+    fps = 0.0
+    sized = None
+    with_pylons = 0
+    for k, fr in enumerate(iter_frames(video, video_offset, stats)):
+        if max_frames is not None and k >= max_frames:
+            break
+        if sized is None:
+            h, w = fr.y.shape
+            sized = camera if (camera.width, camera.height) == (w, h) else camera.resized((w, h))
+            if sized is not camera:
+                messages.append(f"camera calibration {camera.width}x{camera.height} scaled to the video's {w}x{h}")
+        frame_times[fr.index] = fr.time
+        hsv = segmentation_image(fr.y, fr.u, fr.v, fr.full_range)
+        rpy = attitude.at(fr.time) if attitude is not None and attitude.covers(fr.time) else None
+        dets, obs, prior_roll = frame_observations(
+            hsv, colours, sized, rpy, fr.time, fr.index, params.detector, prior_roll
+        )
+        with_pylons += bool(obs)
+        if keep_detections:
+            detections[fr.index] = dets
+        frames_obs.append(obs)
+    times = np.array(sorted(frame_times.values()))
+    fps = 1.0 / float(np.median(np.diff(times))) if times.size > 1 else 30.0
+    if sized is None:
+        messages.append("no decodable frame: no fixes")
+        return VisionResult([], [], detections, frame_times, stats, 0, messages)
+    cands = find_candidates(frames_obs, course, sized, fps, attitude is not None, params)
+    hints = [
+        Candidate(c.fit.t_cross, c.gate.colour, c.heading, gps.at(c.fit.t_cross) if gps is not None else None)
+        for c in cands
+    ]
+    slots = associate(hints, course, params.association)
+    fixes = []
+    for cand, slot in zip(cands, slots, strict=True):
+        if slot < 0:
+            continue
+        lap, gid = course.sequence[slot]
+        fix = make_fix(cand, course.gates[gid], lap, sized, attitude, params)
+        if fix is not None:
+            fixes.append(fix)
+    if not fixes:
+        messages.append("no gate passage found in the video: the set of fixes is empty")
+    return VisionResult(fixes, cands, detections, frame_times, stats, with_pylons, messages)

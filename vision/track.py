@@ -1,0 +1,179 @@
+"""Pylon tracks across frames, and pairs of tracks that are one gate.
+
+Tracking works in the level-frame azimuth of each pylon (vision.geometry): the
+aircraft's roll and pitch do not move it, only the flight does.  Pairing uses the
+law of cosines: two pylons at horizontal distances d1, d2 (from their angular
+heights and the known pylon height) and azimuth separation dbeta are a gate only
+if ``sqrt(d1^2 + d2^2 - 2 d1 d2 cos dbeta)`` is one of the track's gate widths.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from vision.params import TrackerParams
+
+
+@dataclass(frozen=True)
+class PylonObs:
+    frame: int
+    time: float  # [s] telemetry clock (rolling-shutter corrected for the blob's centre row)
+    colour: str
+    azimuth: float  # [rad] level frame
+    tan_top: float
+    tan_base: float
+    full_height: bool
+    usable: bool  # bearing unbiased (not side-clipped)
+    confidence: float
+    box: tuple[float, float, float, float]
+    detection: int  # index of the detection within its frame
+
+    @property
+    def angular_height(self) -> float:
+        return self.tan_top - self.tan_base
+
+
+@dataclass
+class PylonTrack:
+    id: int
+    colour: str
+    obs: list[PylonObs] = field(default_factory=list)
+
+    @property
+    def last(self) -> PylonObs:
+        return self.obs[-1]
+
+    def predict(self, frame: int) -> tuple[float, float]:
+        """Predicted azimuth at ``frame`` (linear in the last two observations) and the predicted change."""
+        a = self.obs[-1]
+        if len(self.obs) < 2:
+            return a.azimuth, 0.0
+        b = self.obs[-2]
+        rate = _wrap(a.azimuth - b.azimuth) / max(a.frame - b.frame, 1)
+        change = rate * (frame - a.frame)
+        return a.azimuth + change, abs(change)
+
+    def frames(self) -> np.ndarray:
+        return np.array([o.frame for o in self.obs])
+
+
+def _wrap(a):
+    return np.angle(np.exp(1j * np.asarray(a))) if np.ndim(a) else float(np.angle(np.exp(1j * a)))
+
+
+def build_tracks(frames_obs: list[list[PylonObs]], p: TrackerParams) -> list[PylonTrack]:
+    """Greedy nearest-azimuth association, frame after frame (observations grouped per frame, in order)."""
+    active: list[PylonTrack] = []
+    done: list[PylonTrack] = []
+    next_id = 0
+    for obs in frames_obs:
+        if not obs:
+            continue
+        frame = obs[0].frame
+        still = []
+        for t in active:
+            (still if frame - t.last.frame <= p.max_gap_frames + 1 else done).append(t)
+        active = still
+        pairs = []
+        for ti, t in enumerate(active):
+            pred, change = t.predict(frame)
+            gate = p.max_bearing_jump + 0.6 * change
+            h_prev = t.last.angular_height
+            for oi, o in enumerate(obs):
+                if o.colour != t.colour:
+                    continue
+                jump = abs(_wrap(o.azimuth - pred))
+                if jump > gate:
+                    continue
+                ratio = max(o.angular_height, 1e-9) / max(h_prev, 1e-9)
+                limit = p.max_size_ratio ** (frame - t.last.frame)
+                if o.full_height and t.last.full_height and not 1.0 / limit <= ratio <= limit:
+                    continue
+                pairs.append((jump / gate, ti, oi))
+        pairs.sort()
+        used_t, used_o = set(), set()
+        for _, ti, oi in pairs:
+            if ti in used_t or oi in used_o:
+                continue
+            active[ti].obs.append(obs[oi])
+            used_t.add(ti)
+            used_o.add(oi)
+        for oi, o in enumerate(obs):
+            if oi not in used_o:
+                active.append(PylonTrack(next_id, o.colour, [o]))
+                next_id += 1
+    return sorted(done + active, key=lambda t: t.id)
+
+
+@dataclass(frozen=True)
+class GateTrack:
+    """Two pylon tracks seen as one gate: ``left`` has the smaller azimuth (seen from the approach)."""
+
+    left: PylonTrack
+    right: PylonTrack
+    colour: str
+    frames: np.ndarray  # common frames
+    consistent: int  # common frames whose law-of-cosines width matches a gate width
+
+
+def _common(a: PylonTrack, b: PylonTrack):
+    fa = {o.frame: o for o in a.obs}
+    return [(fa[o.frame], o) for o in b.obs if o.frame in fa]
+
+
+def pair_width(o1: PylonObs, o2: PylonObs, height: float) -> tuple[float, bool]:
+    """Gate width [m] from two pylons by the law of cosines; exact only if both are seen full height."""
+    d1, d2 = height / max(o1.angular_height, 1e-9), height / max(o2.angular_height, 1e-9)
+    dbeta = _wrap(o2.azimuth - o1.azimuth)
+    w = float(np.sqrt(max(d1 * d1 + d2 * d2 - 2.0 * d1 * d2 * np.cos(dbeta), 0.0)))
+    return w, o1.full_height and o2.full_height
+
+
+def pair_tracks(
+    tracks: list[PylonTrack], widths: dict[str, tuple[float, float]], height: float, p: TrackerParams
+) -> list[GateTrack]:
+    """Pairs of same-colour tracks that behave as one gate, each track in at most one pair.
+
+    ``widths[colour] = (min, max)`` gate width of that colour [m].  A common frame is consistent
+    when the width is within tolerance of that range (pylons cut by the image edge: their
+    range from height is an upper bound, so only "not too wide" is checked on the upper side).
+    """
+    scored = []
+    for i, a in enumerate(tracks):
+        for b in tracks[i + 1 :]:
+            if a.colour != b.colour or a.colour not in widths:
+                continue
+            common = _common(a, b)
+            if len(common) < 2:
+                continue
+            lo, hi = widths[a.colour]
+            lo, hi = lo * (1.0 - p.width_tolerance), hi * (1.0 + p.width_tolerance)
+            good = bad = 0
+            for oa, ob in common:
+                if abs(_wrap(ob.azimuth - oa.azimuth)) < 1e-3:
+                    bad += 1
+                    continue
+                w, exact = pair_width(oa, ob, height)
+                if exact:
+                    good += lo <= w <= hi
+                    bad += not lo <= w <= hi
+                else:
+                    # cut pylons: both ranges over-estimated, dbeta exact: w can only be too large
+                    good += w >= lo
+                    bad += w < lo
+            if good >= 2 and good >= 2 * bad:
+                scored.append((good - bad, len(common), a, b, common, good))
+    scored.sort(key=lambda s: (-s[0], -s[1]))
+    used: set[int] = set()
+    out = []
+    for _, _, a, b, common, good in scored:
+        if a.id in used or b.id in used:
+            continue
+        used.update((a.id, b.id))
+        # left = smaller azimuth, decided on the common frames (sign of the mean separation)
+        sep = np.mean([_wrap(ob.azimuth - oa.azimuth) for oa, ob in common])
+        left, right = (a, b) if sep > 0 else (b, a)
+        out.append(GateTrack(left, right, a.colour, np.array([oa.frame for oa, _ in common]), good))
+    return out
