@@ -145,8 +145,8 @@ def _smoothed(problem: Problem, filter_name: str, camera: bool, forward):
     """Two-filter smoother over the forward run (estimation.smoother)."""
     from estimation import smoother
 
-    return smoother.smooth_from_forward(problem.t_u, problem.u, _streams(problem, camera), forward,
-                                        Q1=problem.Q1, variant=filter_name)
+    return smoother.smooth(filter_name, problem.t_u, problem.u, _streams(problem, camera), problem.x0,
+                           Q1=problem.Q1, forward=forward)
 
 
 def _job(args):

@@ -7,11 +7,16 @@ position priors, and the result comes back as a :class:`pipeline.runner.VisionOu
 
 from __future__ import annotations
 
+import contextlib
 from pathlib import Path
 
 import av
+import numpy as np
+import pandas as pd
 
 from pipeline.errors import RacepathError
+from pipeline.progress import Progress, stage
+from pipeline.results import Detections, VideoInfo
 
 
 def check_video(path: Path) -> None:
@@ -29,3 +34,122 @@ def check_video(path: Path) -> None:
     except av.error.FFmpegError as exc:
         raise RacepathError(f"{path}: not a readable video ({type(exc).__name__}: {exc})") from None
     raise RacepathError(f"{path}: the video has no decodable frame")
+
+
+def course_from_track(track):
+    """The Track as vision sees it (vision never imports pipeline)."""
+    from vision.course import Course, make_gate
+
+    gates = {gid: make_gate(gid, g.colour, g.pylons[:, :2], g.height, track.normal(gid))
+             for gid, g in track.gates.items()}
+    return Course(gates=gates, sequence=tuple(track.sequence()))
+
+
+def load_camera(video: Path, camera_file: str | Path | None = None):
+    """The calibration: ``camera_file`` (JSON/YAML), else the clip's sidecar ``.json`` ``camera``, else the default."""
+    import json
+
+    import yaml
+
+    from vision.camera import Camera
+
+    data = None
+    if camera_file is not None:
+        path = Path(camera_file)
+        try:
+            data = yaml.safe_load(path.read_text())
+        except (OSError, yaml.YAMLError) as exc:
+            raise RacepathError(f"{path}: cannot read the camera calibration ({exc})") from None
+        src = str(path)
+    else:
+        sidecar = Path(video).with_suffix(".json")
+        if sidecar.exists():
+            try:
+                data = json.loads(sidecar.read_text()).get("camera")
+            except (OSError, ValueError, AttributeError) as exc:
+                raise RacepathError(f"{sidecar}: not a readable clip sidecar ({exc})") from None
+            src = str(sidecar)
+    if data is None:
+        with av.open(str(video)) as container:
+            s = container.streams.video[0]
+            return Camera.default((s.codec_context.width, s.codec_context.height))
+    try:
+        return Camera.from_dict(data)
+    except (ValueError, TypeError) as exc:
+        raise RacepathError(f"{src}: {exc}") from None
+
+
+@contextlib.contextmanager
+def _frame_progress(video: Path):
+    """Progress bar over the decoded frames (wraps vision.stage's frame iterator for the call)."""
+    import vision.stage as vstage
+
+    with av.open(str(video)) as container:
+        s = container.streams.video[0]
+        total = int(s.frames or 0)
+        if not total and s.duration and s.average_rate:
+            total = int(float(s.duration * s.time_base) * float(s.average_rate))
+    original = vstage.iter_frames
+    bar = Progress("video", total)
+
+    def counted(*args, **kwargs):
+        for frame in original(*args, **kwargs):
+            bar.update()
+            yield frame
+
+    vstage.iter_frames = counted
+    try:
+        yield
+    finally:
+        vstage.iter_frames = original
+        bar.close()
+
+
+def fixes_frame(fixes) -> pd.DataFrame:
+    """CameraFix objects -> the camera-fix table of docs/architecture.md."""
+    cols = ["time", "gate_id", "lap", "north", "east", "cov_nn", "cov_ne", "cov_ee", "frame_first", "frame_last",
+            "confidence", "lateral_offset"]
+    rows = [[f.time, f.gate_id, f.lap, f.north, f.east, f.cov[0, 0], f.cov[0, 1], f.cov[1, 1], f.frame_first,
+             f.frame_last, f.confidence, f.lateral_offset] for f in fixes]
+    frame = pd.DataFrame(rows, columns=cols)
+    return frame.sort_values("time", kind="stable").reset_index(drop=True)
+
+
+def run_vision(video: Path, track, tel, video_offset: float, camera_file=None):
+    """Detections, passages and camera fixes of ``video``, with the AHRS attitude and GPS as priors."""
+    from pipeline.runner import VisionOutput
+    from vision.decode import VideoError
+    from vision.stage import Attitude, Positions
+    from vision.stage import run_vision as vision_run
+
+    camera = load_camera(video, camera_file)
+    attitude = Attitude(tel.ahrs.time, *tel.ahrs.values.T)
+    ok = np.all(np.isfinite(tel.gps.values), axis=1)
+    gps = Positions(tel.gps.time[ok], tel.gps.values[ok, 0], tel.gps.values[ok, 1])
+    try:
+        with _frame_progress(video):
+            res = vision_run(video, course_from_track(track), camera, video_offset, attitude=attitude, gps=gps,
+                             keep_detections=True)
+    except VideoError as exc:
+        raise RacepathError(str(exc)) from None
+    for m in res.messages:
+        stage(f"vision: {m}")
+    frames = np.array(sorted(res.frame_times))
+    frame_times = np.array([res.frame_times[k] for k in frames])
+    det_frame, mins, sizes, labels, conf = [], [], [], [], []
+    index_of = {k: i for i, k in enumerate(frames)}
+    for k in frames:
+        for d in res.detections.get(k, []):
+            x0, y0, x1, y1 = d.blob.box
+            det_frame.append(index_of[k])
+            mins.append((x0, y0))
+            sizes.append((x1 - x0, y1 - y0))
+            labels.append(d.blob.colour)
+            conf.append(d.confidence)
+    detections = Detections(np.asarray(det_frame, int), np.asarray(mins, float).reshape(-1, 2),
+                            np.asarray(sizes, float).reshape(-1, 2), tuple(labels), np.asarray(conf, float))
+    info = VideoInfo(str(video), video_offset, frame_times + video_offset)
+    stats = {"frames_decoded": res.stats.frames_decoded, "frames_failed": res.stats.frames_failed,
+             "frames_with_pylons": res.frames_with_pylons, "fixes": len(res.fixes), "candidates": len(res.candidates)}
+    return VisionOutput(fixes=fixes_frame(res.fixes), video=info, detections=detections, frame_times=frame_times,
+                        stats=stats)
