@@ -171,7 +171,7 @@ def _check_time(t: np.ndarray, src: str) -> None:
         )
 
 
-def _sensordescribe_rows(frame: dict[str, np.ndarray], sensor: str, columns: tuple[str, ...], src: str) -> np.ndarray:
+def _sensor_rows(frame: dict[str, np.ndarray], sensor: str, columns: tuple[str, ...], src: str) -> np.ndarray:
     """Rows where the sensor has a sample; a row with only some of its columns raises."""
     present = np.column_stack([~np.isnan(frame[c]) for c in columns])
     full = present.all(axis=1)
@@ -250,7 +250,7 @@ def telemetry_from_frame(frame: pd.DataFrame, track: Track | Origin, source: str
     """
     origin = track.origin if isinstance(track, Track) else track
     values = _validated_columns(frame, source)
-    rows = _all_sensordescribe_rows(values, source)
+    rows = _all_sensor_rows(values, source)
     _check_plausible(source, values, rows)
     t = values["time"]
     g = rows["gps"]
@@ -297,12 +297,12 @@ def _validated_columns(frame: pd.DataFrame, source: str) -> dict[str, np.ndarray
     return values
 
 
-def _all_sensordescribe_rows(values: dict[str, np.ndarray], source: str) -> dict[str, np.ndarray]:
+def _all_sensor_rows(values: dict[str, np.ndarray], source: str) -> dict[str, np.ndarray]:
     rows = {}
     for sensor, cols in SENSORS.items():
         if sensor == "gps":
             cols = cols + tuple(c for c in GPS_OPTIONAL if c in values)
-        rows[sensor] = _sensordescribe_rows(values, sensor, cols, source)
+        rows[sensor] = _sensor_rows(values, sensor, cols, source)
     return rows
 
 
@@ -318,7 +318,7 @@ def read_table(path: str | Path, csv_options: dict | None = None) -> pd.DataFram
         if path.suffix.lower() == ".parquet":
             return pd.read_parquet(path)
         if path.suffix.lower() in (".csv", ".txt"):
-            return pd.read_csv(path, float_precision="round_trip", **(csv_options or {}))
+            return pd.read_csv(path, **(csv_options or {}))  # pandas >= 3 parses floats exactly
     except (OSError, ValueError, pd.errors.ParserError, pd.errors.EmptyDataError) as exc:
         raise RacepathError(f"{path}: cannot read as {path.suffix[1:]}: {str(exc).splitlines()[0]}") from None
     raise RacepathError(f"{path}: unsupported telemetry format '{path.suffix}' (use .csv or .parquet)")
@@ -348,7 +348,7 @@ def contract_frame(data: Telemetry | pd.DataFrame, source: str = "<telemetry>") 
     if extra:
         raise RacepathError(f"{source}: column(s) {', '.join(map(repr, extra))} are not in the telemetry contract")
     values = _validated_columns(data, source)
-    _all_sensordescribe_rows(values, source)
+    _check_plausible(source, values, _all_sensor_rows(values, source))
     return pd.DataFrame({c: values[c] for c in COLUMNS if c in values})
 
 
