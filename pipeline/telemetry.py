@@ -202,7 +202,7 @@ def _check_range(src, name, values, rows, lo, hi, hint):
 
 def _check_plausible(src: str, frame: dict[str, np.ndarray], rows: dict[str, np.ndarray]) -> None:
     """Unit mistakes that are detectable: degrees for radians, g for m/s^2, load factor sign, km/h for m/s."""
-    deg_hint = "looks like degrees where radians are expected (column map: unit: deg)"
+    deg_hint = "looks like degrees where radians are expected (column map: unit: deg), or an unwrapped angle"
     imu = rows["imu"]
     for c in ("roll", "yaw"):
         _check_range(src, c, frame[c][rows["ahrs"]], rows["ahrs"], -ANGLE_LIMIT, ANGLE_LIMIT, deg_hint)
@@ -317,7 +317,7 @@ def read_table(path: str | Path, csv_options: dict | None = None) -> pd.DataFram
     try:
         if path.suffix.lower() == ".parquet":
             return pd.read_parquet(path)
-        if path.suffix.lower() in (".csv", ".txt"):
+        if path.name.lower().endswith((".csv", ".txt", ".csv.gz")):
             return pd.read_csv(path, **(csv_options or {}))  # pandas >= 3 parses floats exactly
     except (OSError, ValueError, pd.errors.ParserError, pd.errors.EmptyDataError) as exc:
         raise RacepathError(f"{path}: cannot read as {path.suffix[1:]}: {str(exc).splitlines()[0]}") from None

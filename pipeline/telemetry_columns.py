@@ -58,6 +58,12 @@ def describe_rows(index: np.ndarray, limit: int = 5) -> str:
 
 def numeric_column(raw: pd.Series, src: str, label: str) -> np.ndarray:
     """Column as float64; a cell that is not a number (or is +-inf) raises naming the column and rows."""
+    if pd.api.types.is_datetime64_any_dtype(raw.dtype):
+        raise RacepathError(
+            f"{src}: column {label}: date-time values; the contract needs float seconds on the logger's clock"
+        )
+    if pd.api.types.is_timedelta64_dtype(raw.dtype):
+        return raw.dt.total_seconds().to_numpy(dtype=float, na_value=np.nan)
     if pd.api.types.is_bool_dtype(raw.dtype):
         raise RacepathError(f"{src}: column {label}: boolean values, expected numbers")
     if pd.api.types.is_numeric_dtype(raw.dtype):

@@ -199,3 +199,14 @@ def test_gates_cli_prints_every_gate_of_the_default_track(capsys):
     track = load_track(default_track_path())
     for gid in track.order:
         assert f"\n{gid:>6} " in out
+
+
+def test_the_example_in_the_docs_is_a_valid_track(tmp_path):
+    import re
+
+    text = (default_track_path().parent / "docs" / "gates.md").read_text()
+    path = tmp_path / "example.yaml"
+    path.write_text(re.search(r"```yaml\n(.*?)```", text, re.S).group(1))
+    track = load_track(path)
+    assert track.order == ("G1", "G2", "G3") and track.gate("G2").height == 20.0
+    assert 12.0 <= track.gate("G3").width <= 15.0  # the mixed lat/lon + north/east gate is a real gate

@@ -379,3 +379,29 @@ def test_telemetry_cli_bad_column_map_is_one_line(frame, tmp_path, capsys):
     assert cli_main(["telemetry", str(path), "--columns", str(map_path)]) == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "map.yaml: columns.roll: unknown unit 'grad'" in err
+
+
+def test_parquet_durations_are_read_as_seconds_and_datetimes_are_refused(frame, track, tmp_path):
+    durations = frame.assign(time=pd.to_timedelta(frame["time"], unit="s"))
+    durations.to_parquet(tmp_path / "d.parquet")
+    _assert_same_telemetry(load_telemetry(tmp_path / "d.parquet", track), telemetry_from_frame(frame, track))
+    stamps = frame.assign(time=pd.Timestamp("2026-12-14 12:00") + pd.to_timedelta(frame["time"], unit="s"))
+    stamps.to_parquet(tmp_path / "s.parquet")
+    with pytest.raises(RacepathError, match=r"s.parquet: column 'time': date-time values"):
+        load_telemetry(tmp_path / "s.parquet", track)
+
+
+def test_gzipped_csv_loads_like_the_plain_one(frame, track, tmp_path):
+    frame.to_csv(tmp_path / "t.csv.gz", index=False)
+    _assert_same_telemetry(load_telemetry(tmp_path / "t.csv.gz", track), telemetry_from_frame(frame, track))
+
+
+def test_the_column_map_example_in_the_docs_is_valid_and_matches_the_tested_map():
+    import re
+    from pathlib import Path
+
+    text = (Path(__file__).resolve().parent.parent / "docs" / "telemetry.md").read_text()
+    example = yaml.safe_load(re.search(r"```yaml\n(.*?)```", text, re.S).group(1))
+    parsed = parse_column_map(example, "docs/telemetry.md")
+    assert parsed.specs == parse_column_map(LOGGER_MAP).specs
+    assert parsed.csv_options == {"sep": ";", "decimal": ",", "comment": "#", "skiprows": 0}
