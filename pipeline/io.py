@@ -17,7 +17,6 @@ import yaml
 
 from pipeline.errors import RacepathError
 
-
 _UMASK = os.umask(0o022)
 os.umask(_UMASK)  # read the process umask once: mkstemp creates 0600 files, outputs get the usual mode
 
