@@ -231,8 +231,8 @@ def _check_plausible(src: str, frame: dict[str, np.ndarray], rows: dict[str, np.
         f"a true airspeed must lie in [0, {TAS_LIMIT:g}] m/s (km/h or kt? column map: unit: km/h | kt)",
     )  # fmt: skip
     g = rows["gps"]
-    _check_range(src, "gps_lat", frame["gps_lat"][g], g, -90.0, 90.0, "a latitude in degrees")
-    _check_range(src, "gps_lon", frame["gps_lon"][g], g, -180.0, 180.0, "a longitude in degrees")
+    _check_range(src, "gps_lat", frame["gps_lat"][g], g, -90.0, 90.0, "a latitude in degrees (degE7? unit: degE7)")
+    _check_range(src, "gps_lon", frame["gps_lon"][g], g, -180.0, 180.0, "a longitude in degrees (degE7? unit: degE7)")
     for c, lo in (("gps_sats", 0.0), ("gps_hdop", 0.0)):
         if c in frame:
             _check_range(src, c, frame[c][g], g, lo, np.inf, "must not be negative")
@@ -262,7 +262,7 @@ def telemetry_from_frame(frame: pd.DataFrame, track: Track | Origin, source: str
     if len(far):
         raise RacepathError(
             f"{source}: GPS {distance[far[0]] / 1e3:.0f} km from the track origin at {describe_rows(g[far])} "
-            f"(limit {GPS_DISTANCE_LIMIT / 1e3:.0f} km): wrong track, swapped lat/lon or radians?"
+            f"(limit {GPS_DISTANCE_LIMIT / 1e3:.0f} km): wrong track (give its gates.yaml), swapped lat/lon or radians?"
         )
     gps_cols = SENSORS["gps"] + tuple(c for c in GPS_OPTIONAL if c in values)
     return Telemetry(

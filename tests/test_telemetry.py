@@ -284,6 +284,7 @@ INVALID_TELEMETRY = [
     ("force_in_g", lambda f: f.update(f[["ax", "ay", "az"]] / GRAVITY), r"looks like units of g"),
     ("load_factor_sign", _scaled("az", -1.0), r"column 'az': median .* positive.* scale -9.80665"),
     ("tas_in_km_per_h", _scaled("tas", 3.6), r"column 'tas' = 285.5\d* at rows 1, 6, .* \(km/h or kt\?"),
+    ("lat_in_degE7", _scaled("gps_lat", 1e7), r"column 'gps_lat' = 2.445\d*e\+08 at rows 1, 11, .*degE7"),
     ("lat_lon_swapped", _swap_lat_lon, r"GPS \d+ km from the track origin .* swapped lat/lon"),
 ]
 
@@ -405,3 +406,15 @@ def test_the_column_map_example_in_the_docs_is_valid_and_matches_the_tested_map(
     parsed = parse_column_map(example, "docs/telemetry.md")
     assert parsed.specs == parse_column_map(LOGGER_MAP).specs
     assert parsed.csv_options == {"sep": ";", "decimal": ",", "comment": "#", "skiprows": 0}
+
+
+def test_degE7_integer_positions_map_to_degrees_within_their_half_unit_rounding(frame, track, tmp_path):
+    raw = frame.copy()
+    for c in ("gps_lat", "gps_lon"):
+        raw[c] = np.round(raw[c] * 1e7).astype("Int64")  # MAVLink-style integers, empty where no fix
+    raw.to_parquet(tmp_path / "px4.parquet")
+    column_map = {"columns": {"gps_lat": {"unit": "degE7"}, "gps_lon": {"unit": "degE7"}}}
+    tel = load_telemetry(tmp_path / "px4.parquet", track, columns=column_map)
+    truth = telemetry_from_frame(frame, track)
+    assert np.max(np.abs(tel.gps_lla[:, :2] - truth.gps_lla[:, :2])) <= 0.5e-7 + 1e-12
+    assert np.max(np.abs(tel.gps.values - truth.gps.values)) < 5.6e-3  # 0.5e-7 deg of latitude is 5.57 mm
