@@ -53,7 +53,7 @@ ANGLE_LIMIT = 2.0 * np.pi + 1e-6  # roll, yaw: wrapped to [-pi, pi] or [0, 2 pi)
 PITCH_LIMIT = 0.5 * np.pi + 1e-3  # Euler pitch lies in [-pi/2, pi/2]
 RATE_LIMIT = np.radians(2000.0)  # rad/s: full scale of common MEMS gyros; a race airplane rolls at ~7 rad/s
 FORCE_NORM_MIN = 0.3 * GRAVITY  # median |f| of a flight is ~1 g and more: below 0.3 g the unit is g, not m/s^2
-AZ_MEDIAN_MAX = 0.5 * GRAVITY  # specific force az ~ -g in upright flight; a positive median is a load factor sign
+AZ_MEDIAN_MAX = 0.0  # az = -g n < 0 in every upright sample; a positive median is a load factor or a z-up axis
 TAS_LIMIT = 200.0  # m/s: far above any propeller race airplane (~100 m/s): km/h or kt read as m/s
 GPS_DISTANCE_LIMIT = 200e3  # m from the track origin: farther is the wrong track, swapped lat/lon or radians
 GAP_FACTOR = 3.0  # a gap is a step longer than GAP_FACTOR median steps
@@ -212,18 +212,19 @@ def _check_plausible(src: str, frame: dict[str, np.ndarray], rows: dict[str, np.
             src, c, frame[c][imu], imu, -RATE_LIMIT, RATE_LIMIT,
             "beyond a gyro's full scale of 2000 deg/s: looks like deg/s where rad/s are expected (unit: deg/s)",
         )  # fmt: skip
+    median_az = float(np.median(frame["az"][imu]))
+    if median_az > AZ_MEDIAN_MAX:
+        raise RacepathError(
+            f"{src}: column 'az': median {median_az:.3g} is positive, but body-z specific force is about "
+            f"-9.8 m/s^2 in upright flight (FRD, z down): a load factor in g needs scale -9.80665 in the "
+            f"column map, a z-up axis scale -1"
+        )
     force = np.column_stack([frame[c][imu] for c in ("ax", "ay", "az")])
     median_norm = float(np.median(np.linalg.norm(force, axis=1)))
     if median_norm < FORCE_NORM_MIN:
         raise RacepathError(
             f"{src}: columns 'ax ay az': median |specific force| {median_norm:.3g} m/s^2 is far below 1 g = "
             f"{GRAVITY} m/s^2: looks like units of g (column map: unit: g)"
-        )
-    median_az = float(np.median(frame["az"][imu]))
-    if median_az > AZ_MEDIAN_MAX:
-        raise RacepathError(
-            f"{src}: column 'az': median {median_az:.3g} m/s^2 is positive, but body-z specific force is about "
-            f"-9.8 m/s^2 in upright flight (FRD, z down): a load factor needs scale -9.80665 in the column map"
         )
     tas = frame["tas"][rows["tas"]]
     _check_range(

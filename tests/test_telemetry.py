@@ -283,6 +283,7 @@ INVALID_TELEMETRY = [
     ("rates_in_deg_per_s", _scaled("p", 180 / np.pi), r"column 'p' = .* looks like deg/s"),
     ("force_in_g", lambda f: f.update(f[["ax", "ay", "az"]] / GRAVITY), r"looks like units of g"),
     ("load_factor_sign", _scaled("az", -1.0), r"column 'az': median .* positive.* scale -9.80665"),
+    ("load_factor_in_g", _scaled("az", -1.0 / GRAVITY), r"column 'az': median 1.\d+ is positive.* scale -9.80665"),
     ("tas_in_km_per_h", _scaled("tas", 3.6), r"column 'tas' = 285.5\d* at rows 1, 6, .* \(km/h or kt\?"),
     ("lat_in_degE7", _scaled("gps_lat", 1e7), r"column 'gps_lat' = 2.445\d*e\+08 at rows 1, 11, .*degE7"),
     ("lat_lon_swapped", _swap_lat_lon, r"GPS \d+ km from the track origin .* swapped lat/lon"),
