@@ -53,7 +53,7 @@ ANGLE_LIMIT = 2.0 * np.pi + 1e-6  # roll, yaw: wrapped to [-pi, pi] or [0, 2 pi)
 PITCH_LIMIT = 0.5 * np.pi + 1e-3  # Euler pitch lies in [-pi/2, pi/2]
 RATE_LIMIT = np.radians(2000.0)  # rad/s: full scale of common MEMS gyros; a race airplane rolls at ~7 rad/s
 FORCE_NORM_MIN = 0.3 * GRAVITY  # median |f| of a flight is ~1 g and more: below 0.3 g the unit is g, not m/s^2
-AZ_MEDIAN_MAX = 0.5 * GRAVITY  # specific force az ~ -g in upright flight; a positive median is a load factor sign
+AZ_MEDIAN_MAX = 0.0  # az = -g n < 0 in every upright sample; a positive median is a load factor or a z-up axis
 TAS_LIMIT = 200.0  # m/s: far above any propeller race airplane (~100 m/s): km/h or kt read as m/s
 GPS_DISTANCE_LIMIT = 200e3  # m from the track origin: farther is the wrong track, swapped lat/lon or radians
 GAP_FACTOR = 3.0  # a gap is a step longer than GAP_FACTOR median steps
@@ -171,7 +171,7 @@ def _check_time(t: np.ndarray, src: str) -> None:
         )
 
 
-def _sensordescribe_rows(frame: dict[str, np.ndarray], sensor: str, columns: tuple[str, ...], src: str) -> np.ndarray:
+def _sensor_rows(frame: dict[str, np.ndarray], sensor: str, columns: tuple[str, ...], src: str) -> np.ndarray:
     """Rows where the sensor has a sample; a row with only some of its columns raises."""
     present = np.column_stack([~np.isnan(frame[c]) for c in columns])
     full = present.all(axis=1)
@@ -202,7 +202,7 @@ def _check_range(src, name, values, rows, lo, hi, hint):
 
 def _check_plausible(src: str, frame: dict[str, np.ndarray], rows: dict[str, np.ndarray]) -> None:
     """Unit mistakes that are detectable: degrees for radians, g for m/s^2, load factor sign, km/h for m/s."""
-    deg_hint = "looks like degrees where radians are expected (column map: unit: deg)"
+    deg_hint = "looks like degrees where radians are expected (column map: unit: deg), or an unwrapped angle"
     imu = rows["imu"]
     for c in ("roll", "yaw"):
         _check_range(src, c, frame[c][rows["ahrs"]], rows["ahrs"], -ANGLE_LIMIT, ANGLE_LIMIT, deg_hint)
@@ -212,6 +212,13 @@ def _check_plausible(src: str, frame: dict[str, np.ndarray], rows: dict[str, np.
             src, c, frame[c][imu], imu, -RATE_LIMIT, RATE_LIMIT,
             "beyond a gyro's full scale of 2000 deg/s: looks like deg/s where rad/s are expected (unit: deg/s)",
         )  # fmt: skip
+    median_az = float(np.median(frame["az"][imu]))
+    if median_az > AZ_MEDIAN_MAX:
+        raise RacepathError(
+            f"{src}: column 'az': median {median_az:.3g} is positive, but body-z specific force is about "
+            f"-9.8 m/s^2 in upright flight (FRD, z down): a load factor in g needs scale -9.80665 in the "
+            f"column map, a z-up axis scale -1"
+        )
     force = np.column_stack([frame[c][imu] for c in ("ax", "ay", "az")])
     median_norm = float(np.median(np.linalg.norm(force, axis=1)))
     if median_norm < FORCE_NORM_MIN:
@@ -219,20 +226,14 @@ def _check_plausible(src: str, frame: dict[str, np.ndarray], rows: dict[str, np.
             f"{src}: columns 'ax ay az': median |specific force| {median_norm:.3g} m/s^2 is far below 1 g = "
             f"{GRAVITY} m/s^2: looks like units of g (column map: unit: g)"
         )
-    median_az = float(np.median(frame["az"][imu]))
-    if median_az > AZ_MEDIAN_MAX:
-        raise RacepathError(
-            f"{src}: column 'az': median {median_az:.3g} m/s^2 is positive, but body-z specific force is about "
-            f"-9.8 m/s^2 in upright flight (FRD, z down): a load factor needs scale -9.80665 in the column map"
-        )
     tas = frame["tas"][rows["tas"]]
     _check_range(
         src, "tas", tas, rows["tas"], 0.0, TAS_LIMIT,
         f"a true airspeed must lie in [0, {TAS_LIMIT:g}] m/s (km/h or kt? column map: unit: km/h | kt)",
     )  # fmt: skip
     g = rows["gps"]
-    _check_range(src, "gps_lat", frame["gps_lat"][g], g, -90.0, 90.0, "a latitude in degrees")
-    _check_range(src, "gps_lon", frame["gps_lon"][g], g, -180.0, 180.0, "a longitude in degrees")
+    _check_range(src, "gps_lat", frame["gps_lat"][g], g, -90.0, 90.0, "a latitude in degrees (degE7? unit: degE7)")
+    _check_range(src, "gps_lon", frame["gps_lon"][g], g, -180.0, 180.0, "a longitude in degrees (degE7? unit: degE7)")
     for c, lo in (("gps_sats", 0.0), ("gps_hdop", 0.0)):
         if c in frame:
             _check_range(src, c, frame[c][g], g, lo, np.inf, "must not be negative")
@@ -250,7 +251,7 @@ def telemetry_from_frame(frame: pd.DataFrame, track: Track | Origin, source: str
     """
     origin = track.origin if isinstance(track, Track) else track
     values = _validated_columns(frame, source)
-    rows = _all_sensordescribe_rows(values, source)
+    rows = _all_sensor_rows(values, source)
     _check_plausible(source, values, rows)
     t = values["time"]
     g = rows["gps"]
@@ -262,7 +263,7 @@ def telemetry_from_frame(frame: pd.DataFrame, track: Track | Origin, source: str
     if len(far):
         raise RacepathError(
             f"{source}: GPS {distance[far[0]] / 1e3:.0f} km from the track origin at {describe_rows(g[far])} "
-            f"(limit {GPS_DISTANCE_LIMIT / 1e3:.0f} km): wrong track, swapped lat/lon or radians?"
+            f"(limit {GPS_DISTANCE_LIMIT / 1e3:.0f} km): wrong track (give its gates.yaml), swapped lat/lon or radians?"
         )
     gps_cols = SENSORS["gps"] + tuple(c for c in GPS_OPTIONAL if c in values)
     return Telemetry(
@@ -297,12 +298,12 @@ def _validated_columns(frame: pd.DataFrame, source: str) -> dict[str, np.ndarray
     return values
 
 
-def _all_sensordescribe_rows(values: dict[str, np.ndarray], source: str) -> dict[str, np.ndarray]:
+def _all_sensor_rows(values: dict[str, np.ndarray], source: str) -> dict[str, np.ndarray]:
     rows = {}
     for sensor, cols in SENSORS.items():
         if sensor == "gps":
             cols = cols + tuple(c for c in GPS_OPTIONAL if c in values)
-        rows[sensor] = _sensordescribe_rows(values, sensor, cols, source)
+        rows[sensor] = _sensor_rows(values, sensor, cols, source)
     return rows
 
 
@@ -317,8 +318,8 @@ def read_table(path: str | Path, csv_options: dict | None = None) -> pd.DataFram
     try:
         if path.suffix.lower() == ".parquet":
             return pd.read_parquet(path)
-        if path.suffix.lower() in (".csv", ".txt"):
-            return pd.read_csv(path, float_precision="round_trip", **(csv_options or {}))
+        if path.name.lower().endswith((".csv", ".txt", ".csv.gz")):
+            return pd.read_csv(path, **(csv_options or {}))  # pandas >= 3 parses floats exactly
     except (OSError, ValueError, pd.errors.ParserError, pd.errors.EmptyDataError) as exc:
         raise RacepathError(f"{path}: cannot read as {path.suffix[1:]}: {str(exc).splitlines()[0]}") from None
     raise RacepathError(f"{path}: unsupported telemetry format '{path.suffix}' (use .csv or .parquet)")
@@ -348,7 +349,7 @@ def contract_frame(data: Telemetry | pd.DataFrame, source: str = "<telemetry>") 
     if extra:
         raise RacepathError(f"{source}: column(s) {', '.join(map(repr, extra))} are not in the telemetry contract")
     values = _validated_columns(data, source)
-    _all_sensordescribe_rows(values, source)
+    _check_plausible(source, values, _all_sensor_rows(values, source))
     return pd.DataFrame({c: values[c] for c in COLUMNS if c in values})
 
 
