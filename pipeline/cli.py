@@ -52,6 +52,9 @@ def main(argv: list[str] | None = None) -> int:
     except RacepathError as exc:
         print(f"racepath {args.command}: error: {exc}", file=sys.stderr)
         return 2
+    except BrokenPipeError:  # output piped into head & co.: not an error of ours
+        sys.stderr.close()
+        return 0
     except KeyboardInterrupt:
         print(f"racepath {args.command}: interrupted", file=sys.stderr)
         return 130
