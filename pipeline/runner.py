@@ -47,6 +47,19 @@ class Truth:
     windows: list[tuple[float, float]]
 
 
+def truth_from_race(race) -> Truth:
+    """Truth of a simulated race folder (pipeline.race.Race or pipeline.simulate.SimulatedRace)."""
+    tr = race.truth
+    tel = race.telemetry
+    gps_time = tel.loc[np.isfinite(tel["gps_lat"]) & np.isfinite(tel["gps_lon"]), "time"].to_numpy(float)
+    windows = [(float(w["start"]), float(w["end"])) for w in
+               (race.unreliable_gps if hasattr(race, "unreliable_gps") else race.windows)]
+    passages = race.passages.copy()
+    passages["gate_id"] = passages["gate_id"].astype(str)
+    return Truth(time=tr["time"].to_numpy(float), ned=tr[["x_E", "y_E", "z_E"]].to_numpy(float),
+                 passages=passages, gps_time=gps_time, windows=windows)
+
+
 @dataclass
 class VisionOutput:
     """What the vision stage hands on: the camera fixes and the evidence to record."""

@@ -111,9 +111,12 @@ def main(args) -> int:
 
 def runner_truth(race_dir, track):
     from pipeline.race import load_race
-    from pipeline.truth import truth_from_race
+    from pipeline.runner import truth_from_race
 
-    return truth_from_race(load_race(race_dir))
+    race = load_race(race_dir)
+    if set(race.track.order) != set(track.order):
+        raise RacepathError(f"--truth {race_dir}: the race was flown on another track ({race.track.name})")
+    return truth_from_race(race)
 
 
 def print_summary(result) -> None:

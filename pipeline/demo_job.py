@@ -1,0 +1,69 @@
+"""``racepath demo`` as a stage list: simulate -> render -> (exactly what ``run`` runs).
+
+The simulated race goes to ``out/race`` (the race-folder contract), its cockpit
+video to ``out/clip.mp4`` (+ ``clip.json`` sidecar, ``clip_truth.csv``), then the
+telemetry is loaded back from the race folder as a user's log would be, and
+:func:`pipeline.runner.run_job` estimates, evaluates, records and reports,
+scored against the simulated truth.
+"""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+
+from pipeline import runner, vision_stage
+from pipeline.progress import stage
+
+DEMO_VIDEO_OFFSET = 0.37  # s: the camera clock runs 0.37 s ahead of the logger (DESIGN.md's example)
+
+
+def simulate(out: Path, track, laps, seed):
+    from pipeline.scenario import Scenario
+    from pipeline.simulate import simulate_race, write_race
+
+    race = simulate_race(track, Scenario(), seed=seed, laps=laps)
+    write_race(race, out / "race")
+    return race
+
+
+def render(out: Path, race_dir: Path, size, fps) -> Path:
+    from pipeline.render_clip import render_race_clip
+
+    return render_race_clip(race_dir, out / "clip.mp4", size=size, fps=fps, video_offset=DEMO_VIDEO_OFFSET)
+
+
+def run_demo(out: Path, track, *, laps=None, size=(640, 360), fps=30.0, seed=1, variants=None, specs=None, jobs=1):
+    from pipeline.race import load_race
+    from pipeline.results import VARIANTS
+    from pipeline.telemetry import load_telemetry
+
+    out = Path(out)
+    timings = {}
+    t = time.perf_counter()
+    stage("simulating the race")
+    simulate(out, track, laps, seed)
+    race = load_race(out / "race")
+    timings["simulate"] = time.perf_counter() - t
+
+    t = time.perf_counter()
+    stage(f"rendering the cockpit video {size[0]}x{size[1]} at {fps:g} fps")
+    clip = render(out, out / "race", size, fps)
+    timings["render"] = time.perf_counter() - t
+
+    t = time.perf_counter()
+    tel = load_telemetry(race.telemetry_path, race.track)
+    truth = runner.truth_from_race(race)
+    timings["load"] = time.perf_counter() - t
+
+    t = time.perf_counter()
+    stage(f"vision on {clip.name}")
+    vision = vision_stage.run_vision(clip, race.track, tel, DEMO_VIDEO_OFFSET)
+    timings["vision"] = time.perf_counter() - t
+
+    notes = [f"simulated race: seed {seed}, {race.meta['laps']} laps, {race.meta['duration']:.1f} s, "
+             f"unreliable GPS windows {', '.join(f'{a:.1f}-{b:.1f} s' for a, b in truth.windows)}",
+             f"video: {clip.name} {size[0]}x{size[1]} at {fps:g} fps, offset {DEMO_VIDEO_OFFSET:+.2f} s",
+             f"vision: {vision.stats.get('fixes', 0)} camera fixes of {len(truth.passages)} passages"]
+    return runner.run_job(out, race.track, tel, vision, truth=truth, variants=variants or VARIANTS, specs=specs,
+                          jobs=jobs, timings=timings, notes=notes)
