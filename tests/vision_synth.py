@@ -131,8 +131,9 @@ class Scene:
     def _draw_distractors(self, img, centre, r_cn):
         """A red roof (wide, flat), a blue boat (small, flat) and a white glare spot."""
         for ne, size, colour in (((420.0, 180.0), (30.0, 6.0), "red"), ((300.0, -60.0), (10.0, 2.0), "blue")):
-            corners = np.array([[ne[0] - size[1], ne[1] - size[0] / 2, 0.0], [ne[0] - size[1], ne[1] + size[0] / 2, 0.0],
-                                [ne[0], ne[1] + size[0] / 2, -size[1]], [ne[0], ne[1] - size[0] / 2, -size[1]]])
+            half = size[0] / 2
+            corners = np.array([[ne[0] - size[1], ne[1] - half, 0.0], [ne[0] - size[1], ne[1] + half, 0.0],
+                                [ne[0], ne[1] + half, -size[1]], [ne[0], ne[1] - half, -size[1]]])
             pix, ok = self._project(corners, centre, r_cn)
             if ok.all():
                 cv2.fillConvexPoly(img, np.round(pix).astype(np.int32), PAINT_BGR[colour])

@@ -30,6 +30,7 @@ class DecodeStats:
 
     frames_decoded: int = 0
     frames_failed: int = 0
+    frames_expected: int = 0  # frame count the container announces (0 if unknown)
     errors: list[str] = field(default_factory=list)  # first few error messages, for the report
 
     def fail(self, message: str, count: int = 1) -> None:
@@ -68,11 +69,27 @@ def _open(path: str | Path):
     try:
         container = av.open(str(path), mode="r")
     except (av.error.FFmpegError, OSError, ValueError) as exc:  # not a container, truncated moov, ...
-        raise VideoError(f"{path}: not a readable video ({exc.__class__.__name__}: {exc})") from None
+        raise VideoError(f"{path}: {_why_unreadable(path)} ({exc.__class__.__name__})") from None
     if not container.streams.video:
         container.close()
         raise VideoError(f"{path}: the file has no video stream")
     return container, container.streams.video[0]
+
+
+def _why_unreadable(path: Path) -> str:
+    """A human reason for a file FFmpeg cannot open: an MP4 cut before its index, or not a video."""
+    try:
+        with open(path, "rb") as f:
+            head = f.read(64)
+            f.seek(0, 2)
+            size = f.tell()
+    except OSError as exc:
+        return f"cannot read ({exc.strerror})"
+    if size == 0:
+        return "empty file, not a video"
+    if head[4:8] == b"ftyp":
+        return "truncated MP4: the file ends before its index (moov box), e.g. a recording cut before it was closed"
+    return "not a video file FFmpeg can read"
 
 
 def probe(path: str | Path) -> VideoInfo:
@@ -123,6 +140,7 @@ def iter_frames(
     time_base = float(stream.time_base)
     start = stream.start_time or 0
     fps = info.fps
+    stats.frames_expected = info.frames
     try:
         for packet in _packets(container, stream, stats):
             try:

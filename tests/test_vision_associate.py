@@ -1,0 +1,82 @@
+"""Association of passages with the georeferenced course: order, laps, colour, heading, gaps."""
+
+import numpy as np
+
+from vision.associate import Candidate, associate
+from vision.course import Course, make_gate
+
+
+def _course(laps=2):
+    # a 4-gate oval: two blue gates heading north, a red and a blue heading south
+    north, south = np.array([1.0, 0.0]), np.array([-1.0, 0.0])
+    gates = {
+        "A": make_gate("A", "blue", np.array([[0.0, -7.0], [0.0, 7.0]]), 25.0, north),
+        "B": make_gate("B", "blue", np.array([[400.0, -7.0], [400.0, 7.0]]), 25.0, north),
+        "C": make_gate("C", "red", np.array([[400.0, 293.0], [400.0, 307.0]]), 25.0, south),
+        "D": make_gate("D", "blue", np.array([[0.0, 293.0], [0.0, 307.0]]), 25.0, south),
+    }
+    seq = tuple((lap, g) for lap in range(1, laps + 1) for g in "ABCD")
+    return Course(gates, seq)
+
+
+HEADING = {"A": 0.0, "B": 0.0, "C": np.pi, "D": np.pi}
+COLOUR = {"A": "blue", "B": "blue", "C": "red", "D": "blue"}
+TIMES = np.array([0.0, 4.5, 11.0, 15.5, 22.0, 26.5, 33.0, 37.5])  # ~90 m/s, turns in between
+
+
+def _cands(slots, course, heading=True, gps=False):
+    out = []
+    for k in slots:
+        lap, g = course.sequence[k]
+        pos = course.gates[g].centre + 5.0 if gps else None
+        out.append(Candidate(TIMES[k], COLOUR[g], HEADING[g] if heading else np.nan, pos))
+    return out
+
+
+def test_every_passage_gets_its_gate_and_lap():
+    course = _course()
+    assert associate(_cands(range(8), course), course) == list(range(8))
+
+
+def test_a_missed_gate_leaves_a_gap_and_is_not_invented():
+    course = _course()
+    slots = [0, 1, 3, 4, 5, 6, 7]  # C of lap 1 missed
+    assert associate(_cands(slots, course), course) == slots
+
+
+def test_colour_alone_aligns_passages_around_a_missed_gate():
+    """Without telemetry (no heading): B missed; the red passage pins the alignment, the blue ones
+    around it fall on A and D, with B left as a gap."""
+    course = _course()
+    slots = [0, 2, 3]  # A, C, D of lap 1
+    assert associate(_cands(slots, course, heading=False), course) == slots
+
+
+def test_a_false_candidate_between_gates_is_dropped():
+    course = _course()
+    cands = _cands(range(4), course)
+    false = Candidate(2.0, "red", 0.0, None)  # a red detection heading north: no red gate heads north
+    got = associate(cands[:1] + [false] + cands[1:], course)
+    assert got == [0, -1, 1, 2, 3]
+
+
+def test_never_two_passages_of_one_gate_in_one_lap():
+    course = _course(laps=1)
+    cands = _cands([0], course) + [Candidate(0.5, "blue", 0.0, None)]  # a second 'A' 45 m later
+    got = associate(cands, course)
+    assert sorted(s for s in got if s >= 0) == sorted(set(s for s in got if s >= 0))
+    assert got.count(0) <= 1
+    # 0.5 s after A, B (400 m away) is out of reach at 120 m/s: the duplicate is dropped
+    assert got == [0, -1]
+
+
+def test_gps_near_the_gate_helps_but_a_jammed_fix_cannot_veto():
+    course = _course()
+    cands = _cands(range(4), course, gps=True)
+    jammed = Candidate(cands[1].time, "blue", 0.0, np.array([5000.0, 5000.0]))
+    got = associate([cands[0], jammed, cands[2], cands[3]], course)
+    assert got == [0, 1, 2, 3]
+
+
+def test_no_candidates_gives_no_association():
+    assert associate([], _course()) == []

@@ -1,0 +1,88 @@
+"""Passage timing from the looming of a gate, on exact synthetic geometry through vision.camera."""
+
+import numpy as np
+import pytest
+
+from vision.camera import Camera
+from vision.geometry import View, rotation_from_euler
+from vision.timing import bearings_model, fit_passage, lever_arm_correction
+
+WIDTH = 14.0
+FPS = 30.0
+F_PX = Camera.default().K[0, 0]
+
+
+def _project_bearings(t, camera, speed, t_cam, lateral, roll, pitch, yaw, rng, noise_px):
+    """Pixels of both pylons' mid-height points seen from a camera flying north at constant speed
+    (pixel noise added), then back to level-frame azimuths through View: the full measurement chain."""
+    pylons = np.array([[0.0, -WIDTH / 2, -12.0], [0.0, WIDTH / 2, -12.0]])
+    r_cn = rotation_from_euler(roll, pitch, yaw) @ camera.rotation
+    az = np.empty((len(t), 2))
+    for i, ti in enumerate(t):
+        centre = np.array([speed * (ti - t_cam), lateral, -10.0])
+        pix, ok = camera.project_camera((pylons - centre) @ r_cn)
+        assert ok.all()
+        pix = pix + rng.normal(0.0, noise_px, pix.shape)
+        rays, _ = View(camera, r_cn).rays(pix)
+        az[i] = np.arctan2(rays[:, 1], rays[:, 0])
+    return az
+
+
+@pytest.mark.parametrize("roll", [0.0, 0.6, np.pi / 2])  # wings level, banked, knife-edge
+def test_crossing_time_within_three_sigma_and_a_millisecond_through_the_fisheye(roll):
+    rng = np.random.default_rng(3)
+    cam = Camera.default()
+    t_cam, speed, lateral = 5.01234, 88.0, 2.5
+    t = np.arange(4.3, 4.96, 1.0 / FPS)  # last frame ~4.5 m before the gate line
+    az = _project_bearings(t, cam, speed, t_cam, lateral, roll, 0.05, 0.0, rng, 0.5)
+    fit = fit_passage(t, az, WIDTH, 0.5 / F_PX, psi=np.zeros_like(t))
+    assert abs(fit.t_cross - t_cam) < 3.0 * fit.sigma_t + 1e-6
+    assert abs(fit.t_cross - t_cam) < 1e-3  # 9 cm at 88 m/s: far inside the 10 ms goal
+    assert abs(fit.lateral - lateral) < 3.0 * fit.sigma_lateral + 1e-3
+    assert abs(fit.speed - speed) / speed < 0.01
+
+
+def test_unknown_heading_is_fitted_and_a_constant_scale_error_does_not_move_the_crossing():
+    rng = np.random.default_rng(4)
+    t_c, v, y = 2.0, 95.0, -1.5
+    t = np.arange(1.3, 1.95, 1.0 / FPS)
+    beta = bearings_model(np.array([t_c, v, y, 0.08, 0.05]), t, WIDTH, None)
+    beta += rng.normal(0.0, 1.0 / F_PX, beta.shape)
+    fit = fit_passage(t, beta, WIDTH, 1.0 / F_PX)
+    assert abs(fit.t_cross - t_c) < max(3.0 * fit.sigma_t, 1e-3)
+    # a wrong gate width scales every range by the same factor: speed scales, the zero of d(t) does not
+    wrong = fit_passage(t, beta, WIDTH * 1.1, 1.0 / F_PX)
+    assert abs(wrong.speed / fit.speed - 1.1) < 0.01
+    assert abs(wrong.t_cross - fit.t_cross) < 1e-3
+
+
+def test_sigma_t_is_consistent_with_the_scatter_of_repeated_fits():
+    """Over 200 noisy passages the normalised timing error has unit RMS (chi-square bounds for n = 200)."""
+    rng = np.random.default_rng(5)
+    t = np.arange(0.0, 0.6, 1.0 / FPS)
+    t_c = 0.66
+    z = []
+    for _ in range(200):
+        beta = bearings_model(np.array([t_c, 90.0, 1.0]), t, WIDTH, np.zeros_like(t))
+        beta += rng.normal(0.0, 1.0 / F_PX, beta.shape)
+        fit = fit_passage(t, beta, WIDTH, 1.0 / F_PX, psi=np.zeros_like(t))
+        z.append((fit.t_cross - t_c) / fit.sigma_t)
+    rms = np.sqrt(np.mean(np.square(z)))
+    # chi2(200)/200 lies in [0.73, 1.29] with 99.8 % probability; sigma is inflated, never deflated
+    assert 0.8 < rms < np.sqrt(1.29)
+
+
+def test_lever_arm_camera_aft_crosses_after_the_cg():
+    normal = np.array([0.0, 1.0])  # flying east
+    lever_ned = np.array([0.0, -0.4, -0.5])  # 0.4 m aft, 0.5 m up, aircraft heading east
+    t_cg, lat_cg = lever_arm_correction(10.0, 1.0, 80.0, lever_ned, normal)
+    assert t_cg == pytest.approx(10.0 - 0.4 / 80.0)  # 5 ms at 80 m/s, DESIGN.md's trap
+    assert lat_cg == pytest.approx(1.0)
+    # a camera 0.3 m right of the CG sees the gate 0.3 m further right than the CG passes
+    _, lat = lever_arm_correction(10.0, 1.0, 80.0, np.array([-0.3, 0.0, 0.0]), normal)  # right of east = south
+    assert lat == pytest.approx(0.7)
+
+
+def test_too_few_frames_is_refused_not_extrapolated():
+    with pytest.raises(ValueError):
+        fit_passage(np.array([0.0, 0.03]), np.zeros((2, 2)), WIDTH, 1e-3)
