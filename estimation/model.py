@@ -78,6 +78,38 @@ def quaternion_derivative(e: np.ndarray, omega: np.ndarray) -> np.ndarray:
     )
 
 
+def _quadratic_form_tensors():
+    """Constant tensors that turn eq. (7) into a few matrix products (see state_derivative)."""
+    # R_B^NED(e) (row-major, 9 entries) and the gravity direction R^T [0 0 1] (3 entries) are
+    # quadratic forms in e: value = (e outer e).ravel() @ C.  Read C off the reference functions.
+    basis = np.eye(4)
+    C = np.zeros((16, 12))
+    for a in range(4):
+        for b in range(4):
+            ea, eb = basis[a], basis[b]
+            # polarisation: e_a e_b coefficient of a symmetric quadratic form
+            sym = 0.5 * (_rot_ref(ea + eb) - _rot_ref(ea) - _rot_ref(eb))
+            C[4 * a + b] = sym
+    # cross product V x omega = (V outer omega).ravel() @ CC
+    CC = np.zeros((9, 3))
+    for i in range(3):
+        for j in range(3):
+            CC[3 * i + j] = np.cross(np.eye(3)[i], np.eye(3)[j])
+    # e_dot = 1/2 Omega(omega) e = (omega outer e).ravel() @ CE, bilinear
+    CE = np.zeros((12, 4))
+    for i in range(3):
+        for a in range(4):
+            CE[4 * i + a] = quaternion_derivative(np.eye(4)[a], np.eye(3)[i])
+    return C, CC, CE
+
+
+def _rot_ref(e):
+    return np.concatenate([rotation_body_to_ned(e).ravel(), gravity_body(e, 1.0)])
+
+
+_C_QUAD, _C_CROSS, _C_QDOT = _quadratic_form_tensors()
+
+
 def state_derivative(
     x: np.ndarray, u_m: np.ndarray, w1: np.ndarray | None = None, g: float = GRAVITY
 ) -> np.ndarray:
@@ -85,20 +117,25 @@ def state_derivative(
 
     The inputs are corrected for the estimated biases and the input noise w1
     (paper: ``r = r_m - b_r - w_r``).  Shapes broadcast: x (..., 16), u_m (..., 6),
-    w1 (..., 6) or None.
+    w1 (..., 6) or None.  Evaluated as a handful of matrix products (R_B^NED, the
+    gravity column, omega x V and Omega(omega) e are quadratic/bilinear forms), so
+    that all sigma points cost about as much as one.
     """
     x = np.asarray(x, dtype=float)
-    u_m = np.asarray(u_m, dtype=float)
-    corrected = u_m - x[..., 10:16]
+    corrected = np.asarray(u_m, dtype=float) - x[..., 10:16]
     if w1 is not None:
         corrected = corrected - w1
     acc, omega = corrected[..., :3], corrected[..., 3:]
     vel, e = x[..., VEL], x[..., QUAT]
-    xdot = np.zeros(np.broadcast_shapes(x.shape[:-1], corrected.shape[:-1]) + (N_STATE,))
-    # eq. (7) rows 1-3: omega x V with the sign of body-axis kinematics, gravity, specific force
-    xdot[..., VEL] = np.cross(vel, omega) + gravity_body(e, g) + acc
-    xdot[..., QUAT] = quaternion_derivative(e, omega)  # eq. (7) rows 4-7
-    xdot[..., POS] = np.einsum("...ij,...j->...i", rotation_body_to_ned(e), vel)  # rows 8-10
+    shape = np.broadcast_shapes(x.shape[:-1], corrected.shape[:-1])
+    quad = (e[..., :, None] * e[..., None, :]).reshape(e.shape[:-1] + (16,)) @ _C_QUAD  # R and gravity
+    rot = quad[..., :9].reshape(quad.shape[:-1] + (3, 3))
+    vxo = (vel[..., :, None] * omega[..., None, :]).reshape(shape + (9,)) @ _C_CROSS
+    xdot = np.zeros(shape + (N_STATE,))
+    # eq. (7) rows 1-3: omega x V with the sign of body-axis kinematics, gravity (sign-corrected), specific force
+    xdot[..., VEL] = vxo + g * quad[..., 9:] + acc
+    xdot[..., QUAT] = (omega[..., :, None] * e[..., None, :]).reshape(shape + (12,)) @ _C_QDOT  # rows 4-7
+    xdot[..., POS] = (rot @ vel[..., :, None])[..., 0]  # rows 8-10
     # eq. (8): the biases are random walks, zero mean derivative
     return xdot
 

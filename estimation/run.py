@@ -45,7 +45,6 @@ from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
-import scipy.linalg
 
 from estimation import adaptive, imm, model
 from estimation.measurements import MeasurementStream, merge_streams
@@ -181,7 +180,10 @@ def _make_batch(streams, items, adaptive_name: str) -> _Batch | None:
         start += m
     if not names:
         return None
-    return _Batch(names, indices, slices, quat, hs, np.concatenate(ys), scipy.linalg.block_diag(*Rs), adaptive_slice)
+    R = np.zeros((start, start))  # block-diagonal R of the sensors present
+    for sl, Rb in zip(slices, Rs, strict=True):
+        R[sl, sl] = Rb
+    return _Batch(names, indices, slices, quat, hs, np.concatenate(ys), R, adaptive_slice)
 
 
 # ---------------------------------------------------------------------------------------------

@@ -125,6 +125,40 @@ def _weighted_mean_cov(X: np.ndarray, wm: np.ndarray, wc: np.ndarray, normalize:
     return xm, D, (D.T * wc) @ D
 
 
+def propagate(
+    x: np.ndarray,
+    P: np.ndarray,
+    fx,
+    Q1: np.ndarray | None,
+    Q2: np.ndarray | None,
+    rule: SigmaRule = CUBATURE,
+    normalize: bool = False,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Unscented propagation of N(x, P) through ``fx(X, W1)`` with input noise Q1 and additive Q2.
+
+    ``fx`` maps all sigma points at once: X (npts, n) and W1 (npts, m) or None -> (npts, n).
+    With Q1 (m, m) not None and not all zero, the sigma points are drawn in n + m dimensions
+    from blockdiag(P, Q1) (augmented state); Q2 (n, n) is added to the covariance.
+    ``normalize`` renormalises the quaternion block of the mean (16-state model only).
+    """
+    S = robust_sqrt(P)
+    n = x.shape[0]
+    if Q1 is not None and np.any(Q1):
+        m = Q1.shape[0]
+        Sa = np.zeros((n + m, n + m))
+        Sa[:n, :n] = S
+        Sa[n:, n:] = robust_sqrt(Q1)
+        Xa, wm, wc = sigma_points_from_sqrt(np.concatenate([x, np.zeros(m)]), Sa, rule)
+        Xf = fx(Xa[:, :n], Xa[:, n:])
+    else:
+        X, wm, wc = sigma_points_from_sqrt(x, S, rule)
+        Xf = fx(X, None)
+    x_pred, _, P_pred = _weighted_mean_cov(Xf, wm, wc, normalize)
+    if Q2 is not None:
+        P_pred = P_pred + Q2
+    return x_pred, symmetrize(P_pred)
+
+
 def forecast(
     x: np.ndarray,
     P: np.ndarray,
@@ -145,22 +179,11 @@ def forecast(
     through :func:`estimation.model.rk4_step` in one vectorised call.
     Returns the predicted mean (16,) and covariance (16, 16).
     """
-    S = robust_sqrt(P)
-    if Q1 is not None and np.any(Q1):
-        n = x.shape[0]
-        m = Q1.shape[0]
-        Sa = np.zeros((n + m, n + m))
-        Sa[:n, :n] = S
-        Sa[n:, n:] = robust_sqrt(Q1)
-        Xa, wm, wc = sigma_points_from_sqrt(np.concatenate([x, np.zeros(m)]), Sa, rule)
-        Xf = model.rk4_step(Xa[:, :n], u_start, u_end, dt, w1=Xa[:, n:])
-    else:
-        X, wm, wc = sigma_points_from_sqrt(x, S, rule)
-        Xf = model.rk4_step(X, u_start, u_end, dt)
-    x_pred, _, P_pred = _weighted_mean_cov(Xf, wm, wc, normalize)
-    if Q2 is not None:
-        P_pred = P_pred + Q2
-    return x_pred, symmetrize(P_pred)
+
+    def fx(X, W1):
+        return model.rk4_step(X, u_start, u_end, dt, w1=W1)
+
+    return propagate(x, P, fx, Q1, Q2, rule, normalize)
 
 
 def predict_measurements(x_pred: np.ndarray, P_pred: np.ndarray, hs, rule: SigmaRule = CUBATURE):

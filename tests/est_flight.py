@@ -24,6 +24,7 @@ BIAS_GYRO = np.array([0.003, -0.002, 0.0015])  # rad/s
 SIG_ACC, SIG_GYRO = 0.05, 0.002  # IMU white noise per 50 Hz sample
 SIG_EULER = np.radians(0.5)
 SIG_TAS, SIG_BARO, SIG_GPS = 0.5, 1.0, 2.0
+SIG_ATT0 = np.radians(2.0)  # initial attitude uncertainty of the tests' x0
 
 
 def _euler(t):
@@ -110,7 +111,7 @@ def make_flight(duration=20.0, seed=0, gps_offset=0.013, start_down=-100.0) -> F
     return Flight(t_u, u, u_true, truth, t_gps, gps, euler, tas, baro, truth_fn)
 
 
-def filter_setup(flight: Flight, seed=1, sig_att=np.radians(2.0)):
+def filter_setup(flight: Flight, seed=1, sig_att=SIG_ATT0):
     """Q1 from the IMU noise, a small Q2 for the interpolation error, and x0 ~ N(truth, P0)."""
     rng = np.random.default_rng(seed)
     Q1 = np.diag(np.r_[np.full(3, SIG_ACC**2), np.full(3, SIG_GYRO**2)])
