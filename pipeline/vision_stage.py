@@ -12,7 +12,6 @@ from pathlib import Path
 
 import av
 import numpy as np
-import pandas as pd
 
 from pipeline.errors import RacepathError
 from pipeline.progress import Progress, stage
@@ -34,15 +33,6 @@ def check_video(path: Path) -> None:
     except av.error.FFmpegError as exc:
         raise RacepathError(f"{path}: not a readable video ({type(exc).__name__}: {exc})") from None
     raise RacepathError(f"{path}: the video has no decodable frame")
-
-
-def course_from_track(track):
-    """The Track as vision sees it (vision never imports pipeline)."""
-    from vision.course import Course, make_gate
-
-    gates = {gid: make_gate(gid, g.colour, g.pylons[:, :2], g.height, track.normal(gid))
-             for gid, g in track.gates.items()}
-    return Course(gates=gates, sequence=tuple(track.sequence()))
 
 
 def load_camera(video: Path, camera_file: str | Path | None = None):
@@ -105,30 +95,18 @@ def _frame_progress(video: Path):
         bar.close()
 
 
-def fixes_frame(fixes) -> pd.DataFrame:
-    """CameraFix objects -> the camera-fix table of docs/architecture.md."""
-    cols = ["time", "gate_id", "lap", "north", "east", "cov_nn", "cov_ne", "cov_ee", "frame_first", "frame_last",
-            "confidence", "lateral_offset"]
-    rows = [[f.time, f.gate_id, f.lap, f.north, f.east, f.cov[0, 0], f.cov[0, 1], f.cov[1, 1], f.frame_first,
-             f.frame_last, f.confidence, f.lateral_offset] for f in fixes]
-    frame = pd.DataFrame(rows, columns=cols)
-    return frame.sort_values("time", kind="stable").reset_index(drop=True)
-
-
 def run_vision(video: Path, track, tel, video_offset: float, camera_file=None):
     """Detections, passages and camera fixes of ``video``, with the AHRS attitude and GPS as priors."""
+    from pipeline.commands.vision import course_of_track, fixes_frame, telemetry_inputs
     from pipeline.runner import VisionOutput
     from vision.decode import VideoError
-    from vision.stage import Attitude, Positions
     from vision.stage import run_vision as vision_run
 
     camera = load_camera(video, camera_file)
-    attitude = Attitude(tel.ahrs.time, *tel.ahrs.values.T)
-    ok = np.all(np.isfinite(tel.gps.values), axis=1)
-    gps = Positions(tel.gps.time[ok], tel.gps.values[ok, 0], tel.gps.values[ok, 1])
+    attitude, gps = telemetry_inputs(tel)
     try:
         with _frame_progress(video):
-            res = vision_run(video, course_from_track(track), camera, video_offset, attitude=attitude, gps=gps,
+            res = vision_run(video, course_of_track(track), camera, video_offset, attitude=attitude, gps=gps,
                              keep_detections=True)
     except VideoError as exc:
         raise RacepathError(str(exc)) from None
