@@ -94,7 +94,7 @@ def plot_model_probability(path: Path, estimates: list[Estimate], windows=(), pa
         ax.set_ylim(-0.02, 1.02)
         ax.set_ylabel("probability")
         ax.set_title(est.variant.label, fontsize=10)
-        ax.legend(loc="upper right", fontsize=8)
+        ax.legend(loc="center left", fontsize=8, framealpha=0.9)
     axes[-1, 0].set_xlabel("time [s] (dotted: gate passages)")
     return _save(fig, path)
 

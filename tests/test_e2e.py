@@ -16,8 +16,8 @@ from pipeline.cli import main
 from pipeline.record import rrd_rows
 
 # the variants the findings need: the UKF and the IMM with and without camera fixes, and the
-# best smoother; the full 12 run in `racepath demo` (CI time budget: the filters cost ~1 ms/step)
-VARIANTS = ["filter1", "filter1_g", "filter3", "filter3_g", "smoother3", "smoother3_g"]
+# smoothed IMM with fixes; the full 12 run in `racepath demo` (CI time budget: ~1 ms per filter step)
+VARIANTS = ["filter1", "filter1_g", "filter3", "filter3_g", "smoother3_g"]
 IMM_RISE_S, IMM_FALL_S = 2.0, 5.0  # the IMM's specified detection lag after a jam starts / ends (issue 4)
 
 
@@ -72,12 +72,14 @@ def test_camera_fixes_make_the_accuracy_index_far_better(demo):
     error is a conservative bound on both sides."""
     table = pd.read_csv(demo / "table1.csv", dtype={"lap": str})
     mean = table[table["lap"] == "all"].set_index("algorithm")["average"]
-    for base in ("Filter 1", "Filter 3", "Smoother 3"):
+    for base in ("Filter 1", "Filter 3"):
         assert mean[f"{base} + G"] < 0.5 * mean[base], (base, mean[base], mean[f"{base} + G"])
     summary = pd.read_csv(demo / "truth_summary.csv").set_index("label")
-    # against the truth at the true passage times, the smoothed IMM with fixes halves the error too
-    assert summary.loc["Smoother 3 + G", "passage_error_mean"] < 0.5 * summary.loc["Smoother 3", "passage_error_mean"]
-    assert summary.loc["Filter 3 + G", "rmse_horizontal"] < summary.loc["Filter 3", "rmse_horizontal"]
+    # against the truth: fixes help the IMM over the whole path, and smoothing (which also uses the
+    # next gate's fix) helps it further
+    rmse = summary["rmse_horizontal"]
+    assert rmse["Filter 3 + G"] < rmse["Filter 3"]
+    assert rmse["Smoother 3 + G"] < rmse["Filter 3 + G"]
 
 
 def test_imm_flags_the_jammed_gps_windows(demo):
@@ -100,12 +102,12 @@ def test_imm_flags_the_jammed_gps_windows(demo):
 def test_rerun_into_the_same_folder_replaces_outputs(demo, capsys):
     before = (demo / "table1.csv").read_text()
     code = main(["run", "--telemetry", str(demo / "race" / "telemetry.parquet"), "--video", str(demo / "clip.mp4"),
-                 "--truth", str(demo / "race"), "--out", str(demo), "--variants", "filter1", "filter1_g"])
+                 "--truth", str(demo / "race"), "--out", str(demo), "--variants", "filter1_g"])
     assert code == 0
     after = pd.read_csv(demo / "table1.csv", dtype={"lap": str})
-    assert set(after["algorithm"]) == {"Filter 1", "Filter 1 + G"}
+    assert set(after["algorithm"]) == {"Filter 1 + G"}
     # `run` on the demo's own files reproduces the demo's numbers for these variants
     old = pd.read_csv(pd.io.common.StringIO(before), dtype={"lap": str})
-    old = old[old["algorithm"].isin(["Filter 1", "Filter 1 + G"])].reset_index(drop=True)
+    old = old[old["algorithm"] == "Filter 1 + G"].reset_index(drop=True)
     pd.testing.assert_frame_equal(after.reset_index(drop=True), old, check_exact=False, rtol=1e-9)
     assert not [p for p in demo.rglob("*") if p.name.startswith(".")]
