@@ -13,7 +13,7 @@ import time
 from pathlib import Path
 
 from pipeline import runner, vision_stage
-from pipeline.progress import stage
+from pipeline.progress import Progress, stage
 
 DEMO_VIDEO_OFFSET = 0.37  # s: the camera clock runs 0.37 s ahead of the logger (DESIGN.md's example)
 
@@ -30,7 +30,20 @@ def simulate(out: Path, track, laps, seed):
 def render(out: Path, race_dir: Path, size, fps) -> Path:
     from pipeline.render_clip import render_race_clip
 
-    return render_race_clip(race_dir, out / "clip.mp4", size=size, fps=fps, video_offset=DEMO_VIDEO_OFFSET)
+    bar = None
+
+    def progress(done, total, seconds):
+        nonlocal bar
+        if bar is None:
+            bar = Progress("render", total)
+        bar.update(done - bar.done)
+
+    try:
+        return render_race_clip(race_dir, out / "clip.mp4", size=size, fps=fps, video_offset=DEMO_VIDEO_OFFSET,
+                                progress=progress)
+    finally:
+        if bar is not None:
+            bar.close()
 
 
 def run_demo(out: Path, track, *, laps=None, size=(640, 360), fps=30.0, seed=1, variants=None, specs=None, jobs=1):
