@@ -30,6 +30,7 @@ from estimation.model import STATE_NAMES
 from pipeline import estimate as estimate_stage
 from pipeline import evaluate as evaluate_stage
 from pipeline import report as report_stage
+from pipeline.errors import RacepathError
 from pipeline.progress import Progress, stage
 from pipeline.record import Recorder
 from pipeline.results import VARIANTS, Detections, Estimate, Variant, VideoInfo
@@ -143,6 +144,15 @@ def run_job(out: str | Path, track, tel, vision: VisionOutput, *, truth: Truth |
     out = Path(out)
     timings = dict(timings or {})
     specs = specs or SensorSpecs()
+    notes = list(notes)
+    variants = list(variants)
+    if not len(vision.fixes) and any(v.camera for v in variants):
+        kept = [v for v in variants if not v.camera]
+        if not kept:
+            raise RacepathError("the vision stage found no gate passage, so no '+ G' variant can run")
+        notes.append("the vision stage found no gate passage: the '+ G' variants were skipped")
+        stage("no camera fixes: skipping the '+ G' variants")
+        variants = kept
     out.mkdir(parents=True, exist_ok=True)
     staging = Path(tempfile.mkdtemp(prefix=".racepath-staging-", dir=out))
     try:
@@ -175,7 +185,7 @@ def run_job(out: str | Path, track, tel, vision: VisionOutput, *, truth: Truth |
             vision.fixes.to_csv(staging / "fixes.csv", index=False, float_format="%.6f")
         report_stage.write_tables(staging, evaluation, track)
         timings["report"] = time.perf_counter() - t
-        report_stage.write_report(staging, evaluation, estimates, track, passages, truth, notes=list(notes),
+        report_stage.write_report(staging, evaluation, estimates, track, passages, truth, notes=notes,
                                   timings=timings)
         files = _publish(staging, out)
     finally:
