@@ -34,6 +34,7 @@ class Evaluation:
     table1: pd.DataFrame  # wide: label, lap, <gate ids...>, average (lap "all" = mean over laps)
     truth_errors: pd.DataFrame | None = None  # long: variant, label, lap, gate_id, error
     truth_summary: pd.DataFrame | None = None  # one row per variant
+    table1_true_times: pd.DataFrame | None = None  # Table 1 with the true passage times (simulated races)
 
 
 def accuracy_index(estimates: dict[str, Estimate], track, passages: pd.DataFrame) -> pd.DataFrame:
@@ -151,6 +152,7 @@ def evaluate(estimates: dict[str, Estimate], track, passages: pd.DataFrame, trut
     ev = Evaluation(accuracy=acc, table1=table1(acc, track.order))
     if truth is not None:
         ev.truth_errors = truth_passage_errors(estimates, truth.passages)
+        ev.table1_true_times = table1(accuracy_index(estimates, track, truth.passages), track.order)
         ev.truth_summary = truth_summary(estimates, truth.time, truth.ned, ev.truth_errors,
                                          truth.gps_time, truth.windows)
     return ev
@@ -167,8 +169,13 @@ def table1_markdown(table: pd.DataFrame, order) -> str:
     """Markdown like the paper's Table 1, per lap: best per gate in bold, worst in italics."""
     order = list(order)
     cols = order + ["average"]
+    if table.empty:
+        return "No gate passage was found, so the accuracy index ê could not be computed.\n"
     parts = []
-    for lap in dict.fromkeys(table["lap"]):
+    laps = list(dict.fromkeys(table["lap"]))
+    if len(laps) == 2:  # one lap: its mean over the laps is itself
+        laps = laps[:1]
+    for lap in laps:
         sub = table[table["lap"] == lap]
         title = "Mean over the laps" if lap == "all" else f"Lap {lap}"
         parts.append(f"**{title}**: accuracy index ê [m], distance from the estimated position at the passage "

@@ -148,6 +148,12 @@ def write_report(out: Path, evaluation: Evaluation, estimates: dict[str, Estimat
               "ê is the horizontal distance from the estimated position at the passage time (from the video) to "
               "the gate centre, as in the paper's Table 1. Files: [table1.csv](table1.csv), [table1.md](table1.md).",
               "", table1_markdown(evaluation.table1, track.order)]
+    if evaluation.table1_true_times is not None:
+        lines += ["### The same index at the true passage times", "",
+                  "ê with the simulator's passage times instead of the video's: it separates the estimators from "
+                  "the vision stage's timing (and covers gates the video missed). Files: "
+                  "[table1_true_times.csv](table1_true_times.csv), [table1_true_times.md](table1_true_times.md).",
+                  "", table1_markdown(evaluation.table1_true_times, track.order)]
     if evaluation.truth_summary is not None:
         lines += ["## Against the simulated truth", "",
                   "Per variant: mean true horizontal error at the true passage times, whole-path RMSE, the share of "
@@ -182,6 +188,11 @@ def write_tables(out: Path, evaluation: Evaluation, track) -> list[Path]:
     md = out / "table1.md"
     write_text(md, table1_markdown(evaluation.table1, track.order))
     paths.append(md)
+    if evaluation.table1_true_times is not None:
+        paths.append(write_table_csv("table1_true_times.csv", evaluation.table1_true_times))
+        md = out / "table1_true_times.md"
+        write_text(md, table1_markdown(evaluation.table1_true_times, track.order))
+        paths.append(md)
     if evaluation.truth_errors is not None:
         paths.append(write_table_csv("truth_errors.csv", evaluation.truth_errors))
         paths.append(write_table_csv("truth_summary.csv", evaluation.truth_summary))
