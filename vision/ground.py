@@ -199,10 +199,11 @@ def ground_levels(env: Environment) -> tuple[GroundLevel, ...]:
         fine.east0,
         2 * half / mid_n,
     )
-    nf = int(round(2 * FAR_HALF_EXTENT / FAR_LEVEL_RES))
-    north, east = _grid(cn - FAR_HALF_EXTENT, ce - FAR_HALF_EXTENT, FAR_LEVEL_RES, nf, nf)
+    far_res = max(FAR_LEVEL_RES, 16 * res)
+    nf = int(round(2 * FAR_HALF_EXTENT / far_res))
+    north, east = _grid(cn - FAR_HALF_EXTENT, ce - FAR_HALF_EXTENT, far_res, nf, nf)
     col, glint = _layout(env, north, east, rng, detail=False)
-    far = GroundLevel(_to_u8(col, glint), cn - FAR_HALF_EXTENT, ce - FAR_HALF_EXTENT, FAR_LEVEL_RES)
+    far = GroundLevel(_to_u8(col, glint), cn - FAR_HALF_EXTENT, ce - FAR_HALF_EXTENT, far_res)
     return fine, mid, far
 
 

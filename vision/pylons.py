@@ -157,6 +157,7 @@ def pylon_truth(id_buffer, canopy_alpha, windows, centre, r_cn, camera: Camera, 
     canopy frame; ``distance`` the horizontal range from the camera to the pylon axis [m]."""
     rows = []
     h_img, w_img = id_buffer.shape
+    ranges = np.linalg.norm(pylons.base_ned[:, :2] - centre[:2], axis=1)
     for k, (y0, y1, x0, x1) in windows.items():
         mask = id_buffer[y0:y1, x0:x1] == k
         if not mask.any():
@@ -168,8 +169,11 @@ def pylon_truth(id_buffer, canopy_alpha, windows, centre, r_cn, camera: Camera, 
         col = np.round(pix[:, 0]).astype(int)
         row = np.round(pix[:, 1]).astype(int)
         ok &= (col >= 0) & (col < w_img) & (row >= 0) & (row < h_img)
+        front = id_buffer[row[ok], col[ok]]
+        # hidden only by a nearer pylon (pixels of farther ones, or none, show this one's surface)
+        hidden = (front >= 0) & (front != k) & (ranges[np.maximum(front, 0)] < ranges[k])
         seen = np.zeros(len(pix), dtype=bool)
-        seen[ok] = (id_buffer[row[ok], col[ok]] == k) & (canopy_alpha[row[ok], col[ok]] < 0.5)
+        seen[ok] = ~hidden & (canopy_alpha[row[ok], col[ok]] < 0.5)
         distance = float(np.linalg.norm(pylons.base_ned[k, :2] - centre[:2]))
         rows.append((k, *box, float(seen.mean()), distance))
     return rows
