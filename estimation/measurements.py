@@ -197,3 +197,55 @@ def merge_streams(streams: Sequence[MeasurementStream], tol: float = 1e-9) -> Ev
             items.append([])
         items[-1].append((int(sid[k]), int(jid[k])))
     return Events(np.asarray(times), items)
+
+
+@dataclass
+class MeasurementVector:
+    """The measurement vector of one instant (variable dimension): the samples present, stacked.
+
+    ``y (m,)``, block-diagonal ``R (m, m)``, the functions ``hs``, per sample its stream name,
+    sample index and slice in y; ``quat_slices`` of quaternion blocks; ``adaptive_slice`` of the
+    adaptive stream (GPS) or None; ``kinds`` (int codes of :mod:`estimation.fastukf`, None if
+    some h is not one of eq. (9)).
+    """
+
+    names: list[str]
+    indices: list[int]
+    slices: list[slice]
+    quat_slices: list[slice]
+    hs: list
+    y: np.ndarray
+    R: np.ndarray
+    adaptive_slice: slice | None
+    kinds: np.ndarray | None
+
+
+def stack_measurements(streams, items, adaptive_name: str = "gps") -> MeasurementVector | None:
+    """Stack the samples ``items`` = [(stream index, sample index), ...] of one instant (None if empty)."""
+    from estimation.fastukf import kind_of
+
+    names, indices, slices, quat, hs, ys, Rs, kinds = [], [], [], [], [], [], [], []
+    start = 0
+    adaptive_slice = None
+    for s_idx, j in items:
+        s = streams[s_idx]
+        sl = slice(start, start + s.dim)
+        names.append(s.name)
+        indices.append(j)
+        slices.append(sl)
+        if s.quaternion:
+            quat.append(sl)
+        if s.name == adaptive_name and adaptive_slice is None:
+            adaptive_slice = sl
+        hs.append(s.h)
+        ys.append(s.values[j])
+        Rs.append(s.R[j])
+        kinds.append(kind_of(s.h) if s.quaternion == (kind_of(s.h) == 0) else None)
+        start += s.dim
+    if not names:
+        return None
+    R = np.zeros((start, start))  # block-diagonal R of the sensors present
+    for sl, Rb in zip(slices, Rs, strict=True):
+        R[sl, sl] = Rb
+    k = None if any(c is None for c in kinds) else np.array(kinds, dtype=np.int64)
+    return MeasurementVector(names, indices, slices, quat, hs, np.concatenate(ys), R, adaptive_slice, k)

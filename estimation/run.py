@@ -47,15 +47,9 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from estimation import adaptive, imm, model
-from estimation.measurements import MeasurementStream, merge_streams
-from estimation.ukf import (
-    CUBATURE,
-    SigmaRule,
-    align_quaternion_sign,
-    data_assimilation,
-    forecast,
-    predict_measurements,
-)
+from estimation.measurements import MeasurementStream, MeasurementVector, merge_streams, stack_measurements
+from estimation.steps import make_steps
+from estimation.ukf import CUBATURE, SigmaRule, align_quaternion_sign
 
 VARIANTS = ("ukf", "aukf", "imm")
 
@@ -72,9 +66,12 @@ class FilterConfig:
     ``Q2`` (per ``q2_period`` seconds) and ``P0 = 5 Q2`` are the paper's (section 5).
     ``sigma``: sigma point rule (cubature, Arasaratnam & Haykin 2009).
     ``adaptive_stream``: the stream the AUKF-CS scales and the IMM models switch on.
+    ``backend``: "auto" (compiled kernels of estimation.fastukf when numba is installed),
+    "numba" or "numpy"; both compute the same numbers (tested to 1e-9).
     """
 
     sigma: SigmaRule = CUBATURE
+    backend: str = "auto"
     q2_period: float = 0.02
     normalize_quaternion: bool = True
     time_tol: float = 1e-9
@@ -142,88 +139,32 @@ class FilterResult:
 
 
 # ---------------------------------------------------------------------------------------------
-# one instant's measurement vector
-
-
-@dataclass
-class _Batch:
-    """The measurement vector of one instant: stacked y, block-diagonal R, the hs and the blocks."""
-
-    names: list[str]
-    indices: list[int]
-    slices: list[slice]
-    quat_slices: list[slice]
-    hs: list
-    y: np.ndarray
-    R: np.ndarray
-    adaptive_slice: slice | None
-
-
-def _make_batch(streams, items, adaptive_name: str) -> _Batch | None:
-    names, indices, slices, quat, hs, ys, Rs = [], [], [], [], [], [], []
-    start = 0
-    adaptive_slice = None
-    for s_idx, j in items:
-        s = streams[s_idx]
-        m = s.dim
-        sl = slice(start, start + m)
-        names.append(s.name)
-        indices.append(j)
-        slices.append(sl)
-        if s.quaternion:
-            quat.append(sl)
-        if s.name == adaptive_name and adaptive_slice is None:
-            adaptive_slice = sl
-        hs.append(s.h)
-        ys.append(s.values[j])
-        Rs.append(s.R[j])
-        start += m
-    if not names:
-        return None
-    R = np.zeros((start, start))  # block-diagonal R of the sensors present
-    for sl, Rb in zip(slices, Rs, strict=True):
-        R[sl, sl] = Rb
-    return _Batch(names, indices, slices, quat, hs, np.concatenate(ys), R, adaptive_slice)
-
-
-# ---------------------------------------------------------------------------------------------
 # engines: one per variant, same interface (state, forecast, assimilate)
 
 
 class _UKFEngine:
-    """Filter 1: the UKF."""
+    """Filter 1: the UKF.  ``steps`` computes eq. (10)-(11) (numpy or compiled, same maths)."""
 
-    def __init__(self, x0, P0, cfg: FilterConfig):
-        self.x, self.P, self.cfg = x0.copy(), P0.copy(), cfg
+    def __init__(self, x0, P0, cfg: FilterConfig, steps):
+        self.x, self.P, self.cfg, self.steps = x0.copy(), P0.copy(), cfg, steps
 
     def state(self):
         return self.x, self.P
 
-    def forecast(self, u0, u1, dt, Q1s, Q2s):  # eq. (10), state part
-        self.x, self.P = forecast(self.x, self.P, u0, u1, dt, Q1s, Q2s, self.cfg.sigma, self.cfg.normalize_quaternion)
+    def forecast(self, u0, u1, dt, q1_scale, q2_scale):  # eq. (10), state part
+        self.x, self.P = self.steps.forecast(self.x, self.P, u0, u1, dt, q1_scale, q2_scale)
 
-    def _measure(self, x, P, batch: _Batch):  # eq. (10), measurement part
-        y_hat, P_yy0, P_xy = predict_measurements(x, P, batch.hs, self.cfg.sigma)
-        y = align_quaternion_sign(batch.y, y_hat, batch.quat_slices)
-        return y, y_hat, P_yy0, P_xy
-
-    def _update(self, x, P, batch, R):
-        y, y_hat, P_yy0, P_xy = self._measure(x, P, batch)
-        P_yy = P_yy0 + R
-        x, P, nu = data_assimilation(x, P, y, y_hat, P_yy, P_xy, self.cfg.normalize_quaternion)  # eq. (11)
-        return x, P, nu, P_yy
-
-    def assimilate(self, t, batch: _Batch):
+    def assimilate(self, t, batch: MeasurementVector):
         """Returns (nu, P_yy, R) of the stacked vector."""
-        self.x, self.P, nu, P_yy = self._update(self.x, self.P, batch, batch.R)
+        self.x, self.P, nu, P_yy, _ = self.steps.update(self.x, self.P, batch, batch.R)  # eq. (10)-(11)
         return nu, P_yy, batch.R
 
 
 class _AUKFEngine(_UKFEngine):
     """Filter 2: AUKF-CS, eq. (13)-(14) on the adaptive stream's block of R at its epochs."""
 
-    def __init__(self, x0, P0, cfg):
-        super().__init__(x0, P0, cfg)
+    def __init__(self, x0, P0, cfg, steps):
+        super().__init__(x0, P0, cfg, steps)
         self.window = adaptive.ScaleWindow(cfg.aukf_window)
         self.s_k, self.s_k_time = [], []
 
@@ -231,12 +172,12 @@ class _AUKFEngine(_UKFEngine):
         sl = batch.adaptive_slice
         if sl is None:
             return super().assimilate(t, batch)
-        y, y_hat, P_yy0, P_xy = self._measure(self.x, self.P, batch)
+        y, y_hat, P_yy0, P_xy = self.steps.measure(self.x, self.P, batch)
         s_k = self.window.s_k(y[sl] - y_hat[sl])  # eq. (13) on the innovation eq. (12)
         R = batch.R.copy()
         R[sl, sl] = adaptive.scaled_covariance(R[sl, sl], s_k)  # eq. (14), GPS block only
         P_yy = P_yy0 + R
-        self.x, self.P, nu = data_assimilation(self.x, self.P, y, y_hat, P_yy, P_xy, self.cfg.normalize_quaternion)
+        self.x, self.P, nu = self.steps.assimilate(self.x, self.P, y, y_hat, P_yy, P_xy)  # eq. (11)
         self.s_k.append(s_k)
         self.s_k_time.append(t)
         return nu, P_yy, R
@@ -245,8 +186,8 @@ class _AUKFEngine(_UKFEngine):
 class _IMMEngine(_UKFEngine):
     """Filter 3: IMM with two model-matched UKFs; the cycle is one adaptive-stream (GPS) epoch."""
 
-    def __init__(self, x0, P0, cfg):
-        super().__init__(x0, P0, cfg)
+    def __init__(self, x0, P0, cfg, steps):
+        super().__init__(x0, P0, cfg, steps)
         self.Pi = np.asarray(cfg.imm_transition, dtype=float)
         self.mu = np.asarray(cfg.imm_prior, dtype=float)
         if self.Pi.shape != (2, 2) or self.mu.shape != (2,):
@@ -259,36 +200,37 @@ class _IMMEngine(_UKFEngine):
     def state(self):
         return imm.imm_combine(self.xs, self.Ps, self.c)
 
-    def forecast(self, u0, u1, dt, Q1s, Q2s):  # both model-matched filters, eq. (10)
+    def forecast(self, u0, u1, dt, q1_scale, q2_scale):  # both model-matched filters, eq. (10)
         for j in range(2):
-            self.xs[j], self.Ps[j] = forecast(
-                self.xs[j], self.Ps[j], u0, u1, dt, Q1s, Q2s, self.cfg.sigma, self.cfg.normalize_quaternion
-            )
+            self.xs[j], self.Ps[j] = self.steps.forecast(self.xs[j], self.Ps[j], u0, u1, dt, q1_scale, q2_scale)
 
     def assimilate(self, t, batch):
         sl = batch.adaptive_slice
         y_hats, P_yys, Rs, log_lik = [], [], [], []
         for j in range(2):
-            R = batch.R
-            if sl is not None:
-                R = R.copy()
-                R[sl, sl] *= self.scales[j]  # model 2: GPS variances x100
-            y, y_hat, P_yy0, P_xy = self._measure(self.xs[j], self.Ps[j], batch)
+            if sl is None:  # between GPS epochs both filters assimilate alike
+                self.xs[j], self.Ps[j], _, P_yy, y_hat = self.steps.update(self.xs[j], self.Ps[j], batch, batch.R)
+                y_hats.append(y_hat)
+                P_yys.append(P_yy)
+                Rs.append(batch.R)
+                continue
+            R = batch.R.copy()
+            R[sl, sl] *= self.scales[j]  # model 2: GPS variances x100
+            y, y_hat, P_yy0, P_xy = self.steps.measure(self.xs[j], self.Ps[j], batch)
             P_yy = P_yy0 + R
-            if sl is not None:  # Bar-Shalom step 3: likelihood of the GPS innovation
-                log_lik.append(imm.gaussian_log_likelihood(y[sl] - y_hat[sl], P_yy[sl, sl]))
-            self.xs[j], self.Ps[j], _ = data_assimilation(
-                self.xs[j], self.Ps[j], y, y_hat, P_yy, P_xy, self.cfg.normalize_quaternion
-            )
+            # Bar-Shalom step 3: likelihood of the GPS part of the innovation
+            log_lik.append(imm.gaussian_log_likelihood(y[sl] - y_hat[sl], P_yy[sl, sl]))
+            self.xs[j], self.Ps[j], _ = self.steps.assimilate(self.xs[j], self.Ps[j], y, y_hat, P_yy, P_xy)
             y_hats.append(y_hat)
             P_yys.append(P_yy)
             Rs.append(R)
         w = self.c
+        y = align_quaternion_sign(batch.y, y_hats[int(np.argmax(w))], batch.quat_slices)
+        y_hats = [align_quaternion_sign(yh, y, batch.quat_slices) for yh in y_hats]
         y_hat_c = w[0] * y_hats[0] + w[1] * y_hats[1]
         dy = [yh - y_hat_c for yh in y_hats]
         S = sum(w[j] * (P_yys[j] + np.outer(dy[j], dy[j])) for j in range(2))
         R = w[0] * Rs[0] + w[1] * Rs[1]
-        y = align_quaternion_sign(batch.y, y_hat_c, batch.quat_slices)
         if sl is not None:
             self.mu = imm.imm_update_probabilities(self.c, np.array(log_lik))  # step 4
             self.xs, self.Ps, self.c = imm.imm_mix(self.xs, self.Ps, self.mu, self.Pi)  # step 1 of next cycle
@@ -398,7 +340,8 @@ def run_filter(
     seg = np.clip(np.searchsorted(t_u, grid[:-1], side="right") - 1, 0, t_u.shape[0] - 2)
     T_in = t_u[seg + 1] - t_u[seg]
 
-    engine = _ENGINES[variant](x0, P0, cfg)
+    steps = make_steps(cfg.backend, Q1, Q2, cfg.sigma, cfg.normalize_quaternion)
+    engine = _ENGINES[variant](x0, P0, cfg, steps)
     x_out = np.empty((K, model.N_STATE))
     P_out = np.empty((K, model.N_STATE, model.N_STATE))
     x_pred = np.empty_like(x_out) if store_predicted else None
@@ -415,10 +358,8 @@ def run_filter(
         if prev is not None:
             dt = t - grid[prev]
             a = min(r, prev)  # the interval [grid[a], grid[a+1]]
-            frac = abs(dt) / T_in[a]
-            Q1s = None if Q1 is None else Q1 / frac
-            Q2s = Q2 * (abs(dt) / cfg.q2_period)
-            engine.forecast(u_grid[prev], u_grid[r], dt, Q1s, Q2s)
+            # Q1 per input interval T_in, held: a sub-step dt gets Q1 T/|dt|; Q2 per q2_period
+            engine.forecast(u_grid[prev], u_grid[r], dt, T_in[a] / abs(dt), abs(dt) / cfg.q2_period)
         if store_predicted:
             x_pred[r], P_pred[r] = engine.state()
         items = row_items.get(r)
@@ -430,7 +371,7 @@ def run_filter(
                     good.append((s_idx, j))
                 else:
                     skipped[s.name] += 1
-            batch = _make_batch(streams, good, cfg.adaptive_stream)
+            batch = stack_measurements(streams, good, cfg.adaptive_stream)
             if batch is not None:
                 nu, S, R = engine.assimilate(t, batch)
                 at_meas[r] = True

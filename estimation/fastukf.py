@@ -1,0 +1,430 @@
+"""Compiled (numba) versions of the three UKF steps for the 16-state model.
+
+Same maths and signatures as :func:`estimation.ukf.forecast`, :func:`~estimation.ukf.predict_measurements`
+and :func:`~estimation.ukf.data_assimilation`, for the sensors of eq. (9) only: a measurement
+is given as a tuple of *kinds* instead of Python callables
+(``KIND_QUATERNION`` = e (4), ``KIND_TAS`` = |V| (1), ``KIND_HORIZONTAL`` = [x_E, y_E] (2, GPS and
+camera), ``KIND_BARO`` = -z_E (1)).  :func:`kind_of` maps the ``h`` of a stream to its kind
+(None: not one of eq. (9), use the numpy path).
+
+Why: a vectorised numpy step costs ~200-600 us, almost all of it numpy call overhead on arrays
+of 44 x 16; the same arithmetic in scalar loops costs a few microseconds.  numba is an
+optional accelerator: ``available()`` is False without it and :mod:`estimation.run` then uses
+numpy (``FilterConfig.backend``).  The tests check both paths agree to 1e-10.
+
+Square roots: the lower Cholesky factor is computed in the kernel; if it fails the wrapper
+falls back to :func:`estimation.ukf.robust_sqrt` (clipped eigenvalues), as the numpy path.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from estimation import model, ukf
+from estimation.ukf import CUBATURE, SigmaRule, robust_sqrt, sigma_weights
+
+try:  # optional accelerator
+    import numba
+
+    _NUMBA = True
+except ImportError:  # pragma: no cover - numba is installed in this project's environment
+    _NUMBA = False
+
+KIND_QUATERNION, KIND_TAS, KIND_HORIZONTAL, KIND_BARO = 0, 1, 2, 3
+KIND_DIM = (4, 1, 2, 1)
+_KINDS = {
+    model.h_quaternion: KIND_QUATERNION,
+    model.h_tas: KIND_TAS,
+    model.h_gps: KIND_HORIZONTAL,
+    model.h_camera: KIND_HORIZONTAL,
+    model.h_baro: KIND_BARO,
+}
+
+
+def available() -> bool:
+    return _NUMBA
+
+
+def kind_of(h) -> int | None:
+    """The kind code of a measurement function of eq. (9), or None."""
+    return _KINDS.get(h)
+
+
+if _NUMBA:
+    _jit = numba.njit(cache=True, fastmath=True, nogil=True, error_model="numpy")
+
+    @_jit
+    def _cholesky(A, L):
+        """Lower Cholesky of A into L; False if A is not positive definite."""
+        n = A.shape[0]
+        for j in range(n):
+            s = A[j, j]
+            for k in range(j):
+                s -= L[j, k] * L[j, k]
+            if not s > 0.0:
+                return False
+            d = np.sqrt(s)
+            L[j, j] = d
+            for i in range(j + 1, n):
+                t = A[i, j]
+                for k in range(j):
+                    t -= L[i, k] * L[j, k]
+                L[i, j] = t / d
+            for i in range(j):
+                L[i, j] = 0.0
+        return True
+
+    @_jit
+    def _derivative(x, um, w, g, out):
+        """eq. (7)-(8) for one state (scalar code, same as estimation.model.state_derivative)."""
+        ax = um[0] - x[10] - w[0]
+        ay = um[1] - x[11] - w[1]
+        az = um[2] - x[12] - w[2]
+        p = um[3] - x[13] - w[3]
+        q = um[4] - x[14] - w[4]
+        r = um[5] - x[15] - w[5]
+        u, v, ww = x[0], x[1], x[2]
+        e0, e1, e2, e3 = x[3], x[4], x[5], x[6]
+        out[0] = r * v - q * ww + 2.0 * g * (e1 * e3 - e0 * e2) + ax  # eq. (7) row 1, sign-corrected
+        out[1] = -r * u + p * ww + 2.0 * g * (e2 * e3 + e0 * e1) + ay
+        out[2] = q * u - p * v + g * (e0 * e0 - e1 * e1 - e2 * e2 + e3 * e3) + az
+        out[3] = -0.5 * (p * e1 + q * e2 + r * e3)
+        out[4] = 0.5 * (p * e0 + r * e2 - q * e3)
+        out[5] = 0.5 * (q * e0 - r * e1 + p * e3)
+        out[6] = 0.5 * (r * e0 + q * e1 - p * e2)
+        out[7] = (e0 * e0 + e1 * e1 - e2 * e2 - e3 * e3) * u + 2.0 * (e1 * e2 - e0 * e3) * v + 2.0 * (
+            e1 * e3 + e0 * e2
+        ) * ww
+        out[8] = 2.0 * (e1 * e2 + e0 * e3) * u + (e0 * e0 - e1 * e1 + e2 * e2 - e3 * e3) * v + 2.0 * (
+            e2 * e3 - e0 * e1
+        ) * ww
+        out[9] = 2.0 * (e1 * e3 - e0 * e2) * u + 2.0 * (e2 * e3 + e0 * e1) * v + (
+            e0 * e0 - e1 * e1 - e2 * e2 + e3 * e3
+        ) * ww
+        for i in range(10, 16):
+            out[i] = 0.0
+
+    @_jit
+    def _forecast_kernel(x, S, SQ1, c1, Q2, q2s, u0, u1, dt, wm, wc, c, centre, normalize, g):
+        n = 16
+        m = SQ1.shape[0]
+        na = n + m
+        npts = 2 * na + (1 if centre else 0)
+        umid = 0.5 * (u0 + u1)
+        Xf = np.empty((npts, n))
+        xs = np.empty(n)
+        w = np.empty(6)
+        xt = np.empty(n)
+        k1 = np.empty(n)
+        k2 = np.empty(n)
+        k3 = np.empty(n)
+        k4 = np.empty(n)
+        for pt in range(npts):
+            # sigma point pt of N([x, 0], blockdiag(S S^T, SQ1 SQ1^T))
+            for i in range(n):
+                xs[i] = x[i]
+            for i in range(6):
+                w[i] = 0.0
+            if not (centre and pt == 0):
+                col = pt - (1 if centre else 0)
+                sign = 1.0
+                if col >= na:
+                    col -= na
+                    sign = -1.0
+                if col < n:
+                    for i in range(n):
+                        xs[i] += sign * c * S[i, col]
+                else:
+                    for i in range(m):
+                        w[i] = sign * c * c1 * SQ1[i, col - n]
+            # RK4 with linear input interpolation (estimation.model.rk4_step)
+            _derivative(xs, u0, w, g, k1)
+            for i in range(n):
+                xt[i] = xs[i] + 0.5 * dt * k1[i]
+            _derivative(xt, umid, w, g, k2)
+            for i in range(n):
+                xt[i] = xs[i] + 0.5 * dt * k2[i]
+            _derivative(xt, umid, w, g, k3)
+            for i in range(n):
+                xt[i] = xs[i] + dt * k3[i]
+            _derivative(xt, u1, w, g, k4)
+            for i in range(n):
+                Xf[pt, i] = xs[i] + dt / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
+            qn = np.sqrt(Xf[pt, 3] ** 2 + Xf[pt, 4] ** 2 + Xf[pt, 5] ** 2 + Xf[pt, 6] ** 2)
+            for i in range(3, 7):
+                Xf[pt, i] /= qn
+        xm = np.zeros(n)
+        for pt in range(npts):
+            for i in range(n):
+                xm[i] += wm[pt] * Xf[pt, i]
+        if normalize:
+            qn = np.sqrt(xm[3] ** 2 + xm[4] ** 2 + xm[5] ** 2 + xm[6] ** 2)
+            for i in range(3, 7):
+                xm[i] /= qn
+        P = np.zeros((n, n))
+        for pt in range(npts):
+            for i in range(n):
+                Xf[pt, i] -= xm[i]
+        for pt in range(npts):
+            for i in range(n):
+                a = wc[pt] * Xf[pt, i]
+                for j in range(i + 1):
+                    P[i, j] += a * Xf[pt, j]
+        for i in range(n):
+            for j in range(i + 1):
+                P[i, j] += 0.5 * q2s * (Q2[i, j] + Q2[j, i])
+                P[j, i] = P[i, j]
+        return xm, P
+
+    @_jit
+    def _h_kernel(X, kinds, m):
+        npts = X.shape[0]
+        Y = np.empty((npts, m))
+        for pt in range(npts):
+            o = 0
+            for kind in kinds:
+                if kind == 0:
+                    for i in range(4):
+                        Y[pt, o + i] = X[pt, 3 + i]
+                    o += 4
+                elif kind == 1:
+                    Y[pt, o] = np.sqrt(X[pt, 0] ** 2 + X[pt, 1] ** 2 + X[pt, 2] ** 2)
+                    o += 1
+                elif kind == 2:
+                    Y[pt, o] = X[pt, 7]
+                    Y[pt, o + 1] = X[pt, 8]
+                    o += 2
+                else:
+                    Y[pt, o] = -X[pt, 9]
+                    o += 1
+        return Y
+
+    @_jit
+    def _measure_kernel(x, S, kinds, m, wm, wc, c, centre):
+        n = 16
+        npts = 2 * n + (1 if centre else 0)
+        X = np.empty((npts, n))
+        for pt in range(npts):
+            for i in range(n):
+                X[pt, i] = x[i]
+            if not (centre and pt == 0):
+                col = pt - (1 if centre else 0)
+                sign = 1.0
+                if col >= n:
+                    col -= n
+                    sign = -1.0
+                for i in range(n):
+                    X[pt, i] += sign * c * S[i, col]
+        Y = _h_kernel(X, kinds, m)
+        xm = np.zeros(n)
+        ym = np.zeros(m)
+        for pt in range(npts):
+            for i in range(n):
+                xm[i] += wm[pt] * X[pt, i]
+            for i in range(m):
+                ym[i] += wm[pt] * Y[pt, i]
+        Pyy = np.zeros((m, m))
+        Pxy = np.zeros((n, m))
+        for pt in range(npts):
+            for i in range(m):
+                Y[pt, i] -= ym[i]
+            for i in range(n):
+                X[pt, i] -= xm[i]
+        for pt in range(npts):
+            for i in range(m):
+                a = wc[pt] * Y[pt, i]
+                for j in range(m):
+                    Pyy[i, j] += a * Y[pt, j]
+                for j in range(n):
+                    Pxy[j, i] += a * X[pt, j]
+        for i in range(m):
+            for j in range(i):
+                s = 0.5 * (Pyy[i, j] + Pyy[j, i])
+                Pyy[i, j] = s
+                Pyy[j, i] = s
+        return ym, Pyy, Pxy
+
+    @_jit
+    def _assimilate_kernel(x_pred, P_pred, nu, P_yy, P_xy, L, normalize):
+        """K = P_xy P_yy^-1 via the Cholesky factor L of P_yy; x = x + K nu; P = P - K P_yy K^T."""
+        n = x_pred.shape[0]
+        m = nu.shape[0]
+        # solve P_yy K^T = P_xy^T: forward then backward substitution, one column of K^T per state
+        KT = np.empty((m, n))
+        for col in range(n):
+            for i in range(m):
+                s = P_xy[col, i]
+                for k in range(i):
+                    s -= L[i, k] * KT[k, col]
+                KT[i, col] = s / L[i, i]
+            for i in range(m - 1, -1, -1):
+                s = KT[i, col]
+                for k in range(i + 1, m):
+                    s -= L[k, i] * KT[k, col]
+                KT[i, col] = s / L[i, i]
+        x = x_pred.copy()
+        for i in range(n):
+            for k in range(m):
+                x[i] += KT[k, i] * nu[k]
+        if normalize:
+            qn = np.sqrt(x[3] ** 2 + x[4] ** 2 + x[5] ** 2 + x[6] ** 2)
+            for i in range(3, 7):
+                x[i] /= qn
+        # K P_yy K^T = K P_xy^T (since K P_yy = P_xy); P = sym(P_pred - K P_xy^T)
+        A = np.empty((n, n))
+        for i in range(n):
+            for j in range(n):
+                s = 0.0
+                for k in range(m):
+                    s += KT[k, i] * P_xy[j, k]
+                A[i, j] = s
+        P = np.empty((n, n))
+        for i in range(n):
+            for j in range(i + 1):
+                s = 0.5 * (P_pred[i, j] + P_pred[j, i]) - 0.5 * (A[i, j] + A[j, i])
+                P[i, j] = s
+                P[j, i] = s
+        return x, P
+
+
+    @_jit
+    def _update_kernel(x, P, y, R, kinds, m, wm, wc, c, centre, normalize):
+        """Fused eq. (10) measurement part + eq. (11): returns x, P, nu, P_yy, ok (False: P or P_yy not PD)."""
+        n = 16
+        L = np.empty((n, n))
+        if not _cholesky(P, L):
+            return x, P, y, R, y, False
+        y_hat, P_yy, P_xy = _measure_kernel(x, L, kinds, m, wm, wc, c, centre)
+        yy = y.copy()
+        o = 0
+        for kind in kinds:  # q and -q: align the AHRS quaternion with its prediction
+            if kind == 0:
+                d = yy[o] * y_hat[o] + yy[o + 1] * y_hat[o + 1] + yy[o + 2] * y_hat[o + 2] + yy[o + 3] * y_hat[o + 3]
+                if d < 0.0:
+                    for i in range(4):
+                        yy[o + i] = -yy[o + i]
+                o += 4
+            elif kind == 2:
+                o += 2
+            else:
+                o += 1
+        for i in range(m):
+            for j in range(m):
+                P_yy[i, j] += R[i, j]
+        Ly = np.empty((m, m))
+        if not _cholesky(P_yy, Ly):
+            return x, P, y, R, y, False
+        nu = yy - y_hat  # eq. (12)
+        xn, Pn = _assimilate_kernel(x, P, nu, P_yy, P_xy, Ly, normalize)
+        return xn, Pn, nu, P_yy, y_hat, True
+
+    @_jit
+    def _forecast_P(x, P, SQ1, c1, Q2, q2s, u0, u1, dt, wm, wc, c, centre, normalize, g):
+        L = np.empty((16, 16))
+        if not _cholesky(P, L):
+            return x, P, False
+        xm, Pm = _forecast_kernel(x, L, SQ1, c1, Q2, q2s, u0, u1, dt, wm, wc, c, centre, normalize, g)
+        return xm, Pm, True
+
+
+_NO_Q1 = np.zeros((0, 0))
+
+
+def _sqrt(P: np.ndarray) -> np.ndarray:
+    L = np.empty_like(P)
+    if _cholesky(P, L):
+        return L
+    return np.ascontiguousarray(robust_sqrt(P))
+
+
+def _weights(rule: SigmaRule, n: int):
+    wm, wc, c = sigma_weights(rule, n)
+    return wm, wc, c, rule.kind == "unscented"
+
+
+class FastUKF:
+    """Compiled UKF steps with constant Q1, Q2 and sigma rule; noise scaled per step by scalars.
+
+    ``forecast(x, P, u0, u1, dt, q1_scale, q2_scale)`` propagates with input noise
+    ``q1_scale * Q1`` and additive ``q2_scale * Q2``; ``update(x, P, y, R, kinds)`` is the fused
+    measurement forecast + data assimilation (quaternion sign aligned), returning
+    ``x, P, nu, P_yy, y_hat``; ``measure`` and
+    ``assimilate`` are the two halves for the adaptive filters.  Falls back to the numpy
+    functions of :mod:`estimation.ukf` when a matrix is not positive definite.
+    """
+
+    def __init__(self, Q1, Q2, rule: SigmaRule = CUBATURE, normalize: bool = True):
+        if not _NUMBA:
+            raise RuntimeError("numba is not installed: use FilterConfig(backend='numpy')")
+        self.Q1 = None if Q1 is None or not np.any(Q1) else np.asarray(Q1, float)
+        self.SQ1 = _NO_Q1 if self.Q1 is None else np.ascontiguousarray(robust_sqrt(self.Q1))
+        self.Q2 = np.zeros((16, 16)) if Q2 is None else np.ascontiguousarray(Q2, dtype=float)
+        self.rule, self.normalize = rule, bool(normalize)
+        self.wf = _weights(rule, 16 + self.SQ1.shape[0])
+        self.wm16 = _weights(rule, 16)
+
+    def forecast(self, x, P, u0, u1, dt, q1_scale=1.0, q2_scale=1.0):
+        wm, wc, c, centre = self.wf
+        c1 = float(np.sqrt(q1_scale))
+        x_new, P_new, ok = _forecast_P(
+            x, P, self.SQ1, c1, self.Q2, float(q2_scale), u0, u1, float(dt), wm, wc, c, centre, self.normalize,
+            model.GRAVITY,
+        )
+        if ok:
+            return x_new, P_new
+        Q1 = None if self.Q1 is None else q1_scale * self.Q1
+        return ukf.forecast(x, P, u0, u1, dt, Q1, q2_scale * self.Q2, self.rule, self.normalize)
+
+    def update(self, x, P, y, R, kinds):
+        wm, wc, c, centre = self.wm16
+        m = y.shape[0]
+        x_new, P_new, nu, P_yy, y_hat, ok = _update_kernel(x, P, y, R, kinds, m, wm, wc, c, centre, self.normalize)
+        if ok:
+            return x_new, P_new, nu, P_yy, y_hat
+        y_hat, P_yy0, P_xy = self.measure(x, P, kinds)
+        yy = _align(y, y_hat, kinds)
+        x_new, P_new, nu = ukf.data_assimilation(x, P, yy, y_hat, P_yy0 + R, P_xy, self.normalize)
+        return x_new, P_new, nu, P_yy0 + R, y_hat
+
+    def measure(self, x, P, kinds):
+        """y_hat, P_yy (without R), P_xy."""
+        wm, wc, c, centre = self.wm16
+        m = int(sum(KIND_DIM[k] for k in kinds))
+        return _measure_kernel(x, _sqrt(P), kinds, m, wm, wc, c, centre)
+
+    def assimilate(self, x, P, y, y_hat, P_yy, P_xy):
+        return data_assimilation(x, P, y, y_hat, P_yy, P_xy, self.normalize)
+
+
+def _align(y, y_hat, kinds):
+    o, quat = 0, []
+    for k in kinds:
+        if k == KIND_QUATERNION:
+            quat.append(slice(o, o + 4))
+        o += KIND_DIM[k]
+    return ukf.align_quaternion_sign(y, y_hat, quat)
+
+
+def forecast(x, P, u_start, u_end, dt, Q1, Q2, rule: SigmaRule = CUBATURE, normalize: bool = True):
+    """Compiled :func:`estimation.ukf.forecast` (same arguments and result)."""
+    return FastUKF(Q1, Q2, rule, normalize).forecast(
+        np.asarray(x, float), np.asarray(P, float), np.asarray(u_start, float), np.asarray(u_end, float), dt
+    )
+
+
+def predict_measurements(x_pred, P_pred, kinds, rule: SigmaRule = CUBATURE):
+    """Compiled :func:`estimation.ukf.predict_measurements` for a tuple of kind codes."""
+    kinds = np.asarray(kinds, dtype=np.int64)
+    m = int(sum(KIND_DIM[k] for k in kinds))
+    wm, wc, c, centre = _weights(rule, 16)
+    return _measure_kernel(x_pred, _sqrt(P_pred), kinds, m, wm, wc, c, centre)
+
+
+def data_assimilation(x_pred, P_pred, y, y_hat, P_yy, P_xy, normalize: bool = True):
+    """Compiled :func:`estimation.ukf.data_assimilation` (P_yy including R)."""
+    L = np.empty_like(P_yy)
+    if not _cholesky(P_yy, L):  # not positive definite: the numpy path has the eigenvalue fallback
+        return ukf.data_assimilation(x_pred, P_pred, y, y_hat, P_yy, P_xy, normalize)
+    nu = y - y_hat  # eq. (12)
+    x, P = _assimilate_kernel(x_pred, P_pred, nu, P_yy, P_xy, L, normalize)
+    return x, P, nu

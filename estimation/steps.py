@@ -1,0 +1,76 @@
+"""The filter steps eq. (10)-(11) behind one small interface, numpy or compiled.
+
+:class:`NumpySteps` calls :mod:`estimation.ukf`; :class:`NumbaSteps` calls the kernels of
+:mod:`estimation.fastukf` (same maths, agreement to ~1e-12 is tested) and falls back to numpy
+for a measurement vector with a function outside eq. (9).  The run loop (:mod:`estimation.run`)
+holds one of them; Q1 and Q2 are fixed, each step scales them by scalars (partial steps).
+
+    forecast(x, P, u0, u1, dt, q1_scale, q2_scale) -> x, P
+    measure(x, P, vec) -> y (quaternion sign aligned), y_hat, P_yy (without R), P_xy
+    assimilate(x, P, y, y_hat, P_yy, P_xy) -> x, P, nu
+    update(x, P, vec, R) -> x, P, nu, P_yy, y_hat          (measure + assimilate)
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from estimation import fastukf, ukf
+
+
+class NumpySteps:
+    def __init__(self, Q1, Q2, rule: ukf.SigmaRule = ukf.CUBATURE, normalize: bool = True):
+        self.Q1 = None if Q1 is None or not np.any(Q1) else np.asarray(Q1, dtype=float)
+        self.Q2 = np.zeros((16, 16)) if Q2 is None else np.asarray(Q2, dtype=float)
+        self.rule, self.normalize = rule, normalize
+
+    def forecast(self, x, P, u0, u1, dt, q1_scale=1.0, q2_scale=1.0):
+        Q1 = None if self.Q1 is None else q1_scale * self.Q1
+        return ukf.forecast(x, P, u0, u1, dt, Q1, q2_scale * self.Q2, self.rule, self.normalize)
+
+    def measure(self, x, P, vec):
+        y_hat, P_yy0, P_xy = ukf.predict_measurements(x, P, vec.hs, self.rule)
+        return ukf.align_quaternion_sign(vec.y, y_hat, vec.quat_slices), y_hat, P_yy0, P_xy
+
+    def assimilate(self, x, P, y, y_hat, P_yy, P_xy):
+        return ukf.data_assimilation(x, P, y, y_hat, P_yy, P_xy, self.normalize)
+
+    def update(self, x, P, vec, R):
+        y, y_hat, P_yy0, P_xy = self.measure(x, P, vec)
+        P_yy = P_yy0 + R
+        x, P, nu = self.assimilate(x, P, y, y_hat, P_yy, P_xy)
+        return x, P, nu, P_yy, y_hat
+
+
+class NumbaSteps(NumpySteps):
+    def __init__(self, Q1, Q2, rule: ukf.SigmaRule = ukf.CUBATURE, normalize: bool = True):
+        super().__init__(Q1, Q2, rule, normalize)
+        self.fast = fastukf.FastUKF(self.Q1, self.Q2, rule, normalize)
+
+    def forecast(self, x, P, u0, u1, dt, q1_scale=1.0, q2_scale=1.0):
+        return self.fast.forecast(x, P, u0, u1, dt, q1_scale, q2_scale)
+
+    def measure(self, x, P, vec):
+        if vec.kinds is None:
+            return super().measure(x, P, vec)
+        y_hat, P_yy0, P_xy = self.fast.measure(x, P, vec.kinds)
+        return ukf.align_quaternion_sign(vec.y, y_hat, vec.quat_slices), y_hat, P_yy0, P_xy
+
+    def assimilate(self, x, P, y, y_hat, P_yy, P_xy):
+        return self.fast.assimilate(x, P, y, y_hat, P_yy, P_xy)
+
+    def update(self, x, P, vec, R):
+        if vec.kinds is None:
+            return super().update(x, P, vec, R)
+        return self.fast.update(x, P, vec.y, R, vec.kinds)
+
+
+def make_steps(backend: str, Q1, Q2, rule: ukf.SigmaRule = ukf.CUBATURE, normalize: bool = True):
+    """``backend`` = "numpy", "numba" or "auto" (numba when installed)."""
+    if backend == "auto":
+        backend = "numba" if fastukf.available() else "numpy"
+    if backend == "numba":
+        return NumbaSteps(Q1, Q2, rule, normalize)
+    if backend == "numpy":
+        return NumpySteps(Q1, Q2, rule, normalize)
+    raise ValueError(f"backend must be 'auto', 'numba' or 'numpy', got {backend!r}")
