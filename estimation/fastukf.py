@@ -18,6 +18,8 @@ falls back to :func:`estimation.ukf.robust_sqrt` (clipped eigenvalues), as the n
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from estimation import model, ukf
@@ -365,7 +367,7 @@ class FastUKF:
 
     def forecast(self, x, P, u0, u1, dt, q1_scale=1.0, q2_scale=1.0):
         wm, wc, c, centre = self.wf
-        c1 = float(np.sqrt(q1_scale))
+        c1 = math.sqrt(q1_scale)
         x_new, P_new, ok = _forecast_P(
             x, P, self.SQ1, c1, self.Q2, float(q2_scale), u0, u1, float(dt), wm, wc, c, centre, self.normalize,
             model.GRAVITY,
