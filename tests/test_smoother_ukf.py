@@ -1,0 +1,197 @@
+"""The nonlinear smoothers (two-filter eq. 15-18, unscented RTS) on model-consistent flights.
+
+Statistics: the truth of tests/smoother_flight.py obeys the filter's own discrete model,
+so a consistent smoother's horizontal-position NEES is chi^2_2 per sample.  Successive
+samples are strongly correlated (the smoothed error decorrelates over ~1.5-2 s: GPS 5 Hz,
+camera fixes 1 Hz, the dynamics in between), so the coverage and NEES tests thin the
+samples to one per THIN grid points and check that the measured autocorrelation at that
+lag is small before treating them as independent.
+"""
+
+import numpy as np
+import pytest
+from scipy.stats import binom, chi2, norm
+from smoother_flight import make_flights
+
+from estimation import measurements as ms
+from estimation import model, run, smoother
+from estimation.two_filter import attitude_error_covariance, two_filter_combine
+from estimation.urts import forecast_with_cross
+
+DURATION, N_FLIGHTS = 20.0, 3
+CAMERA_DT, CAMERA_SIGMA = 1.0, 0.2
+THIN = 100  # grid points = 2 s at 50 Hz, the decorrelation time of the smoothed error
+ELLIPSE = chi2.ppf(0.99, 2)
+
+
+def _streams(f):
+    s, sg = f.sensors, f.sigmas
+    out = [
+        ms.ahrs_stream(*s["ahrs"], sg["ahrs"]),
+        ms.tas_stream(*s["tas"], sg["tas"], wind_sigma=0.0),
+        ms.baro_stream(*s["baro"], sg["baro"]),
+        ms.gps_stream(*s["gps"], sg["gps"]),
+    ]
+    if "camera" in s:
+        out.append(ms.camera_stream(*s["camera"], np.eye(2) * sg["camera"] ** 2))
+    return out
+
+
+def _args(f):
+    return f.t, f.u, _streams(f), f.x0, f.P0, f.Q1, f.Q2
+
+
+@pytest.fixture(scope="module")
+def races():
+    flights = make_flights(range(100, 100 + N_FLIGHTS), DURATION, camera_times=np.arange(1.0, DURATION, CAMERA_DT),
+                           camera_sigma=CAMERA_SIGMA)
+    out = []
+    for f in flights:
+        args = _args(f)
+        fwd = run.run_filter(*args)
+        out.append(dict(
+            flight=f,
+            fwd=fwd,
+            tf=smoother.smooth("ukf", *args, forward=fwd),
+            lit=smoother.smooth("ukf", *args, forward=fwd, literal_paper=True),
+            urts=smoother.smooth("ukf", *args, forward=fwd, method="urts"),
+            camera_rows=np.searchsorted(fwd.time, f.sensors["camera"][0]),
+        ))
+    return out
+
+
+def _horizontal_nees(x_true, r):
+    e = x_true[:, 7:9] - r.x[:, 7:9]
+    return np.einsum("ki,ki->k", e, np.linalg.solve(r.P[:, 7:9, 7:9], e[..., None])[..., 0])
+
+
+# ---- plumbing: the smoother's own loops equal estimation.run ----------------------------------
+
+
+def test_forecast_with_cross_equals_ukf_forecast_and_its_cross_covariance_is_P_F_transpose():
+    from estimation.ukf import forecast
+
+    f = make_flights([7], 0.2)[0]
+    x, u0, u1 = f.x_true[0], f.u[0], f.u[1]
+    xp, Pp = forecast(x, f.P0, u0, u1, 0.02, f.Q1, f.Q2)
+    xc, Pc, C = forecast_with_cross(x, f.P0, u0, u1, 0.02, f.Q1, f.Q2)
+    np.testing.assert_allclose(xc, xp, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(Pc, Pp, rtol=0, atol=1e-12)
+    # for a tiny covariance the unscented cross-covariance is P F^T, F the Jacobian of the step
+    P = 1e-10 * np.eye(16)
+    _, _, C = forecast_with_cross(x, P, u0, u1, 0.02, None, None, normalize=False)
+    F = np.column_stack([(model.rk4_step(x + 1e-6 * e, u0, u1, 0.02) - model.rk4_step(x - 1e-6 * e, u0, u1, 0.02))
+                         / 2e-6 for e in np.eye(16)])
+    np.testing.assert_allclose(C, P @ F.T, rtol=0, atol=1e-6 * np.abs(P @ F.T).max())
+
+
+@pytest.mark.parametrize("variant", ["ukf", "aukf", "imm"])
+def test_backward_pass_and_fusion_equal_run_filter_backward_with_predicted(variant):
+    # the smoother steps its own copy of run_filter's grid to fuse on the fly; it must be the
+    # same backward filter, and fuse its *predicted* (default) or *filtered* (literal) estimate
+    f = make_flights([3], 3.0, camera_times=[1.01], camera_sigma=0.5)[0]
+    args = _args(f)
+    fwd = run.run_filter(*args, variant=variant)
+    sm = smoother.smooth(variant, *args, forward=fwd)
+    lit = smoother.smooth(variant, *args, forward=fwd, literal_paper=True)
+    xb0, Pb0 = sm.backward_prior
+    back = run.run_filter(f.t, f.u, args[2], xb0, Pb0, f.Q1, f.Q2, variant=variant, backward=True, store_predicted=True)
+    np.testing.assert_array_equal(sm.backward.x, back.x)
+    np.testing.assert_array_equal(sm.backward.P_pos, back.P[:, 7:10, 7:10])
+    for res, (xb, Pb) in ((sm, (back.x_pred, back.P_pred)), (lit, (back.x, back.P))):
+        x_s, P_s = two_filter_combine(fwd.x, fwd.P, xb, Pb, quat=model.QUAT)
+        np.testing.assert_allclose(res.x, x_s, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(res.P, P_s, rtol=0, atol=1e-12)
+    # the forward result handed in is untouched, and the returned forward signals are its own
+    assert np.array_equal(sm.forward.P_pos, fwd.P[:, 7:10, 7:10])
+    if variant == "imm":
+        assert sm.model_prob.shape == (fwd.time.size, 2)
+        np.testing.assert_allclose(sm.model_prob.sum(axis=1), 1.0)
+
+
+# ---- statistics on simulated flights -----------------------------------------------------------
+
+
+def test_smoothed_position_error_is_below_the_forward_filters_on_average(races):
+    for method in ("tf", "urts"):
+        err = {k: [] for k in ("fwd", "bwd", method)}
+        for r in races:
+            xt = r["flight"].x_true[:, 7:10]
+            err["fwd"].append(np.linalg.norm(r["fwd"].x[:, 7:10] - xt, axis=1).mean())
+            err["bwd"].append(np.linalg.norm(r["tf"].backward.x[:, 7:10] - xt, axis=1).mean())
+            err[method].append(np.linalg.norm(r[method].x[:, 7:10] - xt, axis=1).mean())
+        # on every flight, and on average, below both the forward and the backward filter
+        assert all(s < f for s, f in zip(err[method], err["fwd"], strict=True)), err
+        assert all(s < b for s, b in zip(err[method], err["bwd"], strict=True)), err
+
+
+def test_smoothed_covariance_is_no_larger_than_either_filters_in_psd_sense(races):
+    for r in races:
+        fwd, tf, urts = r["fwd"], r["tf"], r["urts"]
+        Pe_f = attitude_error_covariance(fwd.x, fwd.P, model.QUAT)  # 15-dof charts (quaternion norm removed)
+        for sm in (tf, urts):
+            Pe_s = attitude_error_covariance(sm.x, sm.P, model.QUAT)
+            gap = np.linalg.eigvalsh(Pe_f - Pe_s).min(axis=1) / np.linalg.eigvalsh(Pe_f).max(axis=1)
+            assert gap.min() > -1e-8  # round-off of a 16x16 float64 chain, relative to the largest variance
+        gap_b = np.linalg.eigvalsh(tf.backward.P_pos - tf.P[:, 7:10, 7:10]).min(axis=1)
+        assert gap_b.min() > -1e-10
+
+
+def test_smoothed_099_ellipses_contain_the_truth_at_a_rate_consistent_with_099(races):
+    # thinned to one sample per decorrelation time, the misses are Binomial(n, 0.01); accept
+    # unless the count is outside the two-sided 99.8 % interval of that binomial
+    for method in ("tf", "urts"):
+        misses, n, corr = 0, 0, []
+        for r in races:
+            d = _horizontal_nees(r["flight"].x_true, r[method])
+            z = (r["flight"].x_true[:, 7] - r[method].x[:, 7]) / np.sqrt(r[method].P[:, 7, 7])
+            corr.append(np.corrcoef(z[:-THIN], z[THIN:])[0, 1])
+            thinned = d[THIN // 2 :: THIN]
+            misses += int(np.sum(thinned > ELLIPSE))
+            n += thinned.size
+        assert abs(np.mean(corr)) < 0.25, corr  # the samples are effectively independent at this lag
+        lo, hi = binom.ppf(0.001, n, 0.01), binom.isf(0.001, n, 0.01)
+        assert lo <= misses <= hi, (method, misses, n)
+
+
+def test_smoothed_nees_of_thinned_samples_is_inside_its_chi2_band(races):
+    # sum of n independent chi^2_2 is chi^2_2n: two-sided 99.8 % band of the mean NEES
+    for method in ("tf", "urts"):
+        d = np.concatenate([_horizontal_nees(r["flight"].x_true, r[method])[THIN // 2 :: THIN] for r in races])
+        lo, hi = chi2.ppf([0.001, 0.999], 2 * d.size) / d.size
+        assert lo < d.mean() < hi, (method, d.mean(), lo, hi)
+
+
+def test_literal_paper_combination_is_overconfident_at_the_camera_fixes(races):
+    # forward filtered + backward filtered counts each fix twice: at a fix its covariance is
+    # smaller (and its mean pulled towards the fix, which it trusts twice).  For a fix carrying
+    # information I_k against I_o from everything else its expected NEES is (I_o + 4 I_k) /
+    # (I_o + 2 I_k) times the correct one's (up to 2).  Shown as: the correct smoother's NEES
+    # at the fixes is inside its chi^2 band (fixes 1 s apart: independent samples), and the
+    # literal one's is higher, significantly so in a paired comparison (one-sided p < 0.001).
+    nc, nl, gap = [], [], []
+    for r in races:
+        rows = r["camera_rows"]
+        nc.append(_horizontal_nees(r["flight"].x_true, r["tf"])[rows])
+        nl.append(_horizontal_nees(r["flight"].x_true, r["lit"])[rows])
+        gap.append(np.linalg.eigvalsh(r["tf"].P[rows, 7:9, 7:9] - r["lit"].P[rows, 7:9, 7:9]).min(axis=1))
+    nc, nl = np.concatenate(nc), np.concatenate(nl)
+    lo, hi = chi2.ppf([0.001, 0.999], 2 * nc.size) / nc.size
+    print(f"camera rows n={nc.size}: NEES correct {nc.mean():.2f}, literal {nl.mean():.2f}, band [{lo:.2f}, {hi:.2f}]")
+    assert np.concatenate(gap).min() > 0.0  # literal covariance strictly smaller at every fix
+    assert lo < nc.mean() < hi
+    d = nl - nc
+    assert d.mean() / (d.std(ddof=1) / np.sqrt(d.size)) > norm.isf(0.001)
+
+
+def test_every_variant_smoother_improves_on_its_forward_filter():
+    f = make_flights([21], 6.0, camera_times=np.arange(1.0, 6.0, 2.0), camera_sigma=0.5)[0]
+    args = _args(f)
+    xt = f.x_true[:, 7:10]
+    for variant in ("aukf", "imm"):
+        fwd = run.run_filter(*args, variant=variant)
+        for method in ("two_filter", "urts"):
+            sm = smoother.smooth(variant, *args, method=method, forward=fwd)
+            e_s = np.linalg.norm(sm.x[:, 7:10] - xt, axis=1).mean()
+            e_f = np.linalg.norm(fwd.x[:, 7:10] - xt, axis=1).mean()
+            assert e_s < e_f, (variant, method, e_s, e_f)
