@@ -28,6 +28,7 @@ import numpy as np
 from scipy.integrate import cumulative_trapezoid
 from scipy.interpolate import BSpline, make_interp_spline
 from scipy.ndimage import gaussian_filter1d
+from scipy.optimize import brentq
 
 from pipeline.errors import RacepathError
 from pipeline.gates import Track
@@ -60,18 +61,36 @@ class Trajectory:
         return self.spline(t, 2)
 
 
-def _bump(angle: float, length: float, ramp: float = 0.5) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Turn by ``angle`` over arc length ``length`` with a smooth curvature profile.
+def _shape(s: np.ndarray, length: float, ramp: float, dip: float) -> np.ndarray:
+    """Curvature profile / kappa_max, smooth (C1) in s.
 
-    The curvature rises as sin^2 over the first ``ramp`` fraction of the length,
-    stays at kappa_max, and falls symmetrically (ramp = 0.5: a pure sin^2 bump).
+    Without a dip: sin^2 ramps over the first and last ``ramp`` fraction and a
+    plateau.  With a dip (a 180 deg turn): ramp in, plateau, ease down to
+    (1 - dip) over the middle third, ease up, plateau, ramp out.
+    """
+    if dip > 0.0:
+        hold, ease = 0.08, 0.1  # fractions of the length at full curvature, and easing into the dip
+        knots = np.array(
+            [0.0, ramp, ramp + hold, ramp + hold + ease, 1.0 - ramp - hold - ease, 1.0 - ramp - hold, 1.0 - ramp, 1.0]
+        )
+        values = np.array([0.0, 1.0, 1.0, 1.0 - dip, 1.0 - dip, 1.0, 1.0, 0.0])
+    else:
+        knots, values = np.array([0.0, ramp, 1.0 - ramp, 1.0]), np.array([0.0, 1.0, 1.0, 0.0])
+    x = np.clip(s / length, 0.0, 1.0)
+    i = np.clip(np.searchsorted(knots, x, side="right") - 1, 0, len(knots) - 2)
+    frac = (x - knots[i]) / np.maximum(knots[i + 1] - knots[i], 1e-12)
+    return values[i] + (values[i + 1] - values[i]) * np.sin(0.5 * np.pi * frac) ** 2
+
+
+def _bump(angle: float, length: float, ramp: float = 0.5, dip: float = 0.0):
+    """Turn by ``angle`` over arc length ``length`` with the smooth curvature profile ``_shape``.
+
     Zero curvature and zero curvature rate at both ends.  Returns s, forward f(s)
     and sideways l(s) in the frame of the initial tangent.
     """
     n = max(int(length / 0.25), 400)
     s = np.linspace(0.0, length, n + 1)
-    x = np.minimum(s, length - s) / (ramp * length)  # 0 at the ends, >= 1 on the plateau
-    shape = np.where(x < 1.0, np.sin(0.5 * np.pi * np.minimum(x, 1.0)) ** 2, 1.0)
+    shape = _shape(s, length, ramp, dip)
     theta = cumulative_trapezoid(shape, s, initial=0.0)
     theta *= angle / theta[-1]
     f = cumulative_trapezoid(np.cos(theta), s, initial=0.0)
@@ -100,10 +119,10 @@ class _Turtle:
         self.points.append(self.pos + s[:, None] * self.tangent)
         self.pos = self.pos + length * self.tangent
 
-    def turn(self, angle: float, length: float, normal: np.ndarray, ramp: float) -> None:
+    def turn(self, angle: float, length: float, normal: np.ndarray, ramp: float, dip: float = 0.0) -> None:
         """Turn the tangent by ``angle`` towards ``normal`` (unit, perpendicular to it)."""
         normal = np.asarray(normal, float)
-        s, f, lat = _bump(angle, length, ramp)
+        s, f, lat = _bump(angle, length, ramp, dip)
         pts = self.pos + f[:, None] * self.tangent + lat[:, None] * normal
         idx = np.linspace(0, len(s) - 1, max(int(np.ceil(length / SPACING)), 1) + 1).round().astype(int)[1:]
         self.points.append(pts[idx])
@@ -124,7 +143,7 @@ def _right_of(d: np.ndarray) -> np.ndarray:
     return np.array([-d[1], d[0], 0.0])
 
 
-TURN_RAMP = 0.3  # fraction of a high-g quarter turn spent rolling in (and out)
+TURN_RAMP = 0.15  # fraction of a high-g quarter turn spent rolling in (and out)
 PULL_RAMP = 0.35  # pull-up / pull-out of the vertical turn
 TOP_RAMP = 0.2  # the 180 deg turn at the top of the vertical turn
 
@@ -138,17 +157,31 @@ def high_g_turn(p_a, d_a, p_b, cfg: TrajectoryConfig) -> np.ndarray:
     w = abs(lateral)
     along = float(rel @ d_a)
     kappa = np.sqrt(max((cfg.turn_load * G0) ** 2 - G0**2, 1.0)) / cfg.turn_speed**2
+    turtle = _Turtle(p_a, d_a)
+    # one 180 deg turn whose curvature dips in the middle just enough to span w at kappa_max:
+    # lateral * kappa_max = pi * g_hat(dip) / mean_shape(dip), independent of the length
+    def span(dip):
+        s = np.linspace(0.0, 1.0, 4001)
+        _, _, lat = _bump(np.pi, 1.0, TURN_RAMP, dip)
+        return np.pi * lat[-1] / np.mean(_shape(s, 1.0, TURN_RAMP, dip))
+
+    need = w * kappa
+    if need <= span(0.9):
+        dip = 0.0 if need <= span(0.0) else brentq(lambda d: span(d) - need, 0.0, 0.9, xtol=1e-6)
+        _, _, lat = _bump(np.pi, 1.0, TURN_RAMP, dip)
+        length = w / lat[-1]  # too narrow for the design load even without a dip: tighter turn
+        d1 = MARGIN + max(0.0, along)
+        turtle.straight(d1)
+        turtle.turn(np.pi, length, side, TURN_RAMP, dip)
+        turtle.straight(d1 - along)
+        return _close(turtle, p_a, p_b)
+    # wider than one turn can span at the design load: two quarter turns and a straight
     length = _peak_curvature_length(np.pi / 2, kappa, TURN_RAMP)
     _, f, lat = _bump(np.pi / 2, length, TURN_RAMP)
     straight = w - f[-1] - lat[-1]
-    if straight < 0.0:  # too narrow for the design load: tighten the turns
-        length *= w / (f[-1] + lat[-1])
-        _, f, lat = _bump(np.pi / 2, length, TURN_RAMP)
-        straight = 0.0
     # forward balance: d1 + f - lat - d2 = along
     d1 = MARGIN + max(0.0, along - (f[-1] - lat[-1]))
     d2 = d1 + f[-1] - lat[-1] - along
-    turtle = _Turtle(p_a, d_a)
     turtle.straight(d1)
     turtle.turn(np.pi / 2, length, side, TURN_RAMP)
     turtle.straight(straight)
@@ -198,18 +231,33 @@ def vertical_turn(p_a, d_a, p_b, cfg: TrajectoryConfig) -> np.ndarray:
     return _close(turtle, p_a, p_b)
 
 
+def _hermite_basis(degree: int) -> np.ndarray:
+    """Coefficients (4, degree + 1) of the Hermite basis [p0, p1, m0, m1] of odd ``degree``:
+    value and first derivative given at u = 0 and 1, derivatives 2..(degree - 1) / 2 zero."""
+    n = degree + 1
+    rows = []
+    for u in (0.0, 1.0):
+        for d in range((degree + 1) // 2):
+            rows.append([np.prod(range(k - d + 1, k + 1)) * u ** (k - d) if k >= d else 0.0 for k in range(n)])
+    a = np.array(rows)  # rows: (u0, d0), (u0, d1), ..., (u1, d0), (u1, d1), ...
+    half = n // 2
+    rhs = np.zeros((n, 4))
+    rhs[0, 0] = rhs[half, 1] = rhs[1, 2] = rhs[half + 1, 3] = 1.0
+    return np.linalg.solve(a, rhs).T
+
+
+CONNECTOR_BASIS = _hermite_basis(7)  # zero curvature and zero curvature rate at both gates
+
+
 def connector(p_a, d_a, p_b, d_b) -> np.ndarray:
-    """Points of an ordinary gate-to-gate leg: a quintic Hermite curve from p_a (tangent d_a)
-    to p_b (tangent d_b) with zero second derivative at both ends (curvature-continuous
-    with the straight gate leads), resampled every ~SPACING m of arc length."""
+    """Points of an ordinary gate-to-gate leg: a degree-7 Hermite curve from p_a (tangent d_a)
+    to p_b (tangent d_b) with zero second and third derivatives at both ends (curvature and
+    roll rate continuous with the straight gate crossings), resampled every ~SPACING m."""
     chord = float(np.linalg.norm(p_b - p_a))
-    m_a, m_b = chord * np.asarray(d_a), chord * np.asarray(d_b)
-    u = np.linspace(0.0, 1.0, 2001)[:, None]
-    h00 = 1 - 10 * u**3 + 15 * u**4 - 6 * u**5
-    h10 = u - 6 * u**3 + 8 * u**4 - 3 * u**5
-    h01 = 10 * u**3 - 15 * u**4 + 6 * u**5
-    h11 = -4 * u**3 + 7 * u**4 - 3 * u**5
-    curve = h00 * p_a + h10 * m_a + h01 * p_b + h11 * m_b
+    u = np.linspace(0.0, 1.0, 2001)
+    h = np.polynomial.polynomial.polyval(u, CONNECTOR_BASIS.T)  # (4, n)
+    ends = np.stack([p_a, p_b, chord * np.asarray(d_a), chord * np.asarray(d_b)])
+    curve = h.T @ ends
     s = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(curve, axis=0), axis=1))])
     n = max(int(np.ceil(s[-1] / SPACING)), 2)
     targets = np.linspace(0.0, s[-1], n + 1)[1:-1]
