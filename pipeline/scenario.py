@@ -35,7 +35,7 @@ class TrajectoryConfig:
     gate_offset: float = _num(2.5, 0.0, 5.0, "m, uniform +- spread of the crossing point along the gate line")
     speed: float = _num(90.0, 70.0, 100.0, "m/s design speed on the straights")
     turn_speed: float = _num(80.0, 70.0, 100.0, "m/s design speed in the high-g turn")
-    turn_load: float = _num(9.0, 2.0, 10.0, "g peak horizontal acceleration of a high-g turn (design)")
+    turn_load: float = _num(9.0, 2.0, 10.0, "g peak load factor of a level high-g turn (design)")
     climb_angle: float = _num(35.0, 20.0, 80.0, "deg climb/dive angle of the vertical turning maneuver")
     pull_load: float = _num(6.0, 2.0, 10.0, "g peak acceleration of the pull-up / pull-out (design)")
     climb_energy: float = _num(0.8, 0.0, 1.0, "fraction of the climb height paid in kinetic energy")
