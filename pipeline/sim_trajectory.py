@@ -143,7 +143,8 @@ def _right_of(d: np.ndarray) -> np.ndarray:
     return np.array([-d[1], d[0], 0.0])
 
 
-TURN_RAMP = 0.15  # fraction of a high-g quarter turn spent rolling in (and out)
+TURN_RAMP = 0.15  # fraction of a 180 deg high-g turn spent rolling in (and out): ~1 s
+QUARTER_RAMP = 0.45  # the same for each of two quarter turns (a shorter turn: a longer fraction)
 PULL_RAMP = 0.35  # pull-up / pull-out of the vertical turn
 TOP_RAMP = 0.2  # the 180 deg turn at the top of the vertical turn
 
@@ -176,16 +177,16 @@ def high_g_turn(p_a, d_a, p_b, cfg: TrajectoryConfig) -> np.ndarray:
         turtle.straight(d1 - along)
         return _close(turtle, p_a, p_b)
     # wider than one turn can span at the design load: two quarter turns and a straight
-    length = _peak_curvature_length(np.pi / 2, kappa, TURN_RAMP)
-    _, f, lat = _bump(np.pi / 2, length, TURN_RAMP)
+    length = _peak_curvature_length(np.pi / 2, kappa, QUARTER_RAMP)
+    _, f, lat = _bump(np.pi / 2, length, QUARTER_RAMP)
     straight = w - f[-1] - lat[-1]
     # forward balance: d1 + f - lat - d2 = along
     d1 = MARGIN + max(0.0, along - (f[-1] - lat[-1]))
     d2 = d1 + f[-1] - lat[-1] - along
     turtle.straight(d1)
-    turtle.turn(np.pi / 2, length, side, TURN_RAMP)
+    turtle.turn(np.pi / 2, length, side, QUARTER_RAMP)
     turtle.straight(straight)
-    turtle.turn(np.pi / 2, length, -d_a, TURN_RAMP)
+    turtle.turn(np.pi / 2, length, -d_a, QUARTER_RAMP)
     turtle.straight(d2)
     return _close(turtle, p_a, p_b)
 
