@@ -41,6 +41,7 @@ import rerun as rr
 import rerun.blueprint as rrb
 
 from pipeline.ellipses import horizontal_ellipses
+from pipeline.io import _UMASK
 from pipeline.results import Detections, Estimate, Series, VideoInfo
 
 COLOURS = {"blue": (40, 90, 230), "red": (220, 40, 40), "yellow": (240, 200, 30), "green": (40, 180, 60)}
@@ -289,6 +290,7 @@ class Recorder:
         if not self._closed:
             self.rec.flush()
             self.rec.disconnect()
+            os.chmod(self._tmp, 0o666 & ~_UMASK)  # mkstemp made it 0600; outputs get the usual mode
             os.replace(self._tmp, self.path)
             self._closed = True
         return self.path
