@@ -46,7 +46,7 @@ def test_unknown_heading_is_fitted_and_a_constant_scale_error_does_not_move_the_
     rng = np.random.default_rng(4)
     t_c, v, y = 2.0, 95.0, -1.5
     t = np.arange(1.3, 1.95, 1.0 / FPS)
-    beta = bearings_model(np.array([t_c, v, y, 0.08, 0.05]), t, WIDTH, None)
+    beta = bearings_model(np.array([t_c, v, y, 3.0, 0.08, 0.05]), t, WIDTH, None)
     beta += rng.normal(0.0, 1.0 / F_PX, beta.shape)
     fit = fit_passage(t, beta, WIDTH, 1.0 / F_PX)
     assert abs(fit.t_cross - t_c) < max(3.0 * fit.sigma_t, 1e-3)
@@ -63,7 +63,7 @@ def test_sigma_t_is_consistent_with_the_scatter_of_repeated_fits():
     t_c = 0.66
     z = []
     for _ in range(200):
-        beta = bearings_model(np.array([t_c, 90.0, 1.0]), t, WIDTH, np.zeros_like(t))
+        beta = bearings_model(np.array([t_c, 90.0, 1.0, -2.0]), t, WIDTH, np.zeros_like(t))
         beta += rng.normal(0.0, 1.0 / F_PX, beta.shape)
         fit = fit_passage(t, beta, WIDTH, 1.0 / F_PX, psi=np.zeros_like(t))
         z.append((fit.t_cross - t_c) / fit.sigma_t)

@@ -2,10 +2,13 @@
 
 Short and linear, one image operation per function:
 
-1. :func:`segmentation_image` - half-resolution HSV from the decoded YUV planes
-   (the chroma planes of 4:2:0 are already at half resolution; luma is area-averaged).
-2. :func:`segment_pylon_colours` - one binary mask per pylon paint (hue window,
-   minimum saturation and value: shading changes value, not hue).
+1. :func:`planes_from_yuv` - the half-resolution Y, Cb, Cr planes (the chroma planes of
+   4:2:0 are already at half resolution; luma is area-averaged).
+2. :func:`candidate_rois` - a quarter-resolution HSV scan with loosened thresholds finds
+   the regions worth a look (4x fewer pixels than the half-resolution image);
+   :func:`segment_pylon_colours` then segments each region at half resolution with the
+   strict paint thresholds (hue window, minimum saturation and value: shading changes
+   value, not hue).
 3. :func:`pylon_contours` - closing bridges stripe seams and blur fringes, then the
    outer contours of the blobs.
 4. :func:`describe_blobs` - rotated rectangle, elongation, fill, taper, border contact.
@@ -48,6 +51,7 @@ class Blob:
     touches_border: bool  # some contour point on the image edge
     side_clipped: bool  # the edge cuts the blob along its side (its bearing is biased)
     area: float  # [px^2]
+    centre_line: np.ndarray  # (k, 2) midpoints across the blob along its axis [px]: on the pylon's axis
 
 
 @dataclass(frozen=True)
@@ -56,21 +60,103 @@ class Detection:
     confidence: float  # [0, 1]
 
 
-def segmentation_image(y: np.ndarray, u: np.ndarray, v: np.ndarray, full_range: bool = False) -> np.ndarray:
-    """HSV image (h/2, w/2, 3) uint8 (OpenCV: H in 0-179 = deg/2) from 4:2:0 planes."""
-    h2, w2 = u.shape
-    y2 = cv2.resize(y, (w2, h2), interpolation=cv2.INTER_AREA)
+@dataclass(frozen=True)
+class Planes:
+    """One frame's full-resolution luma and its chroma planes (4:2:0: half resolution), uint8."""
+
+    y: np.ndarray  # (h, w)
+    cb: np.ndarray  # (h/2, w/2)
+    cr: np.ndarray
+    full_range: bool
+
+    @property
+    def shape(self) -> tuple[int, int]:
+        return self.y.shape
+
+
+def planes_from_yuv(y: np.ndarray, u: np.ndarray, v: np.ndarray, full_range: bool = False) -> Planes:
+    """Planes of a decoded 4:2:0 frame (no copy)."""
+    return Planes(y, u, v, full_range)
+
+
+def planes_from_bgr(bgr: np.ndarray) -> Planes:
+    """Planes of a BGR image (tests, images drawn with OpenCV): full-range YCbCr, chroma area-averaged."""
+    ycc = cv2.cvtColor(bgr, cv2.COLOR_BGR2YCrCb)
+    h, w = bgr.shape[:2]
+    half = cv2.resize(ycc, (w // 2, h // 2), interpolation=cv2.INTER_AREA)
+    return Planes(ycc[..., 0].copy(), half[..., 2].copy(), half[..., 1].copy(), True)
+
+
+def _hsv(y, cb, cr, full_range):
     if not full_range:
-        y2, u, v = cv2.LUT(y2, _Y_LUT), cv2.LUT(u, _C_LUT), cv2.LUT(v, _C_LUT)
-    bgr = cv2.cvtColor(cv2.merge([y2, v, u]), cv2.COLOR_YCrCb2BGR)
+        y, cb, cr = cv2.LUT(y, _Y_LUT), cv2.LUT(cb, _C_LUT), cv2.LUT(cr, _C_LUT)
+    bgr = cv2.cvtColor(cv2.merge([y, cr, cb]), cv2.COLOR_YCrCb2BGR)
     return cv2.cvtColor(bgr, cv2.COLOR_BGR2HSV)
 
 
-def segmentation_image_bgr(bgr: np.ndarray, scale: float = 0.5) -> np.ndarray:
-    """HSV at ``scale`` of a full-resolution BGR image (tests and images drawn with OpenCV)."""
-    h, w = bgr.shape[:2]
-    small = cv2.resize(bgr, (int(round(w * scale)), int(round(h * scale))), interpolation=cv2.INTER_AREA)
-    return cv2.cvtColor(small, cv2.COLOR_BGR2HSV)
+def scan_hsv(planes: Planes) -> np.ndarray:
+    """HSV (OpenCV: H in 0-179 = deg/2) at the chroma resolution: luma area-averaged to it."""
+    h2, w2 = planes.cb.shape
+    y2 = cv2.resize(planes.y, (w2, h2), interpolation=cv2.INTER_AREA)
+    return _hsv(y2, planes.cb, planes.cr, planes.full_range)
+
+
+def roi_hsv(planes: Planes, roi: tuple[int, int, int, int]) -> np.ndarray:
+    """HSV of a full-resolution region (x0, y0, x1, y1; even corners): full luma, chroma upsampled."""
+    x0, y0, x1, y1 = roi
+    y = planes.y[y0:y1, x0:x1]
+    size = (x1 - x0, y1 - y0)
+    cb = cv2.resize(planes.cb[y0 // 2 : y1 // 2, x0 // 2 : x1 // 2], size, interpolation=cv2.INTER_LINEAR)
+    cr = cv2.resize(planes.cr[y0 // 2 : y1 // 2, x0 // 2 : x1 // 2], size, interpolation=cv2.INTER_LINEAR)
+    return _hsv(y, cb, cr, planes.full_range)
+
+
+def loosened(c: ColourRange, p: DetectorParams) -> ColourRange:
+    """The scan's thresholds: a chroma pixel mixes a thin pylon with its background."""
+    return ColourRange(c.hue_lo - p.scan_hue_margin, c.hue_hi + p.scan_hue_margin,
+                       c.sat_min * p.scan_loosen, c.val_min * p.scan_loosen)
+
+
+def candidate_rois(planes: Planes, colours: list[str], p: DetectorParams) -> dict[str, list[tuple]]:
+    """Per paint, full-resolution regions (x0, y0, x1, y1) that may hold a pylon: connected
+    components of the loosened chroma-resolution mask, grown by half their size plus a margin (so
+    that the stacked segments of one pylon fall in one region), overlapping regions merged."""
+    hsv = scan_hsv(planes)
+    h, w = planes.shape
+    out = {}
+    for name in colours:
+        mask = _colour_mask(hsv, loosened(p.colours[name], p))
+        n, _, stats, _ = cv2.connectedComponentsWithStats(mask, connectivity=8)
+        st = stats[1:]
+        st = st[st[:, cv2.CC_STAT_AREA] >= p.scan_min_area]
+        if len(st) == 0:
+            out[name] = []
+            continue
+        x, y, bw, bh = (2.0 * st[:, k] for k in range(4))  # chroma -> full-resolution pixels
+        grow = 0.5 * np.maximum(bw, bh) + p.roi_margin
+        boxes = np.stack([x - grow, y - grow, x + bw + grow, y + bh + grow], axis=1)
+        boxes = 2 * np.round(np.clip(boxes, 0, [w, h, w, h]) / 2)  # even corners: whole chroma pixels
+        out[name] = _merge_boxes(boxes.astype(int))
+    return out
+
+
+def _merge_boxes(boxes: np.ndarray) -> list[tuple[int, int, int, int]]:
+    """Union of overlapping boxes, repeated until none overlap."""
+    merged = [list(b) for b in boxes]
+    changed = True
+    while changed and len(merged) > 1:
+        changed = False
+        out = []
+        for b in merged:
+            for o in out:
+                if b[0] < o[2] and o[0] < b[2] and b[1] < o[3] and o[1] < b[3]:
+                    o[0], o[1], o[2], o[3] = min(o[0], b[0]), min(o[1], b[1]), max(o[2], b[2]), max(o[3], b[3])
+                    changed = True
+                    break
+            else:
+                out.append(b)
+        merged = out
+    return [tuple(b) for b in merged if b[2] > b[0] and b[3] > b[1]]
 
 
 def _colour_mask(hsv: np.ndarray, c: ColourRange) -> np.ndarray:
@@ -79,6 +165,20 @@ def _colour_mask(hsv: np.ndarray, c: ColourRange) -> np.ndarray:
     if lo <= hi:
         return cv2.inRange(hsv, (lo, s, v), (hi, 255, 255))
     return cv2.inRange(hsv, (lo, s, v), (179, 255, 255)) | cv2.inRange(hsv, (0, s, v), (hi, 255, 255))
+
+
+def segment_roi(hsv: np.ndarray, c: ColourRange, p: DetectorParams) -> np.ndarray:
+    """Paint mask of a region with hysteresis: the strict paint pixels, plus the pixels within
+    ``p.grow_px`` of them that pass the test with a lower saturation floor (anti-aliased edges of
+    thin pylons mix the paint with the pale horizon sky).  The value floor stays: it is what keeps
+    the dark, saturated water out."""
+    strict = _colour_mask(hsv, c)
+    if p.grow_px <= 0:
+        return strict
+    loose = _colour_mask(hsv, ColourRange(c.hue_lo - p.scan_hue_margin, c.hue_hi + p.scan_hue_margin,
+                                          c.sat_min * p.grow_loosen, c.val_min))
+    k = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * p.grow_px + 1, 2 * p.grow_px + 1))
+    return strict | (loose & cv2.dilate(strict, k))
 
 
 def segment_pylon_colours(hsv: np.ndarray, colours: dict[str, ColourRange]) -> dict[str, np.ndarray]:
@@ -102,10 +202,10 @@ def describe_blob(
     pixels; None if too small.  ``area_seg`` is the painted area when the points are several contours."""
     if area_seg is None:
         area_seg = cv2.contourArea(contour.reshape(-1, 1, 2).astype(np.int32))
-    if len(contour) < 3 or max(area_seg, len(contour) / 2.0) < p.min_area_seg:
+    if len(contour) < 3 or max(area_seg, len(contour) / 2.0) < p.min_area:
         return None
-    inv = 1.0 / p.scale
-    pts = (contour.astype(float) + 0.5) * inv - 0.5  # segmentation pixel centres -> full-resolution pixels
+    inv = 1.0
+    pts = contour.astype(float)
     (cx, cy), (rw, rh), angle = cv2.minAreaRect(contour.reshape(-1, 1, 2).astype(np.float32))
     rw, rh = (rw + 1.0) * inv, (rh + 1.0) * inv  # pixel extent, not centre-to-centre
     theta = np.radians(angle)
@@ -116,7 +216,7 @@ def describe_blob(
     length, thickness = rw, rh
     if length < p.min_length:
         return None
-    centre = (np.array([cx, cy]) + 0.5) * inv - 0.5
+    centre = np.array([cx, cy])
     rel = pts - centre
     s = rel @ ax
     t = rel @ np.array([-ax[1], ax[0]])
@@ -125,6 +225,16 @@ def describe_blob(
     span = max(s_hi - s_lo, 1e-9)
     near_lo = s < s_lo + 0.3 * span
     near_hi = s > s_hi - 0.3 * span
+    bins = np.clip(((s - s_lo) / span * p.axis_samples).astype(int), 0, p.axis_samples - 1)
+    t_min = np.full(p.axis_samples, np.inf)
+    t_max = np.full(p.axis_samples, -np.inf)
+    np.minimum.at(t_min, bins, t)
+    np.maximum.at(t_max, bins, t)
+    s_mid = s_lo + (np.arange(p.axis_samples) + 0.5) / p.axis_samples * span
+    ok = _unoccluded_bins(s_mid, t_max - t_min, p.max_width_deviation)
+    mid = 0.5 * (t_min[ok] + t_max[ok])
+    perp = np.array([-ax[1], ax[0]])
+    centre_line = centre + s_mid[ok, None] * ax + mid[:, None] * perp
     w_lo = np.ptp(t[near_lo]) + inv if near_lo.any() else inv
     w_hi = np.ptp(t[near_hi]) + inv if near_hi.any() else inv
     taper = max(w_lo, w_hi) / max(min(w_lo, w_hi), 1e-9)
@@ -143,8 +253,22 @@ def describe_blob(
     x1, y1 = pts.max(axis=0) + 0.5 * inv
     return Blob(
         colour, pts, (float(x0), float(y0), float(x1), float(y1)), centre, ax, float(length), float(thickness),
-        min(fill, 1.0), float(taper), wide_end, touches, side, float(area),
+        min(fill, 1.0), float(taper), wide_end, touches, side, float(area), centre_line,
     )
+
+
+def _unoccluded_bins(s_mid: np.ndarray, width: np.ndarray, tol: float) -> np.ndarray:
+    """Axis bins whose width follows the taper: a line fit of width along the axis, twice, dropping
+    bins off by more than ``tol`` (relative).  A canopy strut or the image edge that hides part of
+    the pylon's width makes its bins narrower; their midpoints would bias the bearing."""
+    ok = np.isfinite(width)
+    for _ in range(2):
+        if ok.sum() < 3:
+            return ok
+        coef = np.polyfit(s_mid[ok], width[ok], 1)
+        model = np.polyval(coef, s_mid)
+        ok = np.isfinite(width) & (np.abs(width - model) <= tol * np.maximum(model, 1e-9))
+    return ok
 
 
 def _ramp(x, lo, hi):
@@ -174,11 +298,12 @@ def score_blob(blob: Blob, p: DetectorParams, vertical: np.ndarray | None) -> fl
     return float(conf)
 
 
-def _components(mask: np.ndarray, close_seg: int, min_area: int):
-    """Contours of one paint with their zeroth and second moments (segmentation pixels)."""
+def _components(mask: np.ndarray, close_seg: int, min_area: int, offset=(0, 0)):
+    """Contours of one paint (shifted by the region's ``offset``) with their moments and area."""
     out = []
     for c in pylon_contours(mask, close_seg):
         m = cv2.moments(c.reshape(-1, 1, 2).astype(np.int32))
+        c = c + np.asarray(offset)
         area = m["m00"]
         if area < min_area and len(c) < 2 * min_area:
             continue
@@ -187,9 +312,9 @@ def _components(mask: np.ndarray, close_seg: int, min_area: int):
             mu = pts.mean(axis=0)
             cov = np.cov(pts.T) + np.eye(2) / 12.0 if len(pts) > 1 else np.eye(2) / 12.0
         else:
-            mu = np.array([m["m10"] / area, m["m01"] / area])
+            mu = np.array([m["m10"] / area, m["m01"] / area]) + np.asarray(offset)
             cov = np.array([[m["mu20"], m["mu11"]], [m["mu11"], m["mu02"]]]) / area + np.eye(2) / 12.0
-        out.append((c, mu, cov))
+        out.append((c, mu, cov, area))
     return out
 
 
@@ -197,10 +322,10 @@ def _merge_groups(comps, p: DetectorParams, vertical_at) -> list[list[int]]:
     """Group the painted segments of one pylon (its white rings split it into stacked blobs).
 
     Two blobs are one pylon when, along the line joining their centres, the gap between
-    them is at most ``p.max_ring_gap`` of the longer one's length, their widths across that
-    line agree within ``p.max_width_ratio``, and (attitude known) that line is within
-    ``p.max_tilt`` of the world vertical.  Half-extents come from second moments
-    (uniform blob: half-extent = sqrt(3) sigma).
+    them is at most ``p.max_ring_gap`` of the longer one's length, the two together are at
+    least ``p.min_merged_elongation`` times longer than wide (stacked, not side by side),
+    and (attitude known) that line is within ``p.max_tilt`` of the world vertical.  Half-extents
+    come from second moments (uniform blob: half-extent = sqrt(3) sigma).
     """
     n = len(comps)
     parent = list(range(n))
@@ -230,13 +355,12 @@ def _merge_groups(comps, p: DetectorParams, vertical_at) -> list[list[int]]:
 
     a_i, a_j, b_i, b_j = half(ii, u), half(jj, u), half(ii, v), half(jj, v)
     gap = dist[ii, jj] - a_i - a_j
-    ok = gap <= p.max_ring_gap * 2.0 * np.maximum(a_i, a_j) + 1.0
-    ratio = np.maximum(b_i, b_j) / np.maximum(np.minimum(b_i, b_j), 1e-9)
-    ok &= ratio <= p.max_width_ratio
-    ok &= np.minimum(b_i, b_j) <= 1.5 * np.minimum(a_i, a_j) + 1.0  # stacked, not side by side
+    ok = gap <= p.max_ring_gap * 2.0 * np.maximum(a_i, a_j) + 2.0
+    length = dist[ii, jj] + a_i + a_j  # the merged object along the joining line ...
+    ok &= length >= p.min_merged_elongation * 2.0 * np.maximum(b_i, b_j)  # ... must be long and thin: stacked
     if vertical_at is not None and ok.any():
         mid = 0.5 * (mu[ii] + mu[jj])
-        vert = vertical_at((mid + 0.5) / p.scale - 0.5)
+        vert = vertical_at(mid)
         ok &= np.abs(np.sum(u * vert, axis=1)) >= np.cos(np.radians(p.max_tilt))
     for i, j in zip(ii[ok], jj[ok], strict=True):
         parent[root(i)] = root(j)
@@ -246,37 +370,40 @@ def _merge_groups(comps, p: DetectorParams, vertical_at) -> list[list[int]]:
     return list(groups.values())
 
 
-def detect_blobs(hsv: np.ndarray, colours: list[str], p: DetectorParams, vertical_at=None) -> list[Blob]:
-    """All blobs of the requested paints (segments of one pylon merged), in full-resolution pixels."""
-    masks = segment_pylon_colours(hsv, {c: p.colours[c] for c in colours})
-    seg_size = (hsv.shape[1], hsv.shape[0])
+def detect_blobs(planes: Planes, colours: list[str], p: DetectorParams, vertical_at=None) -> list[Blob]:
+    """All blobs of the requested paints (segments of one pylon merged), in full-resolution pixels:
+    a chroma-resolution scan proposes regions, each is segmented at full resolution."""
+    size = (planes.shape[1], planes.shape[0])
     blobs = []
-    for name, mask in masks.items():
-        comps = _components(mask, p.close_seg, p.min_area_seg)
-        for group in _merge_groups(comps, p, vertical_at):
-            contour = np.concatenate([comps[k][0] for k in group]) if len(group) > 1 else comps[group[0]][0]
-            area = sum(cv2.contourArea(comps[k][0].reshape(-1, 1, 2).astype(np.int32)) for k in group)
-            blob = describe_blob(name, contour, seg_size, p, area)
-            if blob is not None:
-                blobs.append(blob)
+    for name, rois in candidate_rois(planes, colours, p).items():
+        for roi in rois:
+            mask = segment_roi(roi_hsv(planes, roi), p.colours[name], p)
+            close = 2 * int(round(0.5 * p.close_fraction * max(roi[2] - roi[0], roi[3] - roi[1]))) + 1
+            comps = _components(mask, min(close, p.max_close_px), p.min_area, roi[:2])
+            for group in _merge_groups(comps, p, vertical_at):
+                contour = np.concatenate([comps[k][0] for k in group]) if len(group) > 1 else comps[group[0]][0]
+                area = sum(comps[k][3] for k in group)
+                blob = describe_blob(name, contour, size, p, area)
+                if blob is not None:
+                    blobs.append(blob)
     return blobs
 
 
 def detect_pylons(
-    hsv: np.ndarray, colours: list[str], p: DetectorParams, vertical_at=None, min_confidence: float = 0.3
+    planes: Planes, colours: list[str], p: DetectorParams, vertical_at=None, min_confidence: float = 0.3
 ) -> list[Detection]:
     """Pylon detections of one frame.
 
     ``vertical_at(points (n, 2)) -> (n, 2)`` gives the image direction of the world vertical at
     pixels (from camera model and attitude, vision.geometry), or None when the attitude is unknown.
     """
-    blobs = detect_blobs(hsv, colours, p, vertical_at)
+    blobs = detect_blobs(planes, colours, p, vertical_at)
     if not blobs:
         return []
     verticals = vertical_at(np.array([b.centre for b in blobs])) if vertical_at is not None else [None] * len(blobs)
     out = []
     for blob, vert in zip(blobs, verticals, strict=True):
         conf = score_blob(blob, p, vert)
-        if conf >= min_confidence:
+        if conf >= p.min_confidence:
             out.append(Detection(blob, conf))
     return out

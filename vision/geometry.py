@@ -19,8 +19,6 @@ import numpy as np
 
 from vision.detect import Blob
 
-MAX_POINTS = 400  # contour points used per blob for its bearing (more add nothing: they are edge pixels)
-
 
 def rotation_from_euler(roll: float, pitch: float, yaw: float) -> np.ndarray:
     """R_B^NED of aerospace Euler angles (z-y-x, Beard & McLain) [rad]."""
@@ -76,23 +74,34 @@ class PylonBearing:
         return height / max(self.tan_top - self.tan_base, 1e-9)
 
 
-def pylon_bearing(blob: Blob, view: View) -> PylonBearing:
-    pts = blob.points
-    if len(pts) > MAX_POINTS:
-        pts = pts[np.linspace(0, len(pts) - 1, MAX_POINTS).astype(int)]
-    rays, ok = view.rays(pts)
-    if not ok.any():
-        return PylonBearing(np.nan, np.nan, np.nan, False, False)
-    rays = rays[ok]
-    az = np.arctan2(rays[:, 1], rays[:, 0])
-    ref = az[0]
-    rel = np.angle(np.exp(1j * (az - ref)))  # unwrap about one point: a pylon spans far less than pi
-    azimuth = float(np.angle(np.exp(1j * (ref + rel.mean()))))
-    tan_el = -rays[:, 2] / np.hypot(rays[:, 0], rays[:, 1])
-    return PylonBearing(
-        azimuth, float(tan_el.max()), float(tan_el.min()), not blob.touches_border,
-        (not blob.side_clipped) and bool(ok.all()),
-    )
+def pylon_bearings(blobs: list[Blob], view: View) -> list[PylonBearing]:
+    """Bearings of many blobs with one back-projection of all their centre-line points.
+
+    The azimuth is the mean over the blob's centre line (points on the pylon's axis, which the lens
+    may curve); the elevations of its ends give the angular height."""
+    if not blobs:
+        return []
+    counts = [len(b.centre_line) for b in blobs]
+    rays, ok = view.rays(np.concatenate([b.centre_line for b in blobs]))
+    az_all = np.arctan2(rays[:, 1], rays[:, 0])
+    tan_all = -rays[:, 2] / np.hypot(rays[:, 0], rays[:, 1])
+    out = []
+    start = 0
+    for blob, n in zip(blobs, counts, strict=True):
+        sl = slice(start, start + n)
+        start += n
+        good = ok[sl]
+        if not good.any():
+            out.append(PylonBearing(np.nan, np.nan, np.nan, False, False))
+            continue
+        az, tan_el = az_all[sl][good], tan_all[sl][good]
+        rel = np.angle(np.exp(1j * (az - az[0])))  # unwrap about one point: a pylon spans far less than pi
+        azimuth = float(np.angle(np.exp(1j * (az[0] + rel.mean()))))
+        out.append(
+            PylonBearing(azimuth, float(tan_el.max()), float(tan_el.min()), not blob.touches_border,
+                         (not blob.side_clipped) and bool(good.all()))
+        )
+    return out
 
 
 def estimate_roll(blobs: list[Blob], camera, prior: float | None = None, window: float = np.radians(45.0)) -> float:

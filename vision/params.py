@@ -3,16 +3,24 @@
 The values follow from colour physics and the geometry of the course, not from a fit
 to the test fixtures:
 
-* Paint hues: a saturated red pylon sits at hue 0 deg, a blue one near 220-230 deg.
-  Shading (sun/shadow) changes value and, a little, saturation, never hue, which is
-  why segmentation is done in HSV.  The hue windows are +-20 deg around each paint,
-  wider than the hue shift of H.264 4:2:0 chroma at edges and of JPEG-like noise,
-  narrower than the gap to the next paint (orange roofs ~ 20-30 deg, sky/water blue
-  are desaturated: haze mixes them with white).
-* Size: a pylon of height H = 25 m and base diameter ~ 2.5-4 m is 6-10 times taller
-  than wide; a 20 px tall pylon is 2-3 px wide at full resolution and 1-2 px at the
-  half resolution where segmentation runs, so nothing smaller than 2 px of area can be
-  told from noise.
+* Paint: under white light the hue and saturation of a surface do not change with its
+  illumination, only its value does.  The RBAR paints (vision.scene.PAINT) have hue
+  216 deg / 0 deg and saturation 1 - min/max = 0.92 (blue) / 0.88 (red) when sunlit;
+  the side in shadow is lit by the blue sky and drops to ~ 0.72.  The background near
+  blue is the sky (Rayleigh blue: hue 208-214 deg, saturation <= 0.7 even high up, and
+  bright: value >= 0.6 where it is that saturated) and the water (hue 200-204 deg,
+  saturation 0.85, but dark: value <= 0.32).  Hence blue = hue 206-232 deg (~ +-10 deg
+  about the paint, minus the water side), saturation >= 0.70 and value >= 0.36 (above
+  the water, below the shaded side of a pylon).  Red has no natural neighbour over the
+  water; its floors are lower.  Measured on the renderer's id buffer (pixels painted by
+  a pylon vs all others over 24 views in all directions, 640x360): 92 % of the blue
+  paint pixels pass (the rest: anti-aliased edges), 72 background pixels in 780 000 do
+  (isolated wave glints, removed by the minimum blob area); red: 99.7 % and none.
+* Size: a pylon of height H = 25 m tapers from 5 m at the base to 1 m at the top
+  (RBAR air gate); its painted part (6-92 % of the height, between the dark skirt and
+  the white top) is ~ 4.5 times taller than its widest part.  A 20 px tall pylon is
+  4 px wide at the base at full resolution, 2 px at the half resolution where
+  segmentation runs, ~ 10-20 px of area: blobs under 3 px are noise (wave glints).
 * Range consistency: two pylons at horizontal distances d1, d2 and azimuth
   separation dbeta are a gate only if the law of cosines gives a width within the
   track's widths (RBAR gates are 12-15 m).
@@ -35,31 +43,41 @@ class ColourRange:
 
 def _default_colours() -> dict[str, ColourRange]:
     return {
-        "red": ColourRange(340.0, 20.0, 0.45, 0.25),
-        "blue": ColourRange(200.0, 250.0, 0.50, 0.20),
+        "red": ColourRange(346.0, 14.0, 0.60, 0.30),
+        "blue": ColourRange(206.0, 232.0, 0.70, 0.36),
     }
 
 
 @dataclass(frozen=True)
 class DetectorParams:
-    """Pylon detector parameters (units in the comments).
+    """Pylon detector parameters (units in the comments; pixels are full-resolution pixels).
 
-    Segmentation runs on a half-resolution image (``scale`` = 0.5), which is where
-    the 4:2:0 chroma of H.264 lives anyway; lengths in pixels below are full-resolution
-    pixels unless named ``*_seg``.
+    A scan at the chroma resolution of 4:2:0 (half the image in each direction: where H.264
+    keeps colour) with loosened thresholds proposes regions; each region is segmented at
+    full resolution (full luma, chroma upsampled) with the paint's thresholds.
     """
 
     colours: dict[str, ColourRange] = field(default_factory=_default_colours)
-    scale: float = 0.5  # segmentation image / full image (chroma resolution of 4:2:0)
-    close_seg: int = 3  # [seg px] closing kernel: bridges 1-2 px gaps (stripes seams, blur edges)
-    min_area_seg: int = 3  # [seg px^2] smallest blob worth a look (a 20 px pylon covers ~ 10-20)
+    scan_loosen: float = 0.85  # scan saturation/value minima = this x the paint's (mixed pixels of thin pylons)
+    scan_hue_margin: float = 4.0  # [deg] wider hue window for the scan
+    scan_min_area: int = 1  # [chroma px] components kept by the scan (a 20 px pylon has ~ 5-10)
+    roi_margin: float = 6.0  # [px] added around each scanned component (the stacked segment beyond a ring)
+    axis_samples: int = 12  # centre-line points per blob for its bearing (the pylon's axis, curved by the lens)
+    max_width_deviation: float = 0.2  # relative width off the taper line: that part of the pylon is occluded
+    close_fraction: float = 0.04  # closing kernel / region size: bridges the white rings (6 % of the height)
+    max_close_px: int = 9  # [px] larger rings are bridged by segment merging (a closing would glue glints)
+    grow_px: int = 2  # [px] hysteresis: loosened pixels this close to strict ones join the mask
+    grow_loosen: float = 0.65  # loosened saturation = this x the paint's (a 50 % mix of paint and horizon sky)
+    min_area: int = 6  # [px] smallest blob worth a look (a 20 px pylon covers ~ 40 px; glints 1-4 px)
     min_length: float = 12.0  # [px] shortest pylon (long axis) reported
-    min_elongation: float = 2.5  # long/short axis of the blob's rotated rectangle; pylons are 6-10
-    min_fill: float = 0.45  # blob area / rotated-rectangle area; a taper cone fills ~ 0.6-0.8
-    max_ring_gap: float = 0.5  # gap between stacked paint segments / longer segment (white ring 1.5 m / 6 m)
-    max_width_ratio: float = 2.5  # width ratio of two stacked segments of one tapered pylon (base 5 m, top 1 m)
+    min_elongation: float = 2.5  # long/short side of the blob's rotated rectangle; a painted pylon is ~ 4.5
+    min_fill: float = 0.4  # blob area / rectangle area; the painted cone with its white rings fills ~ 0.56
+    max_ring_gap: float = 0.75  # gap between stacked paint segments / longer segment (white ring 1.5 m / 6 m,
+    #                             x 3 margin: second-moment lengths under-estimate tapered segments)
+    min_merged_elongation: float = 2.0  # two stacked segments of a pylon: ~ 13 m long, <= 4.8 m wide
     max_tilt: float = 25.0  # [deg] axis vs the image projection of the world vertical (attitude known)
     max_pair_tilt: float = 20.0  # [deg] axis difference of the two pylons of a gate (attitude unknown)
+    min_confidence: float = 0.3  # detections below are dropped (score_blob: elongation, fill, tilt)
     border_px: float = 1.5  # [px] a contour point this close to the image edge is "on the border"
     side_clip_margin: float = 0.12  # fraction of the axis at each end where border contact is an end cut
     pylon_height: float = 25.0  # [m] default pylon height when the course gives none

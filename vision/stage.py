@@ -14,8 +14,8 @@ import numpy as np
 from vision.associate import AssociationParams, Candidate, associate
 from vision.course import Course
 from vision.decode import DecodeStats, iter_frames
-from vision.detect import Detection, detect_blobs, score_blob, segmentation_image
-from vision.geometry import View, estimate_roll, pylon_bearing, rotation_from_euler
+from vision.detect import Detection, Planes, detect_blobs, planes_from_yuv, score_blob
+from vision.geometry import View, estimate_roll, pylon_bearings, rotation_from_euler
 from vision.params import DetectorParams, TimingParams, TrackerParams
 from vision.passages import PassageWindow, fit_window, is_passage, passage_window
 from vision.timing import PassageFit, lever_arm_correction
@@ -110,11 +110,11 @@ class VisionResult:
 
 
 def frame_observations(
-    hsv, colours, camera, attitude_rpy, t_frame, frame, p: DetectorParams, prior_roll
+    planes: Planes, colours, camera, attitude_rpy, t_frame, frame, p: DetectorParams, prior_roll
 ) -> tuple[list[Detection], list[PylonObs], float | None]:
     """Detections and their level-frame bearings in one frame.  Returns also the roll used."""
     view = View.from_attitude(camera, *attitude_rpy) if attitude_rpy is not None else None
-    blobs = detect_blobs(hsv, colours, p, view.vertical_at if view is not None else None)
+    blobs = detect_blobs(planes, colours, p, view.vertical_at if view is not None else None)
     if not blobs:
         return [], [], prior_roll
     if view is not None:
@@ -124,12 +124,10 @@ def frame_observations(
         roll = estimate_roll(thin or blobs, camera, prior_roll) if (thin or blobs) else 0.0
         view = View(camera, rotation_from_euler(roll, 0.0, 0.0) @ camera.rotation)
     verticals = view.vertical_at(np.array([b.centre for b in blobs]))
+    scored = [(blob, score_blob(blob, p, vert)) for blob, vert in zip(blobs, verticals, strict=True)]
+    scored = [(blob, conf) for blob, conf in scored if conf >= p.min_confidence]
     dets, obs = [], []
-    for blob, vert in zip(blobs, verticals, strict=True):
-        conf = score_blob(blob, p, vert)
-        if conf < 0.3:
-            continue
-        b = pylon_bearing(blob, view)
+    for (blob, conf), b in zip(scored, pylon_bearings([bl for bl, _ in scored], view), strict=True):
         if not np.isfinite(b.azimuth):
             continue
         t = t_frame + camera.readout_time * (blob.centre[1] + 0.5) / camera.height  # rolling shutter row
@@ -237,10 +235,10 @@ def run_vision(
             if sized is not camera:
                 messages.append(f"camera calibration {camera.width}x{camera.height} scaled to the video's {w}x{h}")
         frame_times[fr.index] = fr.time
-        hsv = segmentation_image(fr.y, fr.u, fr.v, fr.full_range)
+        planes = planes_from_yuv(fr.y, fr.u, fr.v, fr.full_range)
         rpy = attitude.at(fr.time) if attitude is not None and attitude.covers(fr.time) else None
         dets, obs, prior_roll = frame_observations(
-            hsv, colours, sized, rpy, fr.time, fr.index, params.detector, prior_roll
+            planes, colours, sized, rpy, fr.time, fr.index, params.detector, prior_roll
         )
         with_pylons += bool(obs)
         if keep_detections:

@@ -7,17 +7,18 @@ its distance to the gate line falls linearly at constant speed,
 
     d(t) = v (t_c - t),                       (looming model)
 
-and its lateral position ``y`` within the gate is constant over the short window.
+and its lateral position within the gate drifts linearly, ``y(t) = y0 + v_l (t - t_c)``
+(a crossing at an angle to the gate normal).
 A pylon is a vertical line, so the azimuth of any of its pixels in a level frame
 (roll and pitch removed) is its bearing from the camera, whatever its height:
 
-    beta_k(t) = atan2(l_k - y, d(t)) - psi(t),    l_k = -/+ w/2
+    beta_k(t) = atan2(l_k - y(t), d(t)) - psi(t),    l_k = -/+ w/2
 
 with ``psi`` the camera heading relative to ``n``: known from the AHRS when
 telemetry is given, otherwise modelled ``psi0 + psi1 (t - t_c)``.  A weighted
 Levenberg-Marquardt fit of these bearings over the last frames before the pylons
 leave the image gives ``t_c`` (the camera crossing) with its standard deviation,
-the lateral offset ``y`` and the speed ``v``.  The fit extrapolates by one or two
+the lateral offset ``y0`` at the crossing and the speed ``v``.  The fit extrapolates by one or two
 frames only: at a passage the pylons leave the image at a range of a few metres.
 
 The separation alone, ``tan(beta_R + psi) - tan(beta_L + psi) = w / d``, starts the
@@ -46,12 +47,13 @@ class PassageFit:
 
 
 def bearings_model(params: np.ndarray, t: np.ndarray, width: float, psi: np.ndarray | None) -> np.ndarray:
-    """Predicted (beta_L, beta_R) of shape (n, 2) for params [t_c, v, y, (psi0, psi1)]."""
-    t_c, v, y = params[0], params[1], params[2]
+    """Predicted (beta_L, beta_R) of shape (n, 2) for params [t_c, v, y0, v_l, (psi0, psi1)]."""
+    t_c, v, y0, v_l = params[0], params[1], params[2], params[3]
     d = v * (t_c - t)
-    heading = psi if psi is not None else params[3] + params[4] * (t - t_c)
+    y = y0 + v_l * (t - t_c)
+    heading = psi if psi is not None else params[4] + params[5] * (t - t_c)
     lk = np.array([-0.5 * width, 0.5 * width])
-    return np.arctan2(lk[None, :] - y, d[:, None]) - heading[:, None]
+    return np.arctan2(lk[None, :] - y[:, None], d[:, None]) - heading[:, None]
 
 
 def _initial(t, beta, width, psi):
@@ -66,7 +68,7 @@ def _initial(t, beta, width, psi):
     v = float(coef[1]) if coef[1] > 1.0 else 50.0
     t_c = float(coef[0] / v) if coef[1] > 1.0 else float(t[-1] + d[-1] / v)
     y = float(np.median(-d * 0.5 * (tl + tr)))  # the midpoint bearing: tan = -y / d
-    p = [t_c, v, y]
+    p = [t_c, v, y, 0.0]
     if psi is None:
         p += [float(heading[0]), 0.0]
     return np.array(p)
@@ -83,12 +85,12 @@ def fit_passage(
     """Fit the looming model to bearings ``beta`` (n, 2) = (left, right) pylon [rad] at times ``t`` (n,).
 
     ``sigma_beta`` is the bearing noise [rad] (per frame or scalar), ``psi`` the camera heading
-    relative to the gate normal per frame [rad] when known (AHRS), else it is fitted (2 parameters).
+    relative to the gate normal per frame [rad] when known (AHRS), else it is fitted (2 more parameters).
     Raises ValueError when fewer frames than parameters or the fit does not converge to a passage.
     """
     t = np.asarray(t, dtype=float)
     beta = np.asarray(beta, dtype=float)
-    n_par = 3 if psi is not None else 5
+    n_par = 4 if psi is not None else 6
     if len(t) * 2 < n_par + 2 or len(t) < 3:
         raise ValueError(f"{len(t)} frames: too few to fit a passage")
     sb = np.broadcast_to(np.asarray(sigma_beta, dtype=float), t.shape)
@@ -101,7 +103,7 @@ def fit_passage(
     lam = 1e-3
     r = residual(p)
     cost = r @ r
-    scale = np.array([1e-3, 1e-2, 1e-2, 1e-4, 1e-3])[:n_par]
+    scale = np.array([1e-3, 1e-2, 1e-2, 1e-2, 1e-4, 1e-3])[:n_par]
     jac = None
     for _ in range(iterations):
         jac = np.stack([(residual(p + dp) - r) / dp[k] for k, dp in enumerate(np.diag(scale))], axis=1)
@@ -134,7 +136,7 @@ def fit_passage(
         speed=float(p[1]),
         lateral=float(p[2]),
         sigma_lateral=float(np.sqrt(cov[2, 2])),
-        heading=float(p[3]) if psi is None else float(np.interp(p[0], t, psi)),
+        heading=float(p[4]) if psi is None else float(np.interp(p[0], t, psi)),
         rms_residual=rms,
         n_frames=len(t),
         range_last=float(p[1] * (p[0] - t[-1])),
