@@ -76,7 +76,7 @@ class AhrsConfig:
     turn_error: tuple = _vec((3.0, 2.0, 4.0), -30.0, 30.0, "deg error the AHRS settles to in a sustained high-g turn")
     turn_threshold: float = _num(3.0, 1.0, 20.0, "g of load factor above which the AHRS error builds up")
     turn_full: float = _num(7.0, 1.0, 30.0, "g of load factor at which the error target is full")
-    time_constant: float = _num(3.0, 0.1, 60.0, "s time constant of the AHRS error build-up and recovery")
+    time_constant: float = _num(2.0, 0.1, 60.0, "s time constant of the AHRS error build-up and recovery")
 
 
 @dataclass(frozen=True)

@@ -26,7 +26,7 @@ from estimation import model
 from pipeline import io, sim_sensors
 from pipeline.errors import RacepathError
 from pipeline.gates import Track
-from pipeline.scenario import Scenario
+from pipeline.scenario import G0, Scenario
 from pipeline.sim_flight import FlightModel, Wind
 from pipeline.sim_trajectory import Trajectory, build_trajectory
 
@@ -251,6 +251,7 @@ def _meta(race: SimulatedRace) -> dict:
         "unreliable_gps": [dict(w) for w in race.windows],
         "figures": {
             "max_load_g": float(th["load"].max()),
+            "max_specific_force_g": float(np.linalg.norm(th[["A_x", "A_y", "A_z"]].to_numpy(), axis=1).max() / G0),
             "speed_min": float(speed.min()),
             "speed_max": float(speed.max()),
             "max_roll_rate_deg_s": float(np.degrees(np.abs(th["p"]).max())),
