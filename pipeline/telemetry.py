@@ -53,7 +53,7 @@ ANGLE_LIMIT = 2.0 * np.pi + 1e-6  # roll, yaw: wrapped to [-pi, pi] or [0, 2 pi)
 PITCH_LIMIT = 0.5 * np.pi + 1e-3  # Euler pitch lies in [-pi/2, pi/2]
 RATE_LIMIT = np.radians(2000.0)  # rad/s: full scale of common MEMS gyros; a race airplane rolls at ~7 rad/s
 FORCE_NORM_MIN = 0.3 * GRAVITY  # median |f| of a flight is ~1 g and more: below 0.3 g the unit is g, not m/s^2
-AZ_MEDIAN_MAX = 0.5 * GRAVITY  # specific force az ~ -g in upright flight; a positive median is a load factor sign
+AZ_MEDIAN_MAX = 0.0  # az = -g n < 0 in every upright sample; a positive median is a load factor or a z-up axis
 TAS_LIMIT = 200.0  # m/s: far above any propeller race airplane (~100 m/s): km/h or kt read as m/s
 GPS_DISTANCE_LIMIT = 200e3  # m from the track origin: farther is the wrong track, swapped lat/lon or radians
 GAP_FACTOR = 3.0  # a gap is a step longer than GAP_FACTOR median steps
@@ -212,6 +212,13 @@ def _check_plausible(src: str, frame: dict[str, np.ndarray], rows: dict[str, np.
             src, c, frame[c][imu], imu, -RATE_LIMIT, RATE_LIMIT,
             "beyond a gyro's full scale of 2000 deg/s: looks like deg/s where rad/s are expected (unit: deg/s)",
         )  # fmt: skip
+    median_az = float(np.median(frame["az"][imu]))
+    if median_az > AZ_MEDIAN_MAX:
+        raise RacepathError(
+            f"{src}: column 'az': median {median_az:.3g} is positive, but body-z specific force is about "
+            f"-9.8 m/s^2 in upright flight (FRD, z down): a load factor in g needs scale -9.80665 in the "
+            f"column map, a z-up axis scale -1"
+        )
     force = np.column_stack([frame[c][imu] for c in ("ax", "ay", "az")])
     median_norm = float(np.median(np.linalg.norm(force, axis=1)))
     if median_norm < FORCE_NORM_MIN:
@@ -219,20 +226,14 @@ def _check_plausible(src: str, frame: dict[str, np.ndarray], rows: dict[str, np.
             f"{src}: columns 'ax ay az': median |specific force| {median_norm:.3g} m/s^2 is far below 1 g = "
             f"{GRAVITY} m/s^2: looks like units of g (column map: unit: g)"
         )
-    median_az = float(np.median(frame["az"][imu]))
-    if median_az > AZ_MEDIAN_MAX:
-        raise RacepathError(
-            f"{src}: column 'az': median {median_az:.3g} m/s^2 is positive, but body-z specific force is about "
-            f"-9.8 m/s^2 in upright flight (FRD, z down): a load factor needs scale -9.80665 in the column map"
-        )
     tas = frame["tas"][rows["tas"]]
     _check_range(
         src, "tas", tas, rows["tas"], 0.0, TAS_LIMIT,
         f"a true airspeed must lie in [0, {TAS_LIMIT:g}] m/s (km/h or kt? column map: unit: km/h | kt)",
     )  # fmt: skip
     g = rows["gps"]
-    _check_range(src, "gps_lat", frame["gps_lat"][g], g, -90.0, 90.0, "a latitude in degrees")
-    _check_range(src, "gps_lon", frame["gps_lon"][g], g, -180.0, 180.0, "a longitude in degrees")
+    _check_range(src, "gps_lat", frame["gps_lat"][g], g, -90.0, 90.0, "a latitude in degrees (degE7? unit: degE7)")
+    _check_range(src, "gps_lon", frame["gps_lon"][g], g, -180.0, 180.0, "a longitude in degrees (degE7? unit: degE7)")
     for c, lo in (("gps_sats", 0.0), ("gps_hdop", 0.0)):
         if c in frame:
             _check_range(src, c, frame[c][g], g, lo, np.inf, "must not be negative")
@@ -262,7 +263,7 @@ def telemetry_from_frame(frame: pd.DataFrame, track: Track | Origin, source: str
     if len(far):
         raise RacepathError(
             f"{source}: GPS {distance[far[0]] / 1e3:.0f} km from the track origin at {describe_rows(g[far])} "
-            f"(limit {GPS_DISTANCE_LIMIT / 1e3:.0f} km): wrong track, swapped lat/lon or radians?"
+            f"(limit {GPS_DISTANCE_LIMIT / 1e3:.0f} km): wrong track (give its gates.yaml), swapped lat/lon or radians?"
         )
     gps_cols = SENSORS["gps"] + tuple(c for c in GPS_OPTIONAL if c in values)
     return Telemetry(
