@@ -57,7 +57,6 @@ from estimation.run import (
     _check_inputs,
     _interp_inputs,
     _make_batch,
-    run_filter,
 )
 from estimation.two_filter import quaternion_tangent_inverse, two_filter_combine
 from estimation.urts import urts_pass
@@ -274,84 +273,133 @@ def _good_batch(g: _Grid, r: int, skipped: dict):
 
 
 # ---------------------------------------------------------------------------------------------
-# backward pass with on-the-fly eq. (17)-(18)
+# one filter pass over the grid (either direction), with a per-row sink for the covariances
 
 
-def _backward_pass(g: _Grid, variant: str, xb0, Pb0, x_f, P_f, out_x, out_P, literal_paper: bool,
-                   mu_f=None, block: int = BLOCK):
-    """Run the backward filter over the grid and fuse it with the forward estimates as it goes.
+class _Innovations:
+    """Innovation records in arrays preallocated per stream (no per-sample Python objects)."""
 
-    Returns (FilterSignals of the backward run, smoothed model probabilities or None).
-    ``out_P`` may be ``P_f`` itself (each row is read before it is written).
+    def __init__(self, streams):
+        self.streams = {s.name: s for s in streams}
+        self.n = {s.name: 0 for s in streams}
+        self.arr = {
+            s.name: dict(time=np.empty(len(s)), index=np.empty(len(s), dtype=int), row=np.empty(len(s), dtype=int),
+                         nu=np.empty((len(s), s.dim)), S=np.empty((len(s), s.dim, s.dim)),
+                         R=np.empty((len(s), s.dim, s.dim)))
+            for s in streams
+        }
+
+    def add(self, t, r, batch, nu, S, R):
+        for name, j, sl in zip(batch.names, batch.indices, batch.slices, strict=True):
+            a, i = self.arr[name], self.n[name]
+            a["time"][i], a["index"][i], a["row"][i] = t, j, r
+            a["nu"][i], a["S"][i], a["R"][i] = nu[sl], S[sl, sl], R[sl, sl]
+            self.n[name] = i + 1
+
+    def records(self) -> dict[str, InnovationRecord]:
+        out = {}
+        for name, a in self.arr.items():
+            n = self.n[name]
+            o = np.argsort(a["time"][:n], kind="stable")
+            out[name] = InnovationRecord(**{k: v[:n][o] for k, v in a.items()})
+        return out
+
+
+class _StoreCovariance:
+    """Sink of the forward pass: keep the filtered covariance of every row (what eq. 17-18 needs)."""
+
+    wants_pred = False
+
+    def __init__(self, K: int):
+        self.P = np.empty((K, model.N_STATE, model.N_STATE))
+
+    def __call__(self, r, pred, filt):
+        self.P[r] = filt[1]
+
+    def finish(self):
+        pass
+
+
+class _Fuse:
+    """Sink of the backward pass: eq. (17)-(18) with the stored forward rows, BLOCK rows at a time.
+
+    Fuses the backward *predicted* estimate (default) or the *filtered* one (``literal_paper``).
+    ``out_P`` may be ``P_f`` itself: a block's forward rows are read before they are written.
+    """
+
+    def __init__(self, x_f, P_f, out_x, out_P, literal_paper: bool, block: int):
+        self.x_f, self.P_f, self.out_x, self.out_P = x_f, P_f, out_x, out_P
+        self.literal = literal_paper
+        self.wants_pred = not literal_paper
+        self.bx = np.empty((block, model.N_STATE))
+        self.bP = np.empty((block, model.N_STATE, model.N_STATE))
+        self.n, self.hi = 0, None  # buffer holds rows hi - 1, hi - 2, ... (arrival order)
+
+    def __call__(self, r, pred, filt):
+        if self.n == 0:
+            self.hi = r + 1
+        self.bx[self.n], self.bP[self.n] = filt if self.literal else pred
+        self.n += 1
+        if self.n == self.bx.shape[0]:
+            self.finish()
+
+    def finish(self):
+        if self.n == 0:
+            return
+        lo, hi = self.hi - self.n, self.hi
+        self.out_x[lo:hi], self.out_P[lo:hi] = two_filter_combine(
+            self.x_f[lo:hi], self.P_f[lo:hi], self.bx[: self.n][::-1], self.bP[: self.n][::-1], quat=model.QUAT
+        )
+        self.n = 0
+
+
+def _filter_pass(g: _Grid, variant: str, x0, P0, backward: bool, sink):
+    """Filter 1/2/3 over the grid, forward or backward (eq. 15-16: dt < 0, data in reverse order).
+
+    Keeps per row the filtered mean, position covariance and diagonal, the innovations and the
+    variant's signals; hands (predicted, filtered) (x, P) of each row to ``sink``, which decides
+    what of the covariances to keep.  Returns (FilterSignals, at_measurement (K,), c (K, 2) or
+    None: the IMM predicted model probabilities before the row's data).
     """
     K = g.time.shape[0]
-    engine = _ENGINES[variant](xb0, Pb0, g.cfg)
-    xb = np.empty((K, model.N_STATE))
-    Pb_pos = np.empty((K, 3, 3))
-    Pb_diag = np.empty((K, model.N_STATE))
-    prob_b = np.empty((K, 2)) if variant == "imm" else None
-    c_b = np.empty((K, 2)) if variant == "imm" else None
+    engine = _ENGINES[variant](x0, P0, g.cfg)
+    x = np.empty((K, model.N_STATE))
+    P_pos = np.empty((K, 3, 3))
+    P_diag = np.empty((K, model.N_STATE))
+    at_meas = np.zeros(K, dtype=bool)
+    prob = np.empty((K, 2)) if variant == "imm" else None
+    c = np.empty((K, 2)) if variant == "imm" else None
     skipped = {s.name: 0 for s in g.streams}
-    rec: dict[str, list] = {s.name: [] for s in g.streams}
-    buf_x = np.empty((block, model.N_STATE))
-    buf_P = np.empty((block, model.N_STATE, model.N_STATE))
-    n_buf, hi = 0, K  # buffer holds rows [hi - n_buf, hi) in reverse order of arrival
-
-    def flush():
-        lo = hi - n_buf
-        bx, bP = buf_x[:n_buf][::-1], buf_P[:n_buf][::-1]
-        out_x[lo:hi], out_P[lo:hi] = two_filter_combine(x_f[lo:hi], P_f[lo:hi], bx, bP, quat=model.QUAT)
-
+    innov = _Innovations(g.streams)
     prev = None
-    for r in range(K - 1, -1, -1):
+    for r in range(K - 1, -1, -1) if backward else range(K):
         if prev is not None:
-            engine.forecast(*g.step(prev, r))  # eq. (10) with dt < 0: the time-reversed model, eq. (15)
-        if not literal_paper:
-            buf_x[n_buf], buf_P[n_buf] = engine.state()  # backward predicted: data after t_r
-        if c_b is not None:
-            c_b[r] = engine.c
+            engine.forecast(*g.step(prev, r))  # eq. (10); backward: dt < 0, the time-reversed model (15)
+        pred = engine.state() if sink.wants_pred else None
+        if c is not None:
+            c[r] = engine.c
         batch = _good_batch(g, r, skipped)
         if batch is not None:
-            nu, S, R = engine.assimilate(g.time[r], batch)  # eq. (11) with y_{-k}, eq. (16)
-            for name, j, sl in zip(batch.names, batch.indices, batch.slices, strict=True):
-                rec[name].append((g.time[r], j, r, nu[sl], S[sl, sl], R[sl, sl]))
-        xr, Pr = engine.state()
-        if not (np.all(np.isfinite(xr)) and np.all(np.isfinite(Pr))):
-            raise FloatingPointError(f"backward {variant}: non-finite state at t = {g.time[r]:.6f} s")
-        if literal_paper:
-            buf_x[n_buf], buf_P[n_buf] = xr, Pr  # backward filtered: the paper's literal eq. (17)-(18)
-        xb[r], Pb_pos[r], Pb_diag[r] = xr, Pr[model.POS, model.POS], np.diagonal(Pr)
-        if prob_b is not None:
-            prob_b[r] = engine.mu
-        n_buf += 1
-        if n_buf == block or r == 0:
-            flush()
-            hi -= n_buf
-            n_buf = 0
+            nu, S, R = engine.assimilate(g.time[r], batch)  # eq. (11); backward: y_{-k}, eq. (16)
+            at_meas[r] = True
+            innov.add(g.time[r], r, batch, nu, S, R)
+        filt = engine.state()
+        if not (np.all(np.isfinite(filt[0])) and np.all(np.isfinite(filt[1]))):
+            raise FloatingPointError(f"{'backward ' if backward else ''}{variant}: non-finite state at t = "
+                                     f"{g.time[r]:.6f} s")
+        x[r], P_pos[r], P_diag[r] = filt[0], filt[1][model.POS, model.POS], np.diagonal(filt[1])
+        if prob is not None:
+            prob[r] = engine.mu
+        sink(r, pred if pred is not None else filt, filt)
         prev = r
-
-    innovations = {}
-    for s in g.streams:
-        lst = sorted(rec[s.name], key=lambda e: e[0])
-        m = s.dim
-        innovations[s.name] = InnovationRecord(
-            time=np.array([e[0] for e in lst], dtype=float),
-            index=np.array([e[1] for e in lst], dtype=int),
-            row=np.array([e[2] for e in lst], dtype=int),
-            nu=np.array([e[3] for e in lst], dtype=float).reshape(-1, m),
-            S=np.array([e[4] for e in lst], dtype=float).reshape(-1, m, m),
-            R=np.array([e[5] for e in lst], dtype=float).reshape(-1, m, m),
-        )
-    sig = FilterSignals(-1, xb, Pb_pos, Pb_diag, innovations, int(sum(skipped.values())), model_prob=prob_b)
+    sink.finish()
+    sig = FilterSignals(-1 if backward else 1, x, P_pos, P_diag, innov.records(), int(sum(skipped.values())),
+                        model_prob=prob)
     if variant == "aukf":
         o = np.argsort(engine.s_k_time, kind="stable")
         sig.s_k = np.asarray(engine.s_k, dtype=float)[o]
         sig.s_k_time = np.asarray(engine.s_k_time, dtype=float)[o]
-    mu_s = None
-    if variant == "imm" and mu_f is not None:
-        other = c_b if not literal_paper else prob_b
-        mu_s = smoothed_model_probabilities(mu_f, other, _stationary(g.cfg.imm_transition))
-    return sig, mu_s
+    return sig, at_meas, c
 
 
 def _stationary(Pi) -> np.ndarray:
@@ -379,6 +427,7 @@ def smooth(
     literal_paper: bool = False,
     backward_prior: tuple | BackwardPrior | None = None,
     forward: FilterResult | None = None,
+    block: int = BLOCK,
 ) -> SmootherResult:
     """Smoother i of Table 1: ``variant`` = "ukf" | "aukf" | "imm" (Filter 1/2/3), ``method`` =
     "two_filter" (paper eq. 15-18, default) | "urts" (Särkkä 2008).
@@ -391,6 +440,8 @@ def smooth(
     ``forward``: a forward :class:`FilterResult` of the same variant and data, to reuse
     (it is not modified); otherwise the forward filter is run here and its covariance
     buffer becomes the smoothed covariance (saves 2 kB per grid point).
+    ``block``: grid points fused per vectorised eq. (17)-(18) call (bounds the transient
+    memory of the two-filter pass to a few kB times ``block``).
     """
     if variant not in VARIANTS:
         raise ValueError(f"variant must be one of {VARIANTS}, got {variant!r}")
@@ -401,30 +452,34 @@ def smooth(
         t_u, u, streams, x0, cfg.P0 if P0 is None else P0, Q1, cfg.Q2 if Q2 is None else Q2
     )
     g = _build_grid(t_u, u, streams, Q1, Q2, cfg)
-    if forward is None:
-        fwd = run_filter(t_u, u, streams, x0, P0, Q1, Q2, variant=variant, config=cfg)
-        out_P = fwd.P  # reused: every row is read before the smoothed row is written
+    K = g.time.shape[0]
+    if forward is None:  # our own forward pass: keeps only what the smoother needs
+        store = _StoreCovariance(K)
+        signals, at_meas, _ = _filter_pass(g, variant, x0, P0, backward=False, sink=store)
+        x_f, P_f = signals.x, store.P
+        out_P = P_f  # reused: every row is read before the smoothed row is written
     else:
-        fwd = forward
-        if fwd.direction != 1 or fwd.variant != variant or not np.array_equal(fwd.time, g.time):
+        if forward.direction != 1 or forward.variant != variant or not np.array_equal(forward.time, g.time):
             raise ValueError("forward result does not match this variant and data (direction, variant or grid differ)")
-        out_P = np.empty_like(fwd.P)
-    signals = FilterSignals.of(fwd)
-    out_x = np.empty_like(fwd.x)
-    result = SmootherResult(method, variant, literal_paper, g.time, out_x, out_P, fwd.at_input.copy(),
-                            fwd.at_measurement.copy(), signals)
+        signals, at_meas = FilterSignals.of(forward), forward.at_measurement.copy()
+        x_f, P_f = forward.x, forward.P
+        out_P = np.empty_like(P_f)
+    out_x = np.empty_like(x_f)
+    result = SmootherResult(method, variant, literal_paper, g.time, out_x, out_P, g.at_input, at_meas, signals)
     if method == "urts":
-        urts_pass(fwd.x, fwd.P, lambda k: g.step(k, k + 1), cfg.sigma, cfg.normalize_quaternion, out_x, out_P)
+        urts_pass(x_f, P_f, lambda k: g.step(k, k + 1), cfg.sigma, cfg.normalize_quaternion, out_x, out_P)
         return result
     if isinstance(backward_prior, BackwardPrior) or backward_prior is None:
-        xb0, Pb0 = default_backward_prior(fwd.x[-1], P0, backward_prior or BackwardPrior())
+        xb0, Pb0 = default_backward_prior(x_f[-1], P0, backward_prior or BackwardPrior())
     else:
         xb0, Pb0 = (np.array(a, dtype=float) for a in backward_prior)
         if xb0.shape != (model.N_STATE,) or Pb0.shape != (model.N_STATE, model.N_STATE):
             raise ValueError("backward_prior must be (x (16,), P (16, 16))")
-    result.backward, result.model_prob = _backward_pass(
-        g, variant, xb0, Pb0, fwd.x, fwd.P, out_x, out_P, literal_paper, mu_f=signals.model_prob
-    )
+    fuse = _Fuse(x_f, P_f, out_x, out_P, literal_paper, block)
+    result.backward, _, c_b = _filter_pass(g, variant, xb0, Pb0, backward=True, sink=fuse)
+    if variant == "imm":
+        other = result.backward.model_prob if literal_paper else c_b
+        result.model_prob = smoothed_model_probabilities(signals.model_prob, other, _stationary(cfg.imm_transition))
     result.backward_prior = (xb0, Pb0)
     return result
 

@@ -104,6 +104,18 @@ def test_backward_pass_and_fusion_equal_run_filter_backward_with_predicted(varia
         np.testing.assert_allclose(res.P, P_s, rtol=0, atol=1e-12)
     # the forward result handed in is untouched, and the returned forward signals are its own
     assert np.array_equal(sm.forward.P_pos, fwd.P[:, 7:10, 7:10])
+    # the smoother's own forward pass (keeps less) is the same forward filter
+    own = smoother.smooth(variant, *args)
+    np.testing.assert_array_equal(own.forward.x, fwd.x)
+    np.testing.assert_array_equal(own.forward.P_pos, fwd.P[:, 7:10, 7:10])
+    np.testing.assert_array_equal(own.at_measurement, fwd.at_measurement)
+    for name, rec in fwd.innovations.items():
+        for key in ("time", "index", "row", "nu", "S", "R"):
+            np.testing.assert_array_equal(getattr(own.forward.innovations[name], key), getattr(rec, key))
+    np.testing.assert_allclose(own.x, sm.x, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(own.P, sm.P, rtol=0, atol=1e-12)
+    if variant == "aukf":
+        np.testing.assert_array_equal(own.forward.s_k, fwd.s_k)
     if variant == "imm":
         assert sm.model_prob.shape == (fwd.time.size, 2)
         np.testing.assert_allclose(sm.model_prob.sum(axis=1), 1.0)
