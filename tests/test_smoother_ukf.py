@@ -21,6 +21,7 @@ from estimation.urts import forecast_with_cross
 DURATION, N_FLIGHTS = 20.0, 3
 CAMERA_DT, CAMERA_SIGMA = 1.0, 0.2
 THIN = 100  # grid points = 2 s at 50 Hz, the decorrelation time of the smoothed error
+PHASE = 25  # first thinned sample at 0.5 s: halfway between camera fixes, not on them
 ELLIPSE = chi2.ppf(0.99, 2)
 
 
@@ -158,7 +159,7 @@ def test_smoothed_099_ellipses_contain_the_truth_at_a_rate_consistent_with_099(r
             d = _horizontal_nees(r["flight"].x_true, r[method])
             z = (r["flight"].x_true[:, 7] - r[method].x[:, 7]) / np.sqrt(r[method].P[:, 7, 7])
             corr.append(np.corrcoef(z[:-THIN], z[THIN:])[0, 1])
-            thinned = d[THIN // 2 :: THIN]
+            thinned = d[PHASE::THIN]
             misses += int(np.sum(thinned > ELLIPSE))
             n += thinned.size
         assert abs(np.mean(corr)) < 0.25, corr  # the samples are effectively independent at this lag
@@ -169,7 +170,7 @@ def test_smoothed_099_ellipses_contain_the_truth_at_a_rate_consistent_with_099(r
 def test_smoothed_nees_of_thinned_samples_is_inside_its_chi2_band(races):
     # sum of n independent chi^2_2 is chi^2_2n: two-sided 99.8 % band of the mean NEES
     for method in ("tf", "urts"):
-        d = np.concatenate([_horizontal_nees(r["flight"].x_true, r[method])[THIN // 2 :: THIN] for r in races])
+        d = np.concatenate([_horizontal_nees(r["flight"].x_true, r[method])[PHASE::THIN] for r in races])
         lo, hi = chi2.ppf([0.001, 0.999], 2 * d.size) / d.size
         assert lo < d.mean() < hi, (method, d.mean(), lo, hi)
 
@@ -207,3 +208,25 @@ def test_every_variant_smoother_improves_on_its_forward_filter():
             e_s = np.linalg.norm(sm.x[:, 7:10] - xt, axis=1).mean()
             e_f = np.linalg.norm(fwd.x[:, 7:10] - xt, axis=1).mean()
             assert e_s < e_f, (variant, method, e_s, e_f)
+
+
+def test_default_backward_prior_is_effectively_uninformative():
+    # widening the backward prior (x3 sigma on velocity and position, x10 bias variance) must
+    # not move the smoothed estimate by more than 0.1 sigma (a 1 % change of the NEES, far
+    # inside its chi^2 band) once the backward filter has seen 1 s of data; narrowing it to
+    # an informative prior (1 m/s, 10 m, forward P0 biases) does move it near the final time
+    f = make_flights([4], 6.0)[0]
+    args = _args(f)
+    fwd = run.run_filter(*args)
+    ref = smoother.smooth("ukf", *args, forward=fwd)
+    cols = np.r_[0:3, 7:16]  # velocity, position, biases (attitude: AHRS-dominated, see docs)
+    sd = np.sqrt(np.diagonal(ref.P, axis1=1, axis2=2))[:, cols]
+    wide = smoother.smooth("ukf", *args, forward=fwd,
+                           backward_prior=smoother.BackwardPrior(velocity=30.0, position=300.0, bias_inflation=1e3))
+    tight = smoother.smooth("ukf", *args, forward=fwd,
+                            backward_prior=smoother.BackwardPrior(velocity=1.0, position=10.0, bias_inflation=1.0))
+    last = ref.time > ref.time[-1] - 1.0
+    z_wide = np.abs(wide.x[:, cols] - ref.x[:, cols]) / sd
+    z_tight = np.abs(tight.x[:, cols] - ref.x[:, cols]) / sd
+    assert z_wide[~last].max() < 0.1, z_wide[~last].max(axis=0)
+    assert z_tight[last].max() > 0.1  # the check is sensitive to an informative prior
