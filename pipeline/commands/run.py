@@ -102,7 +102,10 @@ def main(args) -> int:
     timings["vision"] = time.perf_counter() - t
     result = runner.run_job(out, track, tel, vision, truth=truth, variants=variants, specs=specs, jobs=jobs,
                             timings=timings, notes=[f"telemetry: {args.telemetry}", f"video: {video}",
-                                                    f"video offset: {offset:+.3f} s"])
+                                                    f"video offset: {offset:+.3f} s",
+                                                    f"vision: {len(vision.fixes)} camera fixes, "
+                                                    f"{vision.stats.get('frames_decoded', 0)} frames decoded, "
+                                                    f"{vision.stats.get('frames_failed', 0)} failed"])
     print_summary(result)
     if args.spawn:
         spawn_viewer(out / "racepath.rrd")
