@@ -7,13 +7,13 @@ from types import SimpleNamespace
 import numpy as np
 import pandas as pd
 import pytest
+from est_flight import SIG_GPS, make_flight
 
 from estimation import model
 from pipeline import estimate
 from pipeline.errors import RacepathError
 from pipeline.results import VARIANT_BY_KEY, Series
 from pipeline.sensors import SensorSpecs
-from tests.est_flight import SIG_GPS, make_flight
 
 
 @pytest.fixture(scope="module")

@@ -7,11 +7,11 @@ from types import SimpleNamespace
 import numpy as np
 import pandas as pd
 import pytest
+import synthetic
 
 from estimation.model import N_STATE
 from pipeline import evaluate as ev
 from pipeline.results import VARIANT_BY_KEY, VARIANTS, Estimate
-from tests import synthetic
 
 
 def _estimate(key, t, ned, offset=(0.0, 0.0, 0.0), P=None, prob=None):

@@ -4,10 +4,10 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+import synthetic
 
 from pipeline.record import Recorder, rrd_rows
 from pipeline.results import VideoInfo
-from tests import synthetic
 
 
 @pytest.fixture(scope="module")

@@ -6,10 +6,10 @@ import re
 from types import SimpleNamespace
 
 import pandas as pd
+import synthetic
 from PIL import Image
 
 from pipeline import evaluate, report
-from tests import synthetic
 
 
 def test_report_links_every_plot_and_table_it_writes(tmp_path):

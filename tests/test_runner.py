@@ -5,10 +5,10 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 import pytest
+import synthetic
 
 from pipeline import runner
 from pipeline.results import VARIANT_BY_KEY
-from tests import synthetic
 
 FEW = [VARIANT_BY_KEY[k] for k in ("filter1", "filter3_g", "smoother3_g")]
 
