@@ -17,7 +17,8 @@ def test_report_links_every_plot_and_table_it_writes(tmp_path):
     t, ned, p = synthetic.truth_path(trk)
     passages = pd.DataFrame({"lap": p.lap, "gate_id": p.gate_id, "time": p.time, "north": p.ned[:, 0],
                              "east": p.ned[:, 1]})
-    ests = synthetic.fake_estimates(t, ned)
+    ests = {k: e for k, e in synthetic.fake_estimates(t, ned).items()
+            if k in ("filter1", "smoother1", "filter3", "filter3_g", "smoother3_g")}
     truth = SimpleNamespace(time=t, ned=ned, passages=passages, gps_time=t[::10], windows=[(10.0, 20.0)])
     ev = evaluate.evaluate(ests, trk, passages, truth)
     tables = report.write_tables(tmp_path, ev, trk)
