@@ -55,8 +55,12 @@ def _controller(x: np.ndarray, t: float, bias: np.ndarray) -> np.ndarray:
 
 
 def make_flights(seeds, duration: float = 20.0, gps_rate: float = 5.0, slow_rate: float = 10.0,
-                 camera_times=(), camera_sigma: float = 0.3) -> list[Flight]:
-    """One flight per seed, all integrated together (vectorised over flights)."""
+                 camera_times=(), camera_sigma: float = 0.3, gps_jam=None) -> list[Flight]:
+    """One flight per seed, all integrated together (vectorised over flights).
+
+    ``gps_jam = (start, end, sigma)``: GPS noise sigma [m] instead of 2 m inside [start, end) s
+    (the unreliable GPS of the paper; the filters keep assuming 2 m).
+    """
     rngs = [np.random.default_rng(s) for s in seeds]
     M = len(rngs)
     N = int(round(duration / DT)) + 1
@@ -96,12 +100,19 @@ def make_flights(seeds, duration: float = 20.0, gps_rate: float = 5.0, slow_rate
             "ahrs": (t[slow], model.quaternion_to_euler(xs[slow, 3:7]) + rng.normal(0, sig["ahrs"], (slow.size, 3))),
             "tas": (t[slow], np.linalg.norm(xs[slow, 0:3], axis=1) + rng.normal(0, sig["tas"], slow.size)),
             "baro": (t[slow], -xs[slow, 9] + rng.normal(0, sig["baro"], slow.size)),
-            "gps": (t[g], xs[g, 7:9] + rng.normal(0, sig["gps"], (g.size, 2))),
+            "gps": (t[g], xs[g, 7:9] + rng.normal(0, 1.0, (g.size, 2)) * _gps_sigma(t[g], sig["gps"], gps_jam)),
         }
         if c.size:
             sensors["camera"] = (t[c], xs[c, 7:9] + rng.normal(0, camera_sigma, (c.size, 2)))
         flights.append(Flight(t, u[:, i].copy(), xs.copy(), x0, P0, Q1, Q2, sensors, sig))
     return flights
+
+
+def _gps_sigma(t, sigma, jam):
+    out = np.full((t.size, 1), sigma)
+    if jam is not None:
+        out[(t >= jam[0]) & (t < jam[1])] = jam[2]
+    return out
 
 
 def _xi(q):

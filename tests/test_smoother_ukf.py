@@ -230,3 +230,21 @@ def test_default_backward_prior_is_effectively_uninformative():
     z_tight = np.abs(tight.x[:, cols] - ref.x[:, cols]) / sd
     assert z_wide[~last].max() < 0.1, z_wide[~last].max(axis=0)
     assert z_tight[last].max() > 0.1  # the check is sensitive to an informative prior
+
+
+def test_imm_smoother_flags_a_jammed_gps_window_and_beats_the_ukf_smoother_there():
+    # Smoother 3 of the paper: GPS noise 20 m for 4 s while the filters assume 2 m; the IMM's
+    # model 2 (GPS variances x100 = 20 m) should own the window, and the smoothed path should
+    # be far better there than the UKF smoother's, which trusts the jammed fixes
+    f = make_flights([8], 10.0, gps_jam=(3.0, 7.0, 20.0))[0]
+    args = _args(f)
+    win = (f.t >= 3.0) & (f.t < 7.0)
+    err = {}
+    for variant in ("ukf", "imm"):
+        fwd = run.run_filter(*args, variant=variant)
+        sm = smoother.smooth(variant, *args, forward=fwd)
+        err[variant] = np.linalg.norm(sm.x[win, 7:10] - f.x_true[win, 7:10], axis=1).mean()
+        if variant == "imm":
+            err["imm_forward"] = np.linalg.norm(fwd.x[win, 7:10] - f.x_true[win, 7:10], axis=1).mean()
+            assert sm.model_prob[win, 1].mean() > 0.9 and sm.model_prob[~win, 1].mean() < 0.1
+    assert err["imm"] < err["imm_forward"] and err["imm"] < 0.5 * err["ukf"], err
