@@ -47,7 +47,7 @@ from dataclasses import dataclass, fields
 import numpy as np
 
 from estimation import model
-from estimation.measurements import MeasurementStream, merge_streams
+from estimation.measurements import MeasurementStream, merge_streams, stack_measurements
 from estimation.run import (
     _ENGINES,
     VARIANTS,
@@ -56,8 +56,8 @@ from estimation.run import (
     InnovationRecord,
     _check_inputs,
     _interp_inputs,
-    _make_batch,
 )
+from estimation.steps import make_steps
 from estimation.two_filter import quaternion_tangent_inverse, two_filter_combine
 from estimation.urts import urts_pass
 
@@ -230,12 +230,19 @@ class _Grid:
     cfg: FilterConfig
 
     def step(self, prev: int, r: int):
-        """(u_start, u_end, dt, Q1s, Q2s) of the step from row prev to row r (either direction)."""
+        """(u_start, u_end, dt, q1_scale, q2_scale) of the step from row prev to row r (either direction).
+
+        As :func:`estimation.run.run_filter`: Q1 belongs to one input sample held over its
+        interval T (a sub-step dt gets Q1 T/|dt|), Q2 is per ``q2_period``.
+        """
         dt = self.time[r] - self.time[prev]
         a = min(r, prev)
-        Q1s = None if self.Q1 is None else self.Q1 / (abs(dt) / self.T_in[a])
-        Q2s = self.Q2 * (abs(dt) / self.cfg.q2_period)
-        return self.u_grid[prev], self.u_grid[r], dt, Q1s, Q2s
+        return self.u_grid[prev], self.u_grid[r], dt, self.T_in[a] / abs(dt), abs(dt) / self.cfg.q2_period
+
+    def step_noise(self, k: int):
+        """(u_start, u_end, dt, Q1s, Q2s) of the forward step k -> k+1 (for the RTS pass)."""
+        u0, u1, dt, s1, s2 = self.step(k, k + 1)
+        return u0, u1, dt, (None if self.Q1 is None else s1 * self.Q1), s2 * self.Q2
 
 
 def _build_grid(t_u, u, streams, Q1, Q2, cfg: FilterConfig) -> _Grid:
@@ -269,7 +276,7 @@ def _good_batch(g: _Grid, r: int, skipped: dict):
             good.append((s_idx, j))
         else:
             skipped[s.name] += 1
-    return _make_batch(g.streams, good, g.cfg.adaptive_stream)
+    return stack_measurements(g.streams, good, g.cfg.adaptive_stream)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -362,7 +369,8 @@ def _filter_pass(g: _Grid, variant: str, x0, P0, backward: bool, sink):
     None: the IMM predicted model probabilities before the row's data).
     """
     K = g.time.shape[0]
-    engine = _ENGINES[variant](x0, P0, g.cfg)
+    steps = make_steps(g.cfg.backend, g.Q1, g.Q2, g.cfg.sigma, g.cfg.normalize_quaternion)
+    engine = _ENGINES[variant](x0, P0, g.cfg, steps)
     x = np.empty((K, model.N_STATE))
     P_pos = np.empty((K, 3, 3))
     P_diag = np.empty((K, model.N_STATE))
@@ -467,7 +475,7 @@ def smooth(
     out_x = np.empty_like(x_f)
     result = SmootherResult(method, variant, literal_paper, g.time, out_x, out_P, g.at_input, at_meas, signals)
     if method == "urts":
-        urts_pass(x_f, P_f, lambda k: g.step(k, k + 1), cfg.sigma, cfg.normalize_quaternion, out_x, out_P)
+        urts_pass(x_f, P_f, g.step_noise, cfg.sigma, cfg.normalize_quaternion, out_x, out_P)
         return result
     if isinstance(backward_prior, BackwardPrior) or backward_prior is None:
         xb0, Pb0 = default_backward_prior(x_f[-1], P0, backward_prior or BackwardPrior())
