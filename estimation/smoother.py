@@ -239,10 +239,10 @@ class _Grid:
         a = min(r, prev)
         return self.u_grid[prev], self.u_grid[r], dt, self.T_in[a] / abs(dt), abs(dt) / self.cfg.q2_period
 
-    def step_noise(self, k: int):
-        """(u_start, u_end, dt, Q1s, Q2s) of the forward step k -> k+1 (for the RTS pass)."""
-        u0, u1, dt, s1, s2 = self.step(k, k + 1)
-        return u0, u1, dt, (None if self.Q1 is None else s1 * self.Q1), s2 * self.Q2
+    def forward_steps(self):
+        """Per forward step k -> k+1: u_start, u_end (K-1, 6), dt, q1_scale, q2_scale (K-1,)."""
+        dt = np.diff(self.time)
+        return self.u_grid[:-1], self.u_grid[1:], dt, self.T_in / dt, dt / self.cfg.q2_period
 
 
 def _build_grid(t_u, u, streams, Q1, Q2, cfg: FilterConfig) -> _Grid:
@@ -448,8 +448,8 @@ def smooth(
     ``forward``: a forward :class:`FilterResult` of the same variant and data, to reuse
     (it is not modified); otherwise the forward filter is run here and its covariance
     buffer becomes the smoothed covariance (saves 2 kB per grid point).
-    ``block``: grid points fused per vectorised eq. (17)-(18) call (bounds the transient
-    memory of the two-filter pass to a few kB times ``block``).
+    ``block``: grid points per vectorised call -- eq. (17)-(18) fusion (two-filter, ~10 kB
+    transient per point) or recomputed forecasts (URTS, at most 256, ~85 kB per point).
     """
     if variant not in VARIANTS:
         raise ValueError(f"variant must be one of {VARIANTS}, got {variant!r}")
@@ -475,7 +475,8 @@ def smooth(
     out_x = np.empty_like(x_f)
     result = SmootherResult(method, variant, literal_paper, g.time, out_x, out_P, g.at_input, at_meas, signals)
     if method == "urts":
-        urts_pass(x_f, P_f, g.step_noise, cfg.sigma, cfg.normalize_quaternion, out_x, out_P)
+        urts_pass(x_f, P_f, *g.forward_steps(), g.Q1, g.Q2, cfg.sigma, cfg.normalize_quaternion, out_x, out_P,
+                  block=min(block, 256))
         return result
     if isinstance(backward_prior, BackwardPrior) or backward_prior is None:
         xb0, Pb0 = default_backward_prior(x_f[-1], P0, backward_prior or BackwardPrior())

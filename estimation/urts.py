@@ -11,7 +11,9 @@ forward filtered estimates (x_k, P_k) at every grid point, the backward recursio
 The forecast is *recomputed* in the backward pass (same sigma rule, same augmented
 input noise Q1, same partial-step noise as the forward run), so the forward pass
 only has to keep x_k, P_k: 2.2 kB per grid point in float64, and the smoothed
-values can overwrite P_k in place.
+values can overwrite P_k in place.  The forecasts depend only on the forward
+estimates, so they are computed a block of steps at a time in one vectorised call
+(:func:`forecast_with_cross_batch`); only the matrix recursion is sequential.
 
 Quaternion: x^s_{k+1} is sign-aligned to x^-_{k+1} before the difference is formed,
 and the smoothed quaternion is renormalised.  The difference is taken in the 16
@@ -23,12 +25,11 @@ it is invertible.
 from __future__ import annotations
 
 import numpy as np
-import scipy.linalg
 
 from estimation import model
-from estimation.ukf import CUBATURE, SigmaRule, robust_sqrt, sigma_points_from_sqrt, symmetrize
+from estimation.ukf import CUBATURE, SigmaRule, robust_sqrt, sigma_points_from_sqrt, sigma_weights, symmetrize
 
-__all__ = ["forecast_with_cross", "urts_pass"]
+__all__ = ["forecast_with_cross", "forecast_with_cross_batch", "urts_pass"]
 
 
 def forecast_with_cross(x, P, u_start, u_end, dt, Q1, Q2, rule: SigmaRule = CUBATURE, normalize: bool = True):
@@ -61,12 +62,63 @@ def forecast_with_cross(x, P, u_start, u_end, dt, Q1, Q2, rule: SigmaRule = CUBA
     return x_pred, symmetrize(P_pred), C
 
 
-def urts_pass(x_f, P_f, steps, rule: SigmaRule = CUBATURE, normalize: bool = True, out_x=None, out_P=None):
+def forecast_with_cross_batch(x, P, u0, u1, dt, q1_scale, q2_scale, Q1, Q2, rule: SigmaRule = CUBATURE,
+                              normalize: bool = True):
+    """:func:`forecast_with_cross` for B independent steps at once (the RTS pass's forecasts).
+
+    x (B, 16), P (B, 16, 16), u0/u1 (B, 6), dt/q1_scale/q2_scale (B,): step b propagates
+    N(x_b, P_b) with input noise ``q1_scale_b Q1`` and additive ``q2_scale_b Q2`` (Q1 None: no
+    input noise).  All B x npts sigma points go through one RK4 call.  Returns
+    x_pred (B, 16), P_pred (B, 16, 16), C (B, 16, 16).
+    """
+    B, n = x.shape
+    try:
+        S = np.linalg.cholesky(P)
+    except np.linalg.LinAlgError:
+        S = np.stack([robust_sqrt(Pb) for Pb in P])
+    dt3 = np.asarray(dt, dtype=float)[:, None, None]
+    if Q1 is not None and np.any(Q1):
+        m = Q1.shape[0]
+        wm, wc, c = sigma_weights(rule, n + m)
+        cs = np.zeros((B, n + m, n + m))  # rows: scaled columns of blockdiag(S, sqrt(q1_scale Q1))
+        cs[:, :n, :n] = c * np.swapaxes(S, 1, 2)
+        cs[:, n:, n:] = c * np.sqrt(np.asarray(q1_scale, dtype=float))[:, None, None] * robust_sqrt(Q1).T
+        xa = np.concatenate([x, np.zeros((B, m))], axis=1)[:, None, :]
+        parts = [xa + cs, xa - cs]
+        if rule.kind == "unscented":
+            parts.insert(0, xa)
+        Xa = np.concatenate(parts, axis=1)
+        X = Xa[..., :n]
+        Xf = model.rk4_step(X, u0[:, None, :], u1[:, None, :], dt3, w1=Xa[..., n:])
+    else:
+        wm, wc, c = sigma_weights(rule, n)
+        cs = c * np.swapaxes(S, 1, 2)
+        parts = [x[:, None, :] + cs, x[:, None, :] - cs]
+        if rule.kind == "unscented":
+            parts.insert(0, x[:, None, :])
+        X = np.concatenate(parts, axis=1)
+        Xf = model.rk4_step(X, u0[:, None, :], u1[:, None, :], dt3)
+    x_pred = np.einsum("p,bpi->bi", wm, Xf)
+    if normalize:
+        x_pred[:, model.QUAT] /= np.linalg.norm(x_pred[:, model.QUAT], axis=1, keepdims=True)
+    D = Xf - x_pred[:, None, :]
+    P_pred = np.einsum("bpi,p,bpj->bij", D, wc, D)
+    if Q2 is not None:
+        P_pred = P_pred + np.asarray(q2_scale, dtype=float)[:, None, None] * Q2
+    C = np.einsum("bpi,p,bpj->bij", X - x[:, None, :], wc, D)
+    return x_pred, symmetrize(P_pred), C
+
+
+def urts_pass(x_f, P_f, u0, u1, dt, q1_scale, q2_scale, Q1, Q2, rule: SigmaRule = CUBATURE,
+              normalize: bool = True, out_x=None, out_P=None, block: int = 256):
     """Backward RTS recursion over forward filtered (x_f (K, 16), P_f (K, 16, 16)).
 
-    ``steps(k)`` returns ``(u_start, u_end, dt, Q1, Q2)`` of the forward step from grid
-    point k to k+1.  ``out_x``/``out_P`` receive the smoothed estimates (they may be
-    ``x_f``/``P_f`` themselves: the pass reads row k before writing it).  Returns them.
+    The forward step k -> k+1 had inputs ``u0[k]``, ``u1[k]`` (K-1, 6), ``dt[k]`` and noise
+    scales ``q1_scale[k]``, ``q2_scale[k]`` (K-1,) of Q1 and Q2 (as :mod:`estimation.run`).
+    The forecasts depend only on the forward estimates, so they are recomputed ``block``
+    steps at a time in one vectorised call; only the cheap recursion is sequential.
+    ``out_x``/``out_P`` receive the smoothed estimates (they may be ``x_f``/``P_f``: a block
+    is read before it is written).  Returns them.
     """
     K = x_f.shape[0]
     out_x = np.empty_like(x_f) if out_x is None else out_x
@@ -74,19 +126,24 @@ def urts_pass(x_f, P_f, steps, rule: SigmaRule = CUBATURE, normalize: bool = Tru
     xs, Ps = x_f[K - 1].copy(), P_f[K - 1].copy()
     out_x[K - 1], out_P[K - 1] = xs, Ps
     q = model.QUAT
-    for k in range(K - 2, -1, -1):
-        xk, Pk = x_f[k].copy(), P_f[k].copy()
-        u0, u1, dt, Q1, Q2 = steps(k)
-        x_pred, P_pred, C = forecast_with_cross(xk, Pk, u0, u1, dt, Q1, Q2, rule, normalize)
-        try:
-            D = scipy.linalg.cho_solve(scipy.linalg.cho_factor(P_pred), C.T, check_finite=False).T
+    hi = K - 1  # steps k in [lo, hi) still to smooth
+    while hi > 0:
+        lo = max(0, hi - block)
+        xk, Pk = x_f[lo:hi].copy(), P_f[lo:hi].copy()
+        x_pred, P_pred, C = forecast_with_cross_batch(xk, Pk, u0[lo:hi], u1[lo:hi], dt[lo:hi], q1_scale[lo:hi],
+                                                      q2_scale[lo:hi], Q1, Q2, rule, normalize)
+        try:  # smoother gains D_k = C_{k+1} (P^-_{k+1})^-1, all of the block at once
+            D = np.swapaxes(np.linalg.solve(P_pred, np.swapaxes(C, 1, 2)), 1, 2)
         except np.linalg.LinAlgError:
-            D = np.linalg.lstsq(P_pred, C.T, rcond=1e-12)[0].T
-        if float(xs[q] @ x_pred[q]) < 0.0:
-            xs[q] = -xs[q]
-        xs = xk + D @ (xs - x_pred)
-        if normalize:
-            xs[q] /= np.linalg.norm(xs[q])
-        Ps = symmetrize(Pk + D @ (Ps - P_pred) @ D.T)
-        out_x[k], out_P[k] = xs, Ps
+            D = np.stack([np.linalg.lstsq(Pp, Cb.T, rcond=1e-12)[0].T for Pp, Cb in zip(P_pred, C, strict=True)])
+        for i in range(hi - lo - 1, -1, -1):
+            if float(xs[q] @ x_pred[i, q]) < 0.0:
+                xs[q] = -xs[q]
+            xs = xk[i] + D[i] @ (xs - x_pred[i])
+            if normalize:
+                xs[q] /= np.linalg.norm(xs[q])
+            Ps = Pk[i] + D[i] @ (Ps - P_pred[i]) @ D[i].T
+            Ps = 0.5 * (Ps + Ps.T)
+            out_x[lo + i], out_P[lo + i] = xs, Ps
+        hi = lo
     return out_x, out_P

@@ -3,8 +3,8 @@
 Measured, not estimated: tracemalloc (numpy reports its buffers to it) records the peak
 traced memory of :func:`estimation.smoother.smooth` on two short flights; the slope
 (peak_2 - peak_1) / (K_2 - K_1) is the marginal cost of one grid point, all arrays and
-temporary lists included, without the fixed overhead (with the default block of 512
-grid points the two-filter fusion adds a fixed few MB).  The flight has every slow sensor
+temporary lists included, without the fixed overhead (the default blocks add a fixed
+~5 MB (two-filter fusion, 512 points) or ~20 MB (URTS forecasts, 256 steps)).  The flight has every slow sensor
 (AHRS, TAS, baro) at every IMU sample and GPS at 5 Hz, the worst case for the stored
 innovations per grid point.
 """
@@ -42,7 +42,9 @@ def _peak_and_result(f, **kw):
 @pytest.mark.parametrize("method", ["two_filter", "urts"])
 def test_smoother_memory_per_grid_point_fits_a_1h_100hz_flight_in_2gb(method):
     f1, f2 = (make_flights([1], d, slow_rate=50.0)[0] for d in (1.0, 3.0))
-    # block=16 < K: the two-filter pass's fusion buffer is then a fixed cost, out of the slope
+    # block=16 < K: the fusion / forecast block buffers are then a fixed cost, out of the slope;
+    # a first untraced-for-the-result run compiles the numba kernels (their memory is not per point)
+    _peak_and_result(f1, method=method, block=16)
     p1, c1, r1 = _peak_and_result(f1, method=method, block=16)
     p2, c2, r2 = _peak_and_result(f2, method=method, block=16)
     dK = r2.time.size - r1.time.size

@@ -16,7 +16,7 @@ from smoother_flight import make_flights
 from estimation import measurements as ms
 from estimation import model, run, smoother
 from estimation.two_filter import attitude_error_covariance, two_filter_combine
-from estimation.urts import forecast_with_cross
+from estimation.urts import forecast_with_cross, forecast_with_cross_batch
 
 DURATION, N_FLIGHTS = 20.0, 3
 CAMERA_DT, CAMERA_SIGMA = 1.0, 0.2
@@ -78,6 +78,15 @@ def test_forecast_with_cross_equals_ukf_forecast_and_its_cross_covariance_is_P_F
     xc, Pc, C = forecast_with_cross(x, f.P0, u0, u1, 0.02, f.Q1, f.Q2)
     np.testing.assert_allclose(xc, xp, rtol=0, atol=1e-12)
     np.testing.assert_allclose(Pc, Pp, rtol=0, atol=1e-12)
+    # the batched version (the RTS pass) equals it step by step, any sign of dt, any noise scale
+    B = 6
+    xb, Pb = f.x_true[:B], np.stack([f.P0 * (1 + 0.2 * i) for i in range(B)])
+    dtb, s1, s2 = 0.02 * np.where(np.arange(B) % 2, 1.0, -1.0), np.linspace(1, 3, B), np.linspace(0.5, 1, B)
+    batch = forecast_with_cross_batch(xb, Pb, f.u[:B], f.u[1 : B + 1], dtb, s1, s2, f.Q1, f.Q2)
+    for i in range(B):
+        one = forecast_with_cross(xb[i], Pb[i], f.u[i], f.u[i + 1], dtb[i], s1[i] * f.Q1, s2[i] * f.Q2)
+        for a, b in zip(batch, one, strict=True):
+            np.testing.assert_allclose(a[i], b, rtol=0, atol=1e-12)
     # for a tiny covariance the unscented cross-covariance is P F^T, F the Jacobian of the step
     P = 1e-10 * np.eye(16)
     _, _, C = forecast_with_cross(x, P, u0, u1, 0.02, None, None, normalize=False)
