@@ -16,7 +16,7 @@ from smoother_flight import make_flights
 from estimation import measurements as ms
 from estimation import model, run, smoother
 from estimation.two_filter import attitude_error_covariance, two_filter_combine
-from estimation.urts import forecast_with_cross
+from estimation.urts import forecast_with_cross, forecast_with_cross_batch
 
 DURATION, N_FLIGHTS = 20.0, 3
 CAMERA_DT, CAMERA_SIGMA = 1.0, 0.2
@@ -78,6 +78,15 @@ def test_forecast_with_cross_equals_ukf_forecast_and_its_cross_covariance_is_P_F
     xc, Pc, C = forecast_with_cross(x, f.P0, u0, u1, 0.02, f.Q1, f.Q2)
     np.testing.assert_allclose(xc, xp, rtol=0, atol=1e-12)
     np.testing.assert_allclose(Pc, Pp, rtol=0, atol=1e-12)
+    # the batched version (the RTS pass) equals it step by step, any sign of dt, any noise scale
+    B = 6
+    xb, Pb = f.x_true[:B], np.stack([f.P0 * (1 + 0.2 * i) for i in range(B)])
+    dtb, s1, s2 = 0.02 * np.where(np.arange(B) % 2, 1.0, -1.0), np.linspace(1, 3, B), np.linspace(0.5, 1, B)
+    batch = forecast_with_cross_batch(xb, Pb, f.u[:B], f.u[1 : B + 1], dtb, s1, s2, f.Q1, f.Q2)
+    for i in range(B):
+        one = forecast_with_cross(xb[i], Pb[i], f.u[i], f.u[i + 1], dtb[i], s1[i] * f.Q1, s2[i] * f.Q2)
+        for a, b in zip(batch, one, strict=True):
+            np.testing.assert_allclose(a[i], b, rtol=0, atol=1e-12)
     # for a tiny covariance the unscented cross-covariance is P F^T, F the Jacobian of the step
     P = 1e-10 * np.eye(16)
     _, _, C = forecast_with_cross(x, P, u0, u1, 0.02, None, None, normalize=False)
@@ -230,3 +239,21 @@ def test_default_backward_prior_is_effectively_uninformative():
     z_tight = np.abs(tight.x[:, cols] - ref.x[:, cols]) / sd
     assert z_wide[~last].max() < 0.1, z_wide[~last].max(axis=0)
     assert z_tight[last].max() > 0.1  # the check is sensitive to an informative prior
+
+
+def test_imm_smoother_flags_a_jammed_gps_window_and_beats_the_ukf_smoother_there():
+    # Smoother 3 of the paper: GPS noise 20 m for 4 s while the filters assume 2 m; the IMM's
+    # model 2 (GPS variances x100 = 20 m) should own the window, and the smoothed path should
+    # be far better there than the UKF smoother's, which trusts the jammed fixes
+    f = make_flights([8], 10.0, gps_jam=(3.0, 7.0, 20.0))[0]
+    args = _args(f)
+    win = (f.t >= 3.0) & (f.t < 7.0)
+    err = {}
+    for variant in ("ukf", "imm"):
+        fwd = run.run_filter(*args, variant=variant)
+        sm = smoother.smooth(variant, *args, forward=fwd)
+        err[variant] = np.linalg.norm(sm.x[win, 7:10] - f.x_true[win, 7:10], axis=1).mean()
+        if variant == "imm":
+            err["imm_forward"] = np.linalg.norm(fwd.x[win, 7:10] - f.x_true[win, 7:10], axis=1).mean()
+            assert sm.model_prob[win, 1].mean() > 0.9 and sm.model_prob[~win, 1].mean() < 0.1
+    assert err["imm"] < err["imm_forward"] and err["imm"] < 0.5 * err["ukf"], err
