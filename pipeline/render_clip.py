@@ -108,7 +108,8 @@ def frame_schedule(t_first: float, t_last: float, fps: float, start, end, video_
     if start is None:
         start = -video_offset if video_offset is not None else t_first
     end = t_last if end is None else end
-    if start < t_first - MAX_EXTRAPOLATION or end > t_last + MAX_EXTRAPOLATION:
+    lo, hi = t_first - MAX_EXTRAPOLATION, t_last + MAX_EXTRAPOLATION
+    if not (lo <= start <= hi and lo <= end <= hi):
         raise RacepathError(f"clip [{start:.3f}, {end:.3f}] s lies outside the truth [{t_first:.3f}, {t_last:.3f}] s")
     if end <= start:
         raise RacepathError(f"--end {end} must be after --start {start}")

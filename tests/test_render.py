@@ -115,20 +115,22 @@ def test_motion_blur_streak_length_is_rate_times_exposure_times_focal_length():
     cam = _pinhole()
     f = cam.K[0, 0]
     renderer = Renderer(cam, _pylons((40.0, 0.0, "blue")), env)
+    empty = Renderer(cam, Pylons.none(), env)
     position, quat = np.array([0.0, 0.0, -12.5]), _quat()
     streak = 8.0  # px at the image centre
     yaw_rate = streak / (f * env.exposure_s)
 
-    def edge_width(image):
-        row = image[90, :, 0].astype(float)  # blue channel across the pylon's middle
-        left = row[: 160 + 1]  # background to pylon interior, left edge
-        lo, hi = np.percentile(left, 2), left.max()
-        ten = np.nonzero(left > lo + 0.1 * (hi - lo))[0][0]
-        ninety = np.nonzero(left > lo + 0.9 * (hi - lo))[0][0]
+    def edge_width(rates):
+        # blur is linear: the pylon's own image is the difference with the empty scene
+        diff = renderer.render(position, quat, rates).image.astype(float) - empty.render(position, quat, rates).image
+        row = np.abs(diff[90, : 160 + 1]).sum(axis=-1)  # across the pylon's left edge at mid-height
+        hi = row.max()
+        ten = np.nonzero(row > 0.1 * hi)[0][0]
+        ninety = np.nonzero(row > 0.9 * hi)[0][0]
         return ninety - ten
 
-    sharp = edge_width(renderer.render(position, quat).image)
-    blurred = edge_width(renderer.render(position, quat, rates_body=(0.0, 0.0, yaw_rate)).image)
+    sharp = edge_width((0.0, 0.0, 0.0))
+    blurred = edge_width((0.0, 0.0, yaw_rate))
     assert sharp <= 2
     # a box blur of length L rises from 10 % to 90 % over 0.8 L; sampling and pixel edges: +-2 px
     assert abs(blurred - 0.8 * streak) <= 2.0

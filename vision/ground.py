@@ -20,8 +20,8 @@ import numpy as np
 
 from vision.scene import Environment
 
-WATER_DEEP = np.array([0.42, 0.30, 0.07])
-WATER_SHALLOW = np.array([0.60, 0.56, 0.28])
+WATER_DEEP = np.array([0.52, 0.33, 0.09])
+WATER_SHALLOW = np.array([0.64, 0.60, 0.30])
 SAND = np.array([0.60, 0.76, 0.85])
 PROMENADE = np.array([0.50, 0.52, 0.55])
 PARK = np.array([0.22, 0.42, 0.26])
@@ -65,15 +65,19 @@ def _smooth_noise(rng, shape, cells, octaves=4):
     return out / total
 
 
-def _shoreline(env: Environment, north):
-    return env.shore_east_m + 30.0 * np.sin(north / 260.0) + 12.0 * np.sin(north / 83.0 + 1.3)
+def _inland(env: Environment, north, east):
+    """Signed distance [m] inland from the nearest shore (< 0 on the water): the corniche to the
+    east of the course, an island to its west."""
+    east_shore = env.shore_east_m + 30.0 * np.sin(north / 260.0) + 12.0 * np.sin(north / 83.0 + 1.3)
+    west_shore = env.shore_west_m + 25.0 * np.sin(north / 310.0 + 2.0) + 10.0 * np.sin(north / 67.0)
+    return np.maximum(east - east_shore, west_shore - east)
 
 
 def _layout(env: Environment, north, east, rng, detail: bool):
     """BGR float32 (n, m, 3) and glint weight (n, m) of the ground at grid points."""
     shape = north.shape
     noise = _smooth_noise(rng, shape, cells=max(4, shape[0] // 64))
-    ds = east - _shoreline(env, north) + 8.0 * noise  # m east of the shoreline
+    ds = _inland(env, north, east) + 8.0 * noise  # m inland
     col = np.empty(shape + (3,), dtype=np.float32)
     glint = np.zeros(shape, dtype=np.float32)
 
@@ -87,7 +91,7 @@ def _layout(env: Environment, north, east, rng, detail: bool):
             kx, ky = 2 * np.pi / wl * np.cos(ang), 2 * np.pi / wl * np.sin(ang)
             waves += np.sin(kx * north + ky * east + ph + 0.5 * k * noise).astype(np.float32)
         waves /= 4.0
-        wcol = wcol * (1.0 + 0.10 * waves[..., None] + 0.05 * noise[..., None])
+        wcol = wcol * (1.0 + 0.14 * waves[..., None] + 0.10 * noise[..., None])
         glint = np.where(water, np.clip(0.55 + 0.45 * waves, 0, 1), 0.0)
     else:
         glint = np.where(water, 0.55, 0.0)
@@ -149,7 +153,7 @@ def _draw_boats(env: Environment, level: GroundLevel, rng):
             break
         bn = level.north0 + rng.uniform(0, n * level.resolution)
         be = level.east0 + rng.uniform(0, m * level.resolution)
-        if be > _shoreline(env, bn) - 40.0:
+        if _inland(env, bn, be) > -40.0:
             continue
         length, beam = rng.uniform(7, 16), rng.uniform(2.5, 4.0)
         heading = rng.uniform(0, 360)
@@ -163,8 +167,8 @@ def _draw_boats(env: Environment, level: GroundLevel, rng):
             centre[0] - np.cos(np.radians(angle)) * wake_len / 2 / r,
             centre[1] - np.sin(np.radians(angle)) * wake_len / 2 / r,
         )
-        wake = (235, 235, 230, 60)
-        cv2.ellipse(tex, (back, (wake_len / r, beam * 1.6 / r), angle), wake, -1, cv2.LINE_AA)
+        wake = (180, 170, 150, 60)  # foam over the water, not white paint
+        cv2.ellipse(tex, (back, (wake_len / r, beam * 1.2 / r), angle), wake, -1, cv2.LINE_AA)
         colour = tuple(int(255 * c) for c in hull) + (0,)
         cv2.ellipse(tex, (centre, (length / r, beam / r), angle), colour, -1, cv2.LINE_AA)
         placed += 1

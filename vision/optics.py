@@ -14,6 +14,7 @@ from vision.scene import Environment
 CANOPY_FRAME = np.array([0.10, 0.10, 0.11], dtype=np.float32)  # BGR of the frame and struts
 STRUT_WIDTH_DEG = 1.3  # angular width of a side strut
 BLUR_MAX_SAMPLES = 8
+BLUR_SPACING = 1.5  # px between the shifted copies averaged along a blur streak
 BACKGROUND_DOWNSCALE = 2  # sky and ground resolution divisor
 NOISE_ROWS = 61  # extra rows of the noise bank: each frame reads it from a random row
 
@@ -103,7 +104,7 @@ class Optics:
         length = float(np.sqrt(np.max(np.sum(flow * flow, axis=-1)))) if flow.size else 0.0
         if length < 0.75:
             return image
-        n = int(min(BLUR_MAX_SAMPLES, np.ceil(length) + 1))
+        n = int(min(BLUR_MAX_SAMPLES, np.ceil(length / BLUR_SPACING) + 1))
         acc = np.zeros_like(image)
         for s in np.linspace(-0.5, 0.5, n, dtype=np.float32):
             cv2.add(

@@ -90,13 +90,15 @@ class PylonStyle:
 @dataclass(frozen=True)
 class Environment:
     """Scene and sensor settings with their units; defaults describe the demo's venue:
-    a corniche, the course over the water, the beach and the city east of it."""
+    a corniche: the course over the water between the city's beach to the east and an
+    island (beach, buildings) to the west."""
 
     seed: int = 7
     sun_azimuth_deg: float = 195.0  # from north, clockwise
     sun_elevation_deg: float = 28.0
     visibility_m: float = 9000.0  # haze: extinction length [m]
-    shore_east_m: float = 650.0  # mean east coordinate of the shoreline (water to the west)
+    shore_east_m: float = 480.0  # mean east coordinate of the corniche's shoreline (water to its west)
+    shore_west_m: float = -320.0  # mean east coordinate of the island's shoreline (water to its east)
     texture_resolution_m: float = 1.0  # ground texel size near the course [m]
     texture_half_extent_m: float = 1200.0  # detailed ground texture spans +-this about texture_centre
     texture_centre_ne: tuple[float, float] = (450.0, 200.0)

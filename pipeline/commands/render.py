@@ -9,6 +9,7 @@ import yaml
 from pipeline.errors import RacepathError
 from pipeline.render_clip import print_progress, render_clip
 from vision.camera import Camera
+from vision.scene import Environment
 
 HELP = "Render the cockpit video of a simulated race (H.264 mp4 + clip.json sidecar + per-frame pylon truth)."
 
@@ -60,6 +61,7 @@ def add_arguments(parser):
         "--camera", default=None, help="camera calibration YAML/JSON (default: the built-in cockpit camera)"
     )
     parser.add_argument("--crf", type=int, default=23, help="x264 quality, lower is better (default: 23)")
+    parser.add_argument("--draft", action="store_true", help="coarse 4 m ground texture: quick start for previews")
 
 
 def main(args) -> int:
@@ -76,6 +78,7 @@ def main(args) -> int:
         camera=camera,
         crf=args.crf,
         progress=print_progress,
+        env=Environment(texture_resolution_m=4.0) if args.draft else None,
     )
     mb = result.video.stat().st_size / 1e6
     print(f"video   {result.video}  {result.frames} frames {size[0]}x{size[1]} at {args.fps:g} fps, {mb:.1f} MB")
