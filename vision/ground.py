@@ -244,14 +244,14 @@ class GroundSampler:
         # beyond the detailed textures' extent only the far level exists
         reach = self.half - float(np.linalg.norm(np.asarray(centre[:2]) - self.centre)) - 100.0
         lev = np.maximum(lev, (distance - reach) * 0.02)
-        w1 = np.clip(lev, 0.0, 1.0)
-        w2 = np.clip(lev - 1.0, 0.0, 1.0)
+        w1 = np.clip(lev, 0.0, 1.0).astype(np.float32, copy=False)
+        w2 = np.clip(lev - 1.0, 0.0, 1.0).astype(np.float32, copy=False)
         tex = [
             cv2.remap(
                 lv.texture, self._map(lv, q, centre, height), None, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE
             )
             for lv in self.levels
         ]
-        near = cv2.blendLinear(tex[0], tex[1], 1.0 - w1, w1)
-        out = cv2.blendLinear(near, tex[2], 1.0 - w2, w2)
+        near = cv2.blendLinear(tex[0], tex[1], np.float32(1.0) - w1, w1)
+        out = cv2.blendLinear(near, tex[2], np.float32(1.0) - w2, w2)
         return out.astype(np.float32) * np.float32(1.0 / 255.0)

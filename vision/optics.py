@@ -95,22 +95,25 @@ class Optics:
 
     # ------------------------------------------------------------------ per frame
     def motion_blur(self, image, rates_body):
-        """Average the image along the rotational flow of one exposure (body rates [rad/s])."""
+        """Average the image along the rotational flow of one exposure (body rates [rad/s]).
+
+        The scene's image motion for a small camera rotation is linear in the rotation vector:
+        flow = sum_i angle_i * flow_i with the per-axis fields precomputed at unit rate."""
         rates_cam = self.camera.rotation.T @ np.asarray(rates_body, dtype=float)
         angle = rates_cam * self.env.exposure_s  # rad turned during the exposure, camera axes
-        if float(np.abs(angle) @ self.flow_bound) < 0.75:  # longest streak under 0.75 px
-            return image
-        flow = np.tensordot(angle.astype(np.float32), self.flow, axes=(0, 0))  # (H, W, 2)
-        length = float(np.sqrt(np.max(np.sum(flow * flow, axis=-1)))) if flow.size else 0.0
+        length = float(np.abs(angle) @ self.flow_bound)  # bound of the longest streak [px]
         if length < 0.75:
             return image
+        flow = cv2.addWeighted(self.flow[0], float(angle[0]), self.flow[1], float(angle[1]), 0.0)
+        flow = cv2.scaleAdd(self.flow[2], float(angle[2]), flow)
         n = int(min(BLUR_MAX_SAMPLES, np.ceil(length / BLUR_SPACING) + 1))
-        acc = np.zeros_like(image)
-        for s in np.linspace(-0.5, 0.5, n, dtype=np.float32):
-            cv2.add(
-                acc, cv2.remap(image, self.grid + s * flow, None, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REFLECT), acc
+        acc = None
+        for s in np.linspace(-0.5, 0.5, n):
+            shifted = cv2.remap(
+                image, cv2.scaleAdd(flow, float(s), self.grid), None, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REFLECT
             )
-        return acc * np.float32(1.0 / n)
+            acc = shifted if acc is None else cv2.add(acc, shifted, acc)
+        return cv2.multiply(acc, (1.0 / n, 1.0 / n, 1.0 / n, 0.0))
 
     def glare(self, image, centre_dir_cam):
         """Veiling glare and flare ghosts when the sun is near or inside the field of view."""
