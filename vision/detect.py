@@ -44,7 +44,7 @@ class Blob:
     centre: np.ndarray  # (2,) rotated-rectangle centre [px]
     axis: np.ndarray  # (2,) unit long-axis direction in the image (sign arbitrary)
     length: float  # long side [px]
-    thickness: float  # short side [px]
+    thickness: float  # short side of the rotated rectangle [px]
     fill: float  # blob area / rectangle area
     taper: float  # width near the wider end / width near the narrower end (>= 1)
     wide_end: np.ndarray  # (2,) unit axis direction pointing to the wider end (the base of a pylon)
@@ -111,21 +111,16 @@ def roi_hsv(planes: Planes, roi: tuple[int, int, int, int]) -> np.ndarray:
     return _hsv(y, cb, cr, planes.full_range)
 
 
-def loosened(c: ColourRange, p: DetectorParams) -> ColourRange:
-    """The scan's thresholds: a chroma pixel mixes a thin pylon with its background."""
-    return ColourRange(c.hue_lo - p.scan_hue_margin, c.hue_hi + p.scan_hue_margin,
-                       c.sat_min * p.scan_loosen, c.val_min * p.scan_loosen)
-
-
 def candidate_rois(planes: Planes, colours: list[str], p: DetectorParams) -> dict[str, list[tuple]]:
-    """Per paint, full-resolution regions (x0, y0, x1, y1) that may hold a pylon: connected
-    components of the loosened chroma-resolution mask, grown by half their size plus a margin (so
-    that the stacked segments of one pylon fall in one region), overlapping regions merged."""
+    """Per paint, full-resolution regions (x0, y0, x1, y1, small) that may hold a pylon: connected
+    components of the chroma-resolution mask of the mixed paint, grown by half their size plus a
+    margin (so that the stacked segments of one pylon fall in one region), overlapping regions
+    merged; ``small`` when the merged components are at most ``p.small_region`` px."""
     hsv = scan_hsv(planes)
     h, w = planes.shape
     out = {}
     for name in colours:
-        mask = _colour_mask(hsv, loosened(p.colours[name], p))
+        mask = _colour_mask(hsv, p.mixed[name])
         n, _, stats, _ = cv2.connectedComponentsWithStats(mask, connectivity=8)
         st = stats[1:]
         st = st[st[:, cv2.CC_STAT_AREA] >= p.scan_min_area]
@@ -136,13 +131,15 @@ def candidate_rois(planes: Planes, colours: list[str], p: DetectorParams) -> dic
         grow = 0.5 * np.maximum(bw, bh) + p.roi_margin
         boxes = np.stack([x - grow, y - grow, x + bw + grow, y + bh + grow], axis=1)
         boxes = 2 * np.round(np.clip(boxes, 0, [w, h, w, h]) / 2)  # even corners: whole chroma pixels
-        out[name] = _merge_boxes(boxes.astype(int))
+        comp = np.stack([x, y, x + bw, y + bh], axis=1)
+        out[name] = _merge_boxes(boxes.astype(int), comp, p.small_region)
     return out
 
 
-def _merge_boxes(boxes: np.ndarray) -> list[tuple[int, int, int, int]]:
-    """Union of overlapping boxes, repeated until none overlap."""
-    merged = [list(b) for b in boxes]
+def _merge_boxes(boxes: np.ndarray, comps: np.ndarray, small: float) -> list[tuple]:
+    """Union of overlapping boxes, repeated until none overlap; each result carries whether the
+    components inside span at most ``small`` px."""
+    merged = [[*b, *c] for b, c in zip(boxes.tolist(), comps.tolist(), strict=True)]
     changed = True
     while changed and len(merged) > 1:
         changed = False
@@ -150,13 +147,18 @@ def _merge_boxes(boxes: np.ndarray) -> list[tuple[int, int, int, int]]:
         for b in merged:
             for o in out:
                 if b[0] < o[2] and o[0] < b[2] and b[1] < o[3] and o[1] < b[3]:
-                    o[0], o[1], o[2], o[3] = min(o[0], b[0]), min(o[1], b[1]), max(o[2], b[2]), max(o[3], b[3])
+                    for k, f in ((0, min), (1, min), (2, max), (3, max), (4, min), (5, min), (6, max), (7, max)):
+                        o[k] = f(o[k], b[k])
                     changed = True
                     break
             else:
                 out.append(b)
         merged = out
-    return [tuple(b) for b in merged if b[2] > b[0] and b[3] > b[1]]
+    return [
+        (int(b[0]), int(b[1]), int(b[2]), int(b[3]), max(b[6] - b[4], b[7] - b[5]) <= small)
+        for b in merged
+        if b[2] > b[0] and b[3] > b[1]
+    ]
 
 
 def _colour_mask(hsv: np.ndarray, c: ColourRange) -> np.ndarray:
@@ -186,10 +188,24 @@ def segment_pylon_colours(hsv: np.ndarray, colours: dict[str, ColourRange]) -> d
     return {name: _colour_mask(hsv, c) for name, c in colours.items()}
 
 
-def pylon_contours(mask: np.ndarray, close_seg: int) -> list[np.ndarray]:
-    """Outer contours (n, 2) of the blobs after a closing that bridges stripe seams and blur fringes."""
-    if close_seg > 1:
-        kernel = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (close_seg, close_seg))
+def closing_kernel(length: int, direction: np.ndarray | None) -> np.ndarray | None:
+    """Structuring element that bridges the white rings of a pylon: a line of ``length`` px along the
+    image direction of the world vertical (so that two pylons side by side are never joined), or a
+    3x3 ellipse when that direction is unknown."""
+    if direction is None:
+        return cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (3, 3))
+    if length <= 1:
+        return None
+    k = np.zeros((length, length), np.uint8)
+    c = (length - 1) / 2.0
+    d = np.asarray(direction, dtype=float) * c
+    cv2.line(k, (int(round(c - d[0])), int(round(c - d[1]))), (int(round(c + d[0])), int(round(c + d[1]))), 1)
+    return k
+
+
+def pylon_contours(mask: np.ndarray, kernel: np.ndarray | None) -> list[np.ndarray]:
+    """Outer contours (n, 2) of the blobs after a closing with ``kernel`` (None: no closing)."""
+    if kernel is not None:
         mask = cv2.morphologyEx(mask, cv2.MORPH_CLOSE, kernel)
     contours, _ = cv2.findContours(mask, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
     return [c.reshape(-1, 2) for c in contours]
@@ -282,7 +298,7 @@ def score_blob(blob: Blob, p: DetectorParams, vertical: np.ndarray | None) -> fl
     ``vertical`` is the unit image direction of the world vertical at the blob (from the attitude),
     or None.  A blob cut by the image edge is judged on what is visible: its elongation may be low.
     """
-    elong = blob.length / max(blob.thickness, 1e-9)
+    elong = blob.length**2 / max(blob.area, 1e-9)  # length / mean width: robust to the wide base
     if blob.fill < p.min_fill:
         return 0.0
     if elong < p.min_elongation and not blob.touches_border:
@@ -298,10 +314,10 @@ def score_blob(blob: Blob, p: DetectorParams, vertical: np.ndarray | None) -> fl
     return float(conf)
 
 
-def _components(mask: np.ndarray, close_seg: int, min_area: int, offset=(0, 0)):
+def _components(mask: np.ndarray, kernel, min_area: int, offset=(0, 0)):
     """Contours of one paint (shifted by the region's ``offset``) with their moments and area."""
     out = []
-    for c in pylon_contours(mask, close_seg):
+    for c in pylon_contours(mask, kernel):
         m = cv2.moments(c.reshape(-1, 1, 2).astype(np.int32))
         c = c + np.asarray(offset)
         area = m["m00"]
@@ -376,10 +392,13 @@ def detect_blobs(planes: Planes, colours: list[str], p: DetectorParams, vertical
     size = (planes.shape[1], planes.shape[0])
     blobs = []
     for name, rois in candidate_rois(planes, colours, p).items():
-        for roi in rois:
-            mask = segment_roi(roi_hsv(planes, roi), p.colours[name], p)
-            close = 2 * int(round(0.5 * p.close_fraction * max(roi[2] - roi[0], roi[3] - roi[1]))) + 1
-            comps = _components(mask, min(close, p.max_close_px), p.min_area, roi[:2])
+        for *roi, small in rois:
+            hsv = roi_hsv(planes, roi)
+            mask = _colour_mask(hsv, p.mixed[name]) if small else segment_roi(hsv, p.colours[name], p)
+            vert = None
+            if vertical_at is not None:
+                vert = vertical_at(np.array([[0.5 * (roi[0] + roi[2]), 0.5 * (roi[1] + roi[3])]], dtype=float))[0]
+            comps = _components(mask, closing_kernel(p.close_px, vert), p.min_area, roi[:2])
             for group in _merge_groups(comps, p, vertical_at):
                 contour = np.concatenate([comps[k][0] for k in group]) if len(group) > 1 else comps[group[0]][0]
                 area = sum(comps[k][3] for k in group)

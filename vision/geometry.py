@@ -14,6 +14,7 @@ as 0, so azimuths are relative to the aircraft's nose.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 
@@ -32,7 +33,7 @@ def rotation_from_euler(roll: float, pitch: float, yaw: float) -> np.ndarray:
     )
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class View:
     """The camera at one instant: camera-frame -> level/NED rotation."""
 
@@ -48,17 +49,50 @@ class View:
         b, ok = self.camera.bearings(pixels)
         return b @ self.r_cn.T, ok
 
-    def vertical_at(self, pixels: np.ndarray) -> np.ndarray:
-        """Unit image direction (n, 2) of the world 'down' at each pixel (n, 2)."""
-        b, ok = self.camera.bearings(pixels)
+    @cached_property
+    def _vertical_field(self):
+        grid, rays, step = _grid_rays(self.camera)
         down = self.r_cn.T @ np.array([0.0, 0.0, 1.0])  # world down in camera axes
-        b = np.where(ok[:, None], b, np.array([0.0, 0.0, 1.0]))
-        # a point on the ray and one slightly below it (in the world), both in front of the camera
-        p0, _ = self.camera.project_camera(b)
-        p1, _ = self.camera.project_camera(b + 1e-3 * down)
-        d = p1 - p0
-        n = np.linalg.norm(d, axis=1, keepdims=True)
-        return d / np.where(n > 0, n, 1.0)
+        p1, _ = self.camera.project_camera(rays + 1e-3 * down)
+        d = p1 - grid
+        d /= np.maximum(np.linalg.norm(d, axis=1, keepdims=True), 1e-12)
+        return d, step
+
+    def vertical_at(self, pixels: np.ndarray) -> np.ndarray:
+        """Unit image direction (n, 2) of the world 'down' at each pixel (n, 2), from a grid of the
+        image (the field is smooth: one projection per grid node and frame, nearest node per pixel)."""
+        d, step = self._vertical_field
+        gh, gw = _grid_shape(self.camera, step)
+        pix = np.asarray(pixels, dtype=float).reshape(-1, 2)
+        ix = np.clip(np.round(pix[:, 0] / step).astype(int), 0, gw - 1)
+        iy = np.clip(np.round(pix[:, 1] / step).astype(int), 0, gh - 1)
+        return d[iy * gw + ix]
+
+
+GRID_STEP = 32  # [px] spacing of the nodes where the image of the vertical is computed
+_GRID_CACHE: dict[int, tuple] = {}
+
+
+def _grid_shape(camera, step):
+    return len(range(0, camera.height + step, step)), len(range(0, camera.width + step, step))
+
+
+def _grid_rays(camera):
+    """Pixel nodes (n, 2) every GRID_STEP px and their camera-frame rays, cached per camera."""
+    key = id(camera)
+    if key not in _GRID_CACHE:
+        step = GRID_STEP
+        gh, gw = _grid_shape(camera, step)
+        u, v = np.meshgrid(np.arange(gw) * float(step), np.arange(gh) * float(step))
+        grid = np.stack([np.minimum(u, camera.width - 1), np.minimum(v, camera.height - 1)], axis=-1).reshape(-1, 2)
+        rays, ok = camera.bearings(grid)
+        rays = np.where(ok[:, None], rays, np.array([0.0, 0.0, 1.0]))
+        p0, _ = camera.project_camera(rays)
+        grid = np.where(ok[:, None], p0, grid)  # nodes outside the lens' field: any direction will do
+        _GRID_CACHE.clear()
+        _GRID_CACHE[key] = (grid, rays, step, camera)  # keep the camera alive while its id is the key
+    grid, rays, step, _ = _GRID_CACHE[key]
+    return grid, rays, step
 
 
 @dataclass(frozen=True)

@@ -41,6 +41,17 @@ class ColourRange:
     val_min: float
 
 
+def _default_mixed() -> dict[str, ColourRange]:
+    """Thin far pylons: every pixel mixes the paint with the blue background (4:2:0 chroma is half
+    resolution), which pulls the hue towards the background's (red through magenta, 300 deg) and
+    lowers the saturation; ~ 50 % paint is kept.  Used for the scan and for small regions only, where
+    the deep sky (saturation up to 0.7, but one large region) cannot be mistaken for a thin blob."""
+    return {
+        "red": ColourRange(300.0, 18.0, 0.35, 0.28),
+        "blue": ColourRange(204.0, 236.0, 0.55, 0.33),
+    }
+
+
 def _default_colours() -> dict[str, ColourRange]:
     return {
         "red": ColourRange(346.0, 14.0, 0.60, 0.30),
@@ -58,19 +69,21 @@ class DetectorParams:
     """
 
     colours: dict[str, ColourRange] = field(default_factory=_default_colours)
-    scan_loosen: float = 0.85  # scan saturation/value minima = this x the paint's (mixed pixels of thin pylons)
-    scan_hue_margin: float = 4.0  # [deg] wider hue window for the scan
+    mixed: dict[str, ColourRange] = field(default_factory=_default_mixed)
+    small_region: float = 40.0  # [px] scanned components up to this size are segmented with ``mixed``
+    scan_hue_margin: float = 4.0  # [deg] wider hue window for the hysteresis growth
     scan_min_area: int = 1  # [chroma px] components kept by the scan (a 20 px pylon has ~ 5-10)
     roi_margin: float = 6.0  # [px] added around each scanned component (the stacked segment beyond a ring)
     axis_samples: int = 12  # centre-line points per blob for its bearing (the pylon's axis, curved by the lens)
     max_width_deviation: float = 0.2  # relative width off the taper line: that part of the pylon is occluded
-    close_fraction: float = 0.04  # closing kernel / region size: bridges the white rings (6 % of the height)
-    max_close_px: int = 9  # [px] larger rings are bridged by segment merging (a closing would glue glints)
-    grow_px: int = 2  # [px] hysteresis: loosened pixels this close to strict ones join the mask
+    close_px: int = 7  # [px] closing along the vertical: bridges white rings (6 % of the height) of pylons up to
+    #                    ~ 100 px tall; larger rings are bridged by segment merging
+    grow_px: int = 1  # [px] hysteresis: loosened pixels this close to strict ones join the mask
     grow_loosen: float = 0.65  # loosened saturation = this x the paint's (a 50 % mix of paint and horizon sky)
     min_area: int = 6  # [px] smallest blob worth a look (a 20 px pylon covers ~ 40 px; glints 1-4 px)
     min_length: float = 12.0  # [px] shortest pylon (long axis) reported
-    min_elongation: float = 2.5  # long/short side of the blob's rotated rectangle; a painted pylon is ~ 4.5
+    min_elongation: float = 3.0  # length / mean width (= length^2 / area); a painted pylon: 8, a 40 px one
+    #                              widened by 1-2 px of chroma bleeding on each side: ~ 4
     min_fill: float = 0.4  # blob area / rectangle area; the painted cone with its white rings fills ~ 0.56
     max_ring_gap: float = 0.75  # gap between stacked paint segments / longer segment (white ring 1.5 m / 6 m,
     #                             x 3 margin: second-moment lengths under-estimate tapered segments)

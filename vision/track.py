@@ -1,10 +1,10 @@
 """Pylon tracks across frames, and pairs of tracks that are one gate.
 
 Tracking works in the level-frame azimuth of each pylon (vision.geometry): the
-aircraft's roll and pitch do not move it, only the flight does.  Pairing uses the
-law of cosines: two pylons at horizontal distances d1, d2 (from their angular
-heights and the known pylon height) and azimuth separation dbeta are a gate only
-if ``sqrt(d1^2 + d2^2 - 2 d1 d2 cos dbeta)`` is one of the track's gate widths.
+aircraft's roll and pitch do not move it, only the flight does.  Pairing: two pylons
+at horizontal distances d1, d2 (from their angular heights and the known pylon
+height) and azimuth separation dbeta are a gate only if their ranges agree and the
+chord ``2 d sin(dbeta / 2)`` at their mean range is one of the track's gate widths.
 """
 
 from __future__ import annotations
@@ -124,11 +124,16 @@ def _common(a: PylonTrack, b: PylonTrack):
 
 
 def pair_width(o1: PylonObs, o2: PylonObs, height: float) -> tuple[float, bool]:
-    """Gate width [m] from two pylons by the law of cosines; exact only if both are seen full height."""
+    """Gate width [m] of two pylons: chord 2 d sin(dbeta / 2) at their mean range d from the angular
+    heights (the law of cosines with d1 = d2: the difference of two noisy ranges would dominate it),
+    and whether it is exact (both seen full height); None-like inf when the ranges disagree by more
+    than a factor 1.6 (two pylons at very different distances are not one gate)."""
     d1, d2 = height / max(o1.angular_height, 1e-9), height / max(o2.angular_height, 1e-9)
-    dbeta = _wrap(o2.azimuth - o1.azimuth)
-    w = float(np.sqrt(max(d1 * d1 + d2 * d2 - 2.0 * d1 * d2 * np.cos(dbeta), 0.0)))
-    return w, o1.full_height and o2.full_height
+    exact = o1.full_height and o2.full_height
+    if exact and not 1.0 / 1.6 <= d1 / d2 <= 1.6:
+        return float("inf"), True
+    dbeta = abs(_wrap(o2.azimuth - o1.azimuth))
+    return float(2.0 * 0.5 * (d1 + d2) * np.sin(0.5 * dbeta)), exact
 
 
 def pair_tracks(
