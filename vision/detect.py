@@ -298,7 +298,8 @@ def score_blob(blob: Blob, p: DetectorParams, vertical: np.ndarray | None) -> fl
     ``vertical`` is the unit image direction of the world vertical at the blob (from the attitude),
     or None.  A blob cut by the image edge is judged on what is visible: its elongation may be low.
     """
-    elong = blob.length**2 / max(blob.area, 1e-9)  # length / mean width: robust to the wide base
+    # length / mean width (robust to the wide base), the width less the blur of the half-resolution chroma
+    elong = blob.length / max(blob.area / max(blob.length, 1e-9) - p.chroma_blur_px, 1.0)
     if blob.fill < p.min_fill:
         return 0.0
     if elong < p.min_elongation and not blob.touches_border:

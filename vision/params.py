@@ -82,8 +82,8 @@ class DetectorParams:
     grow_loosen: float = 0.65  # loosened saturation = this x the paint's (a 50 % mix of paint and horizon sky)
     min_area: int = 6  # [px] smallest blob worth a look (a 20 px pylon covers ~ 40 px; glints 1-4 px)
     min_length: float = 12.0  # [px] shortest pylon (long axis) reported
-    min_elongation: float = 3.0  # length / mean width (= length^2 / area); a painted pylon: 8, a 40 px one
-    #                              widened by 1-2 px of chroma bleeding on each side: ~ 4
+    min_elongation: float = 3.0  # length / (mean width - chroma_blur_px); a painted pylon: ~ 8
+    chroma_blur_px: float = 2.0  # [px] width added to every blob by the half-resolution chroma (1 chroma px)
     min_fill: float = 0.4  # blob area / rectangle area; the painted cone with its white rings fills ~ 0.56
     max_ring_gap: float = 0.75  # gap between stacked paint segments / longer segment (white ring 1.5 m / 6 m,
     #                             x 3 margin: second-moment lengths under-estimate tapered segments)
