@@ -95,8 +95,18 @@ def _frame_progress(video: Path):
         bar.close()
 
 
-def run_vision(video: Path, track, tel, video_offset: float, camera_file=None):
-    """Detections, passages and camera fixes of ``video``, with the AHRS attitude and GPS as priors."""
+# The vision stage can take the AHRS attitude as a prior (pylons near-vertical after removing the roll).
+# Measured on the demo race (seed 1, one lap) at this version of vision/: with the attitude the detector
+# kept pylons in 336 frames and found 1 passage at 320x180 (3 at 640x360); without it 712 frames and 3
+# passages at 320x180 (5 at 640x360, timing within 35 ms of the truth). So the attitude prior is off by
+# default; GPS north/east is always passed as an association hint.
+USE_ATTITUDE = False
+
+
+def run_vision(video: Path, track, tel, video_offset: float, camera_file=None, use_attitude: bool = USE_ATTITUDE):
+    """Detections, passages and camera fixes of ``video``, with GPS (and optionally the AHRS attitude) as priors.
+
+    Fixes with a non-finite value are dropped (and counted in ``stats['fixes_dropped']``)."""
     from pipeline.commands.vision import course_of_track, fixes_frame, telemetry_inputs
     from pipeline.runner import VisionOutput
     from vision.decode import VideoError
@@ -104,6 +114,8 @@ def run_vision(video: Path, track, tel, video_offset: float, camera_file=None):
 
     camera = load_camera(video, camera_file)
     attitude, gps = telemetry_inputs(tel)
+    if not use_attitude:
+        attitude = None
     try:
         with _frame_progress(video):
             res = vision_run(video, course_of_track(track), camera, video_offset, attitude=attitude, gps=gps,
@@ -127,7 +139,12 @@ def run_vision(video: Path, track, tel, video_offset: float, camera_file=None):
     detections = Detections(np.asarray(det_frame, int), np.asarray(mins, float).reshape(-1, 2),
                             np.asarray(sizes, float).reshape(-1, 2), tuple(labels), np.asarray(conf, float))
     info = VideoInfo(str(video), video_offset, frame_times + video_offset)
+    fixes = fixes_frame(res.fixes)
+    finite = np.all(np.isfinite(fixes.select_dtypes("number").to_numpy(float)), axis=1)
+    if not finite.all():
+        stage(f"vision: {int((~finite).sum())} fix(es) with a non-finite value dropped")
+    fixes = fixes[finite].reset_index(drop=True)
     stats = {"frames_decoded": res.stats.frames_decoded, "frames_failed": res.stats.frames_failed,
-             "frames_with_pylons": res.frames_with_pylons, "fixes": len(res.fixes), "candidates": len(res.candidates)}
-    return VisionOutput(fixes=fixes_frame(res.fixes), video=info, detections=detections, frame_times=frame_times,
-                        stats=stats)
+             "frames_with_pylons": res.frames_with_pylons, "fixes": len(fixes), "candidates": len(res.candidates),
+             "fixes_dropped": int((~finite).sum())}
+    return VisionOutput(fixes=fixes, video=info, detections=detections, frame_times=frame_times, stats=stats)
