@@ -24,7 +24,6 @@ from pipeline.sensors import load_specs
 
 HELP = "Simulate a paper-like race on the default track, render its video, and run the 12 variants on it."
 DEFAULT_SIZE = "640x360"
-DEMO_VIDEO_OFFSET = 0.37  # s: the camera clock runs ahead of the logger, as DESIGN.md's example
 
 
 def add_arguments(parser):
