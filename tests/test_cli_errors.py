@@ -60,8 +60,11 @@ def test_bad_run_input_gives_one_line_nonzero_exit_and_no_output(tmp_path, capsy
     assert not out.exists()
 
 
-def test_bad_demo_size_gives_one_line_and_no_output(tmp_path, capsys):
+@pytest.mark.parametrize("args,expect", [(["--size", "320by180"], "--size"), (["--size", "321x180"], "--size"),
+                                         (["--laps", "0"], "--laps"), (["--variants", "filterX"], "filterX"),
+                                         (["--sensors", "missing.yaml"], "missing.yaml")])
+def test_bad_demo_input_gives_one_line_and_no_output(tmp_path, capsys, args, expect):
     out = tmp_path / "demo"
-    code, err = _run(capsys, ["demo", "--out", str(out), "--size", "320by180"])
-    assert code != 0 and len(err) == 1 and "--size" in err[0]
+    code, err = _run(capsys, ["demo", "--out", str(out), *args])
+    assert code != 0 and len(err) == 1 and err[0].startswith("racepath demo: error:") and expect in err[0], err
     assert not out.exists()
