@@ -220,32 +220,46 @@ class MeasurementVector:
     kinds: np.ndarray | None
 
 
-def stack_measurements(streams, items, adaptive_name: str = "gps") -> MeasurementVector | None:
-    """Stack the samples ``items`` = [(stream index, sample index), ...] of one instant (None if empty)."""
+def _layout(streams, key, adaptive_name):
     from estimation.fastukf import kind_of
 
-    names, indices, slices, quat, hs, ys, Rs, kinds = [], [], [], [], [], [], [], []
+    names, slices, quat, hs, kinds = [], [], [], [], []
     start = 0
     adaptive_slice = None
-    for s_idx, j in items:
+    for s_idx in key:
         s = streams[s_idx]
         sl = slice(start, start + s.dim)
         names.append(s.name)
-        indices.append(j)
         slices.append(sl)
         if s.quaternion:
             quat.append(sl)
         if s.name == adaptive_name and adaptive_slice is None:
             adaptive_slice = sl
         hs.append(s.h)
-        ys.append(s.values[j])
-        Rs.append(s.R[j])
-        kinds.append(kind_of(s.h) if s.quaternion == (kind_of(s.h) == 0) else None)
+        kind = kind_of(s.h)
+        kinds.append(kind if (kind == 0) == s.quaternion else None)
         start += s.dim
-    if not names:
-        return None
-    R = np.zeros((start, start))  # block-diagonal R of the sensors present
-    for sl, Rb in zip(slices, Rs, strict=True):
-        R[sl, sl] = Rb
     k = None if any(c is None for c in kinds) else np.array(kinds, dtype=np.int64)
-    return MeasurementVector(names, indices, slices, quat, hs, np.concatenate(ys), R, adaptive_slice, k)
+    return names, slices, quat, hs, adaptive_slice, k, start
+
+
+def stack_measurements(streams, items, adaptive_name: str = "gps", cache: dict | None = None):
+    """Stack the samples ``items`` = [(stream index, sample index), ...] of one instant.
+
+    Returns a :class:`MeasurementVector` (None if ``items`` is empty).  ``cache`` (a dict the
+    caller keeps) memoises the layout per combination of streams.
+    """
+    if not items:
+        return None
+    key = tuple(s_idx for s_idx, _ in items)
+    layout = cache.get(key) if cache is not None else None
+    if layout is None:
+        layout = _layout(streams, key, adaptive_name)
+        if cache is not None:
+            cache[key] = layout
+    names, slices, quat, hs, adaptive_slice, kinds, m = layout
+    y = np.concatenate([streams[s_idx].values[j] for s_idx, j in items])
+    R = np.zeros((m, m))  # block-diagonal R of the sensors present
+    for sl, (s_idx, j) in zip(slices, items, strict=True):
+        R[sl, sl] = streams[s_idx].R[j]
+    return MeasurementVector(names, [j for _, j in items], slices, quat, hs, y, R, adaptive_slice, kinds)

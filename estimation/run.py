@@ -350,28 +350,32 @@ def run_filter(
     prob = np.empty((K, 2)) if variant == "imm" else None
     skipped = {s.name: 0 for s in streams}
     rec: dict[str, list] = {s.name: [] for s in streams}
+    valid = [  # a sample is used only if its value and covariance are finite
+        (np.all(np.isfinite(s.values), axis=1) & np.all(np.isfinite(s.R), axis=(1, 2))).tolist() for s in streams
+    ]
+    layouts: dict = {}
+    grid_l, T_l, q2_period = grid.tolist(), T_in.tolist(), float(cfg.q2_period)
 
     order = range(K - 1, -1, -1) if backward else range(K)
     prev = None
     for r in order:
-        t = grid[r]
+        t = grid_l[r]
         if prev is not None:
-            dt = t - grid[prev]
+            dt = t - grid_l[prev]
             a = min(r, prev)  # the interval [grid[a], grid[a+1]]
             # Q1 per input interval T_in, held: a sub-step dt gets Q1 T/|dt|; Q2 per q2_period
-            engine.forecast(u_grid[prev], u_grid[r], dt, T_in[a] / abs(dt), abs(dt) / cfg.q2_period)
+            engine.forecast(u_grid[prev], u_grid[r], dt, T_l[a] / abs(dt), abs(dt) / q2_period)
         if store_predicted:
             x_pred[r], P_pred[r] = engine.state()
         items = row_items.get(r)
         if items:
             good = []
             for s_idx, j in items:
-                s = streams[s_idx]
-                if np.all(np.isfinite(s.values[j])) and np.all(np.isfinite(s.R[j])):
+                if valid[s_idx][j]:
                     good.append((s_idx, j))
                 else:
-                    skipped[s.name] += 1
-            batch = stack_measurements(streams, good, cfg.adaptive_stream)
+                    skipped[streams[s_idx].name] += 1
+            batch = stack_measurements(streams, good, cfg.adaptive_stream, layouts)
             if batch is not None:
                 nu, S, R = engine.assimilate(t, batch)
                 at_meas[r] = True
@@ -380,9 +384,11 @@ def run_filter(
         x_out[r], P_out[r] = engine.state()
         if prob is not None:
             prob[r] = engine.mu
-        if not (np.all(np.isfinite(x_out[r])) and np.all(np.isfinite(P_out[r]))):
-            raise FloatingPointError(f"{variant}: non-finite state at t = {t:.6f} s")
         prev = r
+    finite = np.all(np.isfinite(x_out), axis=1) & np.all(np.isfinite(P_out), axis=(1, 2))
+    if not finite.all():  # never expected: the covariances are kept positive definite
+        first = np.nonzero(~finite)[0][-1 if backward else 0]
+        raise FloatingPointError(f"{variant}: non-finite state at t = {grid[first]:.6f} s")
 
     innovations = {}
     for s in streams:
