@@ -106,8 +106,16 @@ def euler_to_quaternion_ut(euler: np.ndarray, cov: np.ndarray, rule: SigmaRule =
 
     Unscented transform of the ZYX Euler -> quaternion map (Terra et al. 2014), all
     samples at once.  e_m is the quaternion of the measured angles; R is the sigma
-    point covariance about it (rank 3: the spread is tangent to the unit sphere, to
-    first order).  The sigma quaternions are sign-aligned to e_m first.
+    point covariance about it (the sigma quaternions sign-aligned to e_m first) plus,
+    in the radial direction e_m e_m^T, the mean tangent variance trace(R_UT)/3.
+
+    Why the radial term: the UT covariance is rank 3 (the spread is tangent to the unit
+    sphere), and the radial innovation 1 - e_m . e_hat ~ theta^2/8 is second order and
+    always of one sign.  With a near-zero radial variance it dominated the innovation
+    covariance after a large attitude correction and (in the synthetic flight tests)
+    made the gyro biases overconfident by a factor ~3 in sigma; the radial component
+    carries no attitude information, so giving it a tangent-sized variance leaves a
+    3-dof attitude update (AHRS NIS mean 3.0 instead of 3.9).
     """
     euler = np.asarray(euler, dtype=float)
     if euler.ndim != 2 or euler.shape[1] != 3:
@@ -125,7 +133,10 @@ def euler_to_quaternion_ut(euler: np.ndarray, cov: np.ndarray, rule: SigmaRule =
         qc = q_m[finite][:, None, :]
         qs = np.where(np.sum(qs * qc, axis=-1, keepdims=True) < 0.0, -qs, qs)
         D = qs - qc
-        R[finite] = np.einsum("p,kpi,kpj->kij", wc, D, D)
+        Rt = np.einsum("p,kpi,kpj->kij", wc, D, D)
+        # the radial direction q_m carries no attitude information: give it the mean tangent variance
+        radial = np.trace(Rt, axis1=1, axis2=2)[:, None, None] / 3.0
+        R[finite] = Rt + radial * np.einsum("ki,kj->kij", q_m[finite], q_m[finite])
     return q_m, R
 
 

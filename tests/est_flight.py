@@ -115,7 +115,7 @@ def filter_setup(flight: Flight, seed=1, sig_att=SIG_ATT0):
     """Q1 from the IMU noise, a small Q2 for the interpolation error, and x0 ~ N(truth, P0)."""
     rng = np.random.default_rng(seed)
     Q1 = np.diag(np.r_[np.full(3, SIG_ACC**2), np.full(3, SIG_GYRO**2)])
-    Q2 = np.diag(np.r_[np.full(3, 1e-4), np.full(4, 1e-9), np.full(3, 1e-4), np.full(3, 1e-10), np.full(3, 1e-12)])
+    Q2 = np.diag(np.r_[np.full(3, 1e-6), np.full(4, 1e-10), np.full(3, 1e-6), np.full(3, 1e-12), np.full(3, 1e-14)])
     sig = np.r_[np.full(3, 1.0), np.full(3, 5.0), np.full(3, 0.1), np.full(3, 0.005)]  # vel pos b_A b_g
     x_true = flight.truth[0]
     x0 = x_true.copy()

@@ -91,9 +91,14 @@ def test_ahrs_unscented_covariance_matches_monte_carlo():
     qs = model.euler_to_quaternion(samples[:, 0], samples[:, 1], samples[:, 2])
     qs *= np.sign(qs @ q_m[0])[:, None]
     C = np.cov(qs.T)
-    # sampling error of a covariance entry ~ sqrt(2/n) * variance scale; 6 sigma of it
+    # tangent part (the attitude information): equal to the Monte Carlo covariance within its sampling
+    # error (~ sqrt(2/n) * variance scale per entry; 6 sigma of it)
+    T = np.eye(4) - np.outer(q_m[0], q_m[0])
     tol = 6 * np.sqrt(2 / samples.shape[0]) * np.max(np.diag(C))
-    np.testing.assert_allclose(R[0], C, atol=tol + 1e-9)
+    np.testing.assert_allclose(T @ R[0] @ T, T @ C @ T, atol=tol + 1e-9)
+    # radial part (no attitude information): the mean tangent variance, not the ~0 of the samples
+    # (up to the second-order radial spread of the UT, ~ variance^2: relative 1e-3 here)
+    assert np.isclose(q_m[0] @ R[0] @ q_m[0], np.trace(T @ R[0] @ T) / 3.0, rtol=1e-2)
     np.testing.assert_allclose(np.linalg.norm(q_m), 1.0)
 
 
