@@ -32,13 +32,23 @@ from estimation.steps import make_steps  # noqa: E402
 
 
 def _median_us(fn, repeats):
-    fn()  # warm-up (and JIT compilation where there is one)
+    """Median wall time of one call [us] (after a warm-up call: JIT compilation, caches)."""
+    fn()
     times = []
     for _ in range(repeats):
         t0 = time.perf_counter()
         fn()
         times.append(time.perf_counter() - t0)
     return 1e6 * float(np.median(times))
+
+
+def _cpu_us(fn, repeats):
+    """Process CPU time per call [us] over ``repeats`` calls: less sensitive to other processes' load."""
+    fn()
+    t0 = time.process_time()
+    for _ in range(repeats):
+        fn()
+    return 1e6 * (time.process_time() - t0) / repeats
 
 
 def _bench_case(present, k, j_gps, x0, P0, Q1, Q2, u0, u1, repeats):
@@ -55,6 +65,8 @@ def _bench_case(present, k, j_gps, x0, P0, Q1, Q2, u0, u1, repeats):
                 return steps.update(x, P, vec, vec.R)  # eq. (10)-(11)
 
             out[f"{backend} {label}"] = _median_us(step, repeats)
+            if backend == "numba":
+                out[f"numba {label} cpu"] = _cpu_us(step, 10 * repeats)
 
     fp = UnscentedKalmanFilter(16, vec.y.size, 0.02, hx=None, fx=None, points=JulierSigmaPoints(16, kappa=0.0))
     fp.Q = Q2
@@ -90,14 +102,15 @@ def main(argv=None):
     cols = list(next(iter(results.values())))
     load = os.getloadavg()[0]
     print(f"median time of one UKF step [us], 16-state model, load average {load:.2f} on {os.cpu_count()} cores")
-    print(f"{'update':<18}" + "".join(f"{c:>19}" for c in cols) + f"{'fp/numpy':>10}{'fp/numba':>10}")
+    print(f"{'update':<18}" + "".join(f"{c:>18}" for c in cols) + f"{'fp/numpy':>10}{'fp/numba':>10}")
     for label, r in results.items():
         fp = r["filterpy additive"]
         print(
             f"{label:<18}"
-            + "".join(f"{r[c]:>19.1f}" for c in cols)
+            + "".join(f"{r[c]:>18.1f}" for c in cols)
             + f"{fp / r['numpy additive']:>9.1f}x{fp / r['numba additive']:>9.1f}x"
         )
+    print("median wall time per step; 'cpu' = process CPU time per step (robust to the load of other processes)")
     print("ratios on the same (additive-noise) model; '+Q1' = input noise by state augmentation (44 points)")
     print("goal: <= 20 us per step")
 

@@ -179,72 +179,100 @@ if _NUMBA:
         return xm, P
 
     @_jit
-    def _h_kernel(X, kinds, m):
-        npts = X.shape[0]
-        Y = np.empty((npts, m))
-        for pt in range(npts):
-            o = 0
-            for kind in kinds:
-                if kind == 0:
-                    for i in range(4):
-                        Y[pt, o + i] = X[pt, 3 + i]
-                    o += 4
-                elif kind == 1:
-                    Y[pt, o] = np.sqrt(X[pt, 0] ** 2 + X[pt, 1] ** 2 + X[pt, 2] ** 2)
-                    o += 1
-                elif kind == 2:
-                    Y[pt, o] = X[pt, 7]
-                    Y[pt, o + 1] = X[pt, 8]
-                    o += 2
-                else:
-                    Y[pt, o] = -X[pt, 9]
-                    o += 1
-        return Y
+    def _rows(kinds, m):
+        """Per measurement row: the state it selects (-1: TAS, nonlinear) and its sign (baro: -z_E)."""
+        sel = np.empty(m, dtype=np.int64)
+        sgn = np.ones(m)
+        o = 0
+        for kind in kinds:
+            if kind == 0:
+                for i in range(4):
+                    sel[o + i] = 3 + i
+                o += 4
+            elif kind == 1:
+                sel[o] = -1
+                o += 1
+            elif kind == 2:
+                sel[o] = 7
+                sel[o + 1] = 8
+                o += 2
+            else:
+                sel[o] = 9
+                sgn[o] = -1.0
+                o += 1
+        return sel, sgn
 
     @_jit
-    def _measure_kernel(x, S, kinds, m, wm, wc, c, centre):
+    def _measure_kernel(x, P, S, kinds, m, wm, wc, c, centre):
+        """y_hat, P_yy (without R), P_xy of the eq. (9) functions ``kinds`` under N(x, P).
+
+        Same numbers as the sigma-point transform of estimation.ukf.predict_measurements, computed
+        as the UT is for these functions: exact moments for the linear rows (quaternion, GPS/camera,
+        baro select a state: P_xy column = +-P[:, s], P_yy = +-P[s, s']), the cubature points of S
+        (S S^T = P) only for the nonlinear TAS row.
+        """
         n = 16
-        npts = 2 * n + (1 if centre else 0)
-        X = np.empty((npts, n))
-        for pt in range(npts):
-            for i in range(n):
-                X[pt, i] = x[i]
-            if not (centre and pt == 0):
+        sel, sgn = _rows(kinds, m)
+        y_hat = np.empty(m)
+        P_xy = np.empty((n, m))
+        P_yy = np.empty((m, m))
+        for a in range(m):
+            if sel[a] >= 0:
+                y_hat[a] = sgn[a] * x[sel[a]]
+                for i in range(n):
+                    P_xy[i, a] = sgn[a] * P[i, sel[a]]
+                continue
+            # TAS: sigma points x +- c S[:, col] (and the centre for the unscented rule)
+            npts = 2 * n + (1 if centre else 0)
+            Y = np.empty(npts)
+            for pt in range(npts):
                 col = pt - (1 if centre else 0)
                 sign = 1.0
                 if col >= n:
                     col -= n
                     sign = -1.0
+                if centre and pt == 0:
+                    Y[pt] = np.sqrt(x[0] ** 2 + x[1] ** 2 + x[2] ** 2)
+                else:
+                    v0 = x[0] + sign * c * S[0, col]
+                    v1 = x[1] + sign * c * S[1, col]
+                    v2 = x[2] + sign * c * S[2, col]
+                    Y[pt] = np.sqrt(v0 * v0 + v1 * v1 + v2 * v2)
+            ym = 0.0
+            for pt in range(npts):
+                ym += wm[pt] * Y[pt]
+            y_hat[a] = ym
+            vyy = 0.0
+            for i in range(n):
+                P_xy[i, a] = 0.0
+            for pt in range(npts):
+                dy = Y[pt] - ym
+                vyy += wc[pt] * dy * dy
+                if centre and pt == 0:
+                    continue
+                col = pt - (1 if centre else 0)
+                sign = 1.0
+                if col >= n:
+                    col -= n
+                    sign = -1.0
+                f = wc[pt] * dy * sign * c
                 for i in range(n):
-                    X[pt, i] += sign * c * S[i, col]
-        Y = _h_kernel(X, kinds, m)
-        xm = np.zeros(n)
-        ym = np.zeros(m)
-        for pt in range(npts):
-            for i in range(n):
-                xm[i] += wm[pt] * X[pt, i]
-            for i in range(m):
-                ym[i] += wm[pt] * Y[pt, i]
-        Pyy = np.zeros((m, m))
-        Pxy = np.zeros((n, m))
-        for pt in range(npts):
-            for i in range(m):
-                Y[pt, i] -= ym[i]
-            for i in range(n):
-                X[pt, i] -= xm[i]
-        for pt in range(npts):
-            for i in range(m):
-                a = wc[pt] * Y[pt, i]
-                for j in range(m):
-                    Pyy[i, j] += a * Y[pt, j]
-                for j in range(n):
-                    Pxy[j, i] += a * X[pt, j]
-        for i in range(m):
-            for j in range(i):
-                s = 0.5 * (Pyy[i, j] + Pyy[j, i])
-                Pyy[i, j] = s
-                Pyy[j, i] = s
-        return ym, Pyy, Pxy
+                    P_xy[i, a] += f * S[i, col]
+            P_yy[a, a] = vyy
+        for a in range(m):
+            for b in range(m):
+                if sel[a] >= 0:
+                    P_yy[a, b] = sgn[a] * P_xy[sel[a], b]
+                elif sel[b] >= 0:
+                    P_yy[a, b] = sgn[b] * P_xy[sel[b], a]
+        return y_hat, P_yy, P_xy
+
+    @_jit
+    def _needs_sqrt(kinds):
+        for kind in kinds:
+            if kind == 1:
+                return True
+        return False
 
     @_jit
     def _assimilate_kernel(x_pred, P_pred, nu, P_yy, P_xy, L, normalize):
@@ -272,31 +300,26 @@ if _NUMBA:
             qn = np.sqrt(x[3] ** 2 + x[4] ** 2 + x[5] ** 2 + x[6] ** 2)
             for i in range(3, 7):
                 x[i] /= qn
-        # K P_yy K^T = K P_xy^T (since K P_yy = P_xy); P = sym(P_pred - K P_xy^T)
-        A = np.empty((n, n))
-        for i in range(n):
-            for j in range(n):
-                s = 0.0
-                for k in range(m):
-                    s += KT[k, i] * P_xy[j, k]
-                A[i, j] = s
+        # K P_yy K^T = K P_xy^T (since K P_yy = P_xy), symmetric: lower triangle, mirrored
         P = np.empty((n, n))
         for i in range(n):
             for j in range(i + 1):
-                s = 0.5 * (P_pred[i, j] + P_pred[j, i]) - 0.5 * (A[i, j] + A[j, i])
-                P[i, j] = s
-                P[j, i] = s
+                s = 0.0
+                for k in range(m):
+                    s += KT[k, i] * P_xy[j, k]
+                v = 0.5 * (P_pred[i, j] + P_pred[j, i]) - s
+                P[i, j] = v
+                P[j, i] = v
         return x, P
-
 
     @_jit
     def _update_kernel(x, P, y, R, kinds, m, wm, wc, c, centre, normalize):
         """Fused eq. (10) measurement part + eq. (11): returns x, P, nu, P_yy, ok (False: P or P_yy not PD)."""
         n = 16
         L = np.empty((n, n))
-        if not _cholesky(P, L):
+        if _needs_sqrt(kinds) and not _cholesky(P, L):
             return x, P, y, R, y, False
-        y_hat, P_yy, P_xy = _measure_kernel(x, L, kinds, m, wm, wc, c, centre)
+        y_hat, P_yy, P_xy = _measure_kernel(x, P, L, kinds, m, wm, wc, c, centre)
         yy = y.copy()
         o = 0
         for kind in kinds:  # q and -q: align the AHRS quaternion with its prediction
@@ -392,7 +415,8 @@ class FastUKF:
         """y_hat, P_yy (without R), P_xy."""
         wm, wc, c, centre = self.wm16
         m = int(sum(KIND_DIM[k] for k in kinds))
-        return _measure_kernel(x, _sqrt(P), kinds, m, wm, wc, c, centre)
+        S = _sqrt(P) if KIND_TAS in kinds else _NO_Q1
+        return _measure_kernel(x, P, S, kinds, m, wm, wc, c, centre)
 
     def assimilate(self, x, P, y, y_hat, P_yy, P_xy):
         return data_assimilation(x, P, y, y_hat, P_yy, P_xy, self.normalize)
@@ -419,7 +443,8 @@ def predict_measurements(x_pred, P_pred, kinds, rule: SigmaRule = CUBATURE):
     kinds = np.asarray(kinds, dtype=np.int64)
     m = int(sum(KIND_DIM[k] for k in kinds))
     wm, wc, c, centre = _weights(rule, 16)
-    return _measure_kernel(x_pred, _sqrt(P_pred), kinds, m, wm, wc, c, centre)
+    S = _sqrt(P_pred) if KIND_TAS in kinds else _NO_Q1
+    return _measure_kernel(x_pred, P_pred, S, kinds, m, wm, wc, c, centre)
 
 
 def data_assimilation(x_pred, P_pred, y, y_hat, P_yy, P_xy, normalize: bool = True):
