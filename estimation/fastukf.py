@@ -77,106 +77,111 @@ if _NUMBA:
         return True
 
     @_jit
-    def _derivative(x, um, w, g, out):
-        """eq. (7)-(8) for one state (scalar code, same as estimation.model.state_derivative)."""
-        ax = um[0] - x[10] - w[0]
-        ay = um[1] - x[11] - w[1]
-        az = um[2] - x[12] - w[2]
-        p = um[3] - x[13] - w[3]
-        q = um[4] - x[14] - w[4]
-        r = um[5] - x[15] - w[5]
-        u, v, ww = x[0], x[1], x[2]
-        e0, e1, e2, e3 = x[3], x[4], x[5], x[6]
-        out[0] = r * v - q * ww + 2.0 * g * (e1 * e3 - e0 * e2) + ax  # eq. (7) row 1, sign-corrected
-        out[1] = -r * u + p * ww + 2.0 * g * (e2 * e3 + e0 * e1) + ay
-        out[2] = q * u - p * v + g * (e0 * e0 - e1 * e1 - e2 * e2 + e3 * e3) + az
-        out[3] = -0.5 * (p * e1 + q * e2 + r * e3)
-        out[4] = 0.5 * (p * e0 + r * e2 - q * e3)
-        out[5] = 0.5 * (q * e0 - r * e1 + p * e3)
-        out[6] = 0.5 * (r * e0 + q * e1 - p * e2)
-        out[7] = (e0 * e0 + e1 * e1 - e2 * e2 - e3 * e3) * u + 2.0 * (e1 * e2 - e0 * e3) * v + 2.0 * (
-            e1 * e3 + e0 * e2
-        ) * ww
-        out[8] = 2.0 * (e1 * e2 + e0 * e3) * u + (e0 * e0 - e1 * e1 + e2 * e2 - e3 * e3) * v + 2.0 * (
-            e2 * e3 - e0 * e1
-        ) * ww
-        out[9] = 2.0 * (e1 * e3 - e0 * e2) * u + 2.0 * (e2 * e3 + e0 * e1) * v + (
-            e0 * e0 - e1 * e1 - e2 * e2 + e3 * e3
-        ) * ww
-        for i in range(10, 16):
-            out[i] = 0.0
+    def _derivative(X, um, W, g, out):
+        """eq. (7)-(8) for all sigma points, structure of arrays X (16, npts), W (6, npts) (vectorises)."""
+        npts = X.shape[1]
+        for p in range(npts):
+            ax = um[0] - X[10, p] - W[0, p]
+            ay = um[1] - X[11, p] - W[1, p]
+            az = um[2] - X[12, p] - W[2, p]
+            pp = um[3] - X[13, p] - W[3, p]
+            q = um[4] - X[14, p] - W[4, p]
+            r = um[5] - X[15, p] - W[5, p]
+            u, v, ww = X[0, p], X[1, p], X[2, p]
+            e0, e1, e2, e3 = X[3, p], X[4, p], X[5, p], X[6, p]
+            out[0, p] = r * v - q * ww + 2.0 * g * (e1 * e3 - e0 * e2) + ax  # eq. (7) row 1, sign-corrected
+            out[1, p] = -r * u + pp * ww + 2.0 * g * (e2 * e3 + e0 * e1) + ay
+            out[2, p] = q * u - pp * v + g * (e0 * e0 - e1 * e1 - e2 * e2 + e3 * e3) + az
+            out[3, p] = -0.5 * (pp * e1 + q * e2 + r * e3)
+            out[4, p] = 0.5 * (pp * e0 + r * e2 - q * e3)
+            out[5, p] = 0.5 * (q * e0 - r * e1 + pp * e3)
+            out[6, p] = 0.5 * (r * e0 + q * e1 - pp * e2)
+            r00, r01, r02 = e0 * e0 + e1 * e1 - e2 * e2 - e3 * e3, 2.0 * (e1 * e2 - e0 * e3), 2.0 * (e1 * e3 + e0 * e2)
+            r10, r11, r12 = 2.0 * (e1 * e2 + e0 * e3), e0 * e0 - e1 * e1 + e2 * e2 - e3 * e3, 2.0 * (e2 * e3 - e0 * e1)
+            out[7, p] = r00 * u + r01 * v + r02 * ww  # eq. (7) rows 8-10: R_B^NED [u v w]
+            out[8, p] = r10 * u + r11 * v + r12 * ww
+            r20, r21, r22 = 2.0 * (e1 * e3 - e0 * e2), 2.0 * (e2 * e3 + e0 * e1), e0 * e0 - e1 * e1 - e2 * e2 + e3 * e3
+            out[9, p] = r20 * u + r21 * v + r22 * ww
 
     @_jit
     def _forecast_kernel(x, S, SQ1, c1, Q2, q2s, u0, u1, dt, wm, wc, c, centre, normalize, g):
+        """eq. (10), state part: augmented sigma points of N([x, 0], blockdiag(S S^T, c1^2 SQ1 SQ1^T)),
+        RK4 with linear input interpolation (estimation.model.rk4_step), mean, covariance + q2s Q2."""
         n = 16
         m = SQ1.shape[0]
         na = n + m
         npts = 2 * na + (1 if centre else 0)
+        off = 1 if centre else 0
         umid = 0.5 * (u0 + u1)
-        Xf = np.empty((npts, n))
-        xs = np.empty(n)
-        w = np.empty(6)
-        xt = np.empty(n)
-        k1 = np.empty(n)
-        k2 = np.empty(n)
-        k3 = np.empty(n)
-        k4 = np.empty(n)
-        for pt in range(npts):
-            # sigma point pt of N([x, 0], blockdiag(S S^T, SQ1 SQ1^T))
-            for i in range(n):
-                xs[i] = x[i]
-            for i in range(6):
-                w[i] = 0.0
-            if not (centre and pt == 0):
-                col = pt - (1 if centre else 0)
-                sign = 1.0
-                if col >= na:
-                    col -= na
-                    sign = -1.0
-                if col < n:
-                    for i in range(n):
-                        xs[i] += sign * c * S[i, col]
-                else:
-                    for i in range(m):
-                        w[i] = sign * c * c1 * SQ1[i, col - n]
-            # RK4 with linear input interpolation (estimation.model.rk4_step)
-            _derivative(xs, u0, w, g, k1)
-            for i in range(n):
-                xt[i] = xs[i] + 0.5 * dt * k1[i]
-            _derivative(xt, umid, w, g, k2)
-            for i in range(n):
-                xt[i] = xs[i] + 0.5 * dt * k2[i]
-            _derivative(xt, umid, w, g, k3)
-            for i in range(n):
-                xt[i] = xs[i] + dt * k3[i]
-            _derivative(xt, u1, w, g, k4)
-            for i in range(n):
-                Xf[pt, i] = xs[i] + dt / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
-            qn = np.sqrt(Xf[pt, 3] ** 2 + Xf[pt, 4] ** 2 + Xf[pt, 5] ** 2 + Xf[pt, 6] ** 2)
+        X = np.empty((n, npts))
+        W = np.zeros((6, npts))
+        for i in range(n):
+            for p in range(npts):
+                X[i, p] = x[i]
+        for col in range(na):
+            for i in range(n if col < n else 0):
+                X[i, off + col] += c * S[i, col]
+                X[i, off + na + col] -= c * S[i, col]
+            if col >= n:
+                for i in range(m):
+                    W[i, off + col] = c * c1 * SQ1[i, col - n]
+                    W[i, off + na + col] = -c * c1 * SQ1[i, col - n]
+        k1 = np.zeros((n, npts))  # bias rows stay zero: eq. (8)
+        k2 = np.zeros((n, npts))
+        k3 = np.zeros((n, npts))
+        k4 = np.zeros((n, npts))
+        Xt = np.empty((n, npts))
+        _derivative(X, u0, W, g, k1)
+        for i in range(10):
+            for p in range(npts):
+                Xt[i, p] = X[i, p] + 0.5 * dt * k1[i, p]
+        for i in range(10, n):
+            for p in range(npts):
+                Xt[i, p] = X[i, p]
+        _derivative(Xt, umid, W, g, k2)
+        for i in range(10):
+            for p in range(npts):
+                Xt[i, p] = X[i, p] + 0.5 * dt * k2[i, p]
+        _derivative(Xt, umid, W, g, k3)
+        for i in range(10):
+            for p in range(npts):
+                Xt[i, p] = X[i, p] + dt * k3[i, p]
+        _derivative(Xt, u1, W, g, k4)
+        for i in range(10):
+            for p in range(npts):
+                X[i, p] += dt / 6.0 * (k1[i, p] + 2.0 * k2[i, p] + 2.0 * k3[i, p] + k4[i, p])
+        for p in range(npts):
+            qn = np.sqrt(X[3, p] ** 2 + X[4, p] ** 2 + X[5, p] ** 2 + X[6, p] ** 2)
             for i in range(3, 7):
-                Xf[pt, i] /= qn
+                X[i, p] /= qn
         xm = np.zeros(n)
-        for pt in range(npts):
-            for i in range(n):
-                xm[i] += wm[pt] * Xf[pt, i]
+        for i in range(n):
+            s = 0.0
+            for p in range(npts):
+                s += wm[p] * X[i, p]
+            xm[i] = s
         if normalize:
             qn = np.sqrt(xm[3] ** 2 + xm[4] ** 2 + xm[5] ** 2 + xm[6] ** 2)
             for i in range(3, 7):
                 xm[i] /= qn
-        P = np.zeros((n, n))
-        for pt in range(npts):
-            for i in range(n):
-                Xf[pt, i] -= xm[i]
-        for pt in range(npts):
-            for i in range(n):
-                a = wc[pt] * Xf[pt, i]
-                for j in range(i + 1):
-                    P[i, j] += a * Xf[pt, j]
+        for i in range(n):
+            for p in range(npts):
+                X[i, p] -= xm[i]
+        Dw = np.empty((n, npts))
+        for i in range(n):
+            for p in range(npts):
+                Dw[i, p] = wc[p] * X[i, p]
+        P = np.empty((n, n))
         for i in range(n):
             for j in range(i + 1):
-                P[i, j] += 0.5 * q2s * (Q2[i, j] + Q2[j, i])
-                P[j, i] = P[i, j]
+                s = 0.0
+                for p in range(npts):
+                    s += Dw[i, p] * X[j, p]
+                v = s + 0.5 * q2s * (Q2[i, j] + Q2[j, i])
+                P[i, j] = v
+                P[j, i] = v
         return xm, P
+
 
     @_jit
     def _rows(kinds, m):
