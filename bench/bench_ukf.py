@@ -102,12 +102,12 @@ def main(argv=None):
     cols = list(next(iter(results.values())))
     load = os.getloadavg()[0]
     print(f"median time of one UKF step [us], 16-state model, load average {load:.2f} on {os.cpu_count()} cores")
-    print(f"{'update':<18}" + "".join(f"{c:>18}" for c in cols) + f"{'fp/numpy':>10}{'fp/numba':>10}")
+    print(f"{'update':<18}" + "".join(f"{c:>20}" for c in cols) + f"{'fp/numpy':>10}{'fp/numba':>10}")
     for label, r in results.items():
         fp = r["filterpy additive"]
         print(
             f"{label:<18}"
-            + "".join(f"{r[c]:>18.1f}" for c in cols)
+            + "".join(f"{r[c]:>20.1f}" for c in cols)
             + f"{fp / r['numpy additive']:>9.1f}x{fp / r['numba additive']:>9.1f}x"
         )
     print("median wall time per step; 'cpu' = process CPU time per step (robust to the load of other processes)")
