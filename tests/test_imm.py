@@ -97,3 +97,19 @@ def test_probability_update_is_bayes_rule():
 
     rho = np.array([multivariate_normal(np.zeros(2), S).pdf(nu) for S in (S1, S2)])
     np.testing.assert_allclose(imm.imm_update_probabilities(c, ll), rho * c / np.sum(rho * c))
+
+
+def test_backward_imm_detects_the_jammed_window_too(jam_case):
+    f, fwd = jam_case
+    rng = np.random.default_rng(6)
+    jammed = (f.t_gps >= JAM[0]) & (f.t_gps < JAM[1])
+    gps = f.gps + jammed[:, None] * rng.normal(0.0, 10 * SIG_GPS, f.gps.shape)
+    streams = f.streams(gps=False) + [ms.gps_stream(f.t_gps, gps, SIG_GPS)]
+    _, P0, Q1, Q2 = filter_setup(f, seed=7)
+    back = run_imm(f.t_u, f.u, streams, f.truth[-1], P0, Q1, Q2, backward=True)
+    p2 = back.model_prob[:, 1]
+    t = back.time
+    # running backward the window is entered at its end and left at its start
+    assert np.any(p2[(t <= JAM[1]) & (t >= JAM[1] - 2.0)] > 0.5)
+    assert np.any(p2[(t <= JAM[0]) & (t >= JAM[0] - 5.0)] < 0.5)
+    np.testing.assert_allclose(back.time, fwd.time)

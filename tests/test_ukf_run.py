@@ -230,3 +230,27 @@ def test_paper_defaults_in_config():
     np.testing.assert_array_equal(d[13:16], 1e-10)
     np.testing.assert_array_equal(cfg.P0, 5 * cfg.Q2)
     assert cfg.sigma.kind == "cubature" and cfg.aukf_window == 10
+
+
+def test_camera_fix_during_gps_outage_pulls_the_position_back(flight):
+    x0, P0, Q1, Q2 = filter_setup(flight)
+    keep = flight.t_gps < 6.0
+    t_fix = np.array([11.0071])  # between IMU ticks
+    truth_fix = flight.truth_fn(t_fix)[:, 7:9]
+    cov = np.array([[1.0, 0.3], [0.3, 0.5]])
+    fix = ms.camera_stream(t_fix, truth_fix + np.array([0.5, -0.4]), cov)
+    base = flight.streams(gps=False) + [ms.gps_stream(flight.t_gps[keep], flight.gps[keep], SIG_GPS)]
+    without = run_ukf(flight.t_u, flight.u, base, x0, P0, Q1, Q2)
+    with_fix = run_ukf(flight.t_u, flight.u, base + [fix], x0, P0, Q1, Q2, store_predicted=True)
+    row = int(np.searchsorted(with_fix.time, t_fix[0]))
+    err_pred = np.linalg.norm(with_fix.x_pred[row, 7:9] - truth_fix[0])
+    err_post = np.linalg.norm(with_fix.x[row, 7:9] - truth_fix[0])
+    assert err_pred > 3.0 and err_post < 0.5 * err_pred  # 5 s of dead reckoning, then one fix
+    S = with_fix.innovations["camera"].S[0]
+    assert np.all(np.linalg.eigvalsh(S - cov) > 0)  # S = P_yy + R, the fix's own 2x2 covariance
+    # later estimates benefit too (the fix also corrected the velocity)
+    def late_error(res):
+        late = res.time > 13.0
+        return np.mean(np.linalg.norm(res.x[late, 7:9] - flight.truth_fn(res.time[late])[:, 7:9], axis=1))
+
+    assert late_error(with_fix) < late_error(without)
