@@ -240,6 +240,20 @@ class _IMMEngine(_UKFEngine):
 _ENGINES = {"ukf": _UKFEngine, "aukf": _AUKFEngine, "imm": _IMMEngine}
 
 
+def make_engine(variant: str, x0, P0, cfg: FilterConfig, steps):
+    """The filter of ``variant`` as a stepping object (what :func:`run_filter` drives).
+
+    Interface: ``forecast(u_start, u_end, dt, q1_scale, q2_scale)`` (:meth:`TimeGrid.step` gives
+    the arguments), ``assimilate(t, vec) -> (nu, P_yy, R)`` for a MeasurementVector,
+    ``state() -> (x, P)`` (IMM: the combined estimate), and the variant's signals
+    (``mu`` for the IMM, ``s_k``/``s_k_time`` lists for the AUKF-CS).  ``steps`` from
+    :func:`estimation.steps.make_steps`.
+    """
+    if variant not in _ENGINES:
+        raise ValueError(f"variant must be one of {VARIANTS}, got {variant!r}")
+    return _ENGINES[variant](np.asarray(x0, dtype=float), np.ascontiguousarray(P0, dtype=float), cfg, steps)
+
+
 # ---------------------------------------------------------------------------------------------
 # validation and the time grid
 
@@ -289,6 +303,80 @@ def _interp_inputs(t_u, u, t):
     return u[k] + f[:, None] * (u[k + 1] - u[k])
 
 
+@dataclass
+class TimeGrid:
+    """The grid a run steps over: union of input and measurement stamps (see the module docstring).
+
+    ``time (K,)``, ``at_input (K,)``, ``row_items`` {row: [(stream index, sample index), ...]},
+    ``u_grid (K, 6)`` inputs interpolated at every row, ``T_in (K-1,)`` length of the input
+    interval containing [time[r], time[r+1]], ``valid`` per stream (n,) bool (finite value and
+    covariance), ``n_outside`` samples outside the input span.  Public so that other passes
+    (smoothers) step exactly the grid and noise of :func:`run_filter`.
+    """
+
+    time: np.ndarray
+    at_input: np.ndarray
+    row_items: dict
+    u_grid: np.ndarray
+    T_in: np.ndarray
+    valid: list
+    n_outside: int
+    q2_period: float
+
+    def step(self, prev: int, r: int):
+        """(u_start, u_end, dt, q1_scale, q2_scale) of the step from row prev to row r (either direction).
+
+        Q1 belongs to one input sample held over its interval T: a sub-step dt gets Q1 T/|dt|;
+        Q2 is per ``q2_period``: a step dt gets Q2 |dt|/q2_period.
+        """
+        dt = float(self.time[r] - self.time[prev])
+        a = min(r, prev)  # the interval [time[a], time[a+1]]
+        return self.u_grid[prev], self.u_grid[r], dt, float(self.T_in[a]) / abs(dt), abs(dt) / self.q2_period
+
+    def measurement(self, r: int, streams, skipped: dict, adaptive_name: str = "gps", layouts: dict | None = None):
+        """The MeasurementVector of row r (None if none), counting non-finite samples in ``skipped``."""
+        items = self.row_items.get(r)
+        if not items:
+            return None
+        good = []
+        for s_idx, j in items:
+            if self.valid[s_idx][j]:
+                good.append((s_idx, j))
+            else:
+                skipped[streams[s_idx].name] += 1
+        return stack_measurements(streams, good, adaptive_name, layouts)
+
+
+def build_grid(t_u, u, streams, cfg: FilterConfig) -> TimeGrid:
+    """The :class:`TimeGrid` of validated inputs (see :func:`run_filter`) and measurement streams."""
+    tol = cfg.time_tol
+    events = merge_streams(streams, tol)
+    n_total = sum(len(s) for s in streams)
+    inside = (events.time >= t_u[0] - tol) & (events.time <= t_u[-1] + tol)
+    ev_time = events.time[inside]
+    ev_items = [it for it, ok in zip(events.items, inside, strict=True) if ok]
+    n_outside = n_total - sum(len(it) for it in ev_items)
+    # snap an event within tol of an input stamp onto it
+    k = np.clip(np.searchsorted(t_u, ev_time), 1, t_u.shape[0] - 1)
+    near = np.where(np.abs(t_u[k - 1] - ev_time) <= np.abs(t_u[k] - ev_time), k - 1, k)
+    ev_time = np.where(np.abs(t_u[near] - ev_time) <= tol, t_u[near], np.clip(ev_time, t_u[0], t_u[-1]))
+    grid = np.union1d(t_u, ev_time)
+    at_input = np.zeros(grid.shape[0], dtype=bool)
+    at_input[np.searchsorted(grid, t_u)] = True
+    row_items: dict[int, list] = {}
+    for r, it in zip(np.searchsorted(grid, ev_time), ev_items, strict=True):
+        row_items.setdefault(int(r), []).extend(it)
+    # length of the input interval that contains [grid[r], grid[r+1]]
+    seg = np.clip(np.searchsorted(t_u, grid[:-1], side="right") - 1, 0, t_u.shape[0] - 2)
+    valid = [  # a sample is used only if its value and covariance are finite
+        (np.all(np.isfinite(s.values), axis=1) & np.all(np.isfinite(s.R), axis=(1, 2))).tolist() for s in streams
+    ]
+    return TimeGrid(
+        grid, at_input, row_items, _interp_inputs(t_u, u, grid), t_u[seg + 1] - t_u[seg], valid, int(n_outside),
+        float(cfg.q2_period),
+    )
+
+
 def run_filter(
     t_u,
     u,
@@ -317,31 +405,11 @@ def run_filter(
     t_u, u, streams, x0, P0, Q1, Q2 = _check_inputs(
         t_u, u, streams, x0, cfg.P0 if P0 is None else P0, Q1, cfg.Q2 if Q2 is None else Q2
     )
-    tol = cfg.time_tol
-    events = merge_streams(streams, tol)
-    n_total = sum(len(s) for s in streams)
-    inside = (events.time >= t_u[0] - tol) & (events.time <= t_u[-1] + tol)
-    ev_time = events.time[inside]
-    ev_items = [it for it, ok in zip(events.items, inside, strict=True) if ok]
-    n_outside = n_total - sum(len(it) for it in ev_items)
-    # snap an event within tol of an input stamp onto it
-    k = np.clip(np.searchsorted(t_u, ev_time), 1, t_u.shape[0] - 1)
-    near = np.where(np.abs(t_u[k - 1] - ev_time) <= np.abs(t_u[k] - ev_time), k - 1, k)
-    ev_time = np.where(np.abs(t_u[near] - ev_time) <= tol, t_u[near], np.clip(ev_time, t_u[0], t_u[-1]))
-    grid = np.union1d(t_u, ev_time)
-    K = grid.shape[0]
-    at_input = np.zeros(K, dtype=bool)
-    at_input[np.searchsorted(grid, t_u)] = True
-    row_items: dict[int, list] = {}
-    for r, it in zip(np.searchsorted(grid, ev_time), ev_items, strict=True):
-        row_items.setdefault(int(r), []).extend(it)
-    u_grid = _interp_inputs(t_u, u, grid)
-    # length of the input interval that contains [grid[r], grid[r+1]]
-    seg = np.clip(np.searchsorted(t_u, grid[:-1], side="right") - 1, 0, t_u.shape[0] - 2)
-    T_in = t_u[seg + 1] - t_u[seg]
+    g = build_grid(t_u, u, streams, cfg)
+    grid, at_input, K = g.time, g.at_input, g.time.shape[0]
 
     steps = make_steps(cfg.backend, Q1, Q2, cfg.sigma, cfg.normalize_quaternion)
-    engine = _ENGINES[variant](x0, P0, cfg, steps)
+    engine = make_engine(variant, x0, P0, cfg, steps)
     x_out = np.empty((K, model.N_STATE))
     P_out = np.empty((K, model.N_STATE, model.N_STATE))
     x_pred = np.empty_like(x_out) if store_predicted else None
@@ -350,37 +418,22 @@ def run_filter(
     prob = np.empty((K, 2)) if variant == "imm" else None
     skipped = {s.name: 0 for s in streams}
     rec: dict[str, list] = {s.name: [] for s in streams}
-    valid = [  # a sample is used only if its value and covariance are finite
-        (np.all(np.isfinite(s.values), axis=1) & np.all(np.isfinite(s.R), axis=(1, 2))).tolist() for s in streams
-    ]
     layouts: dict = {}
-    grid_l, T_l, q2_period = grid.tolist(), T_in.tolist(), float(cfg.q2_period)
 
     order = range(K - 1, -1, -1) if backward else range(K)
     prev = None
     for r in order:
-        t = grid_l[r]
+        t = float(grid[r])
         if prev is not None:
-            dt = t - grid_l[prev]
-            a = min(r, prev)  # the interval [grid[a], grid[a+1]]
-            # Q1 per input interval T_in, held: a sub-step dt gets Q1 T/|dt|; Q2 per q2_period
-            engine.forecast(u_grid[prev], u_grid[r], dt, T_l[a] / abs(dt), abs(dt) / q2_period)
+            engine.forecast(*g.step(prev, r))
         if store_predicted:
             x_pred[r], P_pred[r] = engine.state()
-        items = row_items.get(r)
-        if items:
-            good = []
-            for s_idx, j in items:
-                if valid[s_idx][j]:
-                    good.append((s_idx, j))
-                else:
-                    skipped[streams[s_idx].name] += 1
-            batch = stack_measurements(streams, good, cfg.adaptive_stream, layouts)
-            if batch is not None:
-                nu, S, R = engine.assimilate(t, batch)
-                at_meas[r] = True
-                for name, j, sl in zip(batch.names, batch.indices, batch.slices, strict=True):
-                    rec[name].append((t, j, r, nu[sl], S[sl, sl], R[sl, sl]))
+        batch = g.measurement(r, streams, skipped, cfg.adaptive_stream, layouts)
+        if batch is not None:
+            nu, S, R = engine.assimilate(t, batch)
+            at_meas[r] = True
+            for name, j, sl in zip(batch.names, batch.indices, batch.slices, strict=True):
+                rec[name].append((t, j, r, nu[sl], S[sl, sl], R[sl, sl]))
         x_out[r], P_out[r] = engine.state()
         if prob is not None:
             prob[r] = engine.mu
@@ -413,7 +466,7 @@ def run_filter(
         innovations=innovations,
         n_skipped=int(sum(skipped.values())),
         skipped=skipped,
-        n_outside=int(n_outside),
+        n_outside=g.n_outside,
         x_pred=x_pred,
         P_pred=P_pred,
         model_prob=prob,
