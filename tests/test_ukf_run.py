@@ -254,3 +254,28 @@ def test_camera_fix_during_gps_outage_pulls_the_position_back(flight):
         return np.mean(np.linalg.norm(res.x[late, 7:9] - flight.truth_fn(res.time[late])[:, 7:9], axis=1))
 
     assert late_error(with_fix) < late_error(without)
+
+
+def test_public_grid_and_engine_reproduce_run_filter(flight):
+    from estimation.run import build_grid, make_engine
+    from estimation.steps import make_steps
+
+    x0, P0, Q1, Q2 = filter_setup(flight)
+    n = 120
+    streams = flight.streams()
+    cfg = FilterConfig()
+    ref = run_filter(flight.t_u[:n], flight.u[:n], streams, x0, P0, Q1, Q2, variant="aukf", config=cfg)
+    g = build_grid(flight.t_u[:n], flight.u[:n], streams, cfg)
+    engine = make_engine("aukf", x0, P0, cfg, make_steps(cfg.backend, Q1, Q2))
+    skipped = {s.name: 0 for s in streams}
+    xs = []
+    for r in range(len(g.time)):
+        if r:
+            engine.forecast(*g.step(r - 1, r))
+        vec = g.measurement(r, streams, skipped)
+        if vec is not None:
+            engine.assimilate(g.time[r], vec)
+        xs.append(engine.state()[0].copy())
+    np.testing.assert_array_equal(g.time, ref.time)
+    np.testing.assert_allclose(np.array(xs), ref.x, atol=1e-12)
+    np.testing.assert_allclose(engine.s_k, ref.s_k)
