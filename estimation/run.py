@@ -47,11 +47,13 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from estimation import adaptive, imm, model
-from estimation.measurements import MeasurementStream, MeasurementVector, merge_streams, stack_measurements
+from estimation.engines import _ENGINES, VARIANTS, make_engine  # noqa: F401  (re-exported)
+from estimation.grid import TimeGrid, build_grid, interp_inputs  # noqa: F401  (re-exported)
+from estimation.measurements import MeasurementStream
 from estimation.steps import make_steps
-from estimation.ukf import CUBATURE, SigmaRule, align_quaternion_sign
+from estimation.ukf import CUBATURE, SigmaRule
 
-VARIANTS = ("ukf", "aukf", "imm")
+_interp_inputs = interp_inputs  # former private name, kept for existing callers
 
 
 def paper_Q2() -> np.ndarray:
@@ -139,122 +141,6 @@ class FilterResult:
 
 
 # ---------------------------------------------------------------------------------------------
-# engines: one per variant, same interface (state, forecast, assimilate)
-
-
-class _UKFEngine:
-    """Filter 1: the UKF.  ``steps`` computes eq. (10)-(11) (numpy or compiled, same maths)."""
-
-    def __init__(self, x0, P0, cfg: FilterConfig, steps):
-        self.x, self.P, self.cfg, self.steps = x0.copy(), P0.copy(), cfg, steps
-
-    def state(self):
-        return self.x, self.P
-
-    def forecast(self, u0, u1, dt, q1_scale, q2_scale):  # eq. (10), state part
-        self.x, self.P = self.steps.forecast(self.x, self.P, u0, u1, dt, q1_scale, q2_scale)
-
-    def assimilate(self, t, batch: MeasurementVector):
-        """Returns (nu, P_yy, R) of the stacked vector."""
-        self.x, self.P, nu, P_yy, _ = self.steps.update(self.x, self.P, batch, batch.R)  # eq. (10)-(11)
-        return nu, P_yy, batch.R
-
-
-class _AUKFEngine(_UKFEngine):
-    """Filter 2: AUKF-CS, eq. (13)-(14) on the adaptive stream's block of R at its epochs."""
-
-    def __init__(self, x0, P0, cfg, steps):
-        super().__init__(x0, P0, cfg, steps)
-        self.window = adaptive.ScaleWindow(cfg.aukf_window)
-        self.s_k, self.s_k_time = [], []
-
-    def assimilate(self, t, batch):
-        sl = batch.adaptive_slice
-        if sl is None:
-            return super().assimilate(t, batch)
-        y, y_hat, P_yy0, P_xy = self.steps.measure(self.x, self.P, batch)
-        s_k = self.window.s_k(y[sl] - y_hat[sl])  # eq. (13) on the innovation eq. (12)
-        R = batch.R.copy()
-        R[sl, sl] = adaptive.scaled_covariance(R[sl, sl], s_k)  # eq. (14), GPS block only
-        P_yy = P_yy0 + R
-        self.x, self.P, nu = self.steps.assimilate(self.x, self.P, y, y_hat, P_yy, P_xy)  # eq. (11)
-        self.s_k.append(s_k)
-        self.s_k_time.append(t)
-        return nu, P_yy, R
-
-
-class _IMMEngine(_UKFEngine):
-    """Filter 3: IMM with two model-matched UKFs; the cycle is one adaptive-stream (GPS) epoch."""
-
-    def __init__(self, x0, P0, cfg, steps):
-        super().__init__(x0, P0, cfg, steps)
-        self.Pi = np.asarray(cfg.imm_transition, dtype=float)
-        self.mu = np.asarray(cfg.imm_prior, dtype=float)
-        if self.Pi.shape != (2, 2) or self.mu.shape != (2,):
-            raise ValueError("IMM needs a (2, 2) transition matrix and a (2,) prior")
-        self.scales = np.array([1.0, cfg.imm_gps_scale])
-        xs = np.stack([x0, x0])
-        Ps = np.stack([P0, P0])
-        self.xs, self.Ps, self.c = imm.imm_mix(xs, Ps, self.mu, self.Pi)  # start of the first cycle
-
-    def state(self):
-        return imm.imm_combine(self.xs, self.Ps, self.c)
-
-    def forecast(self, u0, u1, dt, q1_scale, q2_scale):  # both model-matched filters, eq. (10)
-        for j in range(2):
-            self.xs[j], self.Ps[j] = self.steps.forecast(self.xs[j], self.Ps[j], u0, u1, dt, q1_scale, q2_scale)
-
-    def assimilate(self, t, batch):
-        sl = batch.adaptive_slice
-        y_hats, P_yys, Rs, log_lik = [], [], [], []
-        for j in range(2):
-            if sl is None:  # between GPS epochs both filters assimilate alike
-                self.xs[j], self.Ps[j], _, P_yy, y_hat = self.steps.update(self.xs[j], self.Ps[j], batch, batch.R)
-                y_hats.append(y_hat)
-                P_yys.append(P_yy)
-                Rs.append(batch.R)
-                continue
-            R = batch.R.copy()
-            R[sl, sl] *= self.scales[j]  # model 2: GPS variances x100
-            y, y_hat, P_yy0, P_xy = self.steps.measure(self.xs[j], self.Ps[j], batch)
-            P_yy = P_yy0 + R
-            # Bar-Shalom step 3: likelihood of the GPS part of the innovation
-            log_lik.append(imm.gaussian_log_likelihood(y[sl] - y_hat[sl], P_yy[sl, sl]))
-            self.xs[j], self.Ps[j], _ = self.steps.assimilate(self.xs[j], self.Ps[j], y, y_hat, P_yy, P_xy)
-            y_hats.append(y_hat)
-            P_yys.append(P_yy)
-            Rs.append(R)
-        w = self.c
-        y = align_quaternion_sign(batch.y, y_hats[int(np.argmax(w))], batch.quat_slices)
-        y_hats = [align_quaternion_sign(yh, y, batch.quat_slices) for yh in y_hats]
-        y_hat_c = w[0] * y_hats[0] + w[1] * y_hats[1]
-        dy = [yh - y_hat_c for yh in y_hats]
-        S = sum(w[j] * (P_yys[j] + np.outer(dy[j], dy[j])) for j in range(2))
-        R = w[0] * Rs[0] + w[1] * Rs[1]
-        if sl is not None:
-            self.mu = imm.imm_update_probabilities(self.c, np.array(log_lik))  # step 4
-            self.xs, self.Ps, self.c = imm.imm_mix(self.xs, self.Ps, self.mu, self.Pi)  # step 1 of next cycle
-        return y - y_hat_c, S, R
-
-
-_ENGINES = {"ukf": _UKFEngine, "aukf": _AUKFEngine, "imm": _IMMEngine}
-
-
-def make_engine(variant: str, x0, P0, cfg: FilterConfig, steps):
-    """The filter of ``variant`` as a stepping object (what :func:`run_filter` drives).
-
-    Interface: ``forecast(u_start, u_end, dt, q1_scale, q2_scale)`` (:meth:`TimeGrid.step` gives
-    the arguments), ``assimilate(t, vec) -> (nu, P_yy, R)`` for a MeasurementVector,
-    ``state() -> (x, P)`` (IMM: the combined estimate), and the variant's signals
-    (``mu`` for the IMM, ``s_k``/``s_k_time`` lists for the AUKF-CS).  ``steps`` from
-    :func:`estimation.steps.make_steps`.
-    """
-    if variant not in _ENGINES:
-        raise ValueError(f"variant must be one of {VARIANTS}, got {variant!r}")
-    return _ENGINES[variant](np.asarray(x0, dtype=float), np.ascontiguousarray(P0, dtype=float), cfg, steps)
-
-
-# ---------------------------------------------------------------------------------------------
 # validation and the time grid
 
 
@@ -295,86 +181,6 @@ def _check_inputs(t_u, u, streams, x0, P0, Q1, Q2):
         if not isinstance(s, MeasurementStream):
             raise ValueError(f"streams must be MeasurementStream objects, got {type(s).__name__}")
     return t_u, u, streams, x0, mats["P0"], mats["Q1"], mats["Q2"]
-
-
-def _interp_inputs(t_u, u, t):
-    k = np.clip(np.searchsorted(t_u, t, side="right") - 1, 0, t_u.shape[0] - 2)
-    f = (t - t_u[k]) / (t_u[k + 1] - t_u[k])
-    return u[k] + f[:, None] * (u[k + 1] - u[k])
-
-
-@dataclass
-class TimeGrid:
-    """The grid a run steps over: union of input and measurement stamps (see the module docstring).
-
-    ``time (K,)``, ``at_input (K,)``, ``row_items`` {row: [(stream index, sample index), ...]},
-    ``u_grid (K, 6)`` inputs interpolated at every row, ``T_in (K-1,)`` length of the input
-    interval containing [time[r], time[r+1]], ``valid`` per stream (n,) bool (finite value and
-    covariance), ``n_outside`` samples outside the input span.  Public so that other passes
-    (smoothers) step exactly the grid and noise of :func:`run_filter`.
-    """
-
-    time: np.ndarray
-    at_input: np.ndarray
-    row_items: dict
-    u_grid: np.ndarray
-    T_in: np.ndarray
-    valid: list
-    n_outside: int
-    q2_period: float
-
-    def step(self, prev: int, r: int):
-        """(u_start, u_end, dt, q1_scale, q2_scale) of the step from row prev to row r (either direction).
-
-        Q1 belongs to one input sample held over its interval T: a sub-step dt gets Q1 T/|dt|;
-        Q2 is per ``q2_period``: a step dt gets Q2 |dt|/q2_period.
-        """
-        dt = float(self.time[r] - self.time[prev])
-        a = min(r, prev)  # the interval [time[a], time[a+1]]
-        return self.u_grid[prev], self.u_grid[r], dt, float(self.T_in[a]) / abs(dt), abs(dt) / self.q2_period
-
-    def measurement(self, r: int, streams, skipped: dict, adaptive_name: str = "gps", layouts: dict | None = None):
-        """The MeasurementVector of row r (None if none), counting non-finite samples in ``skipped``."""
-        items = self.row_items.get(r)
-        if not items:
-            return None
-        good = []
-        for s_idx, j in items:
-            if self.valid[s_idx][j]:
-                good.append((s_idx, j))
-            else:
-                skipped[streams[s_idx].name] += 1
-        return stack_measurements(streams, good, adaptive_name, layouts)
-
-
-def build_grid(t_u, u, streams, cfg: FilterConfig) -> TimeGrid:
-    """The :class:`TimeGrid` of validated inputs (see :func:`run_filter`) and measurement streams."""
-    tol = cfg.time_tol
-    events = merge_streams(streams, tol)
-    n_total = sum(len(s) for s in streams)
-    inside = (events.time >= t_u[0] - tol) & (events.time <= t_u[-1] + tol)
-    ev_time = events.time[inside]
-    ev_items = [it for it, ok in zip(events.items, inside, strict=True) if ok]
-    n_outside = n_total - sum(len(it) for it in ev_items)
-    # snap an event within tol of an input stamp onto it
-    k = np.clip(np.searchsorted(t_u, ev_time), 1, t_u.shape[0] - 1)
-    near = np.where(np.abs(t_u[k - 1] - ev_time) <= np.abs(t_u[k] - ev_time), k - 1, k)
-    ev_time = np.where(np.abs(t_u[near] - ev_time) <= tol, t_u[near], np.clip(ev_time, t_u[0], t_u[-1]))
-    grid = np.union1d(t_u, ev_time)
-    at_input = np.zeros(grid.shape[0], dtype=bool)
-    at_input[np.searchsorted(grid, t_u)] = True
-    row_items: dict[int, list] = {}
-    for r, it in zip(np.searchsorted(grid, ev_time), ev_items, strict=True):
-        row_items.setdefault(int(r), []).extend(it)
-    # length of the input interval that contains [grid[r], grid[r+1]]
-    seg = np.clip(np.searchsorted(t_u, grid[:-1], side="right") - 1, 0, t_u.shape[0] - 2)
-    valid = [  # a sample is used only if its value and covariance are finite
-        (np.all(np.isfinite(s.values), axis=1) & np.all(np.isfinite(s.R), axis=(1, 2))).tolist() for s in streams
-    ]
-    return TimeGrid(
-        grid, at_input, row_items, _interp_inputs(t_u, u, grid), t_u[seg + 1] - t_u[seg], valid, int(n_outside),
-        float(cfg.q2_period),
-    )
 
 
 def run_filter(

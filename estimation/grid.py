@@ -1,0 +1,91 @@
+"""The time grid a filter run steps over (exact-time processing, see :mod:`estimation.run`)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from estimation.measurements import merge_streams, stack_measurements
+
+
+def interp_inputs(t_u, u, t):
+    """Inputs u (N, 6) at stamps t_u interpolated linearly at the instants t (clamped to the span)."""
+    k = np.clip(np.searchsorted(t_u, t, side="right") - 1, 0, t_u.shape[0] - 2)
+    f = (t - t_u[k]) / (t_u[k + 1] - t_u[k])
+    return u[k] + f[:, None] * (u[k + 1] - u[k])
+
+
+@dataclass
+class TimeGrid:
+    """The grid a run steps over: union of input and measurement stamps (see :mod:`estimation.run`).
+
+    ``time (K,)``, ``at_input (K,)``, ``row_items`` {row: [(stream index, sample index), ...]},
+    ``u_grid (K, 6)`` inputs interpolated at every row, ``T_in (K-1,)`` length of the input
+    interval containing [time[r], time[r+1]], ``valid`` per stream (n,) bool (finite value and
+    covariance), ``n_outside`` samples outside the input span.  Public so that other passes
+    (smoothers) step exactly the grid and noise of :func:`estimation.run.run_filter`.
+    """
+
+    time: np.ndarray
+    at_input: np.ndarray
+    row_items: dict
+    u_grid: np.ndarray
+    T_in: np.ndarray
+    valid: list
+    n_outside: int
+    q2_period: float
+
+    def step(self, prev: int, r: int):
+        """(u_start, u_end, dt, q1_scale, q2_scale) of the step from row prev to row r (either direction).
+
+        Q1 belongs to one input sample held over its interval T: a sub-step dt gets Q1 T/|dt|;
+        Q2 is per ``q2_period``: a step dt gets Q2 |dt|/q2_period.
+        """
+        dt = float(self.time[r] - self.time[prev])
+        a = min(r, prev)  # the interval [time[a], time[a+1]]
+        return self.u_grid[prev], self.u_grid[r], dt, float(self.T_in[a]) / abs(dt), abs(dt) / self.q2_period
+
+    def measurement(self, r: int, streams, skipped: dict, adaptive_name: str = "gps", layouts: dict | None = None):
+        """The MeasurementVector of row r (None if none), counting non-finite samples in ``skipped``."""
+        items = self.row_items.get(r)
+        if not items:
+            return None
+        good = []
+        for s_idx, j in items:
+            if self.valid[s_idx][j]:
+                good.append((s_idx, j))
+            else:
+                skipped[streams[s_idx].name] += 1
+        return stack_measurements(streams, good, adaptive_name, layouts)
+
+
+def build_grid(t_u, u, streams, cfg) -> TimeGrid:
+    """The :class:`TimeGrid` of validated inputs and measurement streams (``cfg``: a FilterConfig,
+    for ``time_tol`` and ``q2_period``); see :func:`estimation.run.run_filter`."""
+    tol = cfg.time_tol
+    events = merge_streams(streams, tol)
+    n_total = sum(len(s) for s in streams)
+    inside = (events.time >= t_u[0] - tol) & (events.time <= t_u[-1] + tol)
+    ev_time = events.time[inside]
+    ev_items = [it for it, ok in zip(events.items, inside, strict=True) if ok]
+    n_outside = n_total - sum(len(it) for it in ev_items)
+    # snap an event within tol of an input stamp onto it
+    k = np.clip(np.searchsorted(t_u, ev_time), 1, t_u.shape[0] - 1)
+    near = np.where(np.abs(t_u[k - 1] - ev_time) <= np.abs(t_u[k] - ev_time), k - 1, k)
+    ev_time = np.where(np.abs(t_u[near] - ev_time) <= tol, t_u[near], np.clip(ev_time, t_u[0], t_u[-1]))
+    grid = np.union1d(t_u, ev_time)
+    at_input = np.zeros(grid.shape[0], dtype=bool)
+    at_input[np.searchsorted(grid, t_u)] = True
+    row_items: dict[int, list] = {}
+    for r, it in zip(np.searchsorted(grid, ev_time), ev_items, strict=True):
+        row_items.setdefault(int(r), []).extend(it)
+    # length of the input interval that contains [grid[r], grid[r+1]]
+    seg = np.clip(np.searchsorted(t_u, grid[:-1], side="right") - 1, 0, t_u.shape[0] - 2)
+    valid = [  # a sample is used only if its value and covariance are finite
+        (np.all(np.isfinite(s.values), axis=1) & np.all(np.isfinite(s.R), axis=(1, 2))).tolist() for s in streams
+    ]
+    return TimeGrid(
+        grid, at_input, row_items, interp_inputs(t_u, u, grid), t_u[seg + 1] - t_u[seg], valid, int(n_outside),
+        float(cfg.q2_period),
+    )
