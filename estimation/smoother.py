@@ -228,6 +228,7 @@ class _Grid:
     Q1: np.ndarray | None
     Q2: np.ndarray
     cfg: FilterConfig
+    finite: list  # per stream (n,) bool: value and covariance finite (else the sample is skipped)
 
     def step(self, prev: int, r: int):
         """(u_start, u_end, dt, q1_scale, q2_scale) of the step from row prev to row r (either direction).
@@ -261,8 +262,9 @@ def _build_grid(t_u, u, streams, Q1, Q2, cfg: FilterConfig) -> _Grid:
     for r, it in zip(np.searchsorted(grid, ev_time), ev_items, strict=True):
         row_items.setdefault(int(r), []).extend(it)
     seg = np.clip(np.searchsorted(t_u, grid[:-1], side="right") - 1, 0, t_u.shape[0] - 2)
+    finite = [np.isfinite(s.values).all(axis=1) & np.isfinite(s.R).all(axis=(1, 2)) for s in streams]
     return _Grid(grid, at_input, row_items, _interp_inputs(t_u, u, grid), t_u[seg + 1] - t_u[seg],
-                 list(streams), Q1, Q2, cfg)
+                 list(streams), Q1, Q2, cfg, finite)
 
 
 def _good_batch(g: _Grid, r: int, skipped: dict):
@@ -271,11 +273,10 @@ def _good_batch(g: _Grid, r: int, skipped: dict):
         return None
     good = []
     for s_idx, j in items:
-        s = g.streams[s_idx]
-        if np.all(np.isfinite(s.values[j])) and np.all(np.isfinite(s.R[j])):
+        if g.finite[s_idx][j]:
             good.append((s_idx, j))
         else:
-            skipped[s.name] += 1
+            skipped[g.streams[s_idx].name] += 1
     return stack_measurements(g.streams, good, g.cfg.adaptive_stream)
 
 

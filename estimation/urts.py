@@ -98,14 +98,15 @@ def forecast_with_cross_batch(x, P, u0, u1, dt, q1_scale, q2_scale, Q1, Q2, rule
             parts.insert(0, x[:, None, :])
         X = np.concatenate(parts, axis=1)
         Xf = model.rk4_step(X, u0[:, None, :], u1[:, None, :], dt3)
-    x_pred = np.einsum("p,bpi->bi", wm, Xf)
+    x_pred = wm @ Xf
     if normalize:
         x_pred[:, model.QUAT] /= np.linalg.norm(x_pred[:, model.QUAT], axis=1, keepdims=True)
     D = Xf - x_pred[:, None, :]
-    P_pred = np.einsum("bpi,p,bpj->bij", D, wc, D)
+    Dw = np.swapaxes(D * wc[:, None], 1, 2)  # (B, n, npts), weighted deviations
+    P_pred = Dw @ D
     if Q2 is not None:
         P_pred = P_pred + np.asarray(q2_scale, dtype=float)[:, None, None] * Q2
-    C = np.einsum("bpi,p,bpj->bij", X - x[:, None, :], wc, D)
+    C = np.swapaxes((X - x[:, None, :]) * wc[:, None], 1, 2) @ D
     return x_pred, symmetrize(P_pred), C
 
 
