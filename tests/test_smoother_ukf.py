@@ -100,8 +100,11 @@ def test_backward_pass_and_fusion_equal_run_filter_backward_with_predicted(varia
     # the smoother steps its own copy of run_filter's grid to fuse on the fly; it must be the
     # same backward filter, and fuse its *predicted* (default) or *filtered* (literal) estimate
     f = make_flights([3], 3.0, camera_times=[1.01], camera_sigma=0.5)[0]
+    f.sensors["gps"][1][3] = np.nan  # a bad sample: skipped by both
+    f.sensors["gps"] = (f.sensors["gps"][0] + 0.007, f.sensors["gps"][1])  # stamps between IMU ticks
     args = _args(f)
     fwd = run.run_filter(*args, variant=variant)
+    assert fwd.n_skipped == 1 and fwd.time.size > f.t.size  # the grid has the GPS stamps
     sm = smoother.smooth(variant, *args, forward=fwd)
     lit = smoother.smooth(variant, *args, forward=fwd, literal_paper=True)
     xb0, Pb0 = sm.backward_prior
@@ -119,6 +122,7 @@ def test_backward_pass_and_fusion_equal_run_filter_backward_with_predicted(varia
     np.testing.assert_array_equal(own.forward.x, fwd.x)
     np.testing.assert_array_equal(own.forward.P_pos, fwd.P[:, 7:10, 7:10])
     np.testing.assert_array_equal(own.at_measurement, fwd.at_measurement)
+    assert own.forward.n_skipped == own.backward.n_skipped == 1
     for name, rec in fwd.innovations.items():
         for key in ("time", "index", "row", "nu", "S", "R"):
             np.testing.assert_array_equal(getattr(own.forward.innovations[name], key), getattr(rec, key))
