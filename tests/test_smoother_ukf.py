@@ -15,6 +15,7 @@ from smoother_flight import make_flights
 
 from estimation import measurements as ms
 from estimation import model, run, smoother
+from estimation.consistency import error_chart
 from estimation.two_filter import attitude_error_covariance, two_filter_combine
 from estimation.urts import forecast_with_cross, forecast_with_cross_batch
 
@@ -185,6 +186,20 @@ def test_smoothed_nees_of_thinned_samples_is_inside_its_chi2_band(races):
     for method in ("tf", "urts"):
         d = np.concatenate([_horizontal_nees(r["flight"].x_true, r[method])[PHASE::THIN] for r in races])
         lo, hi = chi2.ppf([0.001, 0.999], 2 * d.size) / d.size
+        assert lo < d.mean() < hi, (method, d.mean(), lo, hi)
+
+
+def test_smoothed_attitude_nees_of_thinned_samples_is_inside_its_chi2_band(races):
+    # guards the 3-dof quaternion fusion: the attitude error (rotation vector, consistency.error_chart)
+    # against the attitude block of the rank-15 smoothed covariance, chi^2_3 per thinned sample
+    for method in ("tf", "urts"):
+        d = []
+        for r in races:
+            e, C = error_chart(r["flight"].x_true, r[method].x, r[method].P)
+            ea, Ca = e[:, 3:6], C[:, 3:6, 3:6]
+            d.append(np.einsum("ki,ki->k", ea, np.linalg.solve(Ca, ea[..., None])[..., 0])[PHASE::THIN])
+        d = np.concatenate(d)
+        lo, hi = chi2.ppf([0.001, 0.999], 3 * d.size) / d.size
         assert lo < d.mean() < hi, (method, d.mean(), lo, hi)
 
 
