@@ -2,7 +2,9 @@
 unscented RTS smoother (Särkkä 2008).  One entry point: :func:`smooth`.
 
 Two-filter smoother (``method="two_filter"``)
-    1. The forward filter (UKF, AUKF-CS or IMM: :func:`estimation.run.run_filter`).
+    1. The forward filter (UKF, AUKF-CS or IMM: the engines of :mod:`estimation.run`, stepped
+       over run_filter's grid by :func:`_filter_pass`, which hands each row's covariance to a
+       sink instead of storing everything; or a given :func:`estimation.run.run_filter` result).
     2. The *same* filter run backward in time on the time-reversed model (eq. 15-16):
        inputs and measurements in reverse order, RK4 with negative dt, the same grid
        (union of input and measurement stamps) and the same partial-step noise as the
@@ -34,10 +36,16 @@ Unscented RTS (``method="urts"``)
     mixture forecast up to the moment matching.
 
 Memory (1 h at 100 Hz = 360 000 grid points; float64 16 x 16 = 2 kB)
-    forward run x, P (2.2 kB per point) + smoothed x, P (2.2 kB; written into the
-    forward's P buffer when :func:`smooth` ran the forward itself) + slim forward /
-    backward signals (x, position covariance, diagonal: ~0.6 kB each) + innovations.
-    ``tests/test_smoother_memory.py`` measures it: see docs/smoother.md.
+    forward x, P (2.2 kB per point; the smoothed x, P overwrite the forward P buffer when
+    :func:`smooth` runs the forward pass itself) + slim forward / backward signals (x,
+    position covariance, diagonal: 0.33 kB each) + innovations (preallocated per stream).
+    ``tests/test_smoother_memory.py`` measures the peak: 3.9 kB per point, 1.4 GB per hour.
+
+Coupling to estimation.run
+    This module uses run's engines and input checks (``_ENGINES``, ``_check_inputs``,
+    ``_interp_inputs``) and rebuilds run_filter's grid (:func:`_build_grid`);
+    ``tests/test_smoother_ukf.py`` holds its passes equal to run_filter's, forward and
+    backward, for every variant.
 """
 
 from __future__ import annotations
