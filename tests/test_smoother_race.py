@@ -71,7 +71,8 @@ def clean_race(track):
     args, truth = _filter_inputs(race)
     fwd = run.run_filter(*args)
     return dict(truth=_truth_on(fwd.time, truth), fwd=fwd, tf=smoother.smooth("ukf", *args, forward=fwd),
-                urts=smoother.smooth("ukf", *args, forward=fwd, method="urts"))
+                urts=smoother.smooth("ukf", *args, forward=fwd, method="urts"),
+                lit=smoother.smooth("ukf", *args, forward=fwd, literal_paper=True))
 
 
 def _err(x, xt):
@@ -94,6 +95,24 @@ def test_smoothed_race_covariance_is_no_larger_than_either_filters(clean_race):
         assert gap.min() > -1e-9
     gap_b = np.linalg.eigvalsh(tf.backward.P_pos - tf.P[:, 7:10, 7:10]).min(axis=1)
     assert gap_b.min() > -1e-9
+
+
+def test_literal_paper_combination_claims_more_than_the_correct_one_on_the_race(clean_race):
+    # same data, same filters: the literal fusion counts every measurement at t_k twice, so its
+    # position covariance is smaller wherever something was measured, and its NEES higher
+    xt, tf, lit = clean_race["truth"], clean_race["tf"], clean_race["lit"]
+    rows = tf.at_measurement
+    gap = np.linalg.eigvalsh(tf.P[rows, 7:10, 7:10] - lit.P[rows, 7:10, 7:10]).min(axis=1)
+    assert gap.min() > -1e-9  # AHRS/TAS-only rows: position barely affected (round-off)
+    gps = tf.forward.innovations["gps"].row
+    gap_gps = np.linalg.eigvalsh(tf.P[gps, 7:9, 7:9] - lit.P[gps, 7:9, 7:9]).min(axis=1)
+    assert gap_gps.min() > 0.01 * tf.P[gps, 7, 7].min()  # a GPS fix counted twice: clearly smaller
+
+    def nees(r):
+        e = xt[:, 7:9] - r.x[:, 7:9]
+        return np.einsum("ki,ki->k", e, np.linalg.solve(r.P[:, 7:9, 7:9], e[..., None])[..., 0])
+
+    assert nees(lit)[rows].mean() > nees(tf)[rows].mean()
 
 
 def test_imm_smoother_beats_its_filter_on_the_paper_like_race_with_unreliable_gps(track):
