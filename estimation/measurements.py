@@ -106,8 +106,16 @@ def euler_to_quaternion_ut(euler: np.ndarray, cov: np.ndarray, rule: SigmaRule =
 
     Unscented transform of the ZYX Euler -> quaternion map (Terra et al. 2014), all
     samples at once.  e_m is the quaternion of the measured angles; R is the sigma
-    point covariance about it (rank 3: the spread is tangent to the unit sphere, to
-    first order).  The sigma quaternions are sign-aligned to e_m first.
+    point covariance about it (the sigma quaternions sign-aligned to e_m first) plus,
+    in the radial direction e_m e_m^T, the mean tangent variance trace(R_UT)/3.
+
+    Why the radial term: the UT covariance is rank 3 (the spread is tangent to the unit
+    sphere), and the radial innovation 1 - e_m . e_hat ~ theta^2/8 is second order and
+    always of one sign.  With a near-zero radial variance it dominated the innovation
+    covariance after a large attitude correction and (in the synthetic flight tests)
+    made the gyro biases overconfident by a factor ~3 in sigma; the radial component
+    carries no attitude information, so giving it a tangent-sized variance leaves a
+    3-dof attitude update (AHRS NIS mean 3.0 instead of 3.9).
     """
     euler = np.asarray(euler, dtype=float)
     if euler.ndim != 2 or euler.shape[1] != 3:
@@ -125,7 +133,10 @@ def euler_to_quaternion_ut(euler: np.ndarray, cov: np.ndarray, rule: SigmaRule =
         qc = q_m[finite][:, None, :]
         qs = np.where(np.sum(qs * qc, axis=-1, keepdims=True) < 0.0, -qs, qs)
         D = qs - qc
-        R[finite] = np.einsum("p,kpi,kpj->kij", wc, D, D)
+        Rt = np.einsum("p,kpi,kpj->kij", wc, D, D)
+        # the radial direction q_m carries no attitude information: give it the mean tangent variance
+        radial = np.trace(Rt, axis1=1, axis2=2)[:, None, None] / 3.0
+        R[finite] = Rt + radial * np.einsum("ki,kj->kij", q_m[finite], q_m[finite])
     return q_m, R
 
 
@@ -220,32 +231,46 @@ class MeasurementVector:
     kinds: np.ndarray | None
 
 
-def stack_measurements(streams, items, adaptive_name: str = "gps") -> MeasurementVector | None:
-    """Stack the samples ``items`` = [(stream index, sample index), ...] of one instant (None if empty)."""
+def _layout(streams, key, adaptive_name):
     from estimation.fastukf import kind_of
 
-    names, indices, slices, quat, hs, ys, Rs, kinds = [], [], [], [], [], [], [], []
+    names, slices, quat, hs, kinds = [], [], [], [], []
     start = 0
     adaptive_slice = None
-    for s_idx, j in items:
+    for s_idx in key:
         s = streams[s_idx]
         sl = slice(start, start + s.dim)
         names.append(s.name)
-        indices.append(j)
         slices.append(sl)
         if s.quaternion:
             quat.append(sl)
         if s.name == adaptive_name and adaptive_slice is None:
             adaptive_slice = sl
         hs.append(s.h)
-        ys.append(s.values[j])
-        Rs.append(s.R[j])
-        kinds.append(kind_of(s.h) if s.quaternion == (kind_of(s.h) == 0) else None)
+        kind = kind_of(s.h)
+        kinds.append(kind if (kind == 0) == s.quaternion else None)
         start += s.dim
-    if not names:
-        return None
-    R = np.zeros((start, start))  # block-diagonal R of the sensors present
-    for sl, Rb in zip(slices, Rs, strict=True):
-        R[sl, sl] = Rb
     k = None if any(c is None for c in kinds) else np.array(kinds, dtype=np.int64)
-    return MeasurementVector(names, indices, slices, quat, hs, np.concatenate(ys), R, adaptive_slice, k)
+    return names, slices, quat, hs, adaptive_slice, k, start
+
+
+def stack_measurements(streams, items, adaptive_name: str = "gps", cache: dict | None = None):
+    """Stack the samples ``items`` = [(stream index, sample index), ...] of one instant.
+
+    Returns a :class:`MeasurementVector` (None if ``items`` is empty).  ``cache`` (a dict the
+    caller keeps) memoises the layout per combination of streams.
+    """
+    if not items:
+        return None
+    key = tuple(s_idx for s_idx, _ in items)
+    layout = cache.get(key) if cache is not None else None
+    if layout is None:
+        layout = _layout(streams, key, adaptive_name)
+        if cache is not None:
+            cache[key] = layout
+    names, slices, quat, hs, adaptive_slice, kinds, m = layout
+    y = np.concatenate([streams[s_idx].values[j] for s_idx, j in items])
+    R = np.zeros((m, m))  # block-diagonal R of the sensors present
+    for sl, (s_idx, j) in zip(slices, items, strict=True):
+        R[sl, sl] = streams[s_idx].R[j]
+    return MeasurementVector(names, [j for _, j in items], slices, quat, hs, y, R, adaptive_slice, kinds)
