@@ -42,10 +42,10 @@ Memory (1 h at 100 Hz = 360 000 grid points; float64 16 x 16 = 2 kB)
     ``tests/test_smoother_memory.py`` measures the peak: 3.9 kB per point, 1.4 GB per hour.
 
 Coupling to estimation.run
-    This module uses run's engines and input checks (``_ENGINES``, ``_check_inputs``,
-    ``_interp_inputs``) and rebuilds run_filter's grid (:func:`_build_grid`);
-    ``tests/test_smoother_ukf.py`` holds its passes equal to run_filter's, forward and
-    backward, for every variant.
+    The passes step run_filter's own grid and engines (``build_grid``, ``TimeGrid.step``,
+    ``TimeGrid.measurement``, ``make_engine``) and its input checks (``_check_inputs``);
+    ``tests/test_smoother_ukf.py`` holds them equal to run_filter's, forward and backward,
+    for every variant.
 """
 
 from __future__ import annotations
@@ -55,15 +55,16 @@ from dataclasses import dataclass, fields
 import numpy as np
 
 from estimation import model
-from estimation.measurements import MeasurementStream, merge_streams, stack_measurements
+from estimation.measurements import MeasurementStream
 from estimation.run import (
-    _ENGINES,
     VARIANTS,
     FilterConfig,
     FilterResult,
     InnovationRecord,
+    TimeGrid,
     _check_inputs,
-    _interp_inputs,
+    build_grid,
+    make_engine,
 )
 from estimation.steps import make_steps
 from estimation.two_filter import quaternion_tangent_inverse, two_filter_combine
@@ -220,72 +221,13 @@ def smoothed_model_probabilities(mu_forward, c_backward, stationary=None) -> np.
     return w / np.sum(w, axis=-1, keepdims=True)
 
 
-# ---------------------------------------------------------------------------------------------
-# the grid of estimation.run.run_filter, rebuilt so that the backward and RTS passes can step it
-# without storing every covariance (tests hold it equal to run_filter's)
+def _forward_steps(g: TimeGrid):
+    """Per forward step k -> k+1 of the grid: u_start, u_end (K-1, 6), dt, q1_scale, q2_scale (K-1,).
 
-
-@dataclass
-class _Grid:
-    time: np.ndarray
-    at_input: np.ndarray
-    row_items: dict
-    u_grid: np.ndarray
-    T_in: np.ndarray
-    streams: list
-    Q1: np.ndarray | None
-    Q2: np.ndarray
-    cfg: FilterConfig
-    finite: list  # per stream (n,) bool: value and covariance finite (else the sample is skipped)
-
-    def step(self, prev: int, r: int):
-        """(u_start, u_end, dt, q1_scale, q2_scale) of the step from row prev to row r (either direction).
-
-        As :func:`estimation.run.run_filter`: Q1 belongs to one input sample held over its
-        interval T (a sub-step dt gets Q1 T/|dt|), Q2 is per ``q2_period``.
-        """
-        dt = self.time[r] - self.time[prev]
-        a = min(r, prev)
-        return self.u_grid[prev], self.u_grid[r], dt, self.T_in[a] / abs(dt), abs(dt) / self.cfg.q2_period
-
-    def forward_steps(self):
-        """Per forward step k -> k+1: u_start, u_end (K-1, 6), dt, q1_scale, q2_scale (K-1,)."""
-        dt = np.diff(self.time)
-        return self.u_grid[:-1], self.u_grid[1:], dt, self.T_in / dt, dt / self.cfg.q2_period
-
-
-def _build_grid(t_u, u, streams, Q1, Q2, cfg: FilterConfig) -> _Grid:
-    tol = cfg.time_tol
-    events = merge_streams(streams, tol)
-    inside = (events.time >= t_u[0] - tol) & (events.time <= t_u[-1] + tol)
-    ev_time = events.time[inside]
-    ev_items = [it for it, ok in zip(events.items, inside, strict=True) if ok]
-    k = np.clip(np.searchsorted(t_u, ev_time), 1, t_u.shape[0] - 1)
-    near = np.where(np.abs(t_u[k - 1] - ev_time) <= np.abs(t_u[k] - ev_time), k - 1, k)
-    ev_time = np.where(np.abs(t_u[near] - ev_time) <= tol, t_u[near], np.clip(ev_time, t_u[0], t_u[-1]))
-    grid = np.union1d(t_u, ev_time)
-    at_input = np.zeros(grid.shape[0], dtype=bool)
-    at_input[np.searchsorted(grid, t_u)] = True
-    row_items: dict[int, list] = {}
-    for r, it in zip(np.searchsorted(grid, ev_time), ev_items, strict=True):
-        row_items.setdefault(int(r), []).extend(it)
-    seg = np.clip(np.searchsorted(t_u, grid[:-1], side="right") - 1, 0, t_u.shape[0] - 2)
-    finite = [np.isfinite(s.values).all(axis=1) & np.isfinite(s.R).all(axis=(1, 2)) for s in streams]
-    return _Grid(grid, at_input, row_items, _interp_inputs(t_u, u, grid), t_u[seg + 1] - t_u[seg],
-                 list(streams), Q1, Q2, cfg, finite)
-
-
-def _good_batch(g: _Grid, r: int, skipped: dict):
-    items = g.row_items.get(r)
-    if not items:
-        return None
-    good = []
-    for s_idx, j in items:
-        if g.finite[s_idx][j]:
-            good.append((s_idx, j))
-        else:
-            skipped[g.streams[s_idx].name] += 1
-    return stack_measurements(g.streams, good, g.cfg.adaptive_stream)
+    The vectorised form of :meth:`estimation.run.TimeGrid.step` (for the RTS pass).
+    """
+    dt = np.diff(g.time)
+    return g.u_grid[:-1], g.u_grid[1:], dt, g.T_in / dt, dt / g.q2_period
 
 
 # ---------------------------------------------------------------------------------------------
@@ -369,7 +311,7 @@ class _Fuse:
         self.n = 0
 
 
-def _filter_pass(g: _Grid, variant: str, x0, P0, backward: bool, sink):
+def _filter_pass(g: TimeGrid, streams, variant: str, x0, P0, Q1, Q2, cfg: FilterConfig, backward: bool, sink):
     """Filter 1/2/3 over the grid, forward or backward (eq. 15-16: dt < 0, data in reverse order).
 
     Keeps per row the filtered mean, position covariance and diagonal, the innovations and the
@@ -378,16 +320,17 @@ def _filter_pass(g: _Grid, variant: str, x0, P0, backward: bool, sink):
     None: the IMM predicted model probabilities before the row's data).
     """
     K = g.time.shape[0]
-    steps = make_steps(g.cfg.backend, g.Q1, g.Q2, g.cfg.sigma, g.cfg.normalize_quaternion)
-    engine = _ENGINES[variant](x0, P0, g.cfg, steps)
+    steps = make_steps(cfg.backend, Q1, Q2, cfg.sigma, cfg.normalize_quaternion)
+    engine = make_engine(variant, x0, P0, cfg, steps)
     x = np.empty((K, model.N_STATE))
     P_pos = np.empty((K, 3, 3))
     P_diag = np.empty((K, model.N_STATE))
     at_meas = np.zeros(K, dtype=bool)
     prob = np.empty((K, 2)) if variant == "imm" else None
     c = np.empty((K, 2)) if variant == "imm" else None
-    skipped = {s.name: 0 for s in g.streams}
-    innov = _Innovations(g.streams)
+    skipped = {s.name: 0 for s in streams}
+    innov = _Innovations(streams)
+    layouts: dict = {}
     prev = None
     for r in range(K - 1, -1, -1) if backward else range(K):
         if prev is not None:
@@ -395,7 +338,7 @@ def _filter_pass(g: _Grid, variant: str, x0, P0, backward: bool, sink):
         pred = engine.state() if sink.wants_pred else None
         if c is not None:
             c[r] = engine.c
-        batch = _good_batch(g, r, skipped)
+        batch = g.measurement(r, streams, skipped, cfg.adaptive_stream, layouts)
         if batch is not None:
             nu, S, R = engine.assimilate(g.time[r], batch)  # eq. (11); backward: y_{-k}, eq. (16)
             at_meas[r] = True
@@ -468,11 +411,11 @@ def smooth(
     t_u, u, streams, x0, P0, Q1, Q2 = _check_inputs(
         t_u, u, streams, x0, cfg.P0 if P0 is None else P0, Q1, cfg.Q2 if Q2 is None else Q2
     )
-    g = _build_grid(t_u, u, streams, Q1, Q2, cfg)
+    g = build_grid(t_u, u, streams, cfg)
     K = g.time.shape[0]
     if forward is None:  # our own forward pass: keeps only what the smoother needs
         store = _StoreCovariance(K)
-        signals, at_meas, _ = _filter_pass(g, variant, x0, P0, backward=False, sink=store)
+        signals, at_meas, _ = _filter_pass(g, streams, variant, x0, P0, Q1, Q2, cfg, backward=False, sink=store)
         x_f, P_f = signals.x, store.P
         out_P = P_f  # reused: every row is read before the smoothed row is written
     else:
@@ -484,7 +427,7 @@ def smooth(
     out_x = np.empty_like(x_f)
     result = SmootherResult(method, variant, literal_paper, g.time, out_x, out_P, g.at_input, at_meas, signals)
     if method == "urts":
-        urts_pass(x_f, P_f, *g.forward_steps(), g.Q1, g.Q2, cfg.sigma, cfg.normalize_quaternion, out_x, out_P,
+        urts_pass(x_f, P_f, *_forward_steps(g), Q1, Q2, cfg.sigma, cfg.normalize_quaternion, out_x, out_P,
                   block=min(block, 256))
         return result
     if isinstance(backward_prior, BackwardPrior) or backward_prior is None:
@@ -494,7 +437,7 @@ def smooth(
         if xb0.shape != (model.N_STATE,) or Pb0.shape != (model.N_STATE, model.N_STATE):
             raise ValueError("backward_prior must be (x (16,), P (16, 16))")
     fuse = _Fuse(x_f, P_f, out_x, out_P, literal_paper, block)
-    result.backward, _, c_b = _filter_pass(g, variant, xb0, Pb0, backward=True, sink=fuse)
+    result.backward, _, c_b = _filter_pass(g, streams, variant, xb0, Pb0, Q1, Q2, cfg, backward=True, sink=fuse)
     if variant == "imm":
         other = result.backward.model_prob if literal_paper else c_b
         result.model_prob = smoothed_model_probabilities(signals.model_prob, other, _stationary(cfg.imm_transition))
