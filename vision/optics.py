@@ -16,7 +16,7 @@ STRUT_WIDTH_DEG = 1.3  # angular width of a side strut
 BLUR_MAX_SAMPLES = 8
 BLUR_SPACING = 1.5  # px between the shifted copies averaged along a blur streak
 BACKGROUND_DOWNSCALE = 2  # sky and ground resolution divisor
-NOISE_ROWS = 61  # extra rows of the noise bank: each frame reads it from a random row
+NOISE_FRAMES = 4  # sensor noise frames drawn once, one picked at random per frame
 
 
 def pixel_rays(camera: Camera):
@@ -58,7 +58,10 @@ class Optics:
         self.gain = np.ascontiguousarray(255.0 * vignette[..., None] * (1.0 - a), dtype=np.float32)
         self.offset = np.ascontiguousarray(255.0 * vignette[..., None] * a * CANOPY_FRAME, dtype=np.float32)
         rng = np.random.default_rng(env.seed + 1)
-        self.noise = rng.normal(0.0, env.noise_dn, (h + NOISE_ROWS, w, 3)).astype(np.float32)
+        # canopy colour + sensor noise, a few frames to pick from at random
+        self.noise = [
+            self.offset + rng.normal(0.0, env.noise_dn, (h, w, 3)).astype(np.float32) for _ in range(NOISE_FRAMES)
+        ]
         self._rng = np.random.default_rng(env.seed + 2)
         gx, gy = np.meshgrid(np.arange(w, dtype=np.float32), np.arange(h, dtype=np.float32))
         self.grid = np.dstack([gx, gy])
@@ -115,12 +118,13 @@ class Optics:
             acc = shifted if acc is None else cv2.add(acc, shifted, acc)
         return cv2.multiply(acc, (1.0 / n, 1.0 / n, 1.0 / n, 0.0))
 
-    def glare(self, image, centre_dir_cam):
-        """Veiling glare and flare ghosts when the sun is near or inside the field of view."""
+    def glare(self, image, sun_cam):
+        """Veiling glare and flare ghosts when the sun (unit direction ``sun_cam``, camera frame) is
+        near or inside the field of view."""
         if not self.env.glare:
             return image
         cam = self.camera
-        sun_c = centre_dir_cam
+        sun_c = sun_cam
         off_axis = np.degrees(np.arccos(np.clip(sun_c[2], -1, 1)))
         half_fov = np.degrees(cam.max_field_angle)
         strength = float(np.clip(1.0 - (off_axis - 40.0) / 40.0, 0.0, 1.0)) if sun_c[2] > 0 else 0.0
@@ -154,8 +158,6 @@ class Optics:
 
     def finish(self, image):
         """Canopy frame, vignetting, sensor noise, quantisation -> uint8 BGR."""
-        h = image.shape[0]
-        row = int(self._rng.integers(0, NOISE_ROWS))
-        out = cv2.add(cv2.multiply(image, self.gain), self.offset)
-        out = cv2.add(out, self.noise[row : row + h])
+        out = cv2.multiply(image, self.gain)
+        out = cv2.add(out, self.noise[int(self._rng.integers(len(self.noise)))], out)
         return cv2.convertScaleAbs(out)  # saturating round to uint8 (values are >= 0 here)

@@ -79,8 +79,9 @@ def _cone_hits(b, scale, o, down0, height, style, margin_px=0.0):
     return alpha, tt, v, m, r, bh, nb, frac
 
 
-def _window(pix, ok, k, rays_cam, r_cn, ppr, o, down0, height, style, shape):
-    """Pixel window (y0, y1, x0, x1) that holds pylon k, or None."""
+def _window(pix, ok, rays_cam, r_cn, ppr, o, down0, height, style, shape):
+    """Pixel window (y0, y1, x0, x1) that holds the pylon whose outline projects to ``pix``
+    (valid where ``ok``), or None."""
     h_img, w_img = shape
     if not ok.any():
         return None
@@ -126,7 +127,7 @@ def draw_pylons(image, id_buffer, rays_cam, r_cn, ppr, centre, camera: Camera, p
     for k in np.argsort(-horizontal):  # far to near
         o = (centre[:2] - pylons.base_ned[k, :2]).astype(np.float32)
         height = float(pylons.height[k])
-        box = _window(pix[k], ok[k], k, rays_cam, r32, ppr, o, down0, height, style, image.shape[:2])
+        box = _window(pix[k], ok[k], rays_cam, r32, ppr, o, down0, height, style, image.shape[:2])
         if box is None:
             continue
         y0, y1, x0, x1 = box

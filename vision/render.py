@@ -46,6 +46,7 @@ class Renderer:
         # specular direction: rays reflected in the horizontal water surface, dotted with the sun
         self._glint = np.array([[self._sun[0], self._sun[1], -self._sun[2]]], dtype=np.float32)
         self._log_ppr = np.log(self.optics.bg_ppr)
+        self._north_east = np.array([[1, 0, 0], [0, 1, 0]], dtype=np.float32)
 
     def scene(self, position_ned, quat_body_to_ned):
         """Linear BGR float32 image (H, W, 3) of the world, the pylon id buffer and the pylon windows."""
@@ -71,17 +72,20 @@ class Renderer:
             return
         down = np.maximum(down, MIN_DOWN)
         inv = 1.0 / down
-        q = rays[..., :2] * inv[..., None]  # (north, east) per metre of descent
+        inv2 = cv2.merge([inv, inv])
+        q = cv2.multiply(cv2.transform(rays, self._north_east), inv2)  # (north, east) per metre of descent
         distance = height * inv  # range along the unit ray [m]
         log_down = cv2.log(down)
         # footprint ~ range / (ppr sqrt(sin grazing)): geometric mean of along- and across-track
         footprint_log = float(np.log(height)) - 1.5 * log_down - self._log_ppr
-        tex = self.ground.sample(q, footprint_log, distance, centre, height)
-        col = tex[..., :3] * np.float32(self.light)
-        spec = cv2.pow(cv2.max(cv2.transform(rays, self._glint), 0.0), 300.0)
-        col += (3.0 * tex[..., 3] * spec)[..., None]
-        fog = 1.0 - cv2.exp(distance * np.float32(-1.0 / env.visibility_m))
-        col += (HORIZON_HAZE - col) * fog[..., None]
+        tex = self.ground.sample(q, footprint_log, distance, centre, height)  # B G R glint
+        tex = cv2.multiply(tex, (self.light, self.light, self.light, 3.0))
+        # sun glint: the sun's specular reflection in the waves, weighted by the glint channel
+        spec = cv2.multiply(cv2.pow(cv2.max(cv2.transform(rays, self._glint), 0.0), 300.0), cv2.extractChannel(tex, 3))
+        col = cv2.add(cv2.cvtColor(tex, cv2.COLOR_BGRA2BGR), cv2.merge([spec, spec, spec]))
+        fog = cv2.exp(distance * np.float32(-1.0 / env.visibility_m))  # transmittance
+        fog3 = cv2.merge([fog, fog, fog])
+        col = cv2.add(cv2.multiply(col, fog3), cv2.multiply(1.0 - fog3, tuple(float(c) for c in HORIZON_HAZE) + (0.0,)))
         cv2.copyTo(col, hit.view(np.uint8), image)
 
     def render(self, position_ned, quat_body_to_ned, rates_body=(0.0, 0.0, 0.0)) -> Frame:
