@@ -37,9 +37,10 @@ ROOFS = np.array(
 )
 ROOF_P = np.array([0.18, 0.12, 0.30, 0.25, 0.15])
 HULLS = np.array([[0.92, 0.92, 0.92], [0.70, 0.30, 0.05], [0.12, 0.12, 0.75]])  # white, blue, red
-HULL_P = np.array([0.5, 0.3, 0.2])
+HULL_P = np.array([0.4, 0.3, 0.3])
 BEACH_W, PROMENADE_W, PARK_W = 45.0, 25.0, 35.0  # m, east of the shoreline
 BLOCK, STREET_W = 64.0, 14.0  # m: city grid pitch and street width
+COURSE_NORTH, COURSE_EAST = (-600.0, 1400.0), (-250.0, 450.0)  # m: the water around the course
 FAR_LEVEL_RES = 16.0  # m per texel of the far level
 FAR_HALF_EXTENT = 8000.0  # m
 
@@ -151,11 +152,14 @@ def _draw_boats(env: Environment, level: GroundLevel, rng):
     for _ in range(env.boats * 20):
         if placed >= env.boats:
             break
-        bn = level.north0 + rng.uniform(0, n * level.resolution)
-        be = level.east0 + rng.uniform(0, m * level.resolution)
+        if placed % 2:  # half of them moored near the course, where the cockpit camera looks
+            bn, be = rng.uniform(*COURSE_NORTH), rng.uniform(*COURSE_EAST)
+        else:
+            bn = level.north0 + rng.uniform(0, n * level.resolution)
+            be = level.east0 + rng.uniform(0, m * level.resolution)
         if _inland(env, bn, be) > -40.0:
             continue
-        length, beam = rng.uniform(7, 16), rng.uniform(2.5, 4.0)
+        length, beam = rng.uniform(8, 22), rng.uniform(3.0, 6.0)
         heading = rng.uniform(0, 360)
         hull = HULLS[rng.choice(len(HULLS), p=HULL_P)]
         r = level.resolution

@@ -12,6 +12,8 @@ from vision.camera import Camera
 from vision.scene import Environment
 
 CANOPY_FRAME = np.array([0.10, 0.10, 0.11], dtype=np.float32)  # BGR of the frame and struts
+CANOPY_PAINT = np.array([0.12, 0.10, 0.78], dtype=np.float32)  # BGR: red paint on the bow's lower edge
+CANOPY_PAINT_DEG = 0.5  # angular width of the painted edge
 STRUT_WIDTH_DEG = 1.3  # angular width of a side strut
 BLUR_MAX_SAMPLES = 8
 BLUR_SPACING = 1.5  # px between the shifted copies averaged along a blur streak
@@ -49,14 +51,17 @@ class Optics:
         small = (max(2, w // BACKGROUND_DOWNSCALE), max(2, h // BACKGROUND_DOWNSCALE))
         self.background_camera = camera.resized(small)
         self.bg_rays_cam, _, self.bg_ppr = pixel_rays(self.background_camera)
-        self.canopy_alpha = self._canopy_alpha() if env.canopy else np.zeros((h, w), np.float32)
+        if env.canopy:
+            self.canopy_alpha, canopy_colour = self._canopy()
+        else:
+            self.canopy_alpha, canopy_colour = np.zeros((h, w), np.float32), np.zeros((h, w, 3), np.float32)
         theta = np.arccos(np.clip(self.rays_cam[..., 2], -1, 1))
         edge = max(float(theta[self.valid].max()), 1e-6)
         vignette = (1.0 - env.vignetting * (theta / edge) ** 2) * self.valid
         # finish(): out = scene * gain + offset + noise, with the canopy frame folded in
         a = self.canopy_alpha[..., None]
         self.gain = np.ascontiguousarray(255.0 * vignette[..., None] * (1.0 - a), dtype=np.float32)
-        self.offset = np.ascontiguousarray(255.0 * vignette[..., None] * a * CANOPY_FRAME, dtype=np.float32)
+        self.offset = np.ascontiguousarray(255.0 * vignette[..., None] * a * canopy_colour, dtype=np.float32)
         rng = np.random.default_rng(env.seed + 1)
         # canopy colour + sensor noise, a few frames to pick from at random
         self.noise = [
@@ -79,22 +84,29 @@ class Optics:
             flows.append(f.astype(np.float32))
         return np.stack(flows)  # (3, H, W, 2)
 
-    def _canopy_alpha(self):
-        """The canopy bow across the top and two slanted side struts, anti-aliased, (H, W)."""
+    def _canopy(self):
+        """The canopy bow across the top, with a red-painted lower edge, and two slanted side
+        struts, anti-aliased: coverage (H, W) and BGR colour (H, W, 3).  The red paint is a
+        static distractor for a pylon colour threshold, as a painted canopy frame is."""
         r = self.rays_cam
         az = np.degrees(np.arctan2(r[..., 0], r[..., 2]))
         el = np.degrees(np.arctan2(-r[..., 1], np.hypot(r[..., 0], r[..., 2])))
         px_per_deg = self.ppr * np.pi / 180.0
         top = float(el[self.valid].max())
         bow = el - top + 1.2 + 3.0 * (az / 60.0) ** 2  # a band 1.2 deg deep at the centre, deeper at the sides
-        alpha = np.clip(0.5 + bow * px_per_deg, 0, 1)
+        frame = np.clip(0.5 + bow * px_per_deg, 0, 1)
+        painted = np.clip(0.5 + (bow + CANOPY_PAINT_DEG) * px_per_deg, 0, 1)  # the bow and its red edge
         half_w = STRUT_WIDTH_DEG / 2
         for side in (-1.0, 1.0):
             # strut centre line: azimuth 38 deg at the top edge to 62 deg at the bottom edge
             centre = side * (50.0 - 0.45 * el)
             dist = np.abs(az - centre) * np.cos(np.radians(el)) - half_w
-            alpha = np.maximum(alpha, np.clip(0.5 - dist * px_per_deg, 0, 1))
-        return alpha.astype(np.float32)
+            frame = np.maximum(frame, np.clip(0.5 - dist * px_per_deg, 0, 1))
+        alpha = np.maximum(frame, painted)
+        red = np.clip(alpha - frame, 0, 1)[..., None]  # coverage by the paint only
+        colour = np.where(alpha[..., None] > 0, (red * CANOPY_PAINT + frame[..., None] * CANOPY_FRAME), 0.0)
+        colour /= np.maximum(alpha, 1e-6)[..., None]
+        return alpha.astype(np.float32), colour.astype(np.float32)
 
     # ------------------------------------------------------------------ per frame
     def motion_blur(self, image, rates_body):
