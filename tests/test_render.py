@@ -172,3 +172,36 @@ def test_h264_writer_stamps_frame_k_at_k_over_fps_without_b_frames(tmp_path):
         stamps.append(cap.get(cv2.CAP_PROP_POS_MSEC))
     assert len(stamps) == n
     np.testing.assert_allclose(stamps, np.arange(n) * 1000 / fps, atol=0.5)
+
+
+def test_window_of_a_near_pylon_holds_every_pixel_it_covers():
+    # near pylons are large and curved by the fisheye, and those passing beside the camera
+    # straddle the lens' field boundary, where their outline samples do not bound their image
+    import itertools
+
+    from vision import pylons as pyl
+    from vision.optics import pixel_rays
+
+    cam = Camera.default((320, 180))
+    rays_cam, _, ppr = pixel_rays(cam)
+    straddling = 0
+    for ahead, side, alt, roll in itertools.product(
+        (-1.0, 1.0, 3.0, 8.0, 30.0), (-6.0, -3.5, 3.5, 6.0), (5.0, 15.0, 30.0), (0.0, 60.0)
+    ):
+        p = _pylons((ahead, side, "red"))
+        position, quat = np.array([0.0, 0.0, -alt]), _quat(roll=roll)
+        centre = cam.centre_ned(position, quat)
+        r_cn = cam.rotation_camera_to_ned(quat)
+        pix, ok = cam.project_camera((pyl.outline_points(p, 0, PLAIN) - centre) @ r_cn)
+        o = (centre[:2] - p.base_ned[0, :2]).astype(np.float32)
+        args = (np.float32(centre[2]), 25.0, PLAIN.pylon_style)
+        box = pyl._window(pix, ok, rays_cam, r_cn.astype(np.float32), ppr, o, *args, (180, 320))
+        full = pyl._cone_hits(cv2.transform(rays_cam, r_cn.astype(np.float32)), ppr, o, *args)[0]
+        rows, cols = np.nonzero(full > 0)
+        if rows.size == 0:
+            continue
+        straddling += int(not ok.all())
+        assert box is not None, (ahead, side, alt, roll)
+        y0, y1, x0, x1 = box
+        assert rows.min() >= y0 and rows.max() < y1 and cols.min() >= x0 and cols.max() < x1, (ahead, side, alt, roll)
+    assert straddling >= 3
