@@ -116,6 +116,12 @@ def test_backward_pass_and_fusion_equal_run_filter_backward_with_predicted(varia
         x_s, P_s = two_filter_combine(fwd.x, fwd.P, xb, Pb, quat=model.QUAT)
         np.testing.assert_allclose(res.x, x_s, rtol=0, atol=1e-12)
         np.testing.assert_allclose(res.P, P_s, rtol=0, atol=1e-12)
+    # full-state PSD ordering against the backward filter too (15-dof charts): P_s <= P_b
+    Pe_s = attitude_error_covariance(sm.x, sm.P, model.QUAT)
+    for Pb, xb in ((back.P, back.x), (back.P_pred, back.x_pred)):
+        Pe_b = attitude_error_covariance(xb, Pb, model.QUAT)
+        gap = np.linalg.eigvalsh(Pe_b - Pe_s).min(axis=1) / np.linalg.eigvalsh(Pe_b).max(axis=1)
+        assert gap.min() > -1e-8
     # the forward result handed in is untouched, and the returned forward signals are its own
     assert np.array_equal(sm.forward.P_pos, fwd.P[:, 7:10, 7:10])
     # the smoother's own forward pass (keeps less) is the same forward filter
