@@ -15,6 +15,7 @@ from smoother_flight import make_flights
 
 from estimation import measurements as ms
 from estimation import model, run, smoother
+from estimation.consistency import error_chart
 from estimation.two_filter import attitude_error_covariance, two_filter_combine
 from estimation.urts import forecast_with_cross, forecast_with_cross_batch
 
@@ -100,8 +101,11 @@ def test_backward_pass_and_fusion_equal_run_filter_backward_with_predicted(varia
     # the smoother steps its own copy of run_filter's grid to fuse on the fly; it must be the
     # same backward filter, and fuse its *predicted* (default) or *filtered* (literal) estimate
     f = make_flights([3], 3.0, camera_times=[1.01], camera_sigma=0.5)[0]
+    f.sensors["gps"][1][3] = np.nan  # a bad sample: skipped by both
+    f.sensors["gps"] = (f.sensors["gps"][0] + 0.007, f.sensors["gps"][1])  # stamps between IMU ticks
     args = _args(f)
     fwd = run.run_filter(*args, variant=variant)
+    assert fwd.n_skipped == 1 and fwd.time.size > f.t.size  # the grid has the GPS stamps
     sm = smoother.smooth(variant, *args, forward=fwd)
     lit = smoother.smooth(variant, *args, forward=fwd, literal_paper=True)
     xb0, Pb0 = sm.backward_prior
@@ -112,6 +116,12 @@ def test_backward_pass_and_fusion_equal_run_filter_backward_with_predicted(varia
         x_s, P_s = two_filter_combine(fwd.x, fwd.P, xb, Pb, quat=model.QUAT)
         np.testing.assert_allclose(res.x, x_s, rtol=0, atol=1e-12)
         np.testing.assert_allclose(res.P, P_s, rtol=0, atol=1e-12)
+    # full-state PSD ordering against the backward filter too (15-dof charts): P_s <= P_b
+    Pe_s = attitude_error_covariance(sm.x, sm.P, model.QUAT)
+    for Pb, xb in ((back.P, back.x), (back.P_pred, back.x_pred)):
+        Pe_b = attitude_error_covariance(xb, Pb, model.QUAT)
+        gap = np.linalg.eigvalsh(Pe_b - Pe_s).min(axis=1) / np.linalg.eigvalsh(Pe_b).max(axis=1)
+        assert gap.min() > -1e-8
     # the forward result handed in is untouched, and the returned forward signals are its own
     assert np.array_equal(sm.forward.P_pos, fwd.P[:, 7:10, 7:10])
     # the smoother's own forward pass (keeps less) is the same forward filter
@@ -119,6 +129,7 @@ def test_backward_pass_and_fusion_equal_run_filter_backward_with_predicted(varia
     np.testing.assert_array_equal(own.forward.x, fwd.x)
     np.testing.assert_array_equal(own.forward.P_pos, fwd.P[:, 7:10, 7:10])
     np.testing.assert_array_equal(own.at_measurement, fwd.at_measurement)
+    assert own.forward.n_skipped == own.backward.n_skipped == 1
     for name, rec in fwd.innovations.items():
         for key in ("time", "index", "row", "nu", "S", "R"):
             np.testing.assert_array_equal(getattr(own.forward.innovations[name], key), getattr(rec, key))
@@ -181,6 +192,20 @@ def test_smoothed_nees_of_thinned_samples_is_inside_its_chi2_band(races):
     for method in ("tf", "urts"):
         d = np.concatenate([_horizontal_nees(r["flight"].x_true, r[method])[PHASE::THIN] for r in races])
         lo, hi = chi2.ppf([0.001, 0.999], 2 * d.size) / d.size
+        assert lo < d.mean() < hi, (method, d.mean(), lo, hi)
+
+
+def test_smoothed_attitude_nees_of_thinned_samples_is_inside_its_chi2_band(races):
+    # guards the 3-dof quaternion fusion: the attitude error (rotation vector, consistency.error_chart)
+    # against the attitude block of the rank-15 smoothed covariance, chi^2_3 per thinned sample
+    for method in ("tf", "urts"):
+        d = []
+        for r in races:
+            e, C = error_chart(r["flight"].x_true, r[method].x, r[method].P)
+            ea, Ca = e[:, 3:6], C[:, 3:6, 3:6]
+            d.append(np.einsum("ki,ki->k", ea, np.linalg.solve(Ca, ea[..., None])[..., 0])[PHASE::THIN])
+        d = np.concatenate(d)
+        lo, hi = chi2.ppf([0.001, 0.999], 3 * d.size) / d.size
         assert lo < d.mean() < hi, (method, d.mean(), lo, hi)
 
 
