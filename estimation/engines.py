@@ -100,10 +100,12 @@ class _IMMEngine(_UKFEngine):
             Rs.append(R)
         w = self.c
         y = align_quaternion_sign(batch.y, y_hats[int(np.argmax(w))], batch.quat_slices)
-        y_hats = [align_quaternion_sign(yh, y, batch.quat_slices) for yh in y_hats]
+        if batch.quat_slices:
+            y_hats = [align_quaternion_sign(yh, y, batch.quat_slices) for yh in y_hats]
+        # moments of the two-component mixture of predictions (the IMM's combined innovation)
         y_hat_c = w[0] * y_hats[0] + w[1] * y_hats[1]
-        dy = [yh - y_hat_c for yh in y_hats]
-        S = sum(w[j] * (P_yys[j] + np.outer(dy[j], dy[j])) for j in range(2))
+        d = y_hats[0] - y_hats[1]
+        S = w[0] * P_yys[0] + w[1] * P_yys[1] + (w[0] * w[1]) * np.outer(d, d)
         R = w[0] * Rs[0] + w[1] * Rs[1]
         if sl is not None:
             self.mu = imm.imm_update_probabilities(self.c, np.array(log_lik))  # step 4

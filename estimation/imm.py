@@ -38,9 +38,11 @@ PAPER_GPS_SCALE = 100.0  # model 2: GPS variances x100
 
 
 def _aligned(xs: np.ndarray, ref: np.ndarray) -> np.ndarray:
-    """Copy of states xs (r, 16) with each quaternion flipped into the hemisphere of ref (4,)."""
-    xs = np.array(xs, dtype=float, copy=True)
+    """States xs (r, 16) with each quaternion flipped into the hemisphere of ref (4,) (a copy if any flips)."""
     flip = xs[:, model.QUAT] @ ref < 0.0
+    if not flip.any():
+        return xs
+    xs = np.array(xs, dtype=float, copy=True)
     xs[flip, model.QUAT] *= -1.0
     return xs
 
@@ -50,9 +52,10 @@ def imm_combine(xs: np.ndarray, Ps: np.ndarray, weights: np.ndarray):
     weights = np.asarray(weights, dtype=float)
     xs = _aligned(xs, xs[int(np.argmax(weights)), model.QUAT])
     x = weights @ xs
-    x[model.QUAT] /= np.linalg.norm(x[model.QUAT])
+    q = x[model.QUAT]
+    x[model.QUAT] = q / np.sqrt(q @ q)
     D = xs - x
-    P = np.einsum("j,jab->ab", weights, Ps) + (D.T * weights) @ D
+    P = np.tensordot(weights, Ps, axes=1) + (D.T * weights) @ D
     return x, 0.5 * (P + P.T)
 
 
