@@ -24,26 +24,13 @@ from pipeline.gates import Track, load_track
 from pipeline.io import atomic_path, write_table, write_text
 from vision.camera import Camera
 from vision.pose import MAX_EXTRAPOLATION, interpolate_poses
-from vision.render import Renderer
+from vision.render import TRUTH_COLUMNS, Renderer
 from vision.scene import Environment, Pylons
 from vision.video import H264Writer
 
 TRUTH_FILE = "truth_highrate.parquet"
 POSE_COLUMNS = ("time", "e0", "e1", "e2", "e3", "x_E", "y_E", "z_E")
-CLIP_TRUTH_COLUMNS = (
-    "frame",
-    "pts",
-    "time",
-    "pylon",
-    "gate_id",
-    "index",
-    "x0",
-    "y0",
-    "x1",
-    "y1",
-    "visible",
-    "distance",
-)
+CLIP_TRUTH_COLUMNS = ("frame", "pts", "time", *TRUTH_COLUMNS)
 
 
 @dataclass
