@@ -47,11 +47,13 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from estimation import adaptive, imm, model
-from estimation.measurements import MeasurementStream, MeasurementVector, merge_streams, stack_measurements
+from estimation.engines import _ENGINES, VARIANTS, make_engine  # noqa: F401  (re-exported)
+from estimation.grid import TimeGrid, build_grid, interp_inputs  # noqa: F401  (re-exported)
+from estimation.measurements import MeasurementStream
 from estimation.steps import make_steps
-from estimation.ukf import CUBATURE, SigmaRule, align_quaternion_sign
+from estimation.ukf import CUBATURE, SigmaRule
 
-VARIANTS = ("ukf", "aukf", "imm")
+_interp_inputs = interp_inputs  # former private name, kept for existing callers
 
 
 def paper_Q2() -> np.ndarray:
@@ -139,108 +141,6 @@ class FilterResult:
 
 
 # ---------------------------------------------------------------------------------------------
-# engines: one per variant, same interface (state, forecast, assimilate)
-
-
-class _UKFEngine:
-    """Filter 1: the UKF.  ``steps`` computes eq. (10)-(11) (numpy or compiled, same maths)."""
-
-    def __init__(self, x0, P0, cfg: FilterConfig, steps):
-        self.x, self.P, self.cfg, self.steps = x0.copy(), P0.copy(), cfg, steps
-
-    def state(self):
-        return self.x, self.P
-
-    def forecast(self, u0, u1, dt, q1_scale, q2_scale):  # eq. (10), state part
-        self.x, self.P = self.steps.forecast(self.x, self.P, u0, u1, dt, q1_scale, q2_scale)
-
-    def assimilate(self, t, batch: MeasurementVector):
-        """Returns (nu, P_yy, R) of the stacked vector."""
-        self.x, self.P, nu, P_yy, _ = self.steps.update(self.x, self.P, batch, batch.R)  # eq. (10)-(11)
-        return nu, P_yy, batch.R
-
-
-class _AUKFEngine(_UKFEngine):
-    """Filter 2: AUKF-CS, eq. (13)-(14) on the adaptive stream's block of R at its epochs."""
-
-    def __init__(self, x0, P0, cfg, steps):
-        super().__init__(x0, P0, cfg, steps)
-        self.window = adaptive.ScaleWindow(cfg.aukf_window)
-        self.s_k, self.s_k_time = [], []
-
-    def assimilate(self, t, batch):
-        sl = batch.adaptive_slice
-        if sl is None:
-            return super().assimilate(t, batch)
-        y, y_hat, P_yy0, P_xy = self.steps.measure(self.x, self.P, batch)
-        s_k = self.window.s_k(y[sl] - y_hat[sl])  # eq. (13) on the innovation eq. (12)
-        R = batch.R.copy()
-        R[sl, sl] = adaptive.scaled_covariance(R[sl, sl], s_k)  # eq. (14), GPS block only
-        P_yy = P_yy0 + R
-        self.x, self.P, nu = self.steps.assimilate(self.x, self.P, y, y_hat, P_yy, P_xy)  # eq. (11)
-        self.s_k.append(s_k)
-        self.s_k_time.append(t)
-        return nu, P_yy, R
-
-
-class _IMMEngine(_UKFEngine):
-    """Filter 3: IMM with two model-matched UKFs; the cycle is one adaptive-stream (GPS) epoch."""
-
-    def __init__(self, x0, P0, cfg, steps):
-        super().__init__(x0, P0, cfg, steps)
-        self.Pi = np.asarray(cfg.imm_transition, dtype=float)
-        self.mu = np.asarray(cfg.imm_prior, dtype=float)
-        if self.Pi.shape != (2, 2) or self.mu.shape != (2,):
-            raise ValueError("IMM needs a (2, 2) transition matrix and a (2,) prior")
-        self.scales = np.array([1.0, cfg.imm_gps_scale])
-        xs = np.stack([x0, x0])
-        Ps = np.stack([P0, P0])
-        self.xs, self.Ps, self.c = imm.imm_mix(xs, Ps, self.mu, self.Pi)  # start of the first cycle
-
-    def state(self):
-        return imm.imm_combine(self.xs, self.Ps, self.c)
-
-    def forecast(self, u0, u1, dt, q1_scale, q2_scale):  # both model-matched filters, eq. (10)
-        for j in range(2):
-            self.xs[j], self.Ps[j] = self.steps.forecast(self.xs[j], self.Ps[j], u0, u1, dt, q1_scale, q2_scale)
-
-    def assimilate(self, t, batch):
-        sl = batch.adaptive_slice
-        y_hats, P_yys, Rs, log_lik = [], [], [], []
-        for j in range(2):
-            if sl is None:  # between GPS epochs both filters assimilate alike
-                self.xs[j], self.Ps[j], _, P_yy, y_hat = self.steps.update(self.xs[j], self.Ps[j], batch, batch.R)
-                y_hats.append(y_hat)
-                P_yys.append(P_yy)
-                Rs.append(batch.R)
-                continue
-            R = batch.R.copy()
-            R[sl, sl] *= self.scales[j]  # model 2: GPS variances x100
-            y, y_hat, P_yy0, P_xy = self.steps.measure(self.xs[j], self.Ps[j], batch)
-            P_yy = P_yy0 + R
-            # Bar-Shalom step 3: likelihood of the GPS part of the innovation
-            log_lik.append(imm.gaussian_log_likelihood(y[sl] - y_hat[sl], P_yy[sl, sl]))
-            self.xs[j], self.Ps[j], _ = self.steps.assimilate(self.xs[j], self.Ps[j], y, y_hat, P_yy, P_xy)
-            y_hats.append(y_hat)
-            P_yys.append(P_yy)
-            Rs.append(R)
-        w = self.c
-        y = align_quaternion_sign(batch.y, y_hats[int(np.argmax(w))], batch.quat_slices)
-        y_hats = [align_quaternion_sign(yh, y, batch.quat_slices) for yh in y_hats]
-        y_hat_c = w[0] * y_hats[0] + w[1] * y_hats[1]
-        dy = [yh - y_hat_c for yh in y_hats]
-        S = sum(w[j] * (P_yys[j] + np.outer(dy[j], dy[j])) for j in range(2))
-        R = w[0] * Rs[0] + w[1] * Rs[1]
-        if sl is not None:
-            self.mu = imm.imm_update_probabilities(self.c, np.array(log_lik))  # step 4
-            self.xs, self.Ps, self.c = imm.imm_mix(self.xs, self.Ps, self.mu, self.Pi)  # step 1 of next cycle
-        return y - y_hat_c, S, R
-
-
-_ENGINES = {"ukf": _UKFEngine, "aukf": _AUKFEngine, "imm": _IMMEngine}
-
-
-# ---------------------------------------------------------------------------------------------
 # validation and the time grid
 
 
@@ -283,12 +183,6 @@ def _check_inputs(t_u, u, streams, x0, P0, Q1, Q2):
     return t_u, u, streams, x0, mats["P0"], mats["Q1"], mats["Q2"]
 
 
-def _interp_inputs(t_u, u, t):
-    k = np.clip(np.searchsorted(t_u, t, side="right") - 1, 0, t_u.shape[0] - 2)
-    f = (t - t_u[k]) / (t_u[k + 1] - t_u[k])
-    return u[k] + f[:, None] * (u[k + 1] - u[k])
-
-
 def run_filter(
     t_u,
     u,
@@ -317,31 +211,11 @@ def run_filter(
     t_u, u, streams, x0, P0, Q1, Q2 = _check_inputs(
         t_u, u, streams, x0, cfg.P0 if P0 is None else P0, Q1, cfg.Q2 if Q2 is None else Q2
     )
-    tol = cfg.time_tol
-    events = merge_streams(streams, tol)
-    n_total = sum(len(s) for s in streams)
-    inside = (events.time >= t_u[0] - tol) & (events.time <= t_u[-1] + tol)
-    ev_time = events.time[inside]
-    ev_items = [it for it, ok in zip(events.items, inside, strict=True) if ok]
-    n_outside = n_total - sum(len(it) for it in ev_items)
-    # snap an event within tol of an input stamp onto it
-    k = np.clip(np.searchsorted(t_u, ev_time), 1, t_u.shape[0] - 1)
-    near = np.where(np.abs(t_u[k - 1] - ev_time) <= np.abs(t_u[k] - ev_time), k - 1, k)
-    ev_time = np.where(np.abs(t_u[near] - ev_time) <= tol, t_u[near], np.clip(ev_time, t_u[0], t_u[-1]))
-    grid = np.union1d(t_u, ev_time)
-    K = grid.shape[0]
-    at_input = np.zeros(K, dtype=bool)
-    at_input[np.searchsorted(grid, t_u)] = True
-    row_items: dict[int, list] = {}
-    for r, it in zip(np.searchsorted(grid, ev_time), ev_items, strict=True):
-        row_items.setdefault(int(r), []).extend(it)
-    u_grid = _interp_inputs(t_u, u, grid)
-    # length of the input interval that contains [grid[r], grid[r+1]]
-    seg = np.clip(np.searchsorted(t_u, grid[:-1], side="right") - 1, 0, t_u.shape[0] - 2)
-    T_in = t_u[seg + 1] - t_u[seg]
+    g = build_grid(t_u, u, streams, cfg)
+    grid, at_input, K = g.time, g.at_input, g.time.shape[0]
 
     steps = make_steps(cfg.backend, Q1, Q2, cfg.sigma, cfg.normalize_quaternion)
-    engine = _ENGINES[variant](x0, P0, cfg, steps)
+    engine = make_engine(variant, x0, P0, cfg, steps)
     x_out = np.empty((K, model.N_STATE))
     P_out = np.empty((K, model.N_STATE, model.N_STATE))
     x_pred = np.empty_like(x_out) if store_predicted else None
@@ -350,39 +224,30 @@ def run_filter(
     prob = np.empty((K, 2)) if variant == "imm" else None
     skipped = {s.name: 0 for s in streams}
     rec: dict[str, list] = {s.name: [] for s in streams}
+    layouts: dict = {}
 
     order = range(K - 1, -1, -1) if backward else range(K)
     prev = None
     for r in order:
-        t = grid[r]
+        t = float(grid[r])
         if prev is not None:
-            dt = t - grid[prev]
-            a = min(r, prev)  # the interval [grid[a], grid[a+1]]
-            # Q1 per input interval T_in, held: a sub-step dt gets Q1 T/|dt|; Q2 per q2_period
-            engine.forecast(u_grid[prev], u_grid[r], dt, T_in[a] / abs(dt), abs(dt) / cfg.q2_period)
+            engine.forecast(*g.step(prev, r))
         if store_predicted:
             x_pred[r], P_pred[r] = engine.state()
-        items = row_items.get(r)
-        if items:
-            good = []
-            for s_idx, j in items:
-                s = streams[s_idx]
-                if np.all(np.isfinite(s.values[j])) and np.all(np.isfinite(s.R[j])):
-                    good.append((s_idx, j))
-                else:
-                    skipped[s.name] += 1
-            batch = stack_measurements(streams, good, cfg.adaptive_stream)
-            if batch is not None:
-                nu, S, R = engine.assimilate(t, batch)
-                at_meas[r] = True
-                for name, j, sl in zip(batch.names, batch.indices, batch.slices, strict=True):
-                    rec[name].append((t, j, r, nu[sl], S[sl, sl], R[sl, sl]))
+        batch = g.measurement(r, streams, skipped, cfg.adaptive_stream, layouts)
+        if batch is not None:
+            nu, S, R = engine.assimilate(t, batch)
+            at_meas[r] = True
+            for name, j, sl in zip(batch.names, batch.indices, batch.slices, strict=True):
+                rec[name].append((t, j, r, nu[sl], S[sl, sl], R[sl, sl]))
         x_out[r], P_out[r] = engine.state()
         if prob is not None:
             prob[r] = engine.mu
-        if not (np.all(np.isfinite(x_out[r])) and np.all(np.isfinite(P_out[r]))):
-            raise FloatingPointError(f"{variant}: non-finite state at t = {t:.6f} s")
         prev = r
+    finite = np.all(np.isfinite(x_out), axis=1) & np.all(np.isfinite(P_out), axis=(1, 2))
+    if not finite.all():  # never expected: the covariances are kept positive definite
+        first = np.nonzero(~finite)[0][-1 if backward else 0]
+        raise FloatingPointError(f"{variant}: non-finite state at t = {grid[first]:.6f} s")
 
     innovations = {}
     for s in streams:
@@ -407,7 +272,7 @@ def run_filter(
         innovations=innovations,
         n_skipped=int(sum(skipped.values())),
         skipped=skipped,
-        n_outside=int(n_outside),
+        n_outside=g.n_outside,
         x_pred=x_pred,
         P_pred=P_pred,
         model_prob=prob,

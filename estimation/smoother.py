@@ -1,0 +1,446 @@
+"""Smoothers for every filter variant: the paper's two-filter smoother (eq. 15-18) and the
+unscented RTS smoother (Särkkä 2008).  One entry point: :func:`smooth`.
+
+Two-filter smoother (``method="two_filter"``)
+    1. The forward filter (UKF, AUKF-CS or IMM: the engines of :mod:`estimation.run`, stepped
+       over run_filter's grid by :func:`_filter_pass`, which hands each row's covariance to a
+       sink instead of storing everything; or a given :func:`estimation.run.run_filter` result).
+    2. The *same* filter run backward in time on the time-reversed model (eq. 15-16):
+       inputs and measurements in reverse order, RK4 with negative dt, the same grid
+       (union of input and measurement stamps) and the same partial-step noise as the
+       forward run, from its own prior at the final time (:func:`default_backward_prior`).
+    3. At every grid point t_k, eq. (17)-(18) (:func:`estimation.two_filter.two_filter_combine`)
+       fuse the forward *filtered* estimate (measurements at t <= t_k) with the backward
+       *predicted* one (t > t_k): every measurement is used exactly once (Fraser &
+       Potter 1969).  ``literal_paper=True`` fuses forward filtered with backward
+       filtered as eq. (17)-(18) are printed, which counts the measurements at t_k twice.
+
+    The backward pass combines block by block as it goes, so it keeps no (K, 16, 16)
+    array of its own: the backward run's covariance is never stored, only its mean,
+    position covariance, diagonal and innovations (for the report).
+
+IMM (Filter 3 / Smoother 3)
+    As in the paper, the forward and backward IMM *combined* (moment-matched) estimates
+    are fused by eq. (17)-(18); the backward IMM runs the same two models with the same
+    Pi (symmetric, so the time-reversed Markov chain has the same transition matrix)
+    from gamma_0 = [0.5, 0.5] (its stationary distribution).  Smoothed model
+    probabilities: mu^s_k(j) ~ mu^f_k(j) c^b_k(j) / pi(j), with mu^f the forward
+    posterior and c^b the backward predicted probabilities (data after t_k) and pi the
+    stationary distribution -- the two-filter rule for a discrete state, which neglects
+    the coupling through the continuous state (Helmick, Blair & Hoffman 1995 do better).
+
+Unscented RTS (``method="urts"``)
+    :func:`estimation.urts.urts_pass` over the forward filter's estimates, recomputing
+    each forecast.  For the IMM it runs over the combined estimates: both IMM models
+    share f and Q (they differ only in R), so the combined Gaussian's forecast is the
+    mixture forecast up to the moment matching.
+
+Memory (1 h at 100 Hz = 360 000 grid points; float64 16 x 16 = 2 kB)
+    forward x, P (2.2 kB per point; the smoothed x, P overwrite the forward P buffer when
+    :func:`smooth` runs the forward pass itself) + slim forward / backward signals (x,
+    position covariance, diagonal: 0.33 kB each) + innovations (preallocated per stream).
+    ``tests/test_smoother_memory.py`` measures the peak: 3.9 kB per point, 1.4 GB per hour.
+
+Coupling to estimation.run
+    The passes step run_filter's own grid and engines (``build_grid``, ``TimeGrid.step``,
+    ``TimeGrid.measurement``, ``make_engine``) and its input checks (``_check_inputs``);
+    ``tests/test_smoother_ukf.py`` holds them equal to run_filter's, forward and backward,
+    for every variant.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, fields
+
+import numpy as np
+
+from estimation import model
+from estimation.measurements import MeasurementStream
+from estimation.run import (
+    VARIANTS,
+    FilterConfig,
+    FilterResult,
+    InnovationRecord,
+    TimeGrid,
+    _check_inputs,
+    build_grid,
+    make_engine,
+)
+from estimation.steps import make_steps
+from estimation.two_filter import quaternion_tangent_inverse, two_filter_combine
+from estimation.urts import urts_pass
+
+__all__ = [
+    "METHODS",
+    "BackwardPrior",
+    "FilterSignals",
+    "SmootherResult",
+    "default_backward_prior",
+    "smooth",
+    "smoothed_model_probabilities",
+]
+
+METHODS = ("two_filter", "urts")
+BLOCK = 512  # grid points combined per vectorised eq. (17)-(18) call in the backward pass
+
+
+# ---------------------------------------------------------------------------------------------
+# results
+
+
+@dataclass
+class FilterSignals:
+    """What the report needs of one filter run, without its (K, 16, 16) covariance.
+
+    ``x (K, 16)``, ``P_pos (K, 3, 3)`` (NED position block), ``P_diag (K, 16)``,
+    ``innovations[name]``, AUKF-CS ``s_k``/``s_k_time``, IMM ``model_prob (K, 2)``;
+    ``direction`` +1 forward, -1 backward (arrays always in ascending time).
+    """
+
+    direction: int
+    x: np.ndarray
+    P_pos: np.ndarray
+    P_diag: np.ndarray
+    innovations: dict[str, InnovationRecord]
+    n_skipped: int = 0
+    s_k: np.ndarray | None = None
+    s_k_time: np.ndarray | None = None
+    model_prob: np.ndarray | None = None
+
+    @classmethod
+    def of(cls, res: FilterResult) -> FilterSignals:
+        return cls(
+            direction=res.direction,
+            x=res.x.copy(),
+            P_pos=res.P[:, model.POS, model.POS].copy(),
+            P_diag=np.diagonal(res.P, axis1=1, axis2=2).copy(),
+            innovations=res.innovations,
+            n_skipped=res.n_skipped,
+            s_k=res.s_k,
+            s_k_time=res.s_k_time,
+            model_prob=res.model_prob,
+        )
+
+
+@dataclass
+class SmootherResult:
+    """Smoothed estimates over the forward filter's grid, plus both runs' signals.
+
+    ``time (K,)``, ``x (K, 16)``, ``P (K, 16, 16)`` smoothed (two-filter: rank 15, no
+    variance along the unit quaternion, see :mod:`estimation.two_filter`);
+    ``at_input``/``at_measurement (K,)`` of the forward grid; ``model_prob (K, 2)``
+    smoothed IMM probabilities (two-filter IMM only); ``forward``/``backward``
+    :class:`FilterSignals` (``backward`` None for the URTS); ``backward_prior`` the
+    (x, P) the backward run started from at ``time[-1]``.
+    """
+
+    method: str
+    variant: str
+    literal_paper: bool
+    time: np.ndarray
+    x: np.ndarray
+    P: np.ndarray
+    at_input: np.ndarray
+    at_measurement: np.ndarray
+    forward: FilterSignals
+    backward: FilterSignals | None = None
+    model_prob: np.ndarray | None = None
+    backward_prior: tuple[np.ndarray, np.ndarray] | None = None
+
+    def nbytes(self) -> int:
+        """Bytes held by the numpy arrays of this result (innovations included)."""
+        return _nbytes(self)
+
+
+def _nbytes(obj, seen=None) -> int:
+    seen = set() if seen is None else seen
+    if id(obj) in seen:
+        return 0
+    seen.add(id(obj))
+    if isinstance(obj, np.ndarray):
+        return obj.nbytes if obj.base is None or id(obj.base) not in seen else 0
+    if isinstance(obj, dict):
+        return sum(_nbytes(v, seen) for v in obj.values())
+    if isinstance(obj, (list, tuple)):
+        return sum(_nbytes(v, seen) for v in obj)
+    if hasattr(obj, "__dataclass_fields__"):
+        return sum(_nbytes(getattr(obj, f.name), seen) for f in fields(obj))
+    return 0
+
+
+# ---------------------------------------------------------------------------------------------
+# backward prior
+
+
+@dataclass(frozen=True)
+class BackwardPrior:
+    """Prior of the backward filter at the final time (see :func:`default_backward_prior`).
+
+    Standard deviations: ``velocity`` [m/s], ``attitude`` [rad, body rotation vector],
+    ``position`` [m]; ``bias_inflation`` multiplies the forward P0's bias variances.
+    """
+
+    velocity: float = 10.0
+    attitude: float = np.radians(5.0)
+    position: float = 100.0
+    bias_inflation: float = 100.0
+
+
+def default_backward_prior(x_end, P0_forward, prior: BackwardPrior = BackwardPrior()):
+    """(x_b, P_b) at t_N for the backward filter: the final forward mean, a very wide covariance.
+
+    A UKF needs a proper mean to place sigma points on, so the backward run cannot start
+    from zero information like the linear information filter; we centre it on the final
+    forward mean and make it uninformative in practice: 10 m/s, 100 m, 100x the forward
+    prior's bias variances.  The information it injects (P_b^-1) is what the fusion then
+    counts twice; these values are >= 1e4 (position, velocity) and 1e2 (biases) times the
+    smoothed variances of a GPS/TAS-aided race, so the double counting is <= 1e-4 resp. 1 %.
+    Attitude gets 5 deg (1 sigma) only: the unscented transform of the normalised
+    quaternion is accurate only for a small attitude spread, and the AHRS re-determines
+    attitude within a few samples, so the prior's attitude information is forgotten
+    after a fraction of a second (its double counting is confined to the last samples).
+    """
+    x = np.array(x_end, dtype=float)
+    x[model.QUAT] /= np.linalg.norm(x[model.QUAT])
+    P = np.zeros((model.N_STATE, model.N_STATE))
+    P[model.VEL, model.VEL] = prior.velocity**2 * np.eye(3)
+    Xi = quaternion_tangent_inverse(x[model.QUAT])
+    # rank-3 attitude spread plus a tiny radial variance so that P has a Cholesky factor
+    P[model.QUAT, model.QUAT] = prior.attitude**2 * Xi @ Xi.T + 1e-12 * np.outer(x[model.QUAT], x[model.QUAT])
+    P[model.POS, model.POS] = prior.position**2 * np.eye(3)
+    b = np.r_[model.BIAS_ACC.start : model.BIAS_GYRO.stop]
+    P[b, b] = prior.bias_inflation * np.diag(np.asarray(P0_forward, dtype=float))[b]
+    return x, P
+
+
+def smoothed_model_probabilities(mu_forward, c_backward, stationary=None) -> np.ndarray:
+    """mu^s ~ mu^f * c^b / pi, normalised (module docstring); arrays (K, r)."""
+    mu_forward, c_backward = np.asarray(mu_forward, float), np.asarray(c_backward, float)
+    pi = np.full(mu_forward.shape[-1], 1.0 / mu_forward.shape[-1]) if stationary is None else np.asarray(stationary)
+    w = mu_forward * c_backward / pi
+    return w / np.sum(w, axis=-1, keepdims=True)
+
+
+def _forward_steps(g: TimeGrid):
+    """Per forward step k -> k+1 of the grid: u_start, u_end (K-1, 6), dt, q1_scale, q2_scale (K-1,).
+
+    The vectorised form of :meth:`estimation.run.TimeGrid.step` (for the RTS pass).
+    """
+    dt = np.diff(g.time)
+    return g.u_grid[:-1], g.u_grid[1:], dt, g.T_in / dt, dt / g.q2_period
+
+
+# ---------------------------------------------------------------------------------------------
+# one filter pass over the grid (either direction), with a per-row sink for the covariances
+
+
+class _Innovations:
+    """Innovation records in arrays preallocated per stream (no per-sample Python objects)."""
+
+    def __init__(self, streams):
+        self.streams = {s.name: s for s in streams}
+        self.n = {s.name: 0 for s in streams}
+        self.arr = {
+            s.name: dict(time=np.empty(len(s)), index=np.empty(len(s), dtype=int), row=np.empty(len(s), dtype=int),
+                         nu=np.empty((len(s), s.dim)), S=np.empty((len(s), s.dim, s.dim)),
+                         R=np.empty((len(s), s.dim, s.dim)))
+            for s in streams
+        }
+
+    def add(self, t, r, batch, nu, S, R):
+        for name, j, sl in zip(batch.names, batch.indices, batch.slices, strict=True):
+            a, i = self.arr[name], self.n[name]
+            a["time"][i], a["index"][i], a["row"][i] = t, j, r
+            a["nu"][i], a["S"][i], a["R"][i] = nu[sl], S[sl, sl], R[sl, sl]
+            self.n[name] = i + 1
+
+    def records(self) -> dict[str, InnovationRecord]:
+        out = {}
+        for name, a in self.arr.items():
+            n = self.n[name]
+            o = np.argsort(a["time"][:n], kind="stable")
+            out[name] = InnovationRecord(**{k: v[:n][o] for k, v in a.items()})
+        return out
+
+
+class _StoreCovariance:
+    """Sink of the forward pass: keep the filtered covariance of every row (what eq. 17-18 needs)."""
+
+    wants_pred = False
+
+    def __init__(self, K: int):
+        self.P = np.empty((K, model.N_STATE, model.N_STATE))
+
+    def __call__(self, r, pred, filt):
+        self.P[r] = filt[1]
+
+    def finish(self):
+        pass
+
+
+class _Fuse:
+    """Sink of the backward pass: eq. (17)-(18) with the stored forward rows, BLOCK rows at a time.
+
+    Fuses the backward *predicted* estimate (default) or the *filtered* one (``literal_paper``).
+    ``out_P`` may be ``P_f`` itself: a block's forward rows are read before they are written.
+    """
+
+    def __init__(self, x_f, P_f, out_x, out_P, literal_paper: bool, block: int):
+        self.x_f, self.P_f, self.out_x, self.out_P = x_f, P_f, out_x, out_P
+        self.literal = literal_paper
+        self.wants_pred = not literal_paper
+        self.bx = np.empty((block, model.N_STATE))
+        self.bP = np.empty((block, model.N_STATE, model.N_STATE))
+        self.n, self.hi = 0, None  # buffer holds rows hi - 1, hi - 2, ... (arrival order)
+
+    def __call__(self, r, pred, filt):
+        if self.n == 0:
+            self.hi = r + 1
+        self.bx[self.n], self.bP[self.n] = filt if self.literal else pred
+        self.n += 1
+        if self.n == self.bx.shape[0]:
+            self.finish()
+
+    def finish(self):
+        if self.n == 0:
+            return
+        lo, hi = self.hi - self.n, self.hi
+        self.out_x[lo:hi], self.out_P[lo:hi] = two_filter_combine(
+            self.x_f[lo:hi], self.P_f[lo:hi], self.bx[: self.n][::-1], self.bP[: self.n][::-1], quat=model.QUAT
+        )
+        self.n = 0
+
+
+def _filter_pass(g: TimeGrid, streams, variant: str, x0, P0, Q1, Q2, cfg: FilterConfig, backward: bool, sink):
+    """Filter 1/2/3 over the grid, forward or backward (eq. 15-16: dt < 0, data in reverse order).
+
+    Keeps per row the filtered mean, position covariance and diagonal, the innovations and the
+    variant's signals; hands (predicted, filtered) (x, P) of each row to ``sink``, which decides
+    what of the covariances to keep.  Returns (FilterSignals, at_measurement (K,), c (K, 2) or
+    None: the IMM predicted model probabilities before the row's data).
+    """
+    K = g.time.shape[0]
+    steps = make_steps(cfg.backend, Q1, Q2, cfg.sigma, cfg.normalize_quaternion)
+    engine = make_engine(variant, x0, P0, cfg, steps)
+    x = np.empty((K, model.N_STATE))
+    P_pos = np.empty((K, 3, 3))
+    P_diag = np.empty((K, model.N_STATE))
+    at_meas = np.zeros(K, dtype=bool)
+    prob = np.empty((K, 2)) if variant == "imm" else None
+    c = np.empty((K, 2)) if variant == "imm" else None
+    skipped = {s.name: 0 for s in streams}
+    innov = _Innovations(streams)
+    layouts: dict = {}
+    prev = None
+    for r in range(K - 1, -1, -1) if backward else range(K):
+        if prev is not None:
+            engine.forecast(*g.step(prev, r))  # eq. (10); backward: dt < 0, the time-reversed model (15)
+        pred = engine.state() if sink.wants_pred else None
+        if c is not None:
+            c[r] = engine.c
+        batch = g.measurement(r, streams, skipped, cfg.adaptive_stream, layouts)
+        if batch is not None:
+            nu, S, R = engine.assimilate(g.time[r], batch)  # eq. (11); backward: y_{-k}, eq. (16)
+            at_meas[r] = True
+            innov.add(g.time[r], r, batch, nu, S, R)
+        filt = engine.state()
+        if not (np.all(np.isfinite(filt[0])) and np.all(np.isfinite(filt[1]))):
+            raise FloatingPointError(f"{'backward ' if backward else ''}{variant}: non-finite state at t = "
+                                     f"{g.time[r]:.6f} s")
+        x[r], P_pos[r], P_diag[r] = filt[0], filt[1][model.POS, model.POS], np.diagonal(filt[1])
+        if prob is not None:
+            prob[r] = engine.mu
+        sink(r, pred if pred is not None else filt, filt)
+        prev = r
+    sink.finish()
+    sig = FilterSignals(-1 if backward else 1, x, P_pos, P_diag, innov.records(), int(sum(skipped.values())),
+                        model_prob=prob)
+    if variant == "aukf":
+        o = np.argsort(engine.s_k_time, kind="stable")
+        sig.s_k = np.asarray(engine.s_k, dtype=float)[o]
+        sig.s_k_time = np.asarray(engine.s_k_time, dtype=float)[o]
+    return sig, at_meas, c
+
+
+def _stationary(Pi) -> np.ndarray:
+    w, V = np.linalg.eig(np.asarray(Pi, dtype=float).T)
+    v = np.real(V[:, np.argmin(np.abs(w - 1.0))])
+    return v / v.sum()
+
+
+# ---------------------------------------------------------------------------------------------
+# entry point
+
+
+def smooth(
+    variant: str,
+    t_u,
+    u,
+    streams: list[MeasurementStream],
+    x0,
+    P0=None,
+    Q1=None,
+    Q2=None,
+    *,
+    method: str = "two_filter",
+    config: FilterConfig | None = None,
+    literal_paper: bool = False,
+    backward_prior: tuple | BackwardPrior | None = None,
+    forward: FilterResult | None = None,
+    block: int = BLOCK,
+) -> SmootherResult:
+    """Smoother i of Table 1: ``variant`` = "ukf" | "aukf" | "imm" (Filter 1/2/3), ``method`` =
+    "two_filter" (paper eq. 15-18, default) | "urts" (Särkkä 2008).
+
+    Arguments as :func:`estimation.run.run_filter` (x0, P0 at ``t_u[0]``).
+    ``literal_paper``: two-filter fusion of forward filtered with backward filtered
+    (eq. 17-18 as printed; counts y_k twice) instead of backward predicted.
+    ``backward_prior``: (x, P) of the backward filter at ``t_u[-1]``, or a
+    :class:`BackwardPrior` of standard deviations; default :func:`default_backward_prior`.
+    ``forward``: a forward :class:`FilterResult` of the same variant and data, to reuse
+    (it is not modified); otherwise the forward filter is run here and its covariance
+    buffer becomes the smoothed covariance (saves 2 kB per grid point).
+    ``block``: grid points per vectorised call -- eq. (17)-(18) fusion (two-filter, ~10 kB
+    transient per point) or recomputed forecasts (URTS, at most 256, ~85 kB per point).
+    """
+    if variant not in VARIANTS:
+        raise ValueError(f"variant must be one of {VARIANTS}, got {variant!r}")
+    if method not in METHODS:
+        raise ValueError(f"method must be one of {METHODS}, got {method!r}")
+    cfg = config or FilterConfig()
+    t_u, u, streams, x0, P0, Q1, Q2 = _check_inputs(
+        t_u, u, streams, x0, cfg.P0 if P0 is None else P0, Q1, cfg.Q2 if Q2 is None else Q2
+    )
+    g = build_grid(t_u, u, streams, cfg)
+    K = g.time.shape[0]
+    if forward is None:  # our own forward pass: keeps only what the smoother needs
+        store = _StoreCovariance(K)
+        signals, at_meas, _ = _filter_pass(g, streams, variant, x0, P0, Q1, Q2, cfg, backward=False, sink=store)
+        x_f, P_f = signals.x, store.P
+        out_P = P_f  # reused: every row is read before the smoothed row is written
+    else:
+        if forward.direction != 1 or forward.variant != variant or not np.array_equal(forward.time, g.time):
+            raise ValueError("forward result does not match this variant and data (direction, variant or grid differ)")
+        signals, at_meas = FilterSignals.of(forward), forward.at_measurement.copy()
+        x_f, P_f = forward.x, forward.P
+        out_P = np.empty_like(P_f)
+    out_x = np.empty_like(x_f)
+    result = SmootherResult(method, variant, literal_paper, g.time, out_x, out_P, g.at_input, at_meas, signals)
+    if method == "urts":
+        urts_pass(x_f, P_f, *_forward_steps(g), Q1, Q2, cfg.sigma, cfg.normalize_quaternion, out_x, out_P,
+                  block=min(block, 256))
+        return result
+    if isinstance(backward_prior, BackwardPrior) or backward_prior is None:
+        xb0, Pb0 = default_backward_prior(x_f[-1], P0, backward_prior or BackwardPrior())
+    else:
+        xb0, Pb0 = (np.array(a, dtype=float) for a in backward_prior)
+        if xb0.shape != (model.N_STATE,) or Pb0.shape != (model.N_STATE, model.N_STATE):
+            raise ValueError("backward_prior must be (x (16,), P (16, 16))")
+    fuse = _Fuse(x_f, P_f, out_x, out_P, literal_paper, block)
+    result.backward, _, c_b = _filter_pass(g, streams, variant, xb0, Pb0, Q1, Q2, cfg, backward=True, sink=fuse)
+    if variant == "imm":
+        other = result.backward.model_prob if literal_paper else c_b
+        result.model_prob = smoothed_model_probabilities(signals.model_prob, other, _stationary(cfg.imm_transition))
+    result.backward_prior = (xb0, Pb0)
+    return result
+
