@@ -48,14 +48,14 @@ def _default_mixed() -> dict[str, ColourRange]:
     the deep sky (saturation up to 0.7, but one large region) cannot be mistaken for a thin blob."""
     return {
         "red": ColourRange(300.0, 18.0, 0.35, 0.28),
-        "blue": ColourRange(204.0, 236.0, 0.55, 0.33),
+        "blue": ColourRange(212.0, 232.0, 0.62, 0.36),
     }
 
 
 def _default_colours() -> dict[str, ColourRange]:
     return {
         "red": ColourRange(346.0, 14.0, 0.60, 0.30),
-        "blue": ColourRange(206.0, 232.0, 0.70, 0.36),
+        "blue": ColourRange(212.0, 226.0, 0.70, 0.36),
     }
 
 
@@ -71,7 +71,7 @@ class DetectorParams:
     colours: dict[str, ColourRange] = field(default_factory=_default_colours)
     mixed: dict[str, ColourRange] = field(default_factory=_default_mixed)
     small_region: float = 40.0  # [px] scanned components up to this size are segmented with ``mixed``
-    scan_hue_margin: float = 4.0  # [deg] wider hue window for the hysteresis growth
+    scan_hue_margin: float = 2.0  # [deg] wider hue window for the hysteresis growth
     scan_min_area: int = 1  # [chroma px] components kept by the scan (a 20 px pylon has ~ 5-10)
     roi_margin: float = 6.0  # [px] added around each scanned component (the stacked segment beyond a ring)
     axis_samples: int = 12  # centre-line points per blob for its bearing (the pylon's axis, curved by the lens)
