@@ -84,7 +84,8 @@ class DetectorParams:
     min_length: float = 12.0  # [px] shortest pylon (long axis) reported
     min_elongation: float = 3.0  # length / (mean width - chroma_blur_px); a painted pylon: ~ 8
     chroma_blur_px: float = 2.0  # [px] width added to every blob by the half-resolution chroma (1 chroma px)
-    min_fill: float = 0.4  # blob area / rectangle area; the painted cone with its white rings fills ~ 0.56
+    min_fill: float = 0.3  # blob area / rectangle area; the painted cone with its white rings fills ~ 0.56,
+    #                       a thin far one is a triangle (0.5) whose +1 px rectangle extent costs another ~ 30 %
     max_ring_gap: float = 0.75  # gap between stacked paint segments / longer segment (white ring 1.5 m / 6 m,
     #                             x 3 margin: second-moment lengths under-estimate tapered segments)
     min_merged_elongation: float = 2.0  # two stacked segments of a pylon: ~ 13 m long, <= 4.8 m wide
