@@ -247,7 +247,9 @@ def describe_blob(
     np.minimum.at(t_min, bins, t)
     np.maximum.at(t_max, bins, t)
     s_mid = s_lo + (np.arange(p.axis_samples) + 0.5) / p.axis_samples * span
-    ok = _unoccluded_bins(s_mid, t_max - t_min, p.max_width_deviation)
+    filled = np.isfinite(t_min)
+    width = np.where(filled, t_max - np.where(filled, t_min, 0.0), np.nan)  # empty bins: no width
+    ok = _unoccluded_bins(s_mid, width, p.max_width_deviation)
     mid = 0.5 * (t_min[ok] + t_max[ok])
     perp = np.array([-ax[1], ax[0]])
     centre_line = centre + s_mid[ok, None] * ax + mid[:, None] * perp

@@ -129,6 +129,8 @@ def fit_passage(
         cov = np.linalg.inv(jac.T @ jac) * chi2_red
     except np.linalg.LinAlgError:
         raise ValueError("singular passage fit") from None
+    if not (np.all(np.isfinite(cov)) and cov[0, 0] > 0 and cov[2, 2] > 0):
+        raise ValueError("ill-conditioned passage fit")
     rms = float(np.sqrt(np.mean((r / inv_s) ** 2)))
     return PassageFit(
         t_cross=float(p[0]),
