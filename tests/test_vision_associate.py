@@ -80,3 +80,12 @@ def test_gps_near_the_gate_helps_but_a_jammed_fix_cannot_veto():
 
 def test_no_candidates_gives_no_association():
     assert associate([], _course()) == []
+
+
+def test_laps_are_told_apart_by_the_distance_flown_since_the_telemetry_started():
+    course = _course()
+    lap2 = [4, 5, 6, 7]  # only lap 2 in the video, telemetry from the start of the race
+    cands = _cands(lap2, course, gps=True)  # GPS cannot tell laps apart: same gates, same places
+    assert associate(cands, course, span=(TIMES[0] - 1.0, TIMES[-1] + 1.0)) == lap2
+    lap1 = [0, 1, 2, 3]
+    assert associate(_cands(lap1, course, gps=True), course, span=(TIMES[0] - 1.0, TIMES[-1] + 1.0)) == lap1

@@ -12,7 +12,12 @@ dynamic programme aligns the two in order, so that
   AHRS heading (when known), and consecutive matches are at least the straight-line
   gate distance apart at the maximum speed,
 - GPS (when given) adds a robust log-likelihood of the distance to the gate: GPS is
-  jammed near gates, so a far GPS fix costs at most a bounded amount.
+  jammed near gates, so a far GPS fix costs at most a bounded amount,
+- with the telemetry's time span [t_start, t_end], a slot must be reachable: its
+  straight-line course distance from the race's first slot is at most max_speed *
+  (t - t_start), its distance to the last slot at most max_speed * (t_end - t) (this
+  is what tells laps apart: every lap passes the same gates at the same places),
+- among equal alignments the earliest slots win (a tie-break of 1e-3 per slot).
 """
 
 from __future__ import annotations
@@ -58,8 +63,14 @@ def _match_score(c: Candidate, gate, p: AssociationParams) -> float:
     return score
 
 
-def associate(candidates: list[Candidate], course: Course, params: AssociationParams | None = None) -> list[int]:
-    """Slot index into ``course.sequence`` for each candidate (time-ordered), or -1 if dropped."""
+def associate(
+    candidates: list[Candidate],
+    course: Course,
+    params: AssociationParams | None = None,
+    span: tuple[float, float] | None = None,
+) -> list[int]:
+    """Slot index into ``course.sequence`` for each candidate (time-ordered), or -1 if dropped.
+    ``span``: (t_start, t_end) of the telemetry when known [s]."""
     p = params or AssociationParams()
     m, k = len(candidates), len(course.sequence)
     if m == 0 or k == 0:
@@ -72,6 +83,11 @@ def associate(candidates: list[Candidate], course: Course, params: AssociationPa
     hop = np.r_[0.0, np.linalg.norm(np.diff(centres, axis=0), axis=1)]
     along = np.cumsum(hop)  # straight-line course distance to each slot [m]
     match = np.array([[_match_score(c, g, p) for g in gates] for c in candidates])
+    match -= 1e-3 * np.arange(k)[None, :]  # tie-break: the earliest slots
+    if span is not None:
+        reach_from = along[None, :] <= p.max_speed * (times[:, None] - span[0])
+        reach_to = (along[-1] - along[None, :]) <= p.max_speed * (span[1] - times[:, None])
+        match = np.where(reach_from & reach_to, match, -np.inf)
 
     # best[i, j]: best score with candidate i matched to slot j, candidates before i all decided
     best = np.full((m, k), -np.inf)

@@ -111,12 +111,15 @@ def roi_hsv(planes: Planes, roi: tuple[int, int, int, int]) -> np.ndarray:
     return _hsv(y, cb, cr, planes.full_range)
 
 
-def candidate_rois(planes: Planes, colours: list[str], p: DetectorParams) -> dict[str, list[tuple]]:
+def candidate_rois(
+    planes: Planes, colours: list[str], p: DetectorParams, hsv: np.ndarray | None = None
+) -> dict[str, list[tuple]]:
     """Per paint, full-resolution regions (x0, y0, x1, y1, small) that may hold a pylon: connected
     components of the chroma-resolution mask of the mixed paint, grown by half their size plus a
     margin (so that the stacked segments of one pylon fall in one region), overlapping regions
-    merged; ``small`` when the merged components are at most ``p.small_region`` px."""
-    hsv = scan_hsv(planes)
+    merged; ``small`` when the merged components are at most ``p.small_region`` px.  ``hsv``: the
+    scan image if already computed (:func:`scan_hsv`)."""
+    hsv = scan_hsv(planes) if hsv is None else hsv
     h, w = planes.shape
     out = {}
     for name in colours:
@@ -212,18 +215,20 @@ def pylon_contours(mask: np.ndarray, kernel: np.ndarray | None) -> list[np.ndarr
 
 
 def describe_blob(
-    colour: str, contour: np.ndarray, seg_size: tuple[int, int], p: DetectorParams, area_seg: float | None = None
+    colour: str, contour: np.ndarray, size: tuple[int, int], p: DetectorParams, area_seg: float | None = None,
+    pixel: float = 1.0,
 ) -> Blob | None:
-    """Shape of one contour, or the points of merged contours (segmentation pixels), in full-resolution
-    pixels; None if too small.  ``area_seg`` is the painted area when the points are several contours."""
+    """Shape of one contour, or the points of merged contours, in full-resolution pixels (``pixel``: the
+    size of a segmentation pixel there); None if too small.  ``area_seg`` [px^2, full resolution] is the
+    painted area when the points are several contours."""
     if area_seg is None:
-        area_seg = cv2.contourArea(contour.reshape(-1, 1, 2).astype(np.int32))
-    if len(contour) < 3 or max(area_seg, len(contour) / 2.0) < p.min_area:
+        area_seg = cv2.contourArea(contour.reshape(-1, 1, 2).astype(np.float32))
+    if len(contour) < 3 or max(area_seg, pixel * len(contour) / 2.0) < p.min_area:
         return None
-    inv = 1.0
+    inv = float(pixel)
     pts = contour.astype(float)
     (cx, cy), (rw, rh), angle = cv2.minAreaRect(contour.reshape(-1, 1, 2).astype(np.float32))
-    rw, rh = (rw + 1.0) * inv, (rh + 1.0) * inv  # pixel extent, not centre-to-centre
+    rw, rh = rw + inv, rh + inv  # pixel extent, not centre-to-centre
     theta = np.radians(angle)
     ax = np.array([np.cos(theta), np.sin(theta)])
     if rh > rw:
@@ -257,15 +262,18 @@ def describe_blob(
     w_hi = np.ptp(t[near_hi]) + inv if near_hi.any() else inv
     taper = max(w_lo, w_hi) / max(min(w_lo, w_hi), 1e-9)
     wide_end = -ax if w_lo > w_hi else ax
-    w_seg, h_seg = seg_size
-    c = contour
-    on_edge = (c[:, 0] <= 0) | (c[:, 1] <= 0) | (c[:, 0] >= w_seg - 1) | (c[:, 1] >= h_seg - 1)
+    w_img, h_img = size
+    lo_edge = 0.5 * (inv - 1.0) + 0.01  # centre of the first segmentation pixel, full-resolution
+    c = pts
+    on_edge = (c[:, 0] <= lo_edge) | (c[:, 1] <= lo_edge) | (c[:, 0] >= w_img - 1 - lo_edge) | (
+        c[:, 1] >= h_img - 1 - lo_edge
+    )
     touches = bool(on_edge.any())
     side = False
     if touches:
         frac = (s[on_edge] - s_lo) / span
         side = bool(np.any((frac > p.side_clip_margin) & (frac < 1.0 - p.side_clip_margin)))
-    area = area_seg * inv * inv
+    area = area_seg
     fill = float(area / max(length * thickness, 1e-9))
     x0, y0 = pts.min(axis=0) - 0.5 * inv
     x1, y1 = pts.max(axis=0) + 0.5 * inv
@@ -317,23 +325,24 @@ def score_blob(blob: Blob, p: DetectorParams, vertical: np.ndarray | None) -> fl
     return float(conf)
 
 
-def _components(mask: np.ndarray, kernel, min_area: int, offset=(0, 0)):
-    """Contours of one paint (shifted by the region's ``offset``) with their moments and area."""
+def _components(mask: np.ndarray, kernel, min_area: float, offset=(0, 0), scale: int = 1):
+    """Contours of one paint with their moments and area, in full-resolution pixels: a mask pixel
+    (i, j) of a region at ``offset`` segmented at 1/``scale`` resolution is at (i + 0.5) scale - 0.5."""
     out = []
+    off = np.asarray(offset, dtype=float) + 0.5 * scale - 0.5
     for c in pylon_contours(mask, kernel):
         m = cv2.moments(c.reshape(-1, 1, 2).astype(np.int32))
-        c = c + np.asarray(offset)
-        area = m["m00"]
-        if area < min_area and len(c) < 2 * min_area:
+        area = m["m00"] * scale * scale
+        if area < min_area and len(c) * scale < 2 * min_area:
             continue
-        if area <= 0:  # a 1-px-wide line: moments of its points
+        if m["m00"] <= 0:  # a 1-px-wide line: moments of its points
             pts = c.astype(float)
             mu = pts.mean(axis=0)
             cov = np.cov(pts.T) + np.eye(2) / 12.0 if len(pts) > 1 else np.eye(2) / 12.0
         else:
-            mu = np.array([m["m10"] / area, m["m01"] / area]) + np.asarray(offset)
-            cov = np.array([[m["mu20"], m["mu11"]], [m["mu11"], m["mu02"]]]) / area + np.eye(2) / 12.0
-        out.append((c, mu, cov, area))
+            mu = np.array([m["m10"], m["m01"]]) / m["m00"]
+            cov = np.array([[m["mu20"], m["mu11"]], [m["mu11"], m["mu02"]]]) / m["m00"] + np.eye(2) / 12.0
+        out.append((c * float(scale) + off, mu * scale + off, cov * scale * scale, area, scale))
     return out
 
 
@@ -390,22 +399,32 @@ def _merge_groups(comps, p: DetectorParams, vertical_at) -> list[list[int]]:
 
 
 def detect_blobs(planes: Planes, colours: list[str], p: DetectorParams, vertical_at=None) -> list[Blob]:
-    """All blobs of the requested paints (segments of one pylon merged), in full-resolution pixels:
-    a chroma-resolution scan proposes regions, each is segmented at full resolution."""
+    """All blobs of the requested paints (segments of one pylon merged), in full-resolution pixels.
+
+    A chroma-resolution scan proposes regions.  Large regions are segmented at that resolution
+    with the paint's thresholds (a pylon there is tens of pixels: half resolution loses nothing);
+    small ones - thin far pylons, whose pixels mix paint and background - at full resolution with
+    the mixed-paint thresholds."""
     size = (planes.shape[1], planes.shape[0])
+    scan = scan_hsv(planes)
     blobs = []
-    for name, rois in candidate_rois(planes, colours, p).items():
+    for name, rois in candidate_rois(planes, colours, p, scan).items():
         for *roi, small in rois:
-            hsv = roi_hsv(planes, roi)
-            mask = _colour_mask(hsv, p.mixed[name]) if small else segment_roi(hsv, p.colours[name], p)
             vert = None
             if vertical_at is not None:
                 vert = vertical_at(np.array([[0.5 * (roi[0] + roi[2]), 0.5 * (roi[1] + roi[3])]], dtype=float))[0]
-            comps = _components(mask, closing_kernel(p.close_px, vert), p.min_area, roi[:2])
+            kernel = closing_kernel(p.close_px, vert)
+            if small:
+                mask = _colour_mask(roi_hsv(planes, roi), p.mixed[name])
+                comps = _components(mask, kernel, p.min_area, roi[:2], 1)
+            else:
+                x0, y0, x1, y1 = (v // 2 for v in roi)
+                mask = segment_roi(scan[y0:y1, x0:x1], p.colours[name], p)
+                comps = _components(mask, kernel, p.min_area, (roi[0], roi[1]), 2)
             for group in _merge_groups(comps, p, vertical_at):
                 contour = np.concatenate([comps[k][0] for k in group]) if len(group) > 1 else comps[group[0]][0]
                 area = sum(comps[k][3] for k in group)
-                blob = describe_blob(name, contour, size, p, area)
+                blob = describe_blob(name, contour, size, p, area, comps[group[0]][4])
                 if blob is not None:
                     blobs.append(blob)
     return blobs

@@ -70,7 +70,7 @@ class DetectorParams:
 
     colours: dict[str, ColourRange] = field(default_factory=_default_colours)
     mixed: dict[str, ColourRange] = field(default_factory=_default_mixed)
-    small_region: float = 40.0  # [px] scanned components up to this size are segmented with ``mixed``
+    small_region: float = 64.0  # [px] scanned components up to this size are segmented with ``mixed``
     scan_hue_margin: float = 2.0  # [deg] wider hue window for the hysteresis growth
     scan_min_area: int = 1  # [chroma px] components kept by the scan (a 20 px pylon has ~ 5-10)
     roi_margin: float = 6.0  # [px] added around each scanned component (the stacked segment beyond a ring)

@@ -254,7 +254,8 @@ def run_vision(
         Candidate(c.fit.t_cross, c.gate.colour, c.heading, gps.at(c.fit.t_cross) if gps is not None else None)
         for c in cands
     ]
-    slots = associate(hints, course, params.association)
+    span = (float(attitude.time[0]), float(attitude.time[-1])) if attitude is not None else None
+    slots = associate(hints, course, params.association, span)
     fixes = []
     for cand, slot in zip(cands, slots, strict=True):
         if slot < 0:
