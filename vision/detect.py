@@ -291,8 +291,10 @@ def _unoccluded_bins(s_mid: np.ndarray, width: np.ndarray, tol: float) -> np.nda
     for _ in range(2):
         if ok.sum() < 3:
             return ok
-        coef = np.polyfit(s_mid[ok], width[ok], 1)
-        model = np.polyval(coef, s_mid)
+        x, y = s_mid[ok], width[ok]
+        xm, ym = x.mean(), y.mean()
+        slope = float(((x - xm) * (y - ym)).sum() / max(((x - xm) ** 2).sum(), 1e-12))  # least-squares line
+        model = ym + slope * (s_mid - xm)
         ok = np.isfinite(width) & (np.abs(width - model) <= tol * np.maximum(model, 1e-9))
     return ok
 
@@ -424,6 +426,9 @@ def detect_blobs(planes: Planes, colours: list[str], p: DetectorParams, vertical
             for group in _merge_groups(comps, p, vertical_at):
                 contour = np.concatenate([comps[k][0] for k in group]) if len(group) > 1 else comps[group[0]][0]
                 area = sum(comps[k][3] for k in group)
+                extent = contour.max(axis=0) - contour.min(axis=0)
+                if area < p.min_area or float(np.hypot(*extent)) + comps[group[0]][4] < p.min_length:
+                    continue  # too small to be a pylon: skip the shape analysis
                 blob = describe_blob(name, contour, size, p, area, comps[group[0]][4])
                 if blob is not None:
                     blobs.append(blob)

@@ -4,18 +4,17 @@ The values follow from colour physics and the geometry of the course, not from a
 to the test fixtures:
 
 * Paint: under white light the hue and saturation of a surface do not change with its
-  illumination, only its value does.  The RBAR paints (vision.scene.PAINT) have hue
-  216 deg / 0 deg and saturation 1 - min/max = 0.92 (blue) / 0.88 (red) when sunlit;
-  the side in shadow is lit by the blue sky and drops to ~ 0.72.  The background near
-  blue is the sky (Rayleigh blue: hue 208-214 deg, saturation <= 0.7 even high up, and
-  bright: value >= 0.6 where it is that saturated) and the water (hue 200-204 deg,
-  saturation 0.85, but dark: value <= 0.32).  Hence blue = hue 206-232 deg (~ +-10 deg
-  about the paint, minus the water side), saturation >= 0.70 and value >= 0.36 (above
-  the water, below the shaded side of a pylon).  Red has no natural neighbour over the
-  water; its floors are lower.  Measured on the renderer's id buffer (pixels painted by
-  a pylon vs all others over 24 views in all directions, 640x360): 92 % of the blue
-  paint pixels pass (the rest: anti-aliased edges), 72 background pixels in 780 000 do
-  (isolated wave glints, removed by the minimum blob area); red: 99.7 % and none.
+  illumination, only its value does.  The RBAR blue paint (vision.scene.PAINT) has hue
+  216 deg; lit by sun and sky in the renderer its pixels have hue 212-220 deg,
+  saturation 0.64-0.9 (the shaded side is lit by the blue sky: lower), value 0.41-0.75.
+  The background that comes close is the sea (hue 202-214 deg, median 208, saturation
+  up to 0.86) and the sky (hue 208-214 deg, saturation <= 0.7).  Hue separates them:
+  blue = hue 212-226 deg, saturation >= 0.70, value >= 0.36.  Red paint (hue 0 deg,
+  saturation 0.84 lit, >= 0.68 shaded) has no natural neighbour over the water.
+  Measured on the renderer's id buffer (pixels painted by a pylon vs all others, 24
+  views in all directions, 640x360): 93 % of the blue paint pixels pass and ~ 1000 of
+  780 000 background pixels do (isolated wave glints, removed by the minimum blob area);
+  red: 99.7 % and 29.
 * Size: a pylon of height H = 25 m tapers from 5 m at the base to 1 m at the top
   (RBAR air gate); its painted part (6-92 % of the height, between the dark skirt and
   the white top) is ~ 4.5 times taller than its widest part.  A 20 px tall pylon is
