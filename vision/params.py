@@ -4,18 +4,17 @@ The values follow from colour physics and the geometry of the course, not from a
 to the test fixtures:
 
 * Paint: under white light the hue and saturation of a surface do not change with its
-  illumination, only its value does.  The RBAR paints (vision.scene.PAINT) have hue
-  216 deg / 0 deg and saturation 1 - min/max = 0.92 (blue) / 0.88 (red) when sunlit;
-  the side in shadow is lit by the blue sky and drops to ~ 0.72.  The background near
-  blue is the sky (Rayleigh blue: hue 208-214 deg, saturation <= 0.7 even high up, and
-  bright: value >= 0.6 where it is that saturated) and the water (hue 200-204 deg,
-  saturation 0.85, but dark: value <= 0.32).  Hence blue = hue 206-232 deg (~ +-10 deg
-  about the paint, minus the water side), saturation >= 0.70 and value >= 0.36 (above
-  the water, below the shaded side of a pylon).  Red has no natural neighbour over the
-  water; its floors are lower.  Measured on the renderer's id buffer (pixels painted by
-  a pylon vs all others over 24 views in all directions, 640x360): 92 % of the blue
-  paint pixels pass (the rest: anti-aliased edges), 72 background pixels in 780 000 do
-  (isolated wave glints, removed by the minimum blob area); red: 99.7 % and none.
+  illumination, only its value does.  The RBAR blue paint (vision.scene.PAINT) has hue
+  216 deg; lit by sun and sky in the renderer its pixels have hue 212-220 deg,
+  saturation 0.64-0.9 (the shaded side is lit by the blue sky: lower), value 0.41-0.75.
+  The background that comes close is the sea (hue 202-214 deg, median 208, saturation
+  up to 0.86) and the sky (hue 208-214 deg, saturation <= 0.7).  Hue separates them:
+  blue = hue 212-226 deg, saturation >= 0.70, value >= 0.36.  Red paint (hue 0 deg,
+  saturation 0.84 lit, >= 0.68 shaded) has no natural neighbour over the water.
+  Measured on the renderer's id buffer (pixels painted by a pylon vs all others, 24
+  views in all directions, 640x360): 93 % of the blue paint pixels pass and ~ 1000 of
+  780 000 background pixels do (isolated wave glints, removed by the minimum blob area);
+  red: 99.7 % and 29.
 * Size: a pylon of height H = 25 m tapers from 5 m at the base to 1 m at the top
   (RBAR air gate); its painted part (6-92 % of the height, between the dark skirt and
   the white top) is ~ 4.5 times taller than its widest part.  A 20 px tall pylon is
@@ -48,14 +47,14 @@ def _default_mixed() -> dict[str, ColourRange]:
     the deep sky (saturation up to 0.7, but one large region) cannot be mistaken for a thin blob."""
     return {
         "red": ColourRange(300.0, 18.0, 0.35, 0.28),
-        "blue": ColourRange(204.0, 236.0, 0.55, 0.33),
+        "blue": ColourRange(212.0, 232.0, 0.62, 0.36),
     }
 
 
 def _default_colours() -> dict[str, ColourRange]:
     return {
         "red": ColourRange(346.0, 14.0, 0.60, 0.30),
-        "blue": ColourRange(206.0, 232.0, 0.70, 0.36),
+        "blue": ColourRange(212.0, 226.0, 0.70, 0.36),
     }
 
 
@@ -70,8 +69,8 @@ class DetectorParams:
 
     colours: dict[str, ColourRange] = field(default_factory=_default_colours)
     mixed: dict[str, ColourRange] = field(default_factory=_default_mixed)
-    small_region: float = 40.0  # [px] scanned components up to this size are segmented with ``mixed``
-    scan_hue_margin: float = 4.0  # [deg] wider hue window for the hysteresis growth
+    small_region: float = 64.0  # [px] scanned components up to this size are segmented with ``mixed``
+    scan_hue_margin: float = 2.0  # [deg] wider hue window for the hysteresis growth
     scan_min_area: int = 1  # [chroma px] components kept by the scan (a 20 px pylon has ~ 5-10)
     roi_margin: float = 6.0  # [px] added around each scanned component (the stacked segment beyond a ring)
     axis_samples: int = 12  # centre-line points per blob for its bearing (the pylon's axis, curved by the lens)
@@ -84,7 +83,8 @@ class DetectorParams:
     min_length: float = 12.0  # [px] shortest pylon (long axis) reported
     min_elongation: float = 3.0  # length / (mean width - chroma_blur_px); a painted pylon: ~ 8
     chroma_blur_px: float = 2.0  # [px] width added to every blob by the half-resolution chroma (1 chroma px)
-    min_fill: float = 0.4  # blob area / rectangle area; the painted cone with its white rings fills ~ 0.56
+    min_fill: float = 0.3  # blob area / rectangle area; the painted cone with its white rings fills ~ 0.56,
+    #                       a thin far one is a triangle (0.5) whose +1 px rectangle extent costs another ~ 30 %
     max_ring_gap: float = 0.75  # gap between stacked paint segments / longer segment (white ring 1.5 m / 6 m,
     #                             x 3 margin: second-moment lengths under-estimate tapered segments)
     min_merged_elongation: float = 2.0  # two stacked segments of a pylon: ~ 13 m long, <= 4.8 m wide
