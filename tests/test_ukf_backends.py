@@ -52,3 +52,13 @@ def test_compiled_forecast_with_unscented_rule_and_indefinite_covariance_falls_b
     b = ukf.forecast(x0, P_bad, f.u[0], f.u[1], 0.02, Q1, Q2)
     assert np.all(np.isfinite(a[1]))
     np.testing.assert_allclose(a[1], b[1], atol=1e-12)
+
+
+def test_numba_backend_equals_numpy_backend_backward(short_flight):
+    f, streams, (x0, P0, Q1, Q2) = short_flight
+    runs = [
+        run_filter(f.t_u, f.u, streams, f.truth[-1], P0, Q1, Q2, backward=True, config=FilterConfig(backend=b))
+        for b in ("numpy", "numba")
+    ]
+    np.testing.assert_allclose(runs[0].x, runs[1].x, atol=1e-9, rtol=0)
+    np.testing.assert_allclose(runs[0].P, runs[1].P, atol=1e-9, rtol=0)
