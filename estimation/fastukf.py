@@ -7,13 +7,19 @@ is given as a tuple of *kinds* instead of Python callables
 camera), ``KIND_BARO`` = -z_E (1)).  :func:`kind_of` maps the ``h`` of a stream to its kind
 (None: not one of eq. (9), use the numpy path).
 
-Why: a vectorised numpy step costs ~200-600 us, almost all of it numpy call overhead on arrays
-of 44 x 16; the same arithmetic in scalar loops costs a few microseconds.  numba is an
-optional accelerator: ``available()`` is False without it and :mod:`estimation.run` then uses
-numpy (``FilterConfig.backend``).  The tests check both paths agree to 1e-10.
+Why: a vectorised numpy step costs ~500 us here, almost all of it numpy call overhead on
+arrays of 44 x 16; compiled, a step costs ~20 us of CPU (plus ~10 us of Python dispatch).
+numba is an optional accelerator: ``available()`` is False without it and
+:mod:`estimation.run` then uses numpy (``FilterConfig.backend``).  The tests check that runs
+of both paths agree to 1e-9.
+
+How: the forecast kernel holds the 44 augmented sigma points as a structure of arrays
+(16 x 44) so that RK4 vectorises over them; the measurement kernel uses that the UT is exact
+for the linear rows of eq. (9) (quaternion, GPS/camera and baro select a state), so only the
+TAS row is evaluated on sigma points - the same numbers as the sigma-point path to round-off.
 
 Square roots: the lower Cholesky factor is computed in the kernel; if it fails the wrapper
-falls back to :func:`estimation.ukf.robust_sqrt` (clipped eigenvalues), as the numpy path.
+falls back to :func:`estimation.ukf.robust_sqrt` (clipped eigenvalues) and the numpy step.
 """
 
 from __future__ import annotations
