@@ -1,4 +1,4 @@
-"""Cockpit video of a simulated race: race folder -> clip.mp4 + clip.json + clip_truth.csv.
+"""Cockpit video of a simulated race: race folder -> clip.mp4 + clip.json + clip_truth.csv + clip_poses.csv.
 
 Time (docs/architecture.md): frame k has PTS k / fps (the first at 0) and telemetry time
 ``t = k / fps - video_offset``.  A clip starting at telemetry time ``start`` therefore has
@@ -38,6 +38,7 @@ class ClipResult:
     video: Path
     sidecar: Path
     truth: Path
+    poses: Path
     frames: int
     seconds: float  # wall time of rendering and encoding
     video_offset: float
@@ -159,6 +160,7 @@ def render_clip(
     began = last = time.perf_counter()
     sidecar = out.with_suffix(".json")
     truth_path = out.with_name(out.stem + "_truth.csv")
+    poses_path = out.with_name(out.stem + "_poses.csv")
     with atomic_path(out) as tmp:
         with H264Writer(tmp, fps, camera.size, crf=crf) as writer:
             for k in range(len(times)):
@@ -173,6 +175,12 @@ def render_clip(
     seconds = time.perf_counter() - began
     table = pd.DataFrame(rows, columns=list(CLIP_TRUTH_COLUMNS))
     write_table(truth_path, table)
+    poses = pd.DataFrame({"frame": np.arange(len(times)), "pts": np.arange(len(times)) / fps, "time": times})
+    for name, column in zip(
+        ("x_E", "y_E", "z_E", "e0", "e1", "e2", "e3", "p", "q", "r"), np.hstack([pos, quat, rates]).T, strict=True
+    ):
+        poses[name] = column
+    write_table(poses_path, poses)
     meta = {
         "video": out.name,
         "video_offset": offset,
@@ -185,6 +193,7 @@ def render_clip(
         "end": float(times[-1]),
         "race": str(race_dir.resolve()),
         "truth": truth_path.name,
+        "poses": poses_path.name,
         "camera": camera.to_dict(),
         "pylon": {
             "base_radius": env.pylon_style.base_radius,
@@ -200,7 +209,7 @@ def render_clip(
         },
     }
     write_text(sidecar, json.dumps(meta, indent=2) + "\n")
-    return ClipResult(out, sidecar, truth_path, len(times), seconds, offset)
+    return ClipResult(out, sidecar, truth_path, poses_path, len(times), seconds, offset)
 
 
 def print_progress(done, total, seconds):

@@ -92,3 +92,33 @@ def test_no_gate_fixture_has_no_passage_and_no_near_pylon(passages):
     meta, truth = _meta("no_gate"), _truth("no_gate")
     assert not passages["time"].between(meta["start"], meta["end"]).any()
     assert truth.empty or truth["distance"].min() > 150.0
+
+
+@pytest.mark.parametrize("name", CLIPS)
+def test_fixture_calibration_and_poses_reproduce_the_truth_boxes(name):
+    # the sidecar's camera and the per-frame poses are what the renderer used: the mid-height
+    # point of each pylon's axis, projected with them, falls inside its truth box
+    from pipeline.gates import load_track
+    from pipeline.render_clip import pylons_of_track
+
+    meta, truth = _meta(name), _truth(name)
+    poses = pd.read_csv(FIXTURES / f"{name}_poses.csv")
+    assert len(poses) == meta["frames"]
+    np.testing.assert_allclose(poses["time"], poses["pts"] - meta["video_offset"], atol=1e-6)
+    camera = Camera.from_dict(meta["camera"])
+    pylons = pylons_of_track(load_track(FIXTURES / meta["race"] / "gates.yaml"))
+    rows = truth[truth["visible"] > 0.9]
+    if rows.empty:
+        return
+    pose = poses.set_index("frame").loc[rows["frame"]]
+    mid = pylons.base_ned[rows["pylon"]] - np.c_[np.zeros((len(rows), 2)), pylons.height[rows["pylon"]] / 2]
+    for point, p, q, (_, row) in zip(
+        mid,
+        pose[["x_E", "y_E", "z_E"]].to_numpy(),
+        pose[["e0", "e1", "e2", "e3"]].to_numpy(),
+        rows.iterrows(),
+        strict=True,
+    ):
+        pix, ok = camera.project(point[None], p, q)
+        assert ok[0]
+        assert row.x0 <= pix[0, 0] <= row.x1 and row.y0 <= pix[0, 1] <= row.y1, (name, row.frame, row.pylon)

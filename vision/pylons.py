@@ -22,6 +22,7 @@ from vision.sky import haze, sun_light
 AZIMUTHS = 16  # outline samples around the cone for its image bounding box
 FACE_H, FACE_W = 24, 7  # samples on the camera-facing half for the visible fraction
 PAINT_STEPS = 512
+BOX_COVERAGE = 0.25  # a pixel belongs to a pylon's truth box when the pylon covers this much of it
 COARSE_STEP = 8  # px: grid of the search for pylons that straddle the lens' field boundary
 
 
@@ -111,7 +112,7 @@ def draw_pylons(image, id_buffer, rays_cam, r_cn, ppr, centre, camera: Camera, p
 
     ``rays_cam`` (H, W, 3) unit camera-frame rays of the pixels, ``r_cn`` (3, 3) the camera ->
     NED rotation, ``ppr`` (H, W) pixels per radian, ``centre`` the camera centre NED.
-    Returns {pylon: (y0, y1, x0, x1)} of the windows drawn."""
+    Returns {pylon: ((y0, y1, x0, x1), mask of the window's pixels it covers >= BOX_COVERAGE)}."""
     if len(pylons) == 0:
         return {}
     style = env.pylon_style
@@ -147,20 +148,23 @@ def draw_pylons(image, id_buffer, rays_cam, r_cn, ppr, centre, camera: Camera, p
         a = alpha[..., None]
         image[win] = image[win] * (1.0 - a) + col * a
         id_buffer[win][alpha >= 0.5] = k
-        windows[int(k)] = box
+        windows[int(k)] = (box, alpha >= BOX_COVERAGE)
     return windows
 
 
 def pylon_truth(id_buffer, canopy_alpha, windows, centre, r_cn, camera: Camera, pylons: Pylons, env: Environment):
-    """Per visible pylon: (k, x0, y0, x1, y1, visible, distance).  The box bounds the pixels where
-    the pylon is front-most (pixel edges: x0 = first column - 0.5); ``visible`` is the fraction of
+    """Per visible pylon: (k, x0, y0, x1, y1, visible, distance).  The box bounds the pixels the
+    pylon covers by BOX_COVERAGE or more and no nearer pylon covers by half (pixel edges:
+    x0 = first column - 0.5), so that thin far pylons keep their height; ``visible`` is the fraction of
     the pylon's camera-facing surface inside the image, not hidden by a nearer pylon nor by the
     canopy frame; ``distance`` the horizontal range from the camera to the pylon axis [m]."""
     rows = []
     h_img, w_img = id_buffer.shape
     ranges = np.linalg.norm(pylons.base_ned[:, :2] - centre[:2], axis=1)
-    for k, (y0, y1, x0, x1) in windows.items():
-        mask = id_buffer[y0:y1, x0:x1] == k
+    for k, ((y0, y1, x0, x1), covered) in windows.items():
+        front = id_buffer[y0:y1, x0:x1]
+        nearer = (front >= 0) & (front != k) & (ranges[np.maximum(front, 0)] < ranges[k])
+        mask = covered & ~nearer
         if not mask.any():
             continue
         ys = np.nonzero(mask.any(axis=1))[0]
