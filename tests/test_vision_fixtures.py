@@ -116,11 +116,15 @@ def test_fix_is_on_the_gate_line_with_the_lateral_offset_and_an_along_track_cova
             offset = np.array([f.north, f.east]) - gate.centre[:2]
             assert abs(offset @ normal) < 1e-9  # on the gate line
             assert abs(f.lateral_offset) < 0.5 * gate.width  # between the pylons
-            truth_lat = expected.loc[(f.lap, f.gate_id), "lateral"]
-            assert abs(f.lateral_offset - truth_lat) < 1.5  # metres: an 8th of the gate width
+            truth = expected.loc[(f.lap, f.gate_id)]
+            assert abs(f.lateral_offset - truth.lateral) < 1.5  # metres: an 8th of the gate width
             along = normal @ f.cov @ normal
             assert np.isclose(along, (f.speed * f.sigma_time) ** 2)
             assert np.all(np.linalg.eigvalsh(f.cov) > 0)
+            # the covariance covers the errors (3 sigma: 99.7 % per component for a Gaussian)
+            right = np.array([-normal[1], normal[0]])
+            assert abs(f.lateral_offset - truth.lateral) <= 3.0 * np.sqrt(right @ f.cov @ right)
+            assert abs((f.time - truth.time) * f.speed) <= 3.0 * np.sqrt(along)
 
 
 def test_clip_without_gate_passage_gives_no_fix(results):

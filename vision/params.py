@@ -119,3 +119,4 @@ class TimingParams:
     max_extrapolation: float = 0.25  # [s] crossing at most this long after the last fitted frame
     max_exit_range: float = 30.0  # [m] the pylons must leave the image closer than this to be a passage
     lateral_margin: float = 0.5  # [fraction of half width] |lateral| <= (1 + margin) w/2 to pass between
+    ahrs_heading_sigma: float = 0.0175  # [rad] AHRS heading error (1 deg: MEMS AHRS in turns) in the lateral sigma

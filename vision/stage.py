@@ -190,7 +190,12 @@ def make_fix(
     t_cg, lat_cg = lever_arm_correction(fit.t_cross, fit.lateral, fit.speed, lever, gate.normal)
     point = gate.centre + lat_cg * gate.right
     s_along = fit.speed * fit.sigma_t
-    cov = s_along**2 * np.outer(gate.normal, gate.normal) + fit.sigma_lateral**2 * np.outer(gate.right, gate.right)
+    # the bearings are only as true as the heading they are rotated with: an AHRS heading error shifts
+    # the fitted lateral position by (range x error); without attitude the heading is fitted instead
+    ranges = fit.speed * (fit.t_cross - cand.window.times)
+    heading_sigma = params.timing.ahrs_heading_sigma if attitude is not None else 0.0
+    s_lat = float(np.hypot(fit.sigma_lateral, heading_sigma * np.sqrt(np.mean(ranges**2))))
+    cov = s_along**2 * np.outer(gate.normal, gate.normal) + s_lat**2 * np.outer(gate.right, gate.right)
     if not (np.all(np.isfinite(point)) and np.all(np.isfinite(cov)) and np.isfinite(t_cg)):
         return None
     return CameraFix(
