@@ -71,7 +71,7 @@ class DetectorParams:
     mixed: dict[str, ColourRange] = field(default_factory=_default_mixed)
     small_region: float = 64.0  # [px] scanned components up to this size are segmented with ``mixed``
     scan_hue_margin: float = 2.0  # [deg] wider hue window for the hysteresis growth
-    scan_min_area: int = 1  # [chroma px] components kept by the scan (a 20 px pylon has ~ 5-10)
+    scan_min_area: int = 3  # [chroma px] components kept by the scan (a 20 px pylon has ~ 5-10)
     roi_margin: float = 6.0  # [px] added around each scanned component (the stacked segment beyond a ring)
     axis_samples: int = 12  # centre-line points per blob for its bearing (the pylon's axis, curved by the lens)
     max_width_deviation: float = 0.2  # relative width off the taper line: that part of the pylon is occluded

@@ -13,7 +13,7 @@ import numpy as np
 
 from vision.associate import AssociationParams, Candidate, associate
 from vision.course import Course
-from vision.decode import DecodeStats, iter_frames
+from vision.decode import DecodeStats, iter_frames, prefetch
 from vision.detect import Detection, Planes, detect_blobs, planes_from_yuv, score_blob
 from vision.geometry import View, estimate_roll, pylon_bearings, rotation_from_euler
 from vision.params import DetectorParams, TimingParams, TrackerParams
@@ -231,7 +231,7 @@ def run_vision(
     fps = 0.0
     sized = None
     with_pylons = 0
-    for k, fr in enumerate(iter_frames(video, video_offset, stats)):
+    for k, fr in enumerate(prefetch(iter_frames(video, video_offset, stats))):
         if max_frames is not None and k >= max_frames:
             break
         if sized is None:
