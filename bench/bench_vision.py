@@ -46,7 +46,7 @@ def bench(video: Path, frames: int, threads: bool):
     rows = []
     for name in ("decode", "decode + detection"):
         n = 0
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         for fr in iter_frames(video, 0.0, DecodeStats(), threads=threads):
             if name != "decode":
                 planes = planes_from_yuv(fr.y, fr.u, fr.v, fr.full_range)
@@ -54,15 +54,15 @@ def bench(video: Path, frames: int, threads: bool):
             n += 1
             if n >= frames:
                 break
-        dt = time.perf_counter() - t0
-        rows.append((name, n, dt))
+        rows.append((name, n, time.perf_counter() - t0, time.process_time() - c0))
     from pipeline.commands.vision import course_of_track
     from pipeline.gates import default_track_path, load_track
 
     course = course_of_track(load_track(default_track_path()))
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     res = run_vision(video, course, camera, max_frames=frames)
-    rows.append(("whole stage (no telemetry)", res.stats.frames_decoded, time.perf_counter() - t0))
+    rows.append(("whole stage (no telemetry)", res.stats.frames_decoded, time.perf_counter() - t0,
+                 time.process_time() - c0))
     return rows, camera
 
 
@@ -80,9 +80,10 @@ def main():
             video = render_default(Path(tmp))
         rows, camera = bench(video, args.frames, not args.no_threads)
     print(f"\nclip {video.name}  {camera.width}x{camera.height}")
-    print(f"{'stage':<30} {'frames':>6} {'seconds':>8} {'fps':>8}")
-    for name, n, dt in rows:
-        print(f"{name:<30} {n:6d} {dt:8.2f} {n / dt:8.1f}")
+    print(f"{'stage':<30} {'frames':>6} {'wall s':>8} {'fps':>8} {'CPU s':>8} {'fps/CPU':>8}")
+    for name, n, dt, cpu in rows:
+        print(f"{name:<30} {n:6d} {dt:8.2f} {n / dt:8.1f} {cpu:8.2f} {n / cpu:8.1f}")
+    print("fps/CPU: frames per second of process CPU time (all threads), i.e. per core if one were free")
     print(f"\nload average {os.getloadavg()[0]:.2f} on {os.cpu_count()} cores (shared machine: taken under load)")
 
 
