@@ -86,3 +86,16 @@ def test_lever_arm_camera_aft_crosses_after_the_cg():
 def test_too_few_frames_is_refused_not_extrapolated():
     with pytest.raises(ValueError):
         fit_passage(np.array([0.0, 0.03]), np.zeros((2, 2)), WIDTH, 1e-3)
+
+
+def test_a_gate_approached_heading_south_is_timed_across_the_azimuth_wrap():
+    """Absolute azimuths near +-pi (flying south) must not break the fit: residuals are angles."""
+    rng = np.random.default_rng(6)
+    t_c = 3.0
+    t = np.arange(2.3, 2.95, 1.0 / FPS)
+    beta = bearings_model(np.array([t_c, 90.0, 1.0, 0.0, np.pi - 0.02, 0.0]), t, WIDTH, None)
+    beta = np.angle(np.exp(1j * (beta + rng.normal(0.0, 1.0 / F_PX, beta.shape))))  # wrapped, as measured
+    assert np.ptp(beta) > np.pi  # the two pylons straddle the wrap
+    fit = fit_passage(t, np.unwrap(beta, axis=0), WIDTH, 1.0 / F_PX)
+    assert abs(fit.t_cross - t_c) < max(3.0 * fit.sigma_t, 1e-3)
+    assert abs(fit.lateral - 1.0) < 0.2

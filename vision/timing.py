@@ -58,7 +58,10 @@ def bearings_model(params: np.ndarray, t: np.ndarray, width: float, psi: np.ndar
 
 def _initial(t, beta, width, psi):
     """Start values from the separation: d_i = w / (tan(beta_R + psi) - tan(beta_L + psi)), line fit."""
-    heading = psi if psi is not None else np.full_like(t, -0.5 * np.mean(beta[-3:].sum(axis=1)))
+    if psi is None:  # the mean azimuth of the two pylons over the last frames (circular mean)
+        heading = np.full_like(t, -float(np.angle(np.mean(np.exp(1j * beta[-3:])))))
+    else:
+        heading = psi
     tl, tr = np.tan(beta[:, 0] + heading), np.tan(beta[:, 1] + heading)
     sep = np.clip(tr - tl, 1e-6, None)
     d = width / sep
@@ -98,7 +101,8 @@ def fit_passage(
     p = _initial(t, beta, width, psi)
 
     def residual(q):
-        return ((bearings_model(q, t, width, psi) - beta).ravel()) * inv_s
+        diff = bearings_model(q, t, width, psi) - beta
+        return np.angle(np.exp(1j * diff)).ravel() * inv_s  # angles: wrapped (azimuths near +-pi, flying south)
 
     lam = 1e-3
     r = residual(p)
