@@ -89,3 +89,13 @@ def test_laps_are_told_apart_by_the_distance_flown_since_the_telemetry_started()
     assert associate(cands, course, span=(TIMES[0] - 1.0, TIMES[-1] + 1.0)) == lap2
     lap1 = [0, 1, 2, 3]
     assert associate(_cands(lap1, course, gps=True), course, span=(TIMES[0] - 1.0, TIMES[-1] + 1.0)) == lap1
+
+
+def test_a_passage_goes_to_the_gate_its_flight_time_reaches_not_the_nearer_one():
+    """A, then (C missed) a blue passage 12.2 s later at 90 m/s: 1100 m flown is the straight course
+    A-B-C-D, not the 400 m leg to B; the nearer gate would need the aircraft to fly 2.7x the leg."""
+    course = _course(laps=1)
+    cands = [Candidate(0.0, "blue", speed=90.0), Candidate(1100.0 / 90.0, "blue", speed=90.0)]
+    assert associate(cands, course) == [0, 3]
+    # without a speed there is nothing to tell them apart: the earliest slot wins
+    assert associate([Candidate(0.0, "blue"), Candidate(1100.0 / 90.0, "blue")], course) == [0, 1]

@@ -17,6 +17,10 @@ dynamic programme aligns the two in order, so that
   straight-line course distance from the race's first slot is at most max_speed *
   (t - t_start), its distance to the last slot at most max_speed * (t_end - t) (this
   is what tells laps apart: every lap passes the same gates at the same places),
+- between consecutive matches on a leg without a maneuver, the distance flown (speed x
+  time) is close to the straight-line gate distance (RBAR legs are nearly straight): a
+  Gaussian cost on their ratio, so that a passage is not given to a nearer gate it
+  would have needed twice the time to reach,
 - among equal alignments the earliest slots win (a tie-break of 1e-3 per slot).
 """
 
@@ -38,6 +42,9 @@ class AssociationParams:
     max_heading_error: float = np.radians(50.0)  # [rad] AHRS heading vs gate flight direction at passage
     gps_sigma: float = 15.0  # [m] GPS scatter near gates (jamming inflates it; the term is bounded)
     gps_cost_cap: float = 4.0  # bound on the GPS term, so jammed GPS cannot veto a passage
+    leg_ratio: float = 1.1  # flown / straight-line distance of a leg without maneuver (gentle curves)
+    leg_ratio_sigma: float = 0.15  # its spread
+    leg_cost_cap: float = 12.0  # bound on the leg term (a bad speed estimate cannot veto the sequence)
 
 
 @dataclass(frozen=True)
@@ -46,6 +53,7 @@ class Candidate:
     colour: str
     heading: float = np.nan  # AHRS track heading at the passage [rad from north], NaN if unknown
     gps: np.ndarray | None = None  # (2,) GPS north/east at the passage [m], None if unknown
+    speed: float = np.nan  # [m/s] ground speed at the passage (looming fit), NaN if unknown
 
 
 def _match_score(c: Candidate, gate, p: AssociationParams) -> float:
@@ -82,6 +90,8 @@ def associate(
     centres = np.array([g.centre for g in gates])
     hop = np.r_[0.0, np.linalg.norm(np.diff(centres, axis=0), axis=1)]
     along = np.cumsum(hop)  # straight-line course distance to each slot [m]
+    turn = np.cumsum([g.maneuver_after is not None for g in gates])  # maneuvers passed up to each slot
+    speeds = np.array([c.speed for c in candidates])
     match = np.array([[_match_score(c, g, p) for g in gates] for c in candidates])
     match -= 1e-3 * np.arange(k)[None, :]  # tie-break: the earliest slots
     if span is not None:
@@ -100,8 +110,15 @@ def associate(
             drop = p.cost_drop_candidate * (i - i0 - 1)
             for j in range(1, k):
                 prev = best[i0, :j]
-                feasible = (along[j] - along[:j]) <= p.max_speed * dt
+                straight = along[j] - along[:j]
+                feasible = straight <= p.max_speed * dt
                 cand = np.where(feasible, prev - p.cost_skip_slot * (j - 1 - np.arange(j)) - drop, -np.inf)
+                v = np.nanmean([speeds[i], speeds[i0]]) if np.isfinite(speeds[[i, i0]]).any() else np.nan
+                if np.isfinite(v):
+                    ratio = v * dt / np.maximum(straight, 1.0)
+                    z = np.maximum(ratio - p.leg_ratio, 0.0) / p.leg_ratio_sigma
+                    leg = np.minimum(0.5 * z * z, p.leg_cost_cap)
+                    cand = cand - np.where(turn[j - 1] - np.r_[0, turn][: j] > 0, 0.0, leg)
                 j0 = int(np.argmax(cand))
                 score = cand[j0] + match[i, j]
                 if score > best[i, j]:

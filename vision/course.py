@@ -18,6 +18,7 @@ class CourseGate:
     pylons: np.ndarray  # (2, 2) north/east of the pylon bases, ordered (left, right) for the flight direction
     height: float  # pylon height [m]
     normal: np.ndarray  # (2,) unit flight direction through the gate (north, east)
+    maneuver_after: str | None = None  # a turn after the gate ('high_g_turn', ...): the next leg is no line
 
     @property
     def centre(self) -> np.ndarray:
@@ -43,11 +44,13 @@ class Course:
         return {g.colour for g in self.gates.values()}
 
 
-def make_gate(gate_id: str, colour: str, pylons_ne: np.ndarray, height: float, normal: np.ndarray) -> CourseGate:
+def make_gate(
+    gate_id: str, colour: str, pylons_ne: np.ndarray, height: float, normal: np.ndarray, maneuver_after=None
+) -> CourseGate:
     """A CourseGate with its pylons ordered left then right for the flight direction ``normal``."""
     pylons = np.asarray(pylons_ne, dtype=float)[:, :2]
     n = np.asarray(normal, dtype=float)[:2]
     n = n / np.linalg.norm(n)
     right = np.array([-n[1], n[0]])
     order = np.argsort(pylons @ right)
-    return CourseGate(str(gate_id), str(colour), pylons[order], float(height), n)
+    return CourseGate(str(gate_id), str(colour), pylons[order], float(height), n, maneuver_after)

@@ -256,7 +256,8 @@ def run_vision(
         return VisionResult([], [], detections, frame_times, stats, 0, messages)
     cands = find_candidates(frames_obs, course, sized, fps, attitude is not None, params)
     hints = [
-        Candidate(c.fit.t_cross, c.gate.colour, c.heading, gps.at(c.fit.t_cross) if gps is not None else None)
+        Candidate(c.fit.t_cross, c.gate.colour, c.heading, gps.at(c.fit.t_cross) if gps is not None else None,
+                  c.fit.speed)
         for c in cands
     ]
     span = (float(attitude.time[0]), float(attitude.time[-1])) if attitude is not None else None

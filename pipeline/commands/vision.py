@@ -47,7 +47,8 @@ def course_of_track(track: Track):
     from vision.course import Course, make_gate
 
     gates = {
-        gid: make_gate(gid, g.colour, g.pylons[:, :2], g.height, track.normal(gid)) for gid, g in track.gates.items()
+        gid: make_gate(gid, g.colour, g.pylons[:, :2], g.height, track.normal(gid), g.maneuver_after)
+        for gid, g in track.gates.items()
     }
     return Course(gates, tuple(track.sequence()))
 
