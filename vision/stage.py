@@ -13,7 +13,7 @@ import numpy as np
 
 from vision.associate import AssociationParams, Candidate, associate
 from vision.course import Course
-from vision.decode import DecodeStats, iter_frames
+from vision.decode import DecodeStats, iter_frames, prefetch
 from vision.detect import Detection, Planes, detect_blobs, planes_from_yuv, score_blob
 from vision.geometry import View, estimate_roll, pylon_bearings, rotation_from_euler
 from vision.params import DetectorParams, TimingParams, TrackerParams
@@ -190,7 +190,12 @@ def make_fix(
     t_cg, lat_cg = lever_arm_correction(fit.t_cross, fit.lateral, fit.speed, lever, gate.normal)
     point = gate.centre + lat_cg * gate.right
     s_along = fit.speed * fit.sigma_t
-    cov = s_along**2 * np.outer(gate.normal, gate.normal) + fit.sigma_lateral**2 * np.outer(gate.right, gate.right)
+    # the bearings are only as true as the heading they are rotated with: an AHRS heading error shifts
+    # the fitted lateral position by (range x error); without attitude the heading is fitted instead
+    ranges = fit.speed * (fit.t_cross - cand.window.times)
+    heading_sigma = params.timing.ahrs_heading_sigma if attitude is not None else 0.0
+    s_lat = float(np.hypot(fit.sigma_lateral, heading_sigma * np.sqrt(np.mean(ranges**2))))
+    cov = s_along**2 * np.outer(gate.normal, gate.normal) + s_lat**2 * np.outer(gate.right, gate.right)
     if not (np.all(np.isfinite(point)) and np.all(np.isfinite(cov)) and np.isfinite(t_cg)):
         return None
     return CameraFix(
@@ -226,7 +231,7 @@ def run_vision(
     fps = 0.0
     sized = None
     with_pylons = 0
-    for k, fr in enumerate(iter_frames(video, video_offset, stats)):
+    for k, fr in enumerate(prefetch(iter_frames(video, video_offset, stats))):
         if max_frames is not None and k >= max_frames:
             break
         if sized is None:
@@ -251,7 +256,8 @@ def run_vision(
         return VisionResult([], [], detections, frame_times, stats, 0, messages)
     cands = find_candidates(frames_obs, course, sized, fps, attitude is not None, params)
     hints = [
-        Candidate(c.fit.t_cross, c.gate.colour, c.heading, gps.at(c.fit.t_cross) if gps is not None else None)
+        Candidate(c.fit.t_cross, c.gate.colour, c.heading, gps.at(c.fit.t_cross) if gps is not None else None,
+                  c.fit.speed)
         for c in cands
     ]
     span = (float(attitude.time[0]), float(attitude.time[-1])) if attitude is not None else None
