@@ -95,12 +95,11 @@ def _frame_progress(video: Path):
         bar.close()
 
 
-# The vision stage can take the AHRS attitude as a prior (pylons near-vertical after removing the roll).
-# Measured on the demo race (seed 1, one lap) at this version of vision/: with the attitude the detector
-# kept pylons in 336 frames and found 1 passage at 320x180 (3 at 640x360); without it 712 frames and 3
-# passages at 320x180 (5 at 640x360, timing within 35 ms of the truth). So the attitude prior is off by
-# default; GPS north/east is always passed as an association hint.
-USE_ATTITUDE = False
+# The vision stage takes the AHRS attitude as a prior (pylons near-vertical after removing the roll) and
+# GPS north/east as association hints.  Measured on the demo race (seed 1, 2 laps, 640x360) with the
+# current vision/: with the attitude 14 of 18 passages, timing within 2 ms of the truth; without it none.
+# (An earlier vision/ did better without it; the switch stays for such comparisons.)
+USE_ATTITUDE = True
 
 
 def run_vision(video: Path, track, tel, video_offset: float, camera_file=None, use_attitude: bool = USE_ATTITUDE):
