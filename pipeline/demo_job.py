@@ -9,6 +9,7 @@ scored against the simulated truth.
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from pathlib import Path
 
@@ -57,6 +58,9 @@ def run_demo(out: Path, track, *, laps=None, size=(640, 360), fps=30.0, seed=1, 
     stage("simulating the race")
     simulate(out, track, laps, seed)
     race = load_race(out / "race")
+    # the race folder's gates.yaml is the track as published (its lap count); vision associates passages
+    # with the laps actually flown
+    flown = dataclasses.replace(race.track, laps=int(race.meta["laps"]))
     timings["simulate"] = time.perf_counter() - t
 
     t = time.perf_counter()
@@ -71,12 +75,12 @@ def run_demo(out: Path, track, *, laps=None, size=(640, 360), fps=30.0, seed=1, 
 
     t = time.perf_counter()
     stage(f"vision on {clip.name}")
-    vision = vision_stage.run_vision(clip, race.track, tel, DEMO_VIDEO_OFFSET)
+    vision = vision_stage.run_vision(clip, flown, tel, DEMO_VIDEO_OFFSET)
     timings["vision"] = time.perf_counter() - t
 
     notes = [f"simulated race: seed {seed}, {race.meta['laps']} laps, {race.meta['duration']:.1f} s, "
              f"unreliable GPS windows {', '.join(f'{a:.1f}-{b:.1f} s' for a, b in truth.windows)}",
              f"video: {clip.name} {size[0]}x{size[1]} at {fps:g} fps, offset {DEMO_VIDEO_OFFSET:+.2f} s",
              f"vision: {vision.stats.get('fixes', 0)} camera fixes of {len(truth.passages)} passages"]
-    return runner.run_job(out, race.track, tel, vision, truth=truth, variants=variants or VARIANTS, specs=specs,
+    return runner.run_job(out, flown, tel, vision, truth=truth, variants=variants or VARIANTS, specs=specs,
                           jobs=jobs, timings=timings, notes=notes)

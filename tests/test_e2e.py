@@ -104,7 +104,7 @@ def test_imm_flags_the_jammed_gps_windows(demo):
 def test_rerun_into_the_same_folder_replaces_outputs(demo, capsys):
     before = (demo / "table1.csv").read_text()
     code = main(["run", "--telemetry", str(demo / "race" / "telemetry.parquet"), "--video", str(demo / "clip.mp4"),
-                 "--truth", str(demo / "race"), "--out", str(demo), "--variants", "filter1_g"])
+                 "--truth", str(demo / "race"), "--laps", "1", "--out", str(demo), "--variants", "filter1_g"])
     assert code == 0
     after = pd.read_csv(demo / "table1.csv", dtype={"lap": str})
     assert set(after["algorithm"]) == {"Filter 1 + G"}

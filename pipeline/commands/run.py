@@ -9,6 +9,7 @@ published atomically into DIR (pipeline.runner).
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import os
 import time
@@ -42,6 +43,8 @@ def add_arguments(parser):
     parser.add_argument("--out", required=True, help="output folder")
     parser.add_argument("--video-offset", type=float, default=None,
                         help="t_telemetry = t_pts - offset [s] (default: the clip's sidecar .json, else 0)")
+    parser.add_argument("--laps", type=int, default=None,
+                        help="laps flown in this log (default: the track's 'laps'), for the vision's association")
     parser.add_argument("--truth", default=None, help="simulated race folder to score the run against its truth")
     add_common(parser)
 
@@ -86,6 +89,10 @@ def main(args) -> int:
     jobs = check_jobs(args.jobs)
     specs = load_specs(args.sensors)
     track = load_track(args.gates)
+    if args.laps is not None:
+        if not 1 <= args.laps <= 50:
+            raise RacepathError(f"--laps must be between 1 and 50, got {args.laps}")
+        track = dataclasses.replace(track, laps=args.laps)
     tel = load_telemetry(args.telemetry, track, columns=args.columns)
     video = Path(args.video)
     offset = video_offset(video, args.video_offset)
