@@ -135,7 +135,13 @@ def candidate_rois(
         boxes = np.stack([x - grow, y - grow, x + bw + grow, y + bh + grow], axis=1)
         boxes = 2 * np.round(np.clip(boxes, 0, [w, h, w, h]) / 2)  # even corners: whole chroma pixels
         comp = np.stack([x, y, x + bw, y + bh], axis=1)
-        out[name] = _merge_boxes(boxes.astype(int), comp, p.small_region)
+        small = np.maximum(bw, bh) <= p.small_region
+        # small (thin, far) and large components are merged among themselves only: a far pylon beside
+        # a large region (the canopy's painted edge, a boat's wake) keeps its own region and thresholds
+        out[name] = [
+            r for sel in (small, ~small) if sel.any() for r in _merge_boxes(boxes[sel].astype(int), comp[sel],
+                                                                             p.small_region)
+        ]
     return out
 
 
@@ -432,7 +438,25 @@ def detect_blobs(planes: Planes, colours: list[str], p: DetectorParams, vertical
                 blob = describe_blob(name, contour, size, p, area, comps[group[0]][4])
                 if blob is not None:
                     blobs.append(blob)
-    return blobs
+    return _dedupe(blobs)
+
+
+def _dedupe(blobs: list[Blob]) -> list[Blob]:
+    """Where a small region and a large one found the same pylon, keep the larger blob."""
+    kept: list[Blob] = []
+    for b in sorted(blobs, key=lambda b: -b.area):
+        if not any(k.colour == b.colour and _overlap(k.box, b.box) > 0.5 for k in kept):
+            kept.append(b)
+    return kept
+
+
+def _overlap(a, b) -> float:
+    """Intersection over the smaller box's area."""
+    w = min(a[2], b[2]) - max(a[0], b[0])
+    h = min(a[3], b[3]) - max(a[1], b[1])
+    if w <= 0 or h <= 0:
+        return 0.0
+    return w * h / max(min((a[2] - a[0]) * (a[3] - a[1]), (b[2] - b[0]) * (b[3] - b[1])), 1e-9)
 
 
 def detect_pylons(

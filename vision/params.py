@@ -103,7 +103,8 @@ class TrackerParams:
     """Frame-to-frame association of pylons and pairing into gates."""
 
     max_bearing_jump: float = 0.12  # [rad] azimuth change between frames (90 m/s at 10 m lateral: 0.3 rad/s)
-    max_size_ratio: float = 1.6  # apparent length ratio between consecutive frames (looming at 30 fps, 20 m)
+    max_size_ratio: float = 2.5  # apparent length ratio between consecutive frames: looming at 30 fps gives
+    #                             < 1.2, a partly segmented pylon ~ 2; a far pylon behind a near one >> 2.5
     max_gap_frames: int = 3  # frames a track may miss before it ends
     width_tolerance: float = 0.45  # relative tolerance of the law-of-cosines width against the gate widths
     min_pair_frames: int = 4  # frames with both pylons before a gate track can give a passage
