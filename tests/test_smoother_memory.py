@@ -9,6 +9,7 @@ temporary lists included, without the fixed overhead (the default blocks add a f
 innovations per grid point.
 """
 
+import gc
 import tracemalloc
 
 import pytest
@@ -29,6 +30,7 @@ def _peak_and_result(f, **kw):
         ms.baro_stream(*s["baro"], sg["baro"]),
         ms.gps_stream(*s["gps"], sg["gps"]),
     ]
+    gc.collect()  # garbage of earlier tests must not be freed (or allocated) inside the traced window
     tracemalloc.start()
     try:
         base = tracemalloc.get_traced_memory()[0]
