@@ -10,19 +10,14 @@ from __future__ import annotations
 import numpy as np
 from scipy.stats import chi2
 
+from estimation.consistency import confidence_ellipse
+
 CONFIDENCE = 0.99
 
 
 def horizontal_ellipses(P_pos: np.ndarray, confidence: float = CONFIDENCE) -> tuple[np.ndarray, np.ndarray]:
     """Half axes (..., 2) [m] (major first) and the major axis' angle from north towards east (...,) [rad]."""
-    P = np.asarray(P_pos, dtype=float)[..., :2, :2]
-    P = 0.5 * (P + np.swapaxes(P, -1, -2))
-    eigval, eigvec = np.linalg.eigh(P)  # ascending
-    eigval = np.clip(eigval, 0.0, None)
-    half = np.sqrt(chi2.ppf(confidence, 2) * eigval[..., ::-1])
-    major = eigvec[..., :, 1]
-    angle = np.arctan2(major[..., 1], major[..., 0])
-    return half, angle
+    return confidence_ellipse(np.asarray(P_pos, dtype=float)[..., :2, :2], confidence)
 
 
 def inside_ellipse(error_ne: np.ndarray, P_pos: np.ndarray, confidence: float = CONFIDENCE) -> np.ndarray:
