@@ -117,12 +117,32 @@ def sigma_points(x: np.ndarray, P: np.ndarray, rule: SigmaRule = CUBATURE):
     return sigma_points_from_sqrt(np.asarray(x, dtype=float), robust_sqrt(P), rule)
 
 
-def _weighted_mean_cov(X: np.ndarray, wm: np.ndarray, wc: np.ndarray, normalize: bool):
+def weighted_mean_cov(X: np.ndarray, wm: np.ndarray, wc: np.ndarray, normalize: bool):
     xm = wm @ X
     if normalize:
         xm[model.QUAT] /= np.linalg.norm(xm[model.QUAT])
     D = X - xm
     return xm, D, (D.T * wc) @ D
+
+
+def augmented_sigma_points(x: np.ndarray, P: np.ndarray, Q1: np.ndarray | None, rule: SigmaRule = CUBATURE):
+    """Sigma points of N(x, P), augmented with the input noise N(0, Q1) when Q1 is given.
+
+    Returns X (npts, n), W1 (npts, m) or None, and the mean/covariance weights: with Q1
+    (m, m) not None and not all zero the points are drawn in n + m dimensions from
+    blockdiag(P, Q1) (augmented state, eq. 10 with input noise).
+    """
+    S = robust_sqrt(P)
+    n = x.shape[0]
+    if Q1 is None or not np.any(Q1):
+        X, wm, wc = sigma_points_from_sqrt(x, S, rule)
+        return X, None, wm, wc
+    m = Q1.shape[0]
+    Sa = np.zeros((n + m, n + m))
+    Sa[:n, :n] = S
+    Sa[n:, n:] = robust_sqrt(Q1)
+    Xa, wm, wc = sigma_points_from_sqrt(np.concatenate([x, np.zeros(m)]), Sa, rule)
+    return Xa[:, :n], Xa[:, n:], wm, wc
 
 
 def propagate(
@@ -141,19 +161,9 @@ def propagate(
     from blockdiag(P, Q1) (augmented state); Q2 (n, n) is added to the covariance.
     ``normalize`` renormalises the quaternion block of the mean (16-state model only).
     """
-    S = robust_sqrt(P)
-    n = x.shape[0]
-    if Q1 is not None and np.any(Q1):
-        m = Q1.shape[0]
-        Sa = np.zeros((n + m, n + m))
-        Sa[:n, :n] = S
-        Sa[n:, n:] = robust_sqrt(Q1)
-        Xa, wm, wc = sigma_points_from_sqrt(np.concatenate([x, np.zeros(m)]), Sa, rule)
-        Xf = fx(Xa[:, :n], Xa[:, n:])
-    else:
-        X, wm, wc = sigma_points_from_sqrt(x, S, rule)
-        Xf = fx(X, None)
-    x_pred, _, P_pred = _weighted_mean_cov(Xf, wm, wc, normalize)
+    X, W1, wm, wc = augmented_sigma_points(x, P, Q1, rule)
+    Xf = fx(X, W1)
+    x_pred, _, P_pred = weighted_mean_cov(Xf, wm, wc, normalize)
     if Q2 is not None:
         P_pred = P_pred + Q2
     return x_pred, symmetrize(P_pred)

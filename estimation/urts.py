@@ -27,7 +27,15 @@ from __future__ import annotations
 import numpy as np
 
 from estimation import model
-from estimation.ukf import CUBATURE, SigmaRule, robust_sqrt, sigma_points_from_sqrt, sigma_weights, symmetrize
+from estimation.ukf import (
+    CUBATURE,
+    SigmaRule,
+    augmented_sigma_points,
+    robust_sqrt,
+    sigma_weights,
+    symmetrize,
+    weighted_mean_cov,
+)
 
 __all__ = ["forecast_with_cross", "forecast_with_cross_batch", "urts_pass"]
 
@@ -38,24 +46,9 @@ def forecast_with_cross(x, P, u_start, u_end, dt, Q1, Q2, rule: SigmaRule = CUBA
     Same sigma points (augmented with Q1 when given), same RK4, same mean/covariance;
     ``tests/test_smoother_ukf.py`` holds it equal to ``forecast``.
     """
-    n = x.shape[0]
-    S = robust_sqrt(P)
-    if Q1 is not None and np.any(Q1):
-        m = Q1.shape[0]
-        Sa = np.zeros((n + m, n + m))
-        Sa[:n, :n] = S
-        Sa[n:, n:] = robust_sqrt(Q1)
-        Xa, wm, wc = sigma_points_from_sqrt(np.concatenate([x, np.zeros(m)]), Sa, rule)
-        X = Xa[:, :n]
-        Xf = model.rk4_step(X, u_start, u_end, dt, w1=Xa[:, n:])
-    else:
-        X, wm, wc = sigma_points_from_sqrt(x, S, rule)
-        Xf = model.rk4_step(X, u_start, u_end, dt)
-    x_pred = wm @ Xf
-    if normalize:
-        x_pred[model.QUAT] /= np.linalg.norm(x_pred[model.QUAT])
-    D = Xf - x_pred
-    P_pred = (D.T * wc) @ D
+    X, W1, wm, wc = augmented_sigma_points(x, P, Q1, rule)
+    Xf = model.rk4_step(X, u_start, u_end, dt, w1=W1)
+    x_pred, D, P_pred = weighted_mean_cov(Xf, wm, wc, normalize)
     if Q2 is not None:
         P_pred = P_pred + Q2
     C = ((X - x).T * wc) @ D
