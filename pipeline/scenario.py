@@ -13,9 +13,9 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
-import yaml
 
 from pipeline.errors import RacepathError
+from pipeline.io import read_yaml
 
 G0 = 9.80665
 
@@ -276,12 +276,5 @@ def load_scenario(path: str | Path | None) -> Scenario:
     if path is None or str(path) == "paper-like":
         return Scenario()
     path = Path(path)
-    try:
-        text = path.read_text()
-    except OSError as exc:
-        raise RacepathError(f"{path}: cannot read: {exc.strerror}") from None
-    try:
-        data = yaml.safe_load(text)
-    except yaml.YAMLError as exc:
-        raise RacepathError(f"{path}: not valid YAML: {exc}") from None
+    data = read_yaml(path)
     return parse_scenario(data, str(path))
