@@ -91,3 +91,22 @@ def test_damaged_packets_are_skipped_and_counted(clip, tmp_path):
     assert stats.frames_decoded + stats.frames_failed <= N
     idx = [f.index for f in frames]
     assert len(set(idx)) == len(idx)  # a skipped frame is not replaced by a duplicate
+
+
+@pytest.mark.parametrize("size", [(160, 90), (480, 270)])
+def test_odd_chroma_height_decodes_to_the_full_planes_and_detects(tmp_path, size):
+    """4:2:0 with an odd chroma height (270 / 2 = 135): the planes are ceil(h/2) rows, the last one kept."""
+    from vision.detect import detect_blobs, planes_from_yuv
+    from vision.params import DetectorParams
+
+    path = _write(tmp_path / "odd.mp4", n=12, size=size)
+    frames = list(iter_frames(path))
+    assert len(frames) == 12
+    f = frames[-1]
+    w, h = size
+    assert f.y.shape == (h, w) and f.u.shape == ((h + 1) // 2, w // 2) and f.v.shape == f.u.shape
+    bar = (4 * 11 % w) // 2  # the red bar of the last frame, in chroma columns
+    cr = f.v.astype(int)
+    assert cr[:, : bar - 1].mean() > cr[:, bar + 1 :].mean() + 50  # red: Cr high, also on the odd last row
+    assert cr[-1, : bar - 1].mean() > cr[-1, bar + 1 :].mean() + 50
+    detect_blobs(planes_from_yuv(f.y, f.u, f.v, f.full_range), ["red", "blue"], DetectorParams(), None)

@@ -117,12 +117,14 @@ def _planes(frame: av.VideoFrame) -> tuple[np.ndarray, np.ndarray, np.ndarray, b
     full = name == "yuvj420p"
     if name not in ("yuv420p", "yuvj420p"):
         frame = frame.reformat(format="yuv420p")
-    h, w = frame.height, frame.width
-    a = frame.to_ndarray()  # (h * 3/2, w): Y rows, then U and V packed two rows of w per chroma row pair
-    y = a[:h]
-    u = a[h : h + h // 4].reshape(h // 2, w // 2)
-    v = a[h + h // 4 : h + h // 2].reshape(h // 2, w // 2)
+    y, u, v = (_plane(p) for p in frame.planes[:3])  # any size: chroma is ceil(h/2) x ceil(w/2), rows padded
     return y, u, v, full
+
+
+def _plane(plane) -> np.ndarray:
+    """One plane as a (height, width) uint8 view, without the row padding (line_size >= width)."""
+    a = np.frombuffer(plane, dtype=np.uint8).reshape(plane.height, plane.line_size)
+    return a[:, : plane.width]
 
 
 def iter_frames(
