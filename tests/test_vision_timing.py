@@ -1,11 +1,14 @@
 """Passage timing from the looming of a gate, on exact synthetic geometry through vision.camera."""
 
+import dataclasses
+import warnings
+
 import numpy as np
 import pytest
 
 from vision.camera import Camera
 from vision.geometry import View, rotation_from_euler
-from vision.timing import bearings_model, fit_passage, lever_arm_correction
+from vision.timing import FitRejected, bearings_model, fit_passage, lever_arm_correction
 
 WIDTH = 14.0
 FPS = 30.0
@@ -99,3 +102,44 @@ def test_a_gate_approached_heading_south_is_timed_across_the_azimuth_wrap():
     fit = fit_passage(t, np.unwrap(beta, axis=0), WIDTH, 1.0 / F_PX)
     assert abs(fit.t_cross - t_c) < max(3.0 * fit.sigma_t, 1e-3)
     assert abs(fit.lateral - 1.0) < 0.2
+
+
+def _degenerate_windows(rng):
+    """Windows a real track can produce that hold no passage: static, receding, swapped, coincident pylons,
+    a single instant, wild values, overflowing times."""
+    t = np.arange(10) / FPS
+    yield t, np.zeros((10, 2))  # both pylons on one ray
+    yield t, np.tile([0.1, -0.1], (10, 1))  # left and right swapped
+    yield t, np.tile([-0.2, 0.2], (10, 1))  # no looming: a gate at constant range
+    yield t, np.stack([-0.3 + 0.01 * t, 0.3 - 0.01 * t], axis=1)  # receding
+    yield np.full(10, 3.0), np.tile([-0.2, 0.2], (10, 1))  # one instant repeated
+    yield t * 1e300, np.tile([-0.2, 0.2], (10, 1))
+    for _ in range(40):
+        yield np.sort(rng.uniform(0, 1, 8)), rng.uniform(-np.pi, np.pi, (8, 2))
+
+
+@pytest.mark.parametrize("known_heading", [True, False])
+def test_a_degenerate_window_is_rejected_with_a_reason_never_a_non_finite_fit(known_heading):
+    rng = np.random.default_rng(11)
+    reasons = set()
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # no NaN / overflow warning either
+        for t, beta in _degenerate_windows(rng):
+            psi = np.zeros_like(t) if known_heading else None
+            try:
+                fit = fit_passage(t, beta, WIDTH, 0.5 / F_PX, psi)
+            except FitRejected as exc:
+                reasons.add(exc.reason)
+                continue
+            assert all(np.isfinite(v) for v in dataclasses.astuple(fit))
+            assert fit.speed > 0 and fit.sigma_t > 0
+    assert reasons  # the static and the swapped windows cannot be fitted
+
+
+def test_a_non_finite_bearing_is_rejected_as_non_finite_input():
+    t = np.arange(10) / FPS
+    beta = bearings_model(np.array([0.5, 90.0, 0.0, 0.0]), t, WIDTH, np.zeros_like(t))
+    beta[4, 1] = np.nan
+    with pytest.raises(FitRejected) as exc:
+        fit_passage(t, beta, WIDTH, 0.5 / F_PX, np.zeros_like(t))
+    assert exc.value.reason == "non_finite_input"

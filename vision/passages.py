@@ -9,12 +9,13 @@ the pylons.
 
 from __future__ import annotations
 
+from collections import Counter
 from dataclasses import dataclass
 
 import numpy as np
 
 from vision.params import TimingParams
-from vision.timing import PassageFit, fit_passage
+from vision.timing import FitRejected, PassageFit, fit_passage
 from vision.track import GateTrack, PylonObs
 
 
@@ -49,9 +50,12 @@ def passage_window(gate: GateTrack, p: TimingParams) -> PassageWindow | None:
 
 
 def fit_window(
-    w: PassageWindow, width: float, sigma_bearing: float, heading: float | None, p: TimingParams
+    w: PassageWindow, width: float, sigma_bearing: float, heading: float | None, p: TimingParams,
+    rejected: Counter | None = None,
 ) -> PassageFit | None:
-    """Looming fit; ``heading`` = gate flight-direction azimuth when the azimuths are true (AHRS), else None."""
+    """Looming fit; ``heading`` = gate flight-direction azimuth when the azimuths are true (AHRS), else None.
+
+    A degenerate fit is None, its reason counted in ``rejected`` (vision.timing.FitRejected.reason)."""
     if heading is not None:
         beta = w.azimuths - heading
         beta = np.angle(np.exp(1j * beta))
@@ -60,7 +64,9 @@ def fit_window(
         beta, psi = w.azimuths, None
     try:
         return fit_passage(w.times, beta, width, sigma_bearing, psi)
-    except (ValueError, np.linalg.LinAlgError):
+    except FitRejected as exc:
+        if rejected is not None:
+            rejected[exc.reason] += 1
         return None
 
 

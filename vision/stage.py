@@ -7,6 +7,7 @@ GPS arrays from the telemetry); the pipeline command converts its Track and Tele
 
 from __future__ import annotations
 
+from collections import Counter
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -107,6 +108,7 @@ class VisionResult:
     stats: DecodeStats
     frames_with_pylons: int = 0
     messages: list[str] = field(default_factory=list)
+    rejected: Counter = field(default_factory=Counter)  # degenerate passage fits and fixes, by reason
 
 
 def frame_observations(
@@ -147,7 +149,8 @@ def _widths(course: Course) -> dict[str, tuple[float, float]]:
 
 
 def find_candidates(
-    frames_obs: list[list[PylonObs]], course: Course, camera, fps: float, with_attitude: bool, params: VisionParams
+    frames_obs: list[list[PylonObs]], course: Course, camera, fps: float, with_attitude: bool, params: VisionParams,
+    rejected: Counter | None = None,
 ) -> list[PassageCandidate]:
     """Tracks -> gate pairs -> passage fits with the course-free model (nominal width, heading fitted)."""
     widths = _widths(course)
@@ -164,7 +167,7 @@ def find_candidates(
         if w is None:
             continue
         width = float(np.mean(widths[g.colour]))
-        fit = fit_window(w, width, sigma, None, params.timing)
+        fit = fit_window(w, width, sigma, None, params.timing, rejected)
         if not is_passage(fit, w, width, fps, params.timing):
             continue
         heading = float(np.angle(np.exp(-1j * fit.heading))) if with_attitude else np.nan
@@ -174,13 +177,14 @@ def find_candidates(
 
 
 def make_fix(
-    cand: PassageCandidate, gate, lap: int, camera, attitude: Attitude | None, params: VisionParams
+    cand: PassageCandidate, gate, lap: int, camera, attitude: Attitude | None, params: VisionParams,
+    rejected: Counter | None = None,
 ) -> CameraFix | None:
     """Refit with the identified gate (its width; its true flight direction when azimuths are true),
     correct for the lever arm, and build the fix with its covariance."""
     sigma = params.timing.sigma_bearing_px / float(camera.K[0, 0])
     heading = float(np.arctan2(gate.normal[1], gate.normal[0])) if attitude is not None else None
-    fit = fit_window(cand.window, gate.width, sigma, heading, params.timing) or cand.fit
+    fit = fit_window(cand.window, gate.width, sigma, heading, params.timing, rejected) or cand.fit
     if attitude is not None:
         r_bn = rotation_from_euler(*attitude.at(fit.t_cross))
         lever = r_bn @ camera.lever_arm
@@ -197,6 +201,8 @@ def make_fix(
     s_lat = float(np.hypot(fit.sigma_lateral, heading_sigma * np.sqrt(np.mean(ranges**2))))
     cov = s_along**2 * np.outer(gate.normal, gate.normal) + s_lat**2 * np.outer(gate.right, gate.right)
     if not (np.all(np.isfinite(point)) and np.all(np.isfinite(cov)) and np.isfinite(t_cg)):
+        if rejected is not None:
+            rejected["non_finite_fix"] += 1
         return None
     return CameraFix(
         t_cg, gate.id, lap, float(point[0]), float(point[1]), cov, int(cand.window.frames[0]),
@@ -254,7 +260,8 @@ def run_vision(
     if sized is None:
         messages.append("no decodable frame: no fixes")
         return VisionResult([], [], detections, frame_times, stats, 0, messages)
-    cands = find_candidates(frames_obs, course, sized, fps, attitude is not None, params)
+    rejected: Counter = Counter()
+    cands = find_candidates(frames_obs, course, sized, fps, attitude is not None, params, rejected)
     hints = [
         Candidate(c.fit.t_cross, c.gate.colour, c.heading, gps.at(c.fit.t_cross) if gps is not None else None,
                   c.fit.speed)
@@ -267,9 +274,9 @@ def run_vision(
         if slot < 0:
             continue
         lap, gid = course.sequence[slot]
-        fix = make_fix(cand, course.gates[gid], lap, sized, attitude, params)
+        fix = make_fix(cand, course.gates[gid], lap, sized, attitude, params, rejected)
         if fix is not None:
             fixes.append(fix)
     if not fixes:
         messages.append("no gate passage found in the video: the set of fixes is empty")
-    return VisionResult(fixes, cands, detections, frame_times, stats, with_pylons, messages)
+    return VisionResult(fixes, cands, detections, frame_times, stats, with_pylons, messages, rejected)

@@ -28,6 +28,7 @@ line ``d(t)``, which is why the extrapolated crossing is robust.
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 
 import numpy as np
@@ -44,6 +45,15 @@ class PassageFit:
     rms_residual: float  # bearing residual RMS [rad]
     n_frames: int
     range_last: float  # fitted distance to the gate line at the last frame used [m]
+
+
+class FitRejected(ValueError):
+    """A degenerate passage fit; ``reason`` is a short key for counting (too_few_frames, non_finite_input,
+    singular, non_finite_fit, non_positive_speed)."""
+
+    def __init__(self, reason: str, message: str):
+        super().__init__(message)
+        self.reason = reason
 
 
 def bearings_model(params: np.ndarray, t: np.ndarray, width: float, psi: np.ndarray | None) -> np.ndarray:
@@ -89,16 +99,29 @@ def fit_passage(
 
     ``sigma_beta`` is the bearing noise [rad] (per frame or scalar), ``psi`` the camera heading
     relative to the gate normal per frame [rad] when known (AHRS), else it is fitted (2 more parameters).
-    Raises ValueError when fewer frames than parameters or the fit does not converge to a passage.
+    Raises FitRejected (a ValueError with a ``reason``) when there are fewer frames than parameters, a
+    non-finite input, or the fit is degenerate: every value of a returned PassageFit is finite.
     """
     t = np.asarray(t, dtype=float)
     beta = np.asarray(beta, dtype=float)
     n_par = 4 if psi is not None else 6
     if len(t) * 2 < n_par + 2 or len(t) < 3:
-        raise ValueError(f"{len(t)} frames: too few to fit a passage")
+        raise FitRejected("too_few_frames", f"{len(t)} frames: too few to fit a passage")
     sb = np.broadcast_to(np.asarray(sigma_beta, dtype=float), t.shape)
+    finite_in = np.all(np.isfinite(beta)) and np.all(np.isfinite(t)) and np.all(np.isfinite(sb)) and np.all(sb > 0)
+    if not finite_in or (psi is not None and not np.all(np.isfinite(psi))):
+        raise FitRejected("non_finite_input", "non-finite bearing, time, noise or heading in the passage window")
+    if np.ptp(t) <= 0:
+        raise FitRejected("too_few_frames", "the passage window spans no time")
     inv_s = np.repeat(1.0 / sb, 2)
+    with np.errstate(all="ignore"):  # a degenerate window is caught by the checks below, not by warnings
+        return _fit(t, beta, width, inv_s, psi, n_par, iterations)
+
+
+def _fit(t, beta, width, inv_s, psi, n_par, iterations) -> PassageFit:
     p = _initial(t, beta, width, psi)
+    if not np.all(np.isfinite(p)):
+        raise FitRejected("non_finite_fit", "no finite start for the passage fit")
 
     def residual(q):
         diff = bearings_model(q, t, width, psi) - beta
@@ -119,7 +142,7 @@ def fit_passage(
             continue
         rc = residual(cand)
         cc = rc @ rc
-        if cc < cost:
+        if np.isfinite(cc) and cc < cost:
             done = cost - cc < 1e-10 * max(cost, 1e-12) or np.all(np.abs(step) < scale * 1e-3)
             p, r, cost, lam = cand, rc, cc, lam * 0.3
             if done:
@@ -132,11 +155,15 @@ def fit_passage(
     try:
         cov = np.linalg.inv(jac.T @ jac) * chi2_red
     except np.linalg.LinAlgError:
-        raise ValueError("singular passage fit") from None
+        raise FitRejected("singular", "singular passage fit") from None
     if not (np.all(np.isfinite(cov)) and cov[0, 0] > 0 and cov[2, 2] > 0):
-        raise ValueError("ill-conditioned passage fit")
+        raise FitRejected("singular", "ill-conditioned passage fit")
+    if not np.isfinite(cost):
+        raise FitRejected("non_finite_fit", "non-finite residual of the passage fit")
+    if p[1] <= 0:
+        raise FitRejected("non_positive_speed", "the passage fit has no closing speed")
     rms = float(np.sqrt(np.mean((r / inv_s) ** 2)))
-    return PassageFit(
+    fit = PassageFit(
         t_cross=float(p[0]),
         sigma_t=float(np.sqrt(cov[0, 0])),
         speed=float(p[1]),
@@ -147,6 +174,9 @@ def fit_passage(
         n_frames=len(t),
         range_last=float(p[1] * (p[0] - t[-1])),
     )
+    if not all(np.isfinite(v) for v in dataclasses.astuple(fit)):
+        raise FitRejected("non_finite_fit", "non-finite value in the passage fit")
+    return fit
 
 
 def lever_arm_correction(
