@@ -108,6 +108,9 @@ class TrackerParams:
     max_gap_frames: int = 3  # frames a track may miss before it ends
     width_tolerance: float = 0.45  # relative tolerance of the law-of-cosines width against the gate widths
     min_pair_frames: int = 4  # frames with both pylons before a gate track can give a passage
+    range_sigma_rel: float = 0.1  # relative error of a pylon's range from its angular height (1 px of ~10 px
+    #                               at the far end, the blurred top): two pylons of one gate differ in range by
+    #                               at most the gate width (triangle inequality) + 3 sigma of the difference
 
 
 @dataclass(frozen=True)

@@ -157,7 +157,7 @@ def find_candidates(
     heights = [g.height for g in course.gates.values()] or [params.detector.pylon_height]
     tracks = build_tracks(frames_obs, params.tracker)
     painted = float(np.median(heights)) * (params.detector.paint_to - params.detector.paint_from)
-    gates = pair_tracks(tracks, widths, painted, params.tracker)
+    gates = pair_tracks(tracks, widths, painted, params.tracker, exclusive=False)
     sigma = params.timing.sigma_bearing_px / float(camera.K[0, 0])
     out = []
     for g in gates:
@@ -172,8 +172,21 @@ def find_candidates(
             continue
         heading = float(np.angle(np.exp(-1j * fit.heading))) if with_attitude else np.nan
         out.append(PassageCandidate(g, w, fit, heading))
-    out.sort(key=lambda c: c.fit.t_cross)
-    return out
+    return _distinct(out, 1.0 / max(fps, 1.0))
+
+
+def _distinct(cands: list[PassageCandidate], frame: float) -> list[PassageCandidate]:
+    """One candidate per passage: pairs sharing a track, or crossing a same-colour gate within a frame of
+    each other, time one passage; the one fitted on the most frames is kept."""
+    cands = sorted(cands, key=lambda c: -len(c.window.times))
+    kept: list[PassageCandidate] = []
+    for c in cands:
+        ids = {c.gate.left.id, c.gate.right.id}
+        if any((ids & {k.gate.left.id, k.gate.right.id} and abs(k.fit.t_cross - c.fit.t_cross) < 0.5)
+               or (k.gate.colour == c.gate.colour and abs(k.fit.t_cross - c.fit.t_cross) < frame) for k in kept):
+            continue
+        kept.append(c)
+    return sorted(kept, key=lambda c: c.fit.t_cross)
 
 
 def make_fix(

@@ -123,23 +123,29 @@ def _common(a: PylonTrack, b: PylonTrack):
     return [(fa[o.frame], o) for o in b.obs if o.frame in fa]
 
 
-def pair_width(o1: PylonObs, o2: PylonObs, height: float) -> tuple[float, bool]:
+def pair_width(
+    o1: PylonObs, o2: PylonObs, height: float, max_width: float = np.inf, range_sigma_rel: float = 0.1
+) -> tuple[float, bool]:
     """Gate width [m] of two pylons: chord 2 d sin(dbeta / 2) at their mean range d from the angular
     heights (the law of cosines with d1 = d2: the difference of two noisy ranges would dominate it),
-    and whether it is exact (both seen full height); None-like inf when the ranges disagree by more
-    than a factor 1.6 (two pylons at very different distances are not one gate)."""
+    and whether it is exact (both seen full height); None-like inf when the ranges differ by more than
+    the widest gate plus 3 sigma of the range difference (triangle inequality: two pylons ``w`` apart
+    are at ranges differing by at most ``w``, however obliquely the gate is approached)."""
     d1, d2 = height / max(o1.angular_height, 1e-9), height / max(o2.angular_height, 1e-9)
     exact = o1.full_height and o2.full_height
-    if exact and not 1.0 / 1.6 <= d1 / d2 <= 1.6:
+    if exact and abs(d1 - d2) > max_width + 3.0 * range_sigma_rel * float(np.hypot(d1, d2)):
         return float("inf"), True
     dbeta = abs(_wrap(o2.azimuth - o1.azimuth))
     return float(2.0 * 0.5 * (d1 + d2) * np.sin(0.5 * dbeta)), exact
 
 
 def pair_tracks(
-    tracks: list[PylonTrack], widths: dict[str, tuple[float, float]], height: float, p: TrackerParams
+    tracks: list[PylonTrack], widths: dict[str, tuple[float, float]], height: float, p: TrackerParams,
+    exclusive: bool = True,
 ) -> list[GateTrack]:
-    """Pairs of same-colour tracks that behave as one gate, each track in at most one pair.
+    """Pairs of same-colour tracks that behave as one gate, best first; each track in at most one pair
+    when ``exclusive`` (else every consistent pair: a track broken in two pairs with both halves of its
+    gate partner, and only the pair that lasts to the gate times the passage).
 
     ``widths[colour] = (min, max)`` gate width of that colour [m].  A common frame is consistent
     when the width is within tolerance of that range (pylons cut by the image edge: their
@@ -160,7 +166,7 @@ def pair_tracks(
                 if abs(_wrap(ob.azimuth - oa.azimuth)) < 1e-3:
                     bad += 1
                     continue
-                w, exact = pair_width(oa, ob, height)
+                w, exact = pair_width(oa, ob, height, hi, p.range_sigma_rel)
                 if exact:
                     good += lo <= w <= hi
                     bad += not lo <= w <= hi
@@ -174,7 +180,7 @@ def pair_tracks(
     used: set[int] = set()
     out = []
     for _, _, a, b, common, good in scored:
-        if a.id in used or b.id in used:
+        if exclusive and (a.id in used or b.id in used):
             continue
         used.update((a.id, b.id))
         # left = smaller azimuth, decided on the common frames (sign of the mean separation)
