@@ -128,9 +128,11 @@ def pair_width(
 ) -> tuple[float, bool]:
     """Gate width [m] of two pylons: chord 2 d sin(dbeta / 2) at their mean range d from the angular
     heights (the law of cosines with d1 = d2: the difference of two noisy ranges would dominate it),
-    and whether it is exact (both seen full height); None-like inf when the ranges differ by more than
-    the widest gate plus 3 sigma of the range difference (triangle inequality: two pylons ``w`` apart
-    are at ranges differing by at most ``w``, however obliquely the gate is approached)."""
+    and whether it is exact (both seen full height); inf when the ranges differ by more than the widest
+    gate plus 3 sigma of the range difference (triangle inequality: two pylons ``w`` apart are at ranges
+    differing by at most ``w``, however obliquely the gate is approached).  Such a frame is no evidence
+    either way in ``pair_tracks``: a pylon partly hidden (canopy frame, wing in a bank) or merged with a
+    far one looks full height with a wrong size, while its azimuth stays exact."""
     d1, d2 = height / max(o1.angular_height, 1e-9), height / max(o2.angular_height, 1e-9)
     exact = o1.full_height and o2.full_height
     if exact and abs(d1 - d2) > max_width + 3.0 * range_sigma_rel * float(np.hypot(d1, d2)):
@@ -167,6 +169,8 @@ def pair_tracks(
                     bad += 1
                     continue
                 w, exact = pair_width(oa, ob, height, hi, p.range_sigma_rel)
+                if not np.isfinite(w):
+                    continue  # ranges from heights disagree: one pylon partly hidden or cut; no evidence either way
                 if exact:
                     good += lo <= w <= hi
                     bad += not lo <= w <= hi
