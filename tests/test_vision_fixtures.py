@@ -140,3 +140,18 @@ def test_frame_indices_and_times_follow_the_pts_and_the_sidecar_offset(results):
     assert np.array_equal(frames, np.arange(meta["frames"]))
     times = np.array([res.frame_times[k] for k in frames])
     assert np.allclose(times, frames / meta["fps"] - meta["video_offset"], atol=1e-6)
+
+
+def test_without_telemetry_a_clip_from_the_first_gate_gives_its_gates_by_colour_order(race):  # noqa: F811
+    """No attitude, no GPS: the roll comes from the pylons (carried over frames whose pylons are cut by the
+    border), the passages are placed in the race by colour order from the first gate: some passage is found
+    (the red canopy edge used to lock the roll at 90 deg: none), each one its true gate, within 10 ms."""
+    track = load_track(FIXTURES / "race" / "gates.yaml")
+    meta = json.loads((FIXTURES / "g1_g2.json").read_text())
+    res = run_vision(FIXTURES / "g1_g2.mp4", course_of_track(track), Camera.from_dict(meta["camera"]),
+                     meta["video_offset"])
+    truth = pd.read_csv(FIXTURES / "race" / "passages.csv").set_index(["gate_id", "lap"])
+    found = [(f.gate_id, f.lap) for f in res.fixes]
+    assert found and set(found) <= {("G1", 1), ("G2", 1)} and len(set(found)) == len(found)
+    for f in res.fixes:
+        assert abs(f.time - truth.loc[(f.gate_id, f.lap), "time"]) < 0.010  # the issue's 10 ms

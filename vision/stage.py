@@ -116,14 +116,28 @@ def frame_observations(
 ) -> tuple[list[Detection], list[PylonObs], float | None]:
     """Detections and their level-frame bearings in one frame.  Returns also the roll used."""
     view = View.from_attitude(camera, *attitude_rpy) if attitude_rpy is not None else None
-    blobs = detect_blobs(planes, colours, p, view.vertical_at if view is not None else None)
+    if view is not None:
+        blobs = detect_blobs(planes, colours, p, view.vertical_at)
+    else:
+        # no attitude: the last frame's roll (pitch level) gives the vertical that bridges the white rings and
+        # merges stacked segments (roll changes by a few degrees a frame); none, or nothing found: without it
+        blobs = []
+        if prior_roll is not None:
+            prior_view = View(camera, rotation_from_euler(prior_roll, 0.0, 0.0) @ camera.rotation)
+            blobs = detect_blobs(planes, colours, p, prior_view.vertical_at)
+        if not blobs:
+            blobs = detect_blobs(planes, colours, p, None)
     if not blobs:
         return [], [], prior_roll
     if view is not None:
         roll = attitude_rpy[0]
     else:
-        thin = [b for b in blobs if b.length >= 3.0 * b.thickness]
-        roll = estimate_roll(thin or blobs, camera, prior_roll) if (thin or blobs) else 0.0
+        # thin, whole blobs vote: a long edge across the frame (canopy, a boat wake) touches the border
+        thin = [b for b in blobs if b.length >= 3.0 * b.thickness and not b.touches_border]
+        if thin or prior_roll is None:
+            roll = estimate_roll(thin or blobs, camera, prior_roll)
+        else:  # only pylons cut by the border (the passage) or edges: the roll of the last frame holds
+            roll = prior_roll
         view = View(camera, rotation_from_euler(roll, 0.0, 0.0) @ camera.rotation)
     verticals = view.vertical_at(np.array([b.centre for b in blobs]))
     scored = [(blob, score_blob(blob, p, vert)) for blob, vert in zip(blobs, verticals, strict=True)]
