@@ -186,7 +186,19 @@ def find_candidates(
             continue
         heading = float(np.angle(np.exp(-1j * fit.heading))) if with_attitude else np.nan
         out.append(PassageCandidate(g, w, fit, heading))
-    return _distinct(out, 1.0 / max(fps, 1.0))
+    return _consistent(_distinct(out, 1.0 / max(fps, 1.0)), params.timing.max_misfit_ratio, rejected)
+
+
+def _consistent(cands: list[PassageCandidate], ratio: float, rejected: Counter | None) -> list[PassageCandidate]:
+    """Passages whose bearing residual RMS is within ``ratio`` x the clip's median one: the pixel noise of
+    one clip is common to its passages, a pair mixing two pylons or a track that swapped objects misfits."""
+    if len(cands) < 3:
+        return cands
+    typical = float(np.median([c.fit.rms_residual for c in cands]))
+    kept = [c for c in cands if c.fit.rms_residual <= ratio * typical]
+    if rejected is not None and len(kept) < len(cands):
+        rejected["misfit"] += len(cands) - len(kept)
+    return kept
 
 
 def _distinct(cands: list[PassageCandidate], frame: float) -> list[PassageCandidate]:
