@@ -97,8 +97,8 @@ def _frame_progress(video: Path):
 
 # The vision stage takes the AHRS attitude as a prior (pylons near-vertical after removing the roll) and
 # GPS north/east as association hints.  Measured on the demo race (seed 1, 2 laps, 640x360) with the
-# current vision/: with the attitude 14 of 18 passages, timing within 2 ms of the truth; without it none.
-# (An earlier vision/ did better without it; the switch stays for such comparisons.)
+# current vision/: with the attitude 18 of 18 passages, timing within 2 ms of the truth; without it 16 of 18
+# (RMS 24 ms, colour order only; the switch stays for such comparisons).
 USE_ATTITUDE = True
 
 

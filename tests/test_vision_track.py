@@ -58,3 +58,19 @@ def test_a_pylon_track_broken_mid_approach_still_times_the_passage_once():
 def test_a_partly_hidden_pylon_with_a_wrong_size_still_pairs():
     cands = _passages(_frames(shrink_left=0.3))  # its range from height 3x too far: triangle inequality broken
     assert len(cands) == 1 and abs(cands[0].fit.t_cross - T_CROSS) < 0.01
+
+
+def test_a_passage_misfitting_the_clips_typical_residual_is_dropped_and_counted():
+    from collections import Counter
+    from types import SimpleNamespace
+
+    from vision.stage import _consistent
+
+    def cand(rms_px):
+        return SimpleNamespace(fit=SimpleNamespace(rms_residual=rms_px / 323.7))
+
+    rejected = Counter()
+    clip = [cand(3.1), cand(2.9), cand(3.4), cand(10.0), cand(4.3)]  # the 640x360 race's spread, one 10 px misfit
+    kept = _consistent(clip, VisionParams().timing.max_misfit_ratio, rejected)
+    assert kept == [clip[0], clip[1], clip[2], clip[4]] and rejected["misfit"] == 1
+    assert _consistent(clip[2:4], 2.0, rejected) == clip[2:4]  # two passages: no median to judge by
