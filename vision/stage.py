@@ -7,6 +7,7 @@ GPS arrays from the telemetry); the pipeline command converts its Track and Tele
 
 from __future__ import annotations
 
+from collections import Counter
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -107,6 +108,7 @@ class VisionResult:
     stats: DecodeStats
     frames_with_pylons: int = 0
     messages: list[str] = field(default_factory=list)
+    rejected: Counter = field(default_factory=Counter)  # degenerate passage fits and fixes, by reason
 
 
 def frame_observations(
@@ -114,14 +116,28 @@ def frame_observations(
 ) -> tuple[list[Detection], list[PylonObs], float | None]:
     """Detections and their level-frame bearings in one frame.  Returns also the roll used."""
     view = View.from_attitude(camera, *attitude_rpy) if attitude_rpy is not None else None
-    blobs = detect_blobs(planes, colours, p, view.vertical_at if view is not None else None)
+    if view is not None:
+        blobs = detect_blobs(planes, colours, p, view.vertical_at)
+    else:
+        # no attitude: the last frame's roll (pitch level) gives the vertical that bridges the white rings and
+        # merges stacked segments (roll changes by a few degrees a frame); none, or nothing found: without it
+        blobs = []
+        if prior_roll is not None:
+            prior_view = View(camera, rotation_from_euler(prior_roll, 0.0, 0.0) @ camera.rotation)
+            blobs = detect_blobs(planes, colours, p, prior_view.vertical_at)
+        if not blobs:
+            blobs = detect_blobs(planes, colours, p, None)
     if not blobs:
         return [], [], prior_roll
     if view is not None:
         roll = attitude_rpy[0]
     else:
-        thin = [b for b in blobs if b.length >= 3.0 * b.thickness]
-        roll = estimate_roll(thin or blobs, camera, prior_roll) if (thin or blobs) else 0.0
+        # thin, whole blobs vote: a long edge across the frame (canopy, a boat wake) touches the border
+        thin = [b for b in blobs if b.length >= 3.0 * b.thickness and not b.touches_border]
+        if thin or prior_roll is None:
+            roll = estimate_roll(thin or blobs, camera, prior_roll)
+        else:  # only pylons cut by the border (the passage) or edges: the roll of the last frame holds
+            roll = prior_roll
         view = View(camera, rotation_from_euler(roll, 0.0, 0.0) @ camera.rotation)
     verticals = view.vertical_at(np.array([b.centre for b in blobs]))
     scored = [(blob, score_blob(blob, p, vert)) for blob, vert in zip(blobs, verticals, strict=True)]
@@ -147,14 +163,15 @@ def _widths(course: Course) -> dict[str, tuple[float, float]]:
 
 
 def find_candidates(
-    frames_obs: list[list[PylonObs]], course: Course, camera, fps: float, with_attitude: bool, params: VisionParams
+    frames_obs: list[list[PylonObs]], course: Course, camera, fps: float, with_attitude: bool, params: VisionParams,
+    rejected: Counter | None = None,
 ) -> list[PassageCandidate]:
     """Tracks -> gate pairs -> passage fits with the course-free model (nominal width, heading fitted)."""
     widths = _widths(course)
     heights = [g.height for g in course.gates.values()] or [params.detector.pylon_height]
     tracks = build_tracks(frames_obs, params.tracker)
     painted = float(np.median(heights)) * (params.detector.paint_to - params.detector.paint_from)
-    gates = pair_tracks(tracks, widths, painted, params.tracker)
+    gates = pair_tracks(tracks, widths, painted, params.tracker, exclusive=False)
     sigma = params.timing.sigma_bearing_px / float(camera.K[0, 0])
     out = []
     for g in gates:
@@ -164,23 +181,49 @@ def find_candidates(
         if w is None:
             continue
         width = float(np.mean(widths[g.colour]))
-        fit = fit_window(w, width, sigma, None, params.timing)
+        fit = fit_window(w, width, sigma, None, params.timing, rejected)
         if not is_passage(fit, w, width, fps, params.timing):
             continue
         heading = float(np.angle(np.exp(-1j * fit.heading))) if with_attitude else np.nan
         out.append(PassageCandidate(g, w, fit, heading))
-    out.sort(key=lambda c: c.fit.t_cross)
-    return out
+    return _consistent(_distinct(out, 1.0 / max(fps, 1.0)), params.timing.max_misfit_ratio, rejected)
+
+
+def _consistent(cands: list[PassageCandidate], ratio: float, rejected: Counter | None) -> list[PassageCandidate]:
+    """Passages whose bearing residual RMS is within ``ratio`` x the clip's median one: the pixel noise of
+    one clip is common to its passages, a pair mixing two pylons or a track that swapped objects misfits."""
+    if len(cands) < 3:
+        return cands
+    typical = float(np.median([c.fit.rms_residual for c in cands]))
+    kept = [c for c in cands if c.fit.rms_residual <= ratio * typical]
+    if rejected is not None and len(kept) < len(cands):
+        rejected["misfit"] += len(cands) - len(kept)
+    return kept
+
+
+def _distinct(cands: list[PassageCandidate], frame: float) -> list[PassageCandidate]:
+    """One candidate per passage: pairs sharing a track, or crossing a same-colour gate within a frame of
+    each other, time one passage; the one fitted on the most frames is kept."""
+    cands = sorted(cands, key=lambda c: -len(c.window.times))
+    kept: list[PassageCandidate] = []
+    for c in cands:
+        ids = {c.gate.left.id, c.gate.right.id}
+        if any((ids & {k.gate.left.id, k.gate.right.id} and abs(k.fit.t_cross - c.fit.t_cross) < 0.5)
+               or (k.gate.colour == c.gate.colour and abs(k.fit.t_cross - c.fit.t_cross) < frame) for k in kept):
+            continue
+        kept.append(c)
+    return sorted(kept, key=lambda c: c.fit.t_cross)
 
 
 def make_fix(
-    cand: PassageCandidate, gate, lap: int, camera, attitude: Attitude | None, params: VisionParams
+    cand: PassageCandidate, gate, lap: int, camera, attitude: Attitude | None, params: VisionParams,
+    rejected: Counter | None = None,
 ) -> CameraFix | None:
     """Refit with the identified gate (its width; its true flight direction when azimuths are true),
     correct for the lever arm, and build the fix with its covariance."""
     sigma = params.timing.sigma_bearing_px / float(camera.K[0, 0])
     heading = float(np.arctan2(gate.normal[1], gate.normal[0])) if attitude is not None else None
-    fit = fit_window(cand.window, gate.width, sigma, heading, params.timing) or cand.fit
+    fit = fit_window(cand.window, gate.width, sigma, heading, params.timing, rejected) or cand.fit
     if attitude is not None:
         r_bn = rotation_from_euler(*attitude.at(fit.t_cross))
         lever = r_bn @ camera.lever_arm
@@ -197,6 +240,8 @@ def make_fix(
     s_lat = float(np.hypot(fit.sigma_lateral, heading_sigma * np.sqrt(np.mean(ranges**2))))
     cov = s_along**2 * np.outer(gate.normal, gate.normal) + s_lat**2 * np.outer(gate.right, gate.right)
     if not (np.all(np.isfinite(point)) and np.all(np.isfinite(cov)) and np.isfinite(t_cg)):
+        if rejected is not None:
+            rejected["non_finite_fix"] += 1
         return None
     return CameraFix(
         t_cg, gate.id, lap, float(point[0]), float(point[1]), cov, int(cand.window.frames[0]),
@@ -254,7 +299,8 @@ def run_vision(
     if sized is None:
         messages.append("no decodable frame: no fixes")
         return VisionResult([], [], detections, frame_times, stats, 0, messages)
-    cands = find_candidates(frames_obs, course, sized, fps, attitude is not None, params)
+    rejected: Counter = Counter()
+    cands = find_candidates(frames_obs, course, sized, fps, attitude is not None, params, rejected)
     hints = [
         Candidate(c.fit.t_cross, c.gate.colour, c.heading, gps.at(c.fit.t_cross) if gps is not None else None,
                   c.fit.speed)
@@ -267,9 +313,9 @@ def run_vision(
         if slot < 0:
             continue
         lap, gid = course.sequence[slot]
-        fix = make_fix(cand, course.gates[gid], lap, sized, attitude, params)
+        fix = make_fix(cand, course.gates[gid], lap, sized, attitude, params, rejected)
         if fix is not None:
             fixes.append(fix)
     if not fixes:
         messages.append("no gate passage found in the video: the set of fixes is empty")
-    return VisionResult(fixes, cands, detections, frame_times, stats, with_pylons, messages)
+    return VisionResult(fixes, cands, detections, frame_times, stats, with_pylons, messages, rejected)
