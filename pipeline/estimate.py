@@ -11,7 +11,9 @@ attitude from the AHRS sample there; NED velocity from a straight-line fit of th
 GPS track (and the baro altitude) over the first ``INIT_WINDOW`` seconds, turned by
 the AHRS heading change over the window and rotated into body axes (TAS along body
 x when GPS has too few fixes); position from a quadratic fit of the GPS track and
-the baro line evaluated at the start.  Biases start at zero.  P0 = 5 Q2 (paper).
+the baro line evaluated at the start.  Biases start at zero.  P0: the paper's 5 Q2 for the
+kinematic states, the turn-on biases of the sensor specs for the bias states
+(:func:`initial_covariance`; docs/estimation.md, "Tuning from the sensor specs").
 
 One forward run per filter serves both "Filter i" and "Smoother i"; the runs are
 independent, so they can go to a process pool (``jobs``).
@@ -30,7 +32,9 @@ import pandas as pd
 from estimation import model
 from pipeline.errors import RacepathError
 from pipeline.results import VARIANTS, Estimate, Innovations, Series, Variant
-from pipeline.sensors import SensorSpecs
+from pipeline.sensors import SensorSpecs, white_equivalent
+
+from pipeline.scenario import G0  # standard gravity, the load factor's unit
 
 INIT_WINDOW = 2.0  # s of GPS/baro used to fit the initial position and velocity
 MIN_INIT_FIXES = 3
@@ -46,6 +50,8 @@ class Problem:
     camera: object | None  # the camera MeasurementStream, or None
     x0: np.ndarray
     Q1: np.ndarray
+    P0: np.ndarray | None = None  # None: the paper's 5 Q2
+    imm_gps_scale: float | None = None  # IMM model 2's GPS R factor; None: the paper's 100
 
 
 def _fit_line(t, y, t0):
@@ -112,9 +118,11 @@ def build_problem(tel, fixes: pd.DataFrame | None, specs: SensorSpecs) -> Proble
         raise RacepathError(f"{tel.source}: no IMU samples after the first GPS fix at t = {t0:.3f} s")
     x0 = initial_state(tel, t_u[0])
     streams = [
-        ahrs_stream(tel.ahrs.time, tel.ahrs.values, specs.ahrs_cov()),
-        tas_stream(tel.tas.time, tel.tas.values[:, 0], specs.tas, wind_sigma=specs.tas_wind),
-        baro_stream(tel.baro.time, tel.baro.values[:, 0], specs.baro),
+        ahrs_stream(tel.ahrs.time, tel.ahrs.values, ahrs_covariances(tel, t_u, u, specs)),
+        tas_stream(tel.tas.time, tel.tas.values[:, 0], specs.tas,
+                   wind_sigma=float(white_equivalent(specs.tas_wind_sigma(), specs.wind_time_constant,
+                                                     _rate(tel.tas.time)))),
+        baro_stream(tel.baro.time, tel.baro.values[:, 0], specs.baro_sigma(float(t_u[-1] - t_u[0]))),
         gps_stream(tel.gps.time[gps_ok], tel.gps.values[gps_ok], specs.gps),
     ]
     camera = None
@@ -122,7 +130,36 @@ def build_problem(tel, fixes: pd.DataFrame | None, specs: SensorSpecs) -> Proble
         cov = np.stack([fixes["cov_nn"], fixes["cov_ne"], fixes["cov_ne"], fixes["cov_ee"]], axis=1)
         camera = camera_stream(fixes["time"].to_numpy(float), fixes[["north", "east"]].to_numpy(float),
                                cov.reshape(-1, 2, 2))
-    return Problem(t_u=t_u, u=u, streams=streams, camera=camera, x0=x0, Q1=specs.Q1())
+    return Problem(t_u=t_u, u=u, streams=streams, camera=camera, x0=x0, Q1=specs.Q1(), P0=initial_covariance(specs))
+
+
+def _rate(t: np.ndarray) -> float:
+    """Median sample rate [Hz] of a stream's stamps."""
+    return 1.0 / float(np.median(np.diff(t))) if len(t) > 1 else 1.0
+
+
+def initial_covariance(specs: SensorSpecs) -> np.ndarray:
+    """P_0|0: the paper's 5 Q2 for the kinematic states, the sensor's turn-on biases for the bias states."""
+    from estimation.run import FilterConfig
+
+    P0 = FilterConfig().P0.copy()
+    b = np.r_[model.BIAS_ACC.start:model.BIAS_GYRO.stop]
+    P0[b, b] = specs.bias_P0()
+    return P0
+
+
+def ahrs_covariances(tel, t_u: np.ndarray, u: np.ndarray, specs: SensorSpecs) -> np.ndarray:
+    """AHRS R (n, 3, 3) [rad^2]: the specs' dynamic accuracy plus the high-g-turn error.
+
+    The turn error follows the measured load factor |A|/g (IMU, interpolated to the AHRS stamps)
+    through the AHRS's lag (:meth:`SensorSpecs.ahrs_turn_sigma`); being correlated over the lag's
+    time constant, it enters as its white-noise equivalent at the AHRS rate
+    (:func:`pipeline.sensors.white_equivalent`).
+    """
+    t = tel.ahrs.time
+    load = np.interp(t, t_u, np.linalg.norm(u[:, :3], axis=1)) / G0
+    turn = white_equivalent(specs.ahrs_turn_sigma(t, load), specs.ahrs_time_constant, _rate(t))
+    return specs.ahrs_cov()[None] + (turn**2)[:, None, None] * np.eye(3)
 
 
 # ---- runs ----------------------------------------------------------------------------------------------------
@@ -134,11 +171,19 @@ def _streams(problem: Problem, camera: bool) -> list:
     return list(problem.streams)
 
 
+def _config(problem: Problem):
+    from estimation.run import FilterConfig
+
+    if problem.imm_gps_scale is None:
+        return FilterConfig()
+    return FilterConfig(imm_gps_scale=problem.imm_gps_scale)
+
+
 def _forward(problem: Problem, filter_name: str, camera: bool):
     from estimation.run import run_filter
 
-    return run_filter(problem.t_u, problem.u, _streams(problem, camera), problem.x0, Q1=problem.Q1,
-                      variant=filter_name)
+    return run_filter(problem.t_u, problem.u, _streams(problem, camera), problem.x0, problem.P0, Q1=problem.Q1,
+                      variant=filter_name, config=_config(problem))
 
 
 def _smoothed(problem: Problem, filter_name: str, camera: bool, forward):
@@ -146,7 +191,7 @@ def _smoothed(problem: Problem, filter_name: str, camera: bool, forward):
     from estimation import smoother
 
     return smoother.smooth(filter_name, problem.t_u, problem.u, _streams(problem, camera), problem.x0,
-                           Q1=problem.Q1, forward=forward)
+                           problem.P0, Q1=problem.Q1, forward=forward, config=_config(problem))
 
 
 def _job(args):

@@ -17,7 +17,35 @@ key                    default      meaning and source
 ``tas_wind``           3.5 m/s      unmodelled along-track wind, added to the TAS R (eq. 9
                                     has no wind): rms of a 5 m/s wind over random headings
 ``gps``                2.5 m        GPS horizontal noise per axis, open sky (1 sigma)
+``accel_bias_turn_on`` 0.2 m/s^2    accelerometer turn-on bias (1 sigma, per axis): ~20 mg, the
+                                    offset class of industrial MEMS accelerometers; the prior
+                                    sigma of the accelerometer-bias states (P0)
+``gyro_bias_turn_on``  0.0087 rad/s gyro turn-on bias (1 sigma, per axis): 0.5 deg/s, the
+                                    zero-rate-offset class of industrial MEMS gyros; P0 of the
+                                    gyro-bias states
+``ahrs_turn_error``    5.0 deg      AHRS error (1 sigma, every axis) in a sustained high-g turn:
+                                    its accelerometer-gravity correction mistakes the turn's
+                                    load for gravity
+``ahrs_turn_onset``    2.0 g        load factor above which that error builds up ...
+``ahrs_turn_full``     6.0 g        ... reaching ``ahrs_turn_error`` at this load factor
+``ahrs_time_constant`` 3.0 s        time constant of the AHRS error build-up / recovery (its
+                                    gravity-correction gain); also the error's correlation time
+``baro_offset``        2.0 m        baro zero-setting offset, static-port position error (1 sigma)
+``baro_drift``         0.01 m/s     baro drift (weather, temperature), 1 sigma, over the flight
+``wind_speed``         6.0 m/s      steady wind assumed for TAS: a race is flown in light wind
+``wind_gust``          1.5 m/s      gusts, 1 sigma per horizontal axis
+``wind_time_constant`` 4.0 s        correlation time of the along-track wind seen by the pitot
+                                    (the time a race airplane takes to turn through ~90 deg)
 =====================  ===========  =====================================================
+
+``tas_wind`` is not free: ``tas_wind_sigma()`` derives it from ``wind_speed`` and ``wind_gust``
+(rms along-track component of a steady wind over uniform headings, wind/sqrt 2, plus the gusts).
+Errors that are correlated in time (AHRS turn error, along-track wind) are given to the
+filter as their white-noise equivalent at the sensor's rate (``white_equivalent``): a
+first-order Gauss-Markov error of variance s^2 and correlation time tau has the low-frequency
+power of a white sequence of variance s^2 (2 tau f) at f samples per second; assimilating it
+with s^2 alone would count the same error 2 tau f times (docs/estimation.md, "Tuning from the
+sensor specs").
 
 A YAML file with any subset of these keys (angles in degrees) overrides them:
 ``racepath run --sensors specs.yaml``.  Camera fixes carry their own covariance
@@ -32,6 +60,7 @@ from pathlib import Path
 
 import numpy as np
 import yaml
+from scipy.signal import lfilter
 
 from pipeline.errors import RacepathError
 
@@ -44,12 +73,53 @@ class SensorSpecs:
     ahrs_yaw: float = 2.0  # deg
     baro: float = 1.5  # m
     tas: float = 1.0  # m/s
-    tas_wind: float = 3.5  # m/s
+    tas_wind: float | None = None  # m/s; None: derived from wind_speed and wind_gust
     gps: float = 2.5  # m
+    accel_bias_turn_on: float = 0.2  # m/s^2, 1 sigma
+    gyro_bias_turn_on: float = 0.0087  # rad/s, 1 sigma (0.5 deg/s)
+    ahrs_turn_error: float = 5.0  # deg, 1 sigma at full load
+    ahrs_turn_onset: float = 2.0  # g
+    ahrs_turn_full: float = 6.0  # g
+    ahrs_time_constant: float = 3.0  # s
+    baro_offset: float = 2.0  # m
+    baro_drift: float = 0.01  # m/s
+    wind_speed: float = 6.0  # m/s
+    wind_gust: float = 1.5  # m/s
+    wind_time_constant: float = 4.0  # s
 
     def Q1(self) -> np.ndarray:
         """Input noise covariance per IMU sample (paper's Q1): diag(accel^2 I3, gyro^2 I3)."""
         return np.diag(np.r_[np.full(3, self.accel_noise**2), np.full(3, self.gyro_noise**2)])
+
+    def tas_wind_sigma(self) -> float:
+        """Along-track wind sigma [m/s]: steady ``wind_speed`` over uniform headings (rms wind/sqrt 2) + gusts."""
+        if self.tas_wind is not None:
+            return float(self.tas_wind)
+        return float(np.hypot(self.wind_speed / np.sqrt(2.0), self.wind_gust))
+
+    def bias_P0(self) -> np.ndarray:
+        """Prior variances (6,) of the accelerometer and gyro bias states from the turn-on biases."""
+        return np.r_[np.full(3, self.accel_bias_turn_on**2), np.full(3, self.gyro_bias_turn_on**2)]
+
+    def baro_sigma(self, duration: float) -> float:
+        """Baro R budget [m]: white noise, offset and the drift over half the flight (rms of a linear drift)."""
+        return float(np.sqrt(self.baro**2 + self.baro_offset**2 + (self.baro_drift * duration / np.sqrt(3.0)) ** 2))
+
+    def ahrs_turn_sigma(self, t: np.ndarray, load: np.ndarray) -> np.ndarray:
+        """AHRS turn error sigma [rad] (n,) at stamps t from the measured load factor |A|/g (n,).
+
+        The load factor is passed through the AHRS's own first-order lag (``ahrs_time_constant``)
+        so the error builds up over a sustained turn and relaxes after it; the sigma grows
+        linearly from 0 at ``ahrs_turn_onset`` to ``ahrs_turn_error`` at ``ahrs_turn_full``.
+        """
+        t = np.asarray(t, dtype=float)
+        load = np.asarray(load, dtype=float)
+        if len(load) < 2:
+            return np.zeros(len(load))
+        a = float(np.exp(-np.median(np.diff(t)) / self.ahrs_time_constant))  # exact lag at the median step
+        lag = lfilter([1.0 - a], [1.0, -a], load, zi=[a * load[0]])[0]
+        span = max(self.ahrs_turn_full - self.ahrs_turn_onset, 1e-9)
+        return np.radians(self.ahrs_turn_error) * np.clip((lag - self.ahrs_turn_onset) / span, 0.0, 1.0)
 
     def ahrs_cov(self) -> np.ndarray:
         """Covariance (3, 3) of the AHRS [roll pitch yaw] in rad^2."""
@@ -79,3 +149,14 @@ def load_specs(path: str | Path | None) -> SensorSpecs:
             raise RacepathError(f"{path}: key '{key}' must be a non-negative number, got {value!r}")
         values[key] = float(value)
     return SensorSpecs(**values)
+
+
+def white_equivalent(sigma, tau: float, rate: float):
+    """Per-sample sigma of white noise with the low-frequency power of a Gauss-Markov error (sigma, tau).
+
+    A first-order Gauss-Markov error of variance sigma^2 and correlation time tau, sampled at
+    ``rate`` Hz, has the spectral density 2 sigma^2 tau at low frequency, the density of a white
+    sequence of variance sigma^2 (2 tau rate); a filter that assimilates every sample must use
+    the latter, or it counts one error 2 tau rate times.  Never below sigma itself.
+    """
+    return np.asarray(sigma, dtype=float) * np.sqrt(max(2.0 * tau * rate, 1.0))
