@@ -15,7 +15,6 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import os
 import sys
 from pathlib import Path
 
@@ -30,11 +29,10 @@ from pipeline.evaluate import in_windows
 from pipeline.gates import default_track_path, load_track
 from pipeline.results import VARIANT_BY_KEY
 from pipeline.runner import truth_from_race
-from pipeline.sensors import SensorSpecs
+from pipeline.sensors import SensorSpecs, load_specs
 from pipeline.simulate import simulate_race
 from pipeline.telemetry import telemetry_from_frame
 
-SCALE = float(os.environ["IMM_SCALE"]) if "IMM_SCALE" in os.environ else None
 KEYS = ["filter1", "filter3", "smoother1", "smoother3", "filter1_g", "filter3_g", "smoother1_g", "smoother3_g"]
 SIG_ALONG, SIG_LAT = 0.3, 1.0  # m, the vision stage's typical camera-fix sigmas
 
@@ -77,8 +75,6 @@ def run_seed(seed, specs, laps, track, jobs=1):
     tel = telemetry_from_frame(race.telemetry, track, f"seed {seed}")
     fixes = truth_fixes(race, track, np.random.default_rng(1000 + seed))
     problem = estimate.build_problem(tel, fixes, specs)
-    if SCALE is not None:
-        problem.imm_gps_scale = SCALE
     est = estimate.run_variants(problem, [VARIANT_BY_KEY[k] for k in KEYS], jobs=jobs)
     truth = truth_from_race(race)
     rows = []
@@ -95,10 +91,11 @@ def main(argv=None):
     ap.add_argument("--seeds", type=int, nargs="+", default=[1, 2, 3])
     ap.add_argument("--specs", choices=["paper", "tuned"], default="tuned")
     ap.add_argument("--laps", type=int, default=2)
+    ap.add_argument("--sensors", help="YAML of sensor specs overriding the tuned defaults")
     ap.add_argument("--jobs", type=int, default=1)
     args = ap.parse_args(argv)
     track = load_track(default_track_path())
-    specs = SensorSpecs()
+    specs = load_specs(args.sensors)
     if args.specs == "paper":
         specs = paper_specs()
     rows = []
@@ -116,7 +113,7 @@ def paper_specs():
     fields = {f.name for f in dataclasses.fields(SensorSpecs)}
     before = {"accel_bias_turn_on": np.sqrt(5 * 4e-6), "gyro_bias_turn_on": np.sqrt(5 * 1e-10),
               "ahrs_turn_error": 0.0, "baro_offset": 0.0, "baro_drift": 0.0, "tas_wind": 3.5,
-              "wind_time_constant": 0.0}
+              "wind_time_constant": 0.0, "gps_jammed": 25.0}
     return SensorSpecs(**{k: v for k, v in before.items() if k in fields})
 
 
