@@ -1,4 +1,6 @@
-"""Statistical honesty of the filters against truth on simulated races (docs/estimation.md, "Tuning from the sensor specs").
+"""Statistical honesty of the filters against truth on simulated races.
+
+docs/estimation.md, "Tuning from the sensor specs".
 
 For each seed: simulate the paper-like race (2 laps), build the problem with the given sensor specs,
 run Filter 1 / 3 and Smoother 1 / 3 without and with camera fixes, and print per variant:

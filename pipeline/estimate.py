@@ -32,9 +32,8 @@ import pandas as pd
 from estimation import model
 from pipeline.errors import RacepathError
 from pipeline.results import VARIANTS, Estimate, Innovations, Series, Variant
-from pipeline.sensors import SensorSpecs, white_equivalent
-
 from pipeline.scenario import G0  # standard gravity, the load factor's unit
+from pipeline.sensors import SensorSpecs, white_equivalent
 
 INIT_WINDOW = 2.0  # s of GPS/baro used to fit the initial position and velocity
 MIN_INIT_FIXES = 3

@@ -11,6 +11,7 @@ model 2 against 50-200 m jamming offsets, whose coverage there was 0.25-0.45).
 from __future__ import annotations
 
 import numpy as np
+import pandas as pd
 import pytest
 from scipy.stats import binom
 
@@ -45,8 +46,6 @@ def race_run():
     r = np.column_stack([-n[:, 1], n[:, 0]])
     cov = 0.3**2 * np.einsum("ki,kj->kij", n, n) + 1.0**2 * np.einsum("ki,kj->kij", r, r)
     fix = ne + np.einsum("kij,kj->ki", np.linalg.cholesky(cov), rng.normal(size=ne.shape))
-    import pandas as pd
-
     fixes = pd.DataFrame({"time": t, "north": fix[:, 0], "east": fix[:, 1], "cov_nn": cov[:, 0, 0],
                           "cov_ne": cov[:, 0, 1], "cov_ee": cov[:, 1, 1]})
     problem = estimate.build_problem(tel, fixes, SensorSpecs())
