@@ -37,13 +37,15 @@ key                    default      meaning and source
 ``baro_drift``         0.01 m/s     baro drift (weather, temperature), 1 sigma, over the flight
 ``wind_speed``         6.0 m/s      steady wind assumed for TAS: a race is flown in light wind
 ``wind_gust``          1.5 m/s      gusts, 1 sigma per horizontal axis
-``wind_time_constant`` 4.0 s        correlation time of the along-track wind seen by the pitot
-                                    (the time a race airplane takes to turn through ~90 deg)
+``wind_time_constant`` 0.0 s        correlation time of the along-track wind for its white
+                                    equivalent; 0 = white (measured: 4 s, the time to turn
+                                    ~90 deg, discards the TAS and lets the dead-reckoned speed
+                                    drift in jammed windows; docs/estimation.md)
 =====================  ===========  =====================================================
 
 ``tas_wind`` is not free: ``tas_wind_sigma()`` derives it from ``wind_speed`` and ``wind_gust``
 (rms along-track component of a steady wind over uniform headings, wind/sqrt 2, plus the gusts).
-Errors that are correlated in time (AHRS turn error, along-track wind) are given to the
+Errors that are correlated in time (AHRS turn error; the wind if ``wind_time_constant`` > 0) are given to the
 filter as their white-noise equivalent at the sensor's rate (``white_equivalent``): a
 first-order Gauss-Markov error of variance s^2 and correlation time tau has the low-frequency
 power of a white sequence of variance s^2 (2 tau f) at f samples per second; assimilating it
@@ -89,7 +91,7 @@ class SensorSpecs:
     baro_drift: float = 0.01  # m/s
     wind_speed: float = 6.0  # m/s
     wind_gust: float = 1.5  # m/s
-    wind_time_constant: float = 4.0  # s
+    wind_time_constant: float = 0.0  # s (0: white)
 
     def Q1(self) -> np.ndarray:
         """Input noise covariance per IMU sample (paper's Q1): diag(accel^2 I3, gyro^2 I3)."""
