@@ -100,6 +100,8 @@ def main(argv=None):
     specs = load_specs(args.sensors)
     if args.specs == "paper":
         specs = paper_specs()
+    elif specs.gps_jammed is None:
+        specs = dataclasses.replace(specs, gps_jammed=250.0)  # the jamming budget beyond the paper's x100
     rows = []
     for s in args.seeds:
         rows += run_seed(s, specs, args.laps, track, args.jobs)

@@ -130,7 +130,7 @@ def build_problem(tel, fixes: pd.DataFrame | None, specs: SensorSpecs) -> Proble
         camera = camera_stream(fixes["time"].to_numpy(float), fixes[["north", "east"]].to_numpy(float),
                                cov.reshape(-1, 2, 2))
     return Problem(t_u=t_u, u=u, streams=streams, camera=camera, x0=x0, Q1=specs.Q1(), P0=initial_covariance(specs),
-                   imm_gps_scale=(specs.gps_jammed / specs.gps) ** 2 if specs.gps > 0 else None)
+                   imm_gps_scale=(specs.gps_jammed / specs.gps) ** 2 if specs.gps_jammed else None)
 
 
 def _rate(t: np.ndarray) -> float:

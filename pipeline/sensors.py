@@ -17,9 +17,11 @@ key                    default      meaning and source
 ``tas_wind``           3.5 m/s      unmodelled along-track wind, added to the TAS R (eq. 9
                                     has no wind): rms of a 5 m/s wind over random headings
 ``gps``                2.5 m        GPS horizontal noise per axis, open sky (1 sigma)
-``gps_jammed``         250 m        GPS error budget (1 sigma per axis) when jammed/spoofed: the
-                                    IMM's model 2 (its GPS R factor = (gps_jammed / gps)^2, the
-                                    paper's x100 would be 25 m against 50-200 m jamming offsets)
+``gps_jammed``         None         GPS error budget (1 sigma per axis) when jammed/spoofed: the
+                                    IMM's model 2 (its GPS R factor = (gps_jammed / gps)^2). None
+                                    keeps the paper's x100 (25 m against 50-200 m jamming offsets)
+                                    for the Table 1 variants; 250 m is the recommended budget
+                                    beyond the paper (docs/estimation.md, "Tuning")
 ``accel_bias_turn_on`` 0.2 m/s^2    accelerometer turn-on bias (1 sigma, per axis): ~20 mg, the
                                     offset class of industrial MEMS accelerometers; the prior
                                     sigma of the accelerometer-bias states (P0)
@@ -64,10 +66,10 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-import yaml
 from scipy.signal import lfilter
 
 from pipeline.errors import RacepathError
+from pipeline.io import read_yaml
 
 
 @dataclass(frozen=True)
@@ -80,7 +82,7 @@ class SensorSpecs:
     tas: float = 1.0  # m/s
     tas_wind: float | None = None  # m/s; None: derived from wind_speed and wind_gust
     gps: float = 2.5  # m
-    gps_jammed: float = 250.0  # m, 1 sigma per axis under jamming (IMM model 2)
+    gps_jammed: float | None = None  # m, 1 sigma per axis under jamming (IMM model 2); None: the paper's x100
     accel_bias_turn_on: float = 0.2  # m/s^2, 1 sigma
     gyro_bias_turn_on: float = 0.0087  # rad/s, 1 sigma (0.5 deg/s)
     ahrs_turn_error: float = 5.0  # deg, 1 sigma at full load
@@ -138,12 +140,7 @@ def load_specs(path: str | Path | None) -> SensorSpecs:
     if path is None:
         return SensorSpecs()
     path = Path(path)
-    try:
-        data = yaml.safe_load(path.read_text())
-    except OSError as exc:
-        raise RacepathError(f"{path}: cannot read: {exc.strerror}") from None
-    except yaml.YAMLError as exc:
-        raise RacepathError(f"{path}: not valid YAML: {exc}") from None
+    data = read_yaml(path)
     if not isinstance(data, dict):
         raise RacepathError(f"{path}: expected a mapping of sensor noise levels")
     fields = {f.name for f in dataclasses.fields(SensorSpecs)}

@@ -24,6 +24,7 @@ from pipeline.sensors import SensorSpecs
 from pipeline.simulate import simulate_race
 from pipeline.telemetry import telemetry_from_frame
 
+GPS_JAMMED = 250.0  # m: the stated jamming budget beyond the paper's x100 (docs/estimation.md)
 TAU_GOOD = 2.0  # s, error decorrelation with 5 Hz GPS (a few GPS epochs + the AHRS/TAS time constants)
 TAU_JAM = 5.0  # s, dead-reckoning error decorrelation in a jammed window (the camera fixes are ~2-4 s apart)
 
@@ -48,7 +49,7 @@ def race_run():
     fix = ne + np.einsum("kij,kj->ki", np.linalg.cholesky(cov), rng.normal(size=ne.shape))
     fixes = pd.DataFrame({"time": t, "north": fix[:, 0], "east": fix[:, 1], "cov_nn": cov[:, 0, 0],
                           "cov_ne": cov[:, 0, 1], "cov_ee": cov[:, 1, 1]})
-    problem = estimate.build_problem(tel, fixes, SensorSpecs())
+    problem = estimate.build_problem(tel, fixes, SensorSpecs(gps_jammed=GPS_JAMMED))
     est = estimate.run_variants(problem, [VARIANT_BY_KEY["filter3_g"], VARIANT_BY_KEY["smoother3_g"]])
     return est, truth_from_race(race)
 
