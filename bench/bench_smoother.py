@@ -26,7 +26,6 @@ sys.path[:0] = [str(ROOT), str(ROOT / "tests")]
 
 from smoother_flight import make_flights  # noqa: E402
 
-from estimation import measurements as ms  # noqa: E402
 from estimation import model, run, smoother  # noqa: E402
 from estimation.two_filter import two_filter_combine  # noqa: E402
 
@@ -46,14 +45,7 @@ def main(argv=None) -> int:
     ap.add_argument("--repeat", type=int, default=3, help="best of N runs (default 3)")
     a = ap.parse_args(argv)
     f = make_flights([1], a.duration, camera_times=np.arange(1.0, a.duration, 1.0), camera_sigma=0.3)[0]
-    s, sg = f.sensors, f.sigmas
-    streams = [
-        ms.ahrs_stream(*s["ahrs"], sg["ahrs"]),
-        ms.tas_stream(*s["tas"], sg["tas"], wind_sigma=0.0),
-        ms.baro_stream(*s["baro"], sg["baro"]),
-        ms.gps_stream(*s["gps"], sg["gps"]),
-        ms.camera_stream(*s["camera"], np.eye(2) * sg["camera"] ** 2),
-    ]
+    streams = f.streams()
     args = (f.t, f.u, streams, f.x0, f.P0, f.Q1, f.Q2)
     rows = []
     for variant in run.VARIANTS:

@@ -21,6 +21,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial.transform import Rotation
 
+from estimation import measurements as ms
 from estimation import model
 
 
@@ -35,6 +36,19 @@ class Flight:
     Q2: np.ndarray  # (16, 16) additive noise per step
     sensors: dict  # name -> (times, values, noise) raw
     sigmas: dict
+
+    def streams(self, camera: bool = True) -> list:
+        """The flight's measurement streams, model-matched (no unmodelled wind on the TAS)."""
+        s, sg = self.sensors, self.sigmas
+        out = [
+            ms.ahrs_stream(*s["ahrs"], sg["ahrs"]),
+            ms.tas_stream(*s["tas"], sg["tas"], wind_sigma=0.0),
+            ms.baro_stream(*s["baro"], sg["baro"]),
+            ms.gps_stream(*s["gps"], sg["gps"]),
+        ]
+        if camera and "camera" in s:
+            out.append(ms.camera_stream(*s["camera"], np.eye(2) * sg["camera"] ** 2))
+        return out
 
 
 DT = 0.02  # 50 Hz IMU

@@ -15,7 +15,6 @@ import tracemalloc
 import pytest
 from smoother_flight import make_flights
 
-from estimation import measurements as ms
 from estimation import smoother
 
 STEPS_1H_100HZ = 3600 * 100
@@ -23,13 +22,7 @@ BUDGET = 2.0e9  # bytes
 
 
 def _peak_and_result(f, **kw):
-    s, sg = f.sensors, f.sigmas
-    streams = [
-        ms.ahrs_stream(*s["ahrs"], sg["ahrs"]),
-        ms.tas_stream(*s["tas"], sg["tas"], wind_sigma=0.0),
-        ms.baro_stream(*s["baro"], sg["baro"]),
-        ms.gps_stream(*s["gps"], sg["gps"]),
-    ]
+    streams = f.streams()
     gc.collect()  # garbage of earlier tests must not be freed (or allocated) inside the traced window
     tracemalloc.start()
     try:

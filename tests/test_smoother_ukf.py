@@ -13,7 +13,6 @@ import pytest
 from scipy.stats import binom, chi2, norm
 from smoother_flight import make_flights
 
-from estimation import measurements as ms
 from estimation import model, run, smoother
 from estimation.consistency import error_chart
 from estimation.two_filter import attitude_error_covariance, two_filter_combine
@@ -26,21 +25,8 @@ PHASE = 25  # first thinned sample at 0.5 s: halfway between camera fixes, not o
 ELLIPSE = chi2.ppf(0.99, 2)
 
 
-def _streams(f):
-    s, sg = f.sensors, f.sigmas
-    out = [
-        ms.ahrs_stream(*s["ahrs"], sg["ahrs"]),
-        ms.tas_stream(*s["tas"], sg["tas"], wind_sigma=0.0),
-        ms.baro_stream(*s["baro"], sg["baro"]),
-        ms.gps_stream(*s["gps"], sg["gps"]),
-    ]
-    if "camera" in s:
-        out.append(ms.camera_stream(*s["camera"], np.eye(2) * sg["camera"] ** 2))
-    return out
-
-
 def _args(f):
-    return f.t, f.u, _streams(f), f.x0, f.P0, f.Q1, f.Q2
+    return f.t, f.u, f.streams(), f.x0, f.P0, f.Q1, f.Q2
 
 
 @pytest.fixture(scope="module")
