@@ -63,6 +63,16 @@ def _measurement(model, z_k):
     return model.H[ok], model.R[np.ix_(ok, ok)], z_k[ok]
 
 
+def _kalman_update(x, P, H, R, zk):
+    """Kalman measurement update in Joseph form; no measurement (zk empty): unchanged."""
+    if not zk.size:
+        return x, P
+    S = H @ P @ H.T + R
+    K = np.linalg.solve(S, H @ P).T
+    I_KH = np.eye(x.size) - K @ H
+    return x + K @ (zk - H @ x), I_KH @ P @ I_KH.T + K @ R @ K.T
+
+
 def kalman_filter(model: LinearGaussianModel, z: np.ndarray, u=None):
     """Forward KF.  Returns (x_pred, P_pred, x_filt, P_filt), each over k = 0..N (pred_0 = prior)."""
     N1, n = z.shape[0], model.F.shape[0]
@@ -73,13 +83,7 @@ def kalman_filter(model: LinearGaussianModel, z: np.ndarray, u=None):
             x = model.F @ x + model.drift(u, k - 1)
             P = model.F @ P @ model.F.T + model.Q
         xp[k], Pp[k] = x, P
-        H, R, zk = _measurement(model, z[k])
-        if zk.size:
-            S = H @ P @ H.T + R
-            K = np.linalg.solve(S, H @ P).T
-            x = x + K @ (zk - H @ x)
-            I_KH = np.eye(n) - K @ H
-            P = I_KH @ P @ I_KH.T + K @ R @ K.T
+        x, P = _kalman_update(x, P, *_measurement(model, z[k]))
         xf[k], Pf[k] = x, P
     return xp, Pp, xf, Pf
 
@@ -138,13 +142,7 @@ def backward_kalman_filter(model: LinearGaussianModel, z: np.ndarray, x_end, P_e
             x = Finv @ (x - model.drift(u, k))
             P = Finv @ (P + model.Q) @ Finv.T
         xp[k], Pp[k] = x, P
-        H, R, zk = _measurement(model, z[k])
-        if zk.size:
-            S = H @ P @ H.T + R
-            K = np.linalg.solve(S, H @ P).T
-            x = x + K @ (zk - H @ x)
-            I_KH = np.eye(n) - K @ H
-            P = I_KH @ P @ I_KH.T + K @ R @ K.T
+        x, P = _kalman_update(x, P, *_measurement(model, z[k]))
         xf[k], Pf[k] = x, P
     return xp, Pp, xf, Pf
 
