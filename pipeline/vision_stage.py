@@ -13,6 +13,7 @@ from pathlib import Path
 import av
 import numpy as np
 
+from pipeline.camera_file import camera_for_video
 from pipeline.errors import RacepathError
 from pipeline.progress import Progress, stage
 from pipeline.results import Detections, VideoInfo
@@ -33,40 +34,6 @@ def check_video(path: Path) -> None:
     except av.error.FFmpegError as exc:
         raise RacepathError(f"{path}: not a readable video ({type(exc).__name__}: {exc})") from None
     raise RacepathError(f"{path}: the video has no decodable frame")
-
-
-def load_camera(video: Path, camera_file: str | Path | None = None):
-    """The calibration: ``camera_file`` (JSON/YAML), else the clip's sidecar ``.json`` ``camera``, else the default."""
-    import json
-
-    import yaml
-
-    from vision.camera import Camera
-
-    data = None
-    if camera_file is not None:
-        path = Path(camera_file)
-        try:
-            data = yaml.safe_load(path.read_text())
-        except (OSError, yaml.YAMLError) as exc:
-            raise RacepathError(f"{path}: cannot read the camera calibration ({exc})") from None
-        src = str(path)
-    else:
-        sidecar = Path(video).with_suffix(".json")
-        if sidecar.exists():
-            try:
-                data = json.loads(sidecar.read_text()).get("camera")
-            except (OSError, ValueError, AttributeError) as exc:
-                raise RacepathError(f"{sidecar}: not a readable clip sidecar ({exc})") from None
-            src = str(sidecar)
-    if data is None:
-        with av.open(str(video)) as container:
-            s = container.streams.video[0]
-            return Camera.default((s.codec_context.width, s.codec_context.height))
-    try:
-        return Camera.from_dict(data)
-    except (ValueError, TypeError) as exc:
-        raise RacepathError(f"{src}: {exc}") from None
 
 
 @contextlib.contextmanager
@@ -111,7 +78,7 @@ def run_vision(video: Path, track, tel, video_offset: float, camera_file=None, u
     from vision.decode import VideoError
     from vision.stage import run_vision as vision_run
 
-    camera = load_camera(video, camera_file)
+    camera = camera_for_video(video, camera_file)
     attitude, gps = telemetry_inputs(tel)
     if not use_attitude:
         attitude = None

@@ -2,13 +2,9 @@
 
 from __future__ import annotations
 
-from pathlib import Path
-
-import yaml
-
+from pipeline.camera_file import read_camera_file
 from pipeline.errors import RacepathError
 from pipeline.render_clip import print_progress, render_clip
-from vision.camera import Camera
 from vision.scene import Environment
 
 HELP = "Render the cockpit video of a simulated race (H.264 mp4 + clip.json sidecar + per-frame pylon truth)."
@@ -22,22 +18,6 @@ def parse_size(text: str) -> tuple[int, int]:
     if w < 16 or h < 16 or w % 2 or h % 2:
         raise RacepathError(f"--size {text}: width and height must be even and >= 16")
     return w, h
-
-
-def load_camera(path: str, size) -> Camera:
-    """A camera calibration file (YAML or JSON, docs/architecture.md 'Camera')."""
-    try:
-        data = yaml.safe_load(Path(path).read_text())
-    except OSError as exc:
-        raise RacepathError(f"{path}: cannot read: {exc.strerror}") from None
-    except yaml.YAMLError as exc:
-        raise RacepathError(f"{path}: not valid YAML/JSON: {exc}") from None
-    if isinstance(data, dict) and "camera" in data and "K" not in data:
-        data = data["camera"]  # a clip.json sidecar
-    try:
-        return Camera.from_dict(data)
-    except ValueError as exc:
-        raise RacepathError(f"{path}: {exc}") from None
 
 
 def add_arguments(parser):
@@ -66,7 +46,7 @@ def add_arguments(parser):
 
 def main(args) -> int:
     size = parse_size(args.size)
-    camera = load_camera(args.camera, size) if args.camera else None
+    camera = read_camera_file(args.camera) if args.camera else None
     result = render_clip(
         args.race,
         args.out,

@@ -15,9 +15,10 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from pipeline.camera_file import camera_for_video
 from pipeline.errors import RacepathError
 from pipeline.gates import Track, default_track_path, load_track
-from pipeline.io import read_yaml, write_table, write_text
+from pipeline.io import write_table, write_text
 
 HELP = "Detect pylons in a cockpit video, time each gate passage and write camera fixes."
 
@@ -75,38 +76,6 @@ def _sidecar(video: Path) -> dict:
     return data if isinstance(data, dict) else {}
 
 
-def _camera(args, sidecar, video):
-    from vision.camera import Camera
-    from vision.decode import VideoError, probe
-
-    data = None
-    if args.camera:
-        path = Path(args.camera)
-        data = read_yaml(path) if path.suffix in (".yaml", ".yml") else _read_json(path)
-        src = str(path)
-    elif "camera" in sidecar:
-        data, src = sidecar["camera"], str(video.with_suffix(".json"))
-    if data is not None:
-        try:
-            return Camera.from_dict(data)
-        except ValueError as exc:
-            raise RacepathError(f"{src}: {exc}") from None
-    try:
-        info = probe(video)
-    except VideoError:
-        return Camera.default()
-    return Camera.default((info.width, info.height))
-
-
-def _read_json(path: Path):
-    try:
-        return json.loads(path.read_text())
-    except OSError as exc:
-        raise RacepathError(f"{path}: cannot read: {exc.strerror}") from None
-    except json.JSONDecodeError as exc:
-        raise RacepathError(f"{path}: not valid JSON: {exc}") from None
-
-
 def fixes_frame(fixes) -> pd.DataFrame:
     """Camera fixes as the contract's table (an empty table keeps its columns and types)."""
     rows = [
@@ -149,7 +118,7 @@ def main(args) -> int:
     offset = args.video_offset if args.video_offset is not None else float(sidecar.get("video_offset", 0.0))
     report = {"video": str(video), "gates": str(args.gates), "telemetry": args.telemetry, "video_offset": offset}
     try:
-        camera = _camera(args, sidecar, video)
+        camera = camera_for_video(video, args.camera)
         result = run_vision(video, course, camera, offset, attitude, gps)
     except VideoError as exc:
         report.update(status="error", message=str(exc), fixes=0)
