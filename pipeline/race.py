@@ -6,10 +6,10 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import pandas as pd
-import yaml
 
 from pipeline.errors import RacepathError
 from pipeline.gates import Track, load_track
+from pipeline.io import read_yaml
 
 FILES = ("telemetry.parquet", "truth.parquet", "truth_highrate.parquet", "passages.csv", "meta.yaml", "gates.yaml")
 
@@ -44,10 +44,7 @@ def load_race(folder: str | Path) -> Race:
     for name in FILES:
         if not (folder / name).is_file():
             raise RacepathError(f"{folder}: not a race folder: missing {name}")
-    try:
-        meta = yaml.safe_load((folder / "meta.yaml").read_text())
-    except yaml.YAMLError as exc:
-        raise RacepathError(f"{folder / 'meta.yaml'}: not valid YAML: {exc}") from None
+    meta = read_yaml(folder / "meta.yaml")
     try:
         telemetry = pd.read_parquet(folder / "telemetry.parquet")
         truth = pd.read_parquet(folder / "truth.parquet")
