@@ -26,14 +26,14 @@ from scipy.stats import chi2
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))  # this checkout, not an installed one
 
-from pipeline import estimate
-from pipeline.evaluate import in_windows
-from pipeline.gates import default_track_path, load_track
-from pipeline.results import VARIANT_BY_KEY
-from pipeline.runner import truth_from_race
-from pipeline.sensors import SensorSpecs, load_specs
-from pipeline.simulate import simulate_race
-from pipeline.telemetry import telemetry_from_frame
+from pipeline.stages import estimate
+from pipeline.io.sensor_specs import SensorSpecs, load_specs
+from pipeline.io.telemetry import telemetry_from_frame
+from pipeline.io.track import default_track_path, load_track
+from pipeline.sim.race import simulate_race
+from pipeline.stages.evaluate import in_windows
+from pipeline.stages.job import truth_from_race
+from pipeline.stages.results import VARIANT_BY_KEY
 
 KEYS = ["filter1", "filter3", "smoother1", "smoother3", "filter1_g", "filter3_g", "smoother1_g", "smoother3_g"]
 SIG_ALONG, SIG_LAT = 0.3, 1.0  # m, the vision stage's typical camera-fix sigmas

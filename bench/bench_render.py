@@ -18,12 +18,12 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from pipeline.gates import load_track  # noqa: E402
-from pipeline.render_clip import load_truth_poses, pylons_of_track  # noqa: E402
+from pipeline.io.track import load_track  # noqa: E402
+from pipeline.sim.clip import load_truth_poses, pylons_of_track  # noqa: E402
+from pipeline.sim.cockpit.pose import interpolate_poses  # noqa: E402
+from pipeline.sim.cockpit.renderer import Renderer  # noqa: E402
+from pipeline.sim.cockpit.video import H264Writer  # noqa: E402
 from vision.camera import Camera  # noqa: E402
-from vision.pose import interpolate_poses  # noqa: E402
-from vision.render import Renderer  # noqa: E402
-from vision.video import H264Writer  # noqa: E402
 
 
 def main() -> int:

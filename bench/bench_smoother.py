@@ -24,10 +24,9 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path[:0] = [str(ROOT), str(ROOT / "tests")]
 
-from smoother_flight import make_flights  # noqa: E402
-
 from estimation import model, run, smoother  # noqa: E402
 from estimation.two_filter import two_filter_combine  # noqa: E402
+from tests.support.smoother_flight import make_flights  # noqa: E402
 
 
 def _best(fn, repeat):

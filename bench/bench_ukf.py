@@ -23,12 +23,12 @@ import numpy as np
 sys.path.insert(0, os.path.join(os.path.dirname(__file__), "..", "tests"))
 sys.path.insert(0, os.path.join(os.path.dirname(__file__), ".."))
 
-from est_flight import filter_setup, make_flight  # noqa: E402
 from filterpy.kalman import JulierSigmaPoints, UnscentedKalmanFilter  # noqa: E402
 
 from estimation import model  # noqa: E402
 from estimation.measurements import stack_measurements  # noqa: E402
 from estimation.steps import make_steps  # noqa: E402
+from tests.support.est_flight import filter_setup, make_flight  # noqa: E402
 
 
 def _median_us(fn, repeats):

@@ -30,7 +30,7 @@ from vision.stage import frame_observations, run_vision  # noqa: E402
 
 def render_default(folder: Path) -> Path:
     from pipeline import cli
-    from pipeline.render_clip import render_clip
+    from pipeline.sim.clip import render_clip
 
     race = folder / "race"
     assert cli.main(["simulate", "--out", str(race), "--seed", "1"]) == 0
@@ -55,8 +55,8 @@ def bench(video: Path, frames: int, threads: bool):
             if n >= frames:
                 break
         rows.append((name, n, time.perf_counter() - t0, time.process_time() - c0))
-    from pipeline.commands.vision import course_of_track
-    from pipeline.gates import default_track_path, load_track
+    from pipeline.cli.vision import course_of_track
+    from pipeline.io.track import default_track_path, load_track
 
     course = course_of_track(load_track(default_track_path()))
     t0, c0 = time.perf_counter(), time.process_time()

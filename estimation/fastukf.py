@@ -10,7 +10,7 @@ camera), ``KIND_BARO`` = -z_E (1)).  :func:`kind_of` maps the ``h`` of a stream 
 Why: a vectorised numpy step costs ~500 us here, almost all of it numpy call overhead on
 arrays of 44 x 16; compiled, a step costs ~20 us of CPU (plus ~10 us of Python dispatch).
 numba is an optional accelerator: ``available()`` is False without it and
-:mod:`estimation.run` then uses numpy (``FilterConfig.backend``).  The tests check that runs
+:mod:`estimation.filters` then uses numpy (``FilterConfig.backend``).  The tests check that runs
 of both paths agree to 1e-9.
 
 How: the forecast kernel holds the 44 augmented sigma points as a structure of arrays

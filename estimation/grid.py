@@ -1,4 +1,4 @@
-"""The time grid a filter run steps over (exact-time processing, see :mod:`estimation.run`)."""
+"""The time grid a filter run steps over (exact-time processing, see :mod:`estimation.filters`)."""
 
 from __future__ import annotations
 
@@ -18,7 +18,7 @@ def interp_inputs(t_u, u, t):
 
 @dataclass
 class TimeGrid:
-    """The grid a run steps over: union of input and measurement stamps (see :mod:`estimation.run`).
+    """The grid a run steps over: union of input and measurement stamps (see :mod:`estimation.filters`).
 
     ``time (K,)``, ``at_input (K,)``, ``row_items`` {row: [(stream index, sample index), ...]},
     ``u_grid (K, 6)`` inputs interpolated at every row, ``T_in (K-1,)`` length of the input

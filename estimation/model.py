@@ -18,7 +18,7 @@ from __future__ import annotations
 
 import numpy as np
 
-GRAVITY = 9.80665  # m/s^2, standard gravity
+from estimation.constants import GRAVITY
 
 N_STATE = 16
 N_INPUT = 6

@@ -2,7 +2,7 @@
 unscented RTS smoother (Särkkä 2008).  One entry point: :func:`smooth`.
 
 Two-filter smoother (``method="two_filter"``)
-    1. The forward filter (UKF, AUKF-CS or IMM: the engines of :mod:`estimation.run`, stepped
+    1. The forward filter (UKF, AUKF-CS or IMM: the engines of :mod:`estimation.filters`, stepped
        over run_filter's grid by :func:`_filter_pass`, which hands each row's covariance to a
        sink instead of storing everything; or a given :func:`estimation.run.run_filter` result).
     2. The *same* filter run backward in time on the time-reversed model (eq. 15-16):
@@ -41,7 +41,7 @@ Memory (1 h at 100 Hz = 360 000 grid points; float64 16 x 16 = 2 kB)
     position covariance, diagonal: 0.33 kB each) + innovations (preallocated per stream).
     ``tests/test_smoother_memory.py`` measures the peak: 3.9 kB per point, 1.4 GB per hour.
 
-Coupling to estimation.run
+Coupling to estimation.filters
     The passes step run_filter's own grid and engines (``build_grid``, ``TimeGrid.step``,
     ``TimeGrid.measurement``, ``make_engine``) and its input checks (``_check_inputs``);
     ``tests/test_smoother_ukf.py`` holds them equal to run_filter's, forward and backward,
@@ -55,8 +55,7 @@ from dataclasses import dataclass, fields
 import numpy as np
 
 from estimation import model
-from estimation.measurements import MeasurementStream
-from estimation.run import (
+from estimation.filters import (
     VARIANTS,
     FilterConfig,
     FilterResult,
@@ -66,6 +65,7 @@ from estimation.run import (
     build_grid,
     make_engine,
 )
+from estimation.measurements import MeasurementStream
 from estimation.steps import make_steps
 from estimation.two_filter import quaternion_tangent_inverse, two_filter_combine
 from estimation.urts import urts_pass

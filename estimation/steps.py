@@ -2,7 +2,7 @@
 
 :class:`NumpySteps` calls :mod:`estimation.ukf`; :class:`NumbaSteps` calls the kernels of
 :mod:`estimation.fastukf` (same maths, agreement to ~1e-12 is tested) and falls back to numpy
-for a measurement vector with a function outside eq. (9).  The run loop (:mod:`estimation.run`)
+for a measurement vector with a function outside eq. (9).  The run loop (:mod:`estimation.filters`)
 holds one of them; Q1 and Q2 are fixed, each step scales them by scalars (partial steps).
 
     forecast(x, P, u0, u1, dt, q1_scale, q2_scale) -> x, P

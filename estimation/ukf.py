@@ -1,6 +1,6 @@
 """Sigma-point Kalman filter steps of the paper: forecast (eq. 10) and data assimilation (eq. 11).
 
-Pure functions, arrays in and arrays out; the time loop lives in :mod:`estimation.run`.
+Pure functions, arrays in and arrays out; the time loop lives in :mod:`estimation.filters`.
 
 Sigma points
     The default is the cubature rule of Arasaratnam & Haykin (2009), as the paper
@@ -16,7 +16,7 @@ Input noise Q1
     dimensions from blockdiag(P, Q1), w1 is held constant over the step and passed
     to :func:`estimation.model.rk4_step`.  Q2 is added to the propagated covariance
     (additive form).  Both are used as given; the run loop scales them for partial
-    steps (see :mod:`estimation.run`).
+    steps (see :mod:`estimation.filters`).
 
 Square roots and positive definiteness
     :func:`robust_sqrt` returns the lower Cholesky factor; if Cholesky fails it

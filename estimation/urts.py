@@ -108,7 +108,7 @@ def urts_pass(x_f, P_f, u0, u1, dt, q1_scale, q2_scale, Q1, Q2, rule: SigmaRule 
     """Backward RTS recursion over forward filtered (x_f (K, 16), P_f (K, 16, 16)).
 
     The forward step k -> k+1 had inputs ``u0[k]``, ``u1[k]`` (K-1, 6), ``dt[k]`` and noise
-    scales ``q1_scale[k]``, ``q2_scale[k]`` (K-1,) of Q1 and Q2 (as :mod:`estimation.run`).
+    scales ``q1_scale[k]``, ``q2_scale[k]`` (K-1,) of Q1 and Q2 (as :mod:`estimation.filters`).
     The forecasts depend only on the forward estimates, so they are recomputed ``block``
     steps at a time in one vectorised call; only the cheap recursion is sequential.
     ``out_x``/``out_P`` receive the smoothed estimates (they may be ``x_f``/``P_f``: a block

@@ -1,6 +1,6 @@
 """The georeferenced course as vision sees it: plain arrays, no dependency on pipeline.
 
-``pipeline`` converts its Track (pipeline.gates) into a :class:`Course`; vision never
+``pipeline`` converts its Track (pipeline.io.track) into a :class:`Course`; vision never
 imports pipeline.  Positions are local NED north/east [m] about the track origin.
 """
 

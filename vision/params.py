@@ -95,7 +95,7 @@ class DetectorParams:
     side_clip_margin: float = 0.12  # fraction of the axis at each end where border contact is an end cut
     pylon_height: float = 25.0  # [m] default pylon height when the course gives none
     paint_from: float = 0.06  # painted (coloured) part of the pylon, fraction of its height: above the dark
-    paint_to: float = 0.92  #   anchoring skirt and below the white top (RBAR air gate look, vision.scene)
+    paint_to: float = 0.92  #   anchoring skirt and below the white top (RBAR air gate look, pipeline.sim.cockpit.scene)
 
 
 @dataclass(frozen=True)

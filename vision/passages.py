@@ -15,8 +15,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from vision.params import TimingParams
+from vision.pylon_tracks import GateTrack, PylonObs
 from vision.timing import FitRejected, PassageFit, fit_passage
-from vision.track import GateTrack, PylonObs
 
 
 @dataclass(frozen=True)

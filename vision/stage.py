@@ -19,8 +19,8 @@ from vision.detect import Detection, Planes, detect_blobs, planes_from_yuv, scor
 from vision.geometry import View, estimate_roll, pylon_bearings, rotation_from_euler
 from vision.params import DetectorParams, TimingParams, TrackerParams
 from vision.passages import PassageWindow, fit_window, is_passage, passage_window
+from vision.pylon_tracks import GateTrack, PylonObs, build_tracks, pair_tracks
 from vision.timing import PassageFit, lever_arm_correction
-from vision.track import GateTrack, PylonObs, build_tracks, pair_tracks
 
 
 @dataclass(frozen=True)

@@ -1,1 +1,0 @@
-"""Sub-commands of the racepath CLI, one module each (see pipeline/cli.py)."""

@@ -1,0 +1,165 @@
+"""Sensor specifications: the noise levels the filters assume (Q1 and R), like an instrument datasheet.
+
+The paper sets "the diagonals of Q1 and R from information provided by
+instrumentation".  These defaults are nominal datasheet-class figures for the
+sensors of a race airplane's data logger, not values fitted to any recording:
+
+=====================  ===========  =====================================================
+key                    default      meaning and source
+=====================  ===========  =====================================================
+``accel_noise``        0.10 m/s^2   accelerometer noise per 50 Hz sample, per axis: a MEMS
+                                    unit's white noise plus engine/propeller vibration
+``gyro_noise``         0.003 rad/s  gyro noise per 50 Hz sample, per axis (~0.17 deg/s)
+``ahrs_roll_pitch``    1.0 deg      AHRS dynamic accuracy of roll and pitch (1 sigma)
+``ahrs_yaw``           2.0 deg      AHRS dynamic accuracy of heading (1 sigma)
+``baro``               1.5 m        barometric altitude noise incl. slow drift (1 sigma)
+``tas``                1.0 m/s      pitot true airspeed noise (1 sigma)
+``tas_wind``           3.5 m/s      unmodelled along-track wind, added to the TAS R (eq. 9
+                                    has no wind): rms of a 5 m/s wind over random headings
+``gps``                2.5 m        GPS horizontal noise per axis, open sky (1 sigma)
+``gps_jammed``         None         GPS error budget (1 sigma per axis) when jammed/spoofed: the
+                                    IMM's model 2 (its GPS R factor = (gps_jammed / gps)^2). None
+                                    keeps the paper's x100 (25 m against 50-200 m jamming offsets)
+                                    for the Table 1 variants; 250 m is the recommended budget
+                                    beyond the paper (docs/estimation.md, "Tuning")
+``accel_bias_turn_on`` 0.2 m/s^2    accelerometer turn-on bias (1 sigma, per axis): ~20 mg, the
+                                    offset class of industrial MEMS accelerometers; the prior
+                                    sigma of the accelerometer-bias states (P0)
+``gyro_bias_turn_on``  0.0087 rad/s gyro turn-on bias (1 sigma, per axis): 0.5 deg/s, the
+                                    zero-rate-offset class of industrial MEMS gyros; P0 of the
+                                    gyro-bias states
+``ahrs_turn_error``    5.0 deg      AHRS error (1 sigma, every axis) in a sustained high-g turn:
+                                    its accelerometer-gravity correction mistakes the turn's
+                                    load for gravity
+``ahrs_turn_onset``    2.0 g        load factor above which that error builds up ...
+``ahrs_turn_full``     6.0 g        ... reaching ``ahrs_turn_error`` at this load factor
+``ahrs_time_constant`` 3.0 s        time constant of the AHRS error build-up / recovery (its
+                                    gravity-correction gain); also the error's correlation time
+``baro_offset``        2.0 m        baro zero-setting offset, static-port position error (1 sigma)
+``baro_drift``         0.01 m/s     baro drift (weather, temperature), 1 sigma, over the flight
+``wind_speed``         6.0 m/s      steady wind assumed for TAS: a race is flown in light wind
+``wind_gust``          1.5 m/s      gusts, 1 sigma per horizontal axis
+``wind_time_constant`` 0.0 s        correlation time of the along-track wind for its white
+                                    equivalent; 0 = white (measured: 4 s, the time to turn
+                                    ~90 deg, discards the TAS and lets the dead-reckoned speed
+                                    drift in jammed windows; docs/estimation.md)
+=====================  ===========  =====================================================
+
+``tas_wind`` is not free: ``tas_wind_sigma()`` derives it from ``wind_speed`` and ``wind_gust``
+(rms along-track component of a steady wind over uniform headings, wind/sqrt 2, plus the gusts).
+Errors that are correlated in time (AHRS turn error; the wind if ``wind_time_constant`` > 0) are given to the
+filter as their white-noise equivalent at the sensor's rate (``white_equivalent``): a
+first-order Gauss-Markov error of variance s^2 and correlation time tau has the low-frequency
+power of a white sequence of variance s^2 (2 tau f) at f samples per second; assimilating it
+with s^2 alone would count the same error 2 tau f times (docs/estimation.md, "Tuning from the
+sensor specs").
+
+A YAML file with any subset of these keys (angles in degrees) overrides them:
+``racepath run --sensors specs.yaml``.  Camera fixes carry their own covariance
+from the vision stage.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+from scipy.signal import lfilter
+
+from pipeline.errors import RacepathError
+from pipeline.io.strict_yaml import read_yaml
+
+
+@dataclass(frozen=True)
+class SensorSpecs:
+    accel_noise: float = 0.10  # m/s^2 per sample
+    gyro_noise: float = 0.003  # rad/s per sample
+    ahrs_roll_pitch: float = 1.0  # deg
+    ahrs_yaw: float = 2.0  # deg
+    baro: float = 1.5  # m
+    tas: float = 1.0  # m/s
+    tas_wind: float | None = None  # m/s; None: derived from wind_speed and wind_gust
+    gps: float = 2.5  # m
+    gps_jammed: float | None = None  # m, 1 sigma per axis under jamming (IMM model 2); None: the paper's x100
+    accel_bias_turn_on: float = 0.2  # m/s^2, 1 sigma
+    gyro_bias_turn_on: float = 0.0087  # rad/s, 1 sigma (0.5 deg/s)
+    ahrs_turn_error: float = 5.0  # deg, 1 sigma at full load
+    ahrs_turn_onset: float = 2.0  # g
+    ahrs_turn_full: float = 6.0  # g
+    ahrs_time_constant: float = 3.0  # s
+    baro_offset: float = 2.0  # m
+    baro_drift: float = 0.01  # m/s
+    wind_speed: float = 6.0  # m/s
+    wind_gust: float = 1.5  # m/s
+    wind_time_constant: float = 0.0  # s (0: white)
+
+    def Q1(self) -> np.ndarray:
+        """Input noise covariance per IMU sample (paper's Q1): diag(accel^2 I3, gyro^2 I3)."""
+        return np.diag(np.r_[np.full(3, self.accel_noise**2), np.full(3, self.gyro_noise**2)])
+
+    def tas_wind_sigma(self) -> float:
+        """Along-track wind sigma [m/s]: steady ``wind_speed`` over uniform headings (rms wind/sqrt 2) + gusts."""
+        if self.tas_wind is not None:
+            return float(self.tas_wind)
+        return float(np.hypot(self.wind_speed / np.sqrt(2.0), self.wind_gust))
+
+    def bias_P0(self) -> np.ndarray:
+        """Prior variances (6,) of the accelerometer and gyro bias states from the turn-on biases."""
+        return np.r_[np.full(3, self.accel_bias_turn_on**2), np.full(3, self.gyro_bias_turn_on**2)]
+
+    def baro_sigma(self, duration: float) -> float:
+        """Baro R budget [m]: white noise, offset and the drift over half the flight (rms of a linear drift)."""
+        return float(np.sqrt(self.baro**2 + self.baro_offset**2 + (self.baro_drift * duration / np.sqrt(3.0)) ** 2))
+
+    def ahrs_turn_sigma(self, t: np.ndarray, load: np.ndarray) -> np.ndarray:
+        """AHRS turn error sigma [rad] (n,) at stamps t from the measured load factor |A|/g (n,).
+
+        The load factor is passed through the AHRS's own first-order lag (``ahrs_time_constant``)
+        so the error builds up over a sustained turn and relaxes after it; the sigma grows
+        linearly from 0 at ``ahrs_turn_onset`` to ``ahrs_turn_error`` at ``ahrs_turn_full``.
+        """
+        t = np.asarray(t, dtype=float)
+        load = np.asarray(load, dtype=float)
+        if len(load) < 2:
+            return np.zeros(len(load))
+        a = float(np.exp(-np.median(np.diff(t)) / self.ahrs_time_constant))  # exact lag at the median step
+        lag = lfilter([1.0 - a], [1.0, -a], load, zi=[a * load[0]])[0]
+        span = max(self.ahrs_turn_full - self.ahrs_turn_onset, 1e-9)
+        return np.radians(self.ahrs_turn_error) * np.clip((lag - self.ahrs_turn_onset) / span, 0.0, 1.0)
+
+    def ahrs_cov(self) -> np.ndarray:
+        """Covariance (3, 3) of the AHRS [roll pitch yaw] in rad^2."""
+        s = np.radians([self.ahrs_roll_pitch, self.ahrs_roll_pitch, self.ahrs_yaw])
+        return np.diag(s**2)
+
+
+def load_specs(path: str | Path | None) -> SensorSpecs:
+    """The defaults, overridden by the keys of a YAML file; unknown keys and bad values are errors."""
+    if path is None:
+        return SensorSpecs()
+    path = Path(path)
+    data = read_yaml(path)
+    if not isinstance(data, dict):
+        raise RacepathError(f"{path}: expected a mapping of sensor noise levels")
+    fields = {f.name for f in dataclasses.fields(SensorSpecs)}
+    values = {}
+    for key, value in data.items():
+        if key not in fields:
+            raise RacepathError(f"{path}: unknown key '{key}' (allowed: {', '.join(sorted(fields))})")
+        if isinstance(value, bool) or not isinstance(value, (int, float)) or not np.isfinite(value) or value < 0:
+            raise RacepathError(f"{path}: key '{key}' must be a non-negative number, got {value!r}")
+        values[key] = float(value)
+    return SensorSpecs(**values)
+
+
+def white_equivalent(sigma, tau: float, rate: float):
+    """Per-sample sigma of white noise with the low-frequency power of a Gauss-Markov error (sigma, tau).
+
+    A first-order Gauss-Markov error of variance sigma^2 and correlation time tau, sampled at
+    ``rate`` Hz, has the spectral density 2 sigma^2 tau at low frequency, the density of a white
+    sequence of variance sigma^2 (2 tau rate); a filter that assimilates every sample must use
+    the latter, or it counts one error 2 tau rate times.  Never below sigma itself.
+    """
+    return np.asarray(sigma, dtype=float) * np.sqrt(max(2.0 * tau * rate, 1.0))

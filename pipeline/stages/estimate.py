@@ -1,0 +1,253 @@
+"""Glue from telemetry and camera fixes to the estimation API, and the twelve variants of Table 1.
+
+Stage: ``Telemetry`` (+ camera fixes) -> measurement streams, the initial state,
+Q1 and R from the sensor specifications (:mod:`pipeline.io.sensor_specs`) -> forward runs
+of Filters 1-3 (UKF, AUKF-CS, IMM), backward runs and the two-filter smoother for
+Smoothers 1-3, each without and with the camera fixes ("+ G").  Results are
+converted into :class:`pipeline.results.Estimate`.
+
+Initial state at the first instant where IMU, AHRS, baro and GPS all have data:
+attitude from the AHRS sample there; NED velocity from a straight-line fit of the
+GPS track (and the baro altitude) over the first ``INIT_WINDOW`` seconds, turned by
+the AHRS heading change over the window and rotated into body axes (TAS along body
+x when GPS has too few fixes); position from a quadratic fit of the GPS track and
+the baro line evaluated at the start.  Biases start at zero.  P0: the paper's 5 Q2 for the
+kinematic states, the turn-on biases of the sensor specs for the bias states
+(:func:`initial_covariance`; docs/estimation.md, "Tuning from the sensor specs").
+
+One forward run per filter serves both "Filter i" and "Smoother i"; the runs are
+independent, so they can go to a process pool (``jobs``).
+"""
+
+from __future__ import annotations
+
+import time as _time
+from collections.abc import Callable, Sequence
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import dataclass
+
+import numpy as np
+import pandas as pd
+
+from estimation import model
+from estimation.constants import GRAVITY as G0
+from pipeline.errors import RacepathError
+from pipeline.io.sensor_specs import SensorSpecs, white_equivalent
+from pipeline.stages.results import VARIANTS, Estimate, Innovations, Series, Variant
+
+INIT_WINDOW = 2.0  # s of GPS/baro used to fit the initial position and velocity
+MIN_INIT_FIXES = 3
+
+
+@dataclass
+class Problem:
+    """Everything a filter run needs, picklable (for a process pool)."""
+
+    t_u: np.ndarray
+    u: np.ndarray
+    streams: list  # MeasurementStream without camera
+    camera: object | None  # the camera MeasurementStream, or None
+    x0: np.ndarray
+    Q1: np.ndarray
+    P0: np.ndarray | None = None  # None: the paper's 5 Q2
+    imm_gps_scale: float | None = None  # IMM model 2's GPS R factor; None: the paper's 100
+
+
+def _fit_line(t, y, t0):
+    """Least-squares value and slope at t0 of y(t) (n,) or (n, m)."""
+    A = np.stack([np.ones_like(t), t - t0], axis=1)
+    coef, *_ = np.linalg.lstsq(A, y, rcond=None)
+    return coef[0], coef[1]
+
+
+def initial_state(tel, t0: float) -> np.ndarray:
+    """x_0|0 from the first samples (module docstring)."""
+    x0 = np.zeros(model.N_STATE)
+    ahrs_t, ahrs_v = tel.ahrs.time, tel.ahrs.values
+    k = min(int(np.searchsorted(ahrs_t, t0)), len(ahrs_t) - 1)
+    roll, pitch, yaw = ahrs_v[k]
+    e = model.euler_to_quaternion(roll, pitch, yaw)
+    x0[model.QUAT] = e
+    g = (tel.gps.time >= t0) & (tel.gps.time <= t0 + INIT_WINDOW) & np.all(np.isfinite(tel.gps.values), axis=1)
+    b = (tel.baro.time >= t0) & (tel.baro.time <= t0 + INIT_WINDOW) & np.isfinite(tel.baro.values[:, 0])
+    if b.sum() >= 2:
+        alt0, climb = _fit_line(tel.baro.time[b], tel.baro.values[b, 0], t0)
+    else:
+        alt0, climb = float(np.interp(t0, tel.baro.time, tel.baro.values[:, 0])), 0.0
+    R = model.rotation_body_to_ned(e)
+    if g.sum() >= MIN_INIT_FIXES:
+        tg = tel.gps.time[g]
+        ne0, v_ne = _fit_line(tg, tel.gps.values[g], t0)
+        if len(tg) >= 5:  # a quadratic removes the chord's offset from a curving path at t0
+            ne0 = np.polynomial.polynomial.polyfit(tg - t0, tel.gps.values[g], 2)[0]
+        # the fitted slope is the mean velocity over the window; turn it by the AHRS heading change
+        # from the window's mean time back to t0 (the airplane may be turning already)
+        yaw_mid = np.unwrap(ahrs_v[(ahrs_t >= t0) & (ahrs_t <= tg[-1]), 2])
+        dpsi = (yaw_mid[0] - yaw_mid.mean()) if len(yaw_mid) else 0.0
+        c, s = np.cos(dpsi), np.sin(dpsi)
+        v_ne = np.array([c * v_ne[0] - s * v_ne[1], s * v_ne[0] + c * v_ne[1]])
+        x0[model.VEL] = R.T @ np.array([v_ne[0], v_ne[1], -climb])
+    else:
+        first = int(np.argmax(np.all(np.isfinite(tel.gps.values), axis=1)))
+        ne0 = tel.gps.values[first]
+        tas = float(np.interp(t0, tel.tas.time, tel.tas.values[:, 0]))
+        x0[model.VEL] = [tas, 0.0, 0.0]
+    x0[model.POS] = [ne0[0], ne0[1], -alt0]
+    return x0
+
+
+def _finite_rows(series) -> np.ndarray:
+    return np.all(np.isfinite(series.values), axis=1)
+
+
+def build_problem(tel, fixes: pd.DataFrame | None, specs: SensorSpecs) -> Problem:
+    """Inputs, measurement streams and the initial state of a telemetry log (+ camera fixes)."""
+    from estimation.measurements import ahrs_stream, baro_stream, camera_stream, gps_stream, tas_stream
+
+    for name in ("imu", "ahrs", "baro", "tas", "gps"):
+        if len(getattr(tel, name)) < 2:
+            raise RacepathError(f"{tel.source}: sensor '{name}' has fewer than 2 samples; cannot estimate")
+    gps_ok = _finite_rows(tel.gps)
+    if not gps_ok.any():
+        raise RacepathError(f"{tel.source}: no GPS fix; the filters need at least one to start")
+    t0 = max(tel.imu.time[0], tel.ahrs.time[0], tel.baro.time[0], tel.gps.time[gps_ok][0])
+    imu_ok = _finite_rows(tel.imu) & (tel.imu.time >= t0)
+    t_u, u = tel.imu.time[imu_ok], tel.imu.values[imu_ok]
+    if len(t_u) < 2:
+        raise RacepathError(f"{tel.source}: no IMU samples after the first GPS fix at t = {t0:.3f} s")
+    x0 = initial_state(tel, t_u[0])
+    streams = [
+        ahrs_stream(tel.ahrs.time, tel.ahrs.values, ahrs_covariances(tel, t_u, u, specs)),
+        tas_stream(tel.tas.time, tel.tas.values[:, 0], specs.tas,
+                   wind_sigma=float(white_equivalent(specs.tas_wind_sigma(), specs.wind_time_constant,
+                                                     _rate(tel.tas.time)))),
+        baro_stream(tel.baro.time, tel.baro.values[:, 0], specs.baro_sigma(float(t_u[-1] - t_u[0]))),
+        gps_stream(tel.gps.time[gps_ok], tel.gps.values[gps_ok], specs.gps),
+    ]
+    camera = None
+    if fixes is not None and len(fixes):
+        cov = np.stack([fixes["cov_nn"], fixes["cov_ne"], fixes["cov_ne"], fixes["cov_ee"]], axis=1)
+        camera = camera_stream(fixes["time"].to_numpy(float), fixes[["north", "east"]].to_numpy(float),
+                               cov.reshape(-1, 2, 2))
+    return Problem(t_u=t_u, u=u, streams=streams, camera=camera, x0=x0, Q1=specs.Q1(), P0=initial_covariance(specs),
+                   imm_gps_scale=(specs.gps_jammed / specs.gps) ** 2 if specs.gps_jammed else None)
+
+
+def _rate(t: np.ndarray) -> float:
+    """Median sample rate [Hz] of a stream's stamps."""
+    return 1.0 / float(np.median(np.diff(t))) if len(t) > 1 else 1.0
+
+
+def initial_covariance(specs: SensorSpecs) -> np.ndarray:
+    """P_0|0: the paper's 5 Q2 for the kinematic states, the sensor's turn-on biases for the bias states."""
+    from estimation.filters import FilterConfig
+
+    P0 = FilterConfig().P0.copy()
+    b = np.r_[model.BIAS_ACC.start:model.BIAS_GYRO.stop]
+    P0[b, b] = specs.bias_P0()
+    return P0
+
+
+def ahrs_covariances(tel, t_u: np.ndarray, u: np.ndarray, specs: SensorSpecs) -> np.ndarray:
+    """AHRS R (n, 3, 3) [rad^2]: the specs' dynamic accuracy plus the high-g-turn error.
+
+    The turn error follows the measured load factor |A|/g (IMU, interpolated to the AHRS stamps)
+    through the AHRS's lag (:meth:`SensorSpecs.ahrs_turn_sigma`); being correlated over the lag's
+    time constant, it enters as its white-noise equivalent at the AHRS rate
+    (:func:`pipeline.sensors.white_equivalent`).
+    """
+    t = tel.ahrs.time
+    load = np.interp(t, t_u, np.linalg.norm(u[:, :3], axis=1)) / G0
+    turn = white_equivalent(specs.ahrs_turn_sigma(t, load), specs.ahrs_time_constant, _rate(t))
+    return specs.ahrs_cov()[None] + (turn**2)[:, None, None] * np.eye(3)
+
+
+# ---- runs ----------------------------------------------------------------------------------------------------
+
+
+def _streams(problem: Problem, camera: bool) -> list:
+    if camera and problem.camera is not None:
+        return [*problem.streams, problem.camera]
+    return list(problem.streams)
+
+
+def _config(problem: Problem):
+    from estimation.filters import FilterConfig
+
+    if problem.imm_gps_scale is None:
+        return FilterConfig()
+    return FilterConfig(imm_gps_scale=problem.imm_gps_scale)
+
+
+def _forward(problem: Problem, filter_name: str, camera: bool):
+    from estimation.filters import run_filter
+
+    return run_filter(problem.t_u, problem.u, _streams(problem, camera), problem.x0, problem.P0, Q1=problem.Q1,
+                      variant=filter_name, config=_config(problem))
+
+
+def _smoothed(problem: Problem, filter_name: str, camera: bool, forward):
+    """Two-filter smoother over the forward run (estimation.smoother)."""
+    from estimation import smoother
+
+    return smoother.smooth(filter_name, problem.t_u, problem.u, _streams(problem, camera), problem.x0,
+                           problem.P0, Q1=problem.Q1, forward=forward, config=_config(problem))
+
+
+def _job(args):
+    """One unit of work for the pool: a filter's forward run and, if wanted, its smoother."""
+    problem, filter_name, camera, want_smoother = args
+    t0 = _time.perf_counter()
+    fwd = _forward(problem, filter_name, camera)
+    t1 = _time.perf_counter()
+    smo = _smoothed(problem, filter_name, camera, fwd) if want_smoother else None
+    t2 = _time.perf_counter()
+    return fwd, smo, t1 - t0, t2 - t1
+
+
+def _to_estimate(variant: Variant, res, runtime: float) -> Estimate:
+    innovations = {}
+    for name, rec in (getattr(res, "innovations", None) or {}).items():
+        if len(rec.time):
+            innovations[name] = Innovations(rec.time, rec.nu, rec.S)
+    s_k = None
+    if getattr(res, "s_k", None) is not None and len(res.s_k):
+        s_k = Series(res.s_k_time, res.s_k)
+    prob = getattr(res, "model_prob", None)
+    return Estimate(variant=variant, time=np.asarray(res.time), x=np.asarray(res.x),
+                    P_pos=np.asarray(res.P)[:, model.POS, model.POS], innovations=innovations, s_k=s_k,
+                    model_prob=None if prob is None else np.asarray(prob), runtime_s=runtime)
+
+
+def run_variants(problem: Problem, variants: Sequence[Variant] = VARIANTS, jobs: int = 1,
+                 progress: Callable[[str], None] | None = None) -> dict[str, Estimate]:
+    """Run the requested variants; returns ``{variant.key: Estimate}`` in the order of ``variants``.
+
+    "+ G" variants need camera fixes: without any they raise RacepathError.
+    """
+    variants = list(variants)
+    if any(v.camera for v in variants) and problem.camera is None:
+        raise RacepathError("the '+ G' variants need camera fixes, and the vision stage found none")
+    work = {}
+    for v in variants:
+        key = (v.filter, v.camera)
+        work[key] = work.get(key, False) or v.smoothed
+    tasks = [(problem, f, cam, smo) for (f, cam), smo in work.items()]
+    results = {}
+    if jobs > 1 and len(tasks) > 1:
+        with ProcessPoolExecutor(max_workers=jobs) as pool:
+            futures = {pool.submit(_job, t): (t[1], t[2]) for t in tasks}
+            for fut, key in futures.items():
+                results[key] = fut.result()
+                if progress:
+                    progress(f"{key[0]}{' + G' if key[1] else ''}")
+    else:
+        for t in tasks:
+            results[(t[1], t[2])] = _job(t)
+            if progress:
+                progress(f"{t[1]}{' + G' if t[2] else ''}")
+    out = {}
+    for v in variants:
+        fwd, smo, t_f, t_s = results[(v.filter, v.camera)]
+        out[v.key] = _to_estimate(v, smo, t_f + t_s) if v.smoothed else _to_estimate(v, fwd, t_f)
+    return out

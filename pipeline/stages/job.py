@@ -1,0 +1,206 @@
+"""The end-to-end job shared by ``racepath run`` and ``racepath demo``, as a readable stage list.
+
+    vision -> estimate (each variant) -> evaluate -> record -> report
+
+Inputs are loaded and validated by the caller before anything is written.  Every
+output goes to a staging folder inside ``out`` first and is moved onto its final
+name (one ``os.replace`` per file) only when all stages succeeded: a failure
+leaves the previous run's files untouched and no partial file behind; a re-run
+into the same folder replaces the outputs.
+
+Run folder (docs/architecture.md): ``racepath.rrd``, ``table1.csv``, ``table1.md``,
+``accuracy.csv``, ``truth_errors.csv``, ``truth_summary.csv`` (simulated races),
+``report.md``, ``*.png``, ``fixes.csv``, ``estimates/<variant>.parquet``.
+"""
+
+from __future__ import annotations
+
+import os
+import shutil
+import tempfile
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from estimation.model import STATE_NAMES
+from pipeline.errors import RacepathError
+from pipeline.io.sensor_specs import SensorSpecs
+from pipeline.stages import estimate as estimate_stage
+from pipeline.stages import evaluate as evaluate_stage
+from pipeline.stages import report as report_stage
+from pipeline.stages.progress import Progress, stage
+from pipeline.stages.record import Recorder
+from pipeline.stages.results import VARIANTS, Detections, Estimate, Variant, VideoInfo
+
+
+@dataclass
+class Truth:
+    """Simulated truth for scoring: path, true passages, GPS stamps and unreliable windows."""
+
+    time: np.ndarray  # (n,)
+    ned: np.ndarray  # (n, 3)
+    passages: pd.DataFrame  # lap, gate_id, time, north, east, down
+    gps_time: np.ndarray
+    windows: list[tuple[float, float]]
+
+
+def truth_from_race(race) -> Truth:
+    """Truth of a simulated race folder (pipeline.race.Race or pipeline.simulate.SimulatedRace)."""
+    tr = race.truth
+    tel = race.telemetry
+    gps_time = tel.loc[np.isfinite(tel["gps_lat"]) & np.isfinite(tel["gps_lon"]), "time"].to_numpy(float)
+    windows = [(float(w["start"]), float(w["end"])) for w in
+               race.unreliable_gps]
+    passages = race.passages.copy()
+    passages["gate_id"] = passages["gate_id"].astype(str)
+    return Truth(time=tr["time"].to_numpy(float), ned=tr[["x_E", "y_E", "z_E"]].to_numpy(float),
+                 passages=passages, gps_time=gps_time, windows=windows)
+
+
+@dataclass
+class VisionOutput:
+    """What the vision stage hands on: the camera fixes and the evidence to record."""
+
+    fixes: pd.DataFrame  # the camera-fix contract (docs/architecture.md)
+    video: VideoInfo | None = None
+    detections: Detections | None = None
+    frame_times: np.ndarray | None = None  # telemetry time of each frame
+    stats: dict = field(default_factory=dict)
+
+
+@dataclass
+class RunResult:
+    out: Path
+    estimates: dict[str, Estimate]
+    evaluation: evaluate_stage.Evaluation
+    timings: dict[str, float]
+    files: list[Path]
+    rrd_rows: dict[str, int]
+
+
+def _estimate_frame(est: Estimate) -> pd.DataFrame:
+    frame = pd.DataFrame(est.x, columns=list(STATE_NAMES))
+    frame.insert(0, "time", est.time)
+    for i, a in enumerate("ned"):
+        for j, b in enumerate("ned"):
+            if j >= i:
+                frame[f"P_{a}{b}"] = est.P_pos[:, i, j]
+    if est.model_prob is not None:
+        frame["prob_model1"], frame["prob_model2"] = est.model_prob[:, 0], est.model_prob[:, 1]
+    return frame
+
+
+def gps_flags(estimates: dict[str, Estimate], gps_time: np.ndarray) -> np.ndarray | None:
+    """IMM's unreliable-GPS flag at the GPS stamps: P(model 2) > 0.5 of Filter 3 + G (else Filter 3)."""
+    for key in ("filter3_g", "filter3"):
+        est = estimates.get(key)
+        if est is not None and est.model_prob is not None:
+            return np.interp(gps_time, est.time, est.model_prob[:, 1]) > evaluate_stage.UNRELIABLE_THRESHOLD
+    return None
+
+
+def record_run(path: Path, run_id: str, track, tel, vision: VisionOutput, estimates: dict[str, Estimate],
+               truth: Truth | None) -> Recorder:
+    """Log every stage of the run to one .rrd."""
+    with Recorder(path, run_id=run_id, origin=track.origin) as rec:
+        rec.log_track(track)
+        rec.log_telemetry(tel)
+        down = -np.interp(tel.gps.time, tel.baro.time, tel.baro.values[:, 0])
+        rec.log_gps(tel.gps, down, gps_flags(estimates, tel.gps.time))
+        fx = vision.fixes
+        if len(fx):
+            fix_down = -np.interp(fx["time"], tel.baro.time, tel.baro.values[:, 0])
+            ned = np.column_stack([fx["north"], fx["east"], fix_down])
+            labels = [f"{g} lap {lap}" for g, lap in zip(fx["gate_id"], fx["lap"], strict=True)]
+            rec.log_fixes(fx["time"].to_numpy(float), ned, labels)
+            rec.log_passages(fx["time"].to_numpy(float),
+                             [f"passage {g} lap {lap} at t = {t:.3f} s" for g, lap, t in
+                              zip(fx["gate_id"], fx["lap"], fx["time"], strict=True)])
+        if truth is not None:
+            p = truth.passages
+            rec.log_truth(truth.time, truth.ned, p["time"].to_numpy(float),
+                          p[["north", "east", "down"]].to_numpy(float),
+                          [f"{g} lap {lap}" for g, lap in zip(p["gate_id"], p["lap"], strict=True)])
+        for est in estimates.values():
+            if truth is not None:
+                rec.log_estimate(est, truth.time[::5], truth.ned[::5])
+            else:
+                rec.log_estimate(est)
+        if vision.video is not None:
+            rec.log_video(vision.video)
+            if vision.detections is not None and vision.frame_times is not None:
+                rec.log_detections(vision.detections, vision.frame_times)
+    return rec
+
+
+def run_job(out: str | Path, track, tel, vision: VisionOutput, *, truth: Truth | None = None,
+            variants: Sequence[Variant] = VARIANTS, specs: SensorSpecs | None = None, jobs: int = 1,
+            timings: dict[str, float] | None = None, notes: Sequence[str] = ()) -> RunResult:
+    """Estimate, evaluate, record and report into ``out`` (see the module docstring)."""
+    out = Path(out)
+    timings = dict(timings or {})
+    specs = specs or SensorSpecs()
+    notes = list(notes)
+    variants = list(variants)
+    if not len(vision.fixes) and any(v.camera for v in variants):
+        kept = [v for v in variants if not v.camera]
+        if not kept:
+            raise RacepathError("the vision stage found no gate passage, so no '+ G' variant can run")
+        notes.append("the vision stage found no gate passage: the '+ G' variants were skipped")
+        stage("no camera fixes: skipping the '+ G' variants")
+        variants = kept
+    out.mkdir(parents=True, exist_ok=True)
+    staging = Path(tempfile.mkdtemp(prefix=".racepath-staging-", dir=out))
+    try:
+        t = time.perf_counter()
+        problem = estimate_stage.build_problem(tel, vision.fixes, specs)
+        n_tasks = len({(v.filter, v.camera) for v in variants})
+        stage(f"estimating {len(variants)} variants ({n_tasks} filter runs with their smoothers, {jobs} jobs)")
+        with Progress("filtering", n_tasks) as bar:
+            estimates = estimate_stage.run_variants(problem, variants, jobs=jobs,
+                                                    progress=lambda name: bar.update(note=name))
+        timings["estimate"] = time.perf_counter() - t
+
+        t = time.perf_counter()
+        passages = vision.fixes[["lap", "gate_id", "time"]] if len(vision.fixes) else pd.DataFrame(
+            {"lap": pd.Series(dtype=int), "gate_id": pd.Series(dtype=str), "time": pd.Series(dtype=float)})
+        evaluation = evaluate_stage.evaluate(estimates, track, passages, truth)
+        timings["evaluate"] = time.perf_counter() - t
+
+        t = time.perf_counter()
+        stage("recording racepath.rrd")
+        rec = record_run(staging / "racepath.rrd", out.resolve().name, track, tel, vision, estimates, truth)
+        timings["record"] = time.perf_counter() - t
+
+        t = time.perf_counter()
+        stage("writing tables, plots and report")
+        (staging / "estimates").mkdir()
+        for est in estimates.values():
+            _estimate_frame(est).to_parquet(staging / "estimates" / f"{est.variant.key}.parquet", index=False)
+        if len(vision.fixes):
+            vision.fixes.to_csv(staging / "fixes.csv", index=False, float_format="%.6f")
+        report_stage.write_tables(staging, evaluation, track)
+        timings["report"] = time.perf_counter() - t
+        report_stage.write_report(staging, evaluation, estimates, track, passages, truth, notes=notes,
+                                  timings=timings)
+        files = _publish(staging, out)
+    finally:
+        shutil.rmtree(staging, ignore_errors=True)
+    return RunResult(out=out, estimates=estimates, evaluation=evaluation, timings=timings, files=files,
+                     rrd_rows=dict(rec.rows))
+
+
+def _publish(staging: Path, out: Path) -> list[Path]:
+    """Move every staged file onto its final name, one atomic rename each."""
+    files = []
+    for src in sorted(staging.rglob("*")):
+        if src.is_file():
+            dst = out / src.relative_to(staging)
+            dst.parent.mkdir(parents=True, exist_ok=True)
+            os.replace(src, dst)
+            files.append(dst)
+    return files

@@ -1,0 +1,118 @@
+"""Result types passed between the end-to-end stages (estimate -> evaluate -> record -> report).
+
+Plain dataclasses of numpy arrays, independent of the estimation package's own
+result classes: :mod:`pipeline.stages.estimate` converts those into :class:`Estimate`,
+and the evaluator, the Rerun recorder and the report only read these.
+
+The twelve variants of the paper's Table 1 are listed in :data:`VARIANTS` in the
+table's row order.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class Variant:
+    key: str  # file/entity name, e.g. "smoother3_g"
+    label: str  # the paper's name, e.g. "Smoother 3 + G"
+    filter: str  # "ukf" (Filter 1), "aukf" (Filter 2), "imm" (Filter 3)
+    smoothed: bool  # two-filter smoother over the filter's forward and backward runs
+    camera: bool  # "+ G": camera gate fixes assimilated
+
+
+_FILTERS = (("ukf", 1), ("aukf", 2), ("imm", 3))
+VARIANTS: tuple[Variant, ...] = tuple(
+    Variant(
+        key=f"{'smoother' if smoothed else 'filter'}{number}{'_g' if camera else ''}",
+        label=f"{'Smoother' if smoothed else 'Filter'} {number}{' + G' if camera else ''}",
+        filter=name,
+        smoothed=smoothed,
+        camera=camera,
+    )
+    for camera in (False, True)
+    for name, number in _FILTERS
+    for smoothed in (False, True)
+)
+VARIANT_BY_KEY = {v.key: v for v in VARIANTS}
+
+
+@dataclass(frozen=True)
+class Series:
+    """A sampled signal: ``time (n,)`` [s] and ``values (n, m)``."""
+
+    time: np.ndarray
+    values: np.ndarray
+
+    def __post_init__(self):
+        t = np.asarray(self.time, dtype=float).reshape(-1)
+        v = np.asarray(self.values, dtype=float)
+        if v.ndim == 1:
+            v = v[:, None]
+        if v.shape[0] != t.shape[0]:
+            raise ValueError(f"Series: {t.shape[0]} times but {v.shape[0]} value rows")
+        object.__setattr__(self, "time", t)
+        object.__setattr__(self, "values", v)
+
+    def __len__(self) -> int:
+        return self.time.shape[0]
+
+
+@dataclass(frozen=True)
+class Innovations:
+    """Innovations nu_k = y_k - y_hat (eq. 12) of one measurement stream and their covariances P^yy."""
+
+    time: np.ndarray  # (n,)
+    nu: np.ndarray  # (n, m)
+    S: np.ndarray  # (n, m, m)
+
+
+@dataclass
+class Estimate:
+    """One variant's estimate on its time grid (DESIGN.md "Estimate")."""
+
+    variant: Variant
+    time: np.ndarray  # (K,) telemetry seconds
+    x: np.ndarray  # (K, 16) states, estimation.model.STATE_NAMES
+    P_pos: np.ndarray  # (K, 3, 3) position covariance [m^2]
+    innovations: dict[str, Innovations] = field(default_factory=dict)
+    s_k: Series | None = None  # AUKF-CS scale factor at GPS epochs (eq. 13)
+    model_prob: np.ndarray | None = None  # (K, 2) IMM model probabilities on ``time``
+    runtime_s: float = float("nan")
+
+    @property
+    def position(self) -> np.ndarray:
+        return self.x[:, 7:10]
+
+    def position_at(self, t) -> np.ndarray:
+        """Linearly interpolated NED position at the times ``t`` (..., 3)."""
+        t = np.asarray(t, dtype=float)
+        return np.stack([np.interp(t, self.time, self.x[:, 7 + i]) for i in range(3)], axis=-1)
+
+    def P_pos_at(self, t) -> np.ndarray:
+        """Position covariance at the times ``t``, linearly interpolated element-wise (..., 3, 3)."""
+        t = np.asarray(t, dtype=float)
+        flat = self.P_pos.reshape(-1, 9)
+        out = np.stack([np.interp(t, self.time, flat[:, i]) for i in range(9)], axis=-1)
+        return out.reshape(t.shape + (3, 3))
+
+
+@dataclass(frozen=True)
+class Detections:
+    """Pylon boxes found in the video, one row per box."""
+
+    frame: np.ndarray  # (n,) frame index of each box, non-decreasing
+    mins: np.ndarray  # (n, 2) pixel top-left
+    sizes: np.ndarray  # (n, 2) pixel width, height
+    labels: tuple[str, ...] = ()  # optional per box (e.g. pylon colour or gate id)
+    confidence: np.ndarray | None = None  # (n,)
+
+
+@dataclass(frozen=True)
+class VideoInfo:
+    path: str  # MP4 file
+    video_offset: float  # t_telemetry = t_pts - video_offset [s]
+    frame_pts: np.ndarray  # (F,) presentation times [s]

@@ -1,0 +1,64 @@
+"""Guards that the compiled kernels (estimation/fastukf.py) compute the numpy path's numbers."""
+
+import numpy as np
+import pytest
+
+from estimation import fastukf, ukf
+from estimation import measurements as ms
+from estimation.filters import FilterConfig, run_filter
+from tests.support.est_flight import filter_setup, make_flight
+
+pytestmark = pytest.mark.skipif(not fastukf.available(), reason="numba not installed")
+
+
+@pytest.fixture(scope="module")
+def short_flight():
+    f = make_flight(4.0, seed=11)
+    gps = f.gps.copy()
+    gps[f.t_gps > 2.5] += [15.0, 5.0]  # a jump, so that AUKF-CS scales and the IMM switches
+    fix = ms.camera_stream([1.5071], f.truth_fn(np.array([1.5071]))[:, 7:9] + 1.0, np.eye(2))  # off-tick
+    streams = f.streams(gps=False) + [ms.gps_stream(f.t_gps, gps, 2.0), fix]
+    return f, streams, filter_setup(f, seed=12)
+
+
+@pytest.mark.parametrize("variant", ["ukf", "aukf", "imm"])
+def test_numba_backend_equals_numpy_backend(short_flight, variant):
+    f, streams, (x0, P0, Q1, Q2) = short_flight
+    runs = [
+        run_filter(f.t_u, f.u, streams, x0, P0, Q1, Q2, variant=variant, config=FilterConfig(backend=b))
+        for b in ("numpy", "numba")
+    ]
+    np.testing.assert_allclose(runs[0].x, runs[1].x, atol=1e-9, rtol=0)
+    np.testing.assert_allclose(runs[0].P, runs[1].P, atol=1e-9, rtol=0)
+    for name in runs[0].innovations:
+        np.testing.assert_allclose(runs[0].innovations[name].nu, runs[1].innovations[name].nu, atol=1e-9)
+    if variant == "aukf":
+        np.testing.assert_allclose(runs[0].s_k, runs[1].s_k, rtol=1e-9)
+    if variant == "imm":
+        np.testing.assert_allclose(runs[0].model_prob, runs[1].model_prob, atol=1e-9)
+
+
+def test_compiled_forecast_with_unscented_rule_and_indefinite_covariance_falls_back():
+    f = make_flight(1.0)
+    x0, P0, Q1, Q2 = filter_setup(f)
+    rule = ukf.SigmaRule("unscented", alpha=0.5, beta=2.0, kappa=0.0)
+    a = fastukf.forecast(x0, P0, f.u[0], f.u[1], 0.02, Q1, Q2, rule)
+    b = ukf.forecast(x0, P0, f.u[0], f.u[1], 0.02, Q1, Q2, rule)
+    np.testing.assert_allclose(a[0], b[0], atol=1e-12)
+    np.testing.assert_allclose(a[1], b[1], atol=1e-12)
+    P_bad = P0.copy()
+    P_bad[0, 0] = -1e-12  # not positive definite: the kernel's Cholesky fails, the eigen fallback runs
+    a = fastukf.forecast(x0, P_bad, f.u[0], f.u[1], 0.02, Q1, Q2)
+    b = ukf.forecast(x0, P_bad, f.u[0], f.u[1], 0.02, Q1, Q2)
+    assert np.all(np.isfinite(a[1]))
+    np.testing.assert_allclose(a[1], b[1], atol=1e-12)
+
+
+def test_numba_backend_equals_numpy_backend_backward(short_flight):
+    f, streams, (x0, P0, Q1, Q2) = short_flight
+    runs = [
+        run_filter(f.t_u, f.u, streams, f.truth[-1], P0, Q1, Q2, backward=True, config=FilterConfig(backend=b))
+        for b in ("numpy", "numba")
+    ]
+    np.testing.assert_allclose(runs[0].x, runs[1].x, atol=1e-9, rtol=0)
+    np.testing.assert_allclose(runs[0].P, runs[1].P, atol=1e-9, rtol=0)

@@ -1,0 +1,90 @@
+"""racepath vision: outputs, bad input (not a video, truncated, damaged, no gates), empty not fabricated."""
+
+from __future__ import annotations
+
+import json
+import shutil
+
+import numpy as np
+import pandas as pd
+
+from pipeline import cli
+from pipeline.cli.vision import FIX_COLUMNS
+from tests.support.vision_race import FIXTURES, race  # noqa: F401  (session fixture)
+
+
+def _run(args, capsys):
+    rc = cli.main(["vision", *map(str, args)])
+    return rc, capsys.readouterr()
+
+
+def _empty_fixes(out):
+    csv = pd.read_csv(out / "fixes.csv")
+    pq = pd.read_parquet(out / "fixes.parquet")
+    return list(csv.columns) == list(FIX_COLUMNS) and len(csv) == 0 and len(pq) == 0
+
+
+def test_clip_with_telemetry_writes_the_same_fixes_as_csv_and_parquet(tmp_path, capsys, race):  # noqa: F811
+    out = tmp_path / "out"
+    rc, cap = _run(["--video", FIXTURES / "g1_g2.mp4", "--gates", FIXTURES / "race" / "gates.yaml",
+                    "--telemetry", race / "telemetry.csv", "--out", out], capsys)
+    assert rc == 0, cap.err
+    csv, pq = pd.read_csv(out / "fixes.csv"), pd.read_parquet(out / "fixes.parquet")
+    assert list(csv.columns) == list(FIX_COLUMNS)
+    assert list(csv.gate_id) == ["G1", "G2"] and list(csv.lap) == [1, 1]
+    assert np.allclose(csv.select_dtypes("number"), pq.select_dtypes("number"), rtol=1e-8)
+    assert np.all(np.isfinite(csv.select_dtypes("number")))
+    report = json.loads((out / "vision.json").read_text())
+    assert report["status"] == "ok" and report["frames_decoded"] == 181 and report["frames_failed"] == 0
+    assert report["video_offset"] == -3.0  # from the clip's sidecar
+
+
+def test_file_that_is_not_a_video_gives_one_clear_line_and_an_empty_set_of_fixes(tmp_path, capsys):
+    bad = tmp_path / "clip.mp4"
+    bad.write_text("time,ax,ay\n0,1,2\n" * 100)
+    out = tmp_path / "out"
+    rc, cap = _run(["--video", bad, "--out", out], capsys)
+    assert rc == 2
+    assert "clip.mp4: not a video" in cap.err and "empty set of fixes" in cap.err
+    assert len(cap.err.strip().splitlines()) == 1
+    assert _empty_fixes(out)
+    assert json.loads((out / "vision.json").read_text())["status"] == "error"
+
+
+def test_truncated_mp4_gives_a_clear_message_and_an_empty_set_of_fixes(tmp_path, capsys):
+    data = (FIXTURES / "g1_g2.mp4").read_bytes()
+    cut = tmp_path / "cut.mp4"
+    cut.write_bytes(data[: len(data) // 3])
+    out = tmp_path / "out"
+    rc, cap = _run(["--video", cut, "--gates", FIXTURES / "race" / "gates.yaml", "--out", out], capsys)
+    assert rc == 2 and "truncated MP4" in cap.err
+    assert _empty_fixes(out)
+
+
+def test_clip_without_gates_succeeds_with_an_empty_set_of_fixes(tmp_path, capsys):
+    out = tmp_path / "out"
+    rc, cap = _run(["--video", FIXTURES / "no_gate.mp4", "--gates", FIXTURES / "race" / "gates.yaml",
+                    "--out", out], capsys)
+    assert rc == 0
+    assert "no gate passage" in cap.out
+    assert _empty_fixes(out)
+
+
+def test_damaged_frames_are_skipped_and_counted_in_the_report(tmp_path, capsys):
+    src = FIXTURES / "no_gate.mp4"
+    data = bytearray(src.read_bytes())
+    start = data.find(b"mdat") + 8
+    rng = np.random.default_rng(2)
+    for frac in (0.25, 0.5, 0.75):
+        off = start + int(frac * (len(data) - start - 4000))
+        data[off : off + 400] = rng.integers(0, 256, 400, dtype=np.uint8).tobytes()
+    bad = tmp_path / "damaged.mp4"
+    bad.write_bytes(bytes(data))
+    shutil.copyfile(FIXTURES / "no_gate.json", tmp_path / "damaged.json")
+    out = tmp_path / "out"
+    rc, cap = _run(["--video", bad, "--gates", FIXTURES / "race" / "gates.yaml", "--out", out], capsys)
+    assert rc == 0, cap.err
+    report = json.loads((out / "vision.json").read_text())
+    assert report["frames_failed"] >= 1
+    assert report["frames_decoded"] + report["frames_failed"] <= report["frames_expected"] == 121
+    assert _empty_fixes(out)

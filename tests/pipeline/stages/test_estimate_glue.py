@@ -1,0 +1,61 @@
+"""Glue from telemetry to the estimation API: initial state, streams, and result conversion."""
+
+from __future__ import annotations
+
+from types import SimpleNamespace
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from estimation import model
+from pipeline.stages import estimate
+from pipeline.errors import RacepathError
+from pipeline.io.sensor_specs import SensorSpecs
+from pipeline.stages.results import VARIANT_BY_KEY, Series
+from tests.support.est_flight import SIG_GPS, make_flight
+
+
+@pytest.fixture(scope="module")
+def flight():
+    f = make_flight(duration=6.0, seed=3)
+    tel = SimpleNamespace(imu=Series(f.t_u, f.u), ahrs=Series(f.t_u, f.euler), tas=Series(f.t_u, f.tas),
+                          baro=Series(f.t_u, f.baro), gps=Series(f.t_gps, f.gps), source="flight")
+    return f, tel
+
+
+def test_initial_state_from_first_samples_is_within_sensor_noise_of_truth(flight):
+    f, tel = flight
+    x0 = estimate.initial_state(tel, f.t_u[0])
+    truth = f.truth[0]
+    # position: a quadratic fit of ~10 fixes of sigma 2 m at its end point has sigma ~ 1.7 sigma_gps
+    assert np.linalg.norm(x0[7:9] - truth[7:9]) < 4 * 1.7 * SIG_GPS
+    # velocity: a line fit's slope over 2 s of 2 m noise has sigma ~ 0.9 m/s per axis, plus the
+    # turn's chord error the heading correction leaves (the flight turns at ~0.2 rad/s)
+    ned_err = model.rotation_body_to_ned(truth[model.QUAT]) @ truth[model.VEL] - \
+        model.rotation_body_to_ned(x0[model.QUAT]) @ x0[model.VEL]
+    assert np.linalg.norm(ned_err[:2]) < 4.0
+    # attitude from the AHRS sample: within a few AHRS sigmas (0.5 deg)
+    dot = abs(float(x0[model.QUAT] @ truth[model.QUAT]))
+    assert 2 * np.degrees(np.arccos(min(dot, 1.0))) < 2.5
+
+
+def test_filter_and_smoother_results_convert_to_estimates_on_the_same_grid(flight):
+    f, tel = flight
+    fixes = pd.DataFrame({"time": [2.0, 4.0], "north": f.truth_fn([2.0, 4.0])[:, 7],
+                          "east": f.truth_fn([2.0, 4.0])[:, 8], "cov_nn": 1.0, "cov_ne": 0.0, "cov_ee": 1.0})
+    problem = estimate.build_problem(tel, fixes, SensorSpecs())
+    out = estimate.run_variants(problem, [VARIANT_BY_KEY["filter1_g"], VARIANT_BY_KEY["smoother1_g"]])
+    fil, smo = out["filter1_g"], out["smoother1_g"]
+    assert np.array_equal(fil.time, smo.time)
+    assert fil.P_pos.shape == (len(fil.time), 3, 3) and np.all(np.isfinite(smo.x))
+    assert "camera" in fil.innovations and len(fil.innovations["camera"].time) == 2
+    # the smoother uses all the data: no larger position variance than the filter anywhere
+    assert np.all(np.trace(smo.P_pos, axis1=1, axis2=2) <= np.trace(fil.P_pos, axis1=1, axis2=2) * (1 + 1e-9))
+
+
+def test_plus_g_variants_without_fixes_is_a_clear_error(flight):
+    _, tel = flight
+    problem = estimate.build_problem(tel, None, SensorSpecs())
+    with pytest.raises(RacepathError, match="camera fixes"):
+        estimate.run_variants(problem, [VARIANT_BY_KEY["filter1_g"]])

@@ -1,0 +1,56 @@
+"""The run folder is published all at once: a failing stage leaves the previous run untouched."""
+
+from __future__ import annotations
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from pipeline.stages import job as job_stage
+from pipeline.stages.results import VARIANT_BY_KEY
+from tests.support import synthetic
+
+FEW = [VARIANT_BY_KEY[k] for k in ("filter1", "filter3_g", "smoother3_g")]
+
+
+@pytest.fixture()
+def job(monkeypatch):
+    """run_job on synthetic results: the estimation stage is replaced by the synthetic estimates."""
+    rng = np.random.default_rng(2)
+    trk = synthetic.track()
+    t, ned, p = synthetic.truth_path(trk)
+    tel = synthetic.telemetry(t, ned, rng)
+    estimates = synthetic.fake_estimates(t, ned)
+    monkeypatch.setattr(job_stage.estimate_stage, "build_problem", lambda *a, **k: None)
+    monkeypatch.setattr(job_stage.estimate_stage, "run_variants",
+                        lambda problem, variants, jobs=1, progress=None: {v.key: estimates[v.key] for v in variants})
+    fixes = pd.DataFrame({"time": p.time, "gate_id": p.gate_id, "lap": p.lap, "north": p.ned[:, 0],
+                          "east": p.ned[:, 1], "cov_nn": 1.0, "cov_ne": 0.0, "cov_ee": 1.0})
+    return trk, tel, job_stage.VisionOutput(fixes=fixes)
+
+
+def test_run_publishes_every_output_and_leaves_no_staging(tmp_path, job):
+    trk, tel, vision = job
+    res = job_stage.run_job(tmp_path / "out", trk, tel, vision, variants=FEW)
+    names = {p.relative_to(tmp_path / "out").as_posix() for p in (tmp_path / "out").rglob("*") if p.is_file()}
+    assert {"racepath.rrd", "table1.csv", "table1.md", "report.md", "fixes.csv", "estimates/filter3_g.parquet",
+            "paths_filters.png", "model_probability.png"} <= names
+    assert {p.relative_to(tmp_path / "out").as_posix() for p in res.files} == names
+    assert not any(n.startswith(".") or "/." in n for n in names)
+
+
+def test_failing_stage_changes_nothing_in_the_run_folder(tmp_path, job, monkeypatch):
+    trk, tel, vision = job
+    out = tmp_path / "out"
+    job_stage.run_job(out, trk, tel, vision, variants=FEW)
+    before = {p: p.read_bytes() for p in out.rglob("*") if p.is_file()}
+
+    def broken(*args, **kwargs):
+        raise RuntimeError("plotting failed")
+
+    monkeypatch.setattr(job_stage.report_stage, "write_report", broken)
+    with pytest.raises(RuntimeError):
+        job_stage.run_job(out, trk, tel, vision, variants=FEW)
+    after = {p: p.read_bytes() for p in out.rglob("*") if p.is_file()}
+    assert after == before
+    assert [p.name for p in out.iterdir() if p.name.startswith(".")] == []
