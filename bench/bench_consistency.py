@@ -26,11 +26,11 @@ from scipy.stats import chi2
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))  # this checkout, not an installed one
 
-from pipeline.stages import estimate
 from pipeline.io.sensor_specs import SensorSpecs, load_specs
 from pipeline.io.telemetry import telemetry_from_frame
 from pipeline.io.track import default_track_path, load_track
 from pipeline.sim.race import simulate_race
+from pipeline.stages import estimate
 from pipeline.stages.evaluate import in_windows
 from pipeline.stages.job import truth_from_race
 from pipeline.stages.results import VARIANT_BY_KEY

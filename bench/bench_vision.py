@@ -55,7 +55,7 @@ def bench(video: Path, frames: int, threads: bool):
             if n >= frames:
                 break
         rows.append((name, n, time.perf_counter() - t0, time.process_time() - c0))
-    from pipeline.cli.vision import course_of_track
+    from pipeline.stages.vision import course_of_track
     from pipeline.io.track import default_track_path, load_track
 
     course = course_of_track(load_track(default_track_path()))

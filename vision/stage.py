@@ -259,9 +259,10 @@ def run_vision(
     params: VisionParams | None = None,
     keep_detections: bool = False,
     max_frames: int | None = None,
+    progress=None,
 ) -> VisionResult:
     """Camera fixes of a video (see the module docstring).  Raises vision.decode.VideoError for a file
-    that is not a readable video."""
+    that is not a readable video.  ``progress(n)`` (optional) is called once per decoded frame with n = 1."""
     params = params or VisionParams()
     stats = DecodeStats()
     colours = sorted(c for c in course.colours if c in params.detector.colours)
@@ -294,6 +295,8 @@ def run_vision(
         if keep_detections:
             detections[fr.index] = dets
         frames_obs.append(obs)
+        if progress is not None:
+            progress(1)
     times = np.array(sorted(frame_times.values()))
     fps = 1.0 / float(np.median(np.diff(times))) if times.size > 1 else 30.0
     if sized is None:

@@ -10,7 +10,6 @@ published atomically into DIR (pipeline.stages.job).
 from __future__ import annotations
 
 import dataclasses
-import json
 import os
 import time
 from pathlib import Path
@@ -60,18 +59,6 @@ def parse_variants(keys):
     return [v for v in VARIANTS if v in out]
 
 
-def video_offset(video: Path, given: float | None) -> float:
-    if given is not None:
-        return float(given)
-    sidecar = video.with_suffix(".json")
-    if sidecar.exists():
-        try:
-            return float(json.loads(sidecar.read_text())["video_offset"])
-        except (ValueError, KeyError, TypeError) as exc:
-            raise RacepathError(f"{sidecar}: no readable 'video_offset' ({exc})") from None
-    return 0.0
-
-
 def check_jobs(jobs: int) -> int:
     if jobs < 1:
         raise RacepathError(f"--jobs must be >= 1, got {jobs}")
@@ -79,6 +66,7 @@ def check_jobs(jobs: int) -> int:
 
 
 def main(args) -> int:
+    from pipeline.io.sidecar import video_offset_for
     from pipeline.io.telemetry import load_telemetry
     from pipeline.stages import job
     from pipeline.stages.record import spawn_viewer
@@ -96,7 +84,7 @@ def main(args) -> int:
         track = dataclasses.replace(track, laps=args.laps)
     tel = load_telemetry(args.telemetry, track, columns=args.columns)
     video = Path(args.video)
-    offset = video_offset(video, args.video_offset)
+    offset = video_offset_for(video, args.video_offset)
     check_video(video)
     truth = runner_truth(args.truth, track) if args.truth else None
     out = Path(args.out)
@@ -107,6 +95,8 @@ def main(args) -> int:
     t = time.perf_counter()
     stage(f"vision on {video.name}")
     vision = run_vision_stage(video, track, tel, offset)
+    for m in vision.messages:
+        stage(f"vision: {m}")
     timings["vision"] = time.perf_counter() - t
     result = job.run_job(out, track, tel, vision, truth=truth, variants=variants, specs=specs, jobs=jobs,
                             timings=timings, notes=[f"telemetry: {args.telemetry}", f"video: {video}",

@@ -2,8 +2,8 @@
 
 One reader for every command: a YAML or JSON file (YAML parses JSON too) holding the
 calibration of docs/architecture.md ("Camera"), or a clip sidecar whose ``camera`` key
-holds it.  Without a file, a clip's sidecar ``<clip>.json`` gives it, else the renderer's
-default camera at the video's size.
+holds it.  Without a file, the clip's sidecar (:mod:`pipeline.io.sidecar`) gives it, else the
+renderer's default camera at the video's size.
 """
 
 from __future__ import annotations
@@ -11,6 +11,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from pipeline.errors import RacepathError
+from pipeline.io.sidecar import read_sidecar
 from pipeline.io.strict_yaml import read_yaml
 from vision.camera import Camera
 from vision.decode import VideoError, probe
@@ -34,11 +35,9 @@ def camera_for_video(video: str | Path, camera_file: str | Path | None = None) -
     """``camera_file`` if given, else the clip's sidecar ``.json``, else the default at the video's size."""
     if camera_file is not None:
         return read_camera_file(camera_file)
-    sidecar = Path(video).with_suffix(".json")
-    if sidecar.is_file():
-        data = read_yaml(sidecar)
-        if isinstance(data, dict) and "camera" in data:
-            return _camera_from(data["camera"], str(sidecar))
+    side = read_sidecar(video)
+    if side is not None and side.camera is not None:
+        return _camera_from(side.camera, str(side.path))
     try:
         info = probe(video)
     except VideoError:

@@ -1,4 +1,4 @@
-"""The simulated race folder: its one writer and its one reader (format: docs/architecture.md, "Simulated race folder")."""
+"""The simulated race folder: its one writer and one reader (docs/architecture.md, "Simulated race folder")."""
 
 from __future__ import annotations
 

@@ -9,7 +9,6 @@ logger's first sample, are flown straight on from the first truth sample).
 
 from __future__ import annotations
 
-import json
 import math
 import sys
 import time
@@ -20,7 +19,8 @@ import numpy as np
 import pandas as pd
 
 from pipeline.errors import RacepathError
-from pipeline.io.atomic import atomic_path, write_table, write_text
+from pipeline.io.atomic import atomic_path, write_table
+from pipeline.io.sidecar import write_sidecar
 from pipeline.io.track import Track, load_track
 from pipeline.sim.cockpit.pose import MAX_EXTRAPOLATION, interpolate_poses
 from pipeline.sim.cockpit.renderer import TRUTH_COLUMNS, Renderer
@@ -158,7 +158,6 @@ def render_clip(
     renderer = Renderer(camera, pylons_of_track(track), env)
     rows = []
     began = last = time.perf_counter()
-    sidecar = out.with_suffix(".json")
     truth_path = out.with_name(out.stem + "_truth.csv")
     poses_path = out.with_name(out.stem + "_poses.csv")
     with atomic_path(out) as tmp:
@@ -208,7 +207,7 @@ def render_clip(
             "noise_dn": env.noise_dn,
         },
     }
-    write_text(sidecar, json.dumps(meta, indent=2) + "\n")
+    sidecar = write_sidecar(out, meta)
     return ClipResult(out, sidecar, truth_path, poses_path, len(times), seconds, offset)
 
 

@@ -9,15 +9,17 @@ into a temporary folder.  Each clip is 640x360 at 30 fps, a few seconds of that 
 from __future__ import annotations
 
 import argparse
-import json
 import shutil
 import sys
 import tempfile
 from pathlib import Path
 
 from pipeline.errors import RacepathError
-from pipeline.io.atomic import write_text
+from pipeline.io.race_folder import write_race
+from pipeline.io.sidecar import read_sidecar, write_sidecar
+from pipeline.io.track import default_track_path, load_track
 from pipeline.sim.clip import render_clip
+from pipeline.sim.race import simulate_race
 
 SEED = 1
 SIZE = (640, 360)
@@ -33,11 +35,8 @@ RACE_FILES = ("gates.yaml", "passages.csv", "meta.yaml")
 
 
 def simulate(folder: Path) -> Path:
-    from pipeline.cli import main as cli
-
-    if cli(["simulate", "--out", str(folder), "--seed", str(SEED)]) != 0:
-        raise RacepathError("racepath simulate failed")
-    return folder
+    track = load_track(default_track_path())
+    return write_race(simulate_race(track, seed=SEED), folder)
 
 
 def make(race: Path, out: Path) -> None:
@@ -47,10 +46,10 @@ def make(race: Path, out: Path) -> None:
         shutil.copyfile(race / name, out / "race" / name)
     for name, (start, end, what) in CLIPS.items():
         result = render_clip(race, out / f"{name}.mp4", size=SIZE, fps=FPS, start=start, end=end)
-        meta = json.loads(result.sidecar.read_text())
+        meta = dict(read_sidecar(result.video).data)
         meta["race"] = "race"  # the copy beside the clips (gates.yaml, passages.csv, meta.yaml)
         meta["shows"] = what
-        write_text(result.sidecar, json.dumps(meta, indent=2) + "\n")
+        write_sidecar(result.video, meta)
         size = result.video.stat().st_size / 1e6
         print(f"{name:15s} {result.frames:4d} frames  {size:5.2f} MB  {result.fps_rendered:5.1f} frames/s  {what}")
 

@@ -78,6 +78,8 @@ def run_demo(out: Path, track, *, laps=None, size=(640, 360), fps=30.0, seed=1, 
     t = time.perf_counter()
     stage(f"vision on {clip.name}")
     vision = run_vision_stage(clip, flown, tel, DEMO_VIDEO_OFFSET)
+    for m in vision.messages:
+        stage(f"vision: {m}")
     timings["vision"] = time.perf_counter() - t
 
     notes = [f"simulated race: seed {seed}, {race.meta['laps']} laps, {race.meta['duration']:.1f} s, "

@@ -33,7 +33,7 @@ from estimation import model
 from estimation.constants import GRAVITY as G0
 from pipeline.errors import RacepathError
 from pipeline.io.sensor_specs import SensorSpecs, white_equivalent
-from pipeline.stages.results import VARIANTS, Estimate, Innovations, Series, Variant
+from pipeline.stages.results import VARIANTS, Estimate, Innovations, Signal, Variant
 
 INIT_WINDOW = 2.0  # s of GPS/baro used to fit the initial position and velocity
 MIN_INIT_FIXES = 3
@@ -212,7 +212,7 @@ def _to_estimate(variant: Variant, res, runtime: float) -> Estimate:
             innovations[name] = Innovations(rec.time, rec.nu, rec.S)
     s_k = None
     if getattr(res, "s_k", None) is not None and len(res.s_k):
-        s_k = Series(res.s_k_time, res.s_k)
+        s_k = Signal(res.s_k_time, res.s_k)
     prob = getattr(res, "model_prob", None)
     return Estimate(variant=variant, time=np.asarray(res.time), x=np.asarray(res.x),
                     P_pos=np.asarray(res.P)[:, model.POS, model.POS], innovations=innovations, s_k=s_k,

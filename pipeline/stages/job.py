@@ -20,21 +20,22 @@ import shutil
 import tempfile
 import time
 from collections.abc import Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
 
-from estimation.model import STATE_NAMES
 from pipeline.errors import RacepathError
+from pipeline.io.estimates import write_estimate
+from pipeline.io.fixes import write_fixes
 from pipeline.io.sensor_specs import SensorSpecs
 from pipeline.stages import estimate as estimate_stage
 from pipeline.stages import evaluate as evaluate_stage
 from pipeline.stages import report as report_stage
 from pipeline.stages.progress import Progress, stage
 from pipeline.stages.record import Recorder
-from pipeline.stages.results import VARIANTS, Detections, Estimate, Variant, VideoInfo
+from pipeline.stages.results import VARIANTS, Estimate, Variant, VisionOutput
 
 
 @dataclass
@@ -62,17 +63,6 @@ def truth_from_race(race) -> Truth:
 
 
 @dataclass
-class VisionOutput:
-    """What the vision stage hands on: the camera fixes and the evidence to record."""
-
-    fixes: pd.DataFrame  # the camera-fix contract (docs/architecture.md)
-    video: VideoInfo | None = None
-    detections: Detections | None = None
-    frame_times: np.ndarray | None = None  # telemetry time of each frame
-    stats: dict = field(default_factory=dict)
-
-
-@dataclass
 class RunResult:
     out: Path
     estimates: dict[str, Estimate]
@@ -80,18 +70,6 @@ class RunResult:
     timings: dict[str, float]
     files: list[Path]
     rrd_rows: dict[str, int]
-
-
-def _estimate_frame(est: Estimate) -> pd.DataFrame:
-    frame = pd.DataFrame(est.x, columns=list(STATE_NAMES))
-    frame.insert(0, "time", est.time)
-    for i, a in enumerate("ned"):
-        for j, b in enumerate("ned"):
-            if j >= i:
-                frame[f"P_{a}{b}"] = est.P_pos[:, i, j]
-    if est.model_prob is not None:
-        frame["prob_model1"], frame["prob_model2"] = est.model_prob[:, 0], est.model_prob[:, 1]
-    return frame
 
 
 def gps_flags(estimates: dict[str, Estimate], gps_time: np.ndarray) -> np.ndarray | None:
@@ -180,9 +158,9 @@ def run_job(out: str | Path, track, tel, vision: VisionOutput, *, truth: Truth |
         stage("writing tables, plots and report")
         (staging / "estimates").mkdir()
         for est in estimates.values():
-            _estimate_frame(est).to_parquet(staging / "estimates" / f"{est.variant.key}.parquet", index=False)
+            write_estimate(staging / "estimates", est)
         if len(vision.fixes):
-            vision.fixes.to_csv(staging / "fixes.csv", index=False, float_format="%.6f")
+            write_fixes(staging, vision.fixes)
         report_stage.write_tables(staging, evaluation, track)
         timings["report"] = time.perf_counter() - t
         report_stage.write_report(staging, evaluation, estimates, track, passages, truth, notes=notes,

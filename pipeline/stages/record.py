@@ -41,8 +41,9 @@ import rerun as rr
 import rerun.blueprint as rrb
 
 from pipeline.io.atomic import UMASK
+from pipeline.io.telemetry import Series
 from pipeline.stages.ellipses import horizontal_ellipses
-from pipeline.stages.results import Detections, Estimate, Series, VideoInfo
+from pipeline.stages.results import Detections, Estimate, VideoInfo
 
 COLOURS = {"blue": (40, 90, 230), "red": (220, 40, 40), "yellow": (240, 200, 30), "green": (40, 180, 60)}
 GPS_OK = (60, 180, 75)

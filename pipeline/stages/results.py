@@ -13,6 +13,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
+import pandas as pd
 
 
 @dataclass(frozen=True)
@@ -41,7 +42,7 @@ VARIANT_BY_KEY = {v.key: v for v in VARIANTS}
 
 
 @dataclass(frozen=True)
-class Series:
+class Signal:
     """A sampled signal: ``time (n,)`` [s] and ``values (n, m)``."""
 
     time: np.ndarray
@@ -53,7 +54,7 @@ class Series:
         if v.ndim == 1:
             v = v[:, None]
         if v.shape[0] != t.shape[0]:
-            raise ValueError(f"Series: {t.shape[0]} times but {v.shape[0]} value rows")
+            raise ValueError(f"Signal: {t.shape[0]} times but {v.shape[0]} value rows")
         object.__setattr__(self, "time", t)
         object.__setattr__(self, "values", v)
 
@@ -79,7 +80,7 @@ class Estimate:
     x: np.ndarray  # (K, 16) states, estimation.model.STATE_NAMES
     P_pos: np.ndarray  # (K, 3, 3) position covariance [m^2]
     innovations: dict[str, Innovations] = field(default_factory=dict)
-    s_k: Series | None = None  # AUKF-CS scale factor at GPS epochs (eq. 13)
+    s_k: Signal | None = None  # AUKF-CS scale factor at GPS epochs (eq. 13)
     model_prob: np.ndarray | None = None  # (K, 2) IMM model probabilities on ``time``
     runtime_s: float = float("nan")
 
@@ -116,3 +117,15 @@ class VideoInfo:
     path: str  # MP4 file
     video_offset: float  # t_telemetry = t_pts - video_offset [s]
     frame_pts: np.ndarray  # (F,) presentation times [s]
+
+
+@dataclass
+class VisionOutput:
+    """What the vision stage hands on: the camera fixes and the evidence to record."""
+
+    fixes: pd.DataFrame  # the camera-fix contract (docs/architecture.md)
+    video: VideoInfo | None = None
+    detections: Detections | None = None
+    frame_times: np.ndarray | None = None  # telemetry time of each frame
+    stats: dict = field(default_factory=dict)
+    messages: list[str] = field(default_factory=list)

@@ -1,13 +1,13 @@
-"""The vision stage as the end-to-end job calls it: video -> detections, passages, camera fixes.
+"""The vision stage: video -> detections, passages and camera fixes, for every command.
 
-A thin adapter over the ``vision`` package (which never imports pipeline): the
-Track becomes a ``vision.course.Course``, the telemetry gives the attitude and
-position priors, and the result comes back as a :class:`pipeline.runner.VisionOutput`.
+A thin adapter over the ``vision`` package (which never imports pipeline): the Track
+becomes a ``vision.course.Course``, the telemetry (optional) gives the attitude and
+position priors, and the result comes back as a :class:`pipeline.stages.results.VisionOutput`.
+``racepath vision``, ``racepath run`` and ``racepath demo`` all call :func:`run_vision_stage`.
 """
 
 from __future__ import annotations
 
-import contextlib
 from pathlib import Path
 
 import av
@@ -15,8 +15,23 @@ import numpy as np
 
 from pipeline.errors import RacepathError
 from pipeline.io.camera_file import camera_for_video
-from pipeline.stages.progress import Progress, stage
-from pipeline.stages.results import Detections, VideoInfo
+from pipeline.io.fixes import fixes_frame
+from pipeline.io.track import Track
+from pipeline.stages.progress import Progress
+from pipeline.stages.results import Detections, VideoInfo, VisionOutput
+from vision.course import Course, make_gate
+from vision.decode import VideoError, probe
+from vision.stage import Attitude, Positions, run_vision
+
+# The vision stage takes the AHRS attitude as a prior (pylons near-vertical after removing the roll) and
+# GPS north/east as association hints.  Measured on the demo race (seed 1, 2 laps, 640x360) with the
+# current vision/: with the attitude 18 of 18 passages, timing within 2 ms of the truth; without it 16 of 18
+# (RMS 24 ms, colour order only; the switch stays for such comparisons).
+USE_ATTITUDE = True
+
+
+class VideoUnreadable(RacepathError):
+    """The video file cannot be decoded (the vision command still writes an empty set of fixes)."""
 
 
 def check_video(path: Path) -> None:
@@ -36,60 +51,33 @@ def check_video(path: Path) -> None:
     raise RacepathError(f"{path}: the video has no decodable frame")
 
 
-@contextlib.contextmanager
-def _frame_progress(video: Path):
-    """Progress bar over the decoded frames (wraps vision.stage's frame iterator for the call)."""
-    import vision.stage as vstage
+def course_of_track(track: Track) -> Course:
+    """pipeline Track -> vision Course (plain arrays; vision never imports pipeline)."""
+    gates = {
+        gid: make_gate(gid, g.colour, g.pylons[:, :2], g.height, track.normal(gid), g.maneuver_after)
+        for gid, g in track.gates.items()
+    }
+    return Course(gates, tuple(track.sequence()))
 
-    with av.open(str(video)) as container:
-        s = container.streams.video[0]
-        total = int(s.frames or 0)
-        if not total and s.duration and s.average_rate:
-            total = int(float(s.duration * s.time_base) * float(s.average_rate))
-    original = vstage.iter_frames
-    bar = Progress("video", total)
 
-    def counted(*args, **kwargs):
-        for frame in original(*args, **kwargs):
-            bar.update()
-            yield frame
+def telemetry_inputs(tel) -> tuple[Attitude | None, Positions | None]:
+    """pipeline Telemetry -> vision Attitude (AHRS) and Positions (GPS north/east)."""
+    a = tel.ahrs
+    attitude = Attitude(a.time, a.column("roll"), a.column("pitch"), a.column("yaw")) if len(a) > 1 else None
+    g = tel.gps
+    gps = Positions(g.time, g.values[:, 0], g.values[:, 1]) if len(g) > 0 else None
+    return attitude, gps
 
-    vstage.iter_frames = counted
+
+def _frame_total(video: Path) -> int:
     try:
-        yield
-    finally:
-        vstage.iter_frames = original
-        bar.close()
+        info = probe(video)
+    except VideoError:
+        return 0
+    return info.frames or int(info.duration * info.fps)
 
 
-# The vision stage takes the AHRS attitude as a prior (pylons near-vertical after removing the roll) and
-# GPS north/east as association hints.  Measured on the demo race (seed 1, 2 laps, 640x360) with the
-# current vision/: with the attitude 18 of 18 passages, timing within 2 ms of the truth; without it 16 of 18
-# (RMS 24 ms, colour order only; the switch stays for such comparisons).
-USE_ATTITUDE = True
-
-
-def run_vision_stage(video: Path, track, tel, video_offset: float, camera_file=None, use_attitude: bool = USE_ATTITUDE):
-    """Detections, passages and camera fixes of ``video``, with GPS (and optionally the AHRS attitude) as priors.
-
-    Fixes with a non-finite value are dropped (and counted in ``stats['fixes_dropped']``)."""
-    from pipeline.cli.vision import course_of_track, fixes_frame, telemetry_inputs
-    from pipeline.stages.job import VisionOutput
-    from vision.decode import VideoError
-    from vision.stage import run_vision as vision_run
-
-    camera = camera_for_video(video, camera_file)
-    attitude, gps = telemetry_inputs(tel)
-    if not use_attitude:
-        attitude = None
-    try:
-        with _frame_progress(video):
-            res = vision_run(video, course_of_track(track), camera, video_offset, attitude=attitude, gps=gps,
-                             keep_detections=True)
-    except VideoError as exc:
-        raise RacepathError(str(exc)) from None
-    for m in res.messages:
-        stage(f"vision: {m}")
+def _detections_table(res) -> tuple[Detections, np.ndarray]:
     frames = np.array(sorted(res.frame_times))
     frame_times = np.array([res.frame_times[k] for k in frames])
     det_frame, mins, sizes, labels, conf = [], [], [], [], []
@@ -104,13 +92,35 @@ def run_vision_stage(video: Path, track, tel, video_offset: float, camera_file=N
             conf.append(d.confidence)
     detections = Detections(np.asarray(det_frame, int), np.asarray(mins, float).reshape(-1, 2),
                             np.asarray(sizes, float).reshape(-1, 2), tuple(labels), np.asarray(conf, float))
-    info = VideoInfo(str(video), video_offset, frame_times + video_offset)
-    fixes = fixes_frame(res.fixes)
-    finite = np.all(np.isfinite(fixes.select_dtypes("number").to_numpy(float)), axis=1)
-    if not finite.all():
-        stage(f"vision: {int((~finite).sum())} fix(es) with a non-finite value dropped")
-    fixes = fixes[finite].reset_index(drop=True)
-    stats = {"frames_decoded": res.stats.frames_decoded, "frames_failed": res.stats.frames_failed,
-             "frames_with_pylons": res.frames_with_pylons, "fixes": len(fixes), "candidates": len(res.candidates),
-             "fixes_dropped": int((~finite).sum())}
-    return VisionOutput(fixes=fixes, video=info, detections=detections, frame_times=frame_times, stats=stats)
+    return detections, frame_times
+
+
+def run_vision_stage(video: Path, track: Track, tel, video_offset: float, camera_file=None,
+                     use_attitude: bool = USE_ATTITUDE) -> VisionOutput:
+    """Detections, passages and camera fixes of ``video``; ``tel`` (optional) gives the AHRS and GPS priors.
+
+    The stage's messages are in ``VisionOutput.messages`` (the caller shows them).  An
+    undecodable video raises :class:`VideoUnreadable`.  Every returned fix is finite
+    (``vision.stage.run_vision`` drops and counts degenerate ones)."""
+    video = Path(video)
+    camera = camera_for_video(video, camera_file)
+    attitude, gps = telemetry_inputs(tel) if tel is not None else (None, None)
+    if not use_attitude:
+        attitude = None
+    bar = Progress("video", _frame_total(video))
+    try:
+        res = run_vision(video, course_of_track(track), camera, video_offset, attitude=attitude, gps=gps,
+                         keep_detections=True, progress=bar.update)
+    except VideoError as exc:
+        raise VideoUnreadable(str(exc)) from None
+    finally:
+        bar.close()
+    detections, frame_times = _detections_table(res)
+    s = res.stats
+    stats = {"frames_decoded": s.frames_decoded, "frames_failed": s.frames_failed,
+             "frames_expected": s.frames_expected, "decode_errors": s.errors,
+             "frames_with_pylons": res.frames_with_pylons, "fixes": len(res.fixes),
+             "candidates": len(res.candidates), "rejected": dict(res.rejected)}
+    return VisionOutput(fixes=fixes_frame(res.fixes), video=VideoInfo(str(video), video_offset,
+                        frame_times + video_offset), detections=detections, frame_times=frame_times,
+                        stats=stats, messages=list(res.messages))

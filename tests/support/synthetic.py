@@ -15,7 +15,7 @@ import numpy as np
 
 from estimation.model import N_STATE
 from pipeline.io.track import default_track_path, load_track
-from pipeline.stages.results import VARIANTS, Detections, Estimate, Innovations, Series
+from pipeline.stages.results import VARIANTS, Detections, Estimate, Innovations, Signal
 
 
 def track():
@@ -42,7 +42,7 @@ def fake_estimate(variant, t, ned, bias_m, sigma_m, rng):
     P = np.tile(np.diag([sigma_m**2, sigma_m**2, 4.0]), (len(t), 1, 1))
     t_gps = t[::10]
     inn = {"gps": Innovations(t_gps, rng.normal(0, 2, (len(t_gps), 2)), np.tile(4 * np.eye(2), (len(t_gps), 1, 1)))}
-    s_k = Series(t_gps, np.abs(rng.normal(1, 0.3, len(t_gps)))) if variant.filter == "aukf" else None
+    s_k = Signal(t_gps, np.abs(rng.normal(1, 0.3, len(t_gps)))) if variant.filter == "aukf" else None
     prob = None
     if variant.filter == "imm":
         p2 = np.where((t > 10) & (t < 20), 0.9, 0.1)
@@ -60,11 +60,11 @@ def fake_estimates(t, ned, seed=0):
 
 
 def telemetry(t, ned, rng):
-    imu = Series(t, rng.normal(0, 1, (len(t), 6)))
-    ahrs = Series(t, rng.normal(0, 0.1, (len(t), 3)))
-    baro = Series(t[::2], -ned[::2, 2:3])
-    tas = Series(t[::2], np.full((len(t[::2]), 1), 80.0))
-    gps = Series(t[::10], ned[::10, :2] + rng.normal(0, 2, (len(t[::10]), 2)))
+    imu = Signal(t, rng.normal(0, 1, (len(t), 6)))
+    ahrs = Signal(t, rng.normal(0, 0.1, (len(t), 3)))
+    baro = Signal(t[::2], -ned[::2, 2:3])
+    tas = Signal(t[::2], np.full((len(t[::2]), 1), 80.0))
+    gps = Signal(t[::10], ned[::10, :2] + rng.normal(0, 2, (len(t[::10]), 2)))
     return SimpleNamespace(imu=imu, ahrs=ahrs, baro=baro, tas=tas, gps=gps)
 
 

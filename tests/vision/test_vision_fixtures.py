@@ -20,7 +20,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from pipeline.cli.vision import course_of_track, telemetry_inputs
+from pipeline.stages.vision import course_of_track, telemetry_inputs
 from pipeline.io.telemetry import load_telemetry
 from pipeline.io.track import load_track
 from tests.support.vision_race import FIXTURES, race  # noqa: F401  (session fixture)

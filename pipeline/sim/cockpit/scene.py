@@ -1,7 +1,7 @@
 """What the renderer draws, as plain arrays: the pylons, their paint, the environment.
 
 ``vision`` never imports ``pipeline``: the pipeline turns its Track into
-:class:`Pylons` (see ``pipeline.clip.pylons_of_track``).  Colours are BGR in [0, 1].
+:class:`Pylons` (see ``pipeline.sim.clip.pylons_of_track``).  Colours are BGR in [0, 1].
 """
 
 from __future__ import annotations

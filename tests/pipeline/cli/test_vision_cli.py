@@ -9,7 +9,7 @@ import numpy as np
 import pandas as pd
 
 from pipeline import cli
-from pipeline.cli.vision import FIX_COLUMNS
+from pipeline.io.fixes import FIX_COLUMNS
 from tests.support.vision_race import FIXTURES, race  # noqa: F401  (session fixture)
 
 

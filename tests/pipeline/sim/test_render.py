@@ -179,8 +179,8 @@ def test_window_of_a_near_pylon_holds_every_pixel_it_covers():
     # straddle the lens' field boundary, where their outline samples do not bound their image
     import itertools
 
-    from pipeline.sim.cockpit.optics import pixel_rays
     from pipeline.sim.cockpit import pylons as pyl
+    from pipeline.sim.cockpit.optics import pixel_rays
 
     cam = Camera.default((320, 180))
     rays_cam, _, ppr = pixel_rays(cam)

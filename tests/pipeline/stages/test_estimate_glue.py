@@ -9,18 +9,18 @@ import pandas as pd
 import pytest
 
 from estimation import model
-from pipeline.stages import estimate
 from pipeline.errors import RacepathError
 from pipeline.io.sensor_specs import SensorSpecs
-from pipeline.stages.results import VARIANT_BY_KEY, Series
+from pipeline.stages import estimate
+from pipeline.stages.results import VARIANT_BY_KEY, Signal
 from tests.support.est_flight import SIG_GPS, make_flight
 
 
 @pytest.fixture(scope="module")
 def flight():
     f = make_flight(duration=6.0, seed=3)
-    tel = SimpleNamespace(imu=Series(f.t_u, f.u), ahrs=Series(f.t_u, f.euler), tas=Series(f.t_u, f.tas),
-                          baro=Series(f.t_u, f.baro), gps=Series(f.t_gps, f.gps), source="flight")
+    tel = SimpleNamespace(imu=Signal(f.t_u, f.u), ahrs=Signal(f.t_u, f.euler), tas=Signal(f.t_u, f.tas),
+                          baro=Signal(f.t_u, f.baro), gps=Signal(f.t_gps, f.gps), source="flight")
     return f, tel
 
 

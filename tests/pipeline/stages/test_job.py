@@ -7,7 +7,7 @@ import pandas as pd
 import pytest
 
 from pipeline.stages import job as job_stage
-from pipeline.stages.results import VARIANT_BY_KEY
+from pipeline.stages.results import VARIANT_BY_KEY, VisionOutput
 from tests.support import synthetic
 
 FEW = [VARIANT_BY_KEY[k] for k in ("filter1", "filter3_g", "smoother3_g")]
@@ -25,8 +25,10 @@ def job(monkeypatch):
     monkeypatch.setattr(job_stage.estimate_stage, "run_variants",
                         lambda problem, variants, jobs=1, progress=None: {v.key: estimates[v.key] for v in variants})
     fixes = pd.DataFrame({"time": p.time, "gate_id": p.gate_id, "lap": p.lap, "north": p.ned[:, 0],
-                          "east": p.ned[:, 1], "cov_nn": 1.0, "cov_ne": 0.0, "cov_ee": 1.0})
-    return trk, tel, job_stage.VisionOutput(fixes=fixes)
+                          "east": p.ned[:, 1], "cov_nn": 1.0, "cov_ne": 0.0, "cov_ee": 1.0, "frame_first": 0,
+                          "frame_last": 1, "confidence": 0.9, "lateral_offset": 0.0, "sigma_time": 0.002,
+                          "speed": 80.0})
+    return trk, tel, VisionOutput(fixes=fixes)
 
 
 def test_run_publishes_every_output_and_leaves_no_staging(tmp_path, job):

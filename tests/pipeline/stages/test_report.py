@@ -8,9 +8,7 @@ from types import SimpleNamespace
 import pandas as pd
 from PIL import Image
 
-from pipeline.stages import evaluate
-
-from pipeline.stages import report
+from pipeline.stages import evaluate, report
 from tests.support import synthetic
 
 

@@ -15,11 +15,11 @@ import pandas as pd
 import pytest
 from scipy.stats import binom
 
-from pipeline.stages import estimate
 from pipeline.io.sensor_specs import SensorSpecs
 from pipeline.io.telemetry import telemetry_from_frame
 from pipeline.io.track import default_track_path, load_track
 from pipeline.sim.race import simulate_race
+from pipeline.stages import estimate
 from pipeline.stages.evaluate import in_windows
 from pipeline.stages.job import truth_from_race
 from pipeline.stages.results import VARIANT_BY_KEY
