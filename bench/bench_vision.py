@@ -23,8 +23,8 @@ sys.path.insert(0, str(ROOT))
 
 from vision.camera import Camera  # noqa: E402
 from vision.decode import DecodeStats, iter_frames  # noqa: E402
-from vision.detect import planes_from_yuv  # noqa: E402
 from vision.params import DetectorParams  # noqa: E402
+from vision.planes import planes_from_yuv  # noqa: E402
 from vision.stage import frame_observations, run_vision  # noqa: E402
 
 
@@ -55,8 +55,8 @@ def bench(video: Path, frames: int, threads: bool):
             if n >= frames:
                 break
         rows.append((name, n, time.perf_counter() - t0, time.process_time() - c0))
-    from pipeline.stages.vision import course_of_track
     from pipeline.io.track import default_track_path, load_track
+    from pipeline.stages.vision import course_of_track
 
     course = course_of_track(load_track(default_track_path()))
     t0, c0 = time.perf_counter(), time.process_time()

@@ -29,14 +29,17 @@ import math
 import numpy as np
 
 from estimation import model, ukf
+from estimation.fastukf_kernels import AVAILABLE as _NUMBA
 from estimation.ukf import CUBATURE, SigmaRule, robust_sqrt, sigma_weights
 
-try:  # optional accelerator
-    import numba
-
-    _NUMBA = True
-except ImportError:  # pragma: no cover - numba is installed in this project's environment
-    _NUMBA = False
+if _NUMBA:
+    from estimation.fastukf_kernels import (
+        assimilate_kernel,
+        cholesky,
+        forecast_P,
+        measure_kernel,
+        update_kernel,
+    )
 
 KIND_QUATERNION, KIND_TAS, KIND_HORIZONTAL, KIND_BARO = 0, 1, 2, 3
 KIND_DIM = (4, 1, 2, 1)
@@ -58,317 +61,12 @@ def kind_of(h) -> int | None:
     return _KINDS.get(h)
 
 
-if _NUMBA:
-    _jit = numba.njit(cache=True, fastmath=True, nogil=True, error_model="numpy")
-
-    @_jit
-    def _cholesky(A, L):
-        """Lower Cholesky of A into L; False if A is not positive definite."""
-        n = A.shape[0]
-        for j in range(n):
-            s = A[j, j]
-            for k in range(j):
-                s -= L[j, k] * L[j, k]
-            if not s > 0.0:
-                return False
-            d = np.sqrt(s)
-            L[j, j] = d
-            for i in range(j + 1, n):
-                t = A[i, j]
-                for k in range(j):
-                    t -= L[i, k] * L[j, k]
-                L[i, j] = t / d
-            for i in range(j):
-                L[i, j] = 0.0
-        return True
-
-    @_jit
-    def _derivative(X, um, W, g, out):
-        """eq. (7)-(8) for all sigma points, structure of arrays X (16, npts), W (6, npts) (vectorises)."""
-        npts = X.shape[1]
-        for p in range(npts):
-            ax = um[0] - X[10, p] - W[0, p]
-            ay = um[1] - X[11, p] - W[1, p]
-            az = um[2] - X[12, p] - W[2, p]
-            pp = um[3] - X[13, p] - W[3, p]
-            q = um[4] - X[14, p] - W[4, p]
-            r = um[5] - X[15, p] - W[5, p]
-            u, v, ww = X[0, p], X[1, p], X[2, p]
-            e0, e1, e2, e3 = X[3, p], X[4, p], X[5, p], X[6, p]
-            out[0, p] = r * v - q * ww + 2.0 * g * (e1 * e3 - e0 * e2) + ax  # eq. (7) row 1, sign-corrected
-            out[1, p] = -r * u + pp * ww + 2.0 * g * (e2 * e3 + e0 * e1) + ay
-            out[2, p] = q * u - pp * v + g * (e0 * e0 - e1 * e1 - e2 * e2 + e3 * e3) + az
-            out[3, p] = -0.5 * (pp * e1 + q * e2 + r * e3)
-            out[4, p] = 0.5 * (pp * e0 + r * e2 - q * e3)
-            out[5, p] = 0.5 * (q * e0 - r * e1 + pp * e3)
-            out[6, p] = 0.5 * (r * e0 + q * e1 - pp * e2)
-            r00, r01, r02 = e0 * e0 + e1 * e1 - e2 * e2 - e3 * e3, 2.0 * (e1 * e2 - e0 * e3), 2.0 * (e1 * e3 + e0 * e2)
-            r10, r11, r12 = 2.0 * (e1 * e2 + e0 * e3), e0 * e0 - e1 * e1 + e2 * e2 - e3 * e3, 2.0 * (e2 * e3 - e0 * e1)
-            out[7, p] = r00 * u + r01 * v + r02 * ww  # eq. (7) rows 8-10: R_B^NED [u v w]
-            out[8, p] = r10 * u + r11 * v + r12 * ww
-            r20, r21, r22 = 2.0 * (e1 * e3 - e0 * e2), 2.0 * (e2 * e3 + e0 * e1), e0 * e0 - e1 * e1 - e2 * e2 + e3 * e3
-            out[9, p] = r20 * u + r21 * v + r22 * ww
-
-    @_jit
-    def _forecast_kernel(x, S, SQ1, c1, Q2, q2s, u0, u1, dt, wm, wc, c, centre, normalize, g):
-        """eq. (10), state part: augmented sigma points of N([x, 0], blockdiag(S S^T, c1^2 SQ1 SQ1^T)),
-        RK4 with linear input interpolation (estimation.model.rk4_step), mean, covariance + q2s Q2."""
-        n = 16
-        m = SQ1.shape[0]
-        na = n + m
-        npts = 2 * na + (1 if centre else 0)
-        off = 1 if centre else 0
-        umid = 0.5 * (u0 + u1)
-        X = np.empty((n, npts))
-        W = np.zeros((6, npts))
-        for i in range(n):
-            for p in range(npts):
-                X[i, p] = x[i]
-        for col in range(na):
-            for i in range(n if col < n else 0):
-                X[i, off + col] += c * S[i, col]
-                X[i, off + na + col] -= c * S[i, col]
-            if col >= n:
-                for i in range(m):
-                    W[i, off + col] = c * c1 * SQ1[i, col - n]
-                    W[i, off + na + col] = -c * c1 * SQ1[i, col - n]
-        k1 = np.zeros((n, npts))  # bias rows stay zero: eq. (8)
-        k2 = np.zeros((n, npts))
-        k3 = np.zeros((n, npts))
-        k4 = np.zeros((n, npts))
-        Xt = np.empty((n, npts))
-        _derivative(X, u0, W, g, k1)
-        for i in range(10):
-            for p in range(npts):
-                Xt[i, p] = X[i, p] + 0.5 * dt * k1[i, p]
-        for i in range(10, n):
-            for p in range(npts):
-                Xt[i, p] = X[i, p]
-        _derivative(Xt, umid, W, g, k2)
-        for i in range(10):
-            for p in range(npts):
-                Xt[i, p] = X[i, p] + 0.5 * dt * k2[i, p]
-        _derivative(Xt, umid, W, g, k3)
-        for i in range(10):
-            for p in range(npts):
-                Xt[i, p] = X[i, p] + dt * k3[i, p]
-        _derivative(Xt, u1, W, g, k4)
-        for i in range(10):
-            for p in range(npts):
-                X[i, p] += dt / 6.0 * (k1[i, p] + 2.0 * k2[i, p] + 2.0 * k3[i, p] + k4[i, p])
-        for p in range(npts):
-            qn = np.sqrt(X[3, p] ** 2 + X[4, p] ** 2 + X[5, p] ** 2 + X[6, p] ** 2)
-            for i in range(3, 7):
-                X[i, p] /= qn
-        xm = np.zeros(n)
-        for i in range(n):
-            s = 0.0
-            for p in range(npts):
-                s += wm[p] * X[i, p]
-            xm[i] = s
-        if normalize:
-            qn = np.sqrt(xm[3] ** 2 + xm[4] ** 2 + xm[5] ** 2 + xm[6] ** 2)
-            for i in range(3, 7):
-                xm[i] /= qn
-        for i in range(n):
-            for p in range(npts):
-                X[i, p] -= xm[i]
-        Dw = np.empty((n, npts))
-        for i in range(n):
-            for p in range(npts):
-                Dw[i, p] = wc[p] * X[i, p]
-        P = np.empty((n, n))
-        for i in range(n):
-            for j in range(i + 1):
-                s = 0.0
-                for p in range(npts):
-                    s += Dw[i, p] * X[j, p]
-                v = s + 0.5 * q2s * (Q2[i, j] + Q2[j, i])
-                P[i, j] = v
-                P[j, i] = v
-        return xm, P
-
-
-    @_jit
-    def _rows(kinds, m):
-        """Per measurement row: the state it selects (-1: TAS, nonlinear) and its sign (baro: -z_E)."""
-        sel = np.empty(m, dtype=np.int64)
-        sgn = np.ones(m)
-        o = 0
-        for kind in kinds:
-            if kind == 0:
-                for i in range(4):
-                    sel[o + i] = 3 + i
-                o += 4
-            elif kind == 1:
-                sel[o] = -1
-                o += 1
-            elif kind == 2:
-                sel[o] = 7
-                sel[o + 1] = 8
-                o += 2
-            else:
-                sel[o] = 9
-                sgn[o] = -1.0
-                o += 1
-        return sel, sgn
-
-    @_jit
-    def _measure_kernel(x, P, S, kinds, m, wm, wc, c, centre):
-        """y_hat, P_yy (without R), P_xy of the eq. (9) functions ``kinds`` under N(x, P).
-
-        Same numbers as the sigma-point transform of estimation.ukf.predict_measurements, computed
-        as the UT is for these functions: exact moments for the linear rows (quaternion, GPS/camera,
-        baro select a state: P_xy column = +-P[:, s], P_yy = +-P[s, s']), the cubature points of S
-        (S S^T = P) only for the nonlinear TAS row.
-        """
-        n = 16
-        sel, sgn = _rows(kinds, m)
-        y_hat = np.empty(m)
-        P_xy = np.empty((n, m))
-        P_yy = np.empty((m, m))
-        for a in range(m):
-            if sel[a] >= 0:
-                y_hat[a] = sgn[a] * x[sel[a]]
-                for i in range(n):
-                    P_xy[i, a] = sgn[a] * P[i, sel[a]]
-                continue
-            # TAS: sigma points x +- c S[:, col] (and the centre for the unscented rule)
-            npts = 2 * n + (1 if centre else 0)
-            Y = np.empty(npts)
-            for pt in range(npts):
-                col = pt - (1 if centre else 0)
-                sign = 1.0
-                if col >= n:
-                    col -= n
-                    sign = -1.0
-                if centre and pt == 0:
-                    Y[pt] = np.sqrt(x[0] ** 2 + x[1] ** 2 + x[2] ** 2)
-                else:
-                    v0 = x[0] + sign * c * S[0, col]
-                    v1 = x[1] + sign * c * S[1, col]
-                    v2 = x[2] + sign * c * S[2, col]
-                    Y[pt] = np.sqrt(v0 * v0 + v1 * v1 + v2 * v2)
-            ym = 0.0
-            for pt in range(npts):
-                ym += wm[pt] * Y[pt]
-            y_hat[a] = ym
-            vyy = 0.0
-            for i in range(n):
-                P_xy[i, a] = 0.0
-            for pt in range(npts):
-                dy = Y[pt] - ym
-                vyy += wc[pt] * dy * dy
-                if centre and pt == 0:
-                    continue
-                col = pt - (1 if centre else 0)
-                sign = 1.0
-                if col >= n:
-                    col -= n
-                    sign = -1.0
-                f = wc[pt] * dy * sign * c
-                for i in range(n):
-                    P_xy[i, a] += f * S[i, col]
-            P_yy[a, a] = vyy
-        for a in range(m):
-            for b in range(m):
-                if sel[a] >= 0:
-                    P_yy[a, b] = sgn[a] * P_xy[sel[a], b]
-                elif sel[b] >= 0:
-                    P_yy[a, b] = sgn[b] * P_xy[sel[b], a]
-        return y_hat, P_yy, P_xy
-
-    @_jit
-    def _needs_sqrt(kinds):
-        for kind in kinds:
-            if kind == 1:
-                return True
-        return False
-
-    @_jit
-    def _assimilate_kernel(x_pred, P_pred, nu, P_yy, P_xy, L, normalize):
-        """K = P_xy P_yy^-1 via the Cholesky factor L of P_yy; x = x + K nu; P = P - K P_yy K^T."""
-        n = x_pred.shape[0]
-        m = nu.shape[0]
-        # solve P_yy K^T = P_xy^T: forward then backward substitution, one column of K^T per state
-        KT = np.empty((m, n))
-        for col in range(n):
-            for i in range(m):
-                s = P_xy[col, i]
-                for k in range(i):
-                    s -= L[i, k] * KT[k, col]
-                KT[i, col] = s / L[i, i]
-            for i in range(m - 1, -1, -1):
-                s = KT[i, col]
-                for k in range(i + 1, m):
-                    s -= L[k, i] * KT[k, col]
-                KT[i, col] = s / L[i, i]
-        x = x_pred.copy()
-        for i in range(n):
-            for k in range(m):
-                x[i] += KT[k, i] * nu[k]
-        if normalize:
-            qn = np.sqrt(x[3] ** 2 + x[4] ** 2 + x[5] ** 2 + x[6] ** 2)
-            for i in range(3, 7):
-                x[i] /= qn
-        # K P_yy K^T = K P_xy^T (since K P_yy = P_xy), symmetric: lower triangle, mirrored
-        P = np.empty((n, n))
-        for i in range(n):
-            for j in range(i + 1):
-                s = 0.0
-                for k in range(m):
-                    s += KT[k, i] * P_xy[j, k]
-                v = 0.5 * (P_pred[i, j] + P_pred[j, i]) - s
-                P[i, j] = v
-                P[j, i] = v
-        return x, P
-
-    @_jit
-    def _update_kernel(x, P, y, R, kinds, m, wm, wc, c, centre, normalize):
-        """Fused eq. (10) measurement part + eq. (11): returns x, P, nu, P_yy, ok (False: P or P_yy not PD)."""
-        n = 16
-        L = np.empty((n, n))
-        if _needs_sqrt(kinds) and not _cholesky(P, L):
-            return x, P, y, R, y, False
-        y_hat, P_yy, P_xy = _measure_kernel(x, P, L, kinds, m, wm, wc, c, centre)
-        yy = y.copy()
-        o = 0
-        for kind in kinds:  # q and -q: align the AHRS quaternion with its prediction
-            if kind == 0:
-                d = yy[o] * y_hat[o] + yy[o + 1] * y_hat[o + 1] + yy[o + 2] * y_hat[o + 2] + yy[o + 3] * y_hat[o + 3]
-                if d < 0.0:
-                    for i in range(4):
-                        yy[o + i] = -yy[o + i]
-                o += 4
-            elif kind == 2:
-                o += 2
-            else:
-                o += 1
-        for i in range(m):
-            for j in range(m):
-                P_yy[i, j] += R[i, j]
-        Ly = np.empty((m, m))
-        if not _cholesky(P_yy, Ly):
-            return x, P, y, R, y, False
-        nu = yy - y_hat  # eq. (12)
-        xn, Pn = _assimilate_kernel(x, P, nu, P_yy, P_xy, Ly, normalize)
-        return xn, Pn, nu, P_yy, y_hat, True
-
-    @_jit
-    def _forecast_P(x, P, SQ1, c1, Q2, q2s, u0, u1, dt, wm, wc, c, centre, normalize, g):
-        L = np.empty((16, 16))
-        if not _cholesky(P, L):
-            return x, P, False
-        xm, Pm = _forecast_kernel(x, L, SQ1, c1, Q2, q2s, u0, u1, dt, wm, wc, c, centre, normalize, g)
-        return xm, Pm, True
-
-
 _NO_Q1 = np.zeros((0, 0))
 
 
 def _sqrt(P: np.ndarray) -> np.ndarray:
     L = np.empty_like(P)
-    if _cholesky(P, L):
+    if cholesky(P, L):
         return L
     return np.ascontiguousarray(robust_sqrt(P))
 
@@ -402,7 +100,7 @@ class FastUKF:
     def forecast(self, x, P, u0, u1, dt, q1_scale=1.0, q2_scale=1.0):
         wm, wc, c, centre = self.wf
         c1 = math.sqrt(q1_scale)
-        x_new, P_new, ok = _forecast_P(
+        x_new, P_new, ok = forecast_P(
             x, P, self.SQ1, c1, self.Q2, float(q2_scale), u0, u1, float(dt), wm, wc, c, centre, self.normalize,
             model.GRAVITY,
         )
@@ -414,7 +112,7 @@ class FastUKF:
     def update(self, x, P, y, R, kinds):
         wm, wc, c, centre = self.wm16
         m = y.shape[0]
-        x_new, P_new, nu, P_yy, y_hat, ok = _update_kernel(x, P, y, R, kinds, m, wm, wc, c, centre, self.normalize)
+        x_new, P_new, nu, P_yy, y_hat, ok = update_kernel(x, P, y, R, kinds, m, wm, wc, c, centre, self.normalize)
         if ok:
             return x_new, P_new, nu, P_yy, y_hat
         y_hat, P_yy0, P_xy = self.measure(x, P, kinds)
@@ -427,7 +125,7 @@ class FastUKF:
         wm, wc, c, centre = self.wm16
         m = int(sum(KIND_DIM[k] for k in kinds))
         S = _sqrt(P) if KIND_TAS in kinds else _NO_Q1
-        return _measure_kernel(x, P, S, kinds, m, wm, wc, c, centre)
+        return measure_kernel(x, P, S, kinds, m, wm, wc, c, centre)
 
     def assimilate(self, x, P, y, y_hat, P_yy, P_xy):
         return data_assimilation(x, P, y, y_hat, P_yy, P_xy, self.normalize)
@@ -449,20 +147,11 @@ def forecast(x, P, u_start, u_end, dt, Q1, Q2, rule: SigmaRule = CUBATURE, norma
     )
 
 
-def predict_measurements(x_pred, P_pred, kinds, rule: SigmaRule = CUBATURE):
-    """Compiled :func:`estimation.ukf.predict_measurements` for a tuple of kind codes."""
-    kinds = np.asarray(kinds, dtype=np.int64)
-    m = int(sum(KIND_DIM[k] for k in kinds))
-    wm, wc, c, centre = _weights(rule, 16)
-    S = _sqrt(P_pred) if KIND_TAS in kinds else _NO_Q1
-    return _measure_kernel(x_pred, P_pred, S, kinds, m, wm, wc, c, centre)
-
-
 def data_assimilation(x_pred, P_pred, y, y_hat, P_yy, P_xy, normalize: bool = True):
     """Compiled :func:`estimation.ukf.data_assimilation` (P_yy including R)."""
     L = np.empty_like(P_yy)
-    if not _cholesky(P_yy, L):  # not positive definite: the numpy path has the eigenvalue fallback
+    if not cholesky(P_yy, L):  # not positive definite: the numpy path has the eigenvalue fallback
         return ukf.data_assimilation(x_pred, P_pred, y, y_hat, P_yy, P_xy, normalize)
     nu = y - y_hat  # eq. (12)
-    x, P = _assimilate_kernel(x_pred, P_pred, nu, P_yy, P_xy, L, normalize)
+    x, P = assimilate_kernel(x_pred, P_pred, nu, P_yy, P_xy, L, normalize)
     return x, P, nu

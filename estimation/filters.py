@@ -47,13 +47,11 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from estimation import adaptive, imm, model
-from estimation.engines import _ENGINES, VARIANTS, make_engine  # noqa: F401  (re-exported)
+from estimation.engines import VARIANTS, make_engine
 from estimation.grid import TimeGrid, build_grid, interp_inputs  # noqa: F401  (re-exported)
 from estimation.measurements import MeasurementStream
 from estimation.steps import make_steps
 from estimation.ukf import CUBATURE, SigmaRule
-
-_interp_inputs = interp_inputs  # former private name, kept for existing callers
 
 
 def paper_Q2() -> np.ndarray:

@@ -50,7 +50,7 @@ Coupling to estimation.filters
 
 from __future__ import annotations
 
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -66,6 +66,7 @@ from estimation.filters import (
     make_engine,
 )
 from estimation.measurements import MeasurementStream
+from estimation.smoother_results import FilterSignals, SmootherResult
 from estimation.steps import make_steps
 from estimation.two_filter import quaternion_tangent_inverse, two_filter_combine
 from estimation.urts import urts_pass
@@ -73,8 +74,6 @@ from estimation.urts import urts_pass
 __all__ = [
     "METHODS",
     "BackwardPrior",
-    "FilterSignals",
-    "SmootherResult",
     "default_backward_prior",
     "smooth",
     "smoothed_model_probabilities",
@@ -82,90 +81,6 @@ __all__ = [
 
 METHODS = ("two_filter", "urts")
 BLOCK = 512  # grid points combined per vectorised eq. (17)-(18) call in the backward pass
-
-
-# ---------------------------------------------------------------------------------------------
-# results
-
-
-@dataclass
-class FilterSignals:
-    """What the report needs of one filter run, without its (K, 16, 16) covariance.
-
-    ``x (K, 16)``, ``P_pos (K, 3, 3)`` (NED position block), ``P_diag (K, 16)``,
-    ``innovations[name]``, AUKF-CS ``s_k``/``s_k_time``, IMM ``model_prob (K, 2)``;
-    ``direction`` +1 forward, -1 backward (arrays always in ascending time).
-    """
-
-    direction: int
-    x: np.ndarray
-    P_pos: np.ndarray
-    P_diag: np.ndarray
-    innovations: dict[str, InnovationRecord]
-    n_skipped: int = 0
-    s_k: np.ndarray | None = None
-    s_k_time: np.ndarray | None = None
-    model_prob: np.ndarray | None = None
-
-    @classmethod
-    def of(cls, res: FilterResult) -> FilterSignals:
-        return cls(
-            direction=res.direction,
-            x=res.x.copy(),
-            P_pos=res.P[:, model.POS, model.POS].copy(),
-            P_diag=np.diagonal(res.P, axis1=1, axis2=2).copy(),
-            innovations=res.innovations,
-            n_skipped=res.n_skipped,
-            s_k=res.s_k,
-            s_k_time=res.s_k_time,
-            model_prob=res.model_prob,
-        )
-
-
-@dataclass
-class SmootherResult:
-    """Smoothed estimates over the forward filter's grid, plus both runs' signals.
-
-    ``time (K,)``, ``x (K, 16)``, ``P (K, 16, 16)`` smoothed (two-filter: rank 15, no
-    variance along the unit quaternion, see :mod:`estimation.two_filter`);
-    ``at_input``/``at_measurement (K,)`` of the forward grid; ``model_prob (K, 2)``
-    smoothed IMM probabilities (two-filter IMM only); ``forward``/``backward``
-    :class:`FilterSignals` (``backward`` None for the URTS); ``backward_prior`` the
-    (x, P) the backward run started from at ``time[-1]``.
-    """
-
-    method: str
-    variant: str
-    literal_paper: bool
-    time: np.ndarray
-    x: np.ndarray
-    P: np.ndarray
-    at_input: np.ndarray
-    at_measurement: np.ndarray
-    forward: FilterSignals
-    backward: FilterSignals | None = None
-    model_prob: np.ndarray | None = None
-    backward_prior: tuple[np.ndarray, np.ndarray] | None = None
-
-    def nbytes(self) -> int:
-        """Bytes held by the numpy arrays of this result (innovations included)."""
-        return _nbytes(self)
-
-
-def _nbytes(obj, seen=None) -> int:
-    seen = set() if seen is None else seen
-    if id(obj) in seen:
-        return 0
-    seen.add(id(obj))
-    if isinstance(obj, np.ndarray):
-        return obj.nbytes if obj.base is None or id(obj.base) not in seen else 0
-    if isinstance(obj, dict):
-        return sum(_nbytes(v, seen) for v in obj.values())
-    if isinstance(obj, (list, tuple)):
-        return sum(_nbytes(v, seen) for v in obj)
-    if hasattr(obj, "__dataclass_fields__"):
-        return sum(_nbytes(getattr(obj, f.name), seen) for f in fields(obj))
-    return 0
 
 
 # ---------------------------------------------------------------------------------------------
@@ -224,7 +139,7 @@ def smoothed_model_probabilities(mu_forward, c_backward, stationary=None) -> np.
 def _forward_steps(g: TimeGrid):
     """Per forward step k -> k+1 of the grid: u_start, u_end (K-1, 6), dt, q1_scale, q2_scale (K-1,).
 
-    The vectorised form of :meth:`estimation.run.TimeGrid.step` (for the RTS pass).
+    The vectorised form of :meth:`estimation.grid.TimeGrid.step` (for the RTS pass).
     """
     dt = np.diff(g.time)
     return g.u_grid[:-1], g.u_grid[1:], dt, g.T_in / dt, dt / g.q2_period

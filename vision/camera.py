@@ -132,7 +132,7 @@ class Camera:
     @classmethod
     def default(cls, size: tuple[int, int] = (1280, 720)) -> Camera:
         """The renderer's cockpit camera: a GoPro-like 110 deg (horizontal) fisheye lens on top
-        of the canopy, 0.4 m aft of and 0.5 m above the centre of gravity (DESIGN.md's lever-arm
+        of the canopy, 0.4 m aft of and 0.5 m above the centre of gravity (the lever-arm
         trap), its optical axis tilted 5 deg below the body x axis (about the cruise angle of
         attack, so it looks along the flight path); global shutter."""
         return cls.from_fov(

@@ -2,7 +2,7 @@
 
 Short and linear, one image operation per function:
 
-1. :func:`planes_from_yuv` - the half-resolution Y, Cb, Cr planes (the chroma planes of
+1. :func:`vision.planes.planes_from_yuv` - the half-resolution Y, Cb, Cr planes (the chroma planes of
    4:2:0 are already at half resolution; luma is area-averaged).
 2. :func:`candidate_rois` - a quarter-resolution HSV scan with loosened thresholds finds
    the regions worth a look (4x fewer pixels than the half-resolution image);
@@ -28,10 +28,7 @@ import cv2
 import numpy as np
 
 from vision.params import ColourRange, DetectorParams
-
-# Limited-range (ITU-R BT.601/709 "TV" levels) -> full-range lookup tables.
-_Y_LUT = np.clip(np.round((np.arange(256) - 16) * 255.0 / 219.0), 0, 255).astype(np.uint8)
-_C_LUT = np.clip(np.round((np.arange(256) - 128) * 255.0 / 224.0 + 128), 0, 255).astype(np.uint8)
+from vision.planes import Planes, roi_hsv, scan_hsv
 
 
 @dataclass(frozen=True)
@@ -58,57 +55,6 @@ class Blob:
 class Detection:
     blob: Blob
     confidence: float  # [0, 1]
-
-
-@dataclass(frozen=True)
-class Planes:
-    """One frame's full-resolution luma and its chroma planes (4:2:0: half resolution), uint8."""
-
-    y: np.ndarray  # (h, w)
-    cb: np.ndarray  # (h/2, w/2)
-    cr: np.ndarray
-    full_range: bool
-
-    @property
-    def shape(self) -> tuple[int, int]:
-        return self.y.shape
-
-
-def planes_from_yuv(y: np.ndarray, u: np.ndarray, v: np.ndarray, full_range: bool = False) -> Planes:
-    """Planes of a decoded 4:2:0 frame (no copy)."""
-    return Planes(y, u, v, full_range)
-
-
-def planes_from_bgr(bgr: np.ndarray) -> Planes:
-    """Planes of a BGR image (tests, images drawn with OpenCV): full-range YCbCr, chroma area-averaged."""
-    ycc = cv2.cvtColor(bgr, cv2.COLOR_BGR2YCrCb)
-    h, w = bgr.shape[:2]
-    half = cv2.resize(ycc, (w // 2, h // 2), interpolation=cv2.INTER_AREA)
-    return Planes(ycc[..., 0].copy(), half[..., 2].copy(), half[..., 1].copy(), True)
-
-
-def _hsv(y, cb, cr, full_range):
-    if not full_range:
-        y, cb, cr = cv2.LUT(y, _Y_LUT), cv2.LUT(cb, _C_LUT), cv2.LUT(cr, _C_LUT)
-    bgr = cv2.cvtColor(cv2.merge([y, cr, cb]), cv2.COLOR_YCrCb2BGR)
-    return cv2.cvtColor(bgr, cv2.COLOR_BGR2HSV)
-
-
-def scan_hsv(planes: Planes) -> np.ndarray:
-    """HSV (OpenCV: H in 0-179 = deg/2) at the chroma resolution: luma area-averaged to it."""
-    h2, w2 = planes.cb.shape
-    y2 = cv2.resize(planes.y, (w2, h2), interpolation=cv2.INTER_AREA)
-    return _hsv(y2, planes.cb, planes.cr, planes.full_range)
-
-
-def roi_hsv(planes: Planes, roi: tuple[int, int, int, int]) -> np.ndarray:
-    """HSV of a full-resolution region (x0, y0, x1, y1; even corners): full luma, chroma upsampled."""
-    x0, y0, x1, y1 = roi
-    y = planes.y[y0:y1, x0:x1]
-    size = (x1 - x0, y1 - y0)
-    cb = cv2.resize(planes.cb[y0 // 2 : y1 // 2, x0 // 2 : x1 // 2], size, interpolation=cv2.INTER_LINEAR)
-    cr = cv2.resize(planes.cr[y0 // 2 : y1 // 2, x0 // 2 : x1 // 2], size, interpolation=cv2.INTER_LINEAR)
-    return _hsv(y, cb, cr, planes.full_range)
 
 
 def candidate_rois(

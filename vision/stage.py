@@ -15,10 +15,11 @@ import numpy as np
 from vision.associate import AssociationParams, Candidate, associate
 from vision.course import Course
 from vision.decode import DecodeStats, iter_frames, prefetch
-from vision.detect import Detection, Planes, detect_blobs, planes_from_yuv, score_blob
+from vision.detect import Detection, detect_blobs, score_blob
 from vision.geometry import View, estimate_roll, pylon_bearings, rotation_from_euler
 from vision.params import DetectorParams, TimingParams, TrackerParams
 from vision.passages import PassageWindow, fit_window, is_passage, passage_window
+from vision.planes import Planes, planes_from_yuv
 from vision.pylon_tracks import GateTrack, PylonObs, build_tracks, pair_tracks
 from vision.timing import PassageFit, lever_arm_correction
 

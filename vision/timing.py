@@ -182,7 +182,7 @@ def _fit(t, beta, width, inv_s, psi, n_par, iterations) -> PassageFit:
 def lever_arm_correction(
     t_camera: float, lateral_camera: float, speed: float, lever_ned: np.ndarray, normal: np.ndarray
 ) -> tuple[float, float]:
-    """CG crossing time and lateral position from the camera's (DESIGN.md: the camera is not at the CG).
+    """CG crossing time and lateral position from the camera's (the camera is not at the CG).
 
     ``lever_ned`` is the camera position relative to the CG in NED at the crossing (R_B^NED r_cam),
     ``normal`` the unit flight direction (north, east) of the gate.  The CG lags the camera by

@@ -18,14 +18,7 @@ COMMANDS = ("demo", "run", "simulate", "render", "vision", "gates", "telemetry")
 
 
 def _load_commands():
-    modules = {}
-    for name in COMMANDS:
-        try:
-            modules[name] = importlib.import_module(f"pipeline.cli.{name}")
-        except ModuleNotFoundError as exc:
-            if exc.name != f"pipeline.cli.{name}":
-                raise
-    return modules
+    return {name: importlib.import_module(f"pipeline.cli.{name}") for name in COMMANDS}
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -64,6 +57,3 @@ def main(argv: list[str] | None = None) -> int:
         print(f"racepath {args.command}: internal error: {type(exc).__name__}: {exc}", file=sys.stderr)
         return 1
 
-
-if __name__ == "__main__":
-    sys.exit(main())

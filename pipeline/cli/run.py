@@ -94,9 +94,7 @@ def main(args) -> int:
 
     t = time.perf_counter()
     stage(f"vision on {video.name}")
-    vision = run_vision_stage(video, track, tel, offset)
-    for m in vision.messages:
-        stage(f"vision: {m}")
+    vision = run_vision_stage(video, track, tel, offset, announce=stage)
     timings["vision"] = time.perf_counter() - t
     result = job.run_job(out, track, tel, vision, truth=truth, variants=variants, specs=specs, jobs=jobs,
                             timings=timings, notes=[f"telemetry: {args.telemetry}", f"video: {video}",

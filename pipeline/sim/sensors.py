@@ -12,7 +12,6 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.signal import lfilter
 
-from estimation.constants import GRAVITY as G0
 from pipeline.sim.scenario import AhrsConfig, BaroConfig, GpsConfig, ImuConfig, TasConfig
 
 
@@ -109,8 +108,3 @@ def gps(t: np.ndarray, position: np.ndarray, windows: list[tuple[float, float]],
     measured = position + bias + noise + jump
     measured[dropout] = np.nan
     return GpsErrors(measured, bias, inside, outlier & ~dropout, dropout)
-
-
-def load_factor(specific_force_body: np.ndarray) -> np.ndarray:
-    """|specific force| in g."""
-    return np.linalg.norm(specific_force_body, axis=-1) / G0

@@ -17,7 +17,7 @@ from pipeline.stages import job
 from pipeline.stages.progress import Progress, stage
 from pipeline.stages.vision import run_vision_stage
 
-DEMO_VIDEO_OFFSET = 0.37  # s: the camera clock runs 0.37 s ahead of the logger (DESIGN.md's example)
+DEMO_VIDEO_OFFSET = 0.37  # s: the camera clock runs 0.37 s ahead of the logger (a camera clock set by hand)
 
 
 def simulate(out: Path, track, laps, seed):
@@ -77,9 +77,7 @@ def run_demo(out: Path, track, *, laps=None, size=(640, 360), fps=30.0, seed=1, 
 
     t = time.perf_counter()
     stage(f"vision on {clip.name}")
-    vision = run_vision_stage(clip, flown, tel, DEMO_VIDEO_OFFSET)
-    for m in vision.messages:
-        stage(f"vision: {m}")
+    vision = run_vision_stage(clip, flown, tel, DEMO_VIDEO_OFFSET, announce=stage)
     timings["vision"] = time.perf_counter() - t
 
     notes = [f"simulated race: seed {seed}, {race.meta['laps']} laps, {race.meta['duration']:.1f} s, "

@@ -1,4 +1,4 @@
-"""Record every stage of a run to one Rerun .rrd (entity tree of DESIGN.md "Rerun recording").
+"""Record every stage of a run to one Rerun .rrd (entity tree: docs/architecture.md "Rerun entities").
 
 The recorder receives results (arrays and the dataclasses of :mod:`pipeline.stages.results`)
 and logs them; no numerical code calls it.  Timelines: ``time`` (telemetry

@@ -73,7 +73,7 @@ class Innovations:
 
 @dataclass
 class Estimate:
-    """One variant's estimate on its time grid (DESIGN.md "Estimate")."""
+    """One variant's estimate on its time grid (docs/architecture.md, "Run folder")."""
 
     variant: Variant
     time: np.ndarray  # (K,) telemetry seconds

@@ -96,10 +96,11 @@ def _detections_table(res) -> tuple[Detections, np.ndarray]:
 
 
 def run_vision_stage(video: Path, track: Track, tel, video_offset: float, camera_file=None,
-                     use_attitude: bool = USE_ATTITUDE) -> VisionOutput:
+                     use_attitude: bool = USE_ATTITUDE, announce=None) -> VisionOutput:
     """Detections, passages and camera fixes of ``video``; ``tel`` (optional) gives the AHRS and GPS priors.
 
-    The stage's messages are in ``VisionOutput.messages`` (the caller shows them).  An
+    The stage's messages are in ``VisionOutput.messages`` and, with ``announce``, each passed to
+    ``announce("vision: ...")`` as well.  An
     undecodable video raises :class:`VideoUnreadable`.  Every returned fix is finite
     (``vision.stage.run_vision`` drops and counts degenerate ones)."""
     video = Path(video)
@@ -115,6 +116,9 @@ def run_vision_stage(video: Path, track: Track, tel, video_offset: float, camera
         raise VideoUnreadable(str(exc)) from None
     finally:
         bar.close()
+    if announce is not None:
+        for m in res.messages:
+            announce(f"vision: {m}")
     detections, frame_times = _detections_table(res)
     s = res.stats
     stats = {"frames_decoded": s.frames_decoded, "frames_failed": s.frames_failed,

@@ -257,7 +257,8 @@ def test_camera_fix_during_gps_outage_pulls_the_position_back(flight):
 
 
 def test_public_grid_and_engine_reproduce_run_filter(flight):
-    from estimation.filters import build_grid, make_engine
+    from estimation.engines import make_engine
+    from estimation.grid import build_grid
     from estimation.steps import make_steps
 
     x0, P0, Q1, Q2 = filter_setup(flight)

@@ -96,8 +96,9 @@ def test_damaged_packets_are_skipped_and_counted(clip, tmp_path):
 @pytest.mark.parametrize("size", [(160, 90), (480, 270)])
 def test_odd_chroma_height_decodes_to_the_full_planes_and_detects(tmp_path, size):
     """4:2:0 with an odd chroma height (270 / 2 = 135): the planes are ceil(h/2) rows, the last one kept."""
-    from vision.detect import detect_blobs, planes_from_yuv
+    from vision.detect import detect_blobs
     from vision.params import DetectorParams
+    from vision.planes import planes_from_yuv
 
     path = _write(tmp_path / "odd.mp4", n=12, size=size)
     frames = list(iter_frames(path))

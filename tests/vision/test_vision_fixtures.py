@@ -20,9 +20,9 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from pipeline.stages.vision import course_of_track, telemetry_inputs
 from pipeline.io.telemetry import load_telemetry
 from pipeline.io.track import load_track
+from pipeline.stages.vision import course_of_track, telemetry_inputs
 from tests.support.vision_race import FIXTURES, race  # noqa: F401  (session fixture)
 from vision.camera import Camera
 from vision.stage import run_vision

@@ -79,7 +79,7 @@ def test_lever_arm_camera_aft_crosses_after_the_cg():
     normal = np.array([0.0, 1.0])  # flying east
     lever_ned = np.array([0.0, -0.4, -0.5])  # 0.4 m aft, 0.5 m up, aircraft heading east
     t_cg, lat_cg = lever_arm_correction(10.0, 1.0, 80.0, lever_ned, normal)
-    assert t_cg == pytest.approx(10.0 - 0.4 / 80.0)  # 5 ms at 80 m/s, DESIGN.md's trap
+    assert t_cg == pytest.approx(10.0 - 0.4 / 80.0)  # 5 ms at 80 m/s: the camera is not at the CG
     assert lat_cg == pytest.approx(1.0)
     # a camera 0.3 m right of the CG sees the gate 0.3 m further right than the CG passes
     _, lat = lever_arm_correction(10.0, 1.0, 80.0, np.array([-0.3, 0.0, 0.0]), normal)  # right of east = south
