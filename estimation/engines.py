@@ -10,14 +10,29 @@ from __future__ import annotations
 import numpy as np
 
 from estimation import adaptive, imm
+from estimation.gating import accepted_samples, rows_of
 from estimation.measurements import MeasurementVector
 from estimation.ukf import align_quaternion_sign
 
 VARIANTS = ("ukf", "aukf", "imm")
 
 
+def _assimilate_kept(steps, x, P, y, y_hat, P_yy, P_xy, slices, keep):
+    """Eq. (11) with the samples that passed the gate only (all: the whole vector; none: no update)."""
+    if keep.all():
+        return steps.assimilate(x, P, y, y_hat, P_yy, P_xy)[:2]
+    if not keep.any():
+        return x, P
+    r = rows_of(slices, keep)
+    return steps.assimilate(x, P, y[r], y_hat[r], P_yy[np.ix_(r, r)], P_xy[:, r])[:2]
+
+
 class _UKFEngine:
-    """Filter 1: the UKF.  ``steps`` computes eq. (10)-(11) (numpy or compiled, same maths)."""
+    """Filter 1: the UKF.  ``steps`` computes eq. (10)-(11) (numpy or compiled, same maths).
+
+    With ``cfg.gate_sigma`` set, every sample is gated before it is assimilated
+    (:mod:`estimation.gating`); ``assimilate`` returns which samples passed.
+    """
 
     def __init__(self, x0, P0, cfg, steps):
         self.x, self.P, self.cfg, self.steps = x0.copy(), P0.copy(), cfg, steps
@@ -28,10 +43,22 @@ class _UKFEngine:
     def forecast(self, u0, u1, dt, q1_scale, q2_scale):  # eq. (10), state part
         self.x, self.P = self.steps.forecast(self.x, self.P, u0, u1, dt, q1_scale, q2_scale)
 
+    def _update(self, x, P, batch, R):
+        """Measure, gate, assimilate the kept samples: (x, P, nu, P_yy, y_hat, keep)."""
+        if self.cfg.gate_sigma is None:  # the paper's filter: one fused step
+            x, P, nu, P_yy, y_hat = self.steps.update(x, P, batch, R)  # eq. (10)-(11)
+            return x, P, nu, P_yy, y_hat, np.ones(len(batch.slices), dtype=bool)
+        y, y_hat, P_yy0, P_xy = self.steps.measure(x, P, batch)  # eq. (10), measurement part
+        P_yy = P_yy0 + R
+        nu = y - y_hat  # eq. (12)
+        keep = accepted_samples(nu, P_yy, batch.slices, batch.quat_slices, self.cfg.gate_sigma)
+        x, P = _assimilate_kept(self.steps, x, P, y, y_hat, P_yy, P_xy, batch.slices, keep)  # eq. (11)
+        return x, P, nu, P_yy, y_hat, keep
+
     def assimilate(self, t, batch: MeasurementVector):
-        """Returns (nu, P_yy, R) of the stacked vector."""
-        self.x, self.P, nu, P_yy, _ = self.steps.update(self.x, self.P, batch, batch.R)  # eq. (10)-(11)
-        return nu, P_yy, batch.R
+        """Returns (nu, P_yy, R, accepted) of the stacked vector (accepted: per sample, passed the gate)."""
+        self.x, self.P, nu, P_yy, _, keep = self._update(self.x, self.P, batch, batch.R)
+        return nu, P_yy, batch.R, keep
 
 
 class _AUKFEngine(_UKFEngine):
@@ -47,14 +74,18 @@ class _AUKFEngine(_UKFEngine):
         if sl is None:
             return super().assimilate(t, batch)
         y, y_hat, P_yy0, P_xy = self.steps.measure(self.x, self.P, batch)
-        s_k = self.window.s_k(y[sl] - y_hat[sl])  # eq. (13) on the innovation eq. (12)
+        nu = y - y_hat  # eq. (12)
+        # the gate tests each sensor against its nominal R; a rejected GPS sample enters no window
+        keep = accepted_samples(nu, P_yy0 + batch.R, batch.slices, batch.quat_slices, self.cfg.gate_sigma)
         R = batch.R.copy()
-        R[sl, sl] = adaptive.scaled_covariance(R[sl, sl], s_k)  # eq. (14), GPS block only
+        if keep[[s.start for s in batch.slices].index(sl.start)]:
+            s_k = self.window.s_k(nu[sl])  # eq. (13) on the innovation eq. (12)
+            R[sl, sl] = adaptive.scaled_covariance(R[sl, sl], s_k)  # eq. (14), GPS block only
+            self.s_k.append(s_k)
+            self.s_k_time.append(t)
         P_yy = P_yy0 + R
-        self.x, self.P, nu = self.steps.assimilate(self.x, self.P, y, y_hat, P_yy, P_xy)  # eq. (11)
-        self.s_k.append(s_k)
-        self.s_k_time.append(t)
-        return nu, P_yy, R
+        self.x, self.P = _assimilate_kept(self.steps, self.x, self.P, y, y_hat, P_yy, P_xy, batch.slices, keep)
+        return nu, P_yy, R, keep
 
 
 class _IMMEngine(_UKFEngine):
@@ -70,6 +101,7 @@ class _IMMEngine(_UKFEngine):
         xs = np.stack([x0, x0])
         Ps = np.stack([P0, P0])
         self.xs, self.Ps, self.c = imm.imm_mix(xs, Ps, self.mu, self.Pi)  # start of the first cycle
+        self.log_lik = None  # (2,) model log-likelihoods of the data since the last mixing
 
     def state(self):
         return imm.imm_combine(self.xs, self.Ps, self.c)
@@ -78,26 +110,39 @@ class _IMMEngine(_UKFEngine):
         for j in range(2):
             self.xs[j], self.Ps[j] = self.steps.forecast(self.xs[j], self.Ps[j], u0, u1, dt, q1_scale, q2_scale)
 
+    def _measure(self, j, batch, R):
+        y, y_hat, P_yy0, P_xy = self.steps.measure(self.xs[j], self.Ps[j], batch)  # eq. (10)
+        return y, y_hat, P_yy0 + R, P_xy
+
     def assimilate(self, t, batch):
         sl = batch.adaptive_slice
-        y_hats, P_yys, Rs, log_lik = [], [], [], []
+        cfg = self.cfg
+        Rs = []
         for j in range(2):
-            if sl is None:  # between GPS epochs both filters assimilate alike
+            R = batch.R
+            if sl is not None:
+                R = batch.R.copy()
+                R[sl, sl] *= self.scales[j]  # model 2: GPS variances x100 (or the jamming budget)
+            Rs.append(R)
+        if sl is None and cfg.gate_sigma is None and cfg.imm_evidence == "gps":
+            # the paper's filter between GPS epochs: both models assimilate alike, no model evidence
+            y_hats, P_yys = [], []
+            for j in range(2):
                 self.xs[j], self.Ps[j], _, P_yy, y_hat = self.steps.update(self.xs[j], self.Ps[j], batch, batch.R)
                 y_hats.append(y_hat)
                 P_yys.append(P_yy)
-                Rs.append(batch.R)
-                continue
-            R = batch.R.copy()
-            R[sl, sl] *= self.scales[j]  # model 2: GPS variances x100
-            y, y_hat, P_yy0, P_xy = self.steps.measure(self.xs[j], self.Ps[j], batch)
-            P_yy = P_yy0 + R
-            # Bar-Shalom step 3: likelihood of the GPS part of the innovation
-            log_lik.append(imm.gaussian_log_likelihood(y[sl] - y_hat[sl], P_yy[sl, sl]))
-            self.xs[j], self.Ps[j], _ = self.steps.assimilate(self.xs[j], self.Ps[j], y, y_hat, P_yy, P_xy)
-            y_hats.append(y_hat)
-            P_yys.append(P_yy)
-            Rs.append(R)
+            keep_any = np.ones(len(batch.slices), dtype=bool)
+        else:
+            meas = [self._measure(j, batch, Rs[j]) for j in range(2)]
+            keeps = [accepted_samples(y - y_hat, P_yy, batch.slices, batch.quat_slices, cfg.gate_sigma)
+                     for y, y_hat, P_yy, _ in meas]
+            keep_any = keeps[0] | keeps[1]  # a sample every model rejects is an outlier: no evidence either way
+            self._add_evidence(batch, meas, keep_any)
+            for j, (y, y_hat, P_yy, P_xy) in enumerate(meas):
+                self.xs[j], self.Ps[j] = _assimilate_kept(self.steps, self.xs[j], self.Ps[j], y, y_hat, P_yy, P_xy,
+                                                          batch.slices, keeps[j])  # eq. (11)
+            y_hats = [m[1] for m in meas]
+            P_yys = [m[2] for m in meas]
         w = self.c
         y = align_quaternion_sign(batch.y, y_hats[int(np.argmax(w))], batch.quat_slices)
         if batch.quat_slices:
@@ -108,9 +153,30 @@ class _IMMEngine(_UKFEngine):
         S = w[0] * P_yys[0] + w[1] * P_yys[1] + (w[0] * w[1]) * np.outer(d, d)
         R = w[0] * Rs[0] + w[1] * Rs[1]
         if sl is not None:
-            self.mu = imm.imm_update_probabilities(self.c, np.array(log_lik))  # step 4
+            if self.log_lik is not None:
+                self.mu = imm.imm_update_probabilities(self.c, self.log_lik)  # step 4
+            self.log_lik = None
             self.xs, self.Ps, self.c = imm.imm_mix(self.xs, self.Ps, self.mu, self.Pi)  # step 1 of next cycle
-        return y - y_hat_c, S, R
+        return y - y_hat_c, S, R, keep_any
+
+    def _add_evidence(self, batch, meas, keep_any):
+        """Bar-Shalom step 3: log rho_j of this instant's data, summed over the cycle (since the last mixing).
+
+        ``imm_evidence`` "gps" (the paper): the GPS block only, at GPS epochs; "all": every
+        sample that some model accepted (their joint Gaussian density under model j).
+        """
+        sl = batch.adaptive_slice
+        if self.cfg.imm_evidence == "gps":
+            if sl is None or not keep_any[[s.start for s in batch.slices].index(sl.start)]:
+                return
+            rows = np.arange(sl.start, sl.stop)
+        else:
+            rows = rows_of(batch.slices, keep_any)
+            if rows.size == 0:
+                return
+        ll = np.array([imm.gaussian_log_likelihood(y[rows] - y_hat[rows], P_yy[np.ix_(rows, rows)])
+                       for y, y_hat, P_yy, _ in meas])
+        self.log_lik = ll if self.log_lik is None else self.log_lik + ll
 
 
 _ENGINES = {"ukf": _UKFEngine, "aukf": _AUKFEngine, "imm": _IMMEngine}
@@ -120,7 +186,8 @@ def make_engine(variant: str, x0, P0, cfg, steps):
     """The filter of ``variant`` as a stepping object (what :func:`run_filter` drives).
 
     Interface: ``forecast(u_start, u_end, dt, q1_scale, q2_scale)`` (:meth:`TimeGrid.step` gives
-    the arguments), ``assimilate(t, vec) -> (nu, P_yy, R)`` for a MeasurementVector,
+    the arguments), ``assimilate(t, vec) -> (nu, P_yy, R, accepted)`` for a MeasurementVector
+    (accepted (n_samples,) bool: passed the innovation gate; IMM: in some model),
     ``state() -> (x, P)`` (IMM: the combined estimate), and the variant's signals
     (``mu`` for the IMM, ``s_k``/``s_k_time`` lists for the AUKF-CS).  ``steps`` from
     :func:`estimation.steps.make_steps`; ``cfg`` an :class:`estimation.run.FilterConfig`.

@@ -68,6 +68,13 @@ class FilterConfig:
     ``adaptive_stream``: the stream the AUKF-CS scales and the IMM models switch on.
     ``backend``: "auto" (compiled kernels of estimation.fastukf when numba is installed),
     "numba" or "numpy"; both compute the same numbers (tested to 1e-9).
+
+    Beyond the paper (all off by default, i.e. the paper's filters): ``gate_sigma`` gates every
+    sample by its normalised innovation (:mod:`estimation.gating`; 5.0 = PX4 EKF2's default;
+    None = no gate); ``imm_evidence`` = "gps" (the paper: model likelihood from the GPS block)
+    or "all" (every sensor's innovation since the last mixing); ``backward_imm_prior`` =
+    "gamma0" (the paper) or "forward" (the smoother's backward IMM starts from the forward
+    filter's final model probabilities).
     """
 
     sigma: SigmaRule = CUBATURE
@@ -81,6 +88,17 @@ class FilterConfig:
     imm_transition: np.ndarray = field(default_factory=lambda: imm.PAPER_TRANSITION.copy())
     imm_prior: np.ndarray = field(default_factory=lambda: imm.PAPER_PRIOR.copy())
     Q2: np.ndarray = field(default_factory=paper_Q2)
+    gate_sigma: float | None = None
+    imm_evidence: str = "gps"
+    backward_imm_prior: str = "gamma0"
+
+    def __post_init__(self):
+        if self.gate_sigma is not None and not (np.isfinite(self.gate_sigma) and self.gate_sigma > 0):
+            raise ValueError(f"gate_sigma must be a positive number or None, got {self.gate_sigma!r}")
+        if self.imm_evidence not in ("gps", "all"):
+            raise ValueError(f"imm_evidence must be 'gps' or 'all', got {self.imm_evidence!r}")
+        if self.backward_imm_prior not in ("gamma0", "forward"):
+            raise ValueError(f"backward_imm_prior must be 'gamma0' or 'forward', got {self.backward_imm_prior!r}")
 
     @property
     def P0(self) -> np.ndarray:
@@ -91,8 +109,9 @@ class FilterConfig:
 @dataclass
 class InnovationRecord:
     """Innovations of one stream: per assimilated sample its time, sample index, grid row,
-    innovation ``nu (n, m)``, innovation covariance ``S (n, m, m)`` (P_yy block incl. R) and the
-    R used (``R (n, m, m)``, scaled for AUKF-CS)."""
+    innovation ``nu (n, m)``, innovation covariance ``S (n, m, m)`` (P_yy block incl. R), the
+    R used (``R (n, m, m)``, scaled for AUKF-CS) and ``accepted (n,)``: passed the innovation
+    gate and was assimilated (always True without a gate; IMM: accepted by some model)."""
 
     time: np.ndarray
     index: np.ndarray
@@ -100,6 +119,11 @@ class InnovationRecord:
     nu: np.ndarray
     S: np.ndarray
     R: np.ndarray
+    accepted: np.ndarray
+
+    @property
+    def n_rejected(self) -> int:
+        return int(np.count_nonzero(~self.accepted))
 
 
 @dataclass
@@ -131,6 +155,11 @@ class FilterResult:
     s_k: np.ndarray | None = None
     s_k_time: np.ndarray | None = None
     model_prob: np.ndarray | None = None
+
+    @property
+    def rejected(self) -> dict[str, int]:
+        """Samples per stream that failed the innovation gate (not assimilated)."""
+        return {name: rec.n_rejected for name, rec in self.innovations.items()}
 
     def at_inputs(self):
         """(time, x, P) restricted to the input stamps."""
@@ -234,10 +263,10 @@ def run_filter(
             x_pred[r], P_pred[r] = engine.state()
         batch = g.measurement(r, streams, skipped, cfg.adaptive_stream, layouts)
         if batch is not None:
-            nu, S, R = engine.assimilate(t, batch)
+            nu, S, R, keep = engine.assimilate(t, batch)
             at_meas[r] = True
-            for name, j, sl in zip(batch.names, batch.indices, batch.slices, strict=True):
-                rec[name].append((t, j, r, nu[sl], S[sl, sl], R[sl, sl]))
+            for name, j, sl, ok in zip(batch.names, batch.indices, batch.slices, keep, strict=True):
+                rec[name].append((t, j, r, nu[sl], S[sl, sl], R[sl, sl], bool(ok)))
         x_out[r], P_out[r] = engine.state()
         if prob is not None:
             prob[r] = engine.mu
@@ -258,6 +287,7 @@ def run_filter(
             nu=np.array([e[3] for e in lst], dtype=float).reshape(-1, m),
             S=np.array([e[4] for e in lst], dtype=float).reshape(-1, m, m),
             R=np.array([e[5] for e in lst], dtype=float).reshape(-1, m, m),
+            accepted=np.array([e[6] for e in lst], dtype=bool),
         )
     result = FilterResult(
         variant=variant,

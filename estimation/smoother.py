@@ -158,14 +158,14 @@ class _Innovations:
         self.arr = {
             s.name: dict(time=np.empty(len(s)), index=np.empty(len(s), dtype=int), row=np.empty(len(s), dtype=int),
                          nu=np.empty((len(s), s.dim)), S=np.empty((len(s), s.dim, s.dim)),
-                         R=np.empty((len(s), s.dim, s.dim)))
+                         R=np.empty((len(s), s.dim, s.dim)), accepted=np.empty(len(s), dtype=bool))
             for s in streams
         }
 
-    def add(self, t, r, batch, nu, S, R):
-        for name, j, sl in zip(batch.names, batch.indices, batch.slices, strict=True):
+    def add(self, t, r, batch, nu, S, R, keep):
+        for name, j, sl, ok in zip(batch.names, batch.indices, batch.slices, keep, strict=True):
             a, i = self.arr[name], self.n[name]
-            a["time"][i], a["index"][i], a["row"][i] = t, j, r
+            a["time"][i], a["index"][i], a["row"][i], a["accepted"][i] = t, j, r, ok
             a["nu"][i], a["S"][i], a["R"][i] = nu[sl], S[sl, sl], R[sl, sl]
             self.n[name] = i + 1
 
@@ -255,9 +255,9 @@ def _filter_pass(g: TimeGrid, streams, variant: str, x0, P0, Q1, Q2, cfg: Filter
             c[r] = engine.c
         batch = g.measurement(r, streams, skipped, cfg.adaptive_stream, layouts)
         if batch is not None:
-            nu, S, R = engine.assimilate(g.time[r], batch)  # eq. (11); backward: y_{-k}, eq. (16)
+            nu, S, R, keep = engine.assimilate(g.time[r], batch)  # eq. (11); backward: y_{-k}, eq. (16)
             at_meas[r] = True
-            innov.add(g.time[r], r, batch, nu, S, R)
+            innov.add(g.time[r], r, batch, nu, S, R, keep)
         filt = engine.state()
         if not (np.all(np.isfinite(filt[0])) and np.all(np.isfinite(filt[1]))):
             raise FloatingPointError(f"{'backward ' if backward else ''}{variant}: non-finite state at t = "
