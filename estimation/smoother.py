@@ -23,7 +23,10 @@ IMM (Filter 3 / Smoother 3)
     As in the paper, the forward and backward IMM *combined* (moment-matched) estimates
     are fused by eq. (17)-(18); the backward IMM runs the same two models with the same
     Pi (symmetric, so the time-reversed Markov chain has the same transition matrix)
-    from gamma_0 = [0.5, 0.5] (its stationary distribution).  Smoothed model
+    from gamma_0 = [0.5, 0.5] (its stationary distribution), or, with
+    ``FilterConfig.backward_imm_prior = "forward"``, from the forward filter's final model
+    probabilities (a flight that ends inside a jammed window starts the backward run in the
+    jammed model instead of trusting the jammed GPS half).  Smoothed model
     probabilities: mu^s_k(j) ~ mu^f_k(j) c^b_k(j) / pi(j), with mu^f the forward
     posterior and c^b the backward predicted probabilities (data after t_k) and pi the
     stationary distribution -- the two-filter rule for a discrete state, which neglects
@@ -50,6 +53,7 @@ Coupling to estimation.filters
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 
 import numpy as np
@@ -352,7 +356,11 @@ def smooth(
         if xb0.shape != (model.N_STATE,) or Pb0.shape != (model.N_STATE, model.N_STATE):
             raise ValueError("backward_prior must be (x (16,), P (16, 16))")
     fuse = _Fuse(x_f, P_f, out_x, out_P, literal_paper, block)
-    result.backward, _, c_b = _filter_pass(g, streams, variant, xb0, Pb0, Q1, Q2, cfg, backward=True, sink=fuse)
+    cfg_b = cfg
+    if variant == "imm" and cfg.backward_imm_prior == "forward":
+        # the backward IMM starts in the mode the forward filter ended in (not gamma_0 inside a jammed window)
+        cfg_b = dataclasses.replace(cfg, imm_prior=np.asarray(signals.model_prob[-1], dtype=float).copy())
+    result.backward, _, c_b = _filter_pass(g, streams, variant, xb0, Pb0, Q1, Q2, cfg_b, backward=True, sink=fuse)
     if variant == "imm":
         other = result.backward.model_prob if literal_paper else c_b
         result.model_prob = smoothed_model_probabilities(signals.model_prob, other, _stationary(cfg.imm_transition))

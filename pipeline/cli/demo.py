@@ -61,7 +61,7 @@ def main(args) -> int:
     t = time.perf_counter()
     stage(f"demo on {track.name}: {args.laps or track.laps} laps, video {size[0]}x{size[1]} at {args.fps:g} fps")
     result = demo_job.run_demo(Path(args.out), track, laps=args.laps, size=size, fps=args.fps, seed=args.seed,
-                               variants=variants, specs=specs, jobs=jobs)
+                               variants=variants, specs=specs, jobs=jobs, profile=args.profile)
     from pipeline.cli.run import print_summary
 
     print_summary(result)

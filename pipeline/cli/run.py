@@ -28,7 +28,10 @@ def add_common(parser) -> None:
     keys = ", ".join(v.key for v in VARIANTS)
     parser.add_argument("--variants", nargs="+", metavar="KEY", default=None,
                         help=f"variants to run (default: all 12): {keys}")
-    parser.add_argument("--sensors", default=None, help="YAML of sensor noise specs (pipeline/sensors.py)")
+    parser.add_argument("--sensors", default=None, help="YAML of sensor noise specs (pipeline/io/sensor_specs.py)")
+    parser.add_argument("--profile", choices=["robust", "paper", "both"], default="robust",
+                        help="estimation profile: robust (default: innovation gate, jamming budget), paper (the "
+                             "paper's filters exactly), both (robust outputs + the paper's Table 1 as table1_paper)")
     parser.add_argument("--jobs", type=int, default=min(2, os.cpu_count() or 1),
                         help="filter runs in parallel processes (default: 2)")
     parser.add_argument("--spawn", action="store_true", help="open the Rerun viewer on the recording at the end")
@@ -97,6 +100,7 @@ def main(args) -> int:
     vision = run_vision_stage(video, track, tel, offset, announce=stage)
     timings["vision"] = time.perf_counter() - t
     result = job.run_job(out, track, tel, vision, truth=truth, variants=variants, specs=specs, jobs=jobs,
+                            profile=args.profile,
                             timings=timings, notes=[f"telemetry: {args.telemetry}", f"video: {video}",
                                                     f"video offset: {offset:+.3f} s",
                                                     f"vision: {len(vision.fixes)} camera fixes, "

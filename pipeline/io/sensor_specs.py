@@ -17,11 +17,16 @@ key                    default      meaning and source
 ``tas_wind``           3.5 m/s      unmodelled along-track wind, added to the TAS R (eq. 9
                                     has no wind): rms of a 5 m/s wind over random headings
 ``gps``                2.5 m        GPS horizontal noise per axis, open sky (1 sigma)
-``gps_jammed``         None         GPS error budget (1 sigma per axis) when jammed/spoofed: the
-                                    IMM's model 2 (its GPS R factor = (gps_jammed / gps)^2). None
-                                    keeps the paper's x100 (25 m against 50-200 m jamming offsets)
-                                    for the Table 1 variants; 250 m is the recommended budget
-                                    beyond the paper (docs/estimation.md, "Tuning")
+``gps_jammed``         250 m        GPS error budget (1 sigma per axis) when jammed/spoofed: the
+                                    IMM's model 2 of the robust profile (its GPS R factor =
+                                    (gps_jammed / gps)^2): offsets of up to ~2.5 sigma = 600 m,
+                                    the class of a TV transmitter's jamming and of a spoofer's
+                                    drag-off before it is flagged.  The paper profile keeps the
+                                    paper's x100 (25 m) whatever this says
+``innovation_gate``    5.0 sigma    innovation gate of the robust profile: a sample whose
+                                    normalised innovation exceeds the n-sigma chi-square quantile
+                                    is rejected (PX4 EKF2's default gate for GPS position is
+                                    5 sigma); the paper profile has no gate
 ``accel_bias_turn_on`` 0.2 m/s^2    accelerometer turn-on bias (1 sigma, per axis): ~20 mg, the
                                     offset class of industrial MEMS accelerometers; the prior
                                     sigma of the accelerometer-bias states (P0)
@@ -82,7 +87,8 @@ class SensorSpecs:
     tas: float = 1.0  # m/s
     tas_wind: float | None = None  # m/s; None: derived from wind_speed and wind_gust
     gps: float = 2.5  # m
-    gps_jammed: float | None = None  # m, 1 sigma per axis under jamming (IMM model 2); None: the paper's x100
+    gps_jammed: float = 250.0  # m, 1 sigma per axis under jamming (IMM model 2 of the robust profile)
+    innovation_gate: float = 5.0  # sigma (robust profile)
     accel_bias_turn_on: float = 0.2  # m/s^2, 1 sigma
     gyro_bias_turn_on: float = 0.0087  # rad/s, 1 sigma (0.5 deg/s)
     ahrs_turn_error: float = 5.0  # deg, 1 sigma at full load

@@ -49,7 +49,8 @@ def render(out: Path, race_dir: Path, size, fps) -> Path:
             bar.close()
 
 
-def run_demo(out: Path, track, *, laps=None, size=(640, 360), fps=30.0, seed=1, variants=None, specs=None, jobs=1):
+def run_demo(out: Path, track, *, laps=None, size=(640, 360), fps=30.0, seed=1, variants=None, specs=None, jobs=1,
+             profile="robust"):
     from pipeline.io.race_folder import load_race
     from pipeline.io.telemetry import load_telemetry
     from pipeline.stages.results import VARIANTS
@@ -85,4 +86,4 @@ def run_demo(out: Path, track, *, laps=None, size=(640, 360), fps=30.0, seed=1, 
              f"video: {clip.name} {size[0]}x{size[1]} at {fps:g} fps, offset {DEMO_VIDEO_OFFSET:+.2f} s",
              f"vision: {vision.stats.get('fixes', 0)} camera fixes of {len(truth.passages)} passages"]
     return job.run_job(out, flown, tel, vision, truth=truth, variants=variants or VARIANTS, specs=specs,
-                          jobs=jobs, timings=timings, notes=notes)
+                          jobs=jobs, timings=timings, notes=notes, profile=profile)

@@ -24,7 +24,7 @@ from __future__ import annotations
 import time as _time
 from collections.abc import Callable, Sequence
 from concurrent.futures import ProcessPoolExecutor
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 import pandas as pd
@@ -35,6 +35,7 @@ from pipeline.errors import RacepathError
 from pipeline.io.sensor_specs import SensorSpecs, white_equivalent
 from pipeline.stages.results import VARIANTS, Estimate, Innovations, Signal, Variant
 
+PROFILES = ("robust", "paper")
 INIT_WINDOW = 2.0  # s of GPS/baro used to fit the initial position and velocity
 MIN_INIT_FIXES = 3
 
@@ -50,7 +51,25 @@ class Problem:
     x0: np.ndarray
     Q1: np.ndarray
     P0: np.ndarray | None = None  # None: the paper's 5 Q2
-    imm_gps_scale: float | None = None  # IMM model 2's GPS R factor; None: the paper's 100
+    profile: str = "robust"
+    config: dict = field(default_factory=dict)  # FilterConfig keywords of the profile (profile_config)
+
+
+def profile_config(profile: str, specs: SensorSpecs) -> dict:
+    """FilterConfig keywords of an estimation profile.
+
+    ``paper``: the paper's filters exactly (no gate, IMM model 2 = GPS R x100, model likelihood from
+    the GPS block, backward IMM from gamma_0).  ``robust`` (default): every sample gated at
+    ``specs.innovation_gate`` sigma, model 2's GPS R from the jamming budget ``specs.gps_jammed``,
+    model likelihood from every sensor, backward IMM from the forward filter's final model
+    probabilities (docs/estimation.md, "Profiles").
+    """
+    if profile == "paper":
+        return {}
+    if profile == "robust":
+        return {"gate_sigma": float(specs.innovation_gate), "imm_gps_scale": (specs.gps_jammed / specs.gps) ** 2,
+                "imm_evidence": "all", "backward_imm_prior": "forward"}
+    raise RacepathError(f"unknown estimation profile '{profile}' (choose from {', '.join(PROFILES)})")
 
 
 def _fit_line(t, y, t0):
@@ -100,8 +119,9 @@ def _finite_rows(series) -> np.ndarray:
     return np.all(np.isfinite(series.values), axis=1)
 
 
-def build_problem(tel, fixes: pd.DataFrame | None, specs: SensorSpecs) -> Problem:
-    """Inputs, measurement streams and the initial state of a telemetry log (+ camera fixes)."""
+def build_problem(tel, fixes: pd.DataFrame | None, specs: SensorSpecs, profile: str = "robust") -> Problem:
+    """Inputs, measurement streams and the initial state of a telemetry log (+ camera fixes), for a profile."""
+    config = profile_config(profile, specs)
     from estimation.measurements import ahrs_stream, baro_stream, camera_stream, gps_stream, tas_stream
 
     for name in ("imu", "ahrs", "baro", "tas", "gps"):
@@ -130,7 +150,7 @@ def build_problem(tel, fixes: pd.DataFrame | None, specs: SensorSpecs) -> Proble
         camera = camera_stream(fixes["time"].to_numpy(float), fixes[["north", "east"]].to_numpy(float),
                                cov.reshape(-1, 2, 2))
     return Problem(t_u=t_u, u=u, streams=streams, camera=camera, x0=x0, Q1=specs.Q1(), P0=initial_covariance(specs),
-                   imm_gps_scale=(specs.gps_jammed / specs.gps) ** 2 if specs.gps_jammed else None)
+                   profile=profile, config=config)
 
 
 def _rate(t: np.ndarray) -> float:
@@ -174,9 +194,7 @@ def _streams(problem: Problem, camera: bool) -> list:
 def _config(problem: Problem):
     from estimation.filters import FilterConfig
 
-    if problem.imm_gps_scale is None:
-        return FilterConfig()
-    return FilterConfig(imm_gps_scale=problem.imm_gps_scale)
+    return FilterConfig(**problem.config)
 
 
 def _forward(problem: Problem, filter_name: str, camera: bool):
@@ -205,18 +223,32 @@ def _job(args):
     return fwd, smo, t1 - t0, t2 - t1
 
 
+def _rejections(innovations) -> tuple[dict[str, int], dict[str, np.ndarray]]:
+    counts, times = {}, {}
+    for name, rec in (innovations or {}).items():
+        counts[name] = rec.n_rejected
+        times[name] = rec.time[~rec.accepted]
+    return counts, times
+
+
 def _to_estimate(variant: Variant, res, runtime: float) -> Estimate:
+    smoothed = getattr(res, "forward", None) is not None  # a SmootherResult: its runs' signals
+    own = res.forward.innovations if smoothed else res.innovations
     innovations = {}
-    for name, rec in (getattr(res, "innovations", None) or {}).items():
+    for name, rec in ({} if smoothed else own).items():
         if len(rec.time):
-            innovations[name] = Innovations(rec.time, rec.nu, rec.S)
+            innovations[name] = Innovations(rec.time, rec.nu, rec.S, rec.accepted)
+    rejected, rejected_time = _rejections(own)
+    back = getattr(res, "backward", None)
+    rejected_backward = _rejections(back.innovations)[0] if back is not None else None
     s_k = None
     if getattr(res, "s_k", None) is not None and len(res.s_k):
         s_k = Signal(res.s_k_time, res.s_k)
     prob = getattr(res, "model_prob", None)
     return Estimate(variant=variant, time=np.asarray(res.time), x=np.asarray(res.x),
                     P_pos=np.asarray(res.P)[:, model.POS, model.POS], innovations=innovations, s_k=s_k,
-                    model_prob=None if prob is None else np.asarray(prob), runtime_s=runtime)
+                    model_prob=None if prob is None else np.asarray(prob), runtime_s=runtime, rejected=rejected,
+                    rejected_backward=rejected_backward, rejected_time=rejected_time)
 
 
 def run_variants(problem: Problem, variants: Sequence[Variant] = VARIANTS, jobs: int = 1,

@@ -117,8 +117,16 @@ def record_run(path: Path, run_id: str, track, tel, vision: VisionOutput, estima
 
 def run_job(out: str | Path, track, tel, vision: VisionOutput, *, truth: Truth | None = None,
             variants: Sequence[Variant] = VARIANTS, specs: SensorSpecs | None = None, jobs: int = 1,
-            timings: dict[str, float] | None = None, notes: Sequence[str] = ()) -> RunResult:
-    """Estimate, evaluate, record and report into ``out`` (see the module docstring)."""
+            timings: dict[str, float] | None = None, notes: Sequence[str] = (), profile: str = "robust") -> RunResult:
+    """Estimate, evaluate, record and report into ``out`` (see the module docstring).
+
+    ``profile``: the estimation profile (:func:`pipeline.stages.estimate.profile_config`), or "both":
+    the robust profile's outputs plus the paper profile's tables (``table1_paper.csv`` ...).
+    """
+    if profile not in (*estimate_stage.PROFILES, "both"):
+        raise RacepathError(f"unknown profile '{profile}' (choose from {', '.join(estimate_stage.PROFILES)}, both)")
+    main_profile = "robust" if profile == "both" else profile
+    extra_profiles = ["paper"] if profile == "both" else []
     out = Path(out)
     timings = dict(timings or {})
     specs = specs or SensorSpecs()
@@ -135,18 +143,15 @@ def run_job(out: str | Path, track, tel, vision: VisionOutput, *, truth: Truth |
     staging = Path(tempfile.mkdtemp(prefix=".racepath-staging-", dir=out))
     try:
         t = time.perf_counter()
-        problem = estimate_stage.build_problem(tel, vision.fixes, specs)
-        n_tasks = len({(v.filter, v.camera) for v in variants})
-        stage(f"estimating {len(variants)} variants ({n_tasks} filter runs with their smoothers, {jobs} jobs)")
-        with Progress("filtering", n_tasks) as bar:
-            estimates = estimate_stage.run_variants(problem, variants, jobs=jobs,
-                                                    progress=lambda name: bar.update(note=name))
+        estimates = _estimate(tel, vision, specs, main_profile, variants, jobs)
+        extra = {name: _estimate(tel, vision, specs, name, variants, jobs) for name in extra_profiles}
         timings["estimate"] = time.perf_counter() - t
 
         t = time.perf_counter()
         passages = vision.fixes[["lap", "gate_id", "time"]] if len(vision.fixes) else pd.DataFrame(
             {"lap": pd.Series(dtype=int), "gate_id": pd.Series(dtype=str), "time": pd.Series(dtype=float)})
         evaluation = evaluate_stage.evaluate(estimates, track, passages, truth)
+        extra_eval = {name: evaluate_stage.evaluate(est, track, passages, truth) for name, est in extra.items()}
         timings["evaluate"] = time.perf_counter() - t
 
         t = time.perf_counter()
@@ -162,14 +167,25 @@ def run_job(out: str | Path, track, tel, vision: VisionOutput, *, truth: Truth |
         if len(vision.fixes):
             write_fixes(staging, vision.fixes)
         report_stage.write_tables(staging, evaluation, track)
+        for name, ev in extra_eval.items():
+            report_stage.write_tables(staging, ev, track, suffix=f"_{name}")
         timings["report"] = time.perf_counter() - t
         report_stage.write_report(staging, evaluation, estimates, track, passages, truth, notes=notes,
-                                  timings=timings)
+                                  timings=timings, profile=main_profile, extra_tables=extra_eval)
         files = _publish(staging, out)
     finally:
         shutil.rmtree(staging, ignore_errors=True)
     return RunResult(out=out, estimates=estimates, evaluation=evaluation, timings=timings, files=files,
                      rrd_rows=dict(rec.rows))
+
+
+def _estimate(tel, vision: VisionOutput, specs: SensorSpecs, profile: str, variants, jobs: int):
+    problem = estimate_stage.build_problem(tel, vision.fixes, specs, profile)
+    n_tasks = len({(v.filter, v.camera) for v in variants})
+    stage(f"estimating {len(variants)} variants, {profile} profile ({n_tasks} filter runs with their smoothers, "
+          f"{jobs} jobs)")
+    with Progress(f"filtering ({profile})", n_tasks) as bar:
+        return estimate_stage.run_variants(problem, variants, jobs=jobs, progress=lambda name: bar.update(note=name))
 
 
 def _publish(staging: Path, out: Path) -> list[Path]:

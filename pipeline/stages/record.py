@@ -240,6 +240,10 @@ class Recorder:
             m = inn.nu.shape[1]
             self._scalars(f"estimation/{key}/innovation/{stream}", inn.time, inn.nu,
                           [f"{stream}[{i}]" for i in range(m)])
+        for stream, t_rej in est.rejected_time.items():
+            if len(t_rej):  # cumulative count of the samples the innovation gate rejected
+                self._scalars(f"estimation/{key}/rejected/{stream}", t_rej, np.arange(1, len(t_rej) + 1),
+                              [f"{stream} samples rejected by the gate"])
         if est.s_k is not None:
             self._scalars(f"estimation/{key}/s_k", est.s_k.time, est.s_k.values, ["s_k"])
         if est.model_prob is not None:

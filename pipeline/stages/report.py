@@ -51,6 +51,13 @@ def _shade(ax, windows) -> None:
         ax.axvspan(start, end, color="#d62728", alpha=0.12, lw=0, label="GPS jammed (simulated)" if i == 0 else None)
 
 
+PROFILE_TEXT = {
+    "paper": "the paper's filters exactly: no innovation gate, IMM model 2 = GPS R x100",
+    "robust": "every sample gated at the sensor specs' innovation_gate sigma, IMM model 2 from the jamming budget, "
+              "model likelihood from every sensor, backward IMM from the forward filter's final model probabilities",
+}
+
+
 def plot_paths(path: Path, estimates: list[Estimate], track, passages: pd.DataFrame, title: str,
                truth_ned: np.ndarray | None = None) -> Path:
     """Horizontal paths with the gates and each variant's 0.99 ellipses at the passage times (Figs. 3, 5)."""
@@ -117,8 +124,24 @@ def plot_errors(path: Path, estimates: list[Estimate], truth_time, truth_ned, wi
     return _save(fig, path)
 
 
+def rejections_markdown(estimates: dict[str, Estimate]) -> str:
+    """Samples per stream the innovation gate rejected, per variant (forward run / smoother's backward run)."""
+    streams = sorted({s for e in estimates.values() for s in e.rejected})
+    if not streams:
+        return "No run reported gate statistics.\n"
+    lines = ["| Algorithm | " + " | ".join(streams) + " |", "|---|" + "---:|" * len(streams)]
+    for e in estimates.values():
+        cells = []
+        for s in streams:
+            n = e.rejected.get(s, 0)
+            cells.append(f"{n} / {e.rejected_backward.get(s, 0)}" if e.rejected_backward is not None else f"{n}")
+        lines.append(f"| {e.variant.label} | " + " | ".join(cells) + " |")
+    return "\n".join(lines) + "\n"
+
+
 def write_report(out: Path, evaluation: Evaluation, estimates: dict[str, Estimate], track, passages: pd.DataFrame,
-                 truth=None, notes: list[str] | None = None, timings: dict[str, float] | None = None) -> Path:
+                 truth=None, notes: list[str] | None = None, timings: dict[str, float] | None = None,
+                 profile: str | None = None, extra_tables: dict[str, Evaluation] | None = None) -> Path:
     """Plots, table files and ``report.md`` in ``out``; returns the report's path."""
     out = Path(out)
     ests = list(estimates.values())
@@ -142,6 +165,8 @@ def write_report(out: Path, evaluation: Evaluation, estimates: dict[str, Estimat
                                                                windows)))
 
     lines = [f"# racepath run: {track.name}", ""]
+    if profile is not None:
+        lines.append(f"- estimation profile: **{profile}** ({PROFILE_TEXT.get(profile, '')})")
     for note in notes or []:
         lines.append(f"- {note}")
     lines += ["", "## Table 1: accuracy index ê", "",
@@ -154,6 +179,17 @@ def write_report(out: Path, evaluation: Evaluation, estimates: dict[str, Estimat
                   "the vision stage's timing (and covers gates the video missed). Files: "
                   "[table1_true_times.csv](table1_true_times.csv), [table1_true_times.md](table1_true_times.md).",
                   "", table1_markdown(evaluation.table1_true_times, track.order)]
+    for name, ev in (extra_tables or {}).items():
+        lines += [f"### Table 1 with the {name} profile", "",
+                  f"The same variants estimated with the {name} profile ({PROFILE_TEXT.get(name, '')}). Files: "
+                  f"[table1_{name}.csv](table1_{name}.csv), [table1_{name}.md](table1_{name}.md).", "",
+                  table1_markdown(ev.table1, track.order)]
+        if ev.truth_summary is not None:
+            lines += ["", summary_markdown(ev.truth_summary)]
+    lines += ["## Innovation gate", "",
+              "Samples per sensor that failed the chi-square test of their normalised innovation and were not "
+              "assimilated (smoothers: forward run / backward run). The paper profile has no gate (all 0).", "",
+              rejections_markdown(estimates)]
     if evaluation.truth_summary is not None:
         lines += ["## Against the simulated truth", "",
                   "Per variant: mean true horizontal error at the true passage times, whole-path RMSE, the share of "
@@ -175,27 +211,26 @@ def write_report(out: Path, evaluation: Evaluation, estimates: dict[str, Estimat
     return report
 
 
-def write_tables(out: Path, evaluation: Evaluation, track) -> list[Path]:
+def write_tables(out: Path, evaluation: Evaluation, track, suffix: str = "") -> list[Path]:
     """table1.csv/.md, accuracy.csv (long form) and, with truth, truth_errors.csv and truth_summary.csv.
 
+    ``suffix`` goes before each extension (``table1_paper.csv`` for a second profile's tables).
     Missing values (a gate not passed in a lap) are blank cells, never "nan".
     """
     out = Path(out)
     paths = []
     write_table_csv = _csv_writer(out)
-    paths.append(write_table_csv("table1.csv", evaluation.table1))
-    paths.append(write_table_csv("accuracy.csv", evaluation.accuracy))
-    md = out / "table1.md"
-    write_text(md, table1_markdown(evaluation.table1, track.order))
-    paths.append(md)
-    if evaluation.table1_true_times is not None:
-        paths.append(write_table_csv("table1_true_times.csv", evaluation.table1_true_times))
-        md = out / "table1_true_times.md"
-        write_text(md, table1_markdown(evaluation.table1_true_times, track.order))
+    for stem, frame in (("table1", evaluation.table1), ("table1_true_times", evaluation.table1_true_times)):
+        if frame is None:
+            continue
+        paths.append(write_table_csv(f"{stem}{suffix}.csv", frame))
+        md = out / f"{stem}{suffix}.md"
+        write_text(md, table1_markdown(frame, track.order))
         paths.append(md)
+    paths.append(write_table_csv(f"accuracy{suffix}.csv", evaluation.accuracy))
     if evaluation.truth_errors is not None:
-        paths.append(write_table_csv("truth_errors.csv", evaluation.truth_errors))
-        paths.append(write_table_csv("truth_summary.csv", evaluation.truth_summary))
+        paths.append(write_table_csv(f"truth_errors{suffix}.csv", evaluation.truth_errors))
+        paths.append(write_table_csv(f"truth_summary{suffix}.csv", evaluation.truth_summary))
     return paths
 
 

@@ -69,6 +69,7 @@ class Innovations:
     time: np.ndarray  # (n,)
     nu: np.ndarray  # (n, m)
     S: np.ndarray  # (n, m, m)
+    accepted: np.ndarray | None = None  # (n,) bool: passed the innovation gate (None: no gate information)
 
 
 @dataclass
@@ -83,6 +84,9 @@ class Estimate:
     s_k: Signal | None = None  # AUKF-CS scale factor at GPS epochs (eq. 13)
     model_prob: np.ndarray | None = None  # (K, 2) IMM model probabilities on ``time``
     runtime_s: float = float("nan")
+    rejected: dict[str, int] = field(default_factory=dict)  # samples per stream the innovation gate rejected
+    rejected_backward: dict[str, int] | None = None  # the same in the smoother's backward run
+    rejected_time: dict[str, np.ndarray] = field(default_factory=dict)  # their stamps (forward run)
 
     @property
     def position(self) -> np.ndarray:
