@@ -27,6 +27,9 @@ key                    default      meaning and source
                                     normalised innovation exceeds the n-sigma chi-square quantile
                                     is rejected (PX4 EKF2's default gate for GPS position is
                                     5 sigma); the paper profile has no gate
+``gps_hdop_nominal``   1.0          open-sky HDOP of the receiver: when the log has ``gps_hdop``,
+                                    the robust profile gives a fix sigma gps x max(HDOP / this, 1)
+                                    (horizontal error = HDOP x range error); < 4 sats: no fix
 ``accel_bias_turn_on`` 0.2 m/s^2    accelerometer turn-on bias (1 sigma, per axis): ~20 mg, the
                                     offset class of industrial MEMS accelerometers; the prior
                                     sigma of the accelerometer-bias states (P0)
@@ -89,6 +92,7 @@ class SensorSpecs:
     gps: float = 2.5  # m
     gps_jammed: float = 250.0  # m, 1 sigma per axis under jamming (IMM model 2 of the robust profile)
     innovation_gate: float = 5.0  # sigma (robust profile)
+    gps_hdop_nominal: float = 1.0  # HDOP at which the GPS sigma is ``gps`` (robust profile scales by HDOP)
     accel_bias_turn_on: float = 0.2  # m/s^2, 1 sigma
     gyro_bias_turn_on: float = 0.0087  # rad/s, 1 sigma (0.5 deg/s)
     ahrs_turn_error: float = 5.0  # deg, 1 sigma at full load

@@ -25,6 +25,7 @@ from estimation.constants import GRAVITY as G0
 from pipeline.errors import RacepathError
 from pipeline.io.track import Track
 from pipeline.sim import sensors as sim_sensors
+from pipeline.sim.faults import apply_faults
 from pipeline.sim.flight import FlightModel, Wind
 from pipeline.sim.scenario import Scenario
 from pipeline.sim.trajectory import Trajectory, build_trajectory
@@ -140,8 +141,8 @@ def simulate_race(
     laps = int(laps if laps is not None else track.laps)
     if laps < 1:
         raise RacepathError(f"laps must be a positive integer, got {laps}")
-    streams = np.random.SeedSequence(seed).spawn(8)
-    rng_traj, rng_wind, rng_beta, rng_imu, rng_ahrs, rng_baro, rng_tas, rng_gps = (
+    streams = np.random.SeedSequence(seed).spawn(9)  # the first 8 as before: a fault changes no other noise
+    rng_traj, rng_wind, rng_beta, rng_imu, rng_ahrs, rng_baro, rng_tas, rng_gps, rng_faults = (
         np.random.default_rng(s) for s in streams
     )
     cfg = scenario.trajectory
@@ -194,18 +195,26 @@ def simulate_race(
     t_gps = np.arange(t_imu[0] + gcfg.time_offset, t_imu[-1], 1.0 / gcfg.rate)
     pos_gps = trajectory.position(t_gps)
     g = sim_sensors.gps(t_gps, pos_gps, [(w["start"], w["end"]) for w in windows], gcfg, rng_gps)
-    lla = track.origin.to_geodetic(np.nan_to_num(g.measured))
-    lla[g.dropout] = np.nan
+    fg = apply_faults(t_gps, g.measured, trajectory.position, gcfg.noise, gcfg.faults, rng_faults)
+    missing = ~np.all(np.isfinite(fg.measured), axis=1)
+    lla = track.origin.to_geodetic(np.nan_to_num(fg.measured))
+    lla[missing] = np.nan
     gps_rows = pd.DataFrame({"time": t_gps, "gps_lat": lla[:, 0], "gps_lon": lla[:, 1], "gps_alt": lla[:, 2]})
+    columns = list(TELEMETRY_COLUMNS)
+    if gcfg.faults:  # the receiver's own quality figures, which a fault may or may not show
+        gps_rows["gps_sats"] = np.where(missing, np.nan, fg.sats)
+        gps_rows["gps_hdop"] = np.where(missing, np.nan, fg.hdop)
+        columns += ["gps_sats", "gps_hdop"]
     tele = _merge_gps(tele, gps_rows)
-    tele = tele[list(TELEMETRY_COLUMNS)]
+    tele = tele[columns]
     gps_table = pd.DataFrame(
         {
             "time": t_gps,
             "north": pos_gps[:, 0], "east": pos_gps[:, 1], "down": pos_gps[:, 2],
-            "meas_north": g.measured[:, 0], "meas_east": g.measured[:, 1], "meas_down": g.measured[:, 2],
+            "meas_north": fg.measured[:, 0], "meas_east": fg.measured[:, 1], "meas_down": fg.measured[:, 2],
             "bias_north": g.bias[:, 0], "bias_east": g.bias[:, 1], "bias_down": g.bias[:, 2],
-            "unreliable": g.unreliable, "outlier": g.outlier, "dropout": g.dropout,
+            "unreliable": g.unreliable, "outlier": g.outlier, "dropout": g.dropout | missing,
+            "fault": fg.kind.astype(str),
         }
     )
     race = SimulatedRace(track, scenario, int(seed), laps, tele, truth, truth_high, passages, windows, gps_table,
@@ -220,7 +229,7 @@ def _merge_gps(tele: pd.DataFrame, gps_rows: pd.DataFrame) -> pd.DataFrame:
     k = np.clip(np.searchsorted(imu_t, gps_rows["time"].to_numpy()), 0, len(imu_t) - 1)
     same = np.abs(imu_t[k] - gps_rows["time"].to_numpy()) < 1e-9
     tele = tele.copy()
-    for c in ("gps_lat", "gps_lon", "gps_alt"):
+    for c in [c for c in gps_rows.columns if c != "time"]:
         tele[c] = np.nan
         tele.loc[k[same], c] = gps_rows.loc[same, c].to_numpy()
     extra = gps_rows.loc[~same]

@@ -132,6 +132,7 @@ class GpsConfig:
             Window(from_gate="G5", to_gate="G1", lap=2),
         )
     )
+    faults: tuple = ()  # pipeline.sim.faults.Fault, injected on top of the windows
 
 
 @dataclass(frozen=True)
@@ -197,6 +198,10 @@ def _build(cls, data, src, prefix):
             values[key] = _build(type(default), value, src, dotted + ".")
         elif key == "windows":
             values[key] = _windows(value, src, dotted)
+        elif key == "faults":
+            from pipeline.sim.faults import parse_faults
+
+            values[key] = parse_faults(value, src, dotted)
         elif key == "name":
             if not isinstance(value, str):
                 raise _fail(src, dotted, f"must be a string, got {type(value).__name__}")

@@ -142,7 +142,8 @@ def build_problem(tel, fixes: pd.DataFrame | None, specs: SensorSpecs, profile: 
                    wind_sigma=float(white_equivalent(specs.tas_wind_sigma(), specs.wind_time_constant,
                                                      _rate(tel.tas.time)))),
         baro_stream(tel.baro.time, tel.baro.values[:, 0], specs.baro_sigma(float(t_u[-1] - t_u[0]))),
-        gps_stream(tel.gps.time[gps_ok], tel.gps.values[gps_ok], specs.gps),
+        gps_stream(tel.gps.time[gps_ok], tel.gps.values[gps_ok],
+                   specs.gps if profile == "paper" else gps_sigmas(tel, specs)[gps_ok, None, None] ** 2 * np.eye(2)),
     ]
     camera = None
     if fixes is not None and len(fixes):
@@ -151,6 +152,24 @@ def build_problem(tel, fixes: pd.DataFrame | None, specs: SensorSpecs, profile: 
                                cov.reshape(-1, 2, 2))
     return Problem(t_u=t_u, u=u, streams=streams, camera=camera, x0=x0, Q1=specs.Q1(), P0=initial_covariance(specs),
                    profile=profile, config=config)
+
+
+def gps_sigmas(tel, specs: SensorSpecs) -> np.ndarray:
+    """GPS horizontal sigma [m] per fix: the specs' open-sky figure, scaled by the receiver's HDOP when logged.
+
+    The receiver's horizontal error is HDOP x its range error (UERE); at the open-sky
+    ``gps_hdop_nominal`` that is ``specs.gps``, so a fix reported at HDOP h gets
+    ``specs.gps * max(h / nominal, 1)`` (robust profile; the paper uses one sigma).  A fix with
+    fewer than 4 satellites reported has no position solution: it gets NaN (skipped, counted).
+    """
+    sigma = np.full(len(tel.gps), float(specs.gps))
+    names = tel.gps_raw.names
+    if "gps_hdop" in names:
+        h = tel.gps_raw.column("gps_hdop")
+        sigma = np.where(np.isfinite(h), sigma * np.maximum(h / specs.gps_hdop_nominal, 1.0), sigma)
+    if "gps_sats" in names:
+        sigma = np.where(tel.gps_raw.column("gps_sats") < 4, np.nan, sigma)
+    return sigma
 
 
 def _rate(t: np.ndarray) -> float:
