@@ -7,9 +7,11 @@ sensors of a race airplane's data logger, not values fitted to any recording:
 =====================  ===========  =====================================================
 key                    default      meaning and source
 =====================  ===========  =====================================================
-``accel_noise``        0.10 m/s^2   accelerometer noise per 50 Hz sample, per axis: a MEMS
-                                    unit's white noise plus engine/propeller vibration
-``gyro_noise``         0.003 rad/s  gyro noise per 50 Hz sample, per axis (~0.17 deg/s)
+``accel_noise_density`` 0.0141      accelerometer white-noise density [m/s^2/sqrt(Hz)], per axis: a
+                                    MEMS unit's noise plus engine/propeller vibration (0.10 m/s^2
+                                    per sample at 50 Hz)
+``gyro_noise_density`` 4.24e-4      gyro white-noise density [rad/s/sqrt(Hz)], per axis
+                                    (0.003 rad/s = 0.17 deg/s per sample at 50 Hz)
 ``ahrs_roll_pitch``    1.0 deg      AHRS dynamic accuracy of roll and pitch (1 sigma)
 ``ahrs_yaw``           2.0 deg      AHRS dynamic accuracy of heading (1 sigma)
 ``baro``               1.5 m        barometric altitude noise incl. slow drift (1 sigma)
@@ -82,8 +84,8 @@ from pipeline.io.strict_yaml import read_yaml
 
 @dataclass(frozen=True)
 class SensorSpecs:
-    accel_noise: float = 0.10  # m/s^2 per sample
-    gyro_noise: float = 0.003  # rad/s per sample
+    accel_noise_density: float = 0.10 / np.sqrt(50.0)  # m/s^2/sqrt(Hz): 0.10 m/s^2 per sample at 50 Hz
+    gyro_noise_density: float = 0.003 / np.sqrt(50.0)  # rad/s/sqrt(Hz): 0.003 rad/s per sample at 50 Hz
     ahrs_roll_pitch: float = 1.0  # deg
     ahrs_yaw: float = 2.0  # deg
     baro: float = 1.5  # m
@@ -105,9 +107,14 @@ class SensorSpecs:
     wind_gust: float = 1.5  # m/s
     wind_time_constant: float = 0.0  # s (0: white)
 
-    def Q1(self) -> np.ndarray:
-        """Input noise covariance per IMU sample (paper's Q1): diag(accel^2 I3, gyro^2 I3)."""
-        return np.diag(np.r_[np.full(3, self.accel_noise**2), np.full(3, self.gyro_noise**2)])
+    def Q1(self, rate: float) -> np.ndarray:
+        """Input noise covariance per IMU sample at ``rate`` Hz (the paper's Q1): density^2 x rate.
+
+        White noise of density N sampled at f Hz has a per-sample variance N^2 f; the filter holds
+        each sample over 1/f, so the velocity error it induces per second, N^2, is the same at
+        50, 100 or 400 Hz (the paper states Q1 per sample of its 50 Hz logger).
+        """
+        return np.diag(np.r_[np.full(3, self.accel_noise_density**2), np.full(3, self.gyro_noise_density**2)]) * rate
 
     def tas_wind_sigma(self) -> float:
         """Along-track wind sigma [m/s]: steady ``wind_speed`` over uniform headings (rms wind/sqrt 2) + gusts."""

@@ -150,8 +150,8 @@ def build_problem(tel, fixes: pd.DataFrame | None, specs: SensorSpecs, profile: 
         cov = np.stack([fixes["cov_nn"], fixes["cov_ne"], fixes["cov_ne"], fixes["cov_ee"]], axis=1)
         camera = camera_stream(fixes["time"].to_numpy(float), fixes[["north", "east"]].to_numpy(float),
                                cov.reshape(-1, 2, 2))
-    return Problem(t_u=t_u, u=u, streams=streams, camera=camera, x0=x0, Q1=specs.Q1(), P0=initial_covariance(specs),
-                   profile=profile, config=config)
+    return Problem(t_u=t_u, u=u, streams=streams, camera=camera, x0=x0, Q1=specs.Q1(_rate(t_u)),
+                   P0=initial_covariance(specs), profile=profile, config=config)
 
 
 def gps_sigmas(tel, specs: SensorSpecs) -> np.ndarray:
