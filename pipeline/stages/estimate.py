@@ -163,12 +163,15 @@ def gps_sigmas(tel, specs: SensorSpecs) -> np.ndarray:
     fewer than 4 satellites reported has no position solution: it gets NaN (skipped, counted).
     """
     sigma = np.full(len(tel.gps), float(specs.gps))
-    names = tel.gps_raw.names
+    raw = getattr(tel, "gps_raw", None)
+    if raw is None:
+        return sigma
+    names = raw.names
     if "gps_hdop" in names:
-        h = tel.gps_raw.column("gps_hdop")
+        h = raw.column("gps_hdop")
         sigma = np.where(np.isfinite(h), sigma * np.maximum(h / specs.gps_hdop_nominal, 1.0), sigma)
     if "gps_sats" in names:
-        sigma = np.where(tel.gps_raw.column("gps_sats") < 4, np.nan, sigma)
+        sigma = np.where(raw.column("gps_sats") < 4, np.nan, sigma)
     return sigma
 
 

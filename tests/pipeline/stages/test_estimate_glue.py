@@ -59,3 +59,46 @@ def test_plus_g_variants_without_fixes_is_a_clear_error(flight):
     problem = estimate.build_problem(tel, None, SensorSpecs())
     with pytest.raises(RacepathError, match="camera fixes"):
         estimate.run_variants(problem, [VARIANT_BY_KEY["filter1_g"]])
+
+
+def test_paper_profile_is_the_papers_filter_and_robust_gates_with_the_jamming_budget():
+    from estimation.filters import FilterConfig
+
+    specs = SensorSpecs()
+    assert estimate.profile_config("paper", specs) == {}
+    cfg = FilterConfig(**estimate.profile_config("robust", specs))
+    assert cfg.gate_sigma == specs.innovation_gate == 5.0
+    assert cfg.imm_gps_scale == pytest.approx((specs.gps_jammed / specs.gps) ** 2)
+    assert cfg.imm_evidence == "all" and cfg.backward_imm_prior == "forward"
+    with pytest.raises(RacepathError, match="profile 'fast'"):
+        estimate.profile_config("fast", specs)
+
+
+class _Raw:
+    def __init__(self, **cols):
+        self.cols = cols
+        self.names = list(cols)
+
+    def column(self, name):
+        return np.asarray(self.cols[name], dtype=float)
+
+
+def test_robust_gps_sigma_follows_the_receivers_hdop_and_drops_fixes_without_a_solution(flight):
+    _, tel = flight
+    n = len(tel.gps.time)
+    hdop = np.full(n, 0.9)
+    hdop[5:10] = 4.5  # a jam the receiver reports
+    sats = np.full(n, 14.0)
+    sats[12] = 3  # no 3-D solution
+    tel2 = SimpleNamespace(**vars(tel), gps_raw=_Raw(gps_lat=np.zeros(n), gps_lon=np.zeros(n), gps_hdop=hdop,
+                                                      gps_sats=sats))
+    specs = SensorSpecs()
+    sig = estimate.gps_sigmas(tel2, specs)
+    np.testing.assert_allclose(sig[:5], specs.gps)  # below the nominal HDOP: the open-sky figure
+    np.testing.assert_allclose(sig[5:10], specs.gps * 4.5)
+    assert np.isnan(sig[12])
+    robust = estimate.build_problem(tel2, None, specs, "robust")
+    gps = next(s for s in robust.streams if s.name == "gps")
+    np.testing.assert_allclose(gps.R[7], (specs.gps * 4.5) ** 2 * np.eye(2))
+    paper = estimate.build_problem(tel2, None, specs, "paper")
+    np.testing.assert_allclose(next(s for s in paper.streams if s.name == "gps").R[7], specs.gps**2 * np.eye(2))

@@ -56,3 +56,13 @@ def test_failing_stage_changes_nothing_in_the_run_folder(tmp_path, job, monkeypa
     after = {p: p.read_bytes() for p in out.rglob("*") if p.is_file()}
     assert after == before
     assert [p.name for p in out.iterdir() if p.name.startswith(".")] == []
+
+
+def test_profile_both_writes_the_paper_table_beside_the_robust_one_and_the_report_names_it(tmp_path, job):
+    trk, tel, vision = job
+    out = tmp_path / "out"
+    job_stage.run_job(out, trk, tel, vision, variants=FEW, profile="both")
+    assert (out / "table1.csv").exists() and (out / "table1_paper.csv").exists() and (out / "table1_paper.md").exists()
+    report = (out / "report.md").read_text()
+    assert "estimation profile: **robust**" in report and "Table 1 with the paper profile" in report
+    assert "## Innovation gate" in report
