@@ -18,6 +18,8 @@ def recording(tmp_path_factory):
     t, ned, passages = synthetic.truth_path(trk)
     tel = synthetic.telemetry(t, ned, rng)
     estimates = synthetic.fake_estimates(t, ned)
+    estimates["filter3_g"].rejected_time["gps"] = t[[40, 90, 91]]  # three samples the gate rejected
+    estimates["filter3_g"].rejected["gps"] = 3
     clip = tmp / "clip.mp4"
     pts = synthetic.write_clip(clip)
     path = tmp / "racepath.rrd"
@@ -47,7 +49,7 @@ def test_rrd_holds_every_design_entity(recording):
                    "world/filter3_g/path", "world/filter3_g/ellipse", "world/smoother1/position",
                    "telemetry/imu/acc", "telemetry/baro", "estimation/filter3/model_prob",
                    "estimation/filter2/s_k", "estimation/filter1/innovation/gps", "map/gates", "map/truth",
-                   "map/smoother3_g", "map/gps"):
+                   "map/smoother3_g", "map/gps", "estimation/filter3_g/rejected/gps"):
         assert entity in rows, entity
 
 
@@ -63,6 +65,7 @@ def test_rrd_row_counts_equal_what_was_logged(recording):
     assert logged["world/gps/reliable"] == n_gps - n_flagged + 1
     assert logged["video"] == n_frames + 1  # the asset + one frame reference per frame
     assert logged["video/detections"] == n_frames  # one partition per frame, empty ones clear the boxes
+    assert logged["estimation/filter3_g/rejected/gps"] == 3 + 1  # one row per rejected sample + the style
 
 
 def test_unfinished_recording_leaves_no_file(tmp_path):
