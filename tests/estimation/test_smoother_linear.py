@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from scipy.linalg import expm
 
-from estimation import linear_gaussian as lg
+from tests.support import linear_gaussian as lg
 
 N = 80  # steps; 81 states of dimension 4 -> a 324-unknown batch problem
 

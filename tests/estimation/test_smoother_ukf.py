@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 from scipy.stats import binom, chi2, norm
 
-from estimation import model, run, smoother
+from estimation import filters, model, smoother
 from estimation.consistency import error_chart
 from estimation.two_filter import attitude_error_covariance, two_filter_combine
 from estimation.urts import forecast_with_cross, forecast_with_cross_batch
@@ -36,7 +36,7 @@ def races():
     out = []
     for f in flights:
         args = _args(f)
-        fwd = run.run_filter(*args)
+        fwd = filters.run_filter(*args)
         out.append(dict(
             flight=f,
             fwd=fwd,
@@ -90,12 +90,12 @@ def test_backward_pass_and_fusion_equal_run_filter_backward_with_predicted(varia
     f.sensors["gps"][1][3] = np.nan  # a bad sample: skipped by both
     f.sensors["gps"] = (f.sensors["gps"][0] + 0.007, f.sensors["gps"][1])  # stamps between IMU ticks
     args = _args(f)
-    fwd = run.run_filter(*args, variant=variant)
+    fwd = filters.run_filter(*args, variant=variant)
     assert fwd.n_skipped == 1 and fwd.time.size > f.t.size  # the grid has the GPS stamps
     sm = smoother.smooth(variant, *args, forward=fwd)
     lit = smoother.smooth(variant, *args, forward=fwd, literal_paper=True)
     xb0, Pb0 = sm.backward_prior
-    back = run.run_filter(f.t, f.u, args[2], xb0, Pb0, f.Q1, f.Q2, variant=variant, backward=True, store_predicted=True)
+    back = filters.run_filter(f.t, f.u, args[2], xb0, Pb0, f.Q1, f.Q2, variant=variant, backward=True, store_predicted=True)
     np.testing.assert_array_equal(sm.backward.x, back.x)
     np.testing.assert_array_equal(sm.backward.P_pos, back.P[:, 7:10, 7:10])
     for res, (xb, Pb) in ((sm, (back.x_pred, back.P_pred)), (lit, (back.x, back.P))):
@@ -222,7 +222,7 @@ def test_every_variant_smoother_improves_on_its_forward_filter():
     args = _args(f)
     xt = f.x_true[:, 7:10]
     for variant in ("aukf", "imm"):
-        fwd = run.run_filter(*args, variant=variant)
+        fwd = filters.run_filter(*args, variant=variant)
         for method in ("two_filter", "urts"):
             sm = smoother.smooth(variant, *args, method=method, forward=fwd)
             e_s = np.linalg.norm(sm.x[:, 7:10] - xt, axis=1).mean()
@@ -237,7 +237,7 @@ def test_default_backward_prior_is_effectively_uninformative():
     # an informative prior (1 m/s, 10 m, forward P0 biases) does move it near the final time
     f = make_flights([4], 6.0)[0]
     args = _args(f)
-    fwd = run.run_filter(*args)
+    fwd = filters.run_filter(*args)
     ref = smoother.smooth("ukf", *args, forward=fwd)
     cols = np.r_[0:3, 7:16]  # velocity, position, biases (attitude: AHRS-dominated, see docs)
     sd = np.sqrt(np.diagonal(ref.P, axis1=1, axis2=2))[:, cols]
@@ -261,7 +261,7 @@ def test_imm_smoother_flags_a_jammed_gps_window_and_beats_the_ukf_smoother_there
     win = (f.t >= 3.0) & (f.t < 7.0)
     err = {}
     for variant in ("ukf", "imm"):
-        fwd = run.run_filter(*args, variant=variant)
+        fwd = filters.run_filter(*args, variant=variant)
         sm = smoother.smooth(variant, *args, forward=fwd)
         err[variant] = np.linalg.norm(sm.x[win, 7:10] - f.x_true[win, 7:10], axis=1).mean()
         if variant == "imm":

@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from estimation import measurements as ms
-from estimation import model, run, smoother
+from estimation import filters, model, smoother
 from pipeline.io.track import default_track_path, load_track
 from pipeline.sim.race import simulate_race
 from pipeline.sim.scenario import Scenario
@@ -42,7 +42,7 @@ def _filter_inputs(race):
         ms.gps_stream(t_g, ne, sc.gps.noise),
     ]
     Q1 = np.diag([sc.imu.accel_noise**2] * 3 + [sc.imu.gyro_noise**2] * 3)
-    cfg = run.FilterConfig()
+    cfg = filters.FilterConfig()
     P0 = cfg.P0.copy()  # the paper's 5 Q2, but with room for the scenario's IMU biases
     P0[10:13, 10:13] = np.eye(3) * (2 * np.max(np.abs(sc.imu.accel_bias))) ** 2
     P0[13:16, 13:16] = np.eye(3) * (2 * np.max(np.abs(sc.imu.gyro_bias))) ** 2
@@ -69,7 +69,7 @@ def clean_race(track):
     sc = dataclasses.replace(sc, gps=dataclasses.replace(sc.gps, windows=()))  # GPS reliable all lap
     race = simulate_race(track, sc, seed=SEED, laps=1)
     args, truth = _filter_inputs(race)
-    fwd = run.run_filter(*args)
+    fwd = filters.run_filter(*args)
     return dict(truth=_truth_on(fwd.time, truth), fwd=fwd, tf=smoother.smooth("ukf", *args, forward=fwd),
                 urts=smoother.smooth("ukf", *args, forward=fwd, method="urts"),
                 lit=smoother.smooth("ukf", *args, forward=fwd, literal_paper=True))
@@ -119,7 +119,7 @@ def test_imm_smoother_beats_its_filter_on_the_paper_like_race_with_unreliable_gp
     race = simulate_race(track, Scenario(), seed=SEED, laps=1)  # GPS biased 50-200 m from G5 to G8
     assert race.unreliable_gps, "the paper-like scenario has an unreliable GPS window in lap 1"
     args, truth = _filter_inputs(race)
-    fwd = run.run_filter(*args, variant="imm")
+    fwd = filters.run_filter(*args, variant="imm")
     sm = smoother.smooth("imm", *args, forward=fwd)
     xt = _truth_on(fwd.time, truth)
     win = np.zeros(fwd.time.size, dtype=bool)
