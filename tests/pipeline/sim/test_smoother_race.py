@@ -11,8 +11,8 @@ import dataclasses
 import numpy as np
 import pytest
 
-from estimation import measurements as ms
 from estimation import filters, model, smoother
+from estimation import measurements as ms
 from pipeline.io.track import default_track_path, load_track
 from pipeline.sim.race import simulate_race
 from pipeline.sim.scenario import Scenario
