@@ -95,7 +95,8 @@ def test_backward_pass_and_fusion_equal_run_filter_backward_with_predicted(varia
     sm = smoother.smooth(variant, *args, forward=fwd)
     lit = smoother.smooth(variant, *args, forward=fwd, literal_paper=True)
     xb0, Pb0 = sm.backward_prior
-    back = filters.run_filter(f.t, f.u, args[2], xb0, Pb0, f.Q1, f.Q2, variant=variant, backward=True, store_predicted=True)
+    back = filters.run_filter(f.t, f.u, args[2], xb0, Pb0, f.Q1, f.Q2, variant=variant, backward=True,
+                              store_predicted=True)
     np.testing.assert_array_equal(sm.backward.x, back.x)
     np.testing.assert_array_equal(sm.backward.P_pos, back.P[:, 7:10, 7:10])
     for res, (xb, Pb) in ((sm, (back.x_pred, back.P_pred)), (lit, (back.x, back.P))):
