@@ -51,7 +51,8 @@ class _UKFEngine:
         y, y_hat, P_yy0, P_xy = self.steps.measure(x, P, batch)  # eq. (10), measurement part
         P_yy = P_yy0 + R
         nu = y - y_hat  # eq. (12)
-        keep = accepted_samples(nu, P_yy, batch.slices, batch.quat_slices, self.cfg.gate_sigma)
+        keep = accepted_samples(nu, P_yy, batch.slices, batch.quat_slices, self.cfg.gate_sigma, batch.names,
+                                self.cfg.gate_exempt)
         x, P = _assimilate_kept(self.steps, x, P, y, y_hat, P_yy, P_xy, batch.slices, keep)  # eq. (11)
         return x, P, nu, P_yy, y_hat, keep
 
@@ -76,7 +77,8 @@ class _AUKFEngine(_UKFEngine):
         y, y_hat, P_yy0, P_xy = self.steps.measure(self.x, self.P, batch)
         nu = y - y_hat  # eq. (12)
         # the gate tests each sensor against its nominal R; a rejected GPS sample enters no window
-        keep = accepted_samples(nu, P_yy0 + batch.R, batch.slices, batch.quat_slices, self.cfg.gate_sigma)
+        keep = accepted_samples(nu, P_yy0 + batch.R, batch.slices, batch.quat_slices, self.cfg.gate_sigma,
+                                batch.names, self.cfg.gate_exempt)
         R = batch.R.copy()
         if keep[[s.start for s in batch.slices].index(sl.start)]:
             s_k = self.window.s_k(nu[sl])  # eq. (13) on the innovation eq. (12)
@@ -134,7 +136,8 @@ class _IMMEngine(_UKFEngine):
             keep_any = np.ones(len(batch.slices), dtype=bool)
         else:
             meas = [self._measure(j, batch, Rs[j]) for j in range(2)]
-            keeps = [accepted_samples(y - y_hat, P_yy, batch.slices, batch.quat_slices, cfg.gate_sigma)
+            keeps = [accepted_samples(y - y_hat, P_yy, batch.slices, batch.quat_slices, cfg.gate_sigma, batch.names,
+                                      cfg.gate_exempt)
                      for y, y_hat, P_yy, _ in meas]
             keep_any = keeps[0] | keeps[1]  # a sample every model rejects is an outlier: no evidence either way
             self._add_evidence(batch, meas, keep_any)

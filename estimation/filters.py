@@ -71,7 +71,8 @@ class FilterConfig:
 
     Beyond the paper (all off by default, i.e. the paper's filters): ``gate_sigma`` gates every
     sample by its normalised innovation (:mod:`estimation.gating`; 5.0 = PX4 EKF2's default;
-    None = no gate); ``imm_evidence`` = "gps" (the paper: model likelihood from the GPS block)
+    None = no gate; ``gate_exempt``: names of streams never gated);
+    ``imm_evidence`` = "gps" (the paper: model likelihood from the GPS block)
     or "all" (every sensor's innovation since the last mixing); ``backward_imm_prior`` =
     "gamma0" (the paper) or "forward" (the smoother's backward IMM starts from the forward
     filter's final model probabilities).
@@ -89,6 +90,7 @@ class FilterConfig:
     imm_prior: np.ndarray = field(default_factory=lambda: imm.PAPER_PRIOR.copy())
     Q2: np.ndarray = field(default_factory=paper_Q2)
     gate_sigma: float | None = None
+    gate_exempt: tuple = ()
     imm_evidence: str = "gps"
     backward_imm_prior: str = "gamma0"
 

@@ -44,13 +44,19 @@ def block_nis(nu: np.ndarray, S: np.ndarray) -> float:
     return float(z @ z)
 
 
-def accepted_samples(nu: np.ndarray, S: np.ndarray, slices, quat_slices, n_sigma: float | None) -> np.ndarray:
-    """Per sample of the vector (its ``slices``): True if it passes the gate (all True if ``n_sigma`` is None)."""
+def accepted_samples(nu: np.ndarray, S: np.ndarray, slices, quat_slices, n_sigma: float | None,
+                     names=(), exempt=()) -> np.ndarray:
+    """Per sample of the vector (its ``slices``): True if it passes the gate (all True if ``n_sigma`` is None).
+
+    Samples of the streams in ``exempt`` (by their ``names``) always pass.
+    """
     ok = np.ones(len(slices), dtype=bool)
     if n_sigma is None:
         return ok
     quat = {(q.start, q.stop) for q in quat_slices}
     for i, sl in enumerate(slices):
+        if names and names[i] in exempt:
+            continue
         dof = (sl.stop - sl.start) - ((sl.start, sl.stop) in quat)
         ok[i] = block_nis(nu[sl], S[sl, sl]) <= gate_threshold(n_sigma, dof)
     return ok

@@ -67,7 +67,11 @@ def profile_config(profile: str, specs: SensorSpecs) -> dict:
     if profile == "paper":
         return {}
     if profile == "robust":
-        return {"gate_sigma": float(specs.innovation_gate), "imm_gps_scale": (specs.gps_jammed / specs.gps) ** 2,
+        # camera fixes are never gated: in a jammed window they are the absolute reference an over-
+        # confident dead-reckoned state would otherwise veto (measured: 2 of 9 fixes of the 1-lap demo
+        # rejected, Filter 3 + G no better than Filter 3); vision drops its own outliers (misfit, association)
+        return {"gate_sigma": float(specs.innovation_gate), "gate_exempt": ("camera",),
+                "imm_gps_scale": (specs.gps_jammed / specs.gps) ** 2,
                 "imm_evidence": "all", "backward_imm_prior": "forward"}
     raise RacepathError(f"unknown estimation profile '{profile}' (choose from {', '.join(PROFILES)})")
 

@@ -97,3 +97,11 @@ def test_gated_numba_backend_equals_numpy_backend(outlier_flight, variant, backw
         np.testing.assert_array_equal(runs[0].innovations[name].accepted, runs[1].innovations[name].accepted)
     if variant == "imm":
         np.testing.assert_allclose(runs[0].model_prob, runs[1].model_prob, atol=1e-9)
+
+
+def test_an_exempt_stream_is_never_gated():
+    S = np.eye(2)
+    nu = np.array([100.0, 0.0])
+    sl = [slice(0, 2)]
+    assert not gating.accepted_samples(nu, S, sl, [], 5.0, ["camera"], ())[0]
+    assert gating.accepted_samples(nu, S, sl, [], 5.0, ["camera"], ("camera",))[0]
