@@ -1,0 +1,100 @@
+"""Factors of Smoother 4 (docs/graph.md, "Factors"): IMU preintegration, GPS, camera, baro, AHRS.
+
+Every sensor enters with the covariance of its measurement stream (the filters' R, from the
+same sensor specs).  Position-only measurements (GPS and camera north/east, baro altitude) are
+``GPSFactor``s on the pose translation whose unmeasured axes get ``UNMEASURED`` m of sigma
+(information 1e-8 / m^2: nothing against any real measurement); the AHRS attitude is a
+``PriorFactorPose3`` with the same treatment of the translation.
+"""
+
+from __future__ import annotations
+
+import gtsam
+import numpy as np
+from gtsam.symbol_shorthand import B, V, X
+
+from estimation.constants import GRAVITY
+from estimation.graph.keyframes import ImuSteps
+from estimation.two_filter import quaternion_tangent
+
+UNMEASURED = 1e4  # m, sigma of an axis a position factor does not measure
+KERNELS = ("l2", "huber", "cauchy", "gm", "gnc_gm", "gnc_tls")
+
+
+def imu_params(accel_sigma: float, gyro_sigma: float, imu_period: float, bias_walk_acc: float,
+               bias_walk_gyro: float, integration_sigma: float) -> gtsam.PreintegrationCombinedParams:
+    """Preintegration noise: per-sample sigmas -> continuous densities (sigma^2 T), bias random walks [x^2/s]."""
+    p = gtsam.PreintegrationCombinedParams.MakeSharedD(GRAVITY)  # NED: gravity +g along down
+    p.setAccelerometerCovariance(np.eye(3) * accel_sigma**2 * imu_period)
+    p.setGyroscopeCovariance(np.eye(3) * gyro_sigma**2 * imu_period)
+    p.setIntegrationCovariance(np.eye(3) * integration_sigma**2)
+    p.setBiasAccCovariance(np.eye(3) * bias_walk_acc)
+    p.setBiasOmegaCovariance(np.eye(3) * bias_walk_gyro)
+    return p
+
+
+def add_imu_factors(graph, params, steps: ImuSteps, n_kf: int, bias0: gtsam.imuBias.ConstantBias) -> None:
+    """One CombinedImuFactor per keyframe interval (Forster et al. 2017), sub-steps by the midpoint rule."""
+    acc, gyro, dt = steps.u[:, :3], steps.u[:, 3:], steps.dt
+    bounds = np.searchsorted(steps.interval, np.arange(n_kf))
+    for k in range(n_kf - 1):
+        pim = gtsam.PreintegratedCombinedMeasurements(params, bias0)
+        for s in range(bounds[k], bounds[k + 1]):  # C++ calls; the loop is over the log's samples once
+            pim.integrateMeasurement(acc[s], gyro[s], dt[s])
+        graph.add(gtsam.CombinedImuFactor(X(k), V(k), X(k + 1), V(k + 1), B(k), B(k + 1), pim))
+
+
+def robust(base, kernel: str, k: float):
+    """Wrap a Gaussian noise model in an M-estimator ('l2' and the GNC schemes: none)."""
+    m = gtsam.noiseModel.mEstimator
+    est = {"huber": m.Huber, "cauchy": m.Cauchy, "gm": m.GemanMcClure}.get(kernel)
+    return base if est is None else gtsam.noiseModel.Robust.Create(est.Create(k), base)
+
+
+def _horizontal_cov(R2: np.ndarray) -> np.ndarray:
+    cov = np.zeros((3, 3))
+    cov[:2, :2] = R2
+    cov[2, 2] = UNMEASURED**2
+    return cov
+
+
+def add_horizontal_factors(graph, kf_index: np.ndarray, ne: np.ndarray, R: np.ndarray, down: np.ndarray,
+                           kernel: str = "l2", k: float = 1.0) -> list[int]:
+    """North/east fixes (n, 2) with covariances (n, 2, 2) at keyframes; returns the factor indices."""
+    first = graph.size()
+    for i in range(len(kf_index)):
+        noise = robust(gtsam.noiseModel.Gaussian.Covariance(_horizontal_cov(R[i])), kernel, k)
+        graph.add(gtsam.GPSFactor(X(int(kf_index[i])), np.array([ne[i, 0], ne[i, 1], down[i]]), noise))
+    return list(range(first, graph.size()))
+
+
+def add_baro_factors(graph, kf_index: np.ndarray, altitude: np.ndarray, var: np.ndarray, ne: np.ndarray) -> None:
+    """Baro altitude H = -z_E (eq. 9) at keyframes, variances var (n,)."""
+    sig = np.full(3, UNMEASURED)
+    for i in range(len(kf_index)):
+        sig[2] = np.sqrt(var[i])
+        graph.add(gtsam.GPSFactor(X(int(kf_index[i])), np.array([ne[i, 0], ne[i, 1], -altitude[i]]),
+                                  gtsam.noiseModel.Diagonal.Sigmas(sig)))
+
+
+def attitude_covariance(q: np.ndarray, R_q: np.ndarray) -> np.ndarray:
+    """Quaternion covariances (n, 4, 4) -> body rotation-vector covariances G R G^T (n, 3, 3)."""
+    G = quaternion_tangent(q)
+    return G @ R_q @ np.swapaxes(G, -1, -2)
+
+
+def add_attitude_factors(graph, kf_index: np.ndarray, q: np.ndarray, cov_rot: np.ndarray, pos: np.ndarray) -> None:
+    """AHRS attitude priors on keyframe poses: rotation block cov_rot (n, 3, 3), translation free."""
+    cov = np.zeros((6, 6))
+    cov[3:, 3:] = np.eye(3) * UNMEASURED**2
+    for i in range(len(kf_index)):
+        cov[:3, :3] = cov_rot[i]
+        pose = gtsam.Pose3(gtsam.Rot3.Quaternion(*q[i]), pos[i])
+        graph.add(gtsam.PriorFactorPose3(X(int(kf_index[i])), pose, gtsam.noiseModel.Gaussian.Covariance(cov)))
+
+
+def add_priors(graph, bias_sigmas: np.ndarray, vel0: np.ndarray, vel_sigma: float) -> None:
+    """Turn-on bias prior (zero mean, the specs' sigmas) and a weak first-velocity prior (gauge)."""
+    graph.add(gtsam.PriorFactorConstantBias(B(0), gtsam.imuBias.ConstantBias(),
+                                            gtsam.noiseModel.Diagonal.Sigmas(bias_sigmas)))
+    graph.add(gtsam.PriorFactorVector(V(0), vel0, gtsam.noiseModel.Isotropic.Sigma(3, vel_sigma)))

@@ -1,0 +1,155 @@
+"""One batch window of Smoother 4: build the factor graph, solve it, read the marginals.
+
+``solve_window(data, config)`` takes the per-keyframe measurements of a window
+(:class:`WindowData`, built by :mod:`estimation.graph.smoother`) and returns the keyframe
+states with their position covariances.  Kernels (``GraphConfig.kernel``): "l2" (Gaussian
+GPS), the M-estimators "huber", "cauchy", "gm" (Geman-McClure), each solved by
+Levenberg-Marquardt from the L2 solution, and graduated non-convexity "gnc_gm" / "gnc_tls"
+(Yang et al. 2020), which starts from the L2 solution by construction.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import gtsam
+import numpy as np
+from gtsam.symbol_shorthand import B, V, X
+
+from estimation.graph import factors
+from estimation.graph.keyframes import ImuSteps
+
+
+@dataclass(frozen=True)
+class WindowData:
+    """A window's keyframes (K,), IMU sub-steps and measurements mapped onto keyframes."""
+
+    time: np.ndarray  # (K,)
+    steps: ImuSteps
+    q_init: np.ndarray  # (K, 4) starting attitude
+    vel_init: np.ndarray  # (K, 3) starting NED velocity
+    pos_init: np.ndarray  # (K, 3) starting NED position
+    ahrs_q: np.ndarray  # (K, 4) AHRS attitude at the keyframes
+    ahrs_cov: np.ndarray  # (K, 3, 3) body rotation-vector covariance (information of the samples around)
+    ahrs_ok: np.ndarray  # (K,) bool: some AHRS sample maps here
+    baro_alt: np.ndarray  # (K,)
+    baro_var: np.ndarray  # (K,), inf: no sample
+    gps_kf: np.ndarray  # (n,) keyframe index of each GPS fix
+    gps_ne: np.ndarray  # (n, 2)
+    gps_R: np.ndarray  # (n, 2, 2)
+    cam_kf: np.ndarray  # (c,)
+    cam_ne: np.ndarray  # (c, 2)
+    cam_R: np.ndarray  # (c, 2, 2)
+
+
+@dataclass(frozen=True)
+class WindowResult:
+    pos: np.ndarray  # (K, 3) NED
+    vel: np.ndarray  # (K, 3) NED
+    quat: np.ndarray  # (K, 4) body -> NED, scalar first
+    bias: np.ndarray  # (K, 6) accelerometer, gyro
+    P_pos: np.ndarray  # (K, 3, 3) NED position covariance
+    gps_weight: np.ndarray  # (n,) final weight of each GPS fix (1 = as Gaussian, 0 = rejected)
+    iterations: int
+
+
+def _initial_values(d: WindowData) -> gtsam.Values:
+    v = gtsam.Values()
+    zero = gtsam.imuBias.ConstantBias()
+    for k in range(len(d.time)):
+        v.insert(X(k), gtsam.Pose3(gtsam.Rot3.Quaternion(*d.q_init[k]), d.pos_init[k]))
+        v.insert(V(k), d.vel_init[k])
+        v.insert(B(k), zero)
+    return v
+
+
+def _graph(d: WindowData, config, kernel: str, gps_scale: np.ndarray | None = None):
+    """The window's factor graph; ``gps_scale`` (n,) multiplies GPS covariances (inf: factor left out)."""
+    g = gtsam.NonlinearFactorGraph()
+    factors.add_imu_factors(g, config.imu_params(), d.steps, len(d.time), gtsam.imuBias.ConstantBias())
+    factors.add_priors(g, config.bias_sigmas, d.vel_init[0], config.gauge_velocity_sigma)
+    a = np.flatnonzero(d.ahrs_ok)
+    factors.add_attitude_factors(g, a, d.ahrs_q[a], d.ahrs_cov[a], d.pos_init[a])
+    b = np.flatnonzero(np.isfinite(d.baro_var))
+    factors.add_baro_factors(g, b, d.baro_alt[b], d.baro_var[b], d.pos_init[b, :2])
+    if len(d.cam_kf):
+        factors.add_horizontal_factors(g, d.cam_kf, d.cam_ne, d.cam_R, d.pos_init[d.cam_kf, 2])
+    n_fixed = g.size()
+    R = d.gps_R
+    keep = np.ones(len(d.gps_kf), bool)
+    if gps_scale is not None:
+        keep = np.isfinite(gps_scale)
+        R = R * gps_scale[:, None, None]
+    idx = factors.add_horizontal_factors(g, d.gps_kf[keep], d.gps_ne[keep], R[keep], d.pos_init[d.gps_kf[keep], 2],
+                                         kernel, config.kernel_k)
+    return g, n_fixed, idx
+
+
+def _lm(graph, values, config):
+    p = gtsam.LevenbergMarquardtParams()
+    p.setMaxIterations(config.max_iterations)
+    p.setRelativeErrorTol(config.relative_error_tol)
+    opt = gtsam.LevenbergMarquardtOptimizer(graph, values, p)
+    result = opt.optimize()
+    return result, opt.iterations()
+
+
+def _gnc(graph, values, n_fixed, config, loss):
+    p = gtsam.GncLMParams()
+    p.setLossType(loss)
+    p.setKnownInliers(list(range(n_fixed)))
+    p.setMaxIterations(config.max_iterations)
+    opt = gtsam.GncLMOptimizer(graph, values, p)
+    opt.setInlierCostThresholdsAtProbability(config.gnc_inlier_probability)
+    result = opt.optimize()
+    w = np.asarray(opt.getWeights())[n_fixed:]
+    return result, w
+
+
+def solve_window(d: WindowData, config) -> WindowResult:
+    """Solve the window's graph with ``config.kernel`` and read the keyframe marginals."""
+    values = _initial_values(d)
+    g2, n_fixed, _ = _graph(d, config, "l2")
+    result, it = _lm(g2, values, config)
+    weights = np.ones(len(d.gps_kf))
+    final = g2
+    kernel = config.kernel
+    if kernel in ("huber", "cauchy", "gm"):
+        final, _, idx = _graph(d, config, kernel)
+        result, it2 = _lm(final, result, config)
+        it += it2
+        weights = np.array([_robust_weight(final.at(i), result) for i in idx])
+    elif kernel in ("gnc_gm", "gnc_tls"):
+        loss = gtsam.GncLossType.GM if kernel == "gnc_gm" else gtsam.GncLossType.TLS
+        result, weights = _gnc(g2, result, n_fixed, config, loss)
+    if kernel != "l2":  # marginals of the reweighted Gaussian graph at the solution
+        scale = np.where(weights > config.min_weight, 1.0 / np.maximum(weights, config.min_weight), np.inf)
+        final, _, _ = _graph(d, config, "l2", scale)
+    return _read(d, final, result, weights, it)
+
+
+def _robust_weight(factor, values) -> float:
+    """IRLS weight w(r) of a robust factor at the solution (r = whitened residual norm)."""
+    noise = factor.noiseModel()
+    r = float(np.linalg.norm(noise.noise().whiten(factor.unwhitenedError(values))))
+    return float(noise.robust().weight(r))
+
+
+def _read(d: WindowData, graph, values, weights, iterations) -> WindowResult:
+    K = len(d.time)
+    pos, vel, quat, bias = np.zeros((K, 3)), np.zeros((K, 3)), np.zeros((K, 4)), np.zeros((K, 6))
+    P_pos = np.zeros((K, 3, 3))
+    marg = gtsam.Marginals(graph, values)
+    for k in range(K):
+        pose = values.atPose3(X(k))
+        Rn = pose.rotation().matrix()
+        pos[k] = pose.translation()
+        q = pose.rotation().toQuaternion()
+        quat[k] = [q.w(), q.x(), q.y(), q.z()]
+        vel[k] = values.atVector(V(k))
+        b = values.atConstantBias(B(k))
+        bias[k] = np.r_[b.accelerometer(), b.gyroscope()]
+        S = marg.marginalCovariance(X(k))[3:, 3:]  # translation block, body axes (right perturbation)
+        P_pos[k] = Rn @ S @ Rn.T
+    quat *= np.sign(quat[:, :1] + (quat[:, :1] == 0))
+    return WindowResult(pos, vel, quat, bias, P_pos, np.asarray(weights, float), iterations)
