@@ -20,14 +20,14 @@ from pipeline.io.track import default_track_path, load_track
 from pipeline.stages.progress import stage
 from pipeline.stages.results import VARIANT_BY_KEY, VARIANTS
 
-HELP = "Reconstruct the flight path from telemetry + cockpit video: 12 variants, Table 1, .rrd and report."
+HELP = "Reconstruct the flight path from telemetry + cockpit video: the 12 variants of Table 1 and Smoother 4, .rrd and report."
 
 
 def add_common(parser) -> None:
     """Options shared with ``racepath demo``."""
     keys = ", ".join(v.key for v in VARIANTS)
     parser.add_argument("--variants", nargs="+", metavar="KEY", default=None,
-                        help=f"variants to run (default: all 12): {keys}")
+                        help=f"variants to run (default: all 14): {keys}")
     parser.add_argument("--sensors", default=None, help="YAML of sensor noise specs (pipeline/sensors.py)")
     parser.add_argument("--jobs", type=int, default=min(2, os.cpu_count() or 1),
                         help="filter runs in parallel processes (default: 2)")

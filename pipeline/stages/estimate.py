@@ -33,6 +33,7 @@ from estimation import model
 from estimation.constants import GRAVITY as G0
 from pipeline.errors import RacepathError
 from pipeline.io.sensor_specs import SensorSpecs, white_equivalent
+from pipeline.stages import graph_variant
 from pipeline.stages.results import VARIANTS, Estimate, Innovations, Signal, Variant
 
 INIT_WINDOW = 2.0  # s of GPS/baro used to fit the initial position and velocity
@@ -198,6 +199,8 @@ def _job(args):
     """One unit of work for the pool: a filter's forward run and, if wanted, its smoother."""
     problem, filter_name, camera, want_smoother = args
     t0 = _time.perf_counter()
+    if filter_name == graph_variant.GRAPH:  # Smoother 4: no forward filter
+        return None, graph_variant.run_graph(problem, camera), 0.0, _time.perf_counter() - t0
     fwd = _forward(problem, filter_name, camera)
     t1 = _time.perf_counter()
     smo = _smoothed(problem, filter_name, camera, fwd) if want_smoother else None
@@ -249,5 +252,8 @@ def run_variants(problem: Problem, variants: Sequence[Variant] = VARIANTS, jobs:
     out = {}
     for v in variants:
         fwd, smo, t_f, t_s = results[(v.filter, v.camera)]
-        out[v.key] = _to_estimate(v, smo, t_f + t_s) if v.smoothed else _to_estimate(v, fwd, t_f)
+        if v.filter == graph_variant.GRAPH:
+            out[v.key] = graph_variant.to_estimate(v, smo, t_s)
+        else:
+            out[v.key] = _to_estimate(v, smo, t_f + t_s) if v.smoothed else _to_estimate(v, fwd, t_f)
     return out

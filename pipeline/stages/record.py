@@ -54,6 +54,7 @@ VARIANT_COLOURS = {  # filter family -> base colour; "+ G" brighter, smoother da
     "ukf": np.array([31, 119, 180]),
     "aukf": np.array([44, 160, 44]),
     "imm": np.array([148, 103, 189]),
+    "graph": np.array([214, 39, 40]),
 }
 ELLIPSE_RATE_HZ = 5.0  # ellipses in the 3-D view: enough to follow, small enough to keep the file light
 MAP_POINTS = 2000  # map tracks decimated to at most this many vertices

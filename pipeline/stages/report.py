@@ -26,7 +26,7 @@ from pipeline.stages.evaluate import Evaluation, summary_markdown, table1_markdo
 from pipeline.stages.results import Estimate  # noqa: E402
 
 GATE_COLOURS = {"blue": "#1f4fe0", "red": "#d62728"}
-FAMILY_COLOURS = {"ukf": "#1f77b4", "aukf": "#2ca02c", "imm": "#9467bd"}
+FAMILY_COLOURS = {"ukf": "#1f77b4", "aukf": "#2ca02c", "imm": "#9467bd", "graph": "#d62728"}
 
 
 def _save(fig, path: Path) -> Path:

@@ -5,7 +5,7 @@ result classes: :mod:`pipeline.stages.estimate` converts those into :class:`Esti
 and the evaluator, the Rerun recorder and the report only read these.
 
 The twelve variants of the paper's Table 1 are listed in :data:`VARIANTS` in the
-table's row order.
+table's row order, followed by Smoother 4 and Smoother 4 + G (the factor-graph smoother).
 """
 
 from __future__ import annotations
@@ -20,7 +20,7 @@ import pandas as pd
 class Variant:
     key: str  # file/entity name, e.g. "smoother3_g"
     label: str  # the paper's name, e.g. "Smoother 3 + G"
-    filter: str  # "ukf" (Filter 1), "aukf" (Filter 2), "imm" (Filter 3)
+    filter: str  # "ukf" (Filter 1), "aukf" (Filter 2), "imm" (Filter 3), "graph" (Smoother 4)
     smoothed: bool  # two-filter smoother over the filter's forward and backward runs
     camera: bool  # "+ G": camera gate fixes assimilated
 
@@ -37,6 +37,10 @@ VARIANTS: tuple[Variant, ...] = tuple(
     for camera in (False, True)
     for name, number in _FILTERS
     for smoothed in (False, True)
+) + tuple(  # beyond the paper: Smoother 4, the factor-graph smoother (pipeline.stages.graph_variant)
+    Variant(key=f"smoother4{'_g' if camera else ''}", label=f"Smoother 4{' + G' if camera else ''}", filter="graph",
+            smoothed=True, camera=camera)
+    for camera in (False, True)
 )
 VARIANT_BY_KEY = {v.key: v for v in VARIANTS}
 
