@@ -79,7 +79,7 @@ def _graph(d: WindowData, config, kernel: str, gps_scale: np.ndarray | None = No
     keep = np.ones(len(d.gps_kf), bool)
     if gps_scale is not None:
         keep = np.isfinite(gps_scale)
-        R = R * gps_scale[:, None, None]
+        R = R * np.where(keep, gps_scale, 1.0)[:, None, None]
     idx = factors.add_horizontal_factors(g, d.gps_kf[keep], d.gps_ne[keep], R[keep], d.pos_init[d.gps_kf[keep], 2],
                                          kernel, config.kernel_k)
     return g, n_fixed, idx
@@ -98,7 +98,6 @@ def _gnc(graph, values, n_fixed, config, loss):
     p = gtsam.GncLMParams()
     p.setLossType(loss)
     p.setKnownInliers(list(range(n_fixed)))
-    p.setMaxIterations(config.max_iterations)
     opt = gtsam.GncLMOptimizer(graph, values, p)
     opt.setInlierCostThresholdsAtProbability(config.gnc_inlier_probability)
     result = opt.optimize()

@@ -1,0 +1,139 @@
+"""Smoother 4 + G against Smoother 3 + G on simulated races with GPS faults (docs/graph.md, "Measured").
+
+For each seed and fault kind: simulate the race with clean GPS (no jamming window), inject one
+fault into the telemetry table (pipeline.sim.gps_faults) at a seeded random time and direction,
+build the problem with the default sensor specs and camera fixes from the true passages (the
+vision stage's typical covariance, as bench_consistency.py), run the variants and score against
+truth at 10 Hz: horizontal RMSE inside the fault, in the 10 s after it and over the whole path,
+0.99-ellipse coverage (whole path, inside the fault), run time.  Kind "jam" is the paper-like
+scenario's own jamming windows (50-200 m slowly varying biases, outliers, dropouts), no injection.
+
+    python bench/bench_graph.py [--seeds 1 .. 10] [--kinds outlier step ramp gap freeze jam]
+                                [--variants smoother3_g smoother4_g] [--kernels gm]
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+from scipy.stats import chi2
+
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent))  # this checkout, not an installed one
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+from bench_consistency import truth_fixes  # noqa: E402
+
+from estimation.graph.smoother import GraphConfig, graph_smooth  # noqa: E402
+from pipeline.io.sensor_specs import SensorSpecs  # noqa: E402
+from pipeline.io.telemetry import telemetry_from_frame  # noqa: E402
+from pipeline.io.track import default_track_path, load_track  # noqa: E402
+from pipeline.sim.gps_faults import GpsFault, inject_fault  # noqa: E402
+from pipeline.sim.race import simulate_race  # noqa: E402
+from pipeline.sim.scenario import parse_scenario  # noqa: E402
+from pipeline.stages import estimate, graph_variant  # noqa: E402
+from pipeline.stages.evaluate import in_windows  # noqa: E402
+from pipeline.stages.job import truth_from_race  # noqa: E402
+from pipeline.stages.results import VARIANT_BY_KEY  # noqa: E402
+
+AFTER = 10.0  # s scored after a fault ends
+OUTLIER_M, STEP_M, RAMP_M = 2000.0, 100.0, 141.0  # m: the issue's fault sizes
+FAULT_S, RAMP_S = 10.0, 3.0
+
+
+def fault_for(kind: str, seed: int, duration: float) -> GpsFault:
+    rng = np.random.default_rng(seed)
+    start = float(rng.uniform(15.0, duration - FAULT_S - AFTER - 5.0))
+    direction = float(rng.uniform(0.0, 2.0 * np.pi))
+    size = {"outlier": OUTLIER_M, "step": STEP_M, "ramp": RAMP_M}.get(kind, 0.0)
+    return GpsFault(kind, start=start, duration=FAULT_S, magnitude=size, direction=direction, ramp=RAMP_S)
+
+
+def score(est, truth, windows, fault):
+    sel = (truth.time >= est.time[0]) & (truth.time <= est.time[-1])
+    tt, tn = truth.time[sel][::5], truth.ned[sel][::5]
+    d = est.position_at(tt)[:, :2] - tn[:, :2]
+    P = est.P_pos_at(tt)[:, :2, :2]
+    cover = np.einsum("ki,kij,kj->k", d, np.linalg.inv(P), d) <= chi2.ppf(0.99, 2)
+    e2 = np.sum(d**2, axis=1)
+    inside = in_windows(tt, windows)
+    if fault is not None and fault[0] == fault[1]:  # an outlier: the second around it
+        inside = np.abs(tt - fault[0]) <= 1.0
+    after = np.zeros_like(inside)
+    for _, end in windows:
+        after |= (tt > end) & (tt <= end + AFTER)
+
+    def rms(m):
+        return float(np.sqrt(np.mean(e2[m]))) if m.any() else np.nan
+
+    return {"rmse_in": rms(inside), "rmse_after": rms(after), "rmse_all": rms(np.ones_like(inside)),
+            "max_in": float(np.sqrt(e2[inside].max())) if inside.any() else np.nan,
+            "cov99_all": float(cover.mean()), "cov99_in": float(cover[inside].mean()) if inside.any() else np.nan}
+
+
+def run_case(seed, kind, track, variants, kernels, specs):
+    if kind == "jam":
+        race = simulate_race(track, seed=seed, laps=2)
+        table, fault = race.telemetry, None
+    else:
+        race = simulate_race(track, parse_scenario({"gps": {"windows": []}}), seed=seed, laps=2)
+        table, fault = inject_fault(race.telemetry, track.origin,
+                                    fault_for(kind, 7919 * seed + len(kind), float(race.telemetry["time"].iloc[-1])))
+    tel = telemetry_from_frame(table, track, f"seed {seed} {kind}")
+    problem = estimate.build_problem(tel, truth_fixes(race, track, np.random.default_rng(1000 + seed)), specs)
+    truth = truth_from_race(race)
+    windows = truth.windows if fault is None else [fault]
+    rows = []
+    for key in variants:
+        v = VARIANT_BY_KEY[key]
+        for kernel in (kernels if v.filter == graph_variant.GRAPH else [""]):
+            t0 = time.perf_counter()
+            if v.filter == graph_variant.GRAPH:
+                est = graph_variant.to_estimate(v, _graph(problem, v.camera, kernel), 0.0)
+            else:
+                est = estimate.run_variants(problem, [v])[key]
+            rows.append({"seed": seed, "kind": kind, "variant": key + (f":{kernel}" if kernel else ""),
+                         "runtime_s": time.perf_counter() - t0, **score(est, truth, windows, fault)})
+    return rows
+
+
+def _graph(problem, camera, kernel):
+    from estimation.filters import FilterConfig
+
+    fc = FilterConfig()
+    streams = list(problem.streams) + ([problem.camera] if camera else [])
+    cfg = GraphConfig.from_filter_noise(problem.Q1, fc.Q2, fc.q2_period, problem.P0, float(np.median(np.diff(problem.t_u))),
+                                        kernel=kernel)
+    return graph_smooth(problem.t_u, problem.u, streams, problem.x0, cfg)
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--seeds", type=int, nargs="+", default=list(range(1, 11)))
+    ap.add_argument("--kinds", nargs="+", default=["outlier", "step", "ramp", "gap", "freeze", "jam"])
+    ap.add_argument("--variants", nargs="+", default=["smoother3_g", "smoother4_g"])
+    ap.add_argument("--kernels", nargs="+", default=[GraphConfig().kernel])
+    ap.add_argument("--csv", help="write every row here")
+    args = ap.parse_args(argv)
+    track = load_track(default_track_path())
+    specs = SensorSpecs()
+    rows = []
+    for kind in args.kinds:
+        for s in args.seeds:
+            rows += run_case(s, kind, track, args.variants, args.kernels, specs)
+            print(pd.DataFrame(rows[-len(args.variants) * len(args.kernels):]).round(3).to_string(index=False,
+                  header=len(rows) <= len(args.variants) * len(args.kernels)), flush=True)
+    df = pd.DataFrame(rows)
+    if args.csv:
+        df.to_csv(args.csv, index=False)
+    pd.set_option("display.width", 200)
+    print("\nmean over seeds (rmse: mean of per-seed RMSE; coverage: mean share)")
+    print(df.drop(columns="seed").groupby(["kind", "variant"], sort=False).mean().round(3).to_string())
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,32 @@
+"""Keyframes of Smoother 4: every GPS/camera stamp is one, no gap exceeds 1/rate, the IMU sub-steps tile them."""
+
+import numpy as np
+import pytest
+
+from estimation.graph.keyframes import MERGE_TOL, imu_steps, keyframe_times, nearest_keyframe
+from estimation.graph.smoother import GraphConfig
+
+
+def test_keyframes_hold_every_anchor_and_no_gap_exceeds_one_over_the_rate():
+    rng = np.random.default_rng(3)
+    anchors = np.sort(rng.uniform(0.0, 20.0, 60))
+    kf = keyframe_times(0.0, 20.0, anchors, rate=10.0)
+    assert kf[0] == 0.0 and kf[-1] == 20.0 and np.all(np.diff(kf) > 0)
+    assert np.diff(kf).max() <= 0.1 + 1e-12
+    assert np.abs(kf[nearest_keyframe(kf, anchors)] - anchors).max() <= MERGE_TOL
+
+
+def test_imu_steps_tile_the_keyframe_intervals_and_integrate_a_linear_input_exactly():
+    t_u = np.arange(0.0, 5.0 + 1e-9, 0.02)
+    u = np.column_stack([np.sin(t_u), 2.0 * t_u + 1.0, *np.zeros((4, len(t_u)))])
+    kf = keyframe_times(t_u[0], t_u[-1], np.array([0.507, 1.3333, 2.9]), rate=10.0)
+    s = imu_steps(t_u, u, kf)
+    np.testing.assert_allclose(np.bincount(s.interval, weights=s.dt, minlength=len(kf) - 1), np.diff(kf), atol=1e-12)
+    assert np.all(np.diff(s.interval) >= 0)
+    # the midpoint rule integrates the piecewise-linear input exactly: int (2t + 1) dt over [0, 5] = 30
+    assert np.sum(s.u[:, 1] * s.dt) == pytest.approx(30.0, abs=1e-9)
+
+
+def test_graph_config_refuses_an_unknown_kernel():
+    with pytest.raises(ValueError, match="kernel"):
+        GraphConfig(kernel="tukey-ish")
