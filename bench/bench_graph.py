@@ -106,8 +106,8 @@ def _graph(problem, camera, kernel):
 
     fc = FilterConfig()
     streams = list(problem.streams) + ([problem.camera] if camera else [])
-    cfg = GraphConfig.from_filter_noise(problem.Q1, fc.Q2, fc.q2_period, problem.P0, float(np.median(np.diff(problem.t_u))),
-                                        kernel=kernel)
+    imu_period = float(np.median(np.diff(problem.t_u)))
+    cfg = GraphConfig.from_filter_noise(problem.Q1, fc.Q2, fc.q2_period, problem.P0, imu_period, kernel=kernel)
     return graph_smooth(problem.t_u, problem.u, streams, problem.x0, cfg)
 
 

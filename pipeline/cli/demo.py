@@ -22,7 +22,8 @@ from pipeline.io.sensor_specs import load_specs
 from pipeline.io.track import default_track_path, load_track
 from pipeline.stages.progress import stage
 
-HELP = "Simulate a paper-like race on the default track, render its video, and run the 12 variants and Smoother 4 on it."
+HELP = ("Simulate a paper-like race on the default track, render its video, and run the 12 variants and Smoother 4 "
+        "on it.")
 DEFAULT_SIZE = "640x360"
 
 

@@ -20,7 +20,8 @@ from pipeline.io.track import default_track_path, load_track
 from pipeline.stages.progress import stage
 from pipeline.stages.results import VARIANT_BY_KEY, VARIANTS
 
-HELP = "Reconstruct the flight path from telemetry + cockpit video: the 12 variants of Table 1 and Smoother 4, .rrd and report."
+HELP = ("Reconstruct the flight path from telemetry + cockpit video: the 12 variants of Table 1 and Smoother 4, "
+        ".rrd and report.")
 
 
 def add_common(parser) -> None:

@@ -15,9 +15,8 @@ def _table():
     ned = np.column_stack([10.0 * t, -3.0 * t, np.full(len(t), -20.0)])
     lla = ORIGIN.to_geodetic(ned)
     gps = np.isclose(np.mod(t, 0.2), 0.0) | np.isclose(np.mod(t, 0.2), 0.2)
-    df = pd.DataFrame({"time": t, "gps_lat": np.where(gps, lla[:, 0], np.nan), "gps_lon": np.where(gps, lla[:, 1], np.nan),
-                       "gps_alt": np.where(gps, lla[:, 2], np.nan)})
-    return df
+    cols = {c: np.where(gps, lla[:, i], np.nan) for i, c in enumerate(("gps_lat", "gps_lon", "gps_alt"))}
+    return pd.DataFrame({"time": t, **cols})
 
 
 def _ne(df):
