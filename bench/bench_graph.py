@@ -28,7 +28,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from bench_consistency import truth_fixes  # noqa: E402
 
-from estimation.graph.smoother import GraphConfig, graph_smooth  # noqa: E402
+from estimation.graph.smoother import GraphConfig  # noqa: E402
 from pipeline.io.sensor_specs import SensorSpecs  # noqa: E402
 from pipeline.io.telemetry import telemetry_from_frame  # noqa: E402
 from pipeline.io.track import default_track_path, load_track  # noqa: E402
@@ -93,22 +93,12 @@ def run_case(seed, kind, track, variants, kernels, specs):
         for kernel in (kernels if v.filter == graph_variant.GRAPH else [""]):
             t0 = time.perf_counter()
             if v.filter == graph_variant.GRAPH:
-                est = graph_variant.to_estimate(v, _graph(problem, v.camera, kernel), 0.0)
+                est = graph_variant.to_estimate(v, graph_variant.run_graph(problem, v.camera, kernel=kernel), 0.0)
             else:
                 est = estimate.run_variants(problem, [v])[key]
             rows.append({"seed": seed, "kind": kind, "variant": key + (f":{kernel}" if kernel else ""),
                          "runtime_s": time.perf_counter() - t0, **score(est, truth, windows, fault)})
     return rows
-
-
-def _graph(problem, camera, kernel):
-    from estimation.filters import FilterConfig
-
-    fc = FilterConfig()
-    streams = list(problem.streams) + ([problem.camera] if camera else [])
-    imu_period = float(np.median(np.diff(problem.t_u)))
-    cfg = GraphConfig.from_filter_noise(problem.Q1, fc.Q2, fc.q2_period, problem.P0, imu_period, kernel=kernel)
-    return graph_smooth(problem.t_u, problem.u, streams, problem.x0, cfg)
 
 
 def main(argv=None):

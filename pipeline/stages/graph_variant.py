@@ -14,8 +14,8 @@ from pipeline.stages.results import Estimate, Variant
 GRAPH = "graph"  # Variant.filter of Smoother 4
 
 
-def run_graph(problem, camera: bool):
-    """Smoother 4 over a problem's flight (without / with the camera fixes)."""
+def run_graph(problem, camera: bool, **config):
+    """Smoother 4 over a problem's flight (without / with the camera fixes); ``config``: GraphConfig fields."""
     from estimation.filters import FilterConfig
     from estimation.graph.smoother import GraphConfig, graph_smooth
 
@@ -23,7 +23,7 @@ def run_graph(problem, camera: bool):
     streams = list(problem.streams) + ([problem.camera] if camera and problem.camera is not None else [])
     imu_period = float(np.median(np.diff(problem.t_u)))
     cfg = GraphConfig.from_filter_noise(problem.Q1, fc.Q2, fc.q2_period, problem.P0 if problem.P0 is not None
-                                        else fc.P0, imu_period)
+                                        else fc.P0, imu_period, **config)
     return graph_smooth(problem.t_u, problem.u, streams, problem.x0, cfg)
 
 
