@@ -18,6 +18,7 @@ import numpy as np
 
 from estimation import model
 from estimation.graph import factors, initial
+from estimation.graph.dense import densify
 from estimation.graph.keyframes import imu_steps, keyframe_times, nearest_keyframe
 from estimation.graph.solve import WindowData, solve_window
 
@@ -67,11 +68,12 @@ class GraphConfig:
 
 @dataclass(frozen=True)
 class GraphResult:
-    """Smoother 4's keyframe estimates: ``time (K,)``, ``x (K, 16)`` (STATE_NAMES), ``P_pos (K, 3, 3)``."""
+    """Smoother 4 at the keyframes and IMU stamps: ``time (K,)``, ``x (K, 16)`` (STATE_NAMES), ``P_pos (K, 3, 3)``."""
 
     time: np.ndarray
     x: np.ndarray
     P_pos: np.ndarray
+    keyframes: np.ndarray  # (k,) the keyframe times (the solved states; the rest is estimation.graph.dense)
     gps_time: np.ndarray  # (n,) the GPS fixes used
     gps_weight: np.ndarray  # (n,) their final weights (1 = Gaussian, ~0 = rejected)
     windows: int
@@ -116,6 +118,7 @@ def graph_smooth(t_u, u, streams, x0, config: GraphConfig | None = None) -> Grap
 
     n_win = max(1, int(np.ceil((span[1] - span[0]) / config.window - 1e-9)))
     x = np.zeros((len(kf), model.N_STATE))
+    vel_ned = np.zeros((len(kf), 3))
     P_pos = np.zeros((len(kf), 3, 3))
     gps_w = np.ones(int(gps_in.sum()))
     for w in range(n_win):
@@ -140,14 +143,17 @@ def graph_smooth(t_u, u, streams, x0, config: GraphConfig | None = None) -> Grap
         idx = np.arange(lo, hi)[core]
         R = model.rotation_body_to_ned(res.quat[core])
         x[idx, model.VEL] = np.einsum("kji,kj->ki", R, res.vel[core])  # NED -> body: R^T v
+        vel_ned[idx] = res.vel[core]
         x[idx, model.QUAT] = res.quat[core]
         x[idx, model.POS] = res.pos[core]
         x[idx, 10:16] = res.bias[core]
         P_pos[idx] = res.P_pos[core]
         g_core = np.flatnonzero(g_sel)[(kf[gps_kf[g_sel]] >= c0) & ((kf[gps_kf[g_sel]] < c1) | (w == n_win - 1))]
         gps_w[g_core] = res.gps_weight[np.isin(np.flatnonzero(g_sel), g_core)]
-    return GraphResult(time=kf, x=x, P_pos=P_pos, gps_time=gps.times[gps_in], gps_weight=gps_w, windows=n_win,
-                       runtime_s=_time.perf_counter() - t0)
+    t_out = np.union1d(kf, t_u)
+    x_out, P_out = densify(kf, x, vel_ned, P_pos, t_out)
+    return GraphResult(time=t_out, x=x_out, P_pos=P_out, keyframes=kf, gps_time=gps.times[gps_in], gps_weight=gps_w,
+                       windows=n_win, runtime_s=_time.perf_counter() - t0)
 
 
 @dataclass(frozen=True)

@@ -30,3 +30,20 @@ def test_imu_steps_tile_the_keyframe_intervals_and_integrate_a_linear_input_exac
 def test_graph_config_refuses_an_unknown_kernel():
     with pytest.raises(ValueError, match="kernel"):
         GraphConfig(kernel="tukey-ish")
+
+
+def test_hermite_output_follows_a_turn_far_closer_than_the_chord():
+    """A 9 g turn at 90 m/s sampled at 10 Hz: the Hermite curve through positions and velocities stays
+    within millimetres of the circle, where the chord cuts it by ~r (1 - cos(dtheta / 2)) ~ 0.11 m."""
+    from estimation.graph.dense import hermite
+
+    v, a = 90.0, 9 * 9.81
+    r, w = v**2 / a, a / v
+    t_k = np.arange(0.0, 2.0 + 1e-9, 0.1)
+    t = np.linspace(0.0, 2.0, 2001)
+    circle = lambda s: r * np.column_stack([np.sin(w * s), 1 - np.cos(w * s)])  # noqa: E731
+    vel = v * np.column_stack([np.cos(w * t_k), np.sin(w * t_k)])
+    err = np.linalg.norm(hermite(t_k, circle(t_k), vel, t) - circle(t), axis=1).max()
+    chord = np.linalg.norm(np.column_stack([np.interp(t, t_k, circle(t_k)[:, i]) for i in range(2)]) - circle(t),
+                           axis=1).max()
+    assert chord > 0.1 and err < 0.01 * chord
