@@ -87,7 +87,7 @@ def run_case(seed, kind, track, variants, kernels, specs):
     problem = estimate.build_problem(tel, truth_fixes(race, track, np.random.default_rng(1000 + seed)), specs)
     truth = truth_from_race(race)
     windows = truth.windows if fault is None else [fault]
-    rows = []
+    rows, ests = [], {}
     for key in variants:
         v = VARIANT_BY_KEY[key]
         for kernel in (kernels if v.filter == graph_variant.GRAPH else [""]):
@@ -98,7 +98,23 @@ def run_case(seed, kind, track, variants, kernels, specs):
                 est = estimate.run_variants(problem, [v])[key]
             rows.append({"seed": seed, "kind": kind, "variant": key + (f":{kernel}" if kernel else ""),
                          "runtime_s": time.perf_counter() - t0, **score(est, truth, windows, fault)})
+            ests[rows[-1]["variant"]] = est
+    if len(ests) == 2:  # the independent check: do the two disagree beyond their stated uncertainty?
+        rows[-1].update(disagreement(*ests.values(), truth))
     return rows
+
+
+def disagreement(a, b, truth):
+    """Share of 10 Hz samples where the two paths differ beyond the 0.99 bound of P_a + P_b, and there
+    the share where ``b`` (the second variant) is the closer to truth."""
+    sel = (truth.time >= max(a.time[0], b.time[0])) & (truth.time <= min(a.time[-1], b.time[-1]))
+    tt, tn = truth.time[sel][::5], truth.ned[sel][::5, :2]
+    pa, pb = a.position_at(tt)[:, :2], b.position_at(tt)[:, :2]
+    d = pa - pb
+    S = a.P_pos_at(tt)[:, :2, :2] + b.P_pos_at(tt)[:, :2, :2]
+    apart = np.einsum("ki,kij,kj->k", d, np.linalg.inv(S), d) > chi2.ppf(0.99, 2)
+    closer = np.linalg.norm(pb - tn, axis=1) < np.linalg.norm(pa - tn, axis=1)
+    return {"disagree": float(apart.mean()), "second_closer": float(closer[apart].mean()) if apart.any() else np.nan}
 
 
 def main(argv=None):
