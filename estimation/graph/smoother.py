@@ -39,6 +39,7 @@ class GraphConfig:
     bias_walk_gyro: float = 5e-9  # (rad/s)^2 / s
     integration_sigma: float = 1e-3  # m/sqrt(s), position integration noise: keeps the marginals well conditioned
     bias_sigmas: np.ndarray = field(default_factory=lambda: np.r_[np.full(3, 0.2), np.full(3, 0.0087)])
+    ahrs_time_constant: float = 3.0  # s, correlation time of the AHRS error (white equivalent: R x 2 tau f)
     gauge_velocity_sigma: float = 100.0  # m/s, weak prior on the first velocity (keeps a GPS-less window solvable)
     max_iterations: int = 100
     relative_error_tol: float = 1e-6
@@ -109,8 +110,9 @@ def graph_smooth(t_u, u, streams, x0, config: GraphConfig | None = None) -> Grap
     kf = keyframe_times(span[0], span[1], anchors, config.keyframe_rate)
     q_dr, vel_dr, pos_dr = initial.dead_reckoned(kf, by["ahrs"], by["tas"], by["baro"], np.asarray(x0)[7:9])
     ahrs_q = initial.slerp_quaternions(by["ahrs"].times, by["ahrs"].values, kf)
-    ahrs_cov, ahrs_ok = _info_per_keyframe(kf, by["ahrs"].times,
-                                           factors.attitude_covariance(by["ahrs"].values, by["ahrs"].R))
+    ahrs = by["ahrs"]
+    ahrs_we = max(2.0 * config.ahrs_time_constant / float(np.median(np.diff(ahrs.times))), 1.0) if len(ahrs) > 1 else 1.0
+    ahrs_cov, ahrs_ok = _info_per_keyframe(kf, ahrs.times, ahrs_we * factors.attitude_covariance(ahrs.values, ahrs.R))
     baro_var, _ = _info_per_keyframe(kf, by["baro"].times, by["baro"].R)
     baro_alt = np.interp(kf, by["baro"].times, by["baro"].values[:, 0])
     gps_kf = nearest_keyframe(kf, gps.times[gps_in])
