@@ -67,3 +67,20 @@ def test_the_two_filter_smoother_is_moved_by_the_same_step(race):
     hit = estimate.run_variants(_problem(track, table), [v])["smoother3"]
     moved = np.linalg.norm(hit.x[:, 7:9] - base.x[:, 7:9], axis=1)
     assert moved[_outside(hit.time, window)].max() > 5 * MOVE_MAX
+
+
+def test_smoother4_ellipses_cover_the_truth_as_a_0_99_ellipse_should(race, clean):
+    """0.99 horizontal ellipses on the clean race: coverage above the 1 % quantile of Binomial(n, 0.99) / n
+    with n = T / tau independent samples, tau = 2 s (the decorrelation time of test_tuning_honest)."""
+    from scipy.stats import binom, chi2
+
+    _, r = race
+    t = r.truth["time"].to_numpy(float)
+    t = t[(t >= clean.time[0]) & (t <= clean.time[-1])][::5]
+    ne = np.stack([np.interp(t, r.truth["time"], r.truth[c]) for c in ("x_E", "y_E")], axis=1)
+    pos = np.stack([np.interp(t, clean.time, clean.x[:, 7 + i]) for i in range(2)], axis=1)
+    P = np.stack([np.interp(t, clean.time, clean.P_pos[:, i, j]) for i in range(2) for j in range(2)], 1)
+    d = pos - ne
+    inside = np.einsum("ki,kij,kj->k", d, np.linalg.inv(P.reshape(-1, 2, 2)), d) <= chi2.ppf(0.99, 2)
+    n = int((t[-1] - t[0]) / 2.0)
+    assert inside.mean() >= binom.ppf(0.01, n, 0.99) / n, inside.mean()
