@@ -49,9 +49,9 @@ def run(folder: Path) -> None:
     tel = load_telemetry(race.telemetry_path, race.track)
     problem = estimate.build_problem(tel, None, SensorSpecs())
     before = _rss_mb()
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     res = graph_variant.run_graph(problem, camera=False)
-    wall = time.perf_counter() - t0
+    wall, cpu = time.perf_counter() - t0, time.process_time() - c0
     truth = race.truth
     tt = truth["time"].to_numpy(float)
     sel = (tt >= res.time[0]) & (tt <= res.time[-1])
@@ -59,7 +59,7 @@ def run(folder: Path) -> None:
     err = np.linalg.norm(est - truth[["x_E", "y_E"]].to_numpy(float)[sel], axis=1)
     print(f"flight {tel.imu.time[-1] - tel.imu.time[0]:.0f} s, IMU {len(problem.t_u)} samples at "
           f"{1 / np.median(np.diff(problem.t_u)):.0f} Hz, {len(res.time)} keyframes, {res.windows} windows")
-    print(f"Smoother 4: {wall:.1f} s wall, peak RSS {_rss_mb():.0f} MB (before the smoother {before:.0f} MB), "
+    print(f"Smoother 4: {wall:.1f} s wall ({cpu:.1f} s CPU), peak RSS {_rss_mb():.0f} MB (before the smoother {before:.0f} MB), "
           f"horizontal RMSE {np.sqrt(np.mean(err**2)):.2f} m, max {err.max():.2f} m")
 
 
