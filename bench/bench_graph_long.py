@@ -58,7 +58,7 @@ def run(folder: Path) -> None:
     est = np.stack([np.interp(tt[sel], res.time, res.x[:, 7 + i]) for i in range(2)], axis=1)
     err = np.linalg.norm(est - truth[["x_E", "y_E"]].to_numpy(float)[sel], axis=1)
     print(f"flight {tel.imu.time[-1] - tel.imu.time[0]:.0f} s, IMU {len(problem.t_u)} samples at "
-          f"{1 / np.median(np.diff(problem.t_u)):.0f} Hz, {len(res.time)} keyframes, {res.windows} windows")
+          f"{1 / np.median(np.diff(problem.t_u)):.0f} Hz, {len(res.keyframes)} keyframes, {res.windows} windows")
     print(f"Smoother 4: {wall:.1f} s wall ({cpu:.1f} s CPU), peak RSS {_rss_mb():.0f} MB "
           f"(before the smoother {before:.0f} MB), "
           f"horizontal RMSE {np.sqrt(np.mean(err**2)):.2f} m, max {err.max():.2f} m")
