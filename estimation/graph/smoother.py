@@ -39,7 +39,7 @@ class GraphConfig:
     bias_walk_gyro: float = 5e-9  # (rad/s)^2 / s
     integration_sigma: float = 1e-3  # m/sqrt(s), position integration noise: keeps the marginals well conditioned
     bias_sigmas: np.ndarray = field(default_factory=lambda: np.r_[np.full(3, 0.2), np.full(3, 0.0087)])
-    ahrs_time_constant: float = 3.0  # s, correlation time of the AHRS error (white equivalent: R x 2 tau f)
+    ahrs_time_constant: float = 0.0  # s, AHRS error correlation time for a white equivalent R x 2 tau f (0: per sample)
     gauge_velocity_sigma: float = 100.0  # m/s, weak prior on the first velocity (keeps a GPS-less window solvable)
     max_iterations: int = 100
     relative_error_tol: float = 1e-6

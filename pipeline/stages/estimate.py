@@ -52,7 +52,6 @@ class Problem:
     Q1: np.ndarray
     P0: np.ndarray | None = None  # None: the paper's 5 Q2
     imm_gps_scale: float | None = None  # IMM model 2's GPS R factor; None: the paper's 100
-    specs: SensorSpecs | None = None  # the sensor specs the streams were built from (Smoother 4 reads them)
 
 
 def _fit_line(t, y, t0):
@@ -132,7 +131,7 @@ def build_problem(tel, fixes: pd.DataFrame | None, specs: SensorSpecs) -> Proble
         camera = camera_stream(fixes["time"].to_numpy(float), fixes[["north", "east"]].to_numpy(float),
                                cov.reshape(-1, 2, 2))
     return Problem(t_u=t_u, u=u, streams=streams, camera=camera, x0=x0, Q1=specs.Q1(), P0=initial_covariance(specs),
-                   imm_gps_scale=(specs.gps_jammed / specs.gps) ** 2 if specs.gps_jammed else None, specs=specs)
+                   imm_gps_scale=(specs.gps_jammed / specs.gps) ** 2 if specs.gps_jammed else None)
 
 
 def _rate(t: np.ndarray) -> float:

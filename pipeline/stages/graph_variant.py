@@ -2,7 +2,8 @@
 
 The same inputs and measurement streams as the filters (:class:`pipeline.stages.estimate.Problem`),
 the same noise: Q1 per IMU sample, the bias random walks of the filters' Q2, the bias P0 of the
-sensor specs, the AHRS error's correlation time ``ahrs_time_constant``; the camera fixes for "+ G".
+sensor specs; the camera fixes for "+ G".  The AHRS enters per sample as in the filters
+(``GraphConfig.ahrs_time_constant`` = 0: docs/graph.md, "AHRS").
 """
 
 from __future__ import annotations
@@ -22,8 +23,6 @@ def run_graph(problem, camera: bool, **config):
     fc = FilterConfig()
     streams = list(problem.streams) + ([problem.camera] if camera and problem.camera is not None else [])
     imu_period = float(np.median(np.diff(problem.t_u)))
-    if problem.specs is not None:  # the AHRS error's correlation time, as the filters' turn model uses it
-        config = {"ahrs_time_constant": problem.specs.ahrs_time_constant, **config}
     cfg = GraphConfig.from_filter_noise(problem.Q1, fc.Q2, fc.q2_period, problem.P0 if problem.P0 is not None
                                         else fc.P0, imu_period, **config)
     return graph_smooth(problem.t_u, problem.u, streams, problem.x0, cfg)
