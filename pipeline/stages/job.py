@@ -10,7 +10,9 @@ into the same folder replaces the outputs.
 
 Run folder (docs/architecture.md): ``racepath.rrd``, ``table1.csv``, ``table1.md``,
 ``accuracy.csv``, ``truth_errors.csv``, ``truth_summary.csv`` (simulated races),
-``report.md``, ``*.png``, ``fixes.csv``, ``estimates/<variant>.parquet``.
+``report.md``, ``*.png``, ``fixes.csv``, ``estimates/<variant>.parquet``, the pilot's sheet
+(``pilot_sheet.md``, ``pilot_map.png``, ``pilot_passages.csv``) and map exports (``path.geojson``,
+``path.kml``, ``path.gpx``, ``path.csv``).
 """
 
 from __future__ import annotations
@@ -33,6 +35,7 @@ from pipeline.io.sensor_specs import SensorSpecs
 from pipeline.stages import estimate as estimate_stage
 from pipeline.stages import evaluate as evaluate_stage
 from pipeline.stages import report as report_stage
+from pipeline.stages.pilot_sheet import write_pilot_sheet
 from pipeline.stages.progress import Progress, stage
 from pipeline.stages.record import Recorder
 from pipeline.stages.results import VARIANTS, Estimate, Variant, VisionOutput
@@ -117,7 +120,8 @@ def record_run(path: Path, run_id: str, track, tel, vision: VisionOutput, estima
 
 def run_job(out: str | Path, track, tel, vision: VisionOutput, *, truth: Truth | None = None,
             variants: Sequence[Variant] = VARIANTS, specs: SensorSpecs | None = None, jobs: int = 1,
-            timings: dict[str, float] | None = None, notes: Sequence[str] = ()) -> RunResult:
+            timings: dict[str, float] | None = None, notes: Sequence[str] = (),
+            export_variant: str | None = None) -> RunResult:
     """Estimate, evaluate, record and report into ``out`` (see the module docstring)."""
     out = Path(out)
     timings = dict(timings or {})
@@ -162,6 +166,8 @@ def run_job(out: str | Path, track, tel, vision: VisionOutput, *, truth: Truth |
         if len(vision.fixes):
             write_fixes(staging, vision.fixes)
         report_stage.write_tables(staging, evaluation, track)
+        sheet_variant = write_pilot_sheet(staging, estimates, track, tel, export_variant)
+        notes.append(f"pilot's sheet (pilot_sheet.md), map exports (path.geojson/.kml/.gpx/.csv): {sheet_variant}")
         timings["report"] = time.perf_counter() - t
         report_stage.write_report(staging, evaluation, estimates, track, passages, truth, notes=notes,
                                   timings=timings)

@@ -1,0 +1,126 @@
+"""The flown path as a pilot reads it: per sample geodetic position, speed, attitude, load and
+the 0.99 ellipse; per gate passage the numbers of the pilot's sheet.
+
+Everything is derived from one variant's estimate (the best available by default,
+:data:`PREFERENCE`), the track and the telemetry's specific force.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import pandas as pd
+
+from estimation import model
+from estimation.constants import GRAVITY
+from pipeline.stages.ellipses import horizontal_ellipses
+from pipeline.stages.results import Estimate
+
+# Without a truth to score against, the variant to export: the smoothers use every measurement
+# before and after each instant, and camera fixes pin the path where GPS is jammed (Table 1).
+PREFERENCE = ("smoother3_g", "smoother1_g", "smoother2_g", "filter3_g", "filter1_g", "filter2_g",
+              "smoother3", "smoother1", "smoother2", "filter3", "filter1", "filter2")
+LATERAL_REACH = 2.0  # gate widths: a crossing of the gate's line farther from its centre is not a passage
+
+
+def best_variant(estimates: dict[str, Estimate], key: str | None = None) -> Estimate:
+    if key is not None:
+        if key not in estimates:
+            raise KeyError(key)
+        return estimates[key]
+    for k in PREFERENCE:
+        if k in estimates:
+            return estimates[k]
+    return next(iter(estimates.values()))
+
+
+def path_frame(est: Estimate, track, tel) -> pd.DataFrame:
+    """One row per estimate sample: time, NED, lat/lon/alt, speed, roll/pitch/yaw [deg], load factor,
+    0.99 horizontal ellipse (semi-major, semi-minor [m], orientation [deg from north])."""
+    x = est.x
+    lla = track.origin.to_geodetic(x[:, model.POS])
+    euler = np.degrees(model.quaternion_to_euler(x[:, model.QUAT]))
+    half, angle = horizontal_ellipses(est.P_pos)
+    imu = tel.imu
+    # load factor n = lift / weight = -(body z specific force) / g, the accelerometer corrected by the estimated bias
+    az = np.interp(est.time, imu.time, imu.values[:, 2]) - x[:, model.BIAS_ACC.start + 2]
+    return pd.DataFrame({
+        "time": est.time, "north": x[:, 7], "east": x[:, 8], "down": x[:, 9],
+        "lat": lla[:, 0], "lon": lla[:, 1], "alt": lla[:, 2],
+        "speed": np.linalg.norm(x[:, model.VEL], axis=1),
+        "roll": euler[:, 0], "pitch": euler[:, 1], "yaw": np.mod(euler[:, 2], 360.0),
+        "load_factor": -az / GRAVITY,
+        "ellipse_major": half[:, 0], "ellipse_minor": half[:, 1], "ellipse_angle": np.degrees(angle),
+    })  # fmt: skip
+
+
+@dataclass(frozen=True)
+class Passage:
+    lap: int
+    gate_id: str
+    time: float
+    north: float
+    east: float
+    speed: float
+    height: float  # above the water / ground plane of the gates (down = 0) [m]
+    bank: float  # roll [deg]
+    lateral: float  # from the gate centre along the gate line, + right of the flight direction [m]
+    load_factor: float
+
+
+def _crossing(path: pd.DataFrame, gate, normal, after: float):
+    """First crossing of the gate's vertical plane in the flight direction after ``after``, or None."""
+    t = path["time"].to_numpy()
+    ne = path[["north", "east"]].to_numpy()
+    s = (ne - gate.centre[:2]) @ normal
+    right = np.array([-normal[1], normal[0]])
+    lat = (ne - gate.centre[:2]) @ right
+    k = np.nonzero((s[:-1] < 0) & (s[1:] >= 0) & (t[:-1] > after))[0]
+    for i in k:
+        f = -s[i] / (s[i + 1] - s[i])
+        if abs(lat[i] + f * (lat[i + 1] - lat[i])) <= LATERAL_REACH * gate.width:
+            return i, f
+    return None
+
+
+def passages(path: pd.DataFrame, track) -> list[Passage]:
+    """The race's gate passages along the path, in the order of ``track.sequence()`` (missed gates skipped)."""
+    out, after = [], -np.inf
+    cols = ["time", "north", "east", "speed", "down", "roll", "load_factor"]
+    values = path[cols].to_numpy()
+    for lap, gid in track.sequence():
+        gate, normal = track.gate(gid), track.normal(gid)
+        hit = _crossing(path, gate, normal, after)
+        if hit is None:
+            continue
+        i, f = hit
+        v = values[i] + f * (values[i + 1] - values[i])
+        right = np.array([-normal[1], normal[0]])
+        lateral = float((v[1:3] - gate.centre[:2]) @ right)
+        out.append(Passage(lap, gid, float(v[0]), float(v[1]), float(v[2]), float(v[3]), float(-v[4]),
+                           float(v[5]), lateral, float(v[6])))
+        after = float(v[0])
+    return out
+
+
+def passages_frame(ps: list[Passage]) -> pd.DataFrame:
+    frame = pd.DataFrame([p.__dict__ for p in ps], columns=list(Passage.__dataclass_fields__))
+    frame["split"] = frame["time"].diff()
+    return frame
+
+
+def lap_times(frame: pd.DataFrame, track) -> pd.DataFrame:
+    """Per lap: start (first gate of the lap), time to the next lap's start or, for the last lap, to
+    its last gate (``complete`` says which)."""
+    first = track.order[0]
+    starts = frame[frame["gate_id"] == first].set_index("lap")["time"]
+    rows = []
+    for lap in sorted(frame["lap"].unique()):
+        if lap not in starts:
+            continue
+        nxt = starts.get(lap + 1)
+        end = nxt if nxt is not None else frame[frame["lap"] == lap]["time"].max()
+        rows.append({"lap": int(lap), "start": float(starts[lap]), "time": float(end - starts[lap]),
+                     "complete": nxt is not None})
+    return pd.DataFrame(rows, columns=["lap", "start", "time", "complete"])
