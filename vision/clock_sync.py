@@ -14,9 +14,9 @@ camera).  Race flying rolls hard and often, so this signal is rich.
 3. Uncertainty: Gauss-Newton sigma of the offset from the residual variance, inflated by the
    residuals' correlation time (effective sample count), so it is not optimistic.
 
-A peak that is not clearly the best (another lag, e.g. the same manoeuvre a lap later, fits
-almost as well) or a weak correlation (video outside the log, or too little rotation) is
-refused with :class:`SyncError` rather than guessed.
+A peak that is not significantly the best (another lag, e.g. the same manoeuvre a lap later,
+fits almost as well: F-test of the residual variances) or a weak correlation (video outside the
+log, or too little rotation) is refused with :class:`SyncError` rather than guessed.
 """
 
 from __future__ import annotations
@@ -27,13 +27,14 @@ import numpy as np
 from scipy.integrate import cumulative_trapezoid
 from scipy.optimize import minimize_scalar
 from scipy.signal import fftconvolve
+from scipy.stats import f as f_dist
 
-# A correlation below this is no evidence: noise-level agreement.  Measured video-vs-gyro
-# correlation of roll increments on rendered clips is > 0.95 (docs/vision.md, "Video sync").
-MIN_CORRELATION = 0.6
-# The best lag must beat the best lag elsewhere (farther than SEPARATION) by this many standard
-# errors of a correlation difference, sqrt(2 (1 - rho^2) / n_eff).
-MIN_SEPARATION_SIGMAS = 4.0
+# A true match explains most of the increments' variance (rho^2 >= 0.64).  Measured on rendered
+# clips: > 0.95 at the true offset, 0.43-0.63 at the best wrong one of a 4 s clip (docs/vision.md).
+MIN_CORRELATION = 0.8
+# The best offset must fit significantly better than the best one elsewhere (farther than
+# SEPARATION): an F-test of the two residual variances on the effective sample count, at this level.
+SIGNIFICANCE = 1e-3
 SEPARATION = 1.0  # s: lags closer than this belong to the same peak
 
 
@@ -120,11 +121,14 @@ def synchronise(t0, t1, dtheta, ok, t_imu, omega_body, axis_body) -> SyncResult:
         raise SyncError(f"the video's rotation does not match the gyro anywhere in the log (best correlation "
                         f"{rho:.2f} < {MIN_CORRELATION}): the video does not overlap the telemetry, or it has too "
                         f"little rotation; give --video-offset")
-    se = np.sqrt(2.0 * max(1.0 - rho**2, 1e-6) / n_eff)
-    if rho - runner < MIN_SEPARATION_SIGMAS * se:
+    if runner >= MIN_CORRELATION:
         second = float(offsets[far][np.argmax(ncc[far])])
-        raise SyncError(f"two offsets fit the video almost equally ({offsets[best]:+.3f} s: {rho:.3f}, "
-                        f"{second:+.3f} s: {runner:.3f}; a repeated manoeuvre?): give --video-offset")
+        sse2 = _misfit(second, t0[m], t1[m], dtheta[m], t_imu, W)[0]
+        p_value = float(f_dist.sf(sse2 / max(sse, 1e-30), n_eff, n_eff))
+        if p_value > SIGNIFICANCE:
+            raise SyncError(f"two offsets fit the video almost equally ({offsets[best]:+.3f} s: {rho:.3f}, "
+                            f"{second:+.3f} s: {runner:.3f}, p = {p_value:.2g}; a repeated manoeuvre?): "
+                            f"give --video-offset")
     fine = minimize_scalar(lambda o: _misfit(o, t0[m], t1[m], dtheta[m], t_imu, W)[0],
                            bounds=(offsets[best] - h, offsets[best] + h), method="bounded",
                            options={"xatol": 1e-6})

@@ -37,13 +37,11 @@ def _iso(epoch: datetime | None, t: float) -> str | None:
     return None if epoch is None else (epoch + timedelta(seconds=float(t))).isoformat().replace("+00:00", "Z")
 
 
-def lap_of(times: np.ndarray, passages: pd.DataFrame, first_gate: str) -> np.ndarray:
-    """Lap number of each time: the lap whose first gate was passed last (0 before the start)."""
-    starts = passages[passages["gate_id"] == first_gate].sort_values("time")
-    lap = np.zeros(len(times), int)
-    for _, s in starts.iterrows():
-        lap[times >= s["time"]] = int(s["lap"])
-    return lap
+def lap_of(times: np.ndarray, passages: pd.DataFrame) -> np.ndarray:
+    """Lap number of each time: the lap of the last gate passage at or before it (0 before the first)."""
+    ps = passages.sort_values("time")
+    i = np.searchsorted(ps["time"].to_numpy(float), times, side="right")
+    return np.where(i > 0, np.r_[0, ps["lap"].to_numpy(int)][i], 0)
 
 
 def geojson(path: pd.DataFrame, passages: pd.DataFrame, track, variant: str, epoch=None) -> dict:
@@ -102,13 +100,13 @@ def kml(path: pd.DataFrame, passages: pd.DataFrame, track, variant: str) -> ET.E
         lla = track.origin.to_geodetic(gate.centre)
         _sub(pt, "coordinates", _coord_text([lla[1]], [lla[0]], [lla[2]]))
     p = _decimate(path)
-    laps = lap_of(p["time"].to_numpy(), passages, track.order[0])
+    laps = lap_of(p["time"].to_numpy(), passages)
     for lap in np.unique(laps):
         seg = p[laps == lap]
         if len(seg) < 2:
             continue
         folder = _sub(doc, "Folder")
-        _sub(folder, "name", "Before the start" if lap == 0 else f"Lap {lap}")
+        _sub(folder, "name", "Before the first gate" if lap == 0 else f"Lap {lap}")
         pm = _sub(folder, "Placemark")
         _sub(pm, "name", f"path {'pre-start' if lap == 0 else f'lap {lap}'}")
         _sub(pm, "styleUrl", "#path")

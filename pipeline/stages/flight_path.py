@@ -69,35 +69,43 @@ class Passage:
     load_factor: float
 
 
-def _crossing(path: pd.DataFrame, gate, normal, after: float):
-    """First crossing of the gate's vertical plane in the flight direction after ``after``, or None."""
-    t = path["time"].to_numpy()
+def _crossings(path: pd.DataFrame, gate, normal) -> list[tuple[int, float]]:
+    """Every crossing of the gate's vertical plane in the flight direction within its reach:
+    (sample index, fraction to the next sample), in time order."""
     ne = path[["north", "east"]].to_numpy()
     s = (ne - gate.centre[:2]) @ normal
-    right = np.array([-normal[1], normal[0]])
-    lat = (ne - gate.centre[:2]) @ right
-    k = np.nonzero((s[:-1] < 0) & (s[1:] >= 0) & (t[:-1] > after))[0]
-    for i in k:
+    lat = (ne - gate.centre[:2]) @ np.array([-normal[1], normal[0]])
+    out = []
+    for i in np.nonzero((s[:-1] <= 0) & (s[1:] > 0))[0]:
         f = -s[i] / (s[i + 1] - s[i])
         if abs(lat[i] + f * (lat[i + 1] - lat[i])) <= LATERAL_REACH * gate.width:
-            return i, f
-    return None
+            out.append((int(i), float(f)))
+    return out
 
 
 def passages(path: pd.DataFrame, track) -> list[Passage]:
-    """The race's gate passages along the path, in the order of ``track.sequence()`` (missed gates skipped)."""
-    out, after = [], -np.inf
+    """The race's gate passages along the path, in the order of ``track.sequence()``.
+
+    A gate the path misses is skipped without losing the lap: each (lap, gate) takes the first
+    crossing of its gate after the previous passage and before the next gate's first crossing."""
     cols = ["time", "north", "east", "speed", "down", "roll", "load_factor"]
     values = path[cols].to_numpy()
-    for lap, gid in track.sequence():
-        gate, normal = track.gate(gid), track.normal(gid)
-        hit = _crossing(path, gate, normal, after)
+    t = values[:, 0]
+    events = {gid: [(t[i] + f * (t[i + 1] - t[i]), i, f) for i, f in _crossings(path, track.gate(gid),
+                                                                               track.normal(gid))]
+              for gid in track.gates}
+    seq = track.sequence()
+    out, after = [], -np.inf
+    for k, (lap, gid) in enumerate(seq):
+        nxt = seq[k + 1][1] if k + 1 < len(seq) else None
+        limit = min((e[0] for e in events.get(nxt, []) if e[0] > after), default=np.inf) if nxt else np.inf
+        hit = next((e for e in events[gid] if after < e[0] < limit or (nxt == gid and e[0] > after)), None)
         if hit is None:
             continue
-        i, f = hit
+        _, i, f = hit
         v = values[i] + f * (values[i + 1] - values[i])
-        right = np.array([-normal[1], normal[0]])
-        lateral = float((v[1:3] - gate.centre[:2]) @ right)
+        normal = track.normal(gid)
+        lateral = float((v[1:3] - track.gate(gid).centre[:2]) @ np.array([-normal[1], normal[0]]))
         out.append(Passage(lap, gid, float(v[0]), float(v[1]), float(v[2]), float(v[3]), float(-v[4]),
                            float(v[5]), lateral, float(v[6])))
         after = float(v[0])

@@ -59,10 +59,10 @@ def _map(out: Path, path: pd.DataFrame, frame: pd.DataFrame, track) -> None:
     from pipeline.io.exports import lap_of
 
     fig, ax = plt.subplots(figsize=(9, 7))
-    laps = lap_of(path["time"].to_numpy(), frame, track.order[0])
+    laps = lap_of(path["time"].to_numpy(), frame)
     for lap in np.unique(laps):
         seg = path[laps == lap]
-        ax.plot(seg["east"], seg["north"], lw=1.2, label="pre-start" if lap == 0 else f"lap {lap}")
+        ax.plot(seg["east"], seg["north"], lw=1.2, label="before the first gate" if lap == 0 else f"lap {lap}")
     for gid, gate in track.gates.items():
         ax.plot(gate.pylons[:, 1], gate.pylons[:, 0], "o-", color="tab:red" if gate.colour == "red" else "tab:blue",
                 ms=4)
