@@ -85,7 +85,7 @@ def gps_flags(estimates: dict[str, Estimate], gps_time: np.ndarray) -> np.ndarra
 
 
 def record_run(path: Path, run_id: str, track, tel, vision: VisionOutput, estimates: dict[str, Estimate],
-               truth: Truth | None) -> Recorder:
+               truth: Truth | None, pilot_sheet: str | None = None) -> Recorder:
     """Log every stage of the run to one .rrd."""
     with Recorder(path, run_id=run_id, origin=track.origin) as rec:
         rec.log_track(track)
@@ -106,6 +106,8 @@ def record_run(path: Path, run_id: str, track, tel, vision: VisionOutput, estima
             rec.log_truth(truth.time, truth.ned, p["time"].to_numpy(float),
                           p[["north", "east", "down"]].to_numpy(float),
                           [f"{g} lap {lap}" for g, lap in zip(p["gate_id"], p["lap"], strict=True)])
+        if pilot_sheet is not None:
+            rec.log_document("report/pilot_sheet", pilot_sheet)
         for est in estimates.values():
             if truth is not None:
                 rec.log_estimate(est, truth.time[::5], truth.ned[::5])
@@ -155,7 +157,10 @@ def run_job(out: str | Path, track, tel, vision: VisionOutput, *, truth: Truth |
 
         t = time.perf_counter()
         stage("recording racepath.rrd")
-        rec = record_run(staging / "racepath.rrd", out.resolve().name, track, tel, vision, estimates, truth)
+        sheet_variant = write_pilot_sheet(staging, estimates, track, tel, export_variant)
+        notes.append(f"pilot's sheet (pilot_sheet.md), map exports (path.geojson/.kml/.gpx/.csv): {sheet_variant}")
+        rec = record_run(staging / "racepath.rrd", out.resolve().name, track, tel, vision, estimates, truth,
+                         pilot_sheet=(staging / "pilot_sheet.md").read_text())
         timings["record"] = time.perf_counter() - t
 
         t = time.perf_counter()
@@ -166,8 +171,6 @@ def run_job(out: str | Path, track, tel, vision: VisionOutput, *, truth: Truth |
         if len(vision.fixes):
             write_fixes(staging, vision.fixes)
         report_stage.write_tables(staging, evaluation, track)
-        sheet_variant = write_pilot_sheet(staging, estimates, track, tel, export_variant)
-        notes.append(f"pilot's sheet (pilot_sheet.md), map exports (path.geojson/.kml/.gpx/.csv): {sheet_variant}")
         timings["report"] = time.perf_counter() - t
         report_stage.write_report(staging, evaluation, estimates, track, passages, truth, notes=notes,
                                   timings=timings)

@@ -284,6 +284,10 @@ class Recorder:
         time = np.asarray(time, dtype=float)
         self._send("video/passages", [_time(time)], rr.TextLog.columns(text=list(text)), len(time))
 
+    def log_document(self, entity: str, markdown: str) -> None:
+        """A Markdown page (the pilot's sheet), static."""
+        self._log_static(entity, rr.TextDocument(markdown, media_type=rr.MediaType.MARKDOWN))
+
     # ---- end ------------------------------------------------------------------------------------------------
 
     def close(self) -> Path:

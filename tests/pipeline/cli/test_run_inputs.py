@@ -10,6 +10,7 @@ import pytest
 from pipeline import cli
 from pipeline.io.telemetry import load_telemetry, write_telemetry
 from pipeline.io.track import load_track
+from pipeline.stages.record import rrd_rows
 from tests.support.vision_race import FIXTURES, race  # noqa: F401  (session fixture)
 
 
@@ -32,6 +33,7 @@ def test_telemetry_only_runs_the_variants_without_camera_fixes(race, tmp_path, c
     assert not (out / "fixes.csv").exists()
     for name in ("pilot_sheet.md", "path.geojson", "path.kml", "path.gpx", "path.csv"):
         assert (out / name).is_file()
+    assert rrd_rows(out / "racepath.rrd")["/report/pilot_sheet"] == 1  # the sheet is in the recording too
 
 
 def test_a_fixes_file_of_timed_passages_feeds_the_camera_variants(race, tmp_path, capsys):  # noqa: F811
