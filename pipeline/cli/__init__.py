@@ -14,7 +14,7 @@ import sys
 
 from pipeline.errors import RacepathError
 
-COMMANDS = ("demo", "run", "simulate", "render", "vision", "gates", "telemetry")
+COMMANDS = ("demo", "run", "batch", "simulate", "render", "vision", "gates", "telemetry")
 
 
 def _load_commands():

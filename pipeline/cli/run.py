@@ -15,19 +15,13 @@ published atomically into DIR (pipeline.stages.job).
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import math
 import os
-import time
 from pathlib import Path
 
-import numpy as np
-
 from pipeline.errors import RacepathError
-from pipeline.io.sensor_specs import load_specs
-from pipeline.io.track import default_track_path, load_track
-from pipeline.stages.progress import stage
-from pipeline.stages.results import VARIANT_BY_KEY, VARIANTS, VisionOutput
+from pipeline.io.track import default_track_path
+from pipeline.stages.results import VARIANTS
 
 HELP = "Reconstruct the flight path from telemetry + cockpit video: 12 variants, Table 1, .rrd and report."
 
@@ -76,14 +70,13 @@ def parse_offset(text: str):
 
 
 def parse_variants(keys):
-    if not keys:
-        return list(VARIANTS)
-    out = []
-    for k in keys:
-        if k not in VARIANT_BY_KEY:
-            raise RacepathError(f"--variants: unknown variant '{k}' (choose from {', '.join(VARIANT_BY_KEY)})")
-        out.append(VARIANT_BY_KEY[k])
-    return [v for v in VARIANTS if v in out]
+    """--variants keys -> Variants in Table 1 order (RacepathError naming the option)."""
+    from pipeline.stages.flight import select_variants
+
+    try:
+        return select_variants(keys)
+    except RacepathError as exc:
+        raise RacepathError(f"--variants: {exc}") from None
 
 
 def check_jobs(jobs: int) -> int:
@@ -93,94 +86,23 @@ def check_jobs(jobs: int) -> int:
 
 
 def main(args) -> int:
-    from pipeline.io.fixes import empty_fixes, merge_fixes, read_fixes
-    from pipeline.io.telemetry import load_telemetry
-    from pipeline.stages import job
+    from pipeline.stages.flight import Flight, run_flight
     from pipeline.stages.record import spawn_viewer
-    from pipeline.stages.vision import check_video, run_vision_stage
 
-    timings = {}
-    t = time.perf_counter()
-    variants = parse_variants(args.variants)
-    jobs = check_jobs(args.jobs)
-    specs = load_specs(args.sensors)
-    track = load_track(args.gates)
-    if args.laps is not None:
-        if not 1 <= args.laps <= 50:
-            raise RacepathError(f"--laps must be between 1 and 50, got {args.laps}")
-        track = dataclasses.replace(track, laps=args.laps)
-    tel = load_telemetry(args.telemetry, track, columns=args.columns)
-    video = Path(args.video) if args.video else None
-    if video is None and (args.camera or args.video_offset is not None):
+    parse_variants(args.variants)
+    check_jobs(args.jobs)
+    if args.laps is not None and not 1 <= args.laps <= 50:
+        raise RacepathError(f"--laps must be between 1 and 50, got {args.laps}")
+    flight = Flight(telemetry=args.telemetry, out=args.out, gates=args.gates, columns=args.columns,
+                    video=args.video, camera=args.camera, video_offset=args.video_offset, fixes=args.fixes,
+                    laps=args.laps, truth=args.truth, variants=args.variants, sensors=args.sensors, jobs=args.jobs)
+    if args.video is None and (args.camera or args.video_offset is not None):
         raise RacepathError("--camera and --video-offset need --video")
-    if video is not None:
-        check_video(video)
-    file_fixes = read_fixes(args.fixes, track, _airspeed(tel)) if args.fixes else None
-    truth = runner_truth(args.truth, track) if args.truth else None
-    out = Path(args.out)
-    if out.exists() and not out.is_dir():
-        raise RacepathError(f"--out {out}: exists and is not a folder")
-    timings["load"] = time.perf_counter() - t
-
-    notes = [f"telemetry: {args.telemetry}"]
-    if video is not None:
-        t = time.perf_counter()
-        offset, offset_note = resolve_offset(video, args.video_offset, tel, args.camera)
-        timings["sync"] = time.perf_counter() - t
-        t = time.perf_counter()
-        stage(f"vision on {video.name}")
-        vision = run_vision_stage(video, track, tel, offset, camera_file=args.camera, announce=stage)
-        timings["vision"] = time.perf_counter() - t
-        notes += [f"video: {video}", offset_note,
-                  f"vision: {len(vision.fixes)} camera fixes, {vision.stats.get('frames_decoded', 0)} frames decoded, "
-                  f"{vision.stats.get('frames_failed', 0)} failed"]
-    else:
-        vision = VisionOutput(fixes=empty_fixes())
-        notes.append("no video: telemetry only" + (" and the fixes file" if file_fixes is not None else ""))
-    if file_fixes is not None:
-        n_video = len(vision.fixes)
-        vision = dataclasses.replace(vision, fixes=merge_fixes(vision.fixes, file_fixes))
-        notes.append(f"fixes file {args.fixes}: {len(file_fixes)} passages"
-                     + (f" (with {n_video} from the video; the file's replace the video's)" if n_video else ""))
-    result = job.run_job(out, track, tel, vision, truth=truth, variants=variants, specs=specs, jobs=jobs,
-                         timings=timings, notes=notes)
+    result = run_flight(flight)
     print_summary(result)
     if args.spawn:
-        spawn_viewer(out / "racepath.rrd")
+        spawn_viewer(Path(args.out) / "racepath.rrd")
     return 0
-
-
-def _airspeed(tel):
-    """Airspeed at t [m/s] (the speed along the gate normal of a passage without its own speed)."""
-    if len(tel.tas) == 0:
-        raise RacepathError("a fixes file without speeds needs airspeed (tas) in the telemetry")
-    return lambda t: float(np.interp(t, tel.tas.time, tel.tas.values[:, 0]))
-
-
-def resolve_offset(video: Path, given, tel, camera_file) -> tuple[float, str]:
-    """The video offset: given, else the sidecar's, else estimated (pipeline.stages.sync)."""
-    from pipeline.io.sidecar import read_sidecar
-
-    if given is not None and given != "auto":
-        return float(given), f"video offset: {given:+.3f} s (given)"
-    side = read_sidecar(video)
-    if given is None and side is not None and side.video_offset is not None:
-        return side.video_offset, f"video offset: {side.video_offset:+.3f} s (sidecar {side.path.name})"
-    from pipeline.stages.sync import synchronise_video
-
-    sync = synchronise_video(video, tel, camera_file)
-    stage(f"video offset {sync.offset:+.4f} s +- {1e3 * sync.sigma:.1f} ms (estimated: {sync.method})")
-    return sync.offset, f"video offset: {sync.offset:+.4f} s +- {1e3 * sync.sigma:.1f} ms (estimated: {sync.method})"
-
-
-def runner_truth(race_dir, track):
-    from pipeline.io.race_folder import load_race
-    from pipeline.stages.job import truth_from_race
-
-    race = load_race(race_dir)
-    if set(race.track.order) != set(track.order):
-        raise RacepathError(f"--truth {race_dir}: the race was flown on another track ({race.track.name})")
-    return truth_from_race(race)
 
 
 def print_summary(result) -> None:

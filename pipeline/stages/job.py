@@ -123,7 +123,7 @@ def record_run(path: Path, run_id: str, track, tel, vision: VisionOutput, estima
 def run_job(out: str | Path, track, tel, vision: VisionOutput, *, truth: Truth | None = None,
             variants: Sequence[Variant] = VARIANTS, specs: SensorSpecs | None = None, jobs: int = 1,
             timings: dict[str, float] | None = None, notes: Sequence[str] = (),
-            export_variant: str | None = None) -> RunResult:
+            export_variant: str | None = None, record: bool = True) -> RunResult:
     """Estimate, evaluate, record and report into ``out`` (see the module docstring)."""
     out = Path(out)
     timings = dict(timings or {})
@@ -160,7 +160,7 @@ def run_job(out: str | Path, track, tel, vision: VisionOutput, *, truth: Truth |
         sheet_variant = write_pilot_sheet(staging, estimates, track, tel, export_variant)
         notes.append(f"pilot's sheet (pilot_sheet.md), map exports (path.geojson/.kml/.gpx/.csv): {sheet_variant}")
         rec = record_run(staging / "racepath.rrd", out.resolve().name, track, tel, vision, estimates, truth,
-                         pilot_sheet=(staging / "pilot_sheet.md").read_text())
+                         pilot_sheet=(staging / "pilot_sheet.md").read_text()) if record else None
         timings["record"] = time.perf_counter() - t
 
         t = time.perf_counter()
@@ -178,7 +178,7 @@ def run_job(out: str | Path, track, tel, vision: VisionOutput, *, truth: Truth |
     finally:
         shutil.rmtree(staging, ignore_errors=True)
     return RunResult(out=out, estimates=estimates, evaluation=evaluation, timings=timings, files=files,
-                     rrd_rows=dict(rec.rows))
+                     rrd_rows=dict(rec.rows) if rec is not None else {})
 
 
 def _publish(staging: Path, out: Path) -> list[Path]:

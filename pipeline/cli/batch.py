@@ -1,0 +1,56 @@
+"""racepath batch: many flights, or a Monte Carlo study, as Dask tasks.
+
+    racepath batch MANIFEST --out DIR [--scheduler ADDRESS] [--workers N]
+
+MANIFEST (YAML or CSV; pipeline.io.manifest) lists flights (what `racepath run` takes) and/or a
+Monte Carlo study (seeds x scenarios of simulated races, camera fixes drawn from the truth).
+Each flight or race is one task on a LocalCluster of N worker processes, or on the Dask
+scheduler at ADDRESS.  A finished task is not run again; a failing one is reported and the
+rest go on.  DIR gets one folder per task and the summary (batch_report.md and tables).
+"""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+
+from pipeline.errors import RacepathError
+from pipeline.io.manifest import read_manifest
+from pipeline.stages.progress import Progress, stage
+
+HELP = "Run many flights or a Monte Carlo study of simulated races on Dask; summary report."
+MAX_WORKERS = 256
+
+
+def add_arguments(parser):
+    parser.add_argument("manifest", help="manifest YAML or CSV (flights and/or monte_carlo)")
+    parser.add_argument("--out", required=True, help="output folder (one sub-folder per task + the summary)")
+    parser.add_argument("--scheduler", default=None, help="address of a running Dask scheduler (default: local)")
+    parser.add_argument("--workers", type=int, default=2, help="local worker processes (default: 2)")
+
+
+def main(args) -> int:
+    from pipeline.stages.batch import run_batch, tasks_of
+    from pipeline.stages.batch_report import write_batch_report
+
+    if not 1 <= args.workers <= MAX_WORKERS:
+        raise RacepathError(f"--workers must be between 1 and {MAX_WORKERS}, got {args.workers}")
+    manifest = read_manifest(args.manifest)
+    out = Path(args.out)
+    if out.exists() and not out.is_dir():
+        raise RacepathError(f"--out {out}: exists and is not a folder")
+    n = len(tasks_of(manifest))
+    if n == 0:
+        raise RacepathError(f"{args.manifest}: no flight and no Monte Carlo race to run")
+    where = f"scheduler {args.scheduler}" if args.scheduler else f"a local cluster of {args.workers} workers"
+    stage(f"batch: {n} tasks on {where}")
+    t = time.perf_counter()
+    with Progress("batch", n) as bar:
+        results = run_batch(manifest, out, args.scheduler, args.workers,
+                            progress=lambda r: bar.update(note=f"{r['name']} {r['status']}"))
+    report = write_batch_report(out, results, time.perf_counter() - t, where)
+    failed = [r for r in results if r["status"] != "ok"]
+    print(f"batch: {len(results) - len(failed)} of {len(results)} tasks ok, {len(failed)} failed -> {report}")
+    for r in failed:
+        print(f"  {r['name']}: {r['error']}")
+    return 3 if failed else 0  # 3: some tasks failed (each reported), the others finished

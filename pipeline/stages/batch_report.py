@@ -1,0 +1,157 @@
+"""What a batch adds up to: per flight and variant the Table 1 average and truth metrics; for a
+Monte Carlo study the RMSE distribution, 0.99 coverage, average NEES and NIS in their chi-square
+bands, and divergences.  Files: ``batch_summary.csv``, ``batch_consistency.csv``,
+``batch_report.md``, ``batch_rmse.png``, ``batch_errors.csv``.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+import pandas as pd  # noqa: E402
+from scipy.stats import chi2  # noqa: E402
+
+from pipeline.io.atomic import atomic_path, write_table, write_text  # noqa: E402
+
+CONFIDENCE = 0.99
+POS_DOF = 3
+
+
+def summary_frame(results: list[dict]) -> pd.DataFrame:
+    rows = []
+    for r in results:
+        if r.get("status") != "ok":
+            continue
+        if r["kind"] == "flight":
+            variants = set(r["truth"]) | {k for k in r["runtime_s"]}
+            for key in variants:
+                t = r["truth"].get(key, {})
+                rows.append({"name": r["name"], "kind": "flight", "scenario": "", "variant": key,
+                             "rmse_horizontal": t.get("rmse_horizontal"),
+                             "ellipse099_coverage": t.get("ellipse099_coverage"),
+                             "gps_flag_precision": t.get("gps_flag_precision"),
+                             "gps_flag_recall": t.get("gps_flag_recall"), "diverged": None,
+                             "runtime_s": r["runtime_s"].get(key)})
+        else:
+            for key, v in r["variants"].items():
+                rows.append({"name": r["name"], "kind": "race", "scenario": r["scenario_name"], "variant": key,
+                             "rmse_horizontal": v.get("rmse_horizontal"),
+                             "ellipse099_coverage": v.get("ellipse099_coverage"),
+                             "gps_flag_precision": v.get("gps_flag_precision"),
+                             "gps_flag_recall": v.get("gps_flag_recall"), "diverged": v["diverged"],
+                             "runtime_s": v.get("runtime_s")})
+    return pd.DataFrame(rows, columns=["name", "kind", "scenario", "variant", "rmse_horizontal",
+                                       "ellipse099_coverage", "gps_flag_precision", "gps_flag_recall", "diverged",
+                                       "runtime_s"])
+
+
+def consistency_frame(results: list[dict]) -> pd.DataFrame:
+    """Per scenario and variant: the average NEES over the N races at each grid second (Bar-Shalom's
+    ANEES), the fraction of seconds inside the two-sided 99 % band chi2(3N)/N, its mean; and each
+    sensor's NIS averaged over every sample of every race against chi2(m n)/n."""
+    races = [r for r in results if r.get("status") == "ok" and r["kind"] == "race"]
+    rows = []
+    for (scen, key), group in _by_variant(races).items():
+        n_races = len(group)
+        lo, hi = chi2.ppf([(1 - CONFIDENCE) / 2, (1 + CONFIDENCE) / 2], POS_DOF * n_races) / n_races
+        per_second: dict[int, list[float]] = {}
+        for nees in group:
+            for i, q in enumerate(nees["nees"]):
+                per_second.setdefault(i, []).append(q)
+        full = np.array([np.mean(v) for v in per_second.values() if len(v) == n_races])
+        row = {"scenario": scen, "variant": key, "races": n_races, "anees_mean": float(np.mean(full)),
+               "anees_band_lo": lo, "anees_band_hi": hi,
+               "anees_inside": float(np.mean((full >= lo) & (full <= hi))), "seconds": len(full)}
+        sensors = sorted({s for g in group for s in g["nis"]})
+        for s in sensors:
+            items = [g["nis"][s] for g in group if s in g["nis"]]
+            n = sum(i["n"] for i in items)
+            dof = items[0]["dof"]
+            mean = sum(i["mean"] * i["n"] for i in items) / n
+            b = chi2.ppf([(1 - CONFIDENCE) / 2, (1 + CONFIDENCE) / 2], dof * n) / n
+            row[f"nis_{s}"] = mean
+            row[f"nis_{s}_dof"] = dof
+            row[f"nis_{s}_inside"] = bool(b[0] <= mean <= b[1])
+        rows.append(row)
+    return pd.DataFrame(rows)
+
+
+def _by_variant(races):
+    out: dict[tuple, list] = {}
+    for r in races:
+        for key, v in r["variants"].items():
+            out.setdefault((r["scenario_name"], key), []).append(v)
+    return out
+
+
+def _percentiles(summary: pd.DataFrame) -> pd.DataFrame:
+    races = summary[summary["kind"] == "race"]
+    if not len(races):
+        return pd.DataFrame()
+    g = races.groupby(["scenario", "variant"])
+    return pd.DataFrame({
+        "races": g.size(), "rmse_p50": g["rmse_horizontal"].median(),
+        "rmse_p90": g["rmse_horizontal"].quantile(0.9), "rmse_max": g["rmse_horizontal"].max(),
+        "coverage_mean": g["ellipse099_coverage"].mean(), "divergences": g["diverged"].sum(),
+    }).reset_index()  # fmt: skip
+
+
+def _plot(out: Path, summary: pd.DataFrame) -> bool:
+    data = summary.dropna(subset=["rmse_horizontal"])
+    if not len(data):
+        return False
+    keys = list(dict.fromkeys(data["variant"]))
+    fig, ax = plt.subplots(figsize=(max(6, 0.8 * len(keys)), 4))
+    ax.boxplot([data.loc[data["variant"] == k, "rmse_horizontal"].to_numpy(float) for k in keys], showfliers=True)
+    ax.set_xticks(range(1, len(keys) + 1), keys, rotation=45, ha="right")
+    ax.set_yscale("log")
+    ax.set_ylabel("horizontal RMSE against the truth [m]")
+    ax.set_title(f"{data['name'].nunique()} flights / races")
+    with atomic_path(out) as tmp:
+        fig.savefig(tmp, dpi=100, format="png", bbox_inches="tight")
+    plt.close(fig)
+    return True
+
+
+def write_batch_report(out: str | Path, results: list[dict], wall_s: float, workers: str) -> Path:
+    out = Path(out)
+    summary = summary_frame(results)
+    write_table(out / "batch_summary.csv", summary)
+    errors = pd.DataFrame([{"name": r["name"], "error": r["error"]} for r in results if r.get("status") != "ok"],
+                          columns=["name", "error"])
+    write_table(out / "batch_errors.csv", errors)
+    cons = consistency_frame(results)
+    if len(cons):
+        write_table(out / "batch_consistency.csv", cons)
+    pct = _percentiles(summary)
+    ok = sum(r.get("status") == "ok" for r in results)
+    resumed = sum(bool(r.get("resumed")) for r in results)
+    lines = ["# racepath batch", "",
+             f"- {len(results)} tasks: {ok} ok ({resumed} already done, not run again), {len(errors)} failed",
+             f"- wall time {wall_s:.1f} s on {workers}", ""]
+    if len(errors):
+        lines += ["## Failed", "", "| task | error |", "|---|---|"]
+        lines += [f"| {e.name} | {str(e.error).replace('|', '/')} |" for e in errors.itertuples()]
+        lines.append("")
+    if len(pct):
+        lines += ["## Monte Carlo: horizontal RMSE [m], 0.99 coverage, divergences", "",
+                  pct.to_markdown(index=False, floatfmt=".3g"), ""]
+    if len(cons):
+        lines += ["## Consistency (99 % chi-square bands)", "",
+                  "ANEES: position NEES averaged over the races at each second, against chi2(3N)/N; "
+                  "`anees_inside` is the fraction of seconds inside the band. NIS: every sample of every race.", "",
+                  cons.to_markdown(index=False, floatfmt=".3g"), ""]
+    flights = summary[summary["kind"] == "flight"]
+    if len(flights):
+        lines += ["## Flights", "", flights.drop(columns=["kind", "scenario", "diverged"]).to_markdown(
+            index=False, floatfmt=".3g"), ""]
+    if _plot(out / "batch_rmse.png", summary):
+        lines += ["![RMSE per variant](batch_rmse.png)", ""]
+    path = out / "batch_report.md"
+    write_text(path, "\n".join(lines) + "\n")
+    return path
