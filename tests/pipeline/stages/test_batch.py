@@ -52,8 +52,8 @@ def test_every_good_flight_runs_and_the_broken_one_is_one_clear_error(manifest, 
 
 
 def test_the_monte_carlo_race_is_scored_against_its_truth(manifest, first_run):
-    race = json.loads((manifest / "out" / "mc-default-5" / "batch.json").read_text())
-    v = race["variants"]["filter1"]
+    result = json.loads((manifest / "out" / "mc-default-5" / "batch.json").read_text())
+    v = result["variants"]["filter1"]
     assert v["rmse_horizontal"] > 0 and 0 <= v["ellipse099_coverage"] <= 1 and v["diverged"] is False
     assert len(v["nees"]) >= 30 and "gps" in v["nis"]  # a 1 Hz NEES grid over the ~42 s lap
     cons = pd.read_csv(manifest / "out" / "batch_consistency.csv")
