@@ -10,7 +10,9 @@ into the same folder replaces the outputs.
 
 Run folder (docs/architecture.md): ``racepath.rrd``, ``table1.csv``, ``table1.md``,
 ``accuracy.csv``, ``truth_errors.csv``, ``truth_summary.csv`` (simulated races),
-``report.md``, ``*.png``, ``fixes.csv``, ``estimates/<variant>.parquet``.
+``report.md``, ``*.png``, ``fixes.csv``, ``estimates/<variant>.parquet``, the pilot's sheet
+(``pilot_sheet.md``, ``pilot_map.png``, ``pilot_passages.csv``) and map exports (``path.geojson``,
+``path.kml``, ``path.gpx``, ``path.csv``).
 """
 
 from __future__ import annotations
@@ -33,6 +35,7 @@ from pipeline.io.sensor_specs import SensorSpecs
 from pipeline.stages import estimate as estimate_stage
 from pipeline.stages import evaluate as evaluate_stage
 from pipeline.stages import report as report_stage
+from pipeline.stages.pilot_sheet import write_pilot_sheet
 from pipeline.stages.progress import Progress, stage
 from pipeline.stages.record import Recorder
 from pipeline.stages.results import VARIANTS, Estimate, Variant, VisionOutput
@@ -82,7 +85,7 @@ def gps_flags(estimates: dict[str, Estimate], gps_time: np.ndarray) -> np.ndarra
 
 
 def record_run(path: Path, run_id: str, track, tel, vision: VisionOutput, estimates: dict[str, Estimate],
-               truth: Truth | None) -> Recorder:
+               truth: Truth | None, pilot_sheet: str | None = None) -> Recorder:
     """Log every stage of the run to one .rrd."""
     with Recorder(path, run_id=run_id, origin=track.origin) as rec:
         rec.log_track(track)
@@ -103,6 +106,8 @@ def record_run(path: Path, run_id: str, track, tel, vision: VisionOutput, estima
             rec.log_truth(truth.time, truth.ned, p["time"].to_numpy(float),
                           p[["north", "east", "down"]].to_numpy(float),
                           [f"{g} lap {lap}" for g, lap in zip(p["gate_id"], p["lap"], strict=True)])
+        if pilot_sheet is not None:
+            rec.log_document("report/pilot_sheet", pilot_sheet)
         for est in estimates.values():
             if truth is not None:
                 rec.log_estimate(est, truth.time[::5], truth.ned[::5])
@@ -117,7 +122,8 @@ def record_run(path: Path, run_id: str, track, tel, vision: VisionOutput, estima
 
 def run_job(out: str | Path, track, tel, vision: VisionOutput, *, truth: Truth | None = None,
             variants: Sequence[Variant] = VARIANTS, specs: SensorSpecs | None = None, jobs: int = 1,
-            timings: dict[str, float] | None = None, notes: Sequence[str] = ()) -> RunResult:
+            timings: dict[str, float] | None = None, notes: Sequence[str] = (),
+            export_variant: str | None = None, record: bool = True) -> RunResult:
     """Estimate, evaluate, record and report into ``out`` (see the module docstring)."""
     out = Path(out)
     timings = dict(timings or {})
@@ -151,7 +157,10 @@ def run_job(out: str | Path, track, tel, vision: VisionOutput, *, truth: Truth |
 
         t = time.perf_counter()
         stage("recording racepath.rrd")
-        rec = record_run(staging / "racepath.rrd", out.resolve().name, track, tel, vision, estimates, truth)
+        sheet_variant = write_pilot_sheet(staging, estimates, track, tel, export_variant)
+        notes.append(f"pilot's sheet (pilot_sheet.md), map exports (path.geojson/.kml/.gpx/.csv): {sheet_variant}")
+        rec = record_run(staging / "racepath.rrd", out.resolve().name, track, tel, vision, estimates, truth,
+                         pilot_sheet=(staging / "pilot_sheet.md").read_text()) if record else None
         timings["record"] = time.perf_counter() - t
 
         t = time.perf_counter()
@@ -169,7 +178,7 @@ def run_job(out: str | Path, track, tel, vision: VisionOutput, *, truth: Truth |
     finally:
         shutil.rmtree(staging, ignore_errors=True)
     return RunResult(out=out, estimates=estimates, evaluation=evaluation, timings=timings, files=files,
-                     rrd_rows=dict(rec.rows))
+                     rrd_rows=dict(rec.rows) if rec is not None else {})
 
 
 def _publish(staging: Path, out: Path) -> list[Path]:
