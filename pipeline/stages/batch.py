@@ -48,57 +48,56 @@ def _clean(value):
     return value
 
 
-def flight_task(spec: dict, out: str) -> dict:
-    """Run one flight of a manifest (the job of ``racepath run``)."""
+def _guarded(kind: str, spec: dict, out: str, work) -> dict:
+    """``work(folder) -> metrics`` unless the task is done; errors become the task's one-line result."""
     os.environ.setdefault("RACEPATH_QUIET", "1")
-    from pipeline.stages.flight import Flight, run_flight
-
     folder = Path(out) / spec["name"]
     if (done := _done(folder)) is not None:
         return {**done, "resumed": True}
+    head = {"name": spec["name"], "kind": kind}
     try:
-        kw = {k: v for k, v in spec.items() if k != "name"}
-        result = run_flight(Flight(out=folder, jobs=1, **kw))
-        table = result.evaluation.table1
-        averages = table[table["lap"] == "all"].set_index("algorithm")["average"].to_dict()
-        truth = (result.evaluation.truth_summary.set_index("variant").to_dict("index")
-                 if result.evaluation.truth_summary is not None else {})
-        runtime = {k: e.runtime_s for k, e in result.estimates.items()}
-        return _finish(folder, _clean({"name": spec["name"], "kind": "flight", "status": "ok",
-                                       "table1_average": averages, "truth": truth, "runtime_s": runtime}))
+        return _finish(folder, _clean({**head, "status": "ok", **work(folder)}))
     except RacepathError as exc:
-        return {"name": spec["name"], "kind": "flight", "status": "error", "error": str(exc)}
-    except Exception as exc:  # noqa: BLE001 - one broken flight must not stop the batch
-        return {"name": spec["name"], "kind": "flight", "status": "error",
-                "error": f"internal error: {type(exc).__name__}: {exc}",
+        return {**head, "status": "error", "error": str(exc)}
+    except Exception as exc:  # noqa: BLE001 - one broken task must not stop the batch
+        return {**head, "status": "error", "error": f"internal error: {type(exc).__name__}: {exc}",
                 "traceback": traceback.format_exc(limit=5)}
+
+
+def flight_task(spec: dict, out: str) -> dict:
+    """Run one flight of a manifest (the job of ``racepath run``)."""
+
+    def work(folder):
+        from pipeline.stages.flight import Flight, run_flight
+
+        result = run_flight(Flight(out=folder, jobs=1, **{k: v for k, v in spec.items() if k != "name"}))
+        table = result.evaluation.table1
+        summary = result.evaluation.truth_summary
+        return {"table1_average": table[table["lap"] == "all"].set_index("algorithm")["average"].to_dict(),
+                "truth": summary.set_index("variant").to_dict("index") if summary is not None else {},
+                "runtime_s": {k: e.runtime_s for k, e in result.estimates.items()}}
+
+    return _guarded("flight", spec, out, work)
 
 
 def race_task(spec: dict, out: str) -> dict:
     """One simulated race of a Monte Carlo study (pipeline.stages.monte_carlo)."""
-    os.environ.setdefault("RACEPATH_QUIET", "1")
-    from pipeline.io.sensor_specs import load_specs
-    from pipeline.io.track import default_track_path, load_track
-    from pipeline.sim.scenario import load_scenario
-    from pipeline.stages.flight import select_variants
-    from pipeline.stages.monte_carlo import run_race
 
-    folder = Path(out) / spec["name"]
-    if (done := _done(folder)) is not None:
-        return {**done, "resumed": True}
-    try:
+    def work(folder):
+        from pipeline.io.sensor_specs import load_specs
+        from pipeline.io.track import default_track_path, load_track
+        from pipeline.sim.scenario import load_scenario
+        from pipeline.stages.flight import select_variants
+        from pipeline.stages.monte_carlo import run_race
+
         track = load_track(spec.get("gates") or default_track_path())
         scenario = load_scenario(spec["scenario"]) if spec.get("scenario") else None
         metrics = run_race(folder, track, scenario, spec["seed"], spec.get("laps"),
                            select_variants(spec.get("variants")), load_specs(spec.get("sensors")),
                            spec.get("fixes", "truth") == "truth")
-        return _finish(folder, _clean({"name": spec["name"], "kind": "race", "status": "ok",
-                                       "seed": spec["seed"], "scenario_name": spec["scenario_name"], **metrics}))
-    except RacepathError as exc:
-        return {"name": spec["name"], "kind": "race", "status": "error", "error": str(exc)}
-    except Exception as exc:  # noqa: BLE001
-        return {"name": spec["name"], "kind": "race", "status": "error",
-                "error": f"internal error: {type(exc).__name__}: {exc}", "traceback": traceback.format_exc(limit=5)}
+        return {"seed": spec["seed"], "scenario_name": spec["scenario_name"], **metrics}
+
+    return _guarded("race", spec, out, work)
 
 
 def tasks_of(manifest) -> list[tuple]:
