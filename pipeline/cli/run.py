@@ -1,7 +1,12 @@
 """racepath run: vision, the 12 variants of the paper's Table 1, evaluation, Rerun recording and report.
 
-    racepath run --telemetry T --video V --gates gates.yaml --out DIR [--video-offset S]
-                 [--variants KEY ...] [--truth RACE_DIR] [--sensors SPECS] [--jobs N] [--spawn]
+    racepath run --telemetry T [--video V [--camera C] [--video-offset S|auto]] [--fixes F]
+                 --gates gates.yaml --out DIR [--variants KEY ...] [--truth RACE_DIR]
+                 [--sensors SPECS] [--jobs N] [--spawn]
+
+Without a video and a fixes file only the variants without camera fixes run (the report
+says so).  Camera fixes come from the video, from a fixes file (passages timed by hand or
+by a timing system: pipeline.io.fixes.read_fixes), or both (the file wins per passage).
 
 Every input is loaded and validated before anything is written; outputs are
 published atomically into DIR (pipeline.stages.job).
@@ -9,16 +14,14 @@ published atomically into DIR (pipeline.stages.job).
 
 from __future__ import annotations
 
-import dataclasses
+import argparse
+import math
 import os
-import time
 from pathlib import Path
 
 from pipeline.errors import RacepathError
-from pipeline.io.sensor_specs import load_specs
-from pipeline.io.track import default_track_path, load_track
-from pipeline.stages.progress import stage
-from pipeline.stages.results import VARIANT_BY_KEY, VARIANTS
+from pipeline.io.track import default_track_path
+from pipeline.stages.results import VARIANTS
 
 HELP = ("Reconstruct the flight path from telemetry + cockpit video: the 12 variants of Table 1 and Smoother 4, "
         ".rrd and report.")
@@ -38,26 +41,43 @@ def add_common(parser) -> None:
 def add_arguments(parser):
     parser.add_argument("--telemetry", required=True, help="telemetry CSV or Parquet (docs/telemetry.md)")
     parser.add_argument("--columns", default=None, help="column map YAML for another logger's file")
-    parser.add_argument("--video", required=True, help="cockpit video (MP4)")
+    parser.add_argument("--video", default=None, help="cockpit video (MP4); without it, telemetry (and --fixes) only")
+    parser.add_argument("--camera", default=None,
+                        help="camera calibration YAML/JSON (default: the video's sidecar, else the default lens)")
+    parser.add_argument("--fixes", default=None,
+                        help="camera fixes CSV/Parquet (passages timed by hand or by a timing system)")
     parser.add_argument("--gates", default=str(default_track_path()), help="gates.yaml (default: embedded track)")
     parser.add_argument("--out", required=True, help="output folder")
-    parser.add_argument("--video-offset", type=float, default=None,
-                        help="t_telemetry = t_pts - offset [s] (default: the clip's sidecar .json, else 0)")
+    parser.add_argument("--video-offset", type=parse_offset, default=None, metavar="S|auto",
+                        help="t_telemetry = t_pts - offset [s], or 'auto': estimated from the video's rotation "
+                             "against the gyro (default: the clip's sidecar .json, else auto)")
     parser.add_argument("--laps", type=int, default=None,
                         help="laps flown in this log (default: the track's 'laps'), for the vision's association")
     parser.add_argument("--truth", default=None, help="simulated race folder to score the run against its truth")
     add_common(parser)
 
 
+def parse_offset(text: str):
+    """A finite number of seconds, or 'auto'."""
+    if text.strip().lower() == "auto":
+        return "auto"
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a number of seconds or 'auto': {text!r}") from None
+    if not math.isfinite(value):
+        raise argparse.ArgumentTypeError(f"must be finite, got {text!r}")
+    return value
+
+
 def parse_variants(keys):
-    if not keys:
-        return list(VARIANTS)
-    out = []
-    for k in keys:
-        if k not in VARIANT_BY_KEY:
-            raise RacepathError(f"--variants: unknown variant '{k}' (choose from {', '.join(VARIANT_BY_KEY)})")
-        out.append(VARIANT_BY_KEY[k])
-    return [v for v in VARIANTS if v in out]
+    """--variants keys -> Variants in Table 1 order (RacepathError naming the option)."""
+    from pipeline.stages.flight import select_variants
+
+    try:
+        return select_variants(keys)
+    except RacepathError as exc:
+        raise RacepathError(f"--variants: {exc}") from None
 
 
 def check_jobs(jobs: int) -> int:
@@ -67,56 +87,23 @@ def check_jobs(jobs: int) -> int:
 
 
 def main(args) -> int:
-    from pipeline.io.sidecar import video_offset_for
-    from pipeline.io.telemetry import load_telemetry
-    from pipeline.stages import job
+    from pipeline.stages.flight import Flight, run_flight
     from pipeline.stages.record import spawn_viewer
-    from pipeline.stages.vision import check_video, run_vision_stage
 
-    timings = {}
-    t = time.perf_counter()
-    variants = parse_variants(args.variants)
-    jobs = check_jobs(args.jobs)
-    specs = load_specs(args.sensors)
-    track = load_track(args.gates)
-    if args.laps is not None:
-        if not 1 <= args.laps <= 50:
-            raise RacepathError(f"--laps must be between 1 and 50, got {args.laps}")
-        track = dataclasses.replace(track, laps=args.laps)
-    tel = load_telemetry(args.telemetry, track, columns=args.columns)
-    video = Path(args.video)
-    offset = video_offset_for(video, args.video_offset)
-    check_video(video)
-    truth = runner_truth(args.truth, track) if args.truth else None
-    out = Path(args.out)
-    if out.exists() and not out.is_dir():
-        raise RacepathError(f"--out {out}: exists and is not a folder")
-    timings["load"] = time.perf_counter() - t
-
-    t = time.perf_counter()
-    stage(f"vision on {video.name}")
-    vision = run_vision_stage(video, track, tel, offset, announce=stage)
-    timings["vision"] = time.perf_counter() - t
-    result = job.run_job(out, track, tel, vision, truth=truth, variants=variants, specs=specs, jobs=jobs,
-                            timings=timings, notes=[f"telemetry: {args.telemetry}", f"video: {video}",
-                                                    f"video offset: {offset:+.3f} s",
-                                                    f"vision: {len(vision.fixes)} camera fixes, "
-                                                    f"{vision.stats.get('frames_decoded', 0)} frames decoded, "
-                                                    f"{vision.stats.get('frames_failed', 0)} failed"])
+    parse_variants(args.variants)
+    check_jobs(args.jobs)
+    if args.laps is not None and not 1 <= args.laps <= 50:
+        raise RacepathError(f"--laps must be between 1 and 50, got {args.laps}")
+    flight = Flight(telemetry=args.telemetry, out=args.out, gates=args.gates, columns=args.columns,
+                    video=args.video, camera=args.camera, video_offset=args.video_offset, fixes=args.fixes,
+                    laps=args.laps, truth=args.truth, variants=args.variants, sensors=args.sensors, jobs=args.jobs)
+    if args.video is None and (args.camera or args.video_offset is not None):
+        raise RacepathError("--camera and --video-offset need --video")
+    result = run_flight(flight)
     print_summary(result)
     if args.spawn:
-        spawn_viewer(out / "racepath.rrd")
+        spawn_viewer(Path(args.out) / "racepath.rrd")
     return 0
-
-
-def runner_truth(race_dir, track):
-    from pipeline.io.race_folder import load_race
-    from pipeline.stages.job import truth_from_race
-
-    race = load_race(race_dir)
-    if set(race.track.order) != set(track.order):
-        raise RacepathError(f"--truth {race_dir}: the race was flown on another track ({race.track.name})")
-    return truth_from_race(race)
 
 
 def print_summary(result) -> None:
