@@ -54,6 +54,7 @@ VARIANT_COLOURS = {  # filter family -> base colour; "+ G" brighter, smoother da
     "ukf": np.array([31, 119, 180]),
     "aukf": np.array([44, 160, 44]),
     "imm": np.array([148, 103, 189]),
+    "graph": np.array([214, 39, 40]),
 }
 ELLIPSE_RATE_HZ = 5.0  # ellipses in the 3-D view: enough to follow, small enough to keep the file light
 MAP_POINTS = 2000  # map tracks decimated to at most this many vertices
@@ -287,6 +288,10 @@ class Recorder:
         """Passages found in the video as text events on the telemetry timeline."""
         time = np.asarray(time, dtype=float)
         self._send("video/passages", [_time(time)], rr.TextLog.columns(text=list(text)), len(time))
+
+    def log_document(self, entity: str, markdown: str) -> None:
+        """A Markdown page (the pilot's sheet), static."""
+        self._log_static(entity, rr.TextDocument(markdown, media_type=rr.MediaType.MARKDOWN))
 
     # ---- end ------------------------------------------------------------------------------------------------
 
