@@ -1,6 +1,11 @@
-"""Strict YAML for human-written files (gates.yaml, column maps, scenarios, sensor specs).
+"""Strict YAML for human-written files (gates.yaml, column maps, scenarios, sensor specs, sidecars).
 
 A key given twice is an error (PyYAML keeps the last silently); errors name the file and line.
+The reader is bounded before any value is built, so that a hostile or broken file costs at
+most a second: the file is at most ``MAX_BYTES``, UTF-8, nested at most ``MAX_DEPTH`` deep,
+and its aliases expand to no more nodes than a file of ``MAX_BYTES`` could hold without them
+(an alias "billion laughs" bomb is refused before it is expanded, not when an error message
+prints it).
 """
 
 from __future__ import annotations
@@ -11,8 +16,18 @@ import yaml
 
 from pipeline.errors import RacepathError
 
+# The largest human-written file of the project is a gates.yaml: MAX_GATES (100) gates of ~200 bytes
+# each with comments is ~20 kB; 256 kiB is ten times that and parses in well under a second.
+MAX_BYTES = 256 * 1024
+# A node takes at least two bytes of a file without aliases (one character and a separator), so a
+# document expanding to more nodes than this holds aliases that multiply it: refused.
+MAX_NODES = MAX_BYTES // 2
+MAX_DEPTH = 64  # the deepest contract (a camera's K inside a sidecar) nests 4 levels
 
-class _StrictLoader(yaml.SafeLoader):
+_BaseLoader = getattr(yaml, "CSafeLoader", yaml.SafeLoader)  # libyaml's parser when PyYAML has it
+
+
+class _StrictLoader(_BaseLoader):
     """SafeLoader that refuses a key given twice in one mapping (PyYAML keeps the last silently)."""
 
 
@@ -20,9 +35,15 @@ def _mapping_without_duplicates(loader: _StrictLoader, node: yaml.MappingNode, d
     seen: dict = {}
     for key_node, _ in node.value:
         key = loader.construct_object(key_node, deep=deep)
-        if key in seen:
+        try:
+            first = seen.get(key)
+        except TypeError:  # an unhashable key (a list or a mapping as a key)
             raise yaml.constructor.ConstructorError(
-                None, None, f"key '{key}' given twice (first on line {seen[key] + 1})", key_node.start_mark
+                None, None, "a key must be a plain value, not a list or a mapping", key_node.start_mark
+            ) from None
+        if first is not None:
+            raise yaml.constructor.ConstructorError(
+                None, None, f"key '{key}' given twice (first on line {first + 1})", key_node.start_mark
             )
         seen[key] = key_node.start_mark.line
     return loader.construct_mapping(node, deep=deep)
@@ -31,17 +52,68 @@ def _mapping_without_duplicates(loader: _StrictLoader, node: yaml.MappingNode, d
 _StrictLoader.add_constructor(yaml.resolver.BaseResolver.DEFAULT_MAPPING_TAG, _mapping_without_duplicates)
 
 
+def _children(node: yaml.Node) -> list[yaml.Node]:
+    if isinstance(node, yaml.SequenceNode):
+        return list(node.value)
+    if isinstance(node, yaml.MappingNode):
+        return [n for pair in node.value for n in pair]
+    return []
+
+
+def _check_size(root: yaml.Node, where: str) -> None:
+    """Refuse a node graph nested deeper than MAX_DEPTH or expanding (aliases followed) past MAX_NODES.
+
+    Aliases make the composed graph a DAG that shares nodes; its expanded size is counted once per
+    distinct node (memoised, iterative), so a bomb is measured in microseconds, never expanded."""
+    expanded: dict[int, int] = {}
+    stack = [(root, 0, False)]
+    while stack:
+        node, depth, done = stack.pop()
+        if id(node) in expanded:
+            continue
+        kids = _children(node)
+        if done:
+            expanded[id(node)] = 1 + sum(expanded[id(k)] for k in kids)
+            if expanded[id(node)] > MAX_NODES:
+                raise RacepathError(f"{where}: aliases expand to more than {MAX_NODES} values: refused")
+            continue
+        if depth > MAX_DEPTH:
+            raise RacepathError(f"{where}: nested deeper than {MAX_DEPTH} levels: refused")
+        stack.append((node, depth, True))
+        stack.extend((k, depth + 1, False) for k in kids if id(k) not in expanded)
+
+
 def read_yaml(path: str | Path):
     """Parse a human-written YAML file; unreadable, invalid or duplicate-key files raise RacepathError."""
     path = Path(path)
     try:
-        text = path.read_text()
+        size = path.stat().st_size
+        if size > MAX_BYTES:
+            raise RacepathError(f"{path}: {size} bytes, larger than any such file can be ({MAX_BYTES} bytes)")
+        data = path.read_bytes()
     except OSError as exc:
         raise RacepathError(f"{path}: cannot read: {exc.strerror}") from None
     try:
-        return yaml.load(text, Loader=_StrictLoader)  # noqa: S506 - a SafeLoader subclass
+        text = data.decode("utf-8-sig")
+    except UnicodeDecodeError as exc:
+        raise RacepathError(f"{path}: not UTF-8 text (byte 0x{data[exc.start]:02x} at offset {exc.start})") from None
+    return _parse(text, str(path))
+
+
+def _parse(text: str, where: str):
+    loader = _StrictLoader(text)
+    try:
+        node = loader.get_single_node()
+        if node is None:
+            return None
+        _check_size(node, where)
+        return loader.construct_document(node)
     except yaml.YAMLError as exc:
         mark = getattr(exc, "problem_mark", None)
-        where = f"line {mark.line + 1}: " if mark is not None else ""
+        at = f"line {mark.line + 1}: " if mark is not None else ""
         problem = getattr(exc, "problem", None) or str(exc)
-        raise RacepathError(f"{path}: {where}not valid YAML: {problem}") from None
+        raise RacepathError(f"{where}: {at}not valid YAML: {problem}") from None
+    except RecursionError:  # a recursive alias (an anchor inside itself)
+        raise RacepathError(f"{where}: not valid YAML: a recursive alias") from None
+    finally:
+        loader.dispose()

@@ -1,0 +1,72 @@
+"""Hostile and broken human-written files: one RacepathError naming the file, quickly, never a hang."""
+
+from __future__ import annotations
+
+import pytest
+import yaml
+
+from pipeline.errors import RacepathError
+from pipeline.io.strict_yaml import MAX_BYTES, read_yaml
+from pipeline.io.telemetry import load_telemetry
+from pipeline.io.track import default_track_path, load_track
+from tests.support.bounded import time_limit
+
+DEFAULT = default_track_path().read_text()
+
+
+def _bomb(levels: int = 9, width: int = 9) -> str:
+    """A flow list of anchors a0..a{levels}, each a list of ``width`` aliases of the previous:
+    a few hundred bytes that expand to width**levels values (nine of nine: 387 million)."""
+    items = ['&a0 ["lol"]'] + [f"&a{k} [{', '.join([f'*a{k - 1}'] * width)}]" for k in range(1, levels + 1)]
+    return "[" + ", ".join(items) + "]"
+
+
+@pytest.mark.parametrize("key", ["laps", "pylon_height", "order"])
+def test_alias_bomb_in_a_gates_value_is_refused_at_once(tmp_path, key):
+    """Before: the bomb was expanded when the error message printed it (a hang or a MemoryError)."""
+    data = yaml.safe_load(DEFAULT)
+    data.pop(key, None)
+    path = tmp_path / "gates.yaml"
+    path.write_text(f"{key}: {_bomb()}\n" + yaml.safe_dump(data, sort_keys=False))
+    with time_limit(5), pytest.raises(RacepathError, match=r"gates\.yaml: aliases expand"):
+        load_track(path)
+
+
+def test_alias_bomb_in_a_column_map_column_is_refused_at_once(tmp_path):
+    path = tmp_path / "map.yaml"
+    path.write_text(f"columns:\n  time: {{column: {_bomb()}}}\n")
+    with time_limit(5), pytest.raises(RacepathError, match=r"map\.yaml: aliases expand"):
+        load_telemetry(tmp_path / "t.csv", load_track(default_track_path()), columns=path)
+
+
+def test_small_legitimate_aliases_still_load(tmp_path):
+    path = tmp_path / "x.yaml"
+    path.write_text("p: &p {north: 1, east: 2}\nq: [*p, *p, *p]\n")
+    assert read_yaml(path)["q"] == [{"north": 1, "east": 2}] * 3
+
+
+def test_deep_nesting_is_refused_not_a_recursion_error(tmp_path):
+    path = tmp_path / "deep.yaml"
+    path.write_text("[" * 5000 + "]" * 5000)
+    with time_limit(5), pytest.raises(RacepathError, match="deep.yaml"):
+        read_yaml(path)
+
+
+def test_huge_gates_file_is_refused_by_its_size_before_parsing(tmp_path):
+    """Before: a 10 MB gates.yaml (100 000 gates) was still parsing after 60 s."""
+    gate = "  - {id: G%d, pylons: [{north: %d, east: 0}, {north: %d, east: 15}]}\n"
+    path = tmp_path / "gates.yaml"
+    gates = "".join(gate % (i, i, i) for i in range(100_000))
+    path.write_text("origin: {lat: 1, lon: 2}\norder: [G0]\ngates:\n" + gates)
+    assert path.stat().st_size > MAX_BYTES
+    with time_limit(2), pytest.raises(RacepathError, match=r"gates\.yaml: \d+ bytes, larger"):
+        load_track(path)
+
+
+@pytest.mark.parametrize("name", ["gates.yaml", "camera.yaml", "clip.json"])
+def test_undecodable_bytes_name_the_file(tmp_path, name):
+    """Before: ``internal error: UnicodeDecodeError`` without the file's name."""
+    path = tmp_path / name
+    path.write_bytes(b"track: caf\xe9\n\xff\xfe\x00binary")
+    with pytest.raises(RacepathError, match=rf"{name}: not UTF-8 text \(byte 0xe9 at offset 10\)"):
+        read_yaml(path)
