@@ -16,7 +16,7 @@ from pathlib import Path
 
 from pipeline.errors import RacepathError
 from pipeline.io.sensor_specs import load_specs
-from pipeline.io.track import default_track_path, load_track
+from pipeline.io.track import MAX_LAPS, default_track_path, load_track
 from pipeline.stages.progress import stage
 from pipeline.stages.results import VARIANT_BY_KEY, VARIANTS
 
@@ -79,8 +79,8 @@ def main(args) -> int:
     specs = load_specs(args.sensors)
     track = load_track(args.gates)
     if args.laps is not None:
-        if not 1 <= args.laps <= 50:
-            raise RacepathError(f"--laps must be between 1 and 50, got {args.laps}")
+        if not 1 <= args.laps <= MAX_LAPS:
+            raise RacepathError(f"--laps must be between 1 and {MAX_LAPS}, got {args.laps}")
         track = dataclasses.replace(track, laps=args.laps)
     tel = load_telemetry(args.telemetry, track, columns=args.columns)
     video = Path(args.video)

@@ -17,6 +17,10 @@ PYLON_KEYS = {"lat", "lon", "north", "east"}
 MANEUVERS = {"high_g_turn", "vertical_turn", "level_turn"}
 MIN_PYLON_SEPARATION = 2.0  # m: closer pylons are a typo, not a gate
 MAX_ORIGIN_DISTANCE = 20e3  # m: a course spans ~2 km; a pylon farther from the origin is a typo (0.2 deg)
+# An air race flies 2-4 laps of 6-14 gates; the limits leave room for any session and bound the work that
+# scales with the race's passages (the vision association aligns candidates with laps x gates slots).
+MAX_LAPS = 50
+MAX_GATES = 50
 
 
 @dataclass(frozen=True)
@@ -157,11 +161,13 @@ def parse_track(data, src: str = "<gates>") -> Track:
         _number(src, "origin", "alt", o.get("alt", 0.0), -500.0, 9000.0),
     )
     laps = data.get("laps", 1)
-    if isinstance(laps, bool) or not isinstance(laps, int) or laps < 1:
-        raise _fail(src, "top level", f"key 'laps' must be a positive integer, got {laps!r}")
+    if isinstance(laps, bool) or not isinstance(laps, int) or not 1 <= laps <= MAX_LAPS:
+        raise _fail(src, "top level", f"key 'laps' must be an integer from 1 to {MAX_LAPS}, got {laps!r}")
     default_height = _number(src, "top level", "pylon_height", data.get("pylon_height", 25.0), 1.0, 200.0)
     if not isinstance(data["gates"], list) or not data["gates"]:
         raise _fail(src, "top level", "key 'gates' must be a non-empty list")
+    if len(data["gates"]) > MAX_GATES:
+        raise _fail(src, "top level", f"{len(data['gates'])} gates, more than a course has (at most {MAX_GATES})")
 
     gates: dict[str, Gate] = {}
     headings: dict[str, float] = {}

@@ -110,7 +110,7 @@ INVALID = [
     (_missing_pylons_key, r"gate 'G6': missing key 'pylons'"),
     (_half_geodetic_pylon, r"gate 'G4' pylon 2: a geodetic pylon needs both 'lat' and 'lon'"),
     (_wrong_type_height, r"gate 'G4': key 'height' must be a number, got str 'tall'"),
-    (_wrong_type_laps, r"top level: key 'laps' must be a positive integer, got 'two'"),
+    (_wrong_type_laps, r"top level: key 'laps' must be an integer from 1 to 50, got 'two'"),
     (_wrong_type_lat, r"gate 'G7' pylon 1: key 'lat' must be a number, got str"),
     (_wrong_type_id, r"gate #8: key 'id' must be a string, got list"),
     (_latitude_out_of_range, r"gate 'G5' pylon 1: key 'lat' = 124.4629281 out of range \[-90.0, 90.0\]"),

@@ -70,3 +70,22 @@ def test_undecodable_bytes_name_the_file(tmp_path, name):
     path.write_bytes(b"track: caf\xe9\n\xff\xfe\x00binary")
     with pytest.raises(RacepathError, match=rf"{name}: not UTF-8 text \(byte 0xe9 at offset 10\)"):
         read_yaml(path)
+
+
+@pytest.mark.parametrize("laps", [0, 51, 1_000_000_000])
+def test_laps_outside_1_to_50_are_refused_like_the_laps_option(tmp_path, laps):
+    """Before: ``laps: 1000000000`` passed and ``racepath vision`` then exhausted the memory."""
+    path = tmp_path / "gates.yaml"
+    path.write_text(DEFAULT.replace("laps: 2", f"laps: {laps}", 1))
+    expect = rf"gates\.yaml: top level: key 'laps' must be an integer from 1 to 50, got {laps}"
+    with pytest.raises(RacepathError, match=expect):
+        load_track(path)
+
+
+def test_more_gates_than_a_course_has_are_refused(tmp_path):
+    gate = "  - {id: G%d, pylons: [{north: %d, east: 0}, {north: %d, east: 15}]}\n"
+    path = tmp_path / "gates.yaml"
+    gates = "".join(gate % (i, 30 * i, 30 * i) for i in range(51))
+    path.write_text("origin: {lat: 1, lon: 2}\norder: [G0]\ngates:\n" + gates)
+    with pytest.raises(RacepathError, match=r"gates\.yaml: top level: 51 gates, more than a course has \(at most 50\)"):
+        load_track(path)
