@@ -7,11 +7,11 @@ stderr with a non-zero exit code; set RACEPATH_DEBUG=1 to see the traceback.
 
 from __future__ import annotations
 
-import argparse
 import importlib
 import os
 import sys
 
+from pipeline.cli.args import OneLineParser
 from pipeline.errors import RacepathError
 
 COMMANDS = ("demo", "run", "simulate", "render", "vision", "gates", "telemetry")
@@ -21,12 +21,12 @@ def _load_commands():
     return {name: importlib.import_module(f"pipeline.cli.{name}") for name in COMMANDS}
 
 
-def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
+def build_parser() -> OneLineParser:
+    parser = OneLineParser(
         prog="racepath",
         description="Reconstruct a race airplane's flight path from telemetry and cockpit video.",
     )
-    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=OneLineParser)
     for name, module in _load_commands().items():
         p = sub.add_parser(name, help=module.HELP, description=module.HELP)
         module.add_arguments(p)

@@ -16,6 +16,7 @@ import re
 import time
 from pathlib import Path
 
+from pipeline.cli.args import finite_float
 from pipeline.cli.run import add_common, check_jobs, parse_variants
 from pipeline.errors import RacepathError
 from pipeline.io.sensor_specs import load_specs
@@ -31,7 +32,7 @@ def add_arguments(parser):
     parser.add_argument("--gates", default=str(default_track_path()), help="track (default: the embedded one)")
     parser.add_argument("--laps", type=int, default=None, help="laps to fly (default: the track's, 2)")
     parser.add_argument("--size", default=DEFAULT_SIZE, help=f"video size WxH (default: {DEFAULT_SIZE})")
-    parser.add_argument("--fps", type=float, default=30.0, help="video frame rate (default: 30)")
+    parser.add_argument("--fps", type=finite_float, default=30.0, help="video frame rate (default: 30)")
     parser.add_argument("--seed", type=int, default=1, help="simulation seed (default: 1)")
     add_common(parser)
 

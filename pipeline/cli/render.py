@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from pipeline.cli.args import finite_float
 from pipeline.errors import RacepathError
 from pipeline.io.camera_file import read_camera_file
 from pipeline.sim.clip import print_progress, render_clip
@@ -24,19 +25,19 @@ def add_arguments(parser):
     parser.add_argument("--race", required=True, help="race folder written by 'racepath simulate'")
     parser.add_argument("--out", required=True, help="output video (.mp4); clip.json and clip_truth.csv beside it")
     parser.add_argument(
-        "--start", type=float, default=None, help="telemetry time of the first frame [s] (default: truth start)"
+        "--start", type=finite_float, default=None, help="telemetry time of the first frame [s] (default: truth start)"
     )
     parser.add_argument(
-        "--end", type=float, default=None, help="telemetry time of the last frame [s] (default: truth end)"
+        "--end", type=finite_float, default=None, help="telemetry time of the last frame [s] (default: truth end)"
     )
     parser.add_argument(
         "--video-offset",
-        type=float,
+        type=finite_float,
         default=None,
         help="camera clock ahead of the logger [s]: the clip starts at telemetry time -OFFSET (instead of --start)",
     )
     parser.add_argument("--size", default="1280x720", help="frame size WxH (default: 1280x720)")
-    parser.add_argument("--fps", type=float, default=30.0, help="frame rate (default: 30)")
+    parser.add_argument("--fps", type=finite_float, default=30.0, help="frame rate (default: 30)")
     parser.add_argument(
         "--camera", default=None, help="camera calibration YAML/JSON (default: the built-in cockpit camera)"
     )

@@ -14,6 +14,7 @@ import os
 import time
 from pathlib import Path
 
+from pipeline.cli.args import finite_float
 from pipeline.errors import RacepathError
 from pipeline.io.sensor_specs import load_specs
 from pipeline.io.track import MAX_LAPS, default_track_path, load_track
@@ -40,7 +41,7 @@ def add_arguments(parser):
     parser.add_argument("--video", required=True, help="cockpit video (MP4)")
     parser.add_argument("--gates", default=str(default_track_path()), help="gates.yaml (default: embedded track)")
     parser.add_argument("--out", required=True, help="output folder")
-    parser.add_argument("--video-offset", type=float, default=None,
+    parser.add_argument("--video-offset", type=finite_float, default=None,
                         help="t_telemetry = t_pts - offset [s] (default: the clip's sidecar .json, else 0)")
     parser.add_argument("--laps", type=int, default=None,
                         help="laps flown in this log (default: the track's 'laps'), for the vision's association")

@@ -12,6 +12,7 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+from pipeline.cli.args import finite_float
 from pipeline.errors import RacepathError
 from pipeline.io.atomic import write_text
 from pipeline.io.fixes import empty_fixes, write_fixes
@@ -27,7 +28,7 @@ def add_arguments(parser):
     parser.add_argument("--telemetry", help="telemetry CSV/Parquet: AHRS attitude and GPS help detection/association")
     parser.add_argument("--columns", help="column map YAML for a telemetry file of another logger")
     parser.add_argument(
-        "--video-offset", type=float, default=None,
+        "--video-offset", type=finite_float, default=None,
         help="t_telemetry = t_pts - offset [s] (default: the clip sidecar's video_offset, else 0)",
     )
     parser.add_argument("--camera", help="camera calibration YAML/JSON (default: the sidecar's, else the renderer's)")
@@ -36,7 +37,7 @@ def add_arguments(parser):
 
 def _write(out: Path, fixes, report: dict) -> None:
     write_fixes(out, fixes)
-    write_text(out / "vision.json", json.dumps(report, indent=2) + "\n")
+    write_text(out / "vision.json", json.dumps(report, indent=2, allow_nan=False) + "\n")
 
 
 def main(args) -> int:

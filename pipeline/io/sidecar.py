@@ -57,7 +57,7 @@ def read_sidecar(video: str | Path) -> Sidecar | None:
 def write_sidecar(video: str | Path, data: dict) -> Path:
     """Write ``<video>.json`` atomically; returns its path."""
     path = Path(video).with_suffix(".json")
-    write_text(path, json.dumps(data, indent=2) + "\n")
+    write_text(path, json.dumps(data, indent=2, allow_nan=False) + "\n")  # strict JSON: never a bare NaN
     return path
 
 
