@@ -134,6 +134,17 @@ def _spec(src: str, target: str, spec) -> ColumnSpec:
     return ColumnSpec(target, str(column), units[unit] * scale, offset)
 
 
+def _check_csv_option(src: str, key: str, value) -> None:
+    """The values pandas accepts, checked here so that the message names the map and the key."""
+    if key == "skip_rows" and value < 0:
+        raise _fail(src, "csv", f"key 'skip_rows' must be a count of lines (>= 0), got {value}")
+    if key in ("decimal", "comment") and len(value) != 1:
+        raise _fail(src, "csv", f"key '{key}' must be one character, got {value!r}")
+    if key == "delimiter" and (len(value) != 1 or value in "\r\n\"" or value.isalnum()):
+        raise _fail(src, "csv", f"key 'delimiter' must be one character that is not a letter, digit, quote or "
+                    f"line break, got {value!r}")
+
+
 def parse_column_map(data, src: str = "<column map>") -> ColumnMap:
     """Validate a parsed column-map mapping; an unknown target, key or unit raises naming it."""
     if not isinstance(data, dict):
@@ -158,7 +169,10 @@ def parse_column_map(data, src: str = "<column map>") -> ColumnMap:
             raise _fail(src, "csv", f"unknown key '{key}' (allowed: {', '.join(CSV_KEYS)})")
         if not isinstance(value, CSV_KEYS[key]) or isinstance(value, bool):
             raise _fail(src, "csv", f"key '{key}' must be a {CSV_KEYS[key].__name__}, got {value!r}")
+        _check_csv_option(src, key, value)
         options[{"delimiter": "sep", "skip_rows": "skiprows"}.get(key, key)] = value
+    if options.get("sep", ",") == options.get("decimal", "."):
+        raise _fail(src, "csv", f"'delimiter' and 'decimal' must differ, both are {options.get('sep', ',')!r}")
     return ColumnMap(specs, options, src)
 
 

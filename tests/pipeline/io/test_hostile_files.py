@@ -89,3 +89,20 @@ def test_more_gates_than_a_course_has_are_refused(tmp_path):
     path.write_text("origin: {lat: 1, lon: 2}\norder: [G0]\ngates:\n" + gates)
     with pytest.raises(RacepathError, match=r"gates\.yaml: top level: 51 gates, more than a course has \(at most 50\)"):
         load_track(path)
+
+
+@pytest.mark.parametrize("csv,message", [
+    ("skip_rows: -5", "key 'skip_rows' must be a count of lines"),
+    ("comment: ''", "key 'comment' must be one character"),
+    ("decimal: ',,'", "key 'decimal' must be one character"),
+    ("delimiter: ''", "key 'delimiter' must be one character"),
+    ("{delimiter: ',', decimal: ','}", "'delimiter' and 'decimal' must differ"),
+])  # fmt: skip
+def test_csv_options_pandas_would_refuse_or_ignore_name_the_map_and_key(tmp_path, csv, message):
+    """Before: ``skip_rows: -5`` was ignored silently and ``comment: ""`` gave pandas' raw message."""
+    path = tmp_path / "map.yaml"
+    body = csv if csv.startswith("{") else "{" + csv + "}"
+    path.write_text(f"csv: {body}\ncolumns: {{time: t}}\n")
+    (tmp_path / "t.csv").write_text("t\n0\n")
+    with pytest.raises(RacepathError, match=rf"map\.yaml: csv: {message}"):
+        load_telemetry(tmp_path / "t.csv", load_track(default_track_path()), columns=path)
