@@ -58,6 +58,12 @@ AZ_MEDIAN_MAX = 0.0  # az = -g n < 0 in every upright sample; a positive median 
 TAS_LIMIT = 200.0  # m/s: far above any propeller race airplane (~100 m/s): km/h or kt read as m/s
 GPS_DISTANCE_LIMIT = 200e3  # m from the track origin: farther is the wrong track, swapped lat/lon or radians
 GAP_FACTOR = 3.0  # a gap is a step longer than GAP_FACTOR median steps
+# The IMU drives the filters' prediction, its inputs interpolated linearly across a step. Below 10 Hz a
+# race airplane rolling at ~7 rad/s turns by more than 0.7 rad between samples, beyond what a step can
+# interpolate; above 40 kHz is faster than any MEMS output data rate (32 kHz). A rate outside is a time
+# unit mistake: ms read as s gives a 50 Hz IMU at 0.05 Hz, s read as ms 50 kHz.
+IMU_RATE_MIN = 10.0  # Hz
+IMU_RATE_MAX = 40e3  # Hz
 
 
 @dataclass(frozen=True)
@@ -189,7 +195,24 @@ def _sensor_rows(frame: dict[str, np.ndarray], sensor: str, columns: tuple[str, 
         raise RacepathError(
             f"{src}: sensor '{sensor}' has no samples: column(s) {', '.join(columns)} empty on every row"
         )
+    if full.sum() < 2:
+        raise RacepathError(
+            f"{src}: sensor '{sensor}' has 1 sample (row {np.flatnonzero(full)[0] + 1}): a sensor needs at least "
+            f"2 samples, a log at least the first seconds of a flight"
+        )
     return np.flatnonzero(full)
+
+
+def _check_rate(src: str, time: np.ndarray, imu_rows: np.ndarray) -> None:
+    """The IMU's median rate within [IMU_RATE_MIN, IMU_RATE_MAX]: else the time column has the wrong unit."""
+    rate = 1.0 / float(np.median(np.diff(time[imu_rows])))
+    if not IMU_RATE_MIN <= rate <= IMU_RATE_MAX:
+        unit = "milliseconds or microseconds read as seconds" if rate < IMU_RATE_MIN else "seconds read as ms or us"
+        raise RacepathError(
+            f"{src}: column 'time': the IMU samples at {rate:.3g} Hz (median step {1.0 / rate:.3g} s), outside "
+            f"[{IMU_RATE_MIN:g} Hz, {IMU_RATE_MAX:g} Hz] of a flight IMU: looks like {unit} "
+            f"(column map: time: {{column: ..., unit: ms | us | s}})"
+        )
 
 
 def _check_range(src, name, values, rows, lo, hi, hint):
@@ -205,6 +228,7 @@ def _check_plausible(src: str, frame: dict[str, np.ndarray], rows: dict[str, np.
     """Unit mistakes that are detectable: degrees for radians, g for m/s^2, load factor sign, km/h for m/s."""
     deg_hint = "looks like degrees where radians are expected (column map: unit: deg), or an unwrapped angle"
     imu = rows["imu"]
+    _check_rate(src, frame["time"], imu)
     for c in ("roll", "yaw"):
         _check_range(src, c, frame[c][rows["ahrs"]], rows["ahrs"], -ANGLE_LIMIT, ANGLE_LIMIT, deg_hint)
     _check_range(src, "pitch", frame["pitch"][rows["ahrs"]], rows["ahrs"], -PITCH_LIMIT, PITCH_LIMIT, deg_hint)
