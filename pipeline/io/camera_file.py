@@ -32,14 +32,34 @@ def read_camera_file(path: str | Path) -> Camera:
 
 
 def camera_for_video(video: str | Path, camera_file: str | Path | None = None) -> Camera:
-    """``camera_file`` if given, else the clip's sidecar ``.json``, else the default at the video's size."""
-    if camera_file is not None:
-        return read_camera_file(camera_file)
-    side = read_sidecar(video)
-    if side is not None and side.camera is not None:
-        return _camera_from(side.camera, str(side.path))
+    """``camera_file`` if given, else the clip's sidecar ``.json``, else the default at the video's size.
+
+    A calibration is scaled to the video's size by the vision stage; one of another aspect ratio
+    (another sensor mode or crop) would be stretched, so it raises RacepathError naming both."""
     try:
         info = probe(video)
     except VideoError:
-        return Camera.default()
-    return Camera.default((info.width, info.height))
+        info = None  # the vision stage reports the unreadable video
+    camera, src = None, None
+    if camera_file is not None:
+        camera, src = read_camera_file(camera_file), str(camera_file)
+    else:
+        side = read_sidecar(video)
+        if side is not None and side.camera is not None:
+            camera, src = _camera_from(side.camera, str(side.path)), str(side.path)
+    if camera is None:
+        return Camera.default((info.width, info.height)) if info is not None else Camera.default()
+    if info is not None:
+        check_aspect(camera, (info.width, info.height), src, video)
+    return camera
+
+
+def check_aspect(camera: Camera, size: tuple[int, int], src: str, video) -> None:
+    """The calibration scaled to the video's width must give its height within one pixel (rounding of a resize)."""
+    w, h = size
+    if abs(camera.height * w / camera.width - h) > 1.0:
+        raise RacepathError(
+            f"{src}: calibration of a {camera.width}x{camera.height} image (aspect {camera.width / camera.height:.3f}) "
+            f"does not fit the video {video} of {w}x{h} ({w / h:.3f}): a calibration of another camera mode or "
+            f"crop would be stretched; calibrate this mode"
+        )

@@ -40,3 +40,16 @@ def test_bad_calibration_file_names_the_file(tmp_path):
         read_camera_file(bad)
     with pytest.raises(RacepathError, match="missing.yaml"):
         read_camera_file(tmp_path / "missing.yaml")
+
+
+@pytest.mark.parametrize("size,fits", [((1920, 1080), True), ((320, 180), True), ((640, 480), False),
+                                       ((640, 362), False)])
+def test_calibration_of_another_aspect_ratio_is_refused_not_stretched(tmp_path, size, fits):
+    """Before: a 4:3 calibration on the 16:9 clip (640x360) was stretched silently."""
+    path = tmp_path / "cam.yaml"
+    path.write_text(yaml.safe_dump(Camera.default(size).to_dict()))
+    if fits:
+        assert camera_for_video(FIXTURE, path).width == size[0]
+    else:
+        with pytest.raises(RacepathError, match=rf"cam\.yaml: calibration of a {size[0]}x{size[1]} image .* 640x360"):
+            camera_for_video(FIXTURE, path)
