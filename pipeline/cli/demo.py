@@ -19,6 +19,7 @@ from pathlib import Path
 from pipeline.cli.args import finite_float
 from pipeline.cli.run import add_common, check_jobs, parse_variants
 from pipeline.errors import RacepathError
+from pipeline.io.atomic import check_output_folder
 from pipeline.io.sensor_specs import load_specs
 from pipeline.io.track import default_track_path, load_track
 from pipeline.stages.progress import stage
@@ -57,6 +58,7 @@ def main(args) -> int:
     jobs = check_jobs(args.jobs)
     specs = load_specs(args.sensors)
     track = load_track(args.gates)
+    check_output_folder(args.out)
     from pipeline.stages import demo as demo_job
 
     t = time.perf_counter()

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from pipeline.cli.args import finite_float
 from pipeline.errors import RacepathError
+from pipeline.io.atomic import check_output_file
 from pipeline.io.camera_file import read_camera_file
 from pipeline.sim.clip import print_progress, render_clip
 from pipeline.sim.cockpit.scene import Environment
@@ -47,6 +48,7 @@ def add_arguments(parser):
 
 def main(args) -> int:
     size = parse_size(args.size)
+    check_output_file(args.out)
     camera = read_camera_file(args.camera) if args.camera else None
     result = render_clip(
         args.race,

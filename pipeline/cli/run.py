@@ -16,6 +16,7 @@ from pathlib import Path
 
 from pipeline.cli.args import finite_float
 from pipeline.errors import RacepathError
+from pipeline.io.atomic import check_output_folder
 from pipeline.io.sensor_specs import load_specs
 from pipeline.io.track import MAX_LAPS, default_track_path, load_track
 from pipeline.stages.progress import stage
@@ -88,9 +89,7 @@ def main(args) -> int:
     offset = video_offset_for(video, args.video_offset)
     check_video(video)
     truth = runner_truth(args.truth, track) if args.truth else None
-    out = Path(args.out)
-    if out.exists() and not out.is_dir():
-        raise RacepathError(f"--out {out}: exists and is not a folder")
+    out = check_output_folder(args.out)
     timings["load"] = time.perf_counter() - t
 
     t = time.perf_counter()

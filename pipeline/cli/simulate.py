@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from pipeline.io.atomic import check_output_folder
 from pipeline.io.race_folder import write_race
 from pipeline.io.track import default_track_path, load_track
 from pipeline.sim.race import simulate_race
@@ -21,6 +22,7 @@ def add_arguments(parser):
 def main(args) -> int:
     track = load_track(args.gates)
     scenario = load_scenario(args.scenario)
+    check_output_folder(args.out)
     race = simulate_race(track, scenario, seed=args.seed, laps=args.laps)
     out = write_race(race, args.out)
     fig = race.meta["figures"]

@@ -14,7 +14,7 @@ from pathlib import Path
 
 from pipeline.cli.args import finite_float
 from pipeline.errors import RacepathError
-from pipeline.io.atomic import write_text
+from pipeline.io.atomic import check_output_folder, write_text
 from pipeline.io.fixes import empty_fixes, write_fixes
 from pipeline.io.sidecar import video_offset_for
 from pipeline.io.track import default_track_path, load_track
@@ -44,7 +44,7 @@ def main(args) -> int:
     from pipeline.stages.vision import VideoUnreadable, run_vision_stage
 
     video = Path(args.video)
-    out = Path(args.out)
+    out = check_output_folder(args.out)
     track = load_track(args.gates)
     tel = None
     if args.telemetry:

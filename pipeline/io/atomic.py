@@ -14,6 +14,8 @@ from pathlib import Path
 
 import pandas as pd
 
+from pipeline.errors import RacepathError
+
 UMASK = os.umask(0o022)
 os.umask(UMASK)  # read the process umask once: mkstemp creates 0600 files, outputs get the usual mode
 
@@ -50,3 +52,31 @@ def write_table(path: str | Path, frame: pd.DataFrame) -> None:
             frame.to_csv(tmp, index=False, float_format="%.9g")
         else:
             raise ValueError(f"{path}: unsupported table format (use .csv or .parquet)")
+
+
+def check_output_folder(path: str | Path, option: str = "--out", _named: Path | None = None) -> Path:
+    """Fail before any work if ``path`` cannot become a folder we write into; creates nothing.
+
+    The nearest existing folder on the way must accept a new entry: probed by creating and removing a
+    temporary folder in it (permissions, read-only and pseudo file systems such as /proc all answer)."""
+    path = Path(path)
+    named = _named or path  # the path the user gave, for the message
+    if path.exists() and not path.is_dir():
+        raise RacepathError(f"{option} {named}: {path} exists and is not a folder")
+    existing = next(p for p in (path, *path.absolute().parents) if p.exists())
+    if not existing.is_dir():
+        raise RacepathError(f"{option} {named}: {existing} is a file, not a folder")
+    try:
+        os.rmdir(tempfile.mkdtemp(prefix=".racepath-probe-", dir=existing))
+    except OSError as exc:
+        raise RacepathError(f"{option} {named}: cannot write in {existing}: {exc.strerror}") from None
+    return path
+
+
+def check_output_file(path: str | Path, option: str = "--out") -> Path:
+    """Fail before any work if ``path`` cannot be written as a file (see check_output_folder)."""
+    path = Path(path)
+    if path.is_dir():
+        raise RacepathError(f"{option} {path}: is a folder, expected a file name")
+    check_output_folder(path.parent, option, _named=path)
+    return path

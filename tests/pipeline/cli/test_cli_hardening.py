@@ -5,7 +5,7 @@ from __future__ import annotations
 import pytest
 
 from pipeline.cli import main
-from tests.support.vision_race import FIXTURES
+from tests.support.vision_race import FIXTURES, race  # noqa: F401  (session fixture)
 
 CLIP = FIXTURES / "g1_g2.mp4"
 GATES = FIXTURES / "race" / "gates.yaml"
@@ -37,3 +37,63 @@ def test_video_offset_must_be_a_finite_number(tmp_path, capsys, command, value):
 def test_render_times_must_be_finite(tmp_path, capsys, flag):
     code, err = _run(capsys, ["render", "--race", tmp_path, "--out", tmp_path / "c.mp4", flag, "nan"])
     assert code == 2 and len(err) == 1 and flag in err[0], err
+
+
+def _existing_file(tmp_path):
+    path = tmp_path / "taken"
+    path.write_text("a file")
+    return path
+
+
+@pytest.mark.parametrize("case", ["out_is_a_file", "parent_is_a_file", "proc"])
+def test_vision_checks_its_output_folder_before_decoding(tmp_path, capsys, case):
+    """Before: ``vision --out <existing file>`` failed with an internal FileExistsError after decoding
+    the whole video; ``--out /proc/x`` with FileNotFoundError."""
+    out = {"out_is_a_file": _existing_file(tmp_path), "parent_is_a_file": _existing_file(tmp_path) / "x",
+           "proc": "/proc/racepath-x"}[case]
+    code, err = _run(capsys, ["vision", "--video", CLIP, "--gates", GATES, "--out", out])
+    assert code == 2 and len(err) == 1 and err[0].startswith(f"racepath vision: error: --out {out}"), err
+    assert not any(line.startswith("video ") for line in capsys.readouterr().err.splitlines())
+
+
+@pytest.mark.parametrize("case", ["parent_is_a_file", "out_is_a_folder"])
+def test_render_checks_its_output_file_before_rendering(tmp_path, capsys, case):
+    out = _existing_file(tmp_path) / "x.mp4" if case == "parent_is_a_file" else tmp_path
+    code, err = _run(capsys, ["render", "--race", tmp_path / "no-race", "--out", out])
+    assert code == 2 and len(err) == 1 and f"--out {out}" in err[0], err
+
+
+def test_run_checks_its_output_folder_before_the_vision_stage(tmp_path, capsys, race):  # noqa: F811
+    out = "/proc/racepath-x"
+    code, err = _run(capsys, ["run", "--telemetry", race / "telemetry.csv", "--video", CLIP, "--gates", GATES,
+                              "--out", out, "--variants", "filter1"])
+    assert code == 2 and err == [f"racepath run: error: --out {out}: cannot write in /proc: No such file or directory"]
+
+
+def test_a_fresh_output_folder_is_not_created_by_the_check(tmp_path):
+    from pipeline.io.atomic import check_output_folder
+
+    check_output_folder(tmp_path / "a" / "b")
+    assert list(tmp_path.iterdir()) == []
+
+
+@pytest.mark.parametrize("case", ["offset_abc", "binary_sidecar", "binary_camera"])
+def test_broken_sidecar_or_camera_file_names_the_file(tmp_path, capsys, case):
+    """Before: ``internal error: UnicodeDecodeError`` (binary files) or ``ValueError`` (offset "abc")."""
+    import json
+    import shutil
+
+    video = tmp_path / "clip.mp4"
+    shutil.copy(CLIP, video)
+    sidecar = json.loads(CLIP.with_suffix(".json").read_text())
+    argv = ["vision", "--video", video, "--gates", GATES, "--out", tmp_path / "out"]
+    if case == "offset_abc":
+        sidecar["video_offset"] = "abc"
+        bad = video.with_suffix(".json")
+        bad.write_text(json.dumps(sidecar))
+    else:
+        bad = video.with_suffix(".json") if case == "binary_sidecar" else tmp_path / "cam.yaml"
+        bad.write_bytes(bytes(range(256)) * 4)
+        argv += [] if case == "binary_sidecar" else ["--camera", bad]
+    code, err = _run(capsys, argv)
+    assert code == 2 and len(err) == 1 and err[0].startswith(f"racepath vision: error: {bad}: "), err
