@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import importlib
 import os
+import signal
 import sys
 
 from pipeline.cli.args import OneLineParser
@@ -40,17 +41,22 @@ def main(argv: list[str] | None = None) -> int:
     if not getattr(args, "_main", None):
         parser.print_help()
         return 2
+    from pipeline.stages.interrupt import Interrupted, interruptible
+
     try:
-        return int(args._main(args) or 0)
+        with interruptible():  # SIGINT/SIGTERM: workers killed, temporary files removed, one line
+            return int(args._main(args) or 0)
     except RacepathError as exc:
         print(f"racepath {args.command}: error: {exc}", file=sys.stderr)
         return 2
     except BrokenPipeError:  # output piped into head & co.: not an error of ours
         sys.stderr.close()
         return 0
-    except KeyboardInterrupt:
-        print(f"racepath {args.command}: interrupted", file=sys.stderr)
-        return 130
+    except KeyboardInterrupt as exc:
+        signum = exc.signum if isinstance(exc, Interrupted) else 2
+        name = signal.Signals(signum).name
+        print(f"racepath {args.command}: interrupted ({name}); nothing half-written", file=sys.stderr)
+        return 128 + signum
     except Exception as exc:  # noqa: BLE001 - the CLI never shows a traceback unless asked
         if os.environ.get("RACEPATH_DEBUG"):
             raise

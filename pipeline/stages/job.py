@@ -4,13 +4,15 @@
 
 Inputs are loaded and validated by the caller before anything is written.  Every
 output goes to a staging folder inside ``out`` first and is moved onto its final
-name (one ``os.replace`` per file) only when all stages succeeded: a failure
-leaves the previous run's files untouched and no partial file behind; a re-run
-into the same folder replaces the outputs.
+name (one ``os.replace`` per file) only when all stages succeeded: a failure or an
+interruption (SIGINT, SIGTERM: ``pipeline.stages.interrupt``) leaves the previous
+result set untouched and no partial file behind.  A run replaces the whole previous
+result set: ``manifest.txt`` lists the files of the set, and the previous set's
+files the new one lacks are removed when it is published (signals held meanwhile).
 
 Run folder (docs/architecture.md): ``racepath.rrd``, ``table1.csv``, ``table1.md``,
 ``accuracy.csv``, ``truth_errors.csv``, ``truth_summary.csv`` (simulated races),
-``report.md``, ``*.png``, ``fixes.csv``, ``estimates/<variant>.parquet``.
+``report.md``, ``*.png``, ``fixes.csv``, ``estimates/<variant>.parquet``, ``manifest.txt``.
 """
 
 from __future__ import annotations
@@ -27,15 +29,19 @@ import numpy as np
 import pandas as pd
 
 from pipeline.errors import RacepathError
+from pipeline.io.atomic import write_text
 from pipeline.io.estimates import write_estimate
 from pipeline.io.fixes import write_fixes
 from pipeline.io.sensor_specs import SensorSpecs
 from pipeline.stages import estimate as estimate_stage
 from pipeline.stages import evaluate as evaluate_stage
 from pipeline.stages import report as report_stage
+from pipeline.stages.interrupt import signals_held
 from pipeline.stages.progress import Progress, stage
 from pipeline.stages.record import Recorder
 from pipeline.stages.results import VARIANTS, Estimate, Variant, VisionOutput
+
+MANIFEST = "manifest.txt"  # the result set of the run, one relative path a line
 
 
 @dataclass
@@ -132,7 +138,8 @@ def run_job(out: str | Path, track, tel, vision: VisionOutput, *, truth: Truth |
         stage("no camera fixes: skipping the '+ G' variants")
         variants = kept
     out.mkdir(parents=True, exist_ok=True)
-    staging = Path(tempfile.mkdtemp(prefix=".racepath-staging-", dir=out))
+    with signals_held():  # a signal between creating the folder and the try below would leave it behind
+        staging = Path(tempfile.mkdtemp(prefix=".racepath-staging-", dir=out))
     try:
         t = time.perf_counter()
         problem = estimate_stage.build_problem(tel, vision.fixes, specs)
@@ -172,13 +179,32 @@ def run_job(out: str | Path, track, tel, vision: VisionOutput, *, truth: Truth |
                      rrd_rows=dict(rec.rows))
 
 
+def previous_results(out: Path) -> list[str]:
+    """The result set of the last run published into ``out`` (its manifest), as relative paths."""
+    path = out / MANIFEST
+    if not path.is_file():
+        return []
+    names = [line.strip() for line in path.read_text(errors="replace").splitlines() if line.strip()]
+    return [n for n in names if not Path(n).is_absolute() and ".." not in Path(n).parts]
+
+
 def _publish(staging: Path, out: Path) -> list[Path]:
-    """Move every staged file onto its final name, one atomic rename each."""
-    files = []
-    for src in sorted(staging.rglob("*")):
-        if src.is_file():
-            dst = out / src.relative_to(staging)
+    """Replace the previous result set of ``out`` by the staged one: every staged file renamed onto its name,
+    then the files of the previous set the new one lacks removed, the manifest last.  Signals are held
+    meanwhile (renames only: milliseconds), so an interrupted run leaves the old set or the new one."""
+    names = sorted(p.relative_to(staging).as_posix() for p in staging.rglob("*") if p.is_file())
+    write_text(staging / MANIFEST, "".join(f"{n}\n" for n in names))
+    with signals_held():
+        stale = set(previous_results(out)) - set(names) - {MANIFEST}
+        for name in names:
+            dst = out / name
             dst.parent.mkdir(parents=True, exist_ok=True)
-            os.replace(src, dst)
-            files.append(dst)
-    return files
+            os.replace(staging / name, dst)
+        for name in sorted(stale):
+            if (out / name).is_file() or (out / name).is_symlink():
+                (out / name).unlink()
+            parent = (out / name).parent
+            if parent != out and parent.is_dir() and not any(parent.iterdir()):
+                parent.rmdir()  # a folder the old set alone used
+        os.replace(staging / MANIFEST, out / MANIFEST)
+    return [out / n for n in names] + [out / MANIFEST]
