@@ -68,11 +68,11 @@ def check_jobs(jobs: int) -> int:
 
 
 def main(args) -> int:
-    from pipeline.io.sidecar import video_offset_for
+    from pipeline.io.sidecar import offset_source, video_offset_for
     from pipeline.io.telemetry import load_telemetry
     from pipeline.stages import job
     from pipeline.stages.record import spawn_viewer
-    from pipeline.stages.vision import check_video, run_vision_stage
+    from pipeline.stages.vision import check_overlap, check_video, run_vision_stage
 
     timings = {}
     t = time.perf_counter()
@@ -88,17 +88,22 @@ def main(args) -> int:
     video = Path(args.video)
     offset = video_offset_for(video, args.video_offset)
     check_video(video)
+    overlap_note = check_overlap(video, tel, offset)
     truth = runner_truth(args.truth, track) if args.truth else None
     out = check_output_folder(args.out)
     timings["load"] = time.perf_counter() - t
 
     t = time.perf_counter()
-    stage(f"vision on {video.name}")
+    stage(f"vision on {video.name}, video offset {offset:+.3f} s ({offset_source(video, args.video_offset)})")
+    if overlap_note:
+        stage(f"vision: {overlap_note}")
     vision = run_vision_stage(video, track, tel, offset, announce=stage)
     timings["vision"] = time.perf_counter() - t
     result = job.run_job(out, track, tel, vision, truth=truth, variants=variants, specs=specs, jobs=jobs,
                             timings=timings, notes=[f"telemetry: {args.telemetry}", f"video: {video}",
-                                                    f"video offset: {offset:+.3f} s",
+                                                    f"video offset: {offset:+.3f} s "
+                                                    f"({offset_source(video, args.video_offset)})",
+                                                    *([overlap_note] if overlap_note else []),
                                                     f"vision: {len(vision.fixes)} camera fixes, "
                                                     f"{vision.stats.get('frames_decoded', 0)} frames decoded, "
                                                     f"{vision.stats.get('frames_failed', 0)} failed"])

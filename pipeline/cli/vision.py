@@ -16,7 +16,7 @@ from pipeline.cli.args import finite_float
 from pipeline.errors import RacepathError
 from pipeline.io.atomic import check_output_folder, write_text
 from pipeline.io.fixes import empty_fixes, write_fixes
-from pipeline.io.sidecar import video_offset_for
+from pipeline.io.sidecar import offset_source, video_offset_for
 from pipeline.io.track import default_track_path, load_track
 
 HELP = "Detect pylons in a cockpit video, time each gate passage and write camera fixes."
@@ -41,7 +41,7 @@ def _write(out: Path, fixes, report: dict) -> None:
 
 
 def main(args) -> int:
-    from pipeline.stages.vision import VideoUnreadable, run_vision_stage
+    from pipeline.stages.vision import VideoUnreadable, check_overlap, run_vision_stage
 
     video = Path(args.video)
     out = check_output_folder(args.out)
@@ -52,7 +52,11 @@ def main(args) -> int:
 
         tel = load_telemetry(args.telemetry, track, args.columns)
     offset = video_offset_for(video, args.video_offset) if video.is_file() else (args.video_offset or 0.0)
-    report = {"video": str(video), "gates": str(args.gates), "telemetry": args.telemetry, "video_offset": offset}
+    source = offset_source(video, args.video_offset) if video.is_file() else "--video-offset"
+    report = {"video": str(video), "gates": str(args.gates), "telemetry": args.telemetry, "video_offset": offset,
+              "video_offset_source": source}
+    notes = [check_overlap(video, tel, offset)] if tel is not None and video.is_file() else []
+    print(f"vision: video offset {offset:+.3f} s ({source})")
     try:
         result = run_vision_stage(video, track, tel, offset, args.camera)
     except VideoUnreadable as exc:
@@ -63,7 +67,8 @@ def main(args) -> int:
     report.update(
         status="ok", fixes=len(result.fixes), candidates=s["candidates"],
         frames_decoded=s["frames_decoded"], frames_failed=s["frames_failed"], frames_expected=s["frames_expected"],
-        frames_with_pylons=s["frames_with_pylons"], decode_errors=s["decode_errors"], messages=result.messages,
+        frames_with_pylons=s["frames_with_pylons"], decode_errors=s["decode_errors"],
+        messages=[n for n in notes if n] + result.messages,
     )  # fmt: skip
     _write(out, result.fixes, report)
     print(f"vision: {s['frames_decoded']} frames decoded, {s['frames_failed']} failed; "
@@ -71,6 +76,6 @@ def main(args) -> int:
     for f in result.fixes.itertuples():
         print(f"  lap {f.lap} {f.gate_id:>4}  t {f.time:10.4f} s  +- {1e3 * f.sigma_time:5.1f} ms  "
               f"lateral {f.lateral_offset:+5.2f} m  frames {f.frame_first}-{f.frame_last}")
-    for m in result.messages:
+    for m in report["messages"]:
         print(f"vision: {m}")
     return 0

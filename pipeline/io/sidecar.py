@@ -61,6 +61,16 @@ def write_sidecar(video: str | Path, data: dict) -> Path:
     return path
 
 
+def offset_source(video: str | Path, given: float | None) -> str:
+    """Where :func:`video_offset_for` takes the offset from, for the user to see (never a silent 0 s)."""
+    if given is not None:
+        return "--video-offset"
+    side = read_sidecar(video)
+    if side is not None and side.video_offset is not None:
+        return f"sidecar {side.path}"
+    return f"no --video-offset and no sidecar {Path(video).with_suffix('.json').name} with one: 0 s assumed"
+
+
 def video_offset_for(video: str | Path, given: float | None) -> float:
     """The offset given on the command line, else the sidecar's, else 0 s (the two clocks agree)."""
     if given is not None:

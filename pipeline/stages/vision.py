@@ -51,6 +51,45 @@ def check_video(path: Path) -> None:
     raise RacepathError(f"{path}: the video has no decodable frame")
 
 
+def video_span(path: Path) -> tuple[float, float]:
+    """First and last presentation time of the video stream [s] from the container, without decoding."""
+    with av.open(str(path)) as container:
+        stream = container.streams.video[0]
+        base = stream.time_base
+        start = float(stream.start_time * base) if stream.start_time is not None else 0.0
+        if stream.duration:
+            length = float(stream.duration * base)
+        elif container.duration:
+            length = container.duration / av.time_base
+        else:
+            length = stream.frames / float(stream.average_rate) if stream.frames and stream.average_rate else 0.0
+    return start, start + length
+
+
+def check_overlap(video: Path, tel, video_offset: float) -> str | None:
+    """The video's span on the telemetry clock (t = t_pts - video_offset) against the telemetry's.
+
+    No overlap raises RacepathError naming both spans (a wrong offset, or the wrong log); a partial
+    overlap returns a note for the report, full overlap None (also for an unreadable video: the vision
+    stage reports that)."""
+    try:
+        span = video_span(video)
+    except (av.error.FFmpegError, IndexError, OSError):
+        return None
+    t0, t1 = (t - video_offset for t in span)
+    lo, hi = max(t0, tel.start), min(t1, tel.end)
+    if hi <= lo:
+        raise RacepathError(
+            f"{video}: the video spans telemetry time {t0:.2f} to {t1:.2f} s (video offset {video_offset:+.3f} s) "
+            f"but {tel.source} covers {tel.start:.2f} to {tel.end:.2f} s: they do not overlap "
+            f"(check --video-offset or the clip's sidecar)"
+        )
+    if hi - lo < (t1 - t0) - 1e-6:
+        return (f"only {hi - lo:.1f} s of the video's {t1 - t0:.1f} s overlap the telemetry "
+                f"({lo:.2f} to {hi:.2f} s): passages outside cannot be used")
+    return None
+
+
 def course_of_track(track: Track) -> Course:
     """pipeline Track -> vision Course (plain arrays; vision never imports pipeline)."""
     gates = {

@@ -97,3 +97,46 @@ def test_broken_sidecar_or_camera_file_names_the_file(tmp_path, capsys, case):
         argv += [] if case == "binary_sidecar" else ["--camera", bad]
     code, err = _run(capsys, argv)
     assert code == 2 and len(err) == 1 and err[0].startswith(f"racepath vision: error: {bad}: "), err
+
+
+def _vision(capsys, tmp_path, video, *extra):
+    out = tmp_path / "out"
+    code, err = _run(capsys, ["vision", "--video", video, "--gates", GATES, "--out", out, *extra])
+    return code, err, out
+
+
+def test_a_symlinked_video_takes_the_offset_of_its_real_files_sidecar(tmp_path, capsys, race):  # noqa: F811
+    """Before: a video whose sidecar was not beside the path given (a symlink) silently got offset 0
+    and the wrong gate. The sidecar reader resolves the link; the command says where the offset came from."""
+    import json
+
+    link = tmp_path / "elsewhere" / "link.mp4"
+    link.parent.mkdir()
+    link.symlink_to(CLIP)
+    code, err, out = _vision(capsys, tmp_path, link, "--telemetry", race / "telemetry.csv")
+    assert code == 0, err
+    report = json.loads((out / "vision.json").read_text())
+    assert report["video_offset"] == -3.0 and report["video_offset_source"] == f"sidecar {CLIP.with_suffix('.json')}"
+    fixes = (out / "fixes.csv").read_text().splitlines()
+    assert [line.split(",")[1] for line in fixes[1:]] == ["G1", "G2"]
+
+
+def test_a_copy_without_sidecar_says_that_0_s_is_assumed(tmp_path, capsys):
+    import shutil
+
+    shutil.copy(CLIP, tmp_path / "copy.mp4")
+    code, err, out = _vision(capsys, tmp_path, tmp_path / "copy.mp4")
+    assert "0 s assumed" in capsys.readouterr().out or "0 s assumed" in (out / "vision.json").read_text()
+
+
+@pytest.mark.parametrize("command", ["vision", "run"])
+@pytest.mark.parametrize("offset", ["1000", "-1000"])
+def test_video_and_telemetry_that_do_not_overlap_are_refused(tmp_path, capsys, race, command, offset):  # noqa: F811
+    """Before: ``--video-offset 1000`` ran to the end, exit 0, "no gate passage found"."""
+    out = tmp_path / "out"
+    argv = [command, "--video", CLIP, "--gates", GATES, "--telemetry", race / "telemetry.csv", "--out", out,
+            f"--video-offset={offset}"] + (["--variants", "filter1"] if command == "run" else [])
+    code, err = _run(capsys, argv)
+    assert code == 2 and len(err) == 1, err
+    assert f"{CLIP}: the video spans telemetry time" in err[0] and "do not overlap" in err[0], err
+    assert not out.exists()
