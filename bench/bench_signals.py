@@ -10,6 +10,7 @@ A's set byte for byte or B's set complete, and no process of the run may be left
 from __future__ import annotations
 
 import argparse
+import shutil
 import signal
 import sys
 import tempfile
@@ -56,6 +57,7 @@ def main() -> int:
     for (sig, state), n in sorted(tally.items()):
         print(f"  {sig:7s} {state:8s} {n}")
     print(f"mixed folders or processes left: {len(bad)}")
+    shutil.rmtree(root, ignore_errors=True)
     return 1 if bad else 0
 
 

@@ -14,6 +14,7 @@ import sys
 
 from pipeline.cli.args import OneLineParser
 from pipeline.errors import RacepathError
+from pipeline.stages.interrupt import Interrupted, interruptible
 
 COMMANDS = ("demo", "run", "simulate", "render", "vision", "gates", "telemetry")
 
@@ -36,30 +37,28 @@ def build_parser() -> OneLineParser:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = build_parser()
-    args = parser.parse_args(argv)
-    if not getattr(args, "_main", None):
-        parser.print_help()
-        return 2
-    from pipeline.stages.interrupt import Interrupted, interruptible
-
+    command = "racepath"
     try:
         with interruptible():  # SIGINT/SIGTERM: workers killed, temporary files removed, one line
+            parser = build_parser()
+            args = parser.parse_args(argv)
+            if not getattr(args, "_main", None):
+                parser.print_help()
+                return 2
+            command = f"racepath {args.command}"
             return int(args._main(args) or 0)
     except RacepathError as exc:
-        print(f"racepath {args.command}: error: {exc}", file=sys.stderr)
+        print(f"{command}: error: {exc}", file=sys.stderr)
         return 2
     except BrokenPipeError:  # output piped into head & co.: not an error of ours
         sys.stderr.close()
         return 0
     except KeyboardInterrupt as exc:
-        signum = exc.signum if isinstance(exc, Interrupted) else 2
-        name = signal.Signals(signum).name
-        print(f"racepath {args.command}: interrupted ({name}); nothing half-written", file=sys.stderr)
+        signum = exc.signum if isinstance(exc, Interrupted) else signal.SIGINT
+        print(f"{command}: interrupted ({signal.Signals(signum).name}); nothing half-written", file=sys.stderr)
         return 128 + signum
     except Exception as exc:  # noqa: BLE001 - the CLI never shows a traceback unless asked
         if os.environ.get("RACEPATH_DEBUG"):
             raise
-        print(f"racepath {args.command}: internal error: {type(exc).__name__}: {exc}", file=sys.stderr)
+        print(f"{command}: internal error: {type(exc).__name__}: {exc}", file=sys.stderr)
         return 1
-

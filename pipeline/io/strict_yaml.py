@@ -111,7 +111,9 @@ def _parse(text: str, where: str):
     except yaml.YAMLError as exc:
         mark = getattr(exc, "problem_mark", None)
         at = f"line {mark.line + 1}: " if mark is not None else ""
-        problem = getattr(exc, "problem", None) or str(exc)
+        if isinstance(exc, yaml.reader.ReaderError):  # a character YAML does not allow (NUL, controls)
+            at = f"character {exc.position + 1}: "
+        problem = (getattr(exc, "problem", None) or str(exc)).splitlines()[0]
         raise RacepathError(f"{where}: {at}not valid YAML: {problem}") from None
     except RecursionError:  # a recursive alias (an anchor inside itself)
         raise RacepathError(f"{where}: not valid YAML: a recursive alias") from None

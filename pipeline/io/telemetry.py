@@ -346,8 +346,9 @@ def read_table(path: str | Path, csv_options: dict | None = None) -> pd.DataFram
         if path.name.lower().endswith((".csv", ".txt", ".csv.gz")):
             return pd.read_csv(path, **(csv_options or {}))  # pandas >= 3 parses floats exactly
     except (OSError, ValueError, pd.errors.ParserError, pd.errors.EmptyDataError) as exc:
-        raise RacepathError(f"{path}: cannot read as {path.suffix[1:]}: {str(exc).splitlines()[0]}") from None
-    raise RacepathError(f"{path}: unsupported telemetry format '{path.suffix}' (use .csv or .parquet)")
+        first = (str(exc).splitlines() or [type(exc).__name__])[0]
+        raise RacepathError(f"{path}: cannot read as {path.suffix[1:]}: {first}") from None
+    raise RacepathError(f"{path}: unsupported table format '{path.suffix}' (use .csv or .parquet)")
 
 
 def load_telemetry(path: str | Path, track: Track | Origin, columns: str | Path | dict | None = None) -> Telemetry:
