@@ -36,8 +36,13 @@ def add_arguments(parser):
 
 
 def _write(out: Path, fixes, report: dict) -> None:
-    write_fixes(out, fixes)
-    write_text(out / "vision.json", json.dumps(report, indent=2, allow_nan=False) + "\n")
+    """The three outputs as one set: signals are held over the writes (an interrupt cannot mix two runs)."""
+    from pipeline.stages.interrupt import signals_held
+
+    text = json.dumps(report, indent=2, allow_nan=False) + "\n"
+    with signals_held():
+        write_fixes(out, fixes)
+        write_text(out / "vision.json", text)
 
 
 def main(args) -> int:
