@@ -16,9 +16,10 @@ import yaml
 
 from pipeline.errors import RacepathError
 
-# The largest human-written file of the project is a gates.yaml: MAX_GATES (100) gates of ~200 bytes
-# each with comments is ~20 kB; 256 kiB is ten times that and parses in well under a second.
-MAX_BYTES = 256 * 1024
+# The largest human-written file of the project is a gates.yaml: MAX_GATES (50) gates of ~200 bytes
+# each with comments is ~10 kB; 64 kiB is six times that (measured: a 64 kiB gates.yaml parses in 0.7 s on
+# a 2-core machine under a load of 19).
+MAX_BYTES = 64 * 1024
 # A node takes at least two bytes of a file without aliases (one character and a separator), so a
 # document expanding to more nodes than this holds aliases that multiply it: refused.
 MAX_NODES = MAX_BYTES // 2
