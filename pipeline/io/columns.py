@@ -21,6 +21,7 @@ import pandas as pd
 
 from estimation.constants import GRAVITY
 from pipeline.errors import RacepathError
+from pipeline.io.strict_yaml import brief, finite_number
 
 #: quantity -> unit -> factor to the SI unit of the contract (first entry)
 UNIT_FACTORS: dict[str, dict[str, float]] = {
@@ -105,9 +106,10 @@ def _fail(src: str, where: str, msg: str) -> RacepathError:
 
 
 def _number(src: str, where: str, key: str, value) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
-        raise _fail(src, where, f"key '{key}' must be a finite number, got {value!r}")
-    return float(value)
+    number = finite_number(value)
+    if number is None:
+        raise _fail(src, where, f"key '{key}' must be a finite number, got {brief(value)}")
+    return number
 
 
 def _spec(src: str, target: str, spec) -> ColumnSpec:
@@ -121,12 +123,13 @@ def _spec(src: str, target: str, spec) -> ColumnSpec:
             raise _fail(src, where, f"unknown key '{key}' (allowed: {', '.join(sorted(SPEC_KEYS))})")
     column = spec.get("column", target)
     if not isinstance(column, (str, int)) or isinstance(column, bool):
-        raise _fail(src, where, f"key 'column' must be a column name, got {column!r}")
+        raise _fail(src, where, f"key 'column' must be a column name, got {brief(column)}")
     quantity = QUANTITY[target]
     units = UNIT_FACTORS[quantity]
     unit = spec.get("unit", next(iter(units)))
-    if unit not in units:
-        raise _fail(src, where, f"unknown unit {unit!r} for {quantity} column '{target}' (allowed: {', '.join(units)})")
+    if not isinstance(unit, str) or unit not in units:
+        allowed = ", ".join(units)
+        raise _fail(src, where, f"unknown unit {brief(unit)} for {quantity} column '{target}' (allowed: {allowed})")
     scale = _number(src, where, "scale", spec.get("scale", 1.0))
     if scale == 0.0:
         raise _fail(src, where, "key 'scale' must not be 0")
@@ -139,10 +142,10 @@ def _check_csv_option(src: str, key: str, value) -> None:
     if key == "skip_rows" and value < 0:
         raise _fail(src, "csv", f"key 'skip_rows' must be a count of lines (>= 0), got {value}")
     if key in ("decimal", "comment") and len(value) != 1:
-        raise _fail(src, "csv", f"key '{key}' must be one character, got {value!r}")
+        raise _fail(src, "csv", f"key '{key}' must be one character, got {brief(value)}")
     if key == "delimiter" and (len(value) != 1 or value in "\r\n\"" or value.isalnum()):
         raise _fail(src, "csv", f"key 'delimiter' must be one character that is not a letter, digit, quote or "
-                    f"line break, got {value!r}")
+                    f"line break, got {brief(value)}")
 
 
 def parse_column_map(data, src: str = "<column map>") -> ColumnMap:
@@ -168,7 +171,7 @@ def parse_column_map(data, src: str = "<column map>") -> ColumnMap:
         if key not in CSV_KEYS:
             raise _fail(src, "csv", f"unknown key '{key}' (allowed: {', '.join(CSV_KEYS)})")
         if not isinstance(value, CSV_KEYS[key]) or isinstance(value, bool):
-            raise _fail(src, "csv", f"key '{key}' must be a {CSV_KEYS[key].__name__}, got {value!r}")
+            raise _fail(src, "csv", f"key '{key}' must be a {CSV_KEYS[key].__name__}, got {brief(value)}")
         _check_csv_option(src, key, value)
         options[{"delimiter": "sep", "skip_rows": "skiprows"}.get(key, key)] = value
     if options.get("sep", ",") == options.get("decimal", "."):

@@ -69,7 +69,7 @@ import numpy as np
 from scipy.signal import lfilter
 
 from pipeline.errors import RacepathError
-from pipeline.io.strict_yaml import read_yaml
+from pipeline.io.strict_yaml import brief, finite_number, read_yaml
 
 
 @dataclass(frozen=True)
@@ -148,9 +148,10 @@ def load_specs(path: str | Path | None) -> SensorSpecs:
     for key, value in data.items():
         if key not in fields:
             raise RacepathError(f"{path}: unknown key '{key}' (allowed: {', '.join(sorted(fields))})")
-        if isinstance(value, bool) or not isinstance(value, (int, float)) or not np.isfinite(value) or value < 0:
-            raise RacepathError(f"{path}: key '{key}' must be a non-negative number, got {value!r}")
-        values[key] = float(value)
+        number = finite_number(value)
+        if number is None or number < 0:
+            raise RacepathError(f"{path}: key '{key}' must be a non-negative number, got {brief(value)}")
+        values[key] = number
     return SensorSpecs(**values)
 
 

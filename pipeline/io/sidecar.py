@@ -9,13 +9,12 @@ link points to (the real file's sidecar wins when both exist).
 from __future__ import annotations
 
 import json
-import math
 from dataclasses import dataclass, field
 from pathlib import Path
 
 from pipeline.errors import RacepathError
 from pipeline.io.atomic import write_text
-from pipeline.io.strict_yaml import read_yaml
+from pipeline.io.strict_yaml import brief, finite_number, read_yaml
 
 
 @dataclass(frozen=True)
@@ -45,9 +44,10 @@ def read_sidecar(video: str | Path) -> Sidecar | None:
         raise RacepathError(f"{path}: a clip sidecar must be a JSON object")
     offset = data.get("video_offset")
     if offset is not None:
-        if isinstance(offset, bool) or not isinstance(offset, int | float) or not math.isfinite(offset):
-            raise RacepathError(f"{path}: video_offset must be a finite number of seconds, got {offset!r}")
-        offset = float(offset)
+        number = finite_number(offset)
+        if number is None:
+            raise RacepathError(f"{path}: video_offset must be a finite number of seconds, got {brief(offset)}")
+        offset = number
     camera = data.get("camera")
     if camera is not None and not isinstance(camera, dict):
         raise RacepathError(f"{path}: camera must be a mapping (a calibration)")

@@ -10,6 +10,8 @@ prints it).
 
 from __future__ import annotations
 
+import math
+import reprlib
 from pathlib import Path
 
 import yaml
@@ -82,6 +84,22 @@ def _check_size(root: yaml.Node, where: str) -> None:
             raise RacepathError(f"{where}: nested deeper than {MAX_DEPTH} levels: refused")
         stack.append((node, depth, True))
         stack.extend((k, depth + 1, False) for k in kids if id(k) not in expanded)
+
+
+def brief(value) -> str:
+    """A value of a file as an error message shows it: its repr, cut short (a list of 30 000 gates is not)."""
+    return reprlib.repr(value)
+
+
+def finite_number(value) -> float | None:
+    """A YAML number as a float, or None for anything else: a bool, text, NaN, +-inf, an int past float range."""
+    if isinstance(value, bool) or not isinstance(value, int | float):
+        return None
+    try:
+        number = float(value)
+    except OverflowError:  # an integer of 400 digits
+        return None
+    return number if math.isfinite(number) else None
 
 
 def read_yaml(path: str | Path):

@@ -9,7 +9,7 @@ import numpy as np
 import pymap3d
 
 from pipeline.errors import RacepathError
-from pipeline.io.strict_yaml import read_yaml
+from pipeline.io.strict_yaml import brief, finite_number, read_yaml
 
 TOP_KEYS = {"track", "origin", "laps", "order", "pylon_height", "gates"}
 GATE_KEYS = {"id", "colour", "pylons", "height", "maneuver_after", "heading"}
@@ -91,10 +91,11 @@ def _fail(src: str, where: str, msg: str) -> RacepathError:
 
 def _number(src, where, key, value, lo=-np.inf, hi=np.inf) -> float:
     if isinstance(value, bool) or not isinstance(value, (int, float)):
-        raise _fail(src, where, f"key '{key}' must be a number, got {type(value).__name__} {value!r}")
-    if not lo <= float(value) <= hi or not np.isfinite(value):
-        raise _fail(src, where, f"key '{key}' = {value} out of range [{lo}, {hi}]")
-    return float(value)
+        raise _fail(src, where, f"key '{key}' must be a number, got {type(value).__name__} {brief(value)}")
+    number = finite_number(value)
+    if number is None or not lo <= number <= hi:
+        raise _fail(src, where, f"key '{key}' = {brief(value)} out of range [{lo}, {hi}]")
+    return number
 
 
 def _check_keys(src, where, mapping, allowed, required):
@@ -162,7 +163,7 @@ def parse_track(data, src: str = "<gates>") -> Track:
     )
     laps = data.get("laps", 1)
     if isinstance(laps, bool) or not isinstance(laps, int) or not 1 <= laps <= MAX_LAPS:
-        raise _fail(src, "top level", f"key 'laps' must be an integer from 1 to {MAX_LAPS}, got {laps!r}")
+        raise _fail(src, "top level", f"key 'laps' must be an integer from 1 to {MAX_LAPS}, got {brief(laps)}")
     default_height = _number(src, "top level", "pylon_height", data.get("pylon_height", 25.0), 1.0, 200.0)
     if not isinstance(data["gates"], list) or not data["gates"]:
         raise _fail(src, "top level", "key 'gates' must be a non-empty list")
@@ -177,7 +178,7 @@ def parse_track(data, src: str = "<gates>") -> Track:
             where = f"gate '{g['id']}'"  # name the gate by its id as soon as it has a usable one
         _check_keys(src, where, g, GATE_KEYS, ("id", "pylons"))
         if isinstance(g["id"], bool) or not isinstance(g["id"], (str, int)):
-            raise _fail(src, where, f"key 'id' must be a string, got {type(g['id']).__name__} {g['id']!r}")
+            raise _fail(src, where, f"key 'id' must be a string, got {type(g['id']).__name__} {brief(g['id'])}")
         gid = str(g["id"])
         where = f"gate '{gid}'"
         if gid in gates:
@@ -199,8 +200,8 @@ def parse_track(data, src: str = "<gates>") -> Track:
         if sep < MIN_PYLON_SEPARATION:
             raise _fail(src, where, f"pylons only {sep:.2f} m apart (minimum {MIN_PYLON_SEPARATION} m)")
         maneuver = g.get("maneuver_after")
-        if maneuver is not None and maneuver not in MANEUVERS:
-            raise _fail(src, where, f"key 'maneuver_after' = {maneuver!r}, expected one of {sorted(MANEUVERS)}")
+        if maneuver is not None and (not isinstance(maneuver, str) or maneuver not in MANEUVERS):
+            raise _fail(src, where, f"key 'maneuver_after' = {brief(maneuver)}, expected one of {sorted(MANEUVERS)}")
         colour = g.get("colour", "blue")
         if not isinstance(colour, str):
             raise _fail(src, where, f"key 'colour' must be a string, got {type(colour).__name__}")

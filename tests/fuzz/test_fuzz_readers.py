@@ -222,7 +222,10 @@ def _broken_column(draw, series: pd.Series) -> pd.Series:
     elif kind == "scale":
         series = pd.to_numeric(series, errors="coerce") * draw(st.sampled_from([1e-3, 1e3, -1.0, 57.3]))
     else:
-        series = series.astype(draw(st.sampled_from(["object", "string", "float32"])))
+        try:
+            series = series.astype(draw(st.sampled_from(["object", "string", "float32"])))
+        except (ValueError, TypeError):  # text as float32: that column stays as it was
+            pass
     return series
 
 

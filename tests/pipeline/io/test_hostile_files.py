@@ -106,3 +106,25 @@ def test_csv_options_pandas_would_refuse_or_ignore_name_the_map_and_key(tmp_path
     (tmp_path / "t.csv").write_text("t\n0\n")
     with pytest.raises(RacepathError, match=rf"map\.yaml: csv: {message}"):
         load_telemetry(tmp_path / "t.csv", load_track(default_track_path()), columns=path)
+
+
+@pytest.mark.parametrize("edit,message", [
+    (("maneuver_after: high_g_turn", "maneuver_after: [high_g_turn]"), "key 'maneuver_after' = \\['high_g_turn'\\]"),
+    (("laps: 2", "laps: 1" + "0" * 400), "key 'laps' must be an integer from 1 to 50, got 1000"),
+    (("pylon_height: 25.0", "pylon_height: 1" + "0" * 400), "key 'pylon_height' = 1000.*out of range"),
+])  # fmt: skip
+def test_values_the_fuzzer_found_give_an_error_not_a_type_or_overflow_error(tmp_path, edit, message):
+    """Found by tests/fuzz: a list where a name was expected (TypeError: unhashable type) and an
+    integer past the float range (OverflowError) escaped as internal errors."""
+    path = tmp_path / "gates.yaml"
+    assert edit[0] in DEFAULT
+    path.write_text(DEFAULT.replace(*edit, 1))
+    with pytest.raises(RacepathError, match=message):
+        load_track(path)
+
+
+def test_a_list_as_a_column_map_unit_is_an_error_naming_the_map(tmp_path):
+    path = tmp_path / "map.yaml"
+    path.write_text("columns:\n  time: {column: T, unit: [ms]}\n")
+    with pytest.raises(RacepathError, match=r"map\.yaml: columns\.time: unknown unit \['ms'\]"):
+        load_telemetry(tmp_path / "t.csv", load_track(default_track_path()), columns=path)
