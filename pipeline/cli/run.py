@@ -78,6 +78,7 @@ def main(args) -> int:
     t = time.perf_counter()
     variants = parse_variants(args.variants)
     jobs = check_jobs(args.jobs)
+    out = check_output_folder(args.out)
     specs = load_specs(args.sensors)
     track = load_track(args.gates)
     if args.laps is not None:
@@ -90,7 +91,6 @@ def main(args) -> int:
     check_video(video)
     overlap_note = check_overlap(video, tel, offset)
     truth = runner_truth(args.truth, track) if args.truth else None
-    out = check_output_folder(args.out)
     timings["load"] = time.perf_counter() - t
 
     t = time.perf_counter()
