@@ -56,3 +56,18 @@ def test_failing_stage_changes_nothing_in_the_run_folder(tmp_path, job, monkeypa
     after = {p: p.read_bytes() for p in out.rglob("*") if p.is_file()}
     assert after == before
     assert [p.name for p in out.iterdir() if p.name.startswith(".")] == []
+
+
+def test_a_rerun_replaces_the_previous_result_set_without_stale_files(tmp_path, job):
+    """Before: a run with camera fixes, then one without, left the first run's fixes.csv and
+    estimates/filter3_g.parquet beside a report saying 0 fixes (issue 16 item 4)."""
+    trk, tel, vision = job
+    out = tmp_path / "out"
+    job_stage.run_job(out, trk, tel, vision, variants=FEW)
+    assert (out / "fixes.csv").is_file() and (out / "estimates" / "filter3_g.parquet").is_file()
+    no_fixes = VisionOutput(fixes=vision.fixes.iloc[:0])
+    res = job_stage.run_job(out, trk, tel, no_fixes, variants=[VARIANT_BY_KEY["filter1"]])
+    names = {p.relative_to(out).as_posix() for p in out.rglob("*") if p.is_file()}
+    assert names == {p.relative_to(out).as_posix() for p in res.files}
+    assert "fixes.csv" not in names and "estimates/filter3_g.parquet" not in names
+    assert set((out / "manifest.txt").read_text().split()) | {"manifest.txt"} == names
