@@ -60,5 +60,6 @@ def main(argv: list[str] | None = None) -> int:
     except Exception as exc:  # noqa: BLE001 - the CLI never shows a traceback unless asked
         if os.environ.get("RACEPATH_DEBUG"):
             raise
-        print(f"{command}: internal error: {type(exc).__name__}: {exc}", file=sys.stderr)
+        text = str(exc).replace("\n", "\\n")
+        print(f"{command}: internal error: {type(exc).__name__}: {text}", file=sys.stderr)
         return 1

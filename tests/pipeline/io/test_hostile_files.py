@@ -128,3 +128,12 @@ def test_a_list_as_a_column_map_unit_is_an_error_naming_the_map(tmp_path):
     path.write_text("columns:\n  time: {column: T, unit: [ms]}\n")
     with pytest.raises(RacepathError, match=r"map\.yaml: columns\.time: unknown unit \['ms'\]"):
         load_telemetry(tmp_path / "t.csv", load_track(default_track_path()), columns=path)
+
+
+def test_a_key_holding_a_line_break_gives_a_one_line_error(tmp_path):
+    """Found by tests/fuzz: an unknown key '\\n' printed a line break into the one-line error."""
+    path = tmp_path / "gates.yaml"
+    path.write_text('"\\n": 1\n' + DEFAULT)
+    with pytest.raises(RacepathError) as info:
+        load_track(path)
+    assert "\n" not in str(info.value) and "unknown key '\\n'" in str(info.value)
