@@ -16,7 +16,7 @@ from pipeline.cli.args import OneLineParser
 from pipeline.errors import RacepathError
 from pipeline.stages.interrupt import Interrupted, interruptible
 
-COMMANDS = ("demo", "run", "simulate", "render", "vision", "gates", "telemetry")
+COMMANDS = ("demo", "run", "batch", "simulate", "render", "vision", "gates", "telemetry")
 
 
 def _load_commands():
