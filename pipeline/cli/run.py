@@ -14,11 +14,10 @@ published atomically into DIR (pipeline.stages.job).
 
 from __future__ import annotations
 
-import argparse
-import math
 import os
 from pathlib import Path
 
+from pipeline.cli.args import finite_float
 from pipeline.errors import RacepathError
 from pipeline.io.track import MAX_LAPS, default_track_path
 from pipeline.stages.results import VARIANTS
@@ -60,13 +59,7 @@ def parse_offset(text: str):
     """A finite number of seconds, or 'auto'."""
     if text.strip().lower() == "auto":
         return "auto"
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not a number of seconds or 'auto': {text!r}") from None
-    if not math.isfinite(value):
-        raise argparse.ArgumentTypeError(f"must be finite, got {text!r}")
-    return value
+    return finite_float(text)
 
 
 def parse_variants(keys):

@@ -345,7 +345,7 @@ def test_fixes_files_load_or_name_the_file(scratch, frame, parquet, data):
     else:
         path = _write(scratch / "fixes.csv", data.draw(text_edits(frame.to_csv(index=False))).encode(
             "utf-8", "surrogatepass"))
-    check(path, lambda: read_fixes(path, TRACK))
+    check(path, lambda: read_fixes(path, TRACK, lambda t: 80.0))
 
 
 def test_valid_files_of_every_reader_load(scratch):
@@ -359,4 +359,4 @@ def test_valid_files_of_every_reader_load(scratch):
     (scratch / "c.yaml").write_text(yaml.safe_dump(CAMERA))
     read_camera_file(scratch / "c.yaml")
     FIXES.to_csv(scratch / "f.csv", index=False)
-    assert len(read_fixes(scratch / "f.csv", TRACK)) == 2
+    assert len(read_fixes(scratch / "f.csv", TRACK, lambda t: 80.0)) == 2

@@ -42,7 +42,7 @@ def tiny_clip(path: Path) -> Path:
 
 def run_argv(telemetry: Path, video: Path, out: Path, variants: list[str]) -> list[str]:
     return [sys.executable, "-m", "pipeline.cli", "run", "--telemetry", str(telemetry), "--video", str(video),
-            "--gates", str(FIXTURES / "race" / "gates.yaml"), "--out", str(out), "--jobs", "2",
+            "--gates", str(FIXTURES / "race" / "gates.yaml"), "--out", str(out), "--jobs", "2", "--video-offset", "0",
             "--variants", *variants]
 
 
