@@ -5,9 +5,6 @@ from __future__ import annotations
 from pipeline.cli.args import finite_float
 from pipeline.errors import RacepathError
 from pipeline.io.atomic import check_output_file
-from pipeline.io.camera_file import read_camera_file
-from pipeline.sim.clip import print_progress, render_clip
-from pipeline.sim.cockpit.scene import Environment
 
 HELP = "Render the cockpit video of a simulated race (H.264 mp4 + clip.json sidecar + per-frame pylon truth)."
 
@@ -47,6 +44,10 @@ def add_arguments(parser):
 
 
 def main(args) -> int:
+    from pipeline.io.camera_file import read_camera_file
+    from pipeline.sim.clip import print_progress, render_clip
+    from pipeline.sim.cockpit.scene import Environment
+
     size = parse_size(args.size)
     check_output_file(args.out)
     camera = read_camera_file(args.camera) if args.camera else None

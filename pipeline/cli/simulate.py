@@ -3,10 +3,7 @@
 from __future__ import annotations
 
 from pipeline.io.atomic import check_output_folder
-from pipeline.io.race_folder import write_race
 from pipeline.io.track import default_track_path, load_track
-from pipeline.sim.race import simulate_race
-from pipeline.sim.scenario import load_scenario
 
 HELP = "Simulate a race with ground truth: telemetry, truth, gate passages (scenario: docs/scenario.md)."
 
@@ -20,6 +17,10 @@ def add_arguments(parser):
 
 
 def main(args) -> int:
+    from pipeline.io.race_folder import write_race
+    from pipeline.sim.race import simulate_race
+    from pipeline.sim.scenario import load_scenario
+
     track = load_track(args.gates)
     scenario = load_scenario(args.scenario)
     check_output_folder(args.out)

@@ -66,7 +66,6 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-from scipy.signal import lfilter
 
 from pipeline.errors import RacepathError
 from pipeline.io.strict_yaml import brief, finite_number, read_yaml
@@ -125,6 +124,8 @@ class SensorSpecs:
         if len(load) < 2:
             return np.zeros(len(load))
         a = float(np.exp(-np.median(np.diff(t)) / self.ahrs_time_constant))  # exact lag at the median step
+        from scipy.signal import lfilter  # here: scipy.signal costs every command ~1 s of start-up
+
         lag = lfilter([1.0 - a], [1.0, -a], load, zi=[a * load[0]])[0]
         span = max(self.ahrs_turn_full - self.ahrs_turn_onset, 1e-9)
         return np.radians(self.ahrs_turn_error) * np.clip((lag - self.ahrs_turn_onset) / span, 0.0, 1.0)
