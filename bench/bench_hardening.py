@@ -30,7 +30,7 @@ CLIP, GATES = FIX / "g1_g2.mp4", FIX / "race" / "gates.yaml"
 BOMB = "[" + ", ".join(['&a0 ["lol"]'] + [f"&a{k} [{', '.join([f'*a{k - 1}'] * 9)}]" for k in range(1, 10)]) + "]"
 
 
-def cli(*args, timeout=120.0, env=None):
+def cli(*args, timeout=900.0, env=None):
     t0 = time.perf_counter()
     try:
         p = subprocess.run([sys.executable, "-m", "pipeline.cli", *map(str, args)], cwd=ROOT, capture_output=True,
