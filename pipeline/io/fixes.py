@@ -108,7 +108,8 @@ def read_fixes(path: str | Path, track, speed_at) -> pd.DataFrame:
         if np.isfinite(north) and np.isfinite(east):
             point = np.array([north, east])
         s_lat2 = 1.0 if lateral_given else gate.width**2 / 12.0
-        cov = (speed * sigma_t) ** 2 * np.outer(normal, normal) + s_lat2 * np.outer(right, right)
+        with np.errstate(over="ignore"):  # absurd speeds or sigmas overflow to inf: refused below
+            cov = np.square(np.float64(speed) * sigma_t) * np.outer(normal, normal) + s_lat2 * np.outer(right, right)
         given = [_num(r.get(k)) for k in ("cov_nn", "cov_ne", "cov_ee")]
         if all(np.isfinite(given)):
             cov = np.array([[given[0], given[1]], [given[1], given[2]]])

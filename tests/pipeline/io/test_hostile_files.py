@@ -137,3 +137,13 @@ def test_a_key_holding_a_line_break_gives_a_one_line_error(tmp_path):
     with pytest.raises(RacepathError) as info:
         load_track(path)
     assert "\n" not in str(info.value) and "unknown key '\\n'" in str(info.value)
+
+
+def test_a_fixes_file_with_an_absurd_speed_is_an_error_not_an_overflow(tmp_path):
+    """Found by tests/fuzz: speed 1e200 overflowed (OverflowError) in the covariance of read_fixes."""
+    from pipeline.io.fixes import read_fixes
+
+    path = tmp_path / "fixes.csv"
+    path.write_text("time,gate_id,lap,speed,sigma_time\n4.0,G1,1,1e200,0.01\n")
+    with pytest.raises(RacepathError, match=r"fixes\.csv: row 2: a value is not finite"):
+        read_fixes(path, load_track(default_track_path()), lambda t: 80.0)
