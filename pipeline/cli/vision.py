@@ -12,10 +12,11 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+from pipeline.cli.args import finite_float
 from pipeline.errors import RacepathError
-from pipeline.io.atomic import write_text
+from pipeline.io.atomic import check_output_folder, write_text
 from pipeline.io.fixes import empty_fixes, write_fixes
-from pipeline.io.sidecar import video_offset_for
+from pipeline.io.sidecar import offset_source, video_offset_for
 from pipeline.io.track import default_track_path, load_track
 
 HELP = "Detect pylons in a cockpit video, time each gate passage and write camera fixes."
@@ -27,7 +28,7 @@ def add_arguments(parser):
     parser.add_argument("--telemetry", help="telemetry CSV/Parquet: AHRS attitude and GPS help detection/association")
     parser.add_argument("--columns", help="column map YAML for a telemetry file of another logger")
     parser.add_argument(
-        "--video-offset", type=float, default=None,
+        "--video-offset", type=finite_float, default=None,
         help="t_telemetry = t_pts - offset [s] (default: the clip sidecar's video_offset, else 0)",
     )
     parser.add_argument("--camera", help="camera calibration YAML/JSON (default: the sidecar's, else the renderer's)")
@@ -35,15 +36,20 @@ def add_arguments(parser):
 
 
 def _write(out: Path, fixes, report: dict) -> None:
-    write_fixes(out, fixes)
-    write_text(out / "vision.json", json.dumps(report, indent=2) + "\n")
+    """The three outputs as one set: signals are held over the writes (an interrupt cannot mix two runs)."""
+    from pipeline.stages.interrupt import signals_held
+
+    text = json.dumps(report, indent=2, allow_nan=False) + "\n"
+    with signals_held():
+        write_fixes(out, fixes)
+        write_text(out / "vision.json", text)
 
 
 def main(args) -> int:
-    from pipeline.stages.vision import VideoUnreadable, run_vision_stage
+    from pipeline.stages.vision import VideoUnreadable, check_overlap, run_vision_stage
 
     video = Path(args.video)
-    out = Path(args.out)
+    out = check_output_folder(args.out)
     track = load_track(args.gates)
     tel = None
     if args.telemetry:
@@ -51,7 +57,11 @@ def main(args) -> int:
 
         tel = load_telemetry(args.telemetry, track, args.columns)
     offset = video_offset_for(video, args.video_offset) if video.is_file() else (args.video_offset or 0.0)
-    report = {"video": str(video), "gates": str(args.gates), "telemetry": args.telemetry, "video_offset": offset}
+    source = offset_source(video, args.video_offset) if video.is_file() else "--video-offset"
+    report = {"video": str(video), "gates": str(args.gates), "telemetry": args.telemetry, "video_offset": offset,
+              "video_offset_source": source}
+    notes = [check_overlap(video, tel, offset)] if tel is not None and video.is_file() else []
+    print(f"vision: video offset {offset:+.3f} s ({source})")
     try:
         result = run_vision_stage(video, track, tel, offset, args.camera)
     except VideoUnreadable as exc:
@@ -62,7 +72,8 @@ def main(args) -> int:
     report.update(
         status="ok", fixes=len(result.fixes), candidates=s["candidates"],
         frames_decoded=s["frames_decoded"], frames_failed=s["frames_failed"], frames_expected=s["frames_expected"],
-        frames_with_pylons=s["frames_with_pylons"], decode_errors=s["decode_errors"], messages=result.messages,
+        frames_with_pylons=s["frames_with_pylons"], decode_errors=s["decode_errors"],
+        messages=[n for n in notes if n] + result.messages,
     )  # fmt: skip
     _write(out, result.fixes, report)
     print(f"vision: {s['frames_decoded']} frames decoded, {s['frames_failed']} failed; "
@@ -70,6 +81,6 @@ def main(args) -> int:
     for f in result.fixes.itertuples():
         print(f"  lap {f.lap} {f.gate_id:>4}  t {f.time:10.4f} s  +- {1e3 * f.sigma_time:5.1f} ms  "
               f"lateral {f.lateral_offset:+5.2f} m  frames {f.frame_first}-{f.frame_last}")
-    for m in result.messages:
+    for m in report["messages"]:
         print(f"vision: {m}")
     return 0

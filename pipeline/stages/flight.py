@@ -15,15 +15,14 @@ from pathlib import Path
 import numpy as np
 
 from pipeline.errors import RacepathError
+from pipeline.io.atomic import check_output_folder
 from pipeline.io.fixes import empty_fixes, merge_fixes, read_fixes
 from pipeline.io.sensor_specs import load_specs
 from pipeline.io.telemetry import load_telemetry
-from pipeline.io.track import default_track_path, load_track
+from pipeline.io.track import MAX_LAPS, default_track_path, load_track
 from pipeline.stages import job
 from pipeline.stages.progress import stage
 from pipeline.stages.results import VARIANT_BY_KEY, VARIANTS, Variant, VisionOutput
-
-MAX_LAPS = 50
 
 
 @dataclass(frozen=True)
@@ -88,13 +87,14 @@ def truth_of(race_dir, track) -> job.Truth:
 
 def run_flight(f: Flight, record: bool = True) -> job.RunResult:
     """Every input loaded and checked before anything is written, then the run (module docstring)."""
-    from pipeline.stages.vision import check_video, run_vision_stage
+    from pipeline.stages.vision import check_overlap, check_video, run_vision_stage
 
     timings = {}
     t = time.perf_counter()
     variants = select_variants(f.variants)
     if f.jobs < 1:
         raise RacepathError(f"jobs must be >= 1, got {f.jobs}")
+    out = check_output_folder(f.out)
     specs = load_specs(f.sensors)
     track = load_track(f.gates)
     if f.laps is not None:
@@ -109,9 +109,6 @@ def run_flight(f: Flight, record: bool = True) -> job.RunResult:
         check_video(video)
     file_fixes = read_fixes(f.fixes, track, airspeed(tel)) if f.fixes else None
     truth = truth_of(f.truth, track) if f.truth else None
-    out = Path(f.out)
-    if out.exists() and not out.is_dir():
-        raise RacepathError(f"out {out}: exists and is not a folder")
     timings["load"] = time.perf_counter() - t
 
     notes = [f"telemetry: {f.telemetry}"]
@@ -119,6 +116,10 @@ def run_flight(f: Flight, record: bool = True) -> job.RunResult:
         t = time.perf_counter()
         offset, offset_note = resolve_offset(video, f.video_offset, tel, f.camera)
         timings["sync"] = time.perf_counter() - t
+        overlap_note = check_overlap(video, tel, offset)
+        if overlap_note:
+            stage(f"vision: {overlap_note}")
+            notes.append(overlap_note)
         t = time.perf_counter()
         stage(f"vision on {video.name}")
         vision = run_vision_stage(video, track, tel, offset, camera_file=f.camera, announce=stage)
