@@ -14,13 +14,12 @@ published atomically into DIR (pipeline.stages.job).
 
 from __future__ import annotations
 
-import argparse
-import math
 import os
 from pathlib import Path
 
+from pipeline.cli.args import finite_float
 from pipeline.errors import RacepathError
-from pipeline.io.track import default_track_path
+from pipeline.io.track import MAX_LAPS, default_track_path
 from pipeline.stages.results import VARIANTS
 
 HELP = ("Reconstruct the flight path from telemetry + cockpit video: the 12 variants of Table 1 and Smoother 4, "
@@ -64,13 +63,7 @@ def parse_offset(text: str):
     """A finite number of seconds, or 'auto'."""
     if text.strip().lower() == "auto":
         return "auto"
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not a number of seconds or 'auto': {text!r}") from None
-    if not math.isfinite(value):
-        raise argparse.ArgumentTypeError(f"must be finite, got {text!r}")
-    return value
+    return finite_float(text)
 
 
 def parse_variants(keys):
@@ -95,8 +88,8 @@ def main(args) -> int:
 
     parse_variants(args.variants)
     check_jobs(args.jobs)
-    if args.laps is not None and not 1 <= args.laps <= 50:
-        raise RacepathError(f"--laps must be between 1 and 50, got {args.laps}")
+    if args.laps is not None and not 1 <= args.laps <= MAX_LAPS:
+        raise RacepathError(f"--laps must be between 1 and {MAX_LAPS}, got {args.laps}")
     flight = Flight(telemetry=args.telemetry, out=args.out, gates=args.gates, columns=args.columns,
                     video=args.video, camera=args.camera, video_offset=args.video_offset, fixes=args.fixes,
                     laps=args.laps, truth=args.truth, variants=args.variants, sensors=args.sensors, jobs=args.jobs,
