@@ -23,7 +23,10 @@ IMM (Filter 3 / Smoother 3)
     As in the paper, the forward and backward IMM *combined* (moment-matched) estimates
     are fused by eq. (17)-(18); the backward IMM runs the same two models with the same
     Pi (symmetric, so the time-reversed Markov chain has the same transition matrix)
-    from gamma_0 = [0.5, 0.5] (its stationary distribution).  Smoothed model
+    from gamma_0 = [0.5, 0.5] (its stationary distribution), or, with
+    ``FilterConfig.backward_imm_prior = "forward"``, from the forward filter's final model
+    probabilities (a flight that ends inside a jammed window starts the backward run in the
+    jammed model instead of trusting the jammed GPS half).  Smoothed model
     probabilities: mu^s_k(j) ~ mu^f_k(j) c^b_k(j) / pi(j), with mu^f the forward
     posterior and c^b the backward predicted probabilities (data after t_k) and pi the
     stationary distribution -- the two-filter rule for a discrete state, which neglects
@@ -50,6 +53,7 @@ Coupling to estimation.filters
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 
 import numpy as np
@@ -158,14 +162,14 @@ class _Innovations:
         self.arr = {
             s.name: dict(time=np.empty(len(s)), index=np.empty(len(s), dtype=int), row=np.empty(len(s), dtype=int),
                          nu=np.empty((len(s), s.dim)), S=np.empty((len(s), s.dim, s.dim)),
-                         R=np.empty((len(s), s.dim, s.dim)))
+                         R=np.empty((len(s), s.dim, s.dim)), accepted=np.empty(len(s), dtype=bool))
             for s in streams
         }
 
-    def add(self, t, r, batch, nu, S, R):
-        for name, j, sl in zip(batch.names, batch.indices, batch.slices, strict=True):
+    def add(self, t, r, batch, nu, S, R, keep):
+        for name, j, sl, ok in zip(batch.names, batch.indices, batch.slices, keep, strict=True):
             a, i = self.arr[name], self.n[name]
-            a["time"][i], a["index"][i], a["row"][i] = t, j, r
+            a["time"][i], a["index"][i], a["row"][i], a["accepted"][i] = t, j, r, ok
             a["nu"][i], a["S"][i], a["R"][i] = nu[sl], S[sl, sl], R[sl, sl]
             self.n[name] = i + 1
 
@@ -255,9 +259,9 @@ def _filter_pass(g: TimeGrid, streams, variant: str, x0, P0, Q1, Q2, cfg: Filter
             c[r] = engine.c
         batch = g.measurement(r, streams, skipped, cfg.adaptive_stream, layouts)
         if batch is not None:
-            nu, S, R = engine.assimilate(g.time[r], batch)  # eq. (11); backward: y_{-k}, eq. (16)
+            nu, S, R, keep = engine.assimilate(g.time[r], batch)  # eq. (11); backward: y_{-k}, eq. (16)
             at_meas[r] = True
-            innov.add(g.time[r], r, batch, nu, S, R)
+            innov.add(g.time[r], r, batch, nu, S, R, keep)
         filt = engine.state()
         if not (np.all(np.isfinite(filt[0])) and np.all(np.isfinite(filt[1]))):
             raise FloatingPointError(f"{'backward ' if backward else ''}{variant}: non-finite state at t = "
@@ -352,7 +356,11 @@ def smooth(
         if xb0.shape != (model.N_STATE,) or Pb0.shape != (model.N_STATE, model.N_STATE):
             raise ValueError("backward_prior must be (x (16,), P (16, 16))")
     fuse = _Fuse(x_f, P_f, out_x, out_P, literal_paper, block)
-    result.backward, _, c_b = _filter_pass(g, streams, variant, xb0, Pb0, Q1, Q2, cfg, backward=True, sink=fuse)
+    cfg_b = cfg
+    if variant == "imm" and cfg.backward_imm_prior == "forward":
+        # the backward IMM starts in the mode the forward filter ended in (not gamma_0 inside a jammed window)
+        cfg_b = dataclasses.replace(cfg, imm_prior=np.asarray(signals.model_prob[-1], dtype=float).copy())
+    result.backward, _, c_b = _filter_pass(g, streams, variant, xb0, Pb0, Q1, Q2, cfg_b, backward=True, sink=fuse)
     if variant == "imm":
         other = result.backward.model_prob if literal_paper else c_b
         result.model_prob = smoothed_model_probabilities(signals.model_prob, other, _stationary(cfg.imm_transition))

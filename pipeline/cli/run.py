@@ -31,7 +31,10 @@ def add_common(parser) -> None:
     keys = ", ".join(v.key for v in VARIANTS)
     parser.add_argument("--variants", nargs="+", metavar="KEY", default=None,
                         help=f"variants to run (default: all 14): {keys}")
-    parser.add_argument("--sensors", default=None, help="YAML of sensor noise specs (pipeline/sensors.py)")
+    parser.add_argument("--sensors", default=None, help="YAML of sensor noise specs (pipeline/io/sensor_specs.py)")
+    parser.add_argument("--profile", choices=["robust", "paper", "both"], default="robust",
+                        help="estimation profile: robust (default: innovation gate, jamming budget), paper (the "
+                             "paper's filters exactly), both (robust outputs + the paper's Table 1 as table1_paper)")
     parser.add_argument("--jobs", type=int, default=min(2, os.cpu_count() or 1),
                         help="filter runs in parallel processes (default: 2)")
     parser.add_argument("--spawn", action="store_true", help="open the Rerun viewer on the recording at the end")
@@ -89,7 +92,8 @@ def main(args) -> int:
         raise RacepathError(f"--laps must be between 1 and {MAX_LAPS}, got {args.laps}")
     flight = Flight(telemetry=args.telemetry, out=args.out, gates=args.gates, columns=args.columns,
                     video=args.video, camera=args.camera, video_offset=args.video_offset, fixes=args.fixes,
-                    laps=args.laps, truth=args.truth, variants=args.variants, sensors=args.sensors, jobs=args.jobs)
+                    laps=args.laps, truth=args.truth, variants=args.variants, sensors=args.sensors, jobs=args.jobs,
+                    profile=args.profile)
     if args.video is None and (args.camera or args.video_offset is not None):
         raise RacepathError("--camera and --video-offset need --video")
     result = run_flight(flight)

@@ -7,9 +7,11 @@ sensors of a race airplane's data logger, not values fitted to any recording:
 =====================  ===========  =====================================================
 key                    default      meaning and source
 =====================  ===========  =====================================================
-``accel_noise``        0.10 m/s^2   accelerometer noise per 50 Hz sample, per axis: a MEMS
-                                    unit's white noise plus engine/propeller vibration
-``gyro_noise``         0.003 rad/s  gyro noise per 50 Hz sample, per axis (~0.17 deg/s)
+``accel_noise_density`` 0.0141      accelerometer white-noise density [m/s^2/sqrt(Hz)], per axis: a
+                                    MEMS unit's noise plus engine/propeller vibration (0.10 m/s^2
+                                    per sample at 50 Hz)
+``gyro_noise_density`` 4.24e-4      gyro white-noise density [rad/s/sqrt(Hz)], per axis
+                                    (0.003 rad/s = 0.17 deg/s per sample at 50 Hz)
 ``ahrs_roll_pitch``    1.0 deg      AHRS dynamic accuracy of roll and pitch (1 sigma)
 ``ahrs_yaw``           2.0 deg      AHRS dynamic accuracy of heading (1 sigma)
 ``baro``               1.5 m        barometric altitude noise incl. slow drift (1 sigma)
@@ -17,11 +19,19 @@ key                    default      meaning and source
 ``tas_wind``           3.5 m/s      unmodelled along-track wind, added to the TAS R (eq. 9
                                     has no wind): rms of a 5 m/s wind over random headings
 ``gps``                2.5 m        GPS horizontal noise per axis, open sky (1 sigma)
-``gps_jammed``         None         GPS error budget (1 sigma per axis) when jammed/spoofed: the
-                                    IMM's model 2 (its GPS R factor = (gps_jammed / gps)^2). None
-                                    keeps the paper's x100 (25 m against 50-200 m jamming offsets)
-                                    for the Table 1 variants; 250 m is the recommended budget
-                                    beyond the paper (docs/estimation.md, "Tuning")
+``gps_jammed``         250 m        GPS error budget (1 sigma per axis) when jammed/spoofed: the
+                                    IMM's model 2 of the robust profile (its GPS R factor =
+                                    (gps_jammed / gps)^2): offsets of up to ~2.5 sigma = 600 m,
+                                    the class of a TV transmitter's jamming and of a spoofer's
+                                    drag-off before it is flagged.  The paper profile keeps the
+                                    paper's x100 (25 m) whatever this says
+``innovation_gate``    5.0 sigma    innovation gate of the robust profile: a sample whose
+                                    normalised innovation exceeds the n-sigma chi-square quantile
+                                    is rejected (PX4 EKF2's default gate for GPS position is
+                                    5 sigma); the paper profile has no gate
+``gps_hdop_nominal``   1.0          open-sky HDOP of the receiver: when the log has ``gps_hdop``,
+                                    the robust profile gives a fix sigma gps x max(HDOP / this, 1)
+                                    (horizontal error = HDOP x range error); < 4 sats: no fix
 ``accel_bias_turn_on`` 0.2 m/s^2    accelerometer turn-on bias (1 sigma, per axis): ~20 mg, the
                                     offset class of industrial MEMS accelerometers; the prior
                                     sigma of the accelerometer-bias states (P0)
@@ -73,15 +83,17 @@ from pipeline.io.strict_yaml import brief, finite_number, read_yaml
 
 @dataclass(frozen=True)
 class SensorSpecs:
-    accel_noise: float = 0.10  # m/s^2 per sample
-    gyro_noise: float = 0.003  # rad/s per sample
+    accel_noise_density: float = 0.10 / np.sqrt(50.0)  # m/s^2/sqrt(Hz): 0.10 m/s^2 per sample at 50 Hz
+    gyro_noise_density: float = 0.003 / np.sqrt(50.0)  # rad/s/sqrt(Hz): 0.003 rad/s per sample at 50 Hz
     ahrs_roll_pitch: float = 1.0  # deg
     ahrs_yaw: float = 2.0  # deg
     baro: float = 1.5  # m
     tas: float = 1.0  # m/s
     tas_wind: float | None = None  # m/s; None: derived from wind_speed and wind_gust
     gps: float = 2.5  # m
-    gps_jammed: float | None = None  # m, 1 sigma per axis under jamming (IMM model 2); None: the paper's x100
+    gps_jammed: float = 250.0  # m, 1 sigma per axis under jamming (IMM model 2 of the robust profile)
+    innovation_gate: float = 5.0  # sigma (robust profile)
+    gps_hdop_nominal: float = 1.0  # HDOP at which the GPS sigma is ``gps`` (robust profile scales by HDOP)
     accel_bias_turn_on: float = 0.2  # m/s^2, 1 sigma
     gyro_bias_turn_on: float = 0.0087  # rad/s, 1 sigma (0.5 deg/s)
     ahrs_turn_error: float = 5.0  # deg, 1 sigma at full load
@@ -94,9 +106,14 @@ class SensorSpecs:
     wind_gust: float = 1.5  # m/s
     wind_time_constant: float = 0.0  # s (0: white)
 
-    def Q1(self) -> np.ndarray:
-        """Input noise covariance per IMU sample (paper's Q1): diag(accel^2 I3, gyro^2 I3)."""
-        return np.diag(np.r_[np.full(3, self.accel_noise**2), np.full(3, self.gyro_noise**2)])
+    def Q1(self, rate: float) -> np.ndarray:
+        """Input noise covariance per IMU sample at ``rate`` Hz (the paper's Q1): density^2 x rate.
+
+        White noise of density N sampled at f Hz has a per-sample variance N^2 f; the filter holds
+        each sample over 1/f, so the velocity error it induces per second, N^2, is the same at
+        50, 100 or 400 Hz (the paper states Q1 per sample of its 50 Hz logger).
+        """
+        return np.diag(np.r_[np.full(3, self.accel_noise_density**2), np.full(3, self.gyro_noise_density**2)]) * rate
 
     def tas_wind_sigma(self) -> float:
         """Along-track wind sigma [m/s]: steady ``wind_speed`` over uniform headings (rms wind/sqrt 2) + gusts."""

@@ -24,7 +24,7 @@ from __future__ import annotations
 import time as _time
 from collections.abc import Callable, Sequence
 from concurrent.futures import ProcessPoolExecutor
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 import pandas as pd
@@ -36,6 +36,7 @@ from pipeline.io.sensor_specs import SensorSpecs, white_equivalent
 from pipeline.stages import graph_variant
 from pipeline.stages.results import VARIANTS, Estimate, Innovations, Signal, Variant
 
+PROFILES = ("robust", "paper")
 INIT_WINDOW = 2.0  # s of GPS/baro used to fit the initial position and velocity
 MIN_INIT_FIXES = 3
 
@@ -51,7 +52,29 @@ class Problem:
     x0: np.ndarray
     Q1: np.ndarray
     P0: np.ndarray | None = None  # None: the paper's 5 Q2
-    imm_gps_scale: float | None = None  # IMM model 2's GPS R factor; None: the paper's 100
+    profile: str = "robust"
+    config: dict = field(default_factory=dict)  # FilterConfig keywords of the profile (profile_config)
+
+
+def profile_config(profile: str, specs: SensorSpecs) -> dict:
+    """FilterConfig keywords of an estimation profile.
+
+    ``paper``: the paper's filters exactly (no gate, IMM model 2 = GPS R x100, model likelihood from
+    the GPS block, backward IMM from gamma_0).  ``robust`` (default): every sample gated at
+    ``specs.innovation_gate`` sigma, model 2's GPS R from the jamming budget ``specs.gps_jammed``,
+    model likelihood from every sensor, backward IMM from the forward filter's final model
+    probabilities (docs/estimation.md, "Profiles").
+    """
+    if profile == "paper":
+        return {}
+    if profile == "robust":
+        # camera fixes are never gated: in a jammed window they are the absolute reference an over-
+        # confident dead-reckoned state would otherwise veto (measured: 2 of 9 fixes of the 1-lap demo
+        # rejected, Filter 3 + G no better than Filter 3); vision drops its own outliers (misfit, association)
+        return {"gate_sigma": float(specs.innovation_gate), "gate_exempt": ("camera",),
+                "imm_gps_scale": (specs.gps_jammed / specs.gps) ** 2,
+                "imm_evidence": "all", "backward_imm_prior": "forward"}
+    raise RacepathError(f"unknown estimation profile '{profile}' (choose from {', '.join(PROFILES)})")
 
 
 def _fit_line(t, y, t0):
@@ -101,8 +124,9 @@ def _finite_rows(series) -> np.ndarray:
     return np.all(np.isfinite(series.values), axis=1)
 
 
-def build_problem(tel, fixes: pd.DataFrame | None, specs: SensorSpecs) -> Problem:
-    """Inputs, measurement streams and the initial state of a telemetry log (+ camera fixes)."""
+def build_problem(tel, fixes: pd.DataFrame | None, specs: SensorSpecs, profile: str = "robust") -> Problem:
+    """Inputs, measurement streams and the initial state of a telemetry log (+ camera fixes), for a profile."""
+    config = profile_config(profile, specs)
     from estimation.measurements import ahrs_stream, baro_stream, camera_stream, gps_stream, tas_stream
 
     for name in ("imu", "ahrs", "baro", "tas", "gps"):
@@ -123,15 +147,37 @@ def build_problem(tel, fixes: pd.DataFrame | None, specs: SensorSpecs) -> Proble
                    wind_sigma=float(white_equivalent(specs.tas_wind_sigma(), specs.wind_time_constant,
                                                      _rate(tel.tas.time)))),
         baro_stream(tel.baro.time, tel.baro.values[:, 0], specs.baro_sigma(float(t_u[-1] - t_u[0]))),
-        gps_stream(tel.gps.time[gps_ok], tel.gps.values[gps_ok], specs.gps),
+        gps_stream(tel.gps.time[gps_ok], tel.gps.values[gps_ok],
+                   specs.gps if profile == "paper" else gps_sigmas(tel, specs)[gps_ok, None, None] ** 2 * np.eye(2)),
     ]
     camera = None
     if fixes is not None and len(fixes):
         cov = np.stack([fixes["cov_nn"], fixes["cov_ne"], fixes["cov_ne"], fixes["cov_ee"]], axis=1)
         camera = camera_stream(fixes["time"].to_numpy(float), fixes[["north", "east"]].to_numpy(float),
                                cov.reshape(-1, 2, 2))
-    return Problem(t_u=t_u, u=u, streams=streams, camera=camera, x0=x0, Q1=specs.Q1(), P0=initial_covariance(specs),
-                   imm_gps_scale=(specs.gps_jammed / specs.gps) ** 2 if specs.gps_jammed else None)
+    return Problem(t_u=t_u, u=u, streams=streams, camera=camera, x0=x0, Q1=specs.Q1(_rate(t_u)),
+                   P0=initial_covariance(specs), profile=profile, config=config)
+
+
+def gps_sigmas(tel, specs: SensorSpecs) -> np.ndarray:
+    """GPS horizontal sigma [m] per fix: the specs' open-sky figure, scaled by the receiver's HDOP when logged.
+
+    The receiver's horizontal error is HDOP x its range error (UERE); at the open-sky
+    ``gps_hdop_nominal`` that is ``specs.gps``, so a fix reported at HDOP h gets
+    ``specs.gps * max(h / nominal, 1)`` (robust profile; the paper uses one sigma).  A fix with
+    fewer than 4 satellites reported has no position solution: it gets NaN (skipped, counted).
+    """
+    sigma = np.full(len(tel.gps), float(specs.gps))
+    raw = getattr(tel, "gps_raw", None)
+    if raw is None:
+        return sigma
+    names = raw.names
+    if "gps_hdop" in names:
+        h = raw.column("gps_hdop")
+        sigma = np.where(np.isfinite(h), sigma * np.maximum(h / specs.gps_hdop_nominal, 1.0), sigma)
+    if "gps_sats" in names:
+        sigma = np.where(raw.column("gps_sats") < 4, np.nan, sigma)
+    return sigma
 
 
 def _rate(t: np.ndarray) -> float:
@@ -175,9 +221,7 @@ def _streams(problem: Problem, camera: bool) -> list:
 def _config(problem: Problem):
     from estimation.filters import FilterConfig
 
-    if problem.imm_gps_scale is None:
-        return FilterConfig()
-    return FilterConfig(imm_gps_scale=problem.imm_gps_scale)
+    return FilterConfig(**problem.config)
 
 
 def _forward(problem: Problem, filter_name: str, camera: bool):
@@ -208,18 +252,32 @@ def _job(args):
     return fwd, smo, t1 - t0, t2 - t1
 
 
+def _rejections(innovations) -> tuple[dict[str, int], dict[str, np.ndarray]]:
+    counts, times = {}, {}
+    for name, rec in (innovations or {}).items():
+        counts[name] = rec.n_rejected
+        times[name] = rec.time[~rec.accepted]
+    return counts, times
+
+
 def _to_estimate(variant: Variant, res, runtime: float) -> Estimate:
+    smoothed = getattr(res, "forward", None) is not None  # a SmootherResult: its runs' signals
+    own = res.forward.innovations if smoothed else res.innovations
     innovations = {}
-    for name, rec in (getattr(res, "innovations", None) or {}).items():
+    for name, rec in ({} if smoothed else own).items():
         if len(rec.time):
-            innovations[name] = Innovations(rec.time, rec.nu, rec.S)
+            innovations[name] = Innovations(rec.time, rec.nu, rec.S, rec.accepted)
+    rejected, rejected_time = _rejections(own)
+    back = getattr(res, "backward", None)
+    rejected_backward = _rejections(back.innovations)[0] if back is not None else None
     s_k = None
     if getattr(res, "s_k", None) is not None and len(res.s_k):
         s_k = Signal(res.s_k_time, res.s_k)
     prob = getattr(res, "model_prob", None)
     return Estimate(variant=variant, time=np.asarray(res.time), x=np.asarray(res.x),
                     P_pos=np.asarray(res.P)[:, model.POS, model.POS], innovations=innovations, s_k=s_k,
-                    model_prob=None if prob is None else np.asarray(prob), runtime_s=runtime)
+                    model_prob=None if prob is None else np.asarray(prob), runtime_s=runtime, rejected=rejected,
+                    rejected_backward=rejected_backward, rejected_time=rejected_time)
 
 
 def run_variants(problem: Problem, variants: Sequence[Variant] = VARIANTS, jobs: int = 1,

@@ -42,6 +42,7 @@ class Flight:
     variants: Sequence[str] | None = None
     sensors: str | Path | None = None
     jobs: int = 1
+    profile: str = "robust"  # estimation profile (pipeline.stages.estimate.PROFILES, or "both")
 
 
 def select_variants(keys: Sequence[str] | None) -> list[Variant]:
@@ -136,4 +137,4 @@ def run_flight(f: Flight, record: bool = True) -> job.RunResult:
         notes.append(f"fixes file {f.fixes}: {len(file_fixes)} passages"
                      + (f" (with {n_video} from the video; the file's replace the video's)" if n_video else ""))
     return job.run_job(out, track, tel, vision, truth=truth, variants=variants, specs=specs, jobs=f.jobs,
-                       timings=timings, notes=notes, record=record)
+                       timings=timings, notes=notes, record=record, profile=f.profile)
