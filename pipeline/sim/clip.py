@@ -9,6 +9,7 @@ logger's first sample, are flown straight on from the first truth sample).
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import sys
 import time
@@ -22,7 +23,7 @@ from pipeline.errors import RacepathError
 from pipeline.io.atomic import atomic_path, write_table
 from pipeline.io.sidecar import write_sidecar
 from pipeline.io.track import Track, load_track
-from pipeline.sim.cockpit.pose import MAX_EXTRAPOLATION, interpolate_poses
+from pipeline.sim.cockpit.pose import MAX_EXTRAPOLATION, interpolate_poses, quat_multiply, vibration
 from pipeline.sim.cockpit.renderer import TRUTH_COLUMNS, Renderer
 from pipeline.sim.cockpit.scene import Environment, Pylons
 from pipeline.sim.cockpit.video import H264Writer
@@ -117,12 +118,14 @@ def render_race_clip(
     env: Environment | None = None,
     crf: int = 23,
     progress=None,
+    bitrate: int | None = None,
 ) -> Path:
     """Render ``race_dir``'s cockpit video to ``out`` (.mp4) with its sidecar and truth; returns ``out``.
 
-    ``camera`` defaults to ``Camera.default(size)``; ``env`` to the demo's venue.
+    ``camera`` defaults to ``Camera.default(size)``; ``env`` to the demo's venue.  ``bitrate`` [bit/s]
+    encodes at that average rate instead of the constant quality ``crf``.
     ``progress(done, total, seconds)`` is called every second or so."""
-    return render_clip(race_dir, out, size, fps, start, end, video_offset, camera, env, crf, progress).video
+    return render_clip(race_dir, out, size, fps, start, end, video_offset, camera, env, crf, progress, bitrate).video
 
 
 def render_clip(
@@ -137,6 +140,7 @@ def render_clip(
     env=None,
     crf=23,
     progress=None,
+    bitrate=None,
 ) -> ClipResult:
     """:func:`render_race_clip` returning the :class:`ClipResult` (paths, frame count, timing)."""
     race_dir, out = Path(race_dir), Path(out)
@@ -152,18 +156,27 @@ def render_clip(
     if camera.size != tuple(size):
         camera = camera.resized(tuple(size))
     env = env or Environment()
-    pos, quat, rates = interpolate_poses(
-        t, truth[["x_E", "y_E", "z_E"]].to_numpy(), truth[["e0", "e1", "e2", "e3"]].to_numpy(), times
-    )
+    truth_pos, truth_quat = truth[["x_E", "y_E", "z_E"]].to_numpy(), truth[["e0", "e1", "e2", "e3"]].to_numpy()
+    pos, quat, rates = interpolate_poses(t, truth_pos, truth_quat, times)
     renderer = Renderer(camera, pylons_of_track(track), env)
+    offsets = renderer.band_offsets()
+    band_pos = band_quat = None
+    if offsets.size:  # rolling shutter: the pose of every row band of every frame
+        band_pos, band_quat, _ = interpolate_poses(t, truth_pos, truth_quat, (times[:, None] + offsets).ravel())
+        band_pos = band_pos.reshape(len(times), offsets.size, 3)
+        band_quat = band_quat.reshape(len(times), offsets.size, 4)
+    jitter = vibration(times, env)
     rows = []
     began = last = time.perf_counter()
     truth_path = out.with_name(out.stem + "_truth.csv")
     poses_path = out.with_name(out.stem + "_poses.csv")
     with atomic_path(out) as tmp:
-        with H264Writer(tmp, fps, camera.size, crf=crf) as writer:
+        with H264Writer(tmp, fps, camera.size, crf=crf, bitrate=bitrate) as writer:
             for k in range(len(times)):
-                frame = renderer.render(pos[k], quat[k], rates[k])
+                bands = None
+                if band_pos is not None:
+                    bands = (band_pos[k], [quat_multiply(q, jitter[k]) for q in band_quat[k]])
+                frame = renderer.render(pos[k], quat_multiply(quat[k], jitter[k]), rates[k], bands)
                 writer.write(frame.image)
                 pts = k / fps
                 rows.extend((k, pts, times[k], *row) for row in frame.truth)
@@ -194,18 +207,9 @@ def render_clip(
         "truth": truth_path.name,
         "poses": poses_path.name,
         "camera": camera.to_dict(),
-        "pylon": {
-            "base_radius": env.pylon_style.base_radius,
-            "top_radius": env.pylon_style.top_radius,
-            "bands": [list(b) for b in env.pylon_style.bands],
-        },
-        "environment": {
-            "seed": env.seed,
-            "sun_azimuth_deg": env.sun_azimuth_deg,
-            "sun_elevation_deg": env.sun_elevation_deg,
-            "exposure_s": env.exposure_s,
-            "noise_dn": env.noise_dn,
-        },
+        "pylon": env.pylon_style.to_dict(),
+        "environment": {k: v for k, v in dataclasses.asdict(env).items() if k != "pylon_style"},
+        "bitrate": bitrate,
     }
     sidecar = write_sidecar(out, meta)
     return ClipResult(out, sidecar, truth_path, poses_path, len(times), seconds, offset)

@@ -108,14 +108,20 @@ def _layout(env: Environment, north, east, rng, detail: bool):
     col[promenade] = (PROMENADE * tone)[promenade]
     col[park] = (PARK * (1.0 + 0.25 * noise[..., None]))[park]
     if detail:
-        col[city] = _city(north, east, rng)[city] * tone[city]
+        col[city] = _city(env, north, east, rng)[city] * tone[city]
     else:
-        mean_city = 0.3 * STREET + 0.7 * (ROOF_P @ ROOFS)
+        mean_city = 0.3 * STREET + 0.7 * (roof_shares(env) @ ROOFS)
         col[city] = (mean_city * tone)[city]
     return col, glint
 
 
-def _city(north, east, rng):
+def roof_shares(env: Environment) -> np.ndarray:
+    """Shares of the roof kinds: red tiles as the venue says, the others in their default proportions."""
+    rest = ROOF_P[1:] * (1.0 - env.roof_red) / ROOF_P[1:].sum()
+    return np.r_[env.roof_red, rest]
+
+
+def _city(env: Environment, north, east, rng):
     """City blocks: streets on a grid, four lots per block, each lot's roof colour and inset
     drawn from a hashed random table (deterministic per seed)."""
     bi, bj = np.floor(north / BLOCK), np.floor(east / BLOCK)
@@ -125,7 +131,7 @@ def _city(north, east, rng):
     li = (bi * 2 + (fn >= half)).astype(np.int64)
     lj = (bj * 2 + (fe >= half)).astype(np.int64)
     table = 4096
-    roof_kind = rng.choice(len(ROOFS), size=table, p=ROOF_P)
+    roof_kind = rng.choice(len(ROOFS), size=table, p=roof_shares(env))
     inset = rng.uniform(1.5, 6.0, size=table)
     shade = rng.uniform(0.85, 1.1, size=table)
     h = (li * 73856093 ^ lj * 19349663) % table

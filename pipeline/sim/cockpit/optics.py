@@ -133,13 +133,14 @@ class Optics:
     def glare(self, image, sun_cam):
         """Veiling glare and flare ghosts when the sun (unit direction ``sun_cam``, camera frame) is
         near or inside the field of view."""
-        if not self.env.glare:
+        if not self.env.glare or self.env.direct <= 0:
             return image
         cam = self.camera
         sun_c = sun_cam
         off_axis = np.degrees(np.arccos(np.clip(sun_c[2], -1, 1)))
         half_fov = np.degrees(cam.max_field_angle)
         strength = float(np.clip(1.0 - (off_axis - 40.0) / 40.0, 0.0, 1.0)) if sun_c[2] > 0 else 0.0
+        strength *= self.env.direct * self.env.brightness
         if strength <= 0:
             return image
         image = image + (0.10 * strength) * np.array([0.85, 0.93, 1.0], np.float32)  # veiling glare

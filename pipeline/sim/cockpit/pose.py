@@ -37,3 +37,33 @@ def interpolate_poses(times, positions_ned, quats_body_to_ned, frame_times, rate
     rates = (slerp(lo_t).inv() * slerp(hi_t)).as_rotvec() / (hi_t - lo_t)[:, None]  # R_lo^T R_hi
     rates[(tf < t[0]) | (tf > t[-1])] = 0.0
     return pos, rot.as_quat(scalar_first=True), rates
+
+
+def quat_multiply(a, b) -> np.ndarray:
+    """Hamilton product a * b of scalar-first quaternions (b applied first: body -> jittered body)."""
+    a0, a1, a2, a3 = a
+    b0, b1, b2, b3 = b
+    return np.array([
+        a0 * b0 - a1 * b1 - a2 * b2 - a3 * b3,
+        a0 * b1 + a1 * b0 + a2 * b3 - a3 * b2,
+        a0 * b2 - a1 * b3 + a2 * b0 + a3 * b1,
+        a0 * b3 + a1 * b2 - a2 * b1 + a3 * b0,
+    ])
+
+
+def vibration(frame_times, env) -> np.ndarray:
+    """Per frame (F, 4) the small rotation of the camera on its mount from engine vibration: on each
+    axis a sine at ``env.vibration_hz`` (random phase, a slow random amplitude) with RMS
+    ``env.vibration_deg``; identity quaternions when it is 0.  Sampled at the frame times, the
+    vibration aliases into a frame-to-frame jitter the telemetry does not see."""
+    t = np.asarray(frame_times, dtype=float)
+    out = np.zeros((t.size, 4))
+    out[:, 0] = 1.0
+    if env.vibration_deg <= 0 or t.size == 0:
+        return out
+    rng = np.random.default_rng(env.seed + 3)
+    phase = rng.uniform(0, 2 * np.pi, 3)
+    wobble = 1.0 + 0.3 * np.sin(2 * np.pi * 0.7 * t[:, None] + rng.uniform(0, 2 * np.pi, 3))  # amplitude beat
+    amp = np.radians(env.vibration_deg) * np.sqrt(2.0) / np.sqrt(1.0 + 0.3**2 / 2)
+    rotvec = amp * wobble * np.sin(2 * np.pi * env.vibration_hz * t[:, None] + phase)
+    return Rotation.from_rotvec(rotvec).as_quat(scalar_first=True)

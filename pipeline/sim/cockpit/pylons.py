@@ -39,8 +39,9 @@ def outline_points(pylons: Pylons, k: int, env: Environment) -> np.ndarray:
     r = style.radius(frac)[:, None]
     pts = np.stack(
         [r * np.cos(az), r * np.sin(az), -pylons.height[k] * frac[:, None] * np.ones_like(az)], axis=-1
-    ).reshape(-1, 3)
-    return pts + pylons.base_ned[k]
+    )
+    pts[..., :2] += style.axis_shift(frac)[:, None, None] * pylons.inward[k]
+    return pts.reshape(-1, 3) + pylons.base_ned[k]
 
 
 def face_points(pylons: Pylons, k: int, centre_ned: np.ndarray, env: Environment) -> np.ndarray:
@@ -54,20 +55,30 @@ def face_points(pylons: Pylons, k: int, centre_ned: np.ndarray, env: Environment
     r = style.radius(frac)[:, None]
     pts = np.stack(
         [r * np.cos(az), r * np.sin(az), -pylons.height[k] * frac[:, None] * np.ones_like(az)], axis=-1
-    ).reshape(-1, 3)
-    return pts + base
+    )
+    pts[..., :2] += style.axis_shift(frac)[:, None, None] * pylons.inward[k]
+    return pts.reshape(-1, 3) + base
 
 
-def _cone_hits(b, scale, o, down0, height, style, margin_px=0.0):
+def _cone_hits(b, scale, o, down0, height, style, margin_px=0.0, inward=None):
     """Coverage of pixels with NED rays ``b`` (..., 3) by one cone (axis offset ``o`` = camera minus
-    base, north/east; camera down ``down0``); widened by ``margin_px`` for coarse searches."""
+    base, north/east; camera down ``down0``); widened by ``margin_px`` for coarse searches.  An
+    asymmetric cone's axis leans towards ``inward`` (unit north/east): the closest approach is found
+    against the axis at mid-height, then twice against the axis at the height reached."""
     bh = b[..., :2]
     bb = np.maximum(bh[..., 0] * bh[..., 0] + bh[..., 1] * bh[..., 1], np.float32(1e-12))
-    t = -(bh[..., 0] * o[0] + bh[..., 1] * o[1]) / bb  # closest horizontal approach
-    v = o + t[..., None] * bh
-    m = np.sqrt(v[..., 0] * v[..., 0] + v[..., 1] * v[..., 1])
+    oo = o if not style.asymmetric else o - np.float32(style.axis_shift(0.5)) * inward
+    t = -(bh[..., 0] * oo[0] + bh[..., 1] * oo[1]) / bb  # closest horizontal approach
+    v = oo + t[..., None] * bh
     depth = down0 + t * b[..., 2]
     frac = depth * np.float32(-1.0 / height)
+    for _ in range(2 if style.asymmetric else 0):
+        op = o - style.axis_shift(frac).astype(np.float32)[..., None] * inward  # camera minus axis at that height
+        t = -(bh[..., 0] * op[..., 0] + bh[..., 1] * op[..., 1]) / bb
+        v = op + t[..., None] * bh
+        depth = down0 + t * b[..., 2]
+        frac = depth * np.float32(-1.0 / height)
+    m = np.sqrt(v[..., 0] * v[..., 0] + v[..., 1] * v[..., 1])
     r = style.radius(frac).astype(np.float32)
     front = t > 0.5
     tt = np.where(front, t, np.float32(1.0))
@@ -80,7 +91,7 @@ def _cone_hits(b, scale, o, down0, height, style, margin_px=0.0):
     return alpha, tt, v, m, r, bh, nb, frac
 
 
-def _window(pix, ok, rays_cam, r_cn, ppr, o, down0, height, style, shape):
+def _window(pix, ok, rays_cam, r_cn, ppr, o, down0, height, style, shape, inward):
     """Pixel window (y0, y1, x0, x1) that holds the pylon whose outline projects to ``pix``
     (valid where ``ok``), or None."""
     h_img, w_img = shape
@@ -94,7 +105,7 @@ def _window(pix, ok, rays_cam, r_cn, ppr, o, down0, height, style, shape):
         # coarse grid of pixels with the cone widened by one coarse step, then refine there
         step = COARSE_STEP
         b = cv2.transform(np.ascontiguousarray(rays_cam[::step, ::step]), r_cn)
-        alpha = _cone_hits(b, ppr[::step, ::step], o, down0, height, style, margin_px=1.5 * step)[0]
+        alpha = _cone_hits(b, ppr[::step, ::step], o, down0, height, style, 1.5 * step, inward)[0]
         rows, cols = np.nonzero(alpha > 0)
         if rows.size == 0:
             return None
@@ -106,13 +117,16 @@ def _window(pix, ok, rays_cam, r_cn, ppr, o, down0, height, style, shape):
     return int(y0), int(y1), int(x0), int(x1)
 
 
-def draw_pylons(image, id_buffer, rays_cam, r_cn, ppr, centre, camera: Camera, pylons: Pylons, env: Environment):
+def draw_pylons(
+    image, id_buffer, rays_cam, r_cn, ppr, centre, camera: Camera, pylons: Pylons, env: Environment, row0: int = 0
+):
     """Composite every pylon into ``image`` (H, W, 3) float32, far to near; mark the front-most
     pylon of every pixel it covers by half or more in ``id_buffer`` (H, W) int16 (-1 = none).
 
     ``rays_cam`` (H, W, 3) unit camera-frame rays of the pixels, ``r_cn`` (3, 3) the camera ->
-    NED rotation, ``ppr`` (H, W) pixels per radian, ``centre`` the camera centre NED.
-    Returns {pylon: ((y0, y1, x0, x1), mask of the window's pixels it covers >= BOX_COVERAGE)}."""
+    NED rotation, ``ppr`` (H, W) pixels per radian, ``centre`` the camera centre NED.  The arrays
+    may be a band of image rows starting at ``row0`` (a rolling shutter renders each band from its
+    own pose); windows are then relative to the band.  Returns {pylon: ((y0, y1, x0, x1), mask of the window's pixels it covers >= BOX_COVERAGE)}."""
     if len(pylons) == 0:
         return {}
     style = env.pylon_style
@@ -121,6 +135,7 @@ def draw_pylons(image, id_buffer, rays_cam, r_cn, ppr, centre, camera: Camera, p
     horizontal = np.linalg.norm(pylons.base_ned[:, :2] - centre[:2], axis=1)
     outline = np.stack([outline_points(pylons, k, env) for k in range(len(pylons))])  # (k, n, 3)
     pix, ok = camera.project_camera((outline - centre) @ r_cn)
+    pix[..., 1] -= row0
     down0 = np.float32(centre[2])
     paints = {c: style.paint_table(c, PAINT_STEPS) for c in set(pylons.colour)}
     r32 = r_cn.astype(np.float32)
@@ -128,13 +143,14 @@ def draw_pylons(image, id_buffer, rays_cam, r_cn, ppr, centre, camera: Camera, p
     for k in np.argsort(-horizontal):  # far to near
         o = (centre[:2] - pylons.base_ned[k, :2]).astype(np.float32)
         height = float(pylons.height[k])
-        box = _window(pix[k], ok[k], rays_cam, r32, ppr, o, down0, height, style, image.shape[:2])
+        inward = pylons.inward[k].astype(np.float32)
+        box = _window(pix[k], ok[k], rays_cam, r32, ppr, o, down0, height, style, image.shape[:2], inward)
         if box is None:
             continue
         y0, y1, x0, x1 = box
         win = (slice(y0, y1), slice(x0, x1))
         b = cv2.transform(rays_cam[win], r32)  # NED rays of the window
-        alpha, tt, v, m, r, bh, nb, frac = _cone_hits(b, ppr[win], o, down0, height, style)
+        alpha, tt, v, m, r, bh, nb, frac = _cone_hits(b, ppr[win], o, down0, height, style, 0.0, inward)
         if not np.any(alpha > 0):
             continue
         # paint at the height, Lambert shading with the front surface's normal
@@ -143,13 +159,30 @@ def draw_pylons(image, id_buffer, rays_cam, r_cn, ppr, centre, camera: Camera, p
         normal = v - (inside / nb)[..., None] * bh
         normal /= np.maximum(np.linalg.norm(normal, axis=-1, keepdims=True), 1e-9)
         lambert = np.clip(normal @ sun_h, 0.0, 1.0)
-        shade = (0.55 + 0.6 * light * lambert).astype(np.float32)
-        col = haze(col * shade[..., None], tt, env)
+        shade = env.brightness * env.ambient + (0.6 * env.direct) * lambert[..., None] * light  # (.., 3) BGR
+        col = haze(col * shade.astype(np.float32), tt, env)
         a = alpha[..., None]
         image[win] = image[win] * (1.0 - a) + col * a
         id_buffer[win][alpha >= 0.5] = k
         windows[int(k)] = (box, alpha >= BOX_COVERAGE)
     return windows
+
+
+def merge_windows(bands) -> dict:
+    """Windows of the row bands of one frame [(row0, windows of draw_pylons)] as whole-image windows."""
+    boxes: dict[int, list] = {}
+    for row0, windows in bands:
+        for k, ((y0, y1, x0, x1), mask) in windows.items():
+            boxes.setdefault(k, []).append((y0 + row0, y1 + row0, x0, x1, mask))
+    out = {}
+    for k, parts in boxes.items():
+        y0, y1 = min(p[0] for p in parts), max(p[1] for p in parts)
+        x0, x1 = min(p[2] for p in parts), max(p[3] for p in parts)
+        mask = np.zeros((y1 - y0, x1 - x0), dtype=bool)
+        for a0, a1, b0, b1, m in parts:
+            mask[a0 - y0 : a1 - y0, b0 - x0 : b1 - x0] |= m
+        out[k] = ((y0, y1, x0, x1), mask)
+    return out
 
 
 def pylon_truth(id_buffer, canopy_alpha, windows, centre, r_cn, camera: Camera, pylons: Pylons, env: Environment):

@@ -16,11 +16,12 @@ import numpy as np
 
 from pipeline.sim.cockpit.ground import GroundSampler, ground_levels
 from pipeline.sim.cockpit.optics import Optics
-from pipeline.sim.cockpit.pylons import draw_pylons, pylon_truth
+from pipeline.sim.cockpit.pylons import draw_pylons, merge_windows, pylon_truth
 from pipeline.sim.cockpit.scene import Environment, Pylons
-from pipeline.sim.cockpit.sky import HORIZON_HAZE, Sky, sun_light
+from pipeline.sim.cockpit.sky import Sky, horizon_haze, sun_light
 from vision.camera import Camera
 
+SHUTTER_BANDS = 24  # row bands of a rolling-shutter frame, each drawn from its own pose (30 rows at 720)
 MIN_DOWN = 1e-4  # rays closer to the horizon than this are sky (the ground there is all haze)
 TRUTH_COLUMNS = ("pylon", "gate_id", "index", "x0", "y0", "x1", "y1", "visible", "distance")
 
@@ -48,8 +49,11 @@ class Renderer:
         self._log_ppr = np.log(self.optics.bg_ppr)
         self._north_east = np.array([[1, 0, 0], [0, 1, 0]], dtype=np.float32)
 
-    def scene(self, position_ned, quat_body_to_ned):
-        """Linear BGR float32 image (H, W, 3) of the world, the pylon id buffer and the pylon windows."""
+    def scene(self, position_ned, quat_body_to_ned, bands=None):
+        """Linear BGR float32 image (H, W, 3) of the world, the pylon id buffer and the pylon windows.
+
+        ``bands`` (rolling shutter): [(row0, row1, position, quat)] the pose each band of rows is
+        exposed at; the pylons of each band are drawn from its pose, sky and ground from the given one."""
         cam, opt, env = self.camera, self.optics, self.env
         r_cn = cam.rotation_camera_to_ned(quat_body_to_ned)  # (3, 3) camera -> NED
         centre = cam.centre_ned(position_ned, quat_body_to_ned)
@@ -60,8 +64,17 @@ class Renderer:
             self._ground(background, rays, centre, height)
         image = cv2.resize(background, cam.size, interpolation=cv2.INTER_LINEAR)
         id_buffer = np.full(image.shape[:2], -1, dtype=np.int16)
-        windows = draw_pylons(image, id_buffer, opt.rays_cam, r_cn, opt.ppr, centre, cam, self.pylons, env)
-        return image, id_buffer, windows, centre, r_cn
+        if not bands:
+            windows = draw_pylons(image, id_buffer, opt.rays_cam, r_cn, opt.ppr, centre, cam, self.pylons, env)
+            return image, id_buffer, windows, centre, r_cn
+        parts = []
+        for r0, r1, pos, quat in bands:
+            rows = slice(r0, r1)
+            parts.append((r0, draw_pylons(
+                image[rows], id_buffer[rows], opt.rays_cam[rows], cam.rotation_camera_to_ned(quat), opt.ppr[rows],
+                cam.centre_ned(pos, quat), cam, self.pylons, env, row0=r0,
+            )))
+        return image, id_buffer, merge_windows(parts), centre, r_cn
 
     def _ground(self, image, rays, centre, height):
         """Overwrite the pixels whose rays hit the ground with the hazed, sun-lit ground."""
@@ -79,18 +92,38 @@ class Renderer:
         # footprint ~ range / (ppr sqrt(sin grazing)): geometric mean of along- and across-track
         footprint_log = float(np.log(height)) - 1.5 * log_down - self._log_ppr
         tex = self.ground.sample(q, footprint_log, distance, centre, height)  # B G R glint
-        tex = cv2.multiply(tex, (self.light, self.light, self.light, 3.0))
+        tex = cv2.multiply(tex, (*(float(c) for c in self.light), 3.0 * env.direct * env.brightness))
         # sun glint: the sun's specular reflection in the waves, weighted by the glint channel
         spec = cv2.multiply(cv2.pow(cv2.max(cv2.transform(rays, self._glint), 0.0), 300.0), cv2.extractChannel(tex, 3))
         col = cv2.add(cv2.cvtColor(tex, cv2.COLOR_BGRA2BGR), cv2.merge([spec, spec, spec]))
         fog = cv2.exp(distance * np.float32(-1.0 / env.visibility_m))  # transmittance
         fog3 = cv2.merge([fog, fog, fog])
-        col = cv2.add(cv2.multiply(col, fog3), cv2.multiply(1.0 - fog3, tuple(float(c) for c in HORIZON_HAZE) + (0.0,)))
+        col = cv2.add(cv2.multiply(col, fog3), cv2.multiply(1.0 - fog3, tuple(float(c) for c in horizon_haze(env)) + (0.0,)))
         cv2.copyTo(col, hit.view(np.uint8), image)
 
-    def render(self, position_ned, quat_body_to_ned, rates_body=(0.0, 0.0, 0.0)) -> Frame:
-        """One video frame and its truth at an aircraft pose (CG NED, body->NED quaternion)."""
-        image, id_buffer, windows, centre, r_cn = self.scene(position_ned, quat_body_to_ned)
+    def band_offsets(self) -> np.ndarray:
+        """Rolling shutter: time [s] after the frame time at which each of the :data:`SHUTTER_BANDS` row
+        bands is exposed (its middle row y: readout (y + 0.5) / H, the detector's convention); empty
+        for a global shutter."""
+        cam = self.camera
+        if cam.readout_time <= 0:
+            return np.zeros(0)
+        edges = np.linspace(0, cam.height, SHUTTER_BANDS + 1).round()
+        return cam.readout_time * (0.5 * (edges[:-1] + edges[1:])) / cam.height
+
+    def render(self, position_ned, quat_body_to_ned, rates_body=(0.0, 0.0, 0.0), band_poses=None) -> Frame:
+        """One video frame and its truth at an aircraft pose (CG NED, body->NED quaternion).
+
+        ``band_poses`` (rolling shutter): (positions (B, 3), quats (B, 4)) at :meth:`band_offsets`; sky
+        and ground are drawn from the middle band's pose, the pylons of every band from its own."""
+        bands = None
+        if band_poses is not None and len(band_poses[0]):
+            edges = np.linspace(0, self.camera.height, len(band_poses[0]) + 1).round().astype(int)
+            bands = [(int(edges[b]), int(edges[b + 1]), band_poses[0][b], band_poses[1][b])
+                     for b in range(len(band_poses[0]))]
+            mid = len(bands) // 2
+            position_ned, quat_body_to_ned = band_poses[0][mid], band_poses[1][mid]
+        image, id_buffer, windows, centre, r_cn = self.scene(position_ned, quat_body_to_ned, bands)
         image = self.optics.motion_blur(image, rates_body)
         image = self.optics.glare(image, (r_cn.T @ self._sun).astype(np.float32))
         out = self.optics.finish(image)

@@ -17,10 +17,14 @@ import numpy as np
 class H264Writer:
     """Encode BGR uint8 frames at a constant rate; frame k gets PTS k / fps.
 
-    ``crf`` is x264's constant rate factor (lower = better, 23 = its default),
+    ``crf`` is x264's constant rate factor (lower = better, 23 = its default), ``bitrate``
+    [bit/s] an average bit rate instead of it (1 Mbit/s: a heavily compressed live feed),
     ``preset`` its speed/size trade-off.  Use as a context manager."""
 
-    def __init__(self, path, fps: float, size: tuple[int, int], crf: int = 23, preset: str = "veryfast"):
+    def __init__(
+        self, path, fps: float, size: tuple[int, int], crf: int = 23, preset: str = "veryfast",
+        bitrate: int | None = None,
+    ):
         width, height = size
         if width % 2 or height % 2:
             raise ValueError(f"video: yuv420p needs an even frame size, got {width}x{height}")
@@ -29,7 +33,13 @@ class H264Writer:
         self.stream = self.container.add_stream("libx264", rate=self.rate)
         self.stream.width, self.stream.height = width, height
         self.stream.pix_fmt = "yuv420p"
-        self.stream.options = {"bf": "0", "crf": str(crf), "preset": preset, "g": str(int(round(2 * fps)))}
+        self.stream.options = {"bf": "0", "preset": preset, "g": str(int(round(2 * fps)))}
+        if bitrate:
+            self.stream.bit_rate = int(bitrate)
+            # rate control over about one second, as a live feed's encoder does
+            self.stream.options.update({"maxrate": str(int(bitrate)), "bufsize": str(int(bitrate))})
+        else:
+            self.stream.options["crf"] = str(crf)
         self.stream.codec_context.time_base = 1 / self.rate
         self.frames = 0
 
