@@ -91,7 +91,7 @@ def _cone_hits(b, scale, o, down0, height, style, margin_px=0.0, inward=None):
     return alpha, tt, v, m, r, bh, nb, frac
 
 
-def _window(pix, ok, rays_cam, r_cn, ppr, o, down0, height, style, shape, inward):
+def _window(pix, ok, rays_cam, r_cn, ppr, o, down0, height, style, shape, inward=None):
     """Pixel window (y0, y1, x0, x1) that holds the pylon whose outline projects to ``pix``
     (valid where ``ok``), or None."""
     h_img, w_img = shape
