@@ -42,6 +42,8 @@ def add_arguments(parser):
     parser.add_argument("--out", required=True, help="output folder")
     parser.add_argument("--video-offset", type=float, default=None,
                         help="t_telemetry = t_pts - offset [s] (default: the clip's sidecar .json, else 0)")
+    parser.add_argument("--camera", default=None,
+                        help="camera calibration YAML/JSON (default: the clip's sidecar, else the renderer's lens)")
     parser.add_argument("--laps", type=int, default=None,
                         help="laps flown in this log (default: the track's 'laps'), for the vision's association")
     parser.add_argument("--truth", default=None, help="simulated race folder to score the run against its truth")
@@ -94,7 +96,7 @@ def main(args) -> int:
 
     t = time.perf_counter()
     stage(f"vision on {video.name}")
-    vision = run_vision_stage(video, track, tel, offset, announce=stage)
+    vision = run_vision_stage(video, track, tel, offset, camera_file=args.camera, announce=stage)
     timings["vision"] = time.perf_counter() - t
     result = job.run_job(out, track, tel, vision, truth=truth, variants=variants, specs=specs, jobs=jobs,
                             timings=timings, notes=[f"telemetry: {args.telemetry}", f"video: {video}",

@@ -96,6 +96,24 @@ def pose_inputs(tel, specs=None):
                       specs.baro_sigma(duration), specs.accel_noise, specs.ahrs_time_constant)
 
 
+def lens_warning(video: Path, camera, camera_file) -> str | None:
+    """The warning for a video with neither a calibration file nor a sidecar camera: the lens assumed, named."""
+    from pipeline.io.sidecar import read_sidecar
+
+    if camera_file is not None:
+        return None
+    side = read_sidecar(video)
+    if side is not None and side.camera is not None:
+        return None
+    cy = camera.K[1, 2]
+    rays, _ = camera.bearings(np.array([[-0.5, cy], [camera.width - 0.5, cy]]))
+    hfov = np.degrees(np.arccos(np.clip(rays[0] @ rays[1], -1.0, 1.0)))
+    k = ", ".join(f"{c:g}" for c in camera.dist)
+    return (f"WARNING: {video.name} has no camera calibration (no --camera, no sidecar camera): assuming the "
+            f"renderer's lens: {camera.model}, {hfov:.0f} deg horizontal field at {camera.width}x{camera.height}, "
+            f"distortion [{k}], optical axis 5 deg below the body x axis; pass --camera FILE for another lens")
+
+
 def _frame_total(video: Path) -> int:
     try:
         info = probe(video)
@@ -132,6 +150,7 @@ def run_vision_stage(video: Path, track: Track, tel, video_offset: float, camera
     (``vision.stage.run_vision`` drops and counts degenerate ones)."""
     video = Path(video)
     camera = camera_for_video(video, camera_file)
+    warning = lens_warning(video, camera, camera_file)
     attitude, gps = telemetry_inputs(tel) if tel is not None else (None, None)
     if not use_attitude:
         attitude = None
@@ -143,6 +162,8 @@ def run_vision_stage(video: Path, track: Track, tel, video_offset: float, camera
         raise VideoUnreadable(str(exc)) from None
     finally:
         bar.close()
+    if warning:
+        res.messages.insert(0, warning)
     if announce is not None:
         for m in res.messages:
             announce(f"vision: {m}")

@@ -126,7 +126,8 @@ def draw_pylons(
     ``rays_cam`` (H, W, 3) unit camera-frame rays of the pixels, ``r_cn`` (3, 3) the camera ->
     NED rotation, ``ppr`` (H, W) pixels per radian, ``centre`` the camera centre NED.  The arrays
     may be a band of image rows starting at ``row0`` (a rolling shutter renders each band from its
-    own pose); windows are then relative to the band.  Returns {pylon: ((y0, y1, x0, x1), mask of the window's pixels it covers >= BOX_COVERAGE)}."""
+    own pose); windows are then relative to the band.
+    Returns {pylon: ((y0, y1, x0, x1), mask of the window's pixels it covers >= BOX_COVERAGE)}."""
     if len(pylons) == 0:
         return {}
     style = env.pylon_style

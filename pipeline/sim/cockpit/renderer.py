@@ -98,7 +98,8 @@ class Renderer:
         col = cv2.add(cv2.cvtColor(tex, cv2.COLOR_BGRA2BGR), cv2.merge([spec, spec, spec]))
         fog = cv2.exp(distance * np.float32(-1.0 / env.visibility_m))  # transmittance
         fog3 = cv2.merge([fog, fog, fog])
-        col = cv2.add(cv2.multiply(col, fog3), cv2.multiply(1.0 - fog3, tuple(float(c) for c in horizon_haze(env)) + (0.0,)))
+        haze_bgr = tuple(float(c) for c in horizon_haze(env)) + (0.0,)
+        col = cv2.add(cv2.multiply(col, fog3), cv2.multiply(1.0 - fog3, haze_bgr))
         cv2.copyTo(col, hit.view(np.uint8), image)
 
     def band_offsets(self) -> np.ndarray:

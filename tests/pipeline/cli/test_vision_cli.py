@@ -88,3 +88,30 @@ def test_damaged_frames_are_skipped_and_counted_in_the_report(tmp_path, capsys):
     assert report["frames_failed"] >= 1
     assert report["frames_decoded"] + report["frames_failed"] <= report["frames_expected"] == 121
     assert _empty_fixes(out)
+
+
+def test_video_without_calibration_or_sidecar_gets_a_warning_naming_the_lens_assumed(tmp_path, capsys):
+    bare = tmp_path / "bare.mp4"
+    shutil.copy(FIXTURES / "no_gate.mp4", bare)  # no sidecar beside it
+    rc, cap = _run(["--video", bare, "--gates", FIXTURES / "race" / "gates.yaml", "--out", tmp_path / "o1"], capsys)
+    assert rc == 0, cap.err
+    warning = [line for line in cap.out.splitlines() if "WARNING" in line]
+    assert len(warning) == 1 and "bare.mp4 has no camera calibration" in warning[0]
+    assert "fisheye, 110 deg horizontal field" in warning[0] and "--camera FILE" in warning[0]
+    assert "WARNING" in json.loads((tmp_path / "o1" / "vision.json").read_text())["messages"][0]
+    # the fixture with its sidecar (camera recorded by the renderer): no warning
+    rc, cap = _run(["--video", FIXTURES / "no_gate.mp4", "--gates", FIXTURES / "race" / "gates.yaml",
+                    "--out", tmp_path / "o2"], capsys)
+    assert rc == 0 and "WARNING" not in cap.out
+
+
+def test_run_takes_a_camera_file_and_names_it_when_it_is_broken(tmp_path, capsys, race):  # noqa: F811
+    bad = tmp_path / "calib.yaml"
+    bad.write_text("width: 640\nheight: 360\nmodel: pinhole\nK: [[1, 0]]\n")
+    rc = cli.main(["run", "--telemetry", str(race / "telemetry.csv"), "--video", str(FIXTURES / "no_gate.mp4"),
+                   "--gates", str(FIXTURES / "race" / "gates.yaml"), "--camera", str(bad),
+                   "--out", str(tmp_path / "run")])
+    cap = capsys.readouterr()
+    errors = [line for line in cap.err.splitlines() if "error" in line]
+    assert rc == 2 and len(errors) == 1 and "calib.yaml: not a camera calibration" in errors[0]
+    assert not (tmp_path / "run").exists()  # nothing half written
