@@ -2,6 +2,14 @@
 per-frame path: segmentation, blobs, bearings), and the whole stage (tracks, passages, fixes).
 
     python bench/bench_vision.py [--video clip.mp4] [--frames N] [--no-threads]
+    python bench/bench_vision.py --make DIR [--workers 2]   # render the evaluation clips (bench/vision_clips.py)
+    python bench/bench_vision.py --score DIR                # score them: per design x light x lens
+
+``--make`` renders every clip of :mod:`vision_clips` missing from ``DIR/clips`` (the races are simulated
+into ``DIR/race_s<seed>`` first); run it with ``nice``, it takes hours at 1280x720.  ``--score`` runs the
+vision stage on every rendered clip with and without telemetry and prints, per clip, passages found /
+true, false passages, wrong gate, and the passage-time error RMS and max against the simulator's CG
+crossing (passages.csv); tuning clips are marked.
 
 Without ``--video`` it simulates the seed-1 race and renders telemetry 3-9 s (G1 and G2) at
 1280x720 with the project's renderer (a minute or two).  The camera comes from the clip's
@@ -18,12 +26,14 @@ import tempfile
 import time
 from pathlib import Path
 
+import numpy as np
+
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
 from vision.camera import Camera  # noqa: E402
 from vision.decode import DecodeStats, iter_frames  # noqa: E402
-from vision.params import DetectorParams  # noqa: E402
+from vision.params import DetectorParams, TimingParams  # noqa: E402
 from vision.planes import planes_from_yuv  # noqa: E402
 from vision.stage import frame_observations, run_vision  # noqa: E402
 
@@ -66,12 +76,95 @@ def bench(video: Path, frames: int, threads: bool):
     return rows, camera
 
 
+MATCH_S = 0.5  # [s] a fix within this of a true passage is that passage's (gates are >= 3 s apart)
+
+
+def score_clip(video: Path, race: Path, with_telemetry: bool) -> dict:
+    """Fixes of one clip against the true passages inside it."""
+    from pipeline.io.race_folder import load_race
+    from pipeline.io.sidecar import video_offset_for
+    from pipeline.io.telemetry import load_telemetry
+    from pipeline.stages.vision import run_vision_stage
+
+    r = load_race(race)
+    meta = json.loads(video.with_suffix(".json").read_text())
+    # a passage just after the last frame is still timed (extrapolated by up to max_extrapolation)
+    reach = meta["end"] + TimingParams().max_extrapolation
+    true = r.passages[(r.passages.time >= meta["start"]) & (r.passages.time <= reach)]
+    tel = load_telemetry(r.telemetry_path, r.track) if with_telemetry else None
+    t0 = time.perf_counter()
+    out = run_vision_stage(video, r.track, tel, video_offset_for(video, None))
+    seconds = time.perf_counter() - t0
+    fixes = out.fixes
+    found, wrong, false, errors = 0, 0, 0, []
+    for f in fixes.itertuples():
+        near = true[(true.time - f.time).abs() < MATCH_S]
+        if near.empty:
+            false += 1
+        elif (near.gate_id == f.gate_id).any() and (near.lap == f.lap).any():
+            found += 1
+            errors.append(f.time - float(near.time.iloc[0]))
+        else:
+            wrong += 1
+    e = np.array(errors)
+    return {"true": len(true), "found": found, "false": false, "wrong": wrong,
+            "rms_ms": float(1e3 * np.sqrt(np.mean(e**2))) if e.size else float("nan"),
+            "max_ms": float(1e3 * np.abs(e).max()) if e.size else float("nan"),
+            "fps": meta["frames"] / seconds, "frames": meta["frames"]}
+
+
+def score(folder: Path) -> None:
+    import vision_clips as vc
+
+    print(f"{'clip':<30} {'use':<6} {'telemetry':<9} {'found/true':>10} {'false':>5} {'wrong':>5} "
+          f"{'RMS ms':>7} {'max ms':>7} {'fps':>6}")
+    for spec in vc.all_specs():
+        video = vc.clip_path(folder / "clips", spec)
+        if not video.is_file():
+            print(f"{spec.name:<30} not rendered")
+            continue
+        for tel in (True, False):
+            s = score_clip(video, folder / f"race_s{spec.seed}", tel)
+            print(f"{spec.name:<30} {'tuning' if spec.tuning else 'test':<6} {'yes' if tel else 'no':<9} "
+                  f"{s['found']:>4}/{s['true']:<5} {s['false']:>5} {s['wrong']:>5} {s['rms_ms']:7.2f} "
+                  f"{s['max_ms']:7.2f} {s['fps']:6.1f}", flush=True)
+
+
+def make(folder: Path, workers: int) -> None:
+    from concurrent.futures import ProcessPoolExecutor
+
+    import vision_clips as vc
+
+    from pipeline import cli
+
+    folder.mkdir(parents=True, exist_ok=True)
+    for seed in vc.SEEDS:
+        race = folder / f"race_s{seed}"
+        if not (race / "truth_highrate.parquet").is_file():
+            assert cli.main(["simulate", "--out", str(race), "--seed", str(seed)]) == 0
+    todo = [s for s in vc.all_specs() if not vc.clip_path(folder / "clips", s).is_file()]
+    with ProcessPoolExecutor(workers) as pool:
+        for spec, path in zip(todo, pool.map(vc.render_spec, todo, [folder / "clips"] * len(todo),
+                                             [folder] * len(todo)), strict=True):
+            print(f"{time.strftime('%H:%M:%S')} rendered {spec.name} -> {path}", flush=True)
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--video", help="clip (default: render one at 1280x720)")
     ap.add_argument("--frames", type=int, default=180)
     ap.add_argument("--no-threads", action="store_true", help="single-threaded decoding")
+    ap.add_argument("--make", type=Path, help="render the evaluation clips into this folder")
+    ap.add_argument("--score", type=Path, help="score the evaluation clips of this folder")
+    ap.add_argument("--workers", type=int, default=2)
     args = ap.parse_args()
+    sys.path.insert(0, str(ROOT / "bench"))
+    if args.make:
+        make(args.make, args.workers)
+        return
+    if args.score:
+        score(args.score)
+        return
     with tempfile.TemporaryDirectory() as tmp:
         if args.video:
             video = Path(args.video)
