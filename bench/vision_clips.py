@@ -53,14 +53,14 @@ class ClipSpec:
         return LAP_WINDOWS[self.lap]
 
 
-def camera_of(lens: str, readout_time: float) -> Camera:
+def camera_of(lens: str, readout_time: float, size: tuple[int, int] = SIZE) -> Camera:
     """The two lenses: the renderer's 110 deg fisheye, and a 100 deg pinhole with OpenCV's standard
     (barrel) distortion k1 k2 p1 p2 k3, both on the canopy mount of Camera.default."""
-    base = Camera.default(SIZE)
+    base = Camera.default(size)
     if lens == "fisheye":
         return dataclasses.replace(base, readout_time=readout_time)
     return Camera.from_fov(
-        SIZE, 100.0, model="pinhole", dist=[-0.28, 0.09, 0.0005, -0.0004, -0.013],
+        size, 100.0, model="pinhole", dist=[-0.28, 0.09, 0.0005, -0.0004, -0.013],
         rotation=mount_rotation(pitch_deg=-5.0), lever_arm=base.lever_arm, readout_time=readout_time,
     )
 
@@ -97,14 +97,15 @@ def clip_path(folder: Path, spec: ClipSpec) -> Path:
     return Path(folder) / spec.name / "clip.mp4"
 
 
-def render_spec(spec: ClipSpec, folder: Path, races: Path) -> Path:
+def render_spec(spec: ClipSpec, folder: Path, races: Path, size: tuple[int, int] = SIZE) -> Path:
+    """Render one clip; ``size`` other than 1280x720 is for development only (same lens fields)."""
     from pipeline.sim.clip import render_clip
 
     out = clip_path(folder, spec)
     out.parent.mkdir(parents=True, exist_ok=True)
     start, end = spec.window()
     render_clip(
-        Path(races) / f"race_s{spec.seed}", out, size=SIZE, fps=30.0, start=start, end=end,
-        camera=camera_of(spec.lens, spec.readout_time), env=environment_of(spec), bitrate=spec.bitrate,
+        Path(races) / f"race_s{spec.seed}", out, size=size, fps=30.0, start=start, end=end,
+        camera=camera_of(spec.lens, spec.readout_time, size), env=environment_of(spec), bitrate=spec.bitrate,
     )
     return out

@@ -57,19 +57,34 @@ class Detection:
     confidence: float  # [0, 1]
 
 
+def exposure_gain(hsv: np.ndarray, p: DetectorParams) -> float:
+    """Illumination of the frame relative to the light the paint's value floors were set in, <= 1.
+
+    Hue and saturation of a surface do not change with its illumination, its value scales with it:
+    at dusk (a third of the noon radiance) the paint and the water it must be told from are both
+    three times darker.  The frame's 90th percentile of value (the lit sky and bright surfaces)
+    measures the illumination times the exposure; the floors are scaled down with it, never up."""
+    v90 = float(np.percentile(hsv[::4, ::4, 2], 90.0)) / 255.0
+    return float(np.clip(v90 / p.exposure_reference, p.min_exposure_gain, 1.0))
+
+
+def _lit(c: ColourRange, gain: float) -> ColourRange:
+    return ColourRange(c.hue_lo, c.hue_hi, c.sat_min, c.val_min * gain)
+
+
 def candidate_rois(
-    planes: Planes, colours: list[str], p: DetectorParams, hsv: np.ndarray | None = None
+    planes: Planes, colours: list[str], p: DetectorParams, hsv: np.ndarray | None = None, gain: float = 1.0
 ) -> dict[str, list[tuple]]:
     """Per paint, full-resolution regions (x0, y0, x1, y1, small) that may hold a pylon: connected
     components of the chroma-resolution mask of the mixed paint, grown by half their size plus a
     margin (so that the stacked segments of one pylon fall in one region), overlapping regions
     merged; ``small`` when the merged components are at most ``p.small_region`` px.  ``hsv``: the
-    scan image if already computed (:func:`scan_hsv`)."""
+    scan image if already computed (:func:`scan_hsv`); ``gain``: :func:`exposure_gain`."""
     hsv = scan_hsv(planes) if hsv is None else hsv
     h, w = planes.shape
     out = {}
     for name in colours:
-        mask = _colour_mask(hsv, p.mixed[name])
+        mask = _colour_mask(hsv, _lit(p.mixed[name], gain))
         n, _, stats, _ = cv2.connectedComponentsWithStats(mask, connectivity=8)
         st = stats[1:]
         st = st[st[:, cv2.CC_STAT_AREA] >= p.scan_min_area]
@@ -361,19 +376,20 @@ def detect_blobs(planes: Planes, colours: list[str], p: DetectorParams, vertical
     the mixed-paint thresholds."""
     size = (planes.shape[1], planes.shape[0])
     scan = scan_hsv(planes)
+    gain = exposure_gain(scan, p)
     blobs = []
-    for name, rois in candidate_rois(planes, colours, p, scan).items():
+    for name, rois in candidate_rois(planes, colours, p, scan, gain).items():
         for *roi, small in rois:
             vert = None
             if vertical_at is not None:
                 vert = vertical_at(np.array([[0.5 * (roi[0] + roi[2]), 0.5 * (roi[1] + roi[3])]], dtype=float))[0]
             kernel = closing_kernel(p.close_px, vert)
             if small:
-                mask = _colour_mask(roi_hsv(planes, roi), p.mixed[name])
+                mask = _colour_mask(roi_hsv(planes, roi), _lit(p.mixed[name], gain))
                 comps = _components(mask, kernel, p.min_area, roi[:2], 1)
             else:
                 x0, y0, x1, y1 = (v // 2 for v in roi)
-                mask = segment_roi(scan[y0:y1, x0:x1], p.colours[name], p)
+                mask = segment_roi(scan[y0:y1, x0:x1], _lit(p.colours[name], gain), p)
                 comps = _components(mask, kernel, p.min_area, (roi[0], roi[1]), 2)
             for group in _merge_groups(comps, p, vertical_at):
                 contour = np.concatenate([comps[k][0] for k in group]) if len(group) > 1 else comps[group[0]][0]

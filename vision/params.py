@@ -90,6 +90,9 @@ class DetectorParams:
     min_merged_elongation: float = 2.0  # two stacked segments of a pylon: ~ 13 m long, <= 4.8 m wide
     max_tilt: float = 25.0  # [deg] axis vs the image projection of the world vertical (attitude known)
     max_pair_tilt: float = 20.0  # [deg] axis difference of the two pylons of a gate (attitude unknown)
+    exposure_reference: float = 0.78  # 90th percentile of value of the daylight frames the value floors were
+    #                                   measured in (lit sky and surfaces at ~ 200 of 255: a normal exposure)
+    min_exposure_gain: float = 0.25  # floors lowered at most 4x (dusk radiance x0.45 with a short exposure: ~0.33)
     min_confidence: float = 0.3  # detections below are dropped (score_blob: elongation, fill, tilt)
     border_px: float = 1.5  # [px] a contour point this close to the image edge is "on the border"
     side_clip_margin: float = 0.12  # fraction of the axis at each end where border contact is an end cut
