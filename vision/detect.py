@@ -27,6 +27,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
+from vision.extent import whole_pylon
 from vision.params import ColourRange, DetectorParams
 from vision.planes import Planes, roi_hsv, scan_hsv
 
@@ -397,6 +398,8 @@ def detect_blobs(planes: Planes, colours: list[str], p: DetectorParams, vertical
                 extent = contour.max(axis=0) - contour.min(axis=0)
                 if area < p.min_area or float(np.hypot(*extent)) + comps[group[0]][4] < p.min_length:
                     continue  # too small to be a pylon: skip the shape analysis
+                contour, added = whole_pylon(planes, contour, vert, p)  # white segments, prints, the base
+                area += added
                 blob = describe_blob(name, contour, size, p, area, comps[group[0]][4])
                 if blob is not None:
                     blobs.append(blob)

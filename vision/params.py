@@ -88,6 +88,13 @@ class DetectorParams:
     max_ring_gap: float = 0.75  # gap between stacked paint segments / longer segment (white ring 1.5 m / 6 m,
     #                             x 3 margin: second-moment lengths under-estimate tapered segments)
     min_merged_elongation: float = 2.0  # two stacked segments of a pylon: ~ 13 m long, <= 4.8 m wide
+    extent_search: float = 3.0  # axis searched beyond each end of a colour group, x its length: the coloured
+    #                             part of every design is >= 1/4 of the pylon (banded: 5/9, its top third whole)
+    flank_gap_px: float = 2.0  # [px] background probes this far beyond the expected edge (blur, chroma bleed)
+    min_contrast_dn: float = 8.0  # [DN] axis vs flank YCbCr distance floor: 4 sigma of 2 DN sensor noise
+    contrast_sigmas: float = 4.0  # ... or this many sigma of the flanks' own left-right difference
+    max_gap_px: int = 2  # [px] axis samples like the background bridged by the walk (a blurred seam) ...
+    max_gap_rel: float = 0.04  # ... or this fraction of the group's length
     max_tilt: float = 25.0  # [deg] axis vs the image projection of the world vertical (attitude known)
     max_pair_tilt: float = 20.0  # [deg] axis difference of the two pylons of a gate (attitude unknown)
     exposure_reference: float = 0.78  # 90th percentile of value of the daylight frames the value floors were
@@ -97,8 +104,6 @@ class DetectorParams:
     border_px: float = 1.5  # [px] a contour point this close to the image edge is "on the border"
     side_clip_margin: float = 0.12  # fraction of the axis at each end where border contact is an end cut
     pylon_height: float = 25.0  # [m] default pylon height when the course gives none
-    paint_from: float = 0.06  # painted (coloured) part of the pylon, fraction of its height: above the dark
-    paint_to: float = 0.92  #   anchoring skirt and below the white top (RBAR air gate look, pipeline.sim.cockpit.scene)
 
 
 @dataclass(frozen=True)

@@ -171,8 +171,8 @@ def find_candidates(
     widths = _widths(course)
     heights = [g.height for g in course.gates.values()] or [params.detector.pylon_height]
     tracks = build_tracks(frames_obs, params.tracker)
-    painted = float(np.median(heights)) * (params.detector.paint_to - params.detector.paint_from)
-    gates = pair_tracks(tracks, widths, painted, params.tracker, exclusive=False)
+    # the detector reports the whole pylon, base to top (vision.extent), whatever its paint
+    gates = pair_tracks(tracks, widths, float(np.median(heights)), params.tracker, exclusive=False)
     sigma = params.timing.sigma_bearing_px / float(camera.K[0, 0])
     out = []
     for g in gates:
