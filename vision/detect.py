@@ -407,9 +407,10 @@ def detect_blobs(planes: Planes, colours: list[str], p: DetectorParams, vertical
 
 
 def _dedupe(blobs: list[Blob]) -> list[Blob]:
-    """Where a small region and a large one found the same pylon, keep the larger blob."""
+    """Where two regions found the same pylon (a small and a large one; two colour groups of one pylon
+    both extended over it, vision.extent), keep the longest blob: the most complete."""
     kept: list[Blob] = []
-    for b in sorted(blobs, key=lambda b: -b.area):
+    for b in sorted(blobs, key=lambda b: (-b.length, -b.area)):
         if not any(k.colour == b.colour and _overlap(k.box, b.box) > 0.5 for k in kept):
             kept.append(b)
     return kept

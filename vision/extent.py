@@ -77,10 +77,11 @@ def whole_pylon(
     np.maximum.at(t_max, bins, t)
     ok = np.isfinite(t_min)
     s_mid = s_lo + (np.arange(p.axis_samples) + 0.5) / p.axis_samples * length
-    w_a, w_b = _line_fit(s_mid[ok], (t_max - t_min)[ok] + 1.0)  # width along the axis: the taper
-    m_a, m_b = _line_fit(s_mid[ok], 0.5 * (t_max + t_min)[ok])  # the axis itself (within the tilt tolerance)
-    w_max = float(((t_max - t_min)[ok] + 1.0).max())
-    s_mean = float(s_mid[ok].mean())
+    t_min, t_max, s_mid = t_min[ok], t_max[ok], s_mid[ok]
+    w_a, w_b = _line_fit(s_mid, t_max - t_min + 1.0)  # width along the axis: the taper
+    m_a, m_b = _line_fit(s_mid, 0.5 * (t_max + t_min))  # the axis itself (within the tilt tolerance)
+    w_max = float((t_max - t_min + 1.0).max())
+    s_mean = float(s_mid.mean())
     reach = int(np.ceil(p.extent_search * length))
     out_pts, added = [pts], 0.0
     for sign, s_end in ((-1.0, s_lo), (1.0, s_hi)):

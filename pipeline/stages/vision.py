@@ -69,33 +69,6 @@ def telemetry_inputs(tel) -> tuple[Attitude | None, Positions | None]:
     return attitude, gps
 
 
-def pose_inputs(tel, specs=None):
-    """pipeline Telemetry -> vision.pose_prior.PoseInputs (IMU, AHRS with its sigma, GPS, baro), or None
-    when a sensor the pose pass needs has fewer than 2 finite samples.  ``specs``: the sensor specs
-    (pipeline.io.sensor_specs.SensorSpecs; default the datasheet values) give every sigma."""
-    from estimation.constants import GRAVITY as G0
-    from pipeline.io.sensor_specs import SensorSpecs
-    from vision.pose_prior import PoseInputs
-
-    specs = specs or SensorSpecs()
-
-    def finite(series):
-        ok = np.isfinite(series.values).all(axis=1) & np.isfinite(series.time)
-        return series.time[ok], series.values[ok]
-
-    (ti, imu), (ta, ahrs), (tg, gps), (tb, baro) = (finite(tel.imu), finite(tel.ahrs), finite(tel.gps),
-                                                     finite(tel.baro))
-    if min(len(ti), len(ta), len(tg), len(tb)) < 2:
-        return None
-    load = np.interp(ta, ti, np.linalg.norm(imu[:, :3], axis=1)) / G0
-    turn = specs.ahrs_turn_sigma(ta, load)
-    base = np.radians([specs.ahrs_roll_pitch, specs.ahrs_roll_pitch, specs.ahrs_yaw])
-    sigma = np.hypot(base[None, :], turn[:, None])
-    duration = float(ti[-1] - ti[0])
-    return PoseInputs(ti, imu[:, :3], ta, ahrs, sigma, tg, gps, specs.gps, tb, baro[:, 0],
-                      specs.baro_sigma(duration), specs.accel_noise, specs.ahrs_time_constant)
-
-
 def lens_warning(video: Path, camera, camera_file) -> str | None:
     """The warning for a video with neither a calibration file nor a sidecar camera: the lens assumed, named."""
     from pipeline.io.sidecar import read_sidecar

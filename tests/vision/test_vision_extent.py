@@ -1,0 +1,87 @@
+"""The detector reports the whole pylon, base to top, whatever its paint (issue 12), and survives dusk.
+
+Synthetic frames: pale sky over dark water (horizon at row 100 of 240), sensor noise 2 DN, one
+pylon 160 px tall standing on the water, drawn with the band tables of the three designs the
+renderer knows (solid; white with coloured bands; the asymmetric cone with white segments and a
+print).  The old colour detector found only the coloured part above the first white segment.
+"""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+import pytest
+
+from vision.detect import detect_pylons
+from vision.params import DetectorParams
+from vision.planes import planes_from_yuv
+
+H, W = 240, 320
+TOP, BASE = 40, 200  # [px] rows of the pylon's top and base
+BLUE = (200, 90, 25)  # BGR: hue 216 deg, the gate blue
+WHITE, GREY, DARK = (235, 235, 235), (120, 120, 120), (40, 40, 40)
+NINTH = 1.0 / 9.0
+DESIGNS = {  # (from, to, paint) over the height from the base; the rest is the fabric
+    "solid": ("own", [(0.0, 0.06, DARK), (0.30, 0.36, WHITE), (0.60, 0.66, WHITE), (0.92, 1.0, WHITE)], False),
+    "banded": ("white", [(NINTH, 2 * NINTH, BLUE), (4 * NINTH, 5 * NINTH, BLUE), (6 * NINTH, 1.0, BLUE)], False),
+    "asymmetric": ("own", [(2 * NINTH, 3 * NINTH, WHITE), (3 * NINTH + 0.02, 4 * NINTH - 0.02, GREY),
+                           (6 * NINTH, 7 * NINTH, WHITE)], True),
+}
+
+
+def _frame(design: str, light: float = 1.0, roof: bool = False):
+    rng = np.random.default_rng(3)
+    img = np.empty((H, W, 3), float)
+    img[:100] = (230, 205, 180)  # sky
+    img[100:] = (80, 55, 25)  # water: hue 208 deg, darker than the paint
+    fabric, bands, asymmetric = DESIGNS[design]
+    rows = np.arange(TOP, BASE + 1)
+    f = (BASE - rows) / (BASE - TOP)
+    width = 24.0 + (6.0 - 24.0) * f
+    cols = np.arange(W)[None, :]
+    if asymmetric:  # inner edge vertical at x = 170, outer edge inclined
+        inside = (cols <= 170) & (cols >= 170 - width[:, None])
+    else:
+        inside = np.abs(cols - 150.0) <= 0.5 * width[:, None]
+    paint = np.tile(np.array(BLUE if fabric == "own" else WHITE, float), (len(rows), 1))
+    for lo, hi, colour in bands:
+        paint[(f >= lo) & (f < hi)] = colour
+    block = img[TOP : BASE + 1]
+    block[inside] = np.broadcast_to(paint[:, None, :], block.shape)[inside]
+    if roof:  # a red roof on the shore: wide, short
+        img[150:170, 240:300] = (30, 30, 200)
+    img = np.clip(img * light + rng.normal(0.0, 2.0, img.shape), 0, 255).astype(np.uint8)
+    ycc = cv2.cvtColor(img, cv2.COLOR_BGR2YCrCb)
+    half = (W // 2, H // 2)
+    cr = cv2.resize(ycc[..., 1], half, interpolation=cv2.INTER_AREA)
+    cb = cv2.resize(ycc[..., 2], half, interpolation=cv2.INTER_AREA)
+    return planes_from_yuv(ycc[..., 0].copy(), cb, cr, full_range=True)
+
+
+def _down(pixels):
+    return np.tile([0.0, 1.0], (len(pixels), 1))
+
+
+def _detect(planes, colours=("blue",)):
+    return detect_pylons(planes, list(colours), DetectorParams(), _down)
+
+
+@pytest.mark.parametrize("design", sorted(DESIGNS))
+def test_one_detection_spans_the_whole_pylon_base_to_top(design):
+    dets = _detect(_frame(design))
+    assert len(dets) == 1
+    x0, y0, x1, y1 = dets[0].blob.box
+    true_height = BASE - TOP + 1
+    assert y0 <= TOP + 0.04 * true_height and y1 >= BASE - 0.04 * true_height  # base and top within 4 %
+    assert y1 - y0 <= 1.05 * true_height  # and not beyond (the walk stops at the sky and the water)
+
+
+def test_a_pylon_at_dusk_is_found_whole():
+    dets = _detect(_frame("asymmetric", light=0.35))  # a third of the daylight radiance: value below the floors
+    assert len(dets) == 1
+    x0, y0, x1, y1 = dets[0].blob.box
+    assert y1 - y0 >= 0.9 * (BASE - TOP + 1)
+
+
+def test_a_red_roof_is_not_a_pylon():
+    assert _detect(_frame("banded", roof=True), ("red",)) == []
