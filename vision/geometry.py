@@ -102,40 +102,95 @@ class PylonBearing:
     tan_base: float  # tan of the lowest visible elevation
     full_height: bool  # top and base both in the image: range = H / (tan_top - tan_base)
     usable: bool  # bearing unbiased (not cut by the image edge along its side, rays valid)
+    edge_azimuth: float = np.nan  # [rad] azimuth of a vertical edge when one edge is vertical and the other
+    #                              carries the taper (the asymmetric cone's inner edge), else NaN
+    edge_side: int = 0  # +1: that edge is at the higher azimuth (right) of the axis, -1: lower, 0: none
 
     def range_from_height(self, height: float) -> float:
         """Horizontal distance [m] from the angular height (an upper bound when not full_height)."""
         return height / max(self.tan_top - self.tan_base, 1e-9)
 
 
-def pylon_bearings(blobs: list[Blob], view: View) -> list[PylonBearing]:
-    """Bearings of many blobs with one back-projection of all their centre-line points.
+STRAIGHT_EDGE = 0.25  # an edge is the vertical one when its slope is under this share of the width's change
+MIN_TAPER = 0.05  # [px/px] width change per length below which the two edges cannot be told apart
+#                   (the designs: (base - top diameter) / height = 0.16-0.18)
+
+
+def vertical_edge(blob: Blob, down: np.ndarray, bins: int) -> np.ndarray | None:
+    """Points (k, 2) on the blob's vertical edge when it has one (one edge along the image of the world
+    vertical ``down``, the other inclined: the asymmetric cone), else None.  Edges are the outermost
+    contour points per axis bin, half a pixel outward; each edge is a least-squares line."""
+    u = np.asarray(down, dtype=float)
+    n = np.array([-u[1], u[0]])
+    rel = blob.points - blob.centre
+    s, t = rel @ u, rel @ n
+    lo, span = s.min(), max(float(np.ptp(s)), 1e-9)
+    k = np.clip(((s - lo) / span * bins).astype(int), 0, bins - 1)
+    t_min, t_max = np.full(bins, np.inf), np.full(bins, -np.inf)
+    np.minimum.at(t_min, k, t)
+    np.maximum.at(t_max, k, t)
+    ok = np.isfinite(t_min)
+    if ok.sum() < 4:
+        return None
+    s_mid = (lo + (np.arange(bins) + 0.5) / bins * span)[ok]
+    a_lo = np.polyfit(s_mid, t_min[ok], 1)[0]
+    a_hi = np.polyfit(s_mid, t_max[ok], 1)[0]
+    taper = abs(a_hi - a_lo)
+    if taper < MIN_TAPER:
+        return None
+    if abs(a_lo) <= STRAIGHT_EDGE * taper:
+        edge = t_min[ok] - 0.5
+    elif abs(a_hi) <= STRAIGHT_EDGE * taper:
+        edge = t_max[ok] + 0.5
+    else:
+        return None
+    return blob.centre + np.outer(s_mid, u) + np.outer(edge, n)
+
+
+def pylon_bearings(blobs: list[Blob], view: View, bins: int = 12) -> list[PylonBearing]:
+    """Bearings of many blobs with one back-projection of all their centre-line (and vertical-edge) points.
 
     The azimuth is the mean over the blob's centre line (points on the pylon's axis, which the lens
-    may curve); the elevations of its ends give the angular height."""
+    may curve); the elevations of its ends give the angular height.  A blob with a vertical edge (see
+    :func:`vertical_edge`) gets that edge's azimuth too."""
     if not blobs:
         return []
-    counts = [len(b.centre_line) for b in blobs]
-    rays, ok = view.rays(np.concatenate([b.centre_line for b in blobs]))
+    downs = view.vertical_at(np.array([b.centre for b in blobs]))
+    edges = [vertical_edge(b, d, bins) for b, d in zip(blobs, downs, strict=True)]
+    lines = [b.centre_line for b in blobs] + [e for e in edges if e is not None]
+    counts = [len(x) for x in lines]
+    rays, ok = view.rays(np.concatenate(lines))
     az_all = np.arctan2(rays[:, 1], rays[:, 0])
     tan_all = -rays[:, 2] / np.hypot(rays[:, 0], rays[:, 1])
+    bounds = np.cumsum([0, *counts])
+    with_edge = [i for i, e in enumerate(edges) if e is not None]
+    edge_index = dict(zip(with_edge, range(len(blobs), len(lines)), strict=True))
     out = []
-    start = 0
-    for blob, n in zip(blobs, counts, strict=True):
-        sl = slice(start, start + n)
-        start += n
+    for i, blob in enumerate(blobs):
+        sl = slice(bounds[i], bounds[i + 1])
         good = ok[sl]
         if not good.any():
             out.append(PylonBearing(np.nan, np.nan, np.nan, False, False))
             continue
         az, tan_el = az_all[sl][good], tan_all[sl][good]
-        rel = np.angle(np.exp(1j * (az - az[0])))  # unwrap about one point: a pylon spans far less than pi
-        azimuth = float(np.angle(np.exp(1j * (az[0] + rel.mean()))))
+        azimuth = _mean_azimuth(az)
+        edge_az, side = np.nan, 0
+        if i in edge_index:
+            j = edge_index[i]
+            esl = slice(bounds[j], bounds[j + 1])
+            if ok[esl].all():
+                edge_az = _mean_azimuth(az_all[esl])
+                side = int(np.sign(np.angle(np.exp(1j * (edge_az - azimuth)))))
         out.append(
             PylonBearing(azimuth, float(tan_el.max()), float(tan_el.min()), not blob.touches_border,
-                         (not blob.side_clipped) and bool(good.all()))
+                         (not blob.side_clipped) and bool(good.all()), float(edge_az), side)
         )
     return out
+
+
+def _mean_azimuth(az: np.ndarray) -> float:
+    rel = np.angle(np.exp(1j * (az - az[0])))  # unwrap about one point: a pylon spans far less than pi
+    return float(np.angle(np.exp(1j * (az[0] + rel.mean()))))
 
 
 def estimate_roll(blobs: list[Blob], camera, prior: float | None = None, window: float = np.radians(45.0)) -> float:

@@ -28,6 +28,7 @@ class PassageWindow:
     frames: np.ndarray  # (n,)
     confidence: float  # mean detection confidence over the window
     last_frame: int  # last frame with either pylon detected
+    inset: float = 0.0  # [m] the azimuths are of lines this far inside the pylon centres (asymmetric inner edges)
 
 
 def passage_window(gate: GateTrack, p: TimingParams) -> PassageWindow | None:
@@ -41,12 +42,22 @@ def passage_window(gate: GateTrack, p: TimingParams) -> PassageWindow | None:
     pairs = [(a, b) for a, b in pairs if 0.5 * (a.time + b.time) >= t_end - p.window]
     if len(pairs) < p.min_frames:
         return None
+    # asymmetric cones: the inner edges (the left pylon's at its higher azimuth, the right one's at its lower)
+    # are vertical lines over the base circles' inner points, whatever part of the pylon is visible, where
+    # the centre line shifts inward with the visible height; used when both pylons show it in most frames
+    inner = [(a, b) for a, b in pairs if a.edge_side > 0 and b.edge_side < 0]
+    inset = 0.0
+    if len(inner) >= max(p.min_frames, 0.5 * len(pairs)):
+        pairs, inset = inner, p.asymmetric_inset
     times = np.array([0.5 * (a.time + b.time) for a, b in pairs])
-    az = np.array([[a.azimuth, b.azimuth] for a, b in pairs])
+    if inset:
+        az = np.array([[a.edge_azimuth, b.edge_azimuth] for a, b in pairs])
+    else:
+        az = np.array([[a.azimuth, b.azimuth] for a, b in pairs])
     az = np.unwrap(az, axis=0)
     conf = float(np.mean([0.5 * (a.confidence + b.confidence) for a, b in pairs]))
     last = max(gate.left.obs[-1].frame, gate.right.obs[-1].frame)
-    return PassageWindow(times, az, np.array([a.frame for a, _ in pairs]), conf, last)
+    return PassageWindow(times, az, np.array([a.frame for a, _ in pairs]), conf, last, inset)
 
 
 def fit_window(
@@ -63,7 +74,7 @@ def fit_window(
     else:
         beta, psi = w.azimuths, None
     try:
-        return fit_passage(w.times, beta, width, sigma_bearing, psi)
+        return fit_passage(w.times, beta, width - 2.0 * w.inset, sigma_bearing, psi)
     except FitRejected as exc:
         if rejected is not None:
             rejected[exc.reason] += 1

@@ -29,6 +29,8 @@ class PylonObs:
     confidence: float
     box: tuple[float, float, float, float]
     detection: int  # index of the detection within its frame
+    edge_azimuth: float = np.nan  # [rad] the vertical edge's azimuth (vision.geometry.PylonBearing), or NaN
+    edge_side: int = 0  # +1 / -1: that edge at the higher / lower azimuth of the axis; 0: none
 
     @property
     def angular_height(self) -> float:

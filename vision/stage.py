@@ -151,7 +151,7 @@ def frame_observations(
         dets.append(Detection(blob, conf))
         obs.append(
             PylonObs(frame, t, blob.colour, b.azimuth, b.tan_top, b.tan_base, b.full_height, b.usable, conf,
-                     blob.box, len(dets) - 1)
+                     blob.box, len(dets) - 1, b.edge_azimuth, b.edge_side)
         )
     return dets, obs, roll
 
