@@ -13,6 +13,7 @@ import numpy as np
 import pytest
 
 from vision.detect import detect_pylons
+from vision.geometry import vertical_edge
 from vision.params import DetectorParams
 from vision.planes import planes_from_yuv
 
@@ -85,3 +86,10 @@ def test_a_pylon_at_dusk_is_found_whole():
 
 def test_a_red_roof_is_not_a_pylon():
     assert _detect(_frame("banded", roof=True), ("red",)) == []
+
+
+def test_the_asymmetric_cones_vertical_inner_edge_is_found_and_a_symmetric_cone_has_none():
+    asym = _detect(_frame("asymmetric"))[0].blob
+    edge = vertical_edge(asym, np.array([0.0, 1.0]), 12)
+    assert edge is not None and np.all(np.abs(edge[:, 0] - 170.5) <= 1.0)  # the drawn edge: column 170
+    assert vertical_edge(_detect(_frame("banded"))[0].blob, np.array([0.0, 1.0]), 12) is None

@@ -1,5 +1,7 @@
 """Tracks and gate pairs on exact approach geometry: broken tracks and mis-sized pylons still give the passage."""
 
+import dataclasses
+
 import numpy as np
 
 from vision.camera import Camera
@@ -11,7 +13,8 @@ FPS = 30.0
 WIDTH = 14.0
 SPEED = 90.0
 T_CROSS = 2.0  # camera crossing of the gate line at north 0 [s]
-PAINTED = 25.0 * (0.92 - 0.06)  # the painted height pair_tracks works with (vision.stage)
+PAINTED = 25.0  # the whole pylon: the height pair_tracks works with (vision.stage)
+INSET = 2.5  # [m] the asymmetric cone's inner edge inside the pylon centre (TimingParams.asymmetric_inset)
 
 
 def _course():
@@ -20,9 +23,11 @@ def _course():
     return Course({"G": gate}, ((1, "G"),))
 
 
-def _frames(lateral=1.0, gap=(), shrink_left=1.0):
+def _frames(lateral=1.0, gap=(), shrink_left=1.0, asymmetric=False):
     """Per-frame observations of both pylons flying north at SPEED; the left pylon is missing in the frames
-    ``gap`` and, while full height, seen ``shrink_left`` times its true size (partly hidden)."""
+    ``gap`` and, while full height, seen ``shrink_left`` times its true size (partly hidden).  ``asymmetric``:
+    the centre line of an asymmetric cone leans inward, its visible part's mean 1.1 m inside the pylon far
+    away, less when the top has left the image (inside 40 m); its inner edge is a vertical line INSET inside."""
     rng = np.random.default_rng(5)
     out = []
     for k in range(int(0.35 * FPS), int(T_CROSS * FPS) + 1):
@@ -30,12 +35,18 @@ def _frames(lateral=1.0, gap=(), shrink_left=1.0):
         d = SPEED * (T_CROSS - t)
         obs = []
         for side, e in (("L", -WIDTH / 2), ("R", WIDTH / 2)):
-            az = np.arctan2(e - lateral, d) + rng.normal(0.0, 3e-4)
+            inward = -np.sign(e)
+            shift = 1.1 * min(1.0, d / 40.0) if asymmetric else 0.0
+            noise = rng.normal(0.0, 3e-4)
+            az = np.arctan2(e + inward * shift - lateral, d) + noise
             if abs(az) > np.radians(55.0) or d <= 0 or (side == "L" and k in gap):
                 continue
+            edge = (float(np.arctan2(e + inward * INSET - lateral, d) + noise), int(inward)) if asymmetric else (
+                np.nan, 0)
             full = d > 25.0
             h = PAINTED / d * (shrink_left if side == "L" and full else 1.0)
-            obs.append(PylonObs(k, t, "blue", float(az), 0.5 * h, -0.5 * h, full, True, 0.9, (0, 0, 1, 1), len(obs)))
+            obs.append(PylonObs(k, t, "blue", float(az), 0.5 * h, -0.5 * h, full, True, 0.9, (0, 0, 1, 1), len(obs),
+                                *edge))
         out.append(obs)
     return out
 
@@ -74,3 +85,13 @@ def test_a_passage_misfitting_the_clips_typical_residual_is_dropped_and_counted(
     kept = _consistent(clip, VisionParams().timing.max_misfit_ratio, rejected)
     assert kept == [clip[0], clip[1], clip[2], clip[4]] and rejected["misfit"] == 1
     assert _consistent(clip[2:4], 2.0, rejected) == clip[2:4]  # two passages: no median to judge by
+
+
+def test_an_asymmetric_gate_is_timed_from_its_inner_edges_not_its_leaning_centre_lines():
+    frames = _frames(asymmetric=True)
+    cands = _passages(frames)
+    assert len(cands) == 1 and cands[0].window.inset == INSET
+    assert abs(cands[0].fit.t_cross - T_CROSS) < 0.002
+    centre_only = [[dataclasses.replace(o, edge_side=0) for o in obs] for obs in frames]
+    biased = _passages(centre_only)  # what the centre lines alone give: the leaning axis looks like looming
+    assert len(biased) == 1 and abs(biased[0].fit.t_cross - T_CROSS) > 0.005
