@@ -2,7 +2,7 @@
 per-frame path: segmentation, blobs, bearings), and the whole stage (tracks, passages, fixes).
 
     python bench/bench_vision.py [--video clip.mp4] [--frames N] [--no-threads]
-    python bench/bench_vision.py --make DIR [--workers 2]   # render the evaluation clips (bench/vision_clips.py)
+    python bench/bench_vision.py --make DIR [--workers 2] [--size 640x360]   # render the evaluation clips
     python bench/bench_vision.py --score DIR                # score them: per design x light x lens
 
 ``--make`` renders every clip of :mod:`vision_clips` missing from ``DIR/clips`` (the races are simulated
@@ -130,7 +130,7 @@ def score(folder: Path) -> None:
                   f"{s['max_ms']:7.2f} {s['fps']:6.1f}", flush=True)
 
 
-def make(folder: Path, workers: int) -> None:
+def make(folder: Path, workers: int, size: tuple[int, int]) -> None:
     from concurrent.futures import ProcessPoolExecutor
 
     import vision_clips as vc
@@ -145,7 +145,7 @@ def make(folder: Path, workers: int) -> None:
     todo = [s for s in vc.all_specs() if not vc.clip_path(folder / "clips", s).is_file()]
     with ProcessPoolExecutor(workers) as pool:
         for spec, path in zip(todo, pool.map(vc.render_spec, todo, [folder / "clips"] * len(todo),
-                                             [folder] * len(todo)), strict=True):
+                                             [folder] * len(todo), [size] * len(todo)), strict=True):
             print(f"{time.strftime('%H:%M:%S')} rendered {spec.name} -> {path}", flush=True)
 
 
@@ -157,10 +157,12 @@ def main():
     ap.add_argument("--make", type=Path, help="render the evaluation clips into this folder")
     ap.add_argument("--score", type=Path, help="score the evaluation clips of this folder")
     ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--size", default="1280x720", help="WxH of --make (evaluation: 1280x720; smaller for development)")
     args = ap.parse_args()
     sys.path.insert(0, str(ROOT / "bench"))
     if args.make:
-        make(args.make, args.workers)
+        w, h = (int(v) for v in args.size.lower().split("x"))
+        make(args.make, args.workers, (w, h))
         return
     if args.score:
         score(args.score)
