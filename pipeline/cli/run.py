@@ -14,23 +14,23 @@ published atomically into DIR (pipeline.stages.job).
 
 from __future__ import annotations
 
-import argparse
-import math
 import os
 from pathlib import Path
 
+from pipeline.cli.args import finite_float
 from pipeline.errors import RacepathError
-from pipeline.io.track import default_track_path
+from pipeline.io.track import MAX_LAPS, default_track_path
 from pipeline.stages.results import VARIANTS
 
-HELP = "Reconstruct the flight path from telemetry + cockpit video: 12 variants, Table 1, .rrd and report."
+HELP = ("Reconstruct the flight path from telemetry + cockpit video: the 12 variants of Table 1 and Smoother 4, "
+        ".rrd and report.")
 
 
 def add_common(parser) -> None:
     """Options shared with ``racepath demo``."""
     keys = ", ".join(v.key for v in VARIANTS)
     parser.add_argument("--variants", nargs="+", metavar="KEY", default=None,
-                        help=f"variants to run (default: all 12): {keys}")
+                        help=f"variants to run (default: all 14): {keys}")
     parser.add_argument("--sensors", default=None, help="YAML of sensor noise specs (pipeline/sensors.py)")
     parser.add_argument("--jobs", type=int, default=min(2, os.cpu_count() or 1),
                         help="filter runs in parallel processes (default: 2)")
@@ -60,13 +60,7 @@ def parse_offset(text: str):
     """A finite number of seconds, or 'auto'."""
     if text.strip().lower() == "auto":
         return "auto"
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not a number of seconds or 'auto': {text!r}") from None
-    if not math.isfinite(value):
-        raise argparse.ArgumentTypeError(f"must be finite, got {text!r}")
-    return value
+    return finite_float(text)
 
 
 def parse_variants(keys):
@@ -91,8 +85,8 @@ def main(args) -> int:
 
     parse_variants(args.variants)
     check_jobs(args.jobs)
-    if args.laps is not None and not 1 <= args.laps <= 50:
-        raise RacepathError(f"--laps must be between 1 and 50, got {args.laps}")
+    if args.laps is not None and not 1 <= args.laps <= MAX_LAPS:
+        raise RacepathError(f"--laps must be between 1 and {MAX_LAPS}, got {args.laps}")
     flight = Flight(telemetry=args.telemetry, out=args.out, gates=args.gates, columns=args.columns,
                     video=args.video, camera=args.camera, video_offset=args.video_offset, fixes=args.fixes,
                     laps=args.laps, truth=args.truth, variants=args.variants, sensors=args.sensors, jobs=args.jobs)

@@ -1,4 +1,4 @@
-"""The camera-fix table (``fixes.csv`` / ``fixes.parquet``): its columns, its one writer and reader.
+"""The camera-fix table (``fixes.csv`` / ``fixes.parquet``): its columns, its one writer and its one reader.
 
 Contract: docs/architecture.md ("Camera fixes").  Rows are gate passages timed on the
 telemetry clock with the crossing point on the gate line and its covariance.
@@ -91,7 +91,7 @@ def read_fixes(path: str | Path, track, speed_at) -> pd.DataFrame:
         try:
             lap = int(r["lap"])
             t = float(r["time"])
-        except (TypeError, ValueError):
+        except (TypeError, ValueError, OverflowError):
             raise RacepathError(f"{where}: time and lap must be numbers") from None
         if not (np.isfinite(t) and 1 <= lap <= track.laps and float(r["lap"]) == lap):
             raise RacepathError(f"{where}: time must be finite and lap a whole number in 1..{track.laps}")
@@ -108,7 +108,8 @@ def read_fixes(path: str | Path, track, speed_at) -> pd.DataFrame:
         if np.isfinite(north) and np.isfinite(east):
             point = np.array([north, east])
         s_lat2 = 1.0 if lateral_given else gate.width**2 / 12.0
-        cov = (speed * sigma_t) ** 2 * np.outer(normal, normal) + s_lat2 * np.outer(right, right)
+        with np.errstate(over="ignore"):  # absurd speeds or sigmas overflow to inf: refused below
+            cov = np.square(np.float64(speed) * sigma_t) * np.outer(normal, normal) + s_lat2 * np.outer(right, right)
         given = [_num(r.get(k)) for k in ("cov_nn", "cov_ne", "cov_ee")]
         if all(np.isfinite(given)):
             cov = np.array([[given[0], given[1]], [given[1], given[2]]])
@@ -127,7 +128,7 @@ def read_fixes(path: str | Path, track, speed_at) -> pd.DataFrame:
 def _num(value) -> float:
     try:
         return float(value)
-    except (TypeError, ValueError):
+    except (TypeError, ValueError, OverflowError):
         return float("nan")
 
 
