@@ -151,7 +151,7 @@ def frame_observations(
         dets.append(Detection(blob, conf))
         obs.append(
             PylonObs(frame, t, blob.colour, b.azimuth, b.tan_top, b.tan_base, b.full_height, b.usable, conf,
-                     blob.box, len(dets) - 1)
+                     blob.box, len(dets) - 1, b.edge_azimuth, b.edge_side)
         )
     return dets, obs, roll
 
@@ -171,8 +171,8 @@ def find_candidates(
     widths = _widths(course)
     heights = [g.height for g in course.gates.values()] or [params.detector.pylon_height]
     tracks = build_tracks(frames_obs, params.tracker)
-    painted = float(np.median(heights)) * (params.detector.paint_to - params.detector.paint_from)
-    gates = pair_tracks(tracks, widths, painted, params.tracker, exclusive=False)
+    # the detector reports the whole pylon, base to top (vision.extent), whatever its paint
+    gates = pair_tracks(tracks, widths, float(np.median(heights)), params.tracker, exclusive=False)
     sigma = params.timing.sigma_bearing_px / float(camera.K[0, 0])
     out = []
     for g in gates:
