@@ -34,6 +34,7 @@ from estimation.constants import GRAVITY as G0
 from pipeline.errors import RacepathError
 from pipeline.io.sensor_specs import SensorSpecs, white_equivalent
 from pipeline.stages import graph_variant
+from pipeline.stages.progress import stage
 from pipeline.stages.results import VARIANTS, Estimate, Innovations, Signal, Variant
 
 PROFILES = ("robust", "paper")
@@ -244,7 +245,10 @@ def _job(args):
     problem, filter_name, camera, want_smoother = args
     t0 = _time.perf_counter()
     if filter_name == graph_variant.GRAPH:  # Smoother 4: no forward filter
-        return None, graph_variant.run_graph(problem, camera), 0.0, _time.perf_counter() - t0
+        try:
+            return None, graph_variant.run_graph(problem, camera), 0.0, _time.perf_counter() - t0
+        except RuntimeError as exc:  # GTSAM: an indeterminate (ill-conditioned) system; the other variants go on
+            return None, str(exc).strip().splitlines()[0], 0.0, _time.perf_counter() - t0
     fwd = _forward(problem, filter_name, camera)
     t1 = _time.perf_counter()
     smo = _smoothed(problem, filter_name, camera, fwd) if want_smoother else None
@@ -311,7 +315,12 @@ def run_variants(problem: Problem, variants: Sequence[Variant] = VARIANTS, jobs:
     for v in variants:
         fwd, smo, t_f, t_s = results[(v.filter, v.camera)]
         if v.filter == graph_variant.GRAPH:
+            if isinstance(smo, str):
+                stage(f"{v.label} failed and is left out: GTSAM: {smo}")
+                continue
             out[v.key] = graph_variant.to_estimate(v, smo, t_s)
         else:
             out[v.key] = _to_estimate(v, smo, t_f + t_s) if v.smoothed else _to_estimate(v, fwd, t_f)
+    if not out:
+        raise RacepathError("no variant could be estimated (see the messages above)")
     return out

@@ -102,3 +102,18 @@ def test_robust_gps_sigma_follows_the_receivers_hdop_and_drops_fixes_without_a_s
     np.testing.assert_allclose(gps.R[7], (specs.gps * 4.5) ** 2 * np.eye(2))
     paper = estimate.build_problem(tel2, None, specs, "paper")
     np.testing.assert_allclose(next(s for s in paper.streams if s.name == "gps").R[7], specs.gps**2 * np.eye(2))
+
+
+def test_a_factor_graph_that_gtsam_cannot_solve_leaves_out_smoother4_only(flight, monkeypatch, capsys):
+    f, tel = flight
+    problem = estimate.build_problem(tel, pd.DataFrame(), SensorSpecs())
+
+    def indeterminate(*args, **kwargs):
+        raise RuntimeError("\nIndeterminate linear system detected while working near variable x830")
+
+    monkeypatch.setattr(estimate.graph_variant, "run_graph", indeterminate)
+    out = estimate.run_variants(problem, [VARIANT_BY_KEY["filter1"], VARIANT_BY_KEY["smoother4"]])
+    assert list(out) == ["filter1"]
+    assert "Smoother 4 failed and is left out: GTSAM: Indeterminate linear system" in capsys.readouterr().err
+    with pytest.raises(RacepathError, match="no variant could be estimated"):
+        estimate.run_variants(problem, [VARIANT_BY_KEY["smoother4"]])
