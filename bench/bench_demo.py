@@ -19,7 +19,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from pipeline.cli.demo import parse_size  # noqa: E402
+from pipeline.cli.args import parse_size  # noqa: E402
 from pipeline.io.track import default_track_path, load_track  # noqa: E402
 from pipeline.stages.demo import run_demo  # noqa: E402
 

@@ -23,7 +23,7 @@ import pandas as pd
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from pipeline.cli.render import parse_size  # noqa: E402
+from pipeline.cli.args import parse_size  # noqa: E402
 from pipeline.io.race_folder import load_race, write_race  # noqa: E402
 from pipeline.io.sidecar import read_sidecar  # noqa: E402
 from pipeline.io.telemetry import load_telemetry  # noqa: E402

@@ -36,7 +36,7 @@ class RollIncrements:
     ok: np.ndarray
 
 
-def _gray(y: np.ndarray, principal: tuple[float, float]) -> tuple[np.ndarray, float]:
+def _gray(y: np.ndarray) -> tuple[np.ndarray, float]:
     scale = WIDTH / y.shape[1]
     small = cv2.resize(y, (WIDTH, max(int(round(y.shape[0] * scale)), 8)), interpolation=cv2.INTER_AREA)
     return cv2.GaussianBlur(small.astype(np.float32), (5, 5), 1.2), scale
@@ -72,7 +72,7 @@ def roll_increments(frames, principal_point: tuple[float, float], progress=None)
     """Roll increments of a frame sequence (``frames``: objects with ``.y`` luma and ``.pts_time``)."""
     grays, times = [], []
     for fr in frames:
-        g, scale = _gray(fr.y, principal_point)
+        g, scale = _gray(fr.y)
         grays.append(g)
         times.append(fr.pts_time)
         if progress is not None:

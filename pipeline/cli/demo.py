@@ -12,11 +12,10 @@ The race and the clip are kept in ``DIR/race`` and ``DIR/clip.mp4``.
 
 from __future__ import annotations
 
-import re
 import time
 from pathlib import Path
 
-from pipeline.cli.args import finite_float
+from pipeline.cli.args import finite_float, parse_size
 from pipeline.cli.run import add_common, check_jobs, parse_variants
 from pipeline.errors import RacepathError
 from pipeline.io.atomic import check_output_folder
@@ -39,14 +38,6 @@ def add_arguments(parser):
     add_common(parser)
 
 
-def parse_size(text: str) -> tuple[int, int]:
-    m = re.fullmatch(r"\s*(\d+)\s*[xX]\s*(\d+)\s*", str(text))
-    if not m:
-        raise RacepathError(f"--size: expected WIDTHxHEIGHT like 640x360, got {text!r}")
-    w, h = int(m.group(1)), int(m.group(2))
-    if not (64 <= w <= 3840 and 36 <= h <= 2160) or w % 2 or h % 2:
-        raise RacepathError(f"--size: {w}x{h} must be even and between 64x36 and 3840x2160")
-    return w, h
 
 
 def main(args) -> int:

@@ -2,21 +2,12 @@
 
 from __future__ import annotations
 
-from pipeline.cli.args import finite_float
-from pipeline.errors import RacepathError
+from pipeline.cli.args import finite_float, parse_size
 from pipeline.io.atomic import check_output_file
 
 HELP = "Render the cockpit video of a simulated race (H.264 mp4 + clip.json sidecar + per-frame pylon truth)."
 
 
-def parse_size(text: str) -> tuple[int, int]:
-    try:
-        w, h = (int(v) for v in text.lower().split("x"))
-    except ValueError:
-        raise RacepathError(f"--size must look like 1280x720, got {text!r}") from None
-    if w < 16 or h < 16 or w % 2 or h % 2:
-        raise RacepathError(f"--size {text}: width and height must be even and >= 16")
-    return w, h
 
 
 def add_arguments(parser):
