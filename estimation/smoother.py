@@ -85,6 +85,10 @@ __all__ = [
 
 METHODS = ("two_filter", "urts")
 BLOCK = 512  # grid points combined per vectorised eq. (17)-(18) call in the backward pass
+# blocks of the 15-dim error state (velocity, attitude rotation vector, position, accelerometer and
+# gyro biases) that the fusion gate tests one by one, as the innovation gate tests each sensor
+FUSION_BLOCK_NAMES = ("velocity", "attitude", "position", "bias_acc", "bias_gyro")
+FUSION_BLOCKS = (slice(0, 3), slice(3, 6), slice(6, 9), slice(9, 12), slice(12, 15))
 
 
 # ---------------------------------------------------------------------------------------------
@@ -204,10 +208,12 @@ class _Fuse:
     ``out_P`` may be ``P_f`` itself: a block's forward rows are read before they are written.
     """
 
-    def __init__(self, x_f, P_f, out_x, out_P, literal_paper: bool, block: int):
+    def __init__(self, x_f, P_f, out_x, out_P, literal_paper: bool, block: int, gate_sigma=None):
         self.x_f, self.P_f, self.out_x, self.out_P = x_f, P_f, out_x, out_P
         self.literal = literal_paper
         self.wants_pred = not literal_paper
+        self.gate = None if gate_sigma is None else (gate_sigma, FUSION_BLOCKS)
+        self.keep = None if gate_sigma is None else np.ones((x_f.shape[0], len(FUSION_BLOCKS)), dtype=bool)
         self.bx = np.empty((block, model.N_STATE))
         self.bP = np.empty((block, model.N_STATE, model.N_STATE))
         self.n, self.hi = 0, None  # buffer holds rows hi - 1, hi - 2, ... (arrival order)
@@ -224,9 +230,11 @@ class _Fuse:
         if self.n == 0:
             return
         lo, hi = self.hi - self.n, self.hi
-        self.out_x[lo:hi], self.out_P[lo:hi] = two_filter_combine(
-            self.x_f[lo:hi], self.P_f[lo:hi], self.bx[: self.n][::-1], self.bP[: self.n][::-1], quat=model.QUAT
-        )
+        out = two_filter_combine(self.x_f[lo:hi], self.P_f[lo:hi], self.bx[: self.n][::-1], self.bP[: self.n][::-1],
+                                 quat=model.QUAT, gate=self.gate)
+        self.out_x[lo:hi], self.out_P[lo:hi] = out[:2]
+        if self.gate is not None:
+            self.keep[lo:hi] = out[2]
         self.n = 0
 
 
@@ -355,7 +363,7 @@ def smooth(
         xb0, Pb0 = (np.array(a, dtype=float) for a in backward_prior)
         if xb0.shape != (model.N_STATE,) or Pb0.shape != (model.N_STATE, model.N_STATE):
             raise ValueError("backward_prior must be (x (16,), P (16, 16))")
-    fuse = _Fuse(x_f, P_f, out_x, out_P, literal_paper, block)
+    fuse = _Fuse(x_f, P_f, out_x, out_P, literal_paper, block, cfg.gate_sigma)
     cfg_b = cfg
     if variant == "imm" and cfg.backward_imm_prior == "forward":
         # the backward IMM starts in the mode the forward filter ended in (not gamma_0 inside a jammed window)
@@ -364,6 +372,11 @@ def smooth(
     if variant == "imm":
         other = result.backward.model_prob if literal_paper else c_b
         result.model_prob = smoothed_model_probabilities(signals.model_prob, other, _stationary(cfg.imm_transition))
+    if fuse.keep is not None:
+        result.fusion_keep = fuse.keep
+        if result.model_prob is not None:  # a backward filter inconsistent with the forward: its mode evidence neither
+            bad = ~fuse.keep.all(axis=1)
+            result.model_prob[bad] = signals.model_prob[bad]
     result.backward_prior = (xb0, Pb0)
     return result
 

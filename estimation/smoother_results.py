@@ -54,7 +54,10 @@ class SmootherResult:
     ``at_input``/``at_measurement (K,)`` of the forward grid; ``model_prob (K, 2)``
     smoothed IMM probabilities (two-filter IMM only); ``forward``/``backward``
     :class:`FilterSignals` (``backward`` None for the URTS); ``backward_prior`` the
-    (x, P) the backward run started from at ``time[-1]``.
+    (x, P) the backward run started from at ``time[-1]``; ``fusion_keep (K, 5)`` (gated
+    two-filter runs): per row and block of the error state (velocity, attitude, position,
+    accelerometer bias, gyro bias) whether the backward estimate passed the fusion gate and
+    was fused (:func:`estimation.two_filter.fusion_keep`).
     """
 
     method: str
@@ -69,6 +72,7 @@ class SmootherResult:
     backward: FilterSignals | None = None
     model_prob: np.ndarray | None = None
     backward_prior: tuple[np.ndarray, np.ndarray] | None = None
+    fusion_keep: np.ndarray | None = None
 
     def nbytes(self) -> int:
         """Bytes held by the numpy arrays of this result (innovations included)."""

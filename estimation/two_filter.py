@@ -37,8 +37,11 @@ from __future__ import annotations
 import numpy as np
 from scipy.spatial.transform import Rotation
 
+from estimation.gating import gate_threshold
+
 __all__ = [
     "two_filter_combine",
+    "fusion_keep",
     "information_combine",
     "quaternion_tangent",
     "quaternion_tangent_inverse",
@@ -50,15 +53,54 @@ def _sym(P: np.ndarray) -> np.ndarray:
     return 0.5 * (P + np.swapaxes(P, -1, -2))
 
 
-def _combine_vector_space(x_f, P_f, x_b, P_b):
-    """Eq. (17)-(18) in covariance (Joseph) form on (..., n), (..., n, n)."""
+def _combine_vector_space(x_f, P_f, x_b, P_b, gate=None):
+    """Eq. (17)-(18) in covariance (Joseph) form on (..., n), (..., n, n).
+
+    ``gate = (n_sigma, blocks)``: the backward estimate is a measurement of x_k with R = P_b; each
+    block's part of d = x_b - x_f is tested against S = P_f + P_b (:func:`fusion_keep`) and only the
+    blocks that pass are fused (the marginal measurement H x_b, R = H P_b H^T).  Returns
+    (x_s, P_s, keep (..., n_blocks) or None).
+    """
+    n = P_f.shape[-1]
     S = P_f + P_b
-    KT = np.linalg.solve(S, P_f)  # K^T = S^-1 P_f (S, P_f symmetric)
+    d = x_b - x_f
+    keep = None
+    if gate is None:
+        KT = np.linalg.solve(S, P_f)  # K^T = S^-1 P_f (S, P_f symmetric)
+    else:
+        keep = fusion_keep(d, S, *gate)
+        m = np.zeros(keep.shape[:-1] + (n,), dtype=bool)
+        for i, sl in enumerate(gate[1]):
+            m[..., sl] = keep[..., i, None]
+        mm = m[..., :, None] & m[..., None, :]
+        # rejected rows/columns of S replaced by the identity, their gain columns zeroed: K = P_f H^T (H S H^T)^-1 H
+        S_m = np.where(mm, S, 0.0) + np.where(m, 0.0, 1.0)[..., None] * np.eye(n)
+        KT = np.linalg.solve(S_m, np.where(m[..., :, None], P_f, 0.0))
     K = np.swapaxes(KT, -1, -2)
-    x_s = x_f + np.einsum("...ij,...j->...i", K, x_b - x_f)  # eq. (18)
-    I_K = np.eye(P_f.shape[-1]) - K
+    x_s = x_f + np.einsum("...ij,...j->...i", K, d)  # eq. (18)
+    I_K = np.eye(n) - K
     P_s = I_K @ P_f @ np.swapaxes(I_K, -1, -2) + K @ P_b @ KT  # eq. (17)
-    return x_s, _sym(P_s)
+    return x_s, _sym(P_s), keep
+
+
+def fusion_keep(d, S, n_sigma: float, blocks) -> np.ndarray:
+    """(..., n_blocks) bool: block b of the forward/backward difference passes the innovation gate.
+
+    Eq. (17)-(18) are the product of two *independent* Gaussian estimates of x_k; if both filters'
+    models hold, d = x_b - x_f ~ N(0, P_f + P_b) (the two-filter innovation: the backward estimate
+    is a measurement of x_k with R = P_b).  The test is the one every sensor sample gets
+    (:func:`estimation.gating.gate_threshold`: chi-square of the block's dof at the two-sided
+    n_sigma tail).  A block that fails says one filter's model failed there (a backward filter
+    that started inside a jammed window and locked onto it: 100 m off with a 1 m sigma); the
+    backward estimate of that block is then not fused, so the smoothed block is the forward one.
+    """
+    keep = np.empty(d.shape[:-1] + (len(blocks),), dtype=bool)
+    for i, sl in enumerate(blocks):
+        Sb = _sym(S[..., sl, sl])
+        db = d[..., sl]
+        nis = np.einsum("...i,...i->...", db, np.linalg.solve(Sb, db[..., None])[..., 0])
+        keep[..., i] = np.isfinite(nis) & (nis <= gate_threshold(n_sigma, sl.stop - sl.start))
+    return keep
 
 
 def information_combine(x_f, P_f, y_b, Y_b):
@@ -139,7 +181,7 @@ def _rot(q):
     return Rotation.from_quat(np.reshape(q, (-1, 4)), scalar_first=True)
 
 
-def two_filter_combine(x_f, P_f, x_b, P_b, quat: slice | None = None):
+def two_filter_combine(x_f, P_f, x_b, P_b, quat: slice | None = None, gate=None):
     """Fuse forward and backward estimates, eq. (17)-(18), optionally with a quaternion.
 
     Parameters
@@ -152,14 +194,19 @@ def two_filter_combine(x_f, P_f, x_b, P_b, quat: slice | None = None):
         plain vector space.  With a quaternion the backward q is sign-aligned to the
         forward one (q and -q are the same attitude), fusion happens in a 3-dof attitude
         error, and q_s comes back unit-norm.
+    gate : None, or (n_sigma, blocks) with ``blocks`` slices of the fused vector (with a
+        quaternion: of the n-1 error state, attitude as a rotation vector at the quaternion's
+        place): each block of the backward estimate is fused only if the forward/backward
+        difference passes the n_sigma gate there (:func:`fusion_keep`).
 
     Returns
     -------
-    x_s (..., n), P_s (..., n, n).
+    x_s (..., n), P_s (..., n, n); with ``gate`` also keep (..., n_blocks) bool.
     """
     x_f, P_f, x_b, P_b = (np.asarray(a, dtype=float) for a in (x_f, P_f, x_b, P_b))
     if quat is None:
-        return _combine_vector_space(x_f, P_f, x_b, P_b)
+        x_s, P_s, keep = _combine_vector_space(x_f, P_f, x_b, P_b, gate)
+        return (x_s, P_s) if gate is None else (x_s, P_s, keep)
     n = x_f.shape[-1]
     batch = x_f.shape[:-1]
     i0 = quat.start
@@ -189,7 +236,7 @@ def two_filter_combine(x_f, P_f, x_b, P_b, quat: slice | None = None):
     e_b[..., np.r_[0:i0, i0 + 3 : n - 1]] = x_b[..., other]
     e_b[..., i0 : i0 + 3] = d
 
-    e_s, Pe_s = _combine_vector_space(e_f, Pe_f, e_b, Pe_b)  # eq. (17)-(18) on the error state
+    e_s, Pe_s, keep = _combine_vector_space(e_f, Pe_f, e_b, Pe_b, gate)  # eq. (17)-(18) on the error state
 
     delta = e_s[..., i0 : i0 + 3]
     q_s = (_rot(q_f) * Rotation.from_rotvec(delta.reshape(-1, 3))).as_quat(scalar_first=True).reshape(batch + (4,))
@@ -204,4 +251,4 @@ def two_filter_combine(x_f, P_f, x_b, P_b, quat: slice | None = None):
     x_s[..., other] = e_s[..., np.r_[0:i0, i0 + 3 : n - 1]]
     x_s[..., quat] = q_s
     P_s = U @ Pe_s @ np.swapaxes(U, -1, -2)
-    return x_s, _sym(P_s)
+    return (x_s, _sym(P_s)) if gate is None else (x_s, _sym(P_s), keep)

@@ -104,3 +104,33 @@ def test_vector_space_combination_never_exceeds_either_input_covariance():
     _, P_s = two_filter_combine(rng.normal(size=(50, 5)), P_f, rng.normal(size=(50, 5)), P_b)
     for P in (P_f, P_b):
         assert np.linalg.eigvalsh(P - P_s).min() > -1e-9 * np.abs(P).max()
+
+
+def test_gated_fusion_equals_eq_17_18_when_consistent_and_keeps_the_forward_block_that_fails():
+    from estimation.smoother import FUSION_BLOCKS
+    rng = np.random.default_rng(5)
+    x_f, P_f, _ = _random_estimate(rng, 6)
+    x_b, P_b, _ = _random_estimate(rng, 6, q_mean=x_f[:, Q])
+    x_b[:, np.r_[0:3, 7:16]] = x_f[:, np.r_[0:3, 7:16]] + 0.1  # well inside both covariances
+    ref = two_filter_combine(x_f, P_f, x_b, P_b, quat=Q)
+    got = two_filter_combine(x_f, P_f, x_b, P_b, quat=Q, gate=(5.0, FUSION_BLOCKS))
+    assert got[2].all()
+    np.testing.assert_allclose(got[0], ref[0], atol=1e-10)
+    np.testing.assert_allclose(got[1], ref[1], atol=1e-10)
+    # a backward position 1 km off (a backward filter locked onto a jammed GPS): that block is not fused,
+    # the others are fused as the marginal measurement H x_b, R = H P_b H^T
+    x_b[:, model.POS] += 1000.0
+    x_s, P_s, keep = two_filter_combine(x_f, P_f, x_b, P_b, quat=Q, gate=(5.0, FUSION_BLOCKS))
+    assert not keep[:, 2].any() and keep[:, [0, 1, 3, 4]].all()
+    other = np.r_[0:3, 10:16]  # velocity and biases in the 16-state
+    e_f, Pe_f = np.zeros((6, 15)), attitude_error_covariance(x_f, P_f, Q)
+    e_f[:, np.r_[0:3, 6:15]] = x_f[:, np.r_[0:3, 7:16]]
+    e_b, Pe_b = e_f.copy(), attitude_error_covariance(x_b, P_b, Q)
+    e_b[:, np.r_[0:3, 6:15]] = x_b[:, np.r_[0:3, 7:16]]
+    H = np.r_[0:6, 9:15]  # velocity, attitude (equal here), biases of the error state
+    S = Pe_f[:, H][:, :, H] + Pe_b[:, H][:, :, H]
+    K = np.einsum("kij,kjl->kil", Pe_f[:, :, H], np.linalg.inv(S))
+    e_s = e_f + np.einsum("kij,kj->ki", K, (e_b - e_f)[:, H])
+    np.testing.assert_allclose(x_s[:, other], e_s[:, np.r_[0:3, 9:15]], atol=1e-8)
+    np.testing.assert_allclose(x_s[:, model.POS], e_s[:, 6:9], atol=1e-8)  # moved only through the correlations
+    assert np.all(np.abs(x_s[:, model.POS] - x_f[:, model.POS]) < 5.0)
