@@ -7,9 +7,11 @@ vision stage's measured errors (docs/vision.md: timing RMS 0.84-1.30 ms on whole
 sigma_t = 1.3 ms along the gate normal, times the closing speed; 1.0 m along the gate line).
 
 Per fault x estimator variant, mean over seeds: RMSE over the race, inside the fault, from
-5 s after its end to the end ("after"), the 0.99-ellipse coverage over the race and inside the
+5 s after its end to the end ("after"; none for ``step_100m_at_end``, a flight that ends inside
+a 100 m step over its last 5 s), the 0.99-ellipse coverage over the race and inside the
 fault, the largest displacement from the same seed's fault-free run ("moved", the outlier
-figure), and the IMM flag (P(model 2) > 0.5 at the GPS stamps) precision / recall against
+figure; for an outlier also "moved_vs_drop", against the same race with that fix missing: what
+the outlier itself did, beyond the loss of one good fix), and the IMM flag (P(model 2) > 0.5 at the GPS stamps) precision / recall against
 the faulty stamps.
 
     python bench/bench_faults.py [--seeds 1 .. 10] [--profile robust|paper] [--faults step ramp ...]
@@ -54,7 +56,9 @@ FAULTS = {  # name: (kind, fault keys)
     "late_0.5s": ("late", {"delay": 0.5}),
     "jam_40m_reported": ("jam", {"magnitude": 40.0, "reported": True}),
     "jam_40m_silent": ("jam", {"magnitude": 40.0, "reported": False}),
+    "step_100m_at_end": ("step", {"magnitude": 100.0}),  # the last END_JAM s of the flight: no "after"
 }
+END_JAM = 5.0  # s: a flight that ends inside a jammed window (the smoother's backward filter starts in it)
 
 
 def truth_fixes(race, track, rng) -> pd.DataFrame:
@@ -76,7 +80,16 @@ def truth_fixes(race, track, rng) -> pd.DataFrame:
     return pd.DataFrame(rows)
 
 
-def scenario_for(name: str, start: float):
+def fault_window(name: str, start: float, t_end: float) -> tuple[float, float]:
+    """(start, end) of the fault; an outlier is one instant, ``*_at_end`` the last END_JAM s (to t_end)."""
+    if FAULTS[name] is None or FAULTS[name][0] == "outlier":
+        return start, start
+    if name.endswith("_at_end"):
+        return t_end - END_JAM, t_end + 1.0
+    return start, start + DURATION
+
+
+def scenario_for(name: str, start: float, t_end: float = np.inf):
     spec = FAULTS[name]
     faults = []
     if spec is not None:
@@ -85,12 +98,12 @@ def scenario_for(name: str, start: float):
         if kind == "outlier":
             f["time"] = start
         else:
-            f["start"], f["end"] = start, start + DURATION
+            f["start"], f["end"] = fault_window(name, start, t_end)
         faults.append(f)
     return parse_scenario({"gps": {"windows": [], "faults": faults}}, f"<bench {name}>")
 
 
-def scores(est, race, window, clean=None) -> dict:
+def scores(est, race, window, clean=None, dropped=None) -> dict:
     tr = race.truth
     t = tr["time"].to_numpy(float)
     sel = (t >= est.time[0]) & (t <= est.time[-1])
@@ -111,6 +124,9 @@ def scores(est, race, window, clean=None) -> dict:
            "max_err_after": float(np.sqrt(e2[after].max())) if after.any() else np.nan}
     if clean is not None:
         out["moved"] = float(np.max(np.linalg.norm(est.position_at(t)[:, :2] - clean.position_at(t)[:, :2], axis=1)))
+    if dropped is not None:  # against the same race with the outlier's fix missing: what the outlier itself did
+        out["moved_vs_drop"] = float(np.max(np.linalg.norm(est.position_at(t)[:, :2] - dropped.position_at(t)[:, :2],
+                                                           axis=1)))
     if est.model_prob is not None:
         g = race.gps
         tg = g["time"].to_numpy(float)
@@ -124,22 +140,37 @@ def scores(est, race, window, clean=None) -> dict:
     return out
 
 
+def _estimate(race, track, seed, specs, profile, name, drop_faulty=False):
+    tel = race.telemetry
+    if drop_faulty:  # the faulty fixes removed (NaN), as if the receiver had not output them
+        t_bad = race.gps.loc[race.gps["fault"].to_numpy(str) != "", "time"].to_numpy(float)
+        tel = tel.copy()
+        tel.loc[np.isin(tel["time"].to_numpy(float), t_bad), ["gps_lat", "gps_lon", "gps_alt", "gps_sats",
+                                                               "gps_hdop"]] = np.nan
+    tel = telemetry_from_frame(tel, track, f"seed {seed} {name}")
+    fixes = truth_fixes(race, track, np.random.default_rng(1000 + seed))
+    problem = estimate.build_problem(tel, fixes, specs, profile)
+    return estimate.run_variants(problem, [VARIANT_BY_KEY[k] for k in KEYS])
+
+
 def run_seed(seed, faults, track, specs, profile, laps=1):
     rng = np.random.default_rng(5000 + seed)
     start = float(rng.uniform(10.0, 18.0))  # the fault starts inside the lap (1 lap ~ 38 s)
-    rows, clean = [], None
+    rows, clean, t_end = [], None, np.inf
     for name in faults:
-        race = simulate_race(track, scenario_for(name, start), seed=seed, laps=laps)
-        tel = telemetry_from_frame(race.telemetry, track, f"seed {seed} {name}")
-        fixes = truth_fixes(race, track, np.random.default_rng(1000 + seed))
-        problem = estimate.build_problem(tel, fixes, specs, profile)
-        est = estimate.run_variants(problem, [VARIANT_BY_KEY[k] for k in KEYS])
+        race = simulate_race(track, scenario_for(name, start, t_end), seed=seed, laps=laps)
+        t_end = float(race.truth["time"].iloc[-1])  # the same for every fault: faults change only the GPS
+        est = _estimate(race, track, seed, specs, profile, name)
         if name == "none":
             clean = est
-        window = (start, start if FAULTS[name] is None or FAULTS[name][0] == "outlier" else start + DURATION)
+        dropped = None
+        if FAULTS[name] is not None and FAULTS[name][0] == "outlier":
+            dropped = _estimate(race, track, seed, specs, profile, name, drop_faulty=True)
+        window = fault_window(name, start, t_end)
         for key, e in est.items():
             rows.append({"seed": seed, "fault": name, "variant": key,
-                         **scores(e, race, window, None if clean is None or name == "none" else clean[key])})
+                         **scores(e, race, window, None if clean is None or name == "none" else clean[key],
+                                  None if dropped is None else dropped[key])})
     return rows
 
 
