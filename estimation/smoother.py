@@ -14,6 +14,11 @@ Two-filter smoother (``method="two_filter"``)
        *predicted* one (t > t_k): every measurement is used exactly once (Fraser &
        Potter 1969).  ``literal_paper=True`` fuses forward filtered with backward
        filtered as eq. (17)-(18) are printed, which counts the measurements at t_k twice.
+       With ``FilterConfig.gate_sigma`` set (robust profile) the backward estimate is gated like a
+       measurement of x_k (R = P_b), block by block of the error state (``FUSION_BLOCKS``): a block
+       where d = x_b - x_f fails the chi-square test against P_f + P_b is not fused
+       (:func:`estimation.two_filter.fusion_keep`; ``SmootherResult.fusion_keep``), so a backward
+       filter that locked onto a jammed GPS cannot drag the smoother off the forward filter.
 
     The backward pass combines block by block as it goes, so it keeps no (K, 16, 16)
     array of its own: the backward run's covariance is never stored, only its mean,
