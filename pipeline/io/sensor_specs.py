@@ -46,7 +46,11 @@ key                    default      meaning and source
 ``ahrs_time_constant`` 3.0 s        time constant of the AHRS error build-up / recovery (its
                                     gravity-correction gain); also the error's correlation time
 ``baro_offset``        2.0 m        baro zero-setting offset, static-port position error (1 sigma)
-``baro_drift``         0.01 m/s     baro drift (weather, temperature), 1 sigma, over the flight
+``baro_drift``         0.01 m/s     baro drift (weather, temperature), 1 sigma, over the flight.
+                                    Robust profile: offset and drift are one error per flight, not
+                                    white: the baro R is ``baro`` alone and their variance is added
+                                    to the estimate's vertical variance (``baro_bias_variance``);
+                                    the paper profile keeps the white budget ``baro_sigma``
 ``wind_speed``         6.0 m/s      steady wind assumed for TAS: a race is flown in light wind
 ``wind_gust``          1.5 m/s      gusts, 1 sigma per horizontal axis
 ``wind_time_constant`` 0.0 s        correlation time of the along-track wind for its white
@@ -128,6 +132,18 @@ class SensorSpecs:
     def baro_sigma(self, duration: float) -> float:
         """Baro R budget [m]: white noise, offset and the drift over half the flight (rms of a linear drift)."""
         return float(np.sqrt(self.baro**2 + self.baro_offset**2 + (self.baro_drift * duration / np.sqrt(3.0)) ** 2))
+
+    def baro_bias_variance(self, elapsed) -> np.ndarray:
+        """Variance [m^2] of the baro's slow error ``elapsed`` s after the log starts: offset + drift x elapsed.
+
+        The zero-setting/static-port offset is one constant and the drift one rate per flight, not
+        white noise: the filter's altitude follows baro + that error (the baro is the only vertical
+        position reference), so the robust profile assimilates the baro with its white noise only and
+        adds this variance to the estimate's vertical variance (a "consider" parameter with
+        sensitivity 1, common to the forward and backward filters, hence added after the fusion).
+        """
+        elapsed = np.asarray(elapsed, dtype=float)
+        return self.baro_offset**2 + (self.baro_drift * elapsed) ** 2
 
     def ahrs_turn_sigma(self, t: np.ndarray, load: np.ndarray) -> np.ndarray:
         """AHRS turn error sigma [rad] (n,) at stamps t from the measured load factor |A|/g (n,).

@@ -55,6 +55,8 @@ class Problem:
     P0: np.ndarray | None = None  # None: the paper's 5 Q2
     profile: str = "robust"
     config: dict = field(default_factory=dict)  # FilterConfig keywords of the profile (profile_config)
+    # robust profile: (SensorSpecs, t_start): the baro's slow error added to every estimate's vertical variance
+    baro_consider: tuple | None = None
 
 
 def profile_config(profile: str, specs: SensorSpecs) -> dict:
@@ -147,7 +149,8 @@ def build_problem(tel, fixes: pd.DataFrame | None, specs: SensorSpecs, profile: 
         tas_stream(tel.tas.time, tel.tas.values[:, 0], specs.tas,
                    wind_sigma=float(white_equivalent(specs.tas_wind_sigma(), specs.wind_time_constant,
                                                      _rate(tel.tas.time)))),
-        baro_stream(tel.baro.time, tel.baro.values[:, 0], specs.baro_sigma(float(t_u[-1] - t_u[0]))),
+        baro_stream(tel.baro.time, tel.baro.values[:, 0],
+                    specs.baro_sigma(float(t_u[-1] - t_u[0])) if profile == "paper" else specs.baro),
         gps_stream(tel.gps.time[gps_ok], tel.gps.values[gps_ok],
                    specs.gps if profile == "paper" else gps_sigmas(tel, specs)[gps_ok, None, None] ** 2 * np.eye(2)),
     ]
@@ -157,7 +160,17 @@ def build_problem(tel, fixes: pd.DataFrame | None, specs: SensorSpecs, profile: 
         camera = camera_stream(fixes["time"].to_numpy(float), fixes[["north", "east"]].to_numpy(float),
                                cov.reshape(-1, 2, 2))
     return Problem(t_u=t_u, u=u, streams=streams, camera=camera, x0=x0, Q1=specs.Q1(_rate(t_u)),
-                   P0=initial_covariance(specs), profile=profile, config=config)
+                   P0=initial_covariance(specs), profile=profile, config=config,
+                   baro_consider=None if profile == "paper" else (specs, float(t_u[0])))
+
+
+def _add_baro_consider(problem: Problem, est: Estimate) -> Estimate:
+    """The baro's slow error (offset, drift: ``SensorSpecs.baro_bias_variance``) on the vertical variance."""
+    if problem.baro_consider is not None:
+        specs, t_start = problem.baro_consider
+        est.P_pos = np.array(est.P_pos, dtype=float, copy=True)
+        est.P_pos[:, 2, 2] += specs.baro_bias_variance(np.asarray(est.time) - t_start)
+    return est
 
 
 def gps_sigmas(tel, specs: SensorSpecs) -> np.ndarray:
@@ -318,9 +331,10 @@ def run_variants(problem: Problem, variants: Sequence[Variant] = VARIANTS, jobs:
             if isinstance(smo, str):
                 stage(f"{v.label} failed and is left out: GTSAM: {smo}")
                 continue
-            out[v.key] = graph_variant.to_estimate(v, smo, t_s)
+            out[v.key] = _add_baro_consider(problem, graph_variant.to_estimate(v, smo, t_s))
         else:
-            out[v.key] = _to_estimate(v, smo, t_f + t_s) if v.smoothed else _to_estimate(v, fwd, t_f)
+            est = _to_estimate(v, smo, t_f + t_s) if v.smoothed else _to_estimate(v, fwd, t_f)
+            out[v.key] = _add_baro_consider(problem, est)
     if not out:
         raise RacepathError("no variant could be estimated (see the messages above)")
     return out

@@ -117,3 +117,24 @@ def test_a_factor_graph_that_gtsam_cannot_solve_leaves_out_smoother4_only(flight
     assert "Smoother 4 failed and is left out: GTSAM: Indeterminate linear system" in capsys.readouterr().err
     with pytest.raises(RacepathError, match="no variant could be estimated"):
         estimate.run_variants(problem, [VARIANT_BY_KEY["smoother4"]])
+
+
+def test_robust_vertical_variance_holds_the_baro_offset_and_drift_the_paper_profile_keeps_its_budget(flight):
+    f, tel = flight
+    specs = SensorSpecs()
+    # a baro zeroed 1 sigma off (specs.baro_offset) drifting at 1 sigma (specs.baro_drift): one error per
+    # flight, which the white budget sigma^2 = noise^2 + offset^2 + ... at 50 Hz averaged away
+    offset = specs.baro_offset + specs.baro_drift * (f.t_u - f.t_u[0])
+    biased = SimpleNamespace(**{**vars(tel), "baro": Signal(f.t_u, f.baro + offset)})
+    robust = estimate.build_problem(biased, None, specs)
+    paper = estimate.build_problem(biased, None, specs, profile="paper")
+    baro_R = {p.profile: next(s for s in p.streams if s.name == "baro").R[0, 0, 0] for p in (robust, paper)}
+    assert baro_R["robust"] == pytest.approx(specs.baro**2)
+    assert baro_R["paper"] == pytest.approx(specs.baro_sigma(float(f.t_u[-1] - f.t_u[0])) ** 2, rel=1e-4)
+    est = estimate.run_variants(robust, [VARIANT_BY_KEY["filter1"], VARIANT_BY_KEY["smoother1"]])
+    for e in est.values():
+        late = e.time >= 2.0
+        err_z = e.position[late, 2] - f.truth_fn(e.time[late])[:, 9]
+        sig_z = np.sqrt(e.P_pos[late, 2, 2])
+        assert np.all(sig_z**2 >= specs.baro_bias_variance(e.time[late] - e.time[0]))  # never below the slow error
+        assert np.all(np.abs(err_z) < 2.576 * sig_z)  # inside the 0.99 interval at every step
