@@ -11,8 +11,8 @@ Per fault x estimator variant, mean over seeds: RMSE over the race, inside the f
 a 100 m step over its last 5 s), the 0.99-ellipse coverage over the race and inside the
 fault, the largest displacement from the same seed's fault-free run ("moved", the outlier
 figure; for an outlier also "moved_vs_drop", against the same race with that fix missing: what
-the outlier itself did, beyond the loss of one good fix), and the IMM flag (P(model 2) > 0.5 at the GPS stamps) precision / recall against
-the faulty stamps.
+the outlier itself did, beyond the loss of one good fix), and the IMM flag (P(model 2) > 0.5 at
+the GPS stamps) precision / recall against the faulty stamps.
 
     python bench/bench_faults.py [--seeds 1 .. 10] [--profile robust|paper] [--faults step ramp ...]
                                  [--csv out.csv]

@@ -291,10 +291,12 @@ def _to_estimate(variant: Variant, res, runtime: float) -> Estimate:
     if getattr(res, "s_k", None) is not None and len(res.s_k):
         s_k = Signal(res.s_k_time, res.s_k)
     prob = getattr(res, "model_prob", None)
+    keep = getattr(res, "fusion_keep", None)
     return Estimate(variant=variant, time=np.asarray(res.time), x=np.asarray(res.x),
                     P_pos=np.asarray(res.P)[:, model.POS, model.POS], innovations=innovations, s_k=s_k,
                     model_prob=None if prob is None else np.asarray(prob), runtime_s=runtime, rejected=rejected,
-                    rejected_backward=rejected_backward, rejected_time=rejected_time)
+                    rejected_backward=rejected_backward, rejected_time=rejected_time,
+                    fusion_unfused=None if keep is None else int(np.count_nonzero(~keep.all(axis=1))))
 
 
 def run_variants(problem: Problem, variants: Sequence[Variant] = VARIANTS, jobs: int = 1,

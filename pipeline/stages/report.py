@@ -129,12 +129,16 @@ def rejections_markdown(estimates: dict[str, Estimate]) -> str:
     streams = sorted({s for e in estimates.values() for s in e.rejected})
     if not streams:
         return "No run reported gate statistics.\n"
-    lines = ["| Algorithm | " + " | ".join(streams) + " |", "|---|" + "---:|" * len(streams)]
+    fusion = any(e.fusion_unfused is not None for e in estimates.values())
+    head = streams + (["fusion: rows not fused"] if fusion else [])
+    lines = ["| Algorithm | " + " | ".join(head) + " |", "|---|" + "---:|" * len(head)]
     for e in estimates.values():
         cells = []
         for s in streams:
             n = e.rejected.get(s, 0)
             cells.append(f"{n} / {e.rejected_backward.get(s, 0)}" if e.rejected_backward is not None else f"{n}")
+        if fusion:  # the smoother's fusion gate: rows where part of the backward estimate disagreed (docs/smoother.md)
+            cells.append("" if e.fusion_unfused is None else f"{e.fusion_unfused} of {len(e.time)}")
         lines.append(f"| {e.variant.label} | " + " | ".join(cells) + " |")
     return "\n".join(lines) + "\n"
 

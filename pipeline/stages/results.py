@@ -91,6 +91,7 @@ class Estimate:
     rejected: dict[str, int] = field(default_factory=dict)  # samples per stream the innovation gate rejected
     rejected_backward: dict[str, int] | None = None  # the same in the smoother's backward run
     rejected_time: dict[str, np.ndarray] = field(default_factory=dict)  # their stamps (forward run)
+    fusion_unfused: int | None = None  # gated two-filter smoother: grid rows with a backward block not fused
 
     @property
     def position(self) -> np.ndarray:

@@ -138,3 +138,15 @@ def test_robust_vertical_variance_holds_the_baro_offset_and_drift_the_paper_prof
         sig_z = np.sqrt(e.P_pos[late, 2, 2])
         assert np.all(sig_z**2 >= specs.baro_bias_variance(e.time[late] - e.time[0]))  # never below the slow error
         assert np.all(np.abs(err_z) < 2.576 * sig_z)  # inside the 0.99 interval at every step
+
+
+def test_the_report_counts_the_rows_the_smoothers_fusion_gate_left_unfused(flight):
+    from pipeline.stages.report import rejections_markdown
+
+    _, tel = flight
+    out = estimate.run_variants(estimate.build_problem(tel, None, SensorSpecs()),
+                                [VARIANT_BY_KEY["filter1"], VARIANT_BY_KEY["smoother1"]])
+    assert out["filter1"].fusion_unfused is None
+    assert out["smoother1"].fusion_unfused == 0  # a consistent flight: every row fused
+    table = rejections_markdown(out)
+    assert "fusion: rows not fused" in table and f"0 of {len(out['smoother1'].time)}" in table
