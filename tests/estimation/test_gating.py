@@ -105,3 +105,21 @@ def test_an_exempt_stream_is_never_gated():
     sl = [slice(0, 2)]
     assert not gating.accepted_samples(nu, S, sl, [], 5.0, ["camera"], ())[0]
     assert gating.accepted_samples(nu, S, sl, [], 5.0, ["camera"], ("camera",))[0]
+
+
+@pytest.mark.parametrize("variant", ["aukf", "imm"])
+def test_a_rejected_outlier_is_exactly_a_missing_fix_for_filter_and_smoother(outlier_flight, variant):
+    """What a 2 km outlier "moves" against the clean run is the loss of one good fix (bench_faults'
+    moved_vs_drop): against the same data with that fix missing, nothing (AUKF-CS window, IMM
+    evidence and mixing, backward filter and fusion included)."""
+    f, (x0, P0, Q1, Q2), _, bad, k = outlier_flight
+    m = np.arange(len(f.t_gps)) != k
+    dropped = f.streams(gps=False) + [ms.gps_stream(f.t_gps[m], f.gps[m], SIG_GPS)]
+    cfg = FilterConfig(gate_sigma=5.0, imm_evidence="all", backward_imm_prior="forward")
+    a = smooth(variant, f.t_u, f.u, bad, x0, P0, Q1, Q2, config=cfg)
+    b = smooth(variant, f.t_u, f.u, dropped, x0, P0, Q1, Q2, config=cfg)
+    # the outlier's stamp is one more grid row: compare at the input stamps.  1 cm: the IMM still runs
+    # its cycle at the rejected epoch (one Markov step of Pi, no evidence), which moves its mixture by
+    # ~0.3 mm here; 2 km of outlier through any leak would be metres
+    for xa, xb in ((a.forward.x, b.forward.x), (a.x, b.x)):
+        assert np.max(np.abs(xa[a.at_input, 7:9] - xb[b.at_input, 7:9])) < 0.01
