@@ -5,7 +5,11 @@ docs/estimation.md, "Tuning from the sensor specs".
 For each seed: simulate the paper-like race (2 laps), build the problem with the given sensor specs,
 run Filter 1 / 3 and Smoother 1 / 3 without and with camera fixes, and print per variant:
 0.99 horizontal-ellipse coverage (good GPS / jammed), horizontal NEES mean and the share inside
-the two-sided 99 % chi-square(2) band, horizontal RMSE (good GPS / jammed).
+the two-sided 99 % chi-square(2) band, horizontal RMSE (good GPS / jammed); the 3-D position NEES
+(3 dof, what the Monte Carlo ANEES averages) and its vertical part (1 dof); per sensor the mean NIS
+of the filters' innovations (dof: AHRS 3, TAS 1, baro 1, GPS 2, camera 2; the IMM's are those of
+its combined prediction, a two-component mixture, whose NIS is not chi-square: its GPS S holds
+c_2 >= 0.04 of model 2's jamming-budget R).
 
 Camera fixes are the TRUE passages (time, true CG north/east) perturbed with the vision stage's
 typical covariance (along-track 0.3 m, lateral 1.0 m, 1 sigma), not the video: it keeps the bench short.
@@ -56,10 +60,13 @@ def truth_fixes(race, track, rng) -> pd.DataFrame:
     return pd.DataFrame(rows)
 
 
-def consistency(est, tt, tn, jam):
-    d = est.position_at(tt)[:, :2] - tn[:, :2]
-    P = est.P_pos_at(tt)[:, :2, :2]
+def consistency(est, tt, tn, jam, windows=()):
+    d3 = est.position_at(tt) - tn
+    P3 = est.P_pos_at(tt)
+    d, P = d3[:, :2], P3[:, :2, :2]
     nees = np.einsum("ki,kij,kj->k", d, np.linalg.inv(P), d)
+    nees3 = np.einsum("ki,kij,kj->k", d3, np.linalg.inv(P3), d3)  # the Monte Carlo ANEES's 3-dof NEES
+    nees_z = d3[:, 2] ** 2 / P3[:, 2, 2]
     lo, hi = chi2.ppf(0.005, 2), chi2.ppf(0.995, 2)
     cover = nees <= chi2.ppf(0.99, 2)
     e2 = np.sum(d**2, axis=1)
@@ -69,6 +76,14 @@ def consistency(est, tt, tn, jam):
         out[f"nees_{name}"] = float(np.mean(nees[sel]))
         out[f"band_{name}"] = float(np.mean((nees[sel] >= lo) & (nees[sel] <= hi)))
         out[f"rmse_{name}"] = float(np.sqrt(np.mean(e2[sel])))
+        out[f"nees3_{name}"] = float(np.mean(nees3[sel]))
+        out[f"neesz_{name}"] = float(np.mean(nees_z[sel]))
+    for name, inn in est.innovations.items():  # filters only (a smoother's estimate keeps no innovations)
+        if len(inn.time):
+            q = np.einsum("ki,ki->k", inn.nu, np.linalg.solve(inn.S, inn.nu[..., None])[..., 0])
+            j = in_windows(inn.time, windows)
+            for part, sel in (("good", ~j), ("jam", j)):
+                out[f"nis_{name}_{part}"] = float(np.mean(q[sel])) if sel.any() else np.nan
     return out
 
 
@@ -84,7 +99,7 @@ def run_seed(seed, specs, laps, track, jobs=1):
         sel = (truth.time >= e.time[0]) & (truth.time <= e.time[-1])
         tt, tn = truth.time[sel][::5], truth.ned[sel][::5]  # 10 Hz is plenty for rates and coverage
         jam = in_windows(tt, truth.windows)
-        rows.append({"seed": seed, "variant": key, **consistency(e, tt, tn, jam)})
+        rows.append({"seed": seed, "variant": key, **consistency(e, tt, tn, jam, truth.windows)})
     return rows
 
 
@@ -109,7 +124,7 @@ def main(argv=None):
     pd.set_option("display.width", 200)
     print(df.round(3).to_string(index=False))
     print("\nmean over seeds")
-    print(df.drop(columns="seed").groupby("variant", sort=False).mean().round(3).to_string())
+    print(df.drop(columns="seed").groupby("variant", sort=False).mean().round(3).T.to_string())
 
 
 def paper_specs():
