@@ -104,6 +104,20 @@ def find_passages(track: Track, trajectory: Trajectory) -> pd.DataFrame:
     return pd.DataFrame(rows, columns=["lap", "gate_id", "time", "north", "east", "down", "lateral", "altitude"])
 
 
+def _gate_of(track: Track, ref: str, key: str) -> str:
+    """A gate id, or ``#k``: the k-th gate (from 1) of the track's order."""
+    if ref.startswith("#"):
+        k = ref[1:]
+        if not k.isdigit() or not 1 <= int(k) <= len(track.order):
+            raise RacepathError(
+                f"scenario: key '{key}': '{ref}' is not a gate position (#1 to #{len(track.order)}, track {track.name})"
+            )
+        return track.order[int(k) - 1]
+    if ref not in track.gates:
+        raise RacepathError(f"scenario: key '{key}': unknown gate '{ref}' (track {track.name})")
+    return ref
+
+
 def resolve_windows(scenario: Scenario, track: Track, passages: pd.DataFrame, t_end: float) -> list[dict]:
     """Unreliable-GPS windows in seconds; gate windows from the passage times.
 
@@ -121,15 +135,13 @@ def resolve_windows(scenario: Scenario, track: Track, passages: pd.DataFrame, t_
             if end > start:
                 out.append({"start": start, "end": end})
             continue
-        for k in ("from_gate", "to_gate"):
-            if getattr(w, k) not in track.gates:
-                raise RacepathError(f"scenario: key '{key}.{k}': unknown gate '{getattr(w, k)}' (track {track.name})")
-        if (w.lap, w.from_gate) not in times:
+        from_gate, to_gate = (_gate_of(track, getattr(w, k), f"{key}.{k}") for k in ("from_gate", "to_gate"))
+        if (w.lap, from_gate) not in times:
             continue  # a lap that this race does not fly
-        start = times[(w.lap, w.from_gate)]
-        later = [t for (lap, gid), t in times.items() if gid == w.to_gate and t > start]
+        start = times[(w.lap, from_gate)]
+        later = [t for (lap, gid), t in times.items() if gid == to_gate and t > start]
         end = min(later) if later else t_end
-        out.append({"start": start, "end": end, "from_gate": w.from_gate, "to_gate": w.to_gate, "lap": w.lap})
+        out.append({"start": start, "end": end, "from_gate": from_gate, "to_gate": to_gate, "lap": w.lap})
     return out
 
 

@@ -128,8 +128,9 @@ class GpsConfig:
     unreliable: UnreliableConfig = field(default_factory=UnreliableConfig)
     windows: tuple = field(
         default_factory=lambda: (
-            Window(from_gate="G5", to_gate="G8", lap=1),
-            Window(from_gate="G5", to_gate="G1", lap=2),
+            # by position in the track's order, so the default fits any track ("#5": its 5th gate)
+            Window(from_gate="#5", to_gate="#8", lap=1),
+            Window(from_gate="#5", to_gate="#1", lap=2),
         )
     )
     faults: tuple = ()  # pipeline.sim.faults.Fault, injected on top of the windows

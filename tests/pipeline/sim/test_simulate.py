@@ -250,3 +250,22 @@ def test_gps_stamps_are_offset_from_the_imu_stamps(race):
     offset = np.mod(gps_rows["time"].to_numpy(), 1.0 / race.scenario.imu.rate)
     np.testing.assert_allclose(offset, race.scenario.gps.time_offset, atol=1e-9)
     assert tele["time"].is_monotonic_increasing
+
+
+def test_default_windows_fit_a_track_with_other_gate_names(race, track):
+    """The default scenario names gates by position (#5 .. #8), so any track's ids work."""
+    import dataclasses
+
+    from pipeline.errors import RacepathError
+
+    rename = {g: f"R{i + 1}" for i, g in enumerate(track.order)}
+    other = dataclasses.replace(track, gates={rename[k]: v for k, v in track.gates.items()},
+                                order=tuple(rename[g] for g in track.order))
+    passages = race.passages.assign(gate_id=race.passages["gate_id"].map(rename))
+    mine = resolve_windows(Scenario(), other, passages, 90.0)
+    ref = resolve_windows(Scenario(), track, race.passages, 90.0)
+    assert [(w["start"], w["end"]) for w in mine] == [(w["start"], w["end"]) for w in ref]
+    assert mine[0]["from_gate"] == "R5" and mine[1]["to_gate"] == "R1"
+    bad = parse_scenario({"gps": {"windows": [{"from_gate": "#10", "to_gate": "#1", "lap": 1}]}})
+    with pytest.raises(RacepathError, match=r"gps.windows\[0\].from_gate.*#1 to #9"):
+        resolve_windows(bad, track, race.passages, 90.0)
