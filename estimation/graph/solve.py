@@ -18,6 +18,7 @@ from gtsam.symbol_shorthand import B, V, X
 
 from estimation.graph import factors
 from estimation.graph.keyframes import ImuSteps
+from estimation.graph.marginals import translation_marginals
 
 
 @dataclass(frozen=True)
@@ -138,7 +139,7 @@ def _read(d: WindowData, graph, values, weights, iterations) -> WindowResult:
     K = len(d.time)
     pos, vel, quat, bias = np.zeros((K, 3)), np.zeros((K, 3)), np.zeros((K, 4)), np.zeros((K, 6))
     P_pos = np.zeros((K, 3, 3))
-    marg = gtsam.Marginals(graph, values)
+    S_t = translation_marginals(graph, values, [X(k) for k in range(K)])  # body axes (right perturbation)
     for k in range(K):
         pose = values.atPose3(X(k))
         Rn = pose.rotation().matrix()
@@ -148,7 +149,6 @@ def _read(d: WindowData, graph, values, weights, iterations) -> WindowResult:
         vel[k] = values.atVector(V(k))
         b = values.atConstantBias(B(k))
         bias[k] = np.r_[b.accelerometer(), b.gyroscope()]
-        S = marg.marginalCovariance(X(k))[3:, 3:]  # translation block, body axes (right perturbation)
-        P_pos[k] = Rn @ S @ Rn.T
+        P_pos[k] = Rn @ S_t[k] @ Rn.T
     quat *= np.sign(quat[:, :1] + (quat[:, :1] == 0))
     return WindowResult(pos, vel, quat, bias, P_pos, np.asarray(weights, float), iterations)

@@ -84,3 +84,24 @@ def test_smoother4_ellipses_cover_the_truth_as_a_0_99_ellipse_should(race, clean
     inside = np.einsum("ki,kij,kj->k", d, np.linalg.inv(P.reshape(-1, 2, 2)), d) <= chi2.ppf(0.99, 2)
     n = int((t[-1] - t[0]) / 2.0)
     assert inside.mean() >= binom.ppf(0.01, n, 0.99) / n, inside.mean()
+
+
+def test_smoother4_keeps_a_flight_that_ends_in_a_long_gps_gap_with_honest_ellipses(race):
+    """The last 15 s without GPS: GTSAM's Marginals refuses this graph ("indeterminate linear system"),
+    and Smoother 4 was left out of the run; the banded marginals give the growing ellipses, which hold
+    the truth."""
+    from scipy.stats import chi2
+
+    track, r = race
+    t_end = float(r.telemetry["time"].iloc[-1])
+    table, _ = inject_fault(r.telemetry, track.origin, GpsFault("gap", start=t_end - 15.0, duration=16.0))
+    res = graph_variant.run_graph(_problem(track, table), camera=False)
+    t = r.truth["time"].to_numpy(float)
+    ne = np.stack([np.interp(res.time, t, r.truth[c]) for c in ("x_E", "y_E")], axis=1)
+    d = res.x[:, 7:9] - ne
+    gap = res.time > t_end - 15.0
+    m = np.einsum("ki,kij,kj->k", d, np.linalg.inv(res.P_pos[:, :2, :2]), d)
+    assert np.all(np.isfinite(res.P_pos)) and np.all(np.linalg.eigvalsh(res.P_pos[:, :2, :2]) > 0)
+    sigma_end = np.sqrt(np.trace(res.P_pos[-1, :2, :2]))
+    assert 1.0 < sigma_end < 50.0, sigma_end  # grows in the gap (0.3 m with GPS), bounded by the IMU
+    assert np.mean(m[gap] <= chi2.ppf(0.99, 2)) >= 0.95
