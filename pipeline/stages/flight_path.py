@@ -19,8 +19,13 @@ from pipeline.stages.results import Estimate
 
 # Without a truth to score against, the variant to export: the smoothers use every measurement
 # before and after each instant, and camera fixes pin the path where GPS is jammed (Table 1).
-PREFERENCE = ("smoother3_g", "smoother1_g", "smoother2_g", "filter3_g", "filter1_g", "filter2_g",
-              "smoother3", "smoother1", "smoother2", "filter3", "filter1", "filter2")
+# Smoother 4 + G (the factor graph) first: on every fault case of bench_graph.py and on an
+# independent 11-gate race (telemetry + video fixes, paper-like jamming) its path was the closest to
+# the truth (0.36 m RMSE against 9.6 m for Smoother 3 + G) with honest ellipses (coverage 100 %).
+# Without camera fixes Smoother 3 stays first: Smoother 4 alone was better on one race and worse on
+# the other (45 vs 64 m, 43 vs 35 m), with poorer ellipses (55-61 % coverage against 54-76 %).
+PREFERENCE = ("smoother4_g", "smoother3_g", "smoother1_g", "smoother2_g", "filter3_g", "filter1_g", "filter2_g",
+              "smoother3", "smoother4", "smoother1", "smoother2", "filter3", "filter1", "filter2")
 LATERAL_REACH = 2.0  # gate widths: a crossing of the gate's line farther from its centre is not a passage
 
 

@@ -9,7 +9,7 @@ import pandas as pd
 import pytest
 
 from pipeline.io.exports import GPX_NS, KML_NS, write_exports
-from pipeline.stages.flight_path import passages, passages_frame, path_frame
+from pipeline.stages.flight_path import PREFERENCE, passages, passages_frame, path_frame
 from pipeline.stages.pilot_sheet import write_pilot_sheet
 from tests.support import synthetic
 
@@ -127,7 +127,7 @@ def test_pilot_sheet_lists_every_passage_and_lap_time(tmp_path):
     t, ned, truth = gate_path(trk)
     tel = synthetic.telemetry(t, ned, rng)
     key = write_pilot_sheet(tmp_path, synthetic.fake_estimates(t, ned), trk, tel)
-    assert key == "smoother3_g"
+    assert key == PREFERENCE[0] == "smoother4_g"
     sheet = (tmp_path / "pilot_sheet.md").read_text()
     table = pd.read_csv(tmp_path / "pilot_passages.csv", dtype={"gate_id": str})
     assert len(table) == len(truth.time)
