@@ -107,9 +107,12 @@ def print_summary(result) -> None:
     table = result.evaluation.table1
     mean = table[table["lap"] == "all"]
     print(f"wrote {len(result.files)} files to {result.out}")
-    print("average accuracy index ê [m] over all passages:")
-    for _, r in mean.iterrows():
-        print(f"  {r['algorithm']:<16} {r['average']:8.2f}")
+    if mean.empty:  # telemetry only, or no passage found: Table 1 needs passages
+        print("average accuracy index ê: no gate passage to evaluate it at (no camera fixes)")
+    else:
+        print("average accuracy index ê [m] over all passages:")
+        for _, r in mean.iterrows():
+            print(f"  {r['algorithm']:<16} {r['average']:8.2f}")
     if result.evaluation.truth_summary is not None:
         s = result.evaluation.truth_summary
         print("against the truth: RMSE horizontal [m], 0.99-ellipse coverage, IMM GPS flag precision/recall")

@@ -31,6 +31,7 @@ def test_telemetry_only_runs_the_variants_without_camera_fixes(race, tmp_path, c
     assert "no video: telemetry only" in report and "'+ G' variants were skipped" in report
     assert sorted(p.name for p in (out / "estimates").iterdir()) == ["filter1.parquet"]
     assert not (out / "fixes.csv").exists()
+    assert "no gate passage to evaluate it at" in cap.out  # not an empty table header
     for name in ("pilot_sheet.md", "path.geojson", "path.kml", "path.gpx", "path.csv"):
         assert (out / name).is_file()
     assert rrd_rows(out / "racepath.rrd")["/report/pilot_sheet"] == 1  # the sheet is in the recording too
