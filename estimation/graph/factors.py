@@ -18,6 +18,12 @@ from estimation.graph.keyframes import ImuSteps
 from estimation.two_filter import quaternion_tangent
 
 UNMEASURED = 1e4  # m, sigma of an axis a position factor does not measure
+# A camera fix is a gate passage: right, it lies within the gate (half-width ~7 m) up to the timing
+# error times the speed (30 ms x 90 m/s = 2.7 m); given to the wrong gate, it is another gate's
+# centre, >= 100 m away.  Its robust kernel therefore has a scale in metres, not in its own sigma
+# (0.1-0.5 m: the graph's path through a 9 g turn can be 0.4 m off, 4 sigma, and a GPS-scaled
+# kernel would reject the fixes that correct it): weight 1/4 at 10 m off, 4e-8 at 350 m.
+CAMERA_KERNEL_M = 10.0
 KERNELS = ("l2", "huber", "cauchy", "gm", "gnc_gm", "gnc_tls")
 
 
@@ -59,11 +65,13 @@ def _horizontal_cov(R2: np.ndarray) -> np.ndarray:
 
 
 def add_horizontal_factors(graph, kf_index: np.ndarray, ne: np.ndarray, R: np.ndarray, down: np.ndarray,
-                           kernel: str = "l2", k: float = 1.0) -> list[int]:
-    """North/east fixes (n, 2) with covariances (n, 2, 2) at keyframes; returns the factor indices."""
+                           kernel: str = "l2", k=1.0) -> list[int]:
+    """North/east fixes (n, 2) with covariances (n, 2, 2) at keyframes, kernel scale ``k`` (one or (n,));
+    returns the factor indices."""
     first = graph.size()
+    k = np.broadcast_to(np.asarray(k, float), (len(kf_index),))
     for i in range(len(kf_index)):
-        noise = robust(gtsam.noiseModel.Gaussian.Covariance(_horizontal_cov(R[i])), kernel, k)
+        noise = robust(gtsam.noiseModel.Gaussian.Covariance(_horizontal_cov(R[i])), kernel, float(k[i]))
         graph.add(gtsam.GPSFactor(X(int(kf_index[i])), np.array([ne[i, 0], ne[i, 1], down[i]]), noise))
     return list(range(first, graph.size()))
 

@@ -77,6 +77,8 @@ class GraphResult:
     keyframes: np.ndarray  # (k,) the keyframe times (the solved states; the rest is estimation.graph.dense)
     gps_time: np.ndarray  # (n,) the GPS fixes used
     gps_weight: np.ndarray  # (n,) their final weights (1 = Gaussian, ~0 = rejected)
+    cam_time: np.ndarray  # (c,) camera fixes in the flight
+    cam_weight: np.ndarray  # (c,) their final weights
     windows: int
     runtime_s: float
 
@@ -124,6 +126,7 @@ def graph_smooth(t_u, u, streams, x0, config: GraphConfig | None = None) -> Grap
     vel_ned = np.zeros((len(kf), 3))
     P_pos = np.zeros((len(kf), 3, 3))
     gps_w = np.ones(int(gps_in.sum()))
+    cam_w = np.ones(len(cam_kf))
     for w in range(n_win):
         c0 = span[0] + w * config.window
         c1 = span[1] if w == n_win - 1 else c0 + config.window
@@ -153,9 +156,12 @@ def graph_smooth(t_u, u, streams, x0, config: GraphConfig | None = None) -> Grap
         P_pos[idx] = res.P_pos[core]
         g_core = np.flatnonzero(g_sel)[(kf[gps_kf[g_sel]] >= c0) & ((kf[gps_kf[g_sel]] < c1) | (w == n_win - 1))]
         gps_w[g_core] = res.gps_weight[np.isin(np.flatnonzero(g_sel), g_core)]
+        c_core = np.flatnonzero(c_sel)[(kf[cam_kf[c_sel]] >= c0) & ((kf[cam_kf[c_sel]] < c1) | (w == n_win - 1))]
+        cam_w[c_core] = res.cam_weight[np.isin(np.flatnonzero(c_sel), c_core)]
     t_out = np.union1d(kf, t_u)
     x_out, P_out = densify(kf, x, vel_ned, P_pos, t_out)
     return GraphResult(time=t_out, x=x_out, P_pos=P_out, keyframes=kf, gps_time=gps.times[gps_in], gps_weight=gps_w,
+                       cam_time=cam.times[cam_in] if cam is not None else np.zeros(0), cam_weight=cam_w,
                        windows=n_win, runtime_s=_time.perf_counter() - t0)
 
 

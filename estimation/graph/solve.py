@@ -51,6 +51,7 @@ class WindowResult:
     bias: np.ndarray  # (K, 6) accelerometer, gyro
     P_pos: np.ndarray  # (K, 3, 3) NED position covariance
     gps_weight: np.ndarray  # (n,) final weight of each GPS fix (1 = as Gaussian, 0 = rejected)
+    cam_weight: np.ndarray  # (c,) the same for each camera fix
     iterations: int
 
 
@@ -64,8 +65,10 @@ def _initial_values(d: WindowData) -> gtsam.Values:
     return v
 
 
-def _graph(d: WindowData, config, kernel: str, gps_scale: np.ndarray | None = None):
-    """The window's factor graph; ``gps_scale`` (n,) multiplies GPS covariances (inf: factor left out)."""
+def _graph(d: WindowData, config, kernel: str, fix_scale: np.ndarray | None = None):
+    """The window's factor graph.  The position fixes, GPS then camera, carry the robust ``kernel``
+    (a camera fix given to the wrong gate is an outlier like a GPS one); ``fix_scale`` (n + c,)
+    multiplies their covariances (inf: factor left out)."""
     g = gtsam.NonlinearFactorGraph()
     factors.add_imu_factors(g, config.imu_params(), d.steps, len(d.time), gtsam.imuBias.ConstantBias())
     factors.add_priors(g, config.bias_sigmas, d.vel_init[0], config.gauge_velocity_sigma)
@@ -73,16 +76,18 @@ def _graph(d: WindowData, config, kernel: str, gps_scale: np.ndarray | None = No
     factors.add_attitude_factors(g, a, d.ahrs_q[a], d.ahrs_cov[a], d.pos_init[a])
     b = np.flatnonzero(np.isfinite(d.baro_var))
     factors.add_baro_factors(g, b, d.baro_alt[b], d.baro_var[b], d.pos_init[b, :2])
-    if len(d.cam_kf):
-        factors.add_horizontal_factors(g, d.cam_kf, d.cam_ne, d.cam_R, d.pos_init[d.cam_kf, 2])
     n_fixed = g.size()
-    R = d.gps_R
-    keep = np.ones(len(d.gps_kf), bool)
-    if gps_scale is not None:
-        keep = np.isfinite(gps_scale)
-        R = R * np.where(keep, gps_scale, 1.0)[:, None, None]
-    idx = factors.add_horizontal_factors(g, d.gps_kf[keep], d.gps_ne[keep], R[keep], d.pos_init[d.gps_kf[keep], 2],
-                                         kernel, config.kernel_k)
+    kf = np.r_[d.gps_kf, d.cam_kf].astype(int)
+    ne = np.concatenate([d.gps_ne, d.cam_ne])
+    R = np.concatenate([d.gps_R, d.cam_R])
+    keep = np.ones(len(kf), bool)
+    if fix_scale is not None:
+        keep = np.isfinite(fix_scale)
+        R = R * np.where(keep, fix_scale, 1.0)[:, None, None]
+    sigma_min = np.sqrt(np.linalg.eigvalsh(d.cam_R)[:, 0]) if len(d.cam_kf) else np.zeros(0)
+    k = np.r_[np.full(len(d.gps_kf), config.kernel_k), factors.CAMERA_KERNEL_M / sigma_min]  # whitened scales
+    idx = factors.add_horizontal_factors(g, kf[keep], ne[keep], R[keep], d.pos_init[kf[keep], 2],
+                                         kernel, k[keep])
     return g, n_fixed, idx
 
 
@@ -111,7 +116,7 @@ def solve_window(d: WindowData, config) -> WindowResult:
     values = _initial_values(d)
     g2, n_fixed, _ = _graph(d, config, "l2")
     result, it = _lm(g2, values, config)
-    weights = np.ones(len(d.gps_kf))
+    weights = np.ones(len(d.gps_kf) + len(d.cam_kf))
     final = g2
     kernel = config.kernel
     if kernel in ("huber", "cauchy", "gm"):
@@ -151,4 +156,5 @@ def _read(d: WindowData, graph, values, weights, iterations) -> WindowResult:
         bias[k] = np.r_[b.accelerometer(), b.gyroscope()]
         P_pos[k] = Rn @ S_t[k] @ Rn.T
     quat *= np.sign(quat[:, :1] + (quat[:, :1] == 0))
-    return WindowResult(pos, vel, quat, bias, P_pos, np.asarray(weights, float), iterations)
+    w = np.asarray(weights, float)
+    return WindowResult(pos, vel, quat, bias, P_pos, w[:len(d.gps_kf)], w[len(d.gps_kf):], iterations)

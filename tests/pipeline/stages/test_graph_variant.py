@@ -105,3 +105,24 @@ def test_smoother4_keeps_a_flight_that_ends_in_a_long_gps_gap_with_honest_ellips
     sigma_end = np.sqrt(np.trace(res.P_pos[-1, :2, :2]))
     assert 1.0 < sigma_end < 50.0, sigma_end  # grows in the gap (0.3 m with GPS), bounded by the IMU
     assert np.mean(m[gap] <= chi2.ppf(0.99, 2)) >= 0.95
+
+
+def test_a_camera_fix_given_to_the_wrong_gate_is_rejected_like_a_gps_outlier(race):
+    """Smoother 4 + G with the true passages as fixes, then with one of them placed at the next gate
+    (the vision's worst mistake): the robust kernel rejects it and the path moves < 1 m outside +-2 s."""
+    from pipeline.stages.monte_carlo import fixes_from_truth
+
+    track, r = race
+    fixes = fixes_from_truth(r, np.random.default_rng(3))
+    tel = telemetry_from_frame(r.telemetry, track, "test")
+    good = graph_variant.run_graph(estimate.build_problem(tel, fixes, SensorSpecs()), camera=True)
+    bad = fixes.copy()
+    k = 3
+    bad.loc[k, ["north", "east"]] = fixes.loc[k + 1, ["north", "east"]].to_numpy()  # next gate, ~350 m away
+    hit = graph_variant.run_graph(estimate.build_problem(tel, bad, SensorSpecs()), camera=True)
+    t_bad = float(bad.loc[k, "time"])
+    out = _outside(hit.time, (t_bad, t_bad), pad=2.0)
+    moved = np.linalg.norm(hit.x[:, 7:9] - good.x[:, 7:9], axis=1)
+    assert moved[out].max() < MOVE_MAX, moved[out].max()
+    assert hit.cam_weight[k] < 0.1 and np.all(np.delete(hit.cam_weight, k) > 0.5), hit.cam_weight
+    assert np.all(good.cam_weight > 0.5)
