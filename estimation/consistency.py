@@ -59,7 +59,7 @@ def attitude_jacobian(e_hat: np.ndarray) -> np.ndarray:
 
 
 def error_chart(x_true: np.ndarray, x_est: np.ndarray, P: np.ndarray):
-    """15-D errors (..., 15) and covariances (..., 15, 15) of the 16-state model."""
+    """(n-1)-D errors and covariances of the n-state model (15-D for 16 states, 17-D with the wind)."""
     x_true = np.asarray(x_true, dtype=float)
     x_est = np.asarray(x_est, dtype=float)
     e_true = x_true[..., model.QUAT] * np.where(
@@ -68,21 +68,22 @@ def error_chart(x_true: np.ndarray, x_est: np.ndarray, P: np.ndarray):
     M = attitude_jacobian(x_est[..., model.QUAT])
     dtheta = 2.0 * np.einsum("...ij,...j->...i", M, e_true)
     err = np.concatenate([x_true[..., 0:3] - x_est[..., 0:3], dtheta, x_true[..., 7:] - x_est[..., 7:]], axis=-1)
-    T = np.zeros(np.shape(x_est)[:-1] + (15, 16))
+    n = np.shape(x_est)[-1]
+    T = np.zeros(np.shape(x_est)[:-1] + (n - 1, n))
     T[..., 0:3, 0:3] = np.eye(3)
     T[..., 3:6, 3:7] = 2.0 * M
-    T[..., 6:, 7:] = np.eye(9)
+    T[..., 6:, 7:] = np.eye(n - 7)
     return err, T @ P @ np.swapaxes(T, -1, -2)
 
 
 def nees(x_true: np.ndarray, x_est: np.ndarray, P: np.ndarray, confidence: float = 0.99) -> ChiSquareTest:
     """Normalised estimation error squared per sample.
 
-    For the 16-state model (last axis 16) the error is taken in the 15-D chart (see the
+    For the 16-state model (last axis 16, or 18 with the wind) the error is taken in the (n-1)-D chart (see the
     module docstring); any other dimension is a plain vector error e^T P^-1 e.
     """
     x_true, x_est, P = np.asarray(x_true, float), np.asarray(x_est, float), np.asarray(P, float)
-    if x_est.shape[-1] == model.N_STATE:
+    if x_est.shape[-1] in model.STATE_SIZES:
         err, C = error_chart(x_true, x_est, P)
     else:
         err, C = x_true - x_est, P

@@ -1,4 +1,5 @@
-"""Compiled (numba) versions of the three UKF steps for the 16-state model.
+"""Compiled (numba) versions of the three UKF steps for the 16-state model (and its 18-state form
+with the wind, :mod:`estimation.model`; the state size is taken from Q2).
 
 Same maths and signatures as :func:`estimation.ukf.forecast`, :func:`~estimation.ukf.predict_measurements`
 and :func:`~estimation.ukf.data_assimilation`, for the sensors of eq. (9) only: a measurement
@@ -92,10 +93,11 @@ class FastUKF:
             raise RuntimeError("numba is not installed: use FilterConfig(backend='numpy')")
         self.Q1 = None if Q1 is None or not np.any(Q1) else np.asarray(Q1, float)
         self.SQ1 = _NO_Q1 if self.Q1 is None else np.ascontiguousarray(robust_sqrt(self.Q1))
-        self.Q2 = np.zeros((16, 16)) if Q2 is None else np.ascontiguousarray(Q2, dtype=float)
+        self.Q2 = np.zeros((model.N_STATE,) * 2) if Q2 is None else np.ascontiguousarray(Q2, dtype=float)
+        n = self.Q2.shape[0]  # 16, or 18 with the wind states
         self.rule, self.normalize = rule, bool(normalize)
-        self.wf = _weights(rule, 16 + self.SQ1.shape[0])
-        self.wm16 = _weights(rule, 16)
+        self.wf = _weights(rule, n + self.SQ1.shape[0])
+        self.wm = _weights(rule, n)
 
     def forecast(self, x, P, u0, u1, dt, q1_scale=1.0, q2_scale=1.0):
         wm, wc, c, centre = self.wf
@@ -110,7 +112,7 @@ class FastUKF:
         return ukf.forecast(x, P, u0, u1, dt, Q1, q2_scale * self.Q2, self.rule, self.normalize)
 
     def update(self, x, P, y, R, kinds):
-        wm, wc, c, centre = self.wm16
+        wm, wc, c, centre = self.wm
         m = y.shape[0]
         x_new, P_new, nu, P_yy, y_hat, ok = update_kernel(x, P, y, R, kinds, m, wm, wc, c, centre, self.normalize)
         if ok:
@@ -122,7 +124,7 @@ class FastUKF:
 
     def measure(self, x, P, kinds):
         """y_hat, P_yy (without R), P_xy."""
-        wm, wc, c, centre = self.wm16
+        wm, wc, c, centre = self.wm
         m = int(sum(KIND_DIM[k] for k in kinds))
         S = _sqrt(P) if KIND_TAS in kinds else _NO_Q1
         return measure_kernel(x, P, S, kinds, m, wm, wc, c, centre)

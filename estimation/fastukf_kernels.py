@@ -69,8 +69,9 @@ if AVAILABLE:
     @_jit
     def forecast_kernel(x, S, SQ1, c1, Q2, q2s, u0, u1, dt, wm, wc, c, centre, normalize, g):
         """eq. (10), state part: augmented sigma points of N([x, 0], blockdiag(S S^T, c1^2 SQ1 SQ1^T)),
-        RK4 with linear input interpolation (estimation.model.rk4_step), mean, covariance + q2s Q2."""
-        n = 16
+        RK4 with linear input interpolation (estimation.model.rk4_step), mean, covariance + q2s Q2.
+        n = 16 or 18 states (the wind rows, like the bias rows, have zero derivative)."""
+        n = x.shape[0]
         m = SQ1.shape[0]
         na = n + m
         npts = 2 * na + (1 if centre else 0)
@@ -89,7 +90,7 @@ if AVAILABLE:
                 for i in range(m):
                     W[i, off + col] = c * c1 * SQ1[i, col - n]
                     W[i, off + na + col] = -c * c1 * SQ1[i, col - n]
-        k1 = np.zeros((n, npts))  # bias rows stay zero: eq. (8)
+        k1 = np.zeros((n, npts))  # bias (and wind) rows stay zero: eq. (8)
         k2 = np.zeros((n, npts))
         k3 = np.zeros((n, npts))
         k4 = np.zeros((n, npts))
@@ -147,6 +148,18 @@ if AVAILABLE:
 
 
     @_jit
+    def _tas(X, wind):
+        """h_tas of one point X (n,): |V| or, with the wind states, |V - R^T [w_N, w_E, 0]| (estimation.model)."""
+        v0, v1, v2 = X[0], X[1], X[2]
+        if wind:
+            e0, e1, e2, e3 = X[3], X[4], X[5], X[6]
+            wn, we = X[16], X[17]
+            v0 -= wn * (e0 * e0 + e1 * e1 - e2 * e2 - e3 * e3) + we * 2.0 * (e1 * e2 + e0 * e3)
+            v1 -= wn * 2.0 * (e1 * e2 - e0 * e3) + we * (e0 * e0 - e1 * e1 + e2 * e2 - e3 * e3)
+            v2 -= wn * 2.0 * (e1 * e3 + e0 * e2) + we * 2.0 * (e2 * e3 - e0 * e1)
+        return np.sqrt(v0 * v0 + v1 * v1 + v2 * v2)
+
+    @_jit
     def _rows(kinds, m):
         """Per measurement row: the state it selects (-1: TAS, nonlinear) and its sign (baro: -z_E)."""
         sel = np.empty(m, dtype=np.int64)
@@ -177,9 +190,10 @@ if AVAILABLE:
         Same numbers as the sigma-point transform of estimation.ukf.predict_measurements, computed
         as the UT is for these functions: exact moments for the linear rows (quaternion, GPS/camera,
         baro select a state: P_xy column = +-P[:, s], P_yy = +-P[s, s']), the cubature points of S
-        (S S^T = P) only for the nonlinear TAS row.
+        (S S^T = P) only for the nonlinear TAS row (with the wind states: airspeed, :func:`_tas`).
         """
-        n = 16
+        n = x.shape[0]
+        wind = n == 18
         sel, sgn = _rows(kinds, m)
         y_hat = np.empty(m)
         P_xy = np.empty((n, m))
@@ -193,6 +207,7 @@ if AVAILABLE:
             # TAS: sigma points x +- c S[:, col] (and the centre for the unscented rule)
             npts = 2 * n + (1 if centre else 0)
             Y = np.empty(npts)
+            Xp = np.empty(n)
             for pt in range(npts):
                 col = pt - (1 if centre else 0)
                 sign = 1.0
@@ -200,12 +215,11 @@ if AVAILABLE:
                     col -= n
                     sign = -1.0
                 if centre and pt == 0:
-                    Y[pt] = np.sqrt(x[0] ** 2 + x[1] ** 2 + x[2] ** 2)
+                    Y[pt] = _tas(x, wind)
                 else:
-                    v0 = x[0] + sign * c * S[0, col]
-                    v1 = x[1] + sign * c * S[1, col]
-                    v2 = x[2] + sign * c * S[2, col]
-                    Y[pt] = np.sqrt(v0 * v0 + v1 * v1 + v2 * v2)
+                    for i in range(n):
+                        Xp[i] = x[i] + sign * c * S[i, col]
+                    Y[pt] = _tas(Xp, wind)
             ym = 0.0
             for pt in range(npts):
                 ym += wm[pt] * Y[pt]
@@ -283,7 +297,7 @@ if AVAILABLE:
     @_jit
     def update_kernel(x, P, y, R, kinds, m, wm, wc, c, centre, normalize):
         """Fused eq. (10) measurement part + eq. (11): returns x, P, nu, P_yy, ok (False: P or P_yy not PD)."""
-        n = 16
+        n = x.shape[0]
         L = np.empty((n, n))
         if _needs_sqrt(kinds) and not cholesky(P, L):
             return x, P, y, R, y, False
@@ -313,7 +327,7 @@ if AVAILABLE:
 
     @_jit
     def forecast_P(x, P, SQ1, c1, Q2, q2s, u0, u1, dt, wm, wc, c, centre, normalize, g):
-        L = np.empty((16, 16))
+        L = np.empty_like(P)
         if not cholesky(P, L):
             return x, P, False
         xm, Pm = forecast_kernel(x, L, SQ1, c1, Q2, q2s, u0, u1, dt, wm, wc, c, centre, normalize, g)

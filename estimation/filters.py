@@ -132,7 +132,7 @@ class InnovationRecord:
 class FilterResult:
     """Output of one run, all arrays in ascending time order over K grid points.
 
-    ``time (K,)``, ``x (K, 16)``, ``P (K, 16, 16)`` filtered; ``at_input (K,)`` True on an
+    ``time (K,)``, ``x (K, n)``, ``P (K, n, n)`` filtered (n = 16, or 18 with the wind); ``at_input (K,)`` True on an
     input stamp; ``at_measurement (K,)`` True where a sample was assimilated;
     ``x_pred``/``P_pred`` pre-assimilation (None unless ``store_predicted``);
     ``innovations[name]``; ``n_skipped`` (non-finite samples), ``skipped[name]``,
@@ -185,14 +185,16 @@ def _check_inputs(t_u, u, streams, x0, P0, Q1, Q2):
     if np.any(np.diff(t_u) <= 0.0):
         raise ValueError("t_u must be strictly increasing")
     x0 = np.array(x0, dtype=float)
-    if x0.shape != (model.N_STATE,) or not np.all(np.isfinite(x0)):
-        raise ValueError(f"x0 must be a finite array of shape ({model.N_STATE},), got {x0.shape}")
+    if x0.ndim != 1 or x0.shape[0] not in model.STATE_SIZES or not np.all(np.isfinite(x0)):
+        raise ValueError(f"x0 must be a finite array of shape ({model.N_STATE},) or ({model.N_STATE_WIND},) "
+                         f"(with the wind), got {x0.shape}")
+    n_x = x0.shape[0]
     qn = np.linalg.norm(x0[model.QUAT])
     if abs(qn - 1.0) > 1e-3:
         raise ValueError(f"x0 quaternion must have unit norm, got |e| = {qn:.6g}")
     x0[model.QUAT] /= qn
     mats = {}
-    for name, M, n in (("P0", P0, model.N_STATE), ("Q2", Q2, model.N_STATE), ("Q1", Q1, model.N_INPUT)):
+    for name, M, n in (("P0", P0, n_x), ("Q2", Q2, n_x), ("Q1", Q1, model.N_INPUT)):
         if M is None:
             mats[name] = None
             continue
@@ -229,10 +231,11 @@ def run_filter(
     """Run Filter 1/2/3 (``variant`` = "ukf" | "aukf" | "imm") over the inputs and streams.
 
     t_u (N,) strictly increasing input stamps [s]; u (N, 6) measured inputs; streams:
-    MeasurementStream objects (see :mod:`estimation.measurements`); x0 (16,), P0 (16, 16)
-    the estimate at t_u[0] (t_u[-1] if ``backward``); Q1 (6, 6) input noise per input
-    sample (None: no input noise); Q2 (16, 16) additive noise per ``config.q2_period``.
-    P0 / Q2 default to the paper's (``config.P0``, ``config.Q2``).
+    MeasurementStream objects (see :mod:`estimation.measurements`); x0 (n,), P0 (n, n)
+    the estimate at t_u[0] (t_u[-1] if ``backward``), n = 16 or 18 (with the wind states,
+    :mod:`estimation.model`); Q1 (6, 6) input noise per input sample (None: no input noise);
+    Q2 (n, n) additive noise per ``config.q2_period``.
+    P0 / Q2 default to the paper's (``config.P0``, ``config.Q2``, 16 states).
     """
     cfg = config or FilterConfig()
     if variant not in VARIANTS:
@@ -245,8 +248,9 @@ def run_filter(
 
     steps = make_steps(cfg.backend, Q1, Q2, cfg.sigma, cfg.normalize_quaternion)
     engine = make_engine(variant, x0, P0, cfg, steps)
-    x_out = np.empty((K, model.N_STATE))
-    P_out = np.empty((K, model.N_STATE, model.N_STATE))
+    n = x0.shape[0]
+    x_out = np.empty((K, n))
+    P_out = np.empty((K, n, n))
     x_pred = np.empty_like(x_out) if store_predicted else None
     P_pred = np.empty_like(P_out) if store_predicted else None
     at_meas = np.zeros(K, dtype=bool)

@@ -1,10 +1,14 @@
 """Kinematic airplane model of the paper (Chiella et al., eq. 3-9).
 
-Every function is vectorised: a state array of shape (..., 16) and an input
+Every function is vectorised: a state array of shape (..., n) and an input
 array of shape (..., 6) broadcast against each other, so the UKF evaluates the
 model on all sigma points at once and the simulator on all its samples.
 
-State (eq. 3-4): ``[u v w e0 e1 e2 e3 x_E y_E z_E b_Ax b_Ay b_Az b_p b_q b_r]``
+State (eq. 3-4): ``[u v w e0 e1 e2 e3 x_E y_E z_E b_Ax b_Ay b_Az b_p b_q b_r]`` (n = 16, the paper's),
+optionally followed by the horizontal wind ``[w_N w_E]`` (n = 18, beyond the paper): the NED
+velocity of the air mass [m/s], a random walk (zero derivative, like the biases of eq. 8), which
+makes the pitot's TAS the norm of the *air*-relative velocity (:func:`h_tas`).  u v w stay the
+ground velocity in body axes, so every index of the 16-state model keeps its meaning.
 Input (eq. 5):  ``[A_x,m A_y,m A_z,m p_m q_m r_m]`` (specific force in body FRD
 [m/s^2], body rates [rad/s]).  Quaternion scalar first, rotating body -> NED.
 
@@ -31,6 +35,22 @@ STATE_NAMES = (
     "u", "v", "w", "e0", "e1", "e2", "e3", "x_E", "y_E", "z_E",
     "b_Ax", "b_Ay", "b_Az", "b_p", "b_q", "b_r",
 )
+N_STATE_WIND = 18  # the 16 states + the horizontal wind
+WIND = slice(16, 18)  # w_N w_E, NED velocity of the air mass [m/s]
+WIND_NAMES = ("w_N", "w_E")
+STATE_SIZES = (N_STATE, N_STATE_WIND)
+
+
+def state_names(n: int) -> tuple[str, ...]:
+    """Names of the n states (16: the paper's, 18: with the wind)."""
+    if n not in STATE_SIZES:
+        raise ValueError(f"the state has {N_STATE} or {N_STATE_WIND} components, got {n}")
+    return STATE_NAMES + (WIND_NAMES if n == N_STATE_WIND else ())
+
+
+def has_wind(x: np.ndarray) -> bool:
+    """True for states (..., 18) that carry the wind."""
+    return np.shape(x)[-1] == N_STATE_WIND
 INPUT_NAMES = ("A_x", "A_y", "A_z", "p", "q", "r")
 
 
@@ -116,8 +136,8 @@ def state_derivative(
     """x_dot of eq. (7)-(8) without the additive noise w_2.
 
     The inputs are corrected for the estimated biases and the input noise w1
-    (paper: ``r = r_m - b_r - w_r``).  Shapes broadcast: x (..., 16), u_m (..., 6),
-    w1 (..., 6) or None.  Evaluated as a handful of matrix products (R_B^NED, the
+    (paper: ``r = r_m - b_r - w_r``).  Shapes broadcast: x (..., n), u_m (..., 6),
+    w1 (..., 6) or None; the wind rows of an 18-state x have zero derivative (random walk).  Evaluated as a handful of matrix products (R_B^NED, the
     gravity column, omega x V and Omega(omega) e are quadratic/bilinear forms), so
     that all sigma points cost about as much as one.
     """
@@ -131,17 +151,17 @@ def state_derivative(
     quad = (e[..., :, None] * e[..., None, :]).reshape(e.shape[:-1] + (16,)) @ _C_QUAD  # R and gravity
     rot = quad[..., :9].reshape(quad.shape[:-1] + (3, 3))
     vxo = (vel[..., :, None] * omega[..., None, :]).reshape(shape + (9,)) @ _C_CROSS
-    xdot = np.zeros(shape + (N_STATE,))
+    xdot = np.zeros(shape + (x.shape[-1],))
     # eq. (7) rows 1-3: omega x V with the sign of body-axis kinematics, gravity (sign-corrected), specific force
     xdot[..., VEL] = vxo + g * quad[..., 9:] + acc
     xdot[..., QUAT] = (omega[..., :, None] * e[..., None, :]).reshape(shape + (12,)) @ _C_QDOT  # rows 4-7
     xdot[..., POS] = (rot @ vel[..., :, None])[..., 0]  # rows 8-10
-    # eq. (8): the biases are random walks, zero mean derivative
+    # eq. (8): the biases are random walks, zero mean derivative (and so is the wind)
     return xdot
 
 
 def normalize_quaternion(x: np.ndarray) -> np.ndarray:
-    """Return a copy of x (..., 16) with its quaternion scaled to unit norm."""
+    """Return a copy of x (..., n) with its quaternion scaled to unit norm."""
     x = np.array(x, dtype=float, copy=True)
     x[..., QUAT] /= np.linalg.norm(x[..., QUAT], axis=-1, keepdims=True)
     return x
@@ -170,7 +190,7 @@ def rk4_step(
     return normalize_quaternion(x + (dt / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4))
 
 
-# ---- measurement functions, eq. (9): each maps x (..., 16) to y (..., m) ----
+# ---- measurement functions, eq. (9): each maps x (..., n) to y (..., m) ----
 
 
 def h_quaternion(x: np.ndarray) -> np.ndarray:
@@ -179,8 +199,14 @@ def h_quaternion(x: np.ndarray) -> np.ndarray:
 
 
 def h_tas(x: np.ndarray) -> np.ndarray:
-    """Pitot true airspeed sqrt(u^2 + v^2 + w^2) (no wind in the paper's model)."""
-    return np.linalg.norm(x[..., VEL], axis=-1, keepdims=True)
+    """Pitot true airspeed: |V| (eq. 9, the paper: no wind) or, with the wind states,
+    |V - R^T [w_N, w_E, 0]| (the air-relative velocity in body axes; the vertical wind is
+    zero-mean and left in the noise).  R = R_B^NED of the (not renormalised) quaternion."""
+    vel = x[..., VEL]
+    if has_wind(x):
+        r = rotation_body_to_ned(x[..., QUAT])  # body -> NED; R^T w = w_N R[0, :] + w_E R[1, :]
+        vel = vel - x[..., 16:17] * r[..., 0, :] - x[..., 17:18] * r[..., 1, :]
+    return np.linalg.norm(vel, axis=-1, keepdims=True)
 
 
 def h_gps(x: np.ndarray) -> np.ndarray:

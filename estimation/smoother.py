@@ -121,7 +121,7 @@ def default_backward_prior(x_end, P0_forward, prior: BackwardPrior = BackwardPri
     """
     x = np.array(x_end, dtype=float)
     x[model.QUAT] /= np.linalg.norm(x[model.QUAT])
-    P = np.zeros((model.N_STATE, model.N_STATE))
+    P = np.zeros((x.shape[0], x.shape[0]))
     P[model.VEL, model.VEL] = prior.velocity**2 * np.eye(3)
     Xi = quaternion_tangent_inverse(x[model.QUAT])
     # rank-3 attitude spread plus a tiny radial variance so that P has a Cholesky factor
@@ -129,6 +129,8 @@ def default_backward_prior(x_end, P0_forward, prior: BackwardPrior = BackwardPri
     P[model.POS, model.POS] = prior.position**2 * np.eye(3)
     b = np.r_[model.BIAS_ACC.start : model.BIAS_GYRO.stop]
     P[b, b] = prior.bias_inflation * np.diag(np.asarray(P0_forward, dtype=float))[b]
+    if model.has_wind(x):  # the air mass's velocity: as uninformative as the airplane's
+        P[model.WIND, model.WIND] = prior.velocity**2 * np.eye(2)
     return x, P
 
 
@@ -187,8 +189,8 @@ class _StoreCovariance:
 
     wants_pred = False
 
-    def __init__(self, K: int):
-        self.P = np.empty((K, model.N_STATE, model.N_STATE))
+    def __init__(self, K: int, n: int):
+        self.P = np.empty((K, n, n))
 
     def __call__(self, r, pred, filt):
         self.P[r] = filt[1]
@@ -208,8 +210,9 @@ class _Fuse:
         self.x_f, self.P_f, self.out_x, self.out_P = x_f, P_f, out_x, out_P
         self.literal = literal_paper
         self.wants_pred = not literal_paper
-        self.bx = np.empty((block, model.N_STATE))
-        self.bP = np.empty((block, model.N_STATE, model.N_STATE))
+        n = x_f.shape[-1]
+        self.bx = np.empty((block, n))
+        self.bP = np.empty((block, n, n))
         self.n, self.hi = 0, None  # buffer holds rows hi - 1, hi - 2, ... (arrival order)
 
     def __call__(self, r, pred, filt):
@@ -241,9 +244,10 @@ def _filter_pass(g: TimeGrid, streams, variant: str, x0, P0, Q1, Q2, cfg: Filter
     K = g.time.shape[0]
     steps = make_steps(cfg.backend, Q1, Q2, cfg.sigma, cfg.normalize_quaternion)
     engine = make_engine(variant, x0, P0, cfg, steps)
-    x = np.empty((K, model.N_STATE))
+    n = np.shape(x0)[0]
+    x = np.empty((K, n))
     P_pos = np.empty((K, 3, 3))
-    P_diag = np.empty((K, model.N_STATE))
+    P_diag = np.empty((K, n))
     at_meas = np.zeros(K, dtype=bool)
     prob = np.empty((K, 2)) if variant == "imm" else None
     c = np.empty((K, 2)) if variant == "imm" else None
@@ -333,7 +337,7 @@ def smooth(
     g = build_grid(t_u, u, streams, cfg)
     K = g.time.shape[0]
     if forward is None:  # our own forward pass: keeps only what the smoother needs
-        store = _StoreCovariance(K)
+        store = _StoreCovariance(K, x0.shape[0])
         signals, at_meas, _ = _filter_pass(g, streams, variant, x0, P0, Q1, Q2, cfg, backward=False, sink=store)
         x_f, P_f = signals.x, store.P
         out_P = P_f  # reused: every row is read before the smoothed row is written
@@ -353,8 +357,9 @@ def smooth(
         xb0, Pb0 = default_backward_prior(x_f[-1], P0, backward_prior or BackwardPrior())
     else:
         xb0, Pb0 = (np.array(a, dtype=float) for a in backward_prior)
-        if xb0.shape != (model.N_STATE,) or Pb0.shape != (model.N_STATE, model.N_STATE):
-            raise ValueError("backward_prior must be (x (16,), P (16, 16))")
+        n = x0.shape[0]
+        if xb0.shape != (n,) or Pb0.shape != (n, n):
+            raise ValueError(f"backward_prior must be (x ({n},), P ({n}, {n})), the forward state's size")
     fuse = _Fuse(x_f, P_f, out_x, out_P, literal_paper, block)
     cfg_b = cfg
     if variant == "imm" and cfg.backward_imm_prior == "forward":

@@ -15,13 +15,13 @@ from __future__ import annotations
 
 import numpy as np
 
-from estimation import fastukf, ukf
+from estimation import fastukf, model, ukf
 
 
 class NumpySteps:
     def __init__(self, Q1, Q2, rule: ukf.SigmaRule = ukf.CUBATURE, normalize: bool = True):
         self.Q1 = None if Q1 is None or not np.any(Q1) else np.asarray(Q1, dtype=float)
-        self.Q2 = np.zeros((16, 16)) if Q2 is None else np.asarray(Q2, dtype=float)
+        self.Q2 = np.zeros((model.N_STATE,) * 2) if Q2 is None else np.asarray(Q2, dtype=float)
         self.rule, self.normalize = rule, normalize
 
     def forecast(self, x, P, u0, u1, dt, q1_scale=1.0, q2_scale=1.0):
