@@ -52,8 +52,23 @@ key                    default      meaning and source
 ``wind_time_constant`` 0.0 s        correlation time of the along-track wind for its white
                                     equivalent; 0 = white (measured: 4 s, the time to turn
                                     ~90 deg, discards the TAS and lets the dead-reckoned speed
-                                    drift in jammed windows; docs/estimation.md)
+                                    drift in jammed windows; docs/estimation.md).  Paper profile
+                                    only (no wind states)
+``wind_gust_length``   150 m        turbulence length scale of the gusts (robust profile, wind
+                                    states): Dryden (MIL-F-8785C) low altitude, L_u = h /
+                                    (0.177 + 0.000823 h)^1.2 ft at a race height h = 80-100 ft
+                                    (25-30 m) gives 133-154 m.  The airplane flies through it:
+                                    the gust correlation time is L_u / airspeed (~2 s at 75 m/s)
+``wind_walk``          0.087        random walk of the wind states [m/s/sqrt(s)] (robust
+                                    profile): the mean wind changes by about one gust sigma
+                                    (1.5 m/s) over a 5-minute race session, 1.5/sqrt(300)
 =====================  ===========  =====================================================
+
+Wind states (robust profile, ``estimation.model.WIND``): the states follow the *mean* wind (a random
+walk of density ``wind_walk``, prior sigma ``wind_speed`` per axis: a 99 % circle of 3 x 6 = 18 m/s);
+the TAS R is the pitot's noise plus the gusts the states do not follow (``wind_gust`` along track,
+correlated over L_u / airspeed), as their white equivalent (``tas_gust_sigma``).  No steady-wind
+inflation: the steady wind is the state.
 
 ``tas_wind`` is not free: ``tas_wind_sigma()`` derives it from ``wind_speed`` and ``wind_gust``
 (rms along-track component of a steady wind over uniform headings, wind/sqrt 2, plus the gusts).
@@ -105,6 +120,8 @@ class SensorSpecs:
     wind_speed: float = 6.0  # m/s
     wind_gust: float = 1.5  # m/s
     wind_time_constant: float = 0.0  # s (0: white)
+    wind_gust_length: float = 150.0  # m, Dryden low-altitude turbulence length scale at 25-30 m
+    wind_walk: float = 1.5 / np.sqrt(300.0)  # m/s/sqrt(s): the mean wind drifts one gust sigma in 5 min
 
     def Q1(self, rate: float) -> np.ndarray:
         """Input noise covariance per IMU sample at ``rate`` Hz (the paper's Q1): density^2 x rate.
@@ -120,6 +137,23 @@ class SensorSpecs:
         if self.tas_wind is not None:
             return float(self.tas_wind)
         return float(np.hypot(self.wind_speed / np.sqrt(2.0), self.wind_gust))
+
+    def tas_gust_sigma(self, airspeed: float, rate: float) -> float:
+        """Per-sample sigma [m/s] of the gusts in the TAS at ``rate`` Hz when the wind states carry the mean wind.
+
+        The along-track gust (``wind_gust``) is correlated over tau = ``wind_gust_length`` / airspeed
+        (frozen turbulence flown through at the airspeed): :func:`white_equivalent` of it.
+        """
+        tau = self.wind_gust_length / max(float(airspeed), 1.0)
+        return float(white_equivalent(self.wind_gust, tau, rate))
+
+    def wind_P0(self) -> np.ndarray:
+        """Prior variances (2,) of the wind states w_N, w_E: ``wind_speed`` per axis, zero mean (unknown direction)."""
+        return np.full(2, self.wind_speed**2)
+
+    def wind_Q(self, period: float) -> np.ndarray:
+        """Random-walk variances (2,) of the wind states over ``period`` s: ``wind_walk``^2 x period."""
+        return np.full(2, self.wind_walk**2 * period)
 
     def bias_P0(self) -> np.ndarray:
         """Prior variances (6,) of the accelerometer and gyro bias states from the turn-on biases."""

@@ -64,7 +64,7 @@ def profile_config(profile: str, specs: SensorSpecs) -> dict:
     the GPS block, backward IMM from gamma_0).  ``robust`` (default): every sample gated at
     ``specs.innovation_gate`` sigma, model 2's GPS R from the jamming budget ``specs.gps_jammed``,
     model likelihood from every sensor, backward IMM from the forward filter's final model
-    probabilities (docs/estimation.md, "Profiles").
+    probabilities, and the two wind states (18 states: Q2 of :func:`wind_Q2`; docs/estimation.md, "Profiles").
     """
     if profile == "paper":
         return {}
@@ -74,8 +74,23 @@ def profile_config(profile: str, specs: SensorSpecs) -> dict:
         # rejected, Filter 3 + G no better than Filter 3); vision drops its own outliers (misfit, association)
         return {"gate_sigma": float(specs.innovation_gate), "gate_exempt": ("camera",),
                 "imm_gps_scale": (specs.gps_jammed / specs.gps) ** 2,
-                "imm_evidence": "all", "backward_imm_prior": "forward"}
+                "imm_evidence": "all", "backward_imm_prior": "forward", "Q2": wind_Q2(specs)}
     raise RacepathError(f"unknown estimation profile '{profile}' (choose from {', '.join(PROFILES)})")
+
+
+def has_wind(profile: str) -> bool:
+    """True for the profiles whose filters carry the wind states (estimation.model.WIND)."""
+    return profile == "robust"
+
+
+def wind_Q2(specs: SensorSpecs) -> np.ndarray:
+    """Q2 (18, 18) per q2_period: the paper's for the 16 states, the specs' wind random walk for w_N, w_E."""
+    from estimation.filters import FilterConfig, paper_Q2
+
+    Q2 = np.zeros((model.N_STATE_WIND, model.N_STATE_WIND))
+    Q2[: model.N_STATE, : model.N_STATE] = paper_Q2()
+    Q2[model.WIND, model.WIND] = np.diag(specs.wind_Q(FilterConfig.q2_period))
+    return Q2
 
 
 def _fit_line(t, y, t0):
@@ -142,11 +157,12 @@ def build_problem(tel, fixes: pd.DataFrame | None, specs: SensorSpecs, profile: 
     if len(t_u) < 2:
         raise RacepathError(f"{tel.source}: no IMU samples after the first GPS fix at t = {t0:.3f} s")
     x0 = initial_state(tel, t_u[0])
+    wind = has_wind(profile)
+    if wind:  # zero mean wind: its direction is unknown (P0: SensorSpecs.wind_P0)
+        x0 = np.r_[x0, 0.0, 0.0]
     streams = [
         ahrs_stream(tel.ahrs.time, tel.ahrs.values, ahrs_covariances(tel, t_u, u, specs)),
-        tas_stream(tel.tas.time, tel.tas.values[:, 0], specs.tas,
-                   wind_sigma=float(white_equivalent(specs.tas_wind_sigma(), specs.wind_time_constant,
-                                                     _rate(tel.tas.time)))),
+        tas_stream(tel.tas.time, tel.tas.values[:, 0], specs.tas, wind_sigma=_tas_wind_sigma(tel, specs, wind)),
         baro_stream(tel.baro.time, tel.baro.values[:, 0], specs.baro_sigma(float(t_u[-1] - t_u[0]))),
         gps_stream(tel.gps.time[gps_ok], tel.gps.values[gps_ok],
                    specs.gps if profile == "paper" else gps_sigmas(tel, specs)[gps_ok, None, None] ** 2 * np.eye(2)),
@@ -157,7 +173,19 @@ def build_problem(tel, fixes: pd.DataFrame | None, specs: SensorSpecs, profile: 
         camera = camera_stream(fixes["time"].to_numpy(float), fixes[["north", "east"]].to_numpy(float),
                                cov.reshape(-1, 2, 2))
     return Problem(t_u=t_u, u=u, streams=streams, camera=camera, x0=x0, Q1=specs.Q1(_rate(t_u)),
-                   P0=initial_covariance(specs), profile=profile, config=config)
+                   P0=initial_covariance(specs, wind), profile=profile, config=config)
+
+
+def _tas_wind_sigma(tel, specs: SensorSpecs, wind: bool) -> float:
+    """The wind part of the TAS R [m/s]: without wind states the whole along-track wind (the paper's
+    model, :meth:`SensorSpecs.tas_wind_sigma`), with them only the gusts they do not follow, at the
+    log's median airspeed (:meth:`SensorSpecs.tas_gust_sigma`)."""
+    rate = _rate(tel.tas.time)
+    if not wind:
+        return float(white_equivalent(specs.tas_wind_sigma(), specs.wind_time_constant, rate))
+    tas = tel.tas.values[:, 0]
+    airspeed = float(np.median(tas[np.isfinite(tas)])) if np.isfinite(tas).any() else 1.0
+    return specs.tas_gust_sigma(airspeed, rate)
 
 
 def gps_sigmas(tel, specs: SensorSpecs) -> np.ndarray:
@@ -186,13 +214,18 @@ def _rate(t: np.ndarray) -> float:
     return 1.0 / float(np.median(np.diff(t))) if len(t) > 1 else 1.0
 
 
-def initial_covariance(specs: SensorSpecs) -> np.ndarray:
-    """P_0|0: the paper's 5 Q2 for the kinematic states, the sensor's turn-on biases for the bias states."""
+def initial_covariance(specs: SensorSpecs, wind: bool = False) -> np.ndarray:
+    """P_0|0: the paper's 5 Q2 for the kinematic states, the sensor's turn-on biases for the bias states,
+    with ``wind`` (18 states) the specs' wind prior for w_N, w_E."""
     from estimation.filters import FilterConfig
 
-    P0 = FilterConfig().P0.copy()
+    n = model.N_STATE_WIND if wind else model.N_STATE
+    P0 = np.zeros((n, n))
+    P0[: model.N_STATE, : model.N_STATE] = FilterConfig().P0
     b = np.r_[model.BIAS_ACC.start:model.BIAS_GYRO.stop]
     P0[b, b] = specs.bias_P0()
+    if wind:
+        P0[model.WIND, model.WIND] = np.diag(specs.wind_P0())
     return P0
 
 
@@ -278,10 +311,12 @@ def _to_estimate(variant: Variant, res, runtime: float) -> Estimate:
     if getattr(res, "s_k", None) is not None and len(res.s_k):
         s_k = Signal(res.s_k_time, res.s_k)
     prob = getattr(res, "model_prob", None)
+    P = np.asarray(res.P)
+    P_wind = P[:, model.WIND, model.WIND].copy() if model.has_wind(res.x) else None
     return Estimate(variant=variant, time=np.asarray(res.time), x=np.asarray(res.x),
-                    P_pos=np.asarray(res.P)[:, model.POS, model.POS], innovations=innovations, s_k=s_k,
+                    P_pos=P[:, model.POS, model.POS], innovations=innovations, s_k=s_k,
                     model_prob=None if prob is None else np.asarray(prob), runtime_s=runtime, rejected=rejected,
-                    rejected_backward=rejected_backward, rejected_time=rejected_time)
+                    rejected_backward=rejected_backward, rejected_time=rejected_time, P_wind=P_wind)
 
 
 def run_variants(problem: Problem, variants: Sequence[Variant] = VARIANTS, jobs: int = 1,

@@ -15,6 +15,8 @@ from dataclasses import dataclass, field
 import numpy as np
 import pandas as pd
 
+from estimation import model
+
 
 @dataclass(frozen=True)
 class Variant:
@@ -82,7 +84,7 @@ class Estimate:
 
     variant: Variant
     time: np.ndarray  # (K,) telemetry seconds
-    x: np.ndarray  # (K, 16) states, estimation.model.STATE_NAMES
+    x: np.ndarray  # (K, n) states, estimation.model.state_names(n): 16, or 18 with the wind w_N w_E
     P_pos: np.ndarray  # (K, 3, 3) position covariance [m^2]
     innovations: dict[str, Innovations] = field(default_factory=dict)
     s_k: Signal | None = None  # AUKF-CS scale factor at GPS epochs (eq. 13)
@@ -91,6 +93,12 @@ class Estimate:
     rejected: dict[str, int] = field(default_factory=dict)  # samples per stream the innovation gate rejected
     rejected_backward: dict[str, int] | None = None  # the same in the smoother's backward run
     rejected_time: dict[str, np.ndarray] = field(default_factory=dict)  # their stamps (forward run)
+    P_wind: np.ndarray | None = None  # (K, 2, 2) covariance of the wind states [m^2/s^2] (18-state runs)
+
+    @property
+    def wind(self) -> np.ndarray | None:
+        """Estimated horizontal wind (K, 2) [m/s, NED velocity of the air], None without wind states."""
+        return self.x[:, model.WIND] if model.has_wind(self.x) else None
 
     @property
     def position(self) -> np.ndarray:

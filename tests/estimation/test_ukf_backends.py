@@ -6,7 +6,7 @@ import pytest
 from estimation import fastukf, ukf
 from estimation import measurements as ms
 from estimation.filters import FilterConfig, run_filter
-from tests.support.est_flight import filter_setup, make_flight
+from tests.support.est_flight import filter_setup, make_flight, with_wind_states
 
 pytestmark = pytest.mark.skipif(not fastukf.available(), reason="numba not installed")
 
@@ -62,3 +62,35 @@ def test_numba_backend_equals_numpy_backend_backward(short_flight):
     ]
     np.testing.assert_allclose(runs[0].x, runs[1].x, atol=1e-9, rtol=0)
     np.testing.assert_allclose(runs[0].P, runs[1].P, atol=1e-9, rtol=0)
+
+
+@pytest.fixture(scope="module")
+def windy_flight():
+    """The short flight with a steady wind in its TAS, for the 18-state model (wind states)."""
+    f = make_flight(4.0, seed=11, wind=(4.0, -6.0))
+    gps = f.gps.copy()
+    gps[f.t_gps > 2.5] += [15.0, 5.0]
+    fix = ms.camera_stream([1.5071], f.truth_fn(np.array([1.5071]))[:, 7:9] + 1.0, np.eye(2))
+    streams = [ms.ahrs_stream(f.t_u, f.euler, np.radians(0.5)), ms.tas_stream(f.t_u, f.tas, 0.5, wind_sigma=0.0),
+               ms.baro_stream(f.t_u, f.baro, 1.0), ms.gps_stream(f.t_gps, gps, 2.0), fix]
+    x0, P0, Q1, Q2 = filter_setup(f, seed=12)
+    return f, streams, (*with_wind_states(x0, P0, Q2, wind_sigma=6.0, wind_walk_var=1e-4), Q1)
+
+
+@pytest.mark.parametrize("variant", ["ukf", "aukf", "imm"])
+@pytest.mark.parametrize("backward", [False, True])
+def test_numba_backend_equals_numpy_backend_with_wind_states(windy_flight, variant, backward):
+    f, streams, (x0, P0, Q2, Q1) = windy_flight
+    if backward:  # the backward run starts at the final time
+        x0 = np.r_[f.truth[-1], 0.0, 0.0]
+    runs = [
+        run_filter(f.t_u, f.u, streams, x0, P0, Q1, Q2, variant=variant, backward=backward,
+                   config=FilterConfig(backend=b, Q2=Q2, gate_sigma=5.0))
+        for b in ("numpy", "numba")
+    ]
+    assert runs[0].x.shape == (len(runs[0].time), 18)
+    assert np.abs(runs[0].x[-1 if not backward else 0, 16:18] - x0[16:18]).max() > 0.1  # the TAS moved the wind
+    np.testing.assert_allclose(runs[0].x, runs[1].x, atol=1e-9, rtol=0)
+    np.testing.assert_allclose(runs[0].P, runs[1].P, atol=1e-9, rtol=0)
+    for name in runs[0].innovations:
+        np.testing.assert_allclose(runs[0].innovations[name].nu, runs[1].innovations[name].nu, atol=1e-9)

@@ -68,6 +68,7 @@ class Flight:
     tas: np.ndarray
     baro: np.ndarray
     truth_fn: object  # t -> (M, 16) true state anywhere (for off-tick stamps)
+    wind: np.ndarray  # (2,) steady horizontal wind [m/s, NED velocity of the air] in the TAS
 
     def streams(self, gps=True, ahrs=True, tas=True, baro=True, extra=()):
         out = []
@@ -82,8 +83,10 @@ class Flight:
         return out + list(extra)
 
 
-def make_flight(duration=20.0, seed=0, gps_offset=0.013, start_down=-100.0) -> Flight:
+def make_flight(duration=20.0, seed=0, gps_offset=0.013, start_down=-100.0, wind=(0.0, 0.0)) -> Flight:
+    """``wind``: a steady horizontal wind; the pitot then measures |V - R^T [w_N, w_E, 0]| (airspeed)."""
     rng = np.random.default_rng(seed)
+    wind = np.asarray(wind, dtype=float)
     t_hi = np.arange(0.0, duration + 0.2 + 1e-9, 1e-3)
     u_hi, e_hi, V_hi, _ = true_inputs_and_attitude(t_hi)
     vel_ned = np.einsum("nij,nj->ni", model.rotation_body_to_ned(e_hi), V_hi)
@@ -106,9 +109,21 @@ def make_flight(duration=20.0, seed=0, gps_offset=0.013, start_down=-100.0) -> F
     t_gps = np.arange(gps_offset, duration, 0.2)
     gps = truth_fn(t_gps)[:, 7:9] + rng.normal(0.0, SIG_GPS, (t_gps.shape[0], 2))
     euler = eul + rng.normal(0.0, SIG_EULER, eul.shape)
-    tas = np.linalg.norm(truth[:, model.VEL], axis=1) + rng.normal(0.0, SIG_TAS, t_u.shape[0])
+    air = truth[:, model.VEL] - np.einsum("nji,j->ni", model.rotation_body_to_ned(truth[:, model.QUAT]), np.r_[wind, 0.0])
+    tas = np.linalg.norm(air, axis=1) + rng.normal(0.0, SIG_TAS, t_u.shape[0])
     baro = -truth[:, 9] + rng.normal(0.0, SIG_BARO, t_u.shape[0])
-    return Flight(t_u, u, u_true, truth, t_gps, gps, euler, tas, baro, truth_fn)
+    return Flight(t_u, u, u_true, truth, t_gps, gps, euler, tas, baro, truth_fn, wind)
+
+
+def with_wind_states(x0, P0, Q2, wind_sigma, wind_walk_var=0.0):
+    """The 18-state form of a 16-state setup: wind states at zero with prior sigma ``wind_sigma`` [m/s]
+    and a random-walk variance ``wind_walk_var`` per Q2 period."""
+    n = model.N_STATE_WIND
+    P, Q = np.zeros((n, n)), np.zeros((n, n))
+    P[:16, :16], Q[:16, :16] = P0, Q2
+    P[model.WIND, model.WIND] = wind_sigma**2 * np.eye(2)
+    Q[model.WIND, model.WIND] = wind_walk_var * np.eye(2)
+    return np.r_[x0, 0.0, 0.0], P, Q
 
 
 def filter_setup(flight: Flight, seed=1, sig_att=SIG_ATT0):
