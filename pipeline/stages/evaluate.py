@@ -120,8 +120,9 @@ def gps_flag_scores(est: Estimate, gps_time: np.ndarray, windows) -> tuple[float
 
 
 def truth_summary(estimates: dict[str, Estimate], truth_time, truth_ned, passage_errors: pd.DataFrame,
-                  gps_time=None, windows=()) -> pd.DataFrame:
-    """One row per variant: passage error, whole-path RMSE, 0.99 ellipse coverage, GPS flag precision/recall."""
+                  gps_time=None, windows=(), truth_wind=None) -> pd.DataFrame:
+    """One row per variant: passage error, whole-path RMSE, 0.99 ellipse coverage, GPS flag precision/recall and,
+    for the variants with wind states and a truth with wind, the RMSE of the horizontal wind [m/s]."""
     truth_time = np.asarray(truth_time, dtype=float)
     truth_ned = np.asarray(truth_ned, dtype=float)
     rows = []
@@ -138,8 +139,11 @@ def truth_summary(estimates: dict[str, Estimate], truth_time, truth_ned, passage
             "rmse_horizontal": float(np.sqrt(np.mean(np.sum(d[:, :2] ** 2, axis=1)))),
             "rmse_3d": float(np.sqrt(np.mean(np.sum(d**2, axis=1)))),
             "ellipse099_coverage": float(np.mean(cover)),
-            "gps_flag_precision": np.nan, "gps_flag_recall": np.nan,
+            "gps_flag_precision": np.nan, "gps_flag_recall": np.nan, "wind_rmse": np.nan,
         }
+        if est.wind is not None and truth_wind is not None:
+            w = np.stack([np.interp(tt, est.time, est.wind[:, i]) for i in range(2)], axis=1)
+            row["wind_rmse"] = float(np.sqrt(np.mean(np.sum((w - np.asarray(truth_wind)[sel]) ** 2, axis=1))))
         if est.model_prob is not None and gps_time is not None:
             row["gps_flag_precision"], row["gps_flag_recall"], _, _ = gps_flag_scores(est, gps_time, windows)
         rows.append(row)
@@ -154,7 +158,7 @@ def evaluate(estimates: dict[str, Estimate], track, passages: pd.DataFrame, trut
         ev.truth_errors = truth_passage_errors(estimates, truth.passages)
         ev.table1_true_times = table1(accuracy_index(estimates, track, truth.passages), track.order)
         ev.truth_summary = truth_summary(estimates, truth.time, truth.ned, ev.truth_errors,
-                                         truth.gps_time, truth.windows)
+                                         truth.gps_time, truth.windows, getattr(truth, "wind", None))
     return ev
 
 
@@ -202,9 +206,10 @@ def table1_markdown(table: pd.DataFrame, order) -> str:
 
 def summary_markdown(summary: pd.DataFrame) -> str:
     lines = ["| Algorithm | true error at passages [m] | RMSE horiz. [m] | RMSE 3-D [m] | 0.99 ellipse holds truth "
-             "| GPS flag precision | GPS flag recall |", "|---|---:|---:|---:|---:|---:|---:|"]
+             "| GPS flag precision | GPS flag recall | wind RMSE [m/s] |", "|---|---:|---:|---:|---:|---:|---:|---:|"]
     for _, r in summary.iterrows():
         lines.append(f"| {r['label']} | {_fmt(r['passage_error_mean'])} | {_fmt(r['rmse_horizontal'])} | "
                      f"{_fmt(r['rmse_3d'])} | {_fmt(100 * r['ellipse099_coverage'], 1)} % | "
-                     f"{_fmt(r['gps_flag_precision'])} | {_fmt(r['gps_flag_recall'])} |")
+                     f"{_fmt(r['gps_flag_precision'])} | {_fmt(r['gps_flag_recall'])} | "
+                     f"{_fmt(r.get('wind_rmse', np.nan))} |")
     return "\n".join(lines) + "\n"

@@ -56,6 +56,7 @@ class Truth:
     passages: pd.DataFrame  # lap, gate_id, time, north, east, down
     gps_time: np.ndarray
     windows: list[tuple[float, float]]
+    wind: np.ndarray | None = None  # (n, 2) true horizontal wind [m/s, NED velocity of the air] on ``time``
 
 
 def truth_from_race(race) -> Truth:
@@ -67,8 +68,9 @@ def truth_from_race(race) -> Truth:
                race.unreliable_gps]
     passages = race.passages.copy()
     passages["gate_id"] = passages["gate_id"].astype(str)
+    wind = tr[["wind_n", "wind_e"]].to_numpy(float) if {"wind_n", "wind_e"} <= set(tr.columns) else None
     return Truth(time=tr["time"].to_numpy(float), ned=tr[["x_E", "y_E", "z_E"]].to_numpy(float),
-                 passages=passages, gps_time=gps_time, windows=windows)
+                 passages=passages, gps_time=gps_time, windows=windows, wind=wind)
 
 
 @dataclass
@@ -111,7 +113,8 @@ def record_run(path: Path, run_id: str, track, tel, vision: VisionOutput, estima
             p = truth.passages
             rec.log_truth(truth.time, truth.ned, p["time"].to_numpy(float),
                           p[["north", "east", "down"]].to_numpy(float),
-                          [f"{g} lap {lap}" for g, lap in zip(p["gate_id"], p["lap"], strict=True)])
+                          [f"{g} lap {lap}" for g, lap in zip(p["gate_id"], p["lap"], strict=True)],
+                          wind=truth.wind)
         if pilot_sheet is not None:
             rec.log_document("report/pilot_sheet", pilot_sheet)
         for est in estimates.values():

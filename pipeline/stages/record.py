@@ -203,9 +203,12 @@ class Recorder:
         self._send("world/fixes", [_time(time)],
                    rr.Points3D.columns(positions=np.asarray(ned, dtype=float), labels=list(labels)), len(time))
 
-    def log_truth(self, time, ned, passages_time=None, passages_ned=None, passages_labels=()) -> None:
+    def log_truth(self, time, ned, passages_time=None, passages_ned=None, passages_labels=(), wind=None) -> None:
         time = np.asarray(time, dtype=float)
         ned = np.asarray(ned, dtype=float)
+        if wind is not None:  # the simulator's wind, beside the estimated wind states
+            self._scalars("estimation/truth/wind", time, wind, ["true wind north [m/s]", "true wind east [m/s]"],
+                          colors=[TRUTH, (120, 120, 120)])
         idx = _decimate(len(time), 20000)
         self._log_static("world/truth/path", rr.LineStrips3D([ned[idx]], colors=TRUTH, radii=0.25))
         self._log_static("world/truth/position", rr.Points3D.from_fields(colors=TRUTH, radii=1.5))
@@ -247,6 +250,8 @@ class Recorder:
                               [f"{stream} samples rejected by the gate"])
         if est.s_k is not None:
             self._scalars(f"estimation/{key}/s_k", est.s_k.time, est.s_k.values, ["s_k"])
+        if est.wind is not None:
+            self._scalars(f"estimation/{key}/wind", est.time, est.wind, ["wind north [m/s]", "wind east [m/s]"])
         if est.model_prob is not None:
             self._scalars(f"estimation/{key}/model_prob", est.time, est.model_prob,
                           ["P(model 1: GPS reliable)", "P(model 2: GPS unreliable)"],

@@ -4,7 +4,9 @@
   north up) with the gates and the 0.99 ellipses at the gate passages (Figures 3 and 5),
 - ``model_probability.png``: the IMM's model probabilities over time (Figure 4),
   with the simulated unreliable-GPS windows shaded when known,
-- ``errors.png`` (simulated races): horizontal error against the truth over time.
+- ``errors.png`` (simulated races): horizontal error against the truth over time,
+- ``wind.png`` (variants with wind states): the estimated wind north / east over time, with the
+  simulator's wind when known.
 
 Every file is written atomically (pipeline.io).
 """
@@ -124,6 +126,39 @@ def plot_errors(path: Path, estimates: list[Estimate], truth_time, truth_ned, wi
     return _save(fig, path)
 
 
+def plot_wind(path: Path, estimates: list[Estimate], truth_time=None, truth_wind=None, windows=()) -> Path:
+    """The wind states (north, east) of the variants that carry them, and the true wind when known."""
+    fig, axes = plt.subplots(2, 1, figsize=(11, 5), sharex=True)
+    for i, (ax, name) in enumerate(zip(axes, ("north", "east"), strict=True)):
+        _shade(ax, windows)
+        if truth_wind is not None:
+            ax.plot(truth_time, truth_wind[:, i], color="k", lw=0.8, label="truth")
+        for est in estimates:
+            style = "-" if est.variant.camera else "--"
+            ax.plot(est.time, est.wind[:, i], style, lw=1.0, color=FAMILY_COLOURS[est.variant.filter],
+                    alpha=0.9 if est.variant.smoothed else 0.6, label=est.variant.label)
+        ax.set_ylabel(f"wind {name} [m/s]")
+        ax.grid(True, lw=0.3)
+    axes[0].legend(ncol=4, fontsize=7)
+    axes[-1].set_xlabel("time [s] (velocity of the air, NED)")
+    return _save(fig, path)
+
+
+def wind_markdown(estimates: dict[str, Estimate]) -> str:
+    """Per variant with wind states: the mean estimated wind (speed, direction it blows from) and the final sigma."""
+    lines = ["| Algorithm | mean wind [m/s] | from [deg] | north [m/s] | east [m/s] | final sigma N / E [m/s] |",
+             "|---|---:|---:|---:|---:|---:|"]
+    for e in estimates.values():
+        if e.wind is None:
+            continue
+        n, east = e.wind.mean(axis=0)
+        frm = np.degrees(np.arctan2(-east, -n)) % 360.0
+        sig = np.sqrt(np.diagonal(e.P_wind[-1])) if e.P_wind is not None else (np.nan, np.nan)
+        lines.append(f"| {e.variant.label} | {np.hypot(n, east):.1f} | {frm:.0f} | {n:.1f} | {east:.1f} | "
+                     f"{sig[0]:.2f} / {sig[1]:.2f} |")
+    return "\n".join(lines) + "\n"
+
+
 def rejections_markdown(estimates: dict[str, Estimate]) -> str:
     """Samples per stream the innovation gate rejected, per variant (forward run / smoother's backward run)."""
     streams = sorted({s for e in estimates.values() for s in e.rejected})
@@ -163,6 +198,11 @@ def write_report(out: Path, evaluation: Evaluation, estimates: dict[str, Estimat
     if truth is not None:
         figures.append(("Error against the truth", plot_errors(out / "errors.png", ests, truth.time, truth.ned,
                                                                windows)))
+    windy = [e for e in ests if e.wind is not None]
+    if windy:
+        truth_wind = None if truth is None else getattr(truth, "wind", None)
+        figures.append(("Wind", plot_wind(out / "wind.png", windy, None if truth is None else truth.time,
+                                          truth_wind, windows)))
 
     lines = [f"# racepath run: {track.name}", ""]
     if profile is not None:
@@ -190,6 +230,11 @@ def write_report(out: Path, evaluation: Evaluation, estimates: dict[str, Estimat
               "Samples per sensor that failed the chi-square test of their normalised innovation and were not "
               "assimilated (smoothers: forward run / backward run). The paper profile has no gate (all 0).", "",
               rejections_markdown(estimates)]
+    if windy:
+        lines += ["## Wind", "",
+                  "The wind states (robust profile): the air mass's horizontal velocity, which makes the pitot's TAS "
+                  "an airspeed. Mean over the run, the direction it blows from, and the final 1-sigma. Figure: "
+                  "wind.png (below).", "", wind_markdown(estimates)]
     if evaluation.truth_summary is not None:
         lines += ["## Against the simulated truth", "",
                   "Per variant: mean true horizontal error at the true passage times, whole-path RMSE, the share of "

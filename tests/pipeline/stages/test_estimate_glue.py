@@ -117,3 +117,41 @@ def test_a_factor_graph_that_gtsam_cannot_solve_leaves_out_smoother4_only(flight
     assert "Smoother 4 failed and is left out: GTSAM: Indeterminate linear system" in capsys.readouterr().err
     with pytest.raises(RacepathError, match="no variant could be estimated"):
         estimate.run_variants(problem, [VARIANT_BY_KEY["smoother4"]])
+
+
+def test_robust_profile_carries_the_wind_states_and_the_paper_profile_keeps_the_papers_16(flight, tmp_path):
+    from estimation.filters import FilterConfig, paper_Q2
+    from pipeline.io.estimates import write_estimate
+
+    _, tel = flight
+    specs = SensorSpecs()
+    paper = estimate.build_problem(tel, None, specs, "paper")
+    robust = estimate.build_problem(tel, None, specs, "robust")
+    # the paper profile: 16 states, the paper's Q2 and P0 bias block from the specs, TAS R with the wind budget
+    assert paper.x0.shape == (16,) and paper.P0.shape == (16, 16) and "Q2" not in paper.config
+    tas_paper = next(s for s in paper.streams if s.name == "tas")
+    assert tas_paper.R[0, 0, 0] == pytest.approx(specs.tas**2 + specs.tas_wind_sigma() ** 2)
+    # robust: the wind appended at 16-17, everything before it unchanged
+    assert robust.x0.shape == (18,) and np.array_equal(robust.x0[:16], paper.x0) and not robust.x0[16:].any()
+    assert np.array_equal(robust.P0[:16, :16], paper.P0)
+    np.testing.assert_allclose(np.diag(robust.P0)[16:], specs.wind_speed**2)
+    Q2 = FilterConfig(**robust.config).Q2
+    assert np.array_equal(Q2[:16, :16], paper_Q2())
+    np.testing.assert_allclose(np.diag(Q2)[16:], specs.wind_walk**2 * FilterConfig.q2_period)
+    # TAS R: the pitot's noise and the gusts the wind states do not follow, not the steady wind
+    tas_robust = next(s for s in robust.streams if s.name == "tas")
+    gust = specs.tas_gust_sigma(float(np.median(tel.tas.values)), 1.0 / np.median(np.diff(tel.tas.time)))
+    assert tas_robust.R[0, 0, 0] == pytest.approx(specs.tas**2 + gust**2)
+    windier = SensorSpecs(wind_speed=15.0)
+    tas_of = {p: next(s for s in estimate.build_problem(tel, None, windier, p).streams if s.name == "tas").R[0, 0, 0]
+              for p in ("paper", "robust")}
+    assert tas_of["robust"] == tas_robust.R[0, 0, 0] and tas_of["paper"] > tas_paper.R[0, 0, 0]
+    out = estimate.run_variants(robust, [VARIANT_BY_KEY["filter1"], VARIANT_BY_KEY["smoother1"]])
+    for est in out.values():
+        assert est.x.shape[1] == 18 and est.wind.shape == (len(est.time), 2) and est.P_wind.shape[1:] == (2, 2)
+        frame = pd.read_parquet(write_estimate(tmp_path, est))
+        assert {"w_N", "w_E", "P_wNwN", "P_wNwE", "P_wEwE"} <= set(frame.columns)
+        assert np.all(np.isfinite(frame.to_numpy(float)))
+    smo = out["smoother1"]
+    assert np.all(np.diagonal(smo.P_wind, axis1=1, axis2=2) <= np.diagonal(out["filter1"].P_wind, axis1=1, axis2=2)
+                  * (1 + 1e-9))
