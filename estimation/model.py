@@ -137,8 +137,9 @@ def state_derivative(
 
     The inputs are corrected for the estimated biases and the input noise w1
     (paper: ``r = r_m - b_r - w_r``).  Shapes broadcast: x (..., n), u_m (..., 6),
-    w1 (..., 6) or None; the wind rows of an 18-state x have zero derivative (random walk).  Evaluated as a handful of matrix products (R_B^NED, the
-    gravity column, omega x V and Omega(omega) e are quadratic/bilinear forms), so
+    w1 (..., 6) or None; the wind rows of an 18-state x have zero derivative (random
+    walk).  Evaluated as a handful of matrix products (R_B^NED, the gravity column,
+    omega x V and Omega(omega) e are quadratic/bilinear forms), so
     that all sigma points cost about as much as one.
     """
     x = np.asarray(x, dtype=float)
