@@ -10,7 +10,8 @@ from __future__ import annotations
 import numpy as np
 
 from estimation import adaptive, imm
-from estimation.gating import accepted_samples, rows_of
+from estimation.gating import accepted_samples, block_nis, rows_of
+from estimation.gps_monitor import make_window
 from estimation.measurements import MeasurementVector
 from estimation.ukf import align_quaternion_sign
 
@@ -27,6 +28,21 @@ def _assimilate_kept(steps, x, P, y, y_hat, P_yy, P_xy, slices, keep):
     return steps.assimilate(x, P, y[r], y_hat[r], P_yy[np.ix_(r, r)], P_xy[:, r])[:2]
 
 
+def _sequential(window, t, nu, S, batch, keep) -> bool:
+    """The GPS consistency window (estimation.gps_monitor) on a GPS sample that passed the gate.
+
+    Sets its ``keep`` to False when the window's mean innovation is inconsistent; returns True then.
+    """
+    sl = batch.adaptive_slice
+    if window is None or sl is None:
+        return False
+    i = [s.start for s in batch.slices].index(sl.start)
+    if not keep[i] or window.consistent(t, nu[sl], S[sl, sl]):
+        return False
+    keep[i] = False
+    return True
+
+
 class _UKFEngine:
     """Filter 1: the UKF.  ``steps`` computes eq. (10)-(11) (numpy or compiled, same maths).
 
@@ -36,6 +52,7 @@ class _UKFEngine:
 
     def __init__(self, x0, P0, cfg, steps):
         self.x, self.P, self.cfg, self.steps = x0.copy(), P0.copy(), cfg, steps
+        self.gps_test = make_window(cfg)  # sequential GPS test (robust profile); None: off
 
     def state(self):
         return self.x, self.P
@@ -43,7 +60,7 @@ class _UKFEngine:
     def forecast(self, u0, u1, dt, q1_scale, q2_scale):  # eq. (10), state part
         self.x, self.P = self.steps.forecast(self.x, self.P, u0, u1, dt, q1_scale, q2_scale)
 
-    def _update(self, x, P, batch, R):
+    def _update(self, t, x, P, batch, R):
         """Measure, gate, assimilate the kept samples: (x, P, nu, P_yy, y_hat, keep)."""
         if self.cfg.gate_sigma is None:  # the paper's filter: one fused step
             x, P, nu, P_yy, y_hat = self.steps.update(x, P, batch, R)  # eq. (10)-(11)
@@ -53,12 +70,13 @@ class _UKFEngine:
         nu = y - y_hat  # eq. (12)
         keep = accepted_samples(nu, P_yy, batch.slices, batch.quat_slices, self.cfg.gate_sigma, batch.names,
                                 self.cfg.gate_exempt)
+        _sequential(self.gps_test, t, nu, P_yy, batch, keep)
         x, P = _assimilate_kept(self.steps, x, P, y, y_hat, P_yy, P_xy, batch.slices, keep)  # eq. (11)
         return x, P, nu, P_yy, y_hat, keep
 
     def assimilate(self, t, batch: MeasurementVector):
         """Returns (nu, P_yy, R, accepted) of the stacked vector (accepted: per sample, passed the gate)."""
-        self.x, self.P, nu, P_yy, _, keep = self._update(self.x, self.P, batch, batch.R)
+        self.x, self.P, nu, P_yy, _, keep = self._update(t, self.x, self.P, batch, batch.R)
         return nu, P_yy, batch.R, keep
 
 
@@ -79,6 +97,7 @@ class _AUKFEngine(_UKFEngine):
         # the gate tests each sensor against its nominal R; a rejected GPS sample enters no window
         keep = accepted_samples(nu, P_yy0 + batch.R, batch.slices, batch.quat_slices, self.cfg.gate_sigma,
                                 batch.names, self.cfg.gate_exempt)
+        _sequential(self.gps_test, t, nu, P_yy0 + batch.R, batch, keep)  # against the nominal R, as the gate
         R = batch.R.copy()
         if keep[[s.start for s in batch.slices].index(sl.start)]:
             s_k = self.window.s_k(nu[sl])  # eq. (13) on the innovation eq. (12)
@@ -139,8 +158,13 @@ class _IMMEngine(_UKFEngine):
             keeps = [accepted_samples(y - y_hat, P_yy, batch.slices, batch.quat_slices, cfg.gate_sigma, batch.names,
                                       cfg.gate_exempt)
                      for y, y_hat, P_yy, _ in meas]
+            # model 1 (GPS good) also runs the sequential GPS test; model 2 (jammed) is the alternative it flags
+            y0, y_hat0, P_yy_0, _ = meas[0]
+            flagged = _sequential(self.gps_test, t, y0 - y_hat0, P_yy_0, batch, keeps[0])
             keep_any = keeps[0] | keeps[1]  # a sample every model rejects is an outlier: no evidence either way
             self._add_evidence(batch, meas, keep_any)
+            if flagged and self.log_lik is not None and cfg.imm_evidence == "all":
+                self._flag_evidence(meas[0], sl)
             for j, (y, y_hat, P_yy, P_xy) in enumerate(meas):
                 self.xs[j], self.Ps[j] = _assimilate_kept(self.steps, self.xs[j], self.Ps[j], y, y_hat, P_yy, P_xy,
                                                           batch.slices, keeps[j])  # eq. (11)
@@ -161,6 +185,18 @@ class _IMMEngine(_UKFEngine):
             self.log_lik = None
             self.xs, self.Ps, self.c = imm.imm_mix(self.xs, self.Ps, self.mu, self.Pi)  # step 1 of next cycle
         return y - y_hat_c, S, R, keep_any
+
+    def _flag_evidence(self, meas0, sl):
+        """A GPS fix model 1 rejects by the sequential test counts for it as one on its gate.
+
+        Its density under model 1 is evaluated at the gate's normalised innovation instead of its
+        own d^2 (smaller: it passed the gate), i.e. log rho_1 -= (gate - d^2) / 2; the same rule
+        as a gated fix, whose d^2 is above the gate.  Without it a drag-off that model 1 follows
+        closely (d^2 ~ 10 per fix) would never favour model 2.
+        """
+        y, y_hat, P_yy, _ = meas0
+        gate = self.gps_test.threshold  # the 2-dof gate quantile
+        self.log_lik[0] -= 0.5 * (gate - min(block_nis(y[sl] - y_hat[sl], P_yy[sl, sl]), gate))
 
     def _add_evidence(self, batch, meas, keep_any):
         """Bar-Shalom step 3: log rho_j of this instant's data, summed over the cycle (since the last mixing).

@@ -75,7 +75,8 @@ class FilterConfig:
     ``imm_evidence`` = "gps" (the paper: model likelihood from the GPS block)
     or "all" (every sensor's innovation since the last mixing); ``backward_imm_prior`` =
     "gamma0" (the paper) or "forward" (the smoother's backward IMM starts from the forward
-    filter's final model probabilities).
+    filter's final model probabilities); ``gps_window`` (s, needs ``gate_sigma``): the sequential
+    GPS consistency test over that window (:mod:`estimation.gps_monitor`; IMM: model 1's).
     """
 
     sigma: SigmaRule = CUBATURE
@@ -93,6 +94,7 @@ class FilterConfig:
     gate_exempt: tuple = ()
     imm_evidence: str = "gps"
     backward_imm_prior: str = "gamma0"
+    gps_window: float | None = None
 
     def __post_init__(self):
         if self.gate_sigma is not None and not (np.isfinite(self.gate_sigma) and self.gate_sigma > 0):
@@ -101,6 +103,8 @@ class FilterConfig:
             raise ValueError(f"imm_evidence must be 'gps' or 'all', got {self.imm_evidence!r}")
         if self.backward_imm_prior not in ("gamma0", "forward"):
             raise ValueError(f"backward_imm_prior must be 'gamma0' or 'forward', got {self.backward_imm_prior!r}")
+        if self.gps_window is not None and not (np.isfinite(self.gps_window) and self.gps_window > 0):
+            raise ValueError(f"gps_window must be a positive number of seconds or None, got {self.gps_window!r}")
 
     @property
     def P0(self) -> np.ndarray:

@@ -29,6 +29,11 @@ key                    default      meaning and source
                                     normalised innovation exceeds the n-sigma chi-square quantile
                                     is rejected (PX4 EKF2's default gate for GPS position is
                                     5 sigma); the paper profile has no gate
+``gps_consistency_window`` 1.0 s   window of the sequential GPS test of the robust profile (mean
+                                    innovation over it, estimation.gps_monitor): the time over which
+                                    the aided speed error (1-3 m/s) moves the dead-reckoned position by
+                                    about the GPS sigma, so that a consistent filter's innovations stay
+                                    white over it; also the longest delay of the recovery after a fault (0: off)
 ``gps_hdop_nominal``   1.0          open-sky HDOP of the receiver: when the log has ``gps_hdop``,
                                     the robust profile gives a fix sigma gps x max(HDOP / this, 1)
                                     (horizontal error = HDOP x range error); < 4 sats: no fix
@@ -93,6 +98,7 @@ class SensorSpecs:
     gps: float = 2.5  # m
     gps_jammed: float = 250.0  # m, 1 sigma per axis under jamming (IMM model 2 of the robust profile)
     innovation_gate: float = 5.0  # sigma (robust profile)
+    gps_consistency_window: float = 1.0  # s, sequential GPS test (robust profile)
     gps_hdop_nominal: float = 1.0  # HDOP at which the GPS sigma is ``gps`` (robust profile scales by HDOP)
     accel_bias_turn_on: float = 0.2  # m/s^2, 1 sigma
     gyro_bias_turn_on: float = 0.0087  # rad/s, 1 sigma (0.5 deg/s)

@@ -64,7 +64,7 @@ def profile_config(profile: str, specs: SensorSpecs) -> dict:
     the GPS block, backward IMM from gamma_0).  ``robust`` (default): every sample gated at
     ``specs.innovation_gate`` sigma, model 2's GPS R from the jamming budget ``specs.gps_jammed``,
     model likelihood from every sensor, backward IMM from the forward filter's final model
-    probabilities (docs/estimation.md, "Profiles").
+    probabilities, the sequential GPS test over ``specs.gps_consistency_window`` (docs/estimation.md, "Profiles").
     """
     if profile == "paper":
         return {}
@@ -74,7 +74,8 @@ def profile_config(profile: str, specs: SensorSpecs) -> dict:
         # rejected, Filter 3 + G no better than Filter 3); vision drops its own outliers (misfit, association)
         return {"gate_sigma": float(specs.innovation_gate), "gate_exempt": ("camera",),
                 "imm_gps_scale": (specs.gps_jammed / specs.gps) ** 2,
-                "imm_evidence": "all", "backward_imm_prior": "forward"}
+                "imm_evidence": "all", "backward_imm_prior": "forward",
+                "gps_window": float(specs.gps_consistency_window) or None}  # 0: the test off
     raise RacepathError(f"unknown estimation profile '{profile}' (choose from {', '.join(PROFILES)})")
 
 

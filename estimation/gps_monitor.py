@@ -1,0 +1,73 @@
+"""Sequential GPS consistency test: the mean of the recent GPS innovations against its covariance.
+
+The per-sample gate (:mod:`estimation.gating`) lets a slow drag-off through: a filter that
+follows a 100 m ramp over 3 s sees each fix only 8-15 m off its prediction (normalised
+innovation d^2 ~ 10, under the 5-sigma gate of 28.7), but always on the same side.  For a
+consistent filter the innovations nu_k (eq. 12) are white with covariances S_k, so their sum
+over a window is N(0, sum S_k) and
+
+    T = (sum nu_k)^T (sum S_k)^-1 (sum nu_k)  ~  chi2_2                       (mean-innovation test)
+
+while a bias b on every sample grows T like N b^T S^-1 b (N samples).  The test runs on every GPS
+epoch over the samples of the last ``window`` seconds that passed the per-sample gate (a gated
+outlier is already handled and must not veto the good fixes after it); a fix is accepted only
+when T stays under the threshold, else it is rejected like a gated sample (counted, not
+assimilated, and for the IMM evidence against model 1).
+
+Threshold: the chi-square quantile with the innovation gate's tail alpha = 2 (1 - Phi(n_sigma))
+(5 sigma: alpha = 5.7e-7, T <= 28.7 for 2 dof).  One test per GPS epoch at 5 Hz is 18 000 tests
+an hour; by the union bound the false alarms of a consistent filter are <= 18 000 alpha = 0.010
+per hour (overlapping windows only lower it).
+
+Window (``SensorSpecs.gps_consistency_window``, 1 s): the innovations of the aided filter stay
+white only as long as its dead-reckoned displacement error stays below the GPS noise: an aided
+speed error of 1-3 m/s (TAS, IMU and the last fixes) moves the position 1-3 m in 1 s, the GPS
+sigma (2.5 m).  Over longer windows the unmodelled wind (4.5 m/s along-track) correlates them.
+The window is also the test's memory: once GPS is consistent again the old biased innovations
+leave it within ``window`` seconds, so recovery costs at most 1 s (the bar is 5 s).
+
+Rejected fixes keep entering the window (against the dead-reckoned prediction, whose covariance
+grows honestly), so a held offset stays rejected while it is larger than ~sqrt(threshold / N)
+sigma of that prediction, and a fix back on the path clears the alarm.  The window works on
+time stamps, so it is the same forward and backward; it is pure Python on the backend's nu and S,
+so numpy and numba decide alike.
+"""
+
+from __future__ import annotations
+
+from collections import deque
+
+import numpy as np
+
+from estimation.gating import block_nis, gate_threshold
+
+
+class ConsistencyWindow:
+    """Ring buffer of (t, nu, S) over the last ``window`` seconds and the mean-innovation test."""
+
+    def __init__(self, window: float, n_sigma: float, dof: int = 2):
+        if not (np.isfinite(window) and window > 0):
+            raise ValueError(f"the GPS consistency window must be a positive number of seconds, got {window!r}")
+        self.window = float(window)
+        self.threshold = gate_threshold(n_sigma, dof)
+        self._buf: deque = deque()
+
+    def statistic(self, t: float, nu: np.ndarray, S: np.ndarray) -> float:
+        """T of the window ending at ``t`` with this sample added (the sample is kept)."""
+        self._buf.append((float(t), np.array(nu, dtype=float), np.array(S, dtype=float)))
+        while abs(t - self._buf[0][0]) > self.window + 1e-9:
+            self._buf.popleft()
+        s_nu = sum(b[1] for b in self._buf)
+        s_S = sum(b[2] for b in self._buf)
+        return block_nis(s_nu, s_S)
+
+    def consistent(self, t: float, nu: np.ndarray, S: np.ndarray) -> bool:
+        """Add the sample; True if the window's mean innovation is within the threshold."""
+        return self.statistic(t, nu, S) <= self.threshold
+
+
+def make_window(cfg) -> ConsistencyWindow | None:
+    """The test of a filter configuration (None: off, e.g. the paper's filters or without a gate)."""
+    if cfg.gps_window is None or cfg.gate_sigma is None:
+        return None
+    return ConsistencyWindow(cfg.gps_window, cfg.gate_sigma)
