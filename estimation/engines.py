@@ -37,7 +37,7 @@ def _sequential(window, t, nu, S, batch, keep) -> bool:
     if window is None or sl is None:
         return False
     i = [s.start for s in batch.slices].index(sl.start)
-    if not keep[i] or window.consistent(t, nu[sl], S[sl, sl]):
+    if window.accept(t, nu[sl], S[sl, sl], bool(keep[i])) or not keep[i]:
         return False
     keep[i] = False
     return True

@@ -43,13 +43,22 @@ from estimation.gating import block_nis, gate_threshold
 
 
 class ConsistencyWindow:
-    """Ring buffer of (t, nu, S) over the last ``window`` seconds and the mean-innovation test."""
+    """Ring buffer of (t, nu, S) over the last ``window`` seconds, the mean-innovation test and its state.
+
+    The test is enforced once a window of at least half its length has been consistent (the
+    start of a run may carry an initial transient); from then on a fix is accepted only if the
+    window stays consistent, and once it fires the alarm holds while the window (fed with the
+    rejected fixes too, against the dead-reckoned prediction) is inconsistent.  A fix the
+    per-sample gate rejects empties the window: the next fix the gate passes starts a new one,
+    so a held offset must also be consistent in the mean to be re-accepted.
+    """
 
     def __init__(self, window: float, n_sigma: float, dof: int = 2):
         if not (np.isfinite(window) and window > 0):
             raise ValueError(f"the GPS consistency window must be a positive number of seconds, got {window!r}")
         self.window = float(window)
         self.threshold = gate_threshold(n_sigma, dof)
+        self.enforced = False
         self._buf: deque = deque()
 
     def statistic(self, t: float, nu: np.ndarray, S: np.ndarray) -> float:
@@ -61,9 +70,17 @@ class ConsistencyWindow:
         s_S = sum(b[2] for b in self._buf)
         return block_nis(s_nu, s_S)
 
-    def consistent(self, t: float, nu: np.ndarray, S: np.ndarray) -> bool:
-        """Add the sample; True if the window's mean innovation is within the threshold."""
-        return self.statistic(t, nu, S) <= self.threshold
+    def accept(self, t: float, nu: np.ndarray, S: np.ndarray, gate_passed: bool) -> bool:
+        """Decision on one GPS fix (``gate_passed``: the per-sample gate's verdict); True = assimilate."""
+        if not gate_passed:
+            self._buf.clear()
+            return False
+        consistent = self.statistic(t, nu, S) <= self.threshold
+        if self.enforced:
+            return consistent
+        if consistent and abs(t - self._buf[0][0]) >= 0.5 * self.window:
+            self.enforced = True
+        return True
 
 
 def make_window(cfg) -> ConsistencyWindow | None:
