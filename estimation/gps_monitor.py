@@ -62,7 +62,14 @@ class ConsistencyWindow:
         self._buf: deque = deque()
 
     def statistic(self, t: float, nu: np.ndarray, S: np.ndarray) -> float:
-        """T of the window ending at ``t`` with this sample added (the sample is kept)."""
+        """T of the window ending at ``t`` with this sample added (the sample is kept).
+
+        Cov(sum nu) = sum S_k, exact for the white innovations of fixes that were assimilated.  For
+        fixes that were not (against a dead-reckoned prediction) the shared prediction error makes
+        the true covariance larger (up to N^2 P + N R); ignoring that is the stated conservative
+        choice: a held offset is re-accepted only once its mean is within sqrt(threshold / N) of
+        the per-fix sigma (~2.2 sigma for 6 fixes), not at 5 sigma of the grown covariance.
+        """
         self._buf.append((float(t), np.array(nu, dtype=float), np.array(S, dtype=float)))
         while abs(t - self._buf[0][0]) > self.window + 1e-9:
             self._buf.popleft()
@@ -76,11 +83,10 @@ class ConsistencyWindow:
             self._buf.clear()
             return False
         consistent = self.statistic(t, nu, S) <= self.threshold
-        if self.enforced:
-            return consistent
+        ok = consistent or not self.enforced
         if consistent and abs(t - self._buf[0][0]) >= 0.5 * self.window:
             self.enforced = True
-        return True
+        return ok
 
 
 def make_window(cfg) -> ConsistencyWindow | None:
