@@ -164,3 +164,15 @@ def test_the_smoother_runs_the_test_backward_too(flight):
     inside = (res.time >= RAMP["start"]) & (res.time <= RAMP["end"])
     assert res.backward.innovations["gps"].n_rejected > old.backward.innovations["gps"].n_rejected
     assert err[inside].max() < 0.5 * err_old[inside].max()
+
+
+def test_a_held_step_is_not_followed_and_gps_is_back_within_2s_after_it(flight):
+    """Regression guard (today's code passes it too on this flight): no lock-out after a step."""
+    fault = {"kind": "step", "start": 5.0, "end": 10.0, "magnitude": 150.0}
+    res, err = _run(flight, fault, "imm")
+    inside = (res.time >= fault["start"]) & (res.time <= fault["end"])
+    after = res.time >= fault["end"] + 2.0
+    assert err[inside].max() < 15.0  # dead reckoning, not the 150 m offset
+    assert err[after].max() < 5.0
+    caught, false = ff.flagged_fraction(flight[0], res, fault["start"], fault["end"])
+    assert caught > 0.9 and false <= 3
