@@ -163,7 +163,7 @@ class _IMMEngine(_UKFEngine):
             flagged = _sequential(self.gps_test, t, y0 - y_hat0, P_yy_0, batch, keeps[0])
             keep_any = keeps[0] | keeps[1]  # a sample every model rejects is an outlier: no evidence either way
             self._add_evidence(batch, meas, keep_any)
-            if flagged and self.log_lik is not None and cfg.imm_evidence == "all":
+            if flagged and self.log_lik is not None:
                 self._flag_evidence(meas[0], sl)
             for j, (y, y_hat, P_yy, P_xy) in enumerate(meas):
                 self.xs[j], self.Ps[j] = _assimilate_kept(self.steps, self.xs[j], self.Ps[j], y, y_hat, P_yy, P_xy,
