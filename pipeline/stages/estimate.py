@@ -66,7 +66,8 @@ def profile_config(profile: str, specs: SensorSpecs) -> dict:
     the GPS block, backward IMM from gamma_0).  ``robust`` (default): every sample gated at
     ``specs.innovation_gate`` sigma, model 2's GPS R from the jamming budget ``specs.gps_jammed``,
     model likelihood from every sensor, backward IMM from the forward filter's final model
-    probabilities, and the two wind states (18 states: Q2 of :func:`wind_Q2`; docs/estimation.md, "Profiles").
+    probabilities, the sequential GPS test over ``specs.gps_consistency_window``, and the two wind states
+    (18 states: Q2 of :func:`wind_Q2`; docs/estimation.md, "Profiles").
     """
     if profile == "paper":
         return {}
@@ -76,7 +77,8 @@ def profile_config(profile: str, specs: SensorSpecs) -> dict:
         # rejected, Filter 3 + G no better than Filter 3); vision drops its own outliers (misfit, association)
         return {"gate_sigma": float(specs.innovation_gate), "gate_exempt": ("camera",),
                 "imm_gps_scale": (specs.gps_jammed / specs.gps) ** 2,
-                "imm_evidence": "all", "backward_imm_prior": "forward", "Q2": wind_Q2(specs)}
+                "imm_evidence": "all", "backward_imm_prior": "forward", "Q2": wind_Q2(specs),
+                "gps_window": float(specs.gps_consistency_window) or None}  # 0: the test off
     raise RacepathError(f"unknown estimation profile '{profile}' (choose from {', '.join(PROFILES)})")
 
 
