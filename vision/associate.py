@@ -13,10 +13,21 @@ dynamic programme aligns the two in order, so that
   gate distance apart at the maximum speed,
 - GPS (when given) adds a robust log-likelihood of the distance to the gate: GPS is
   jammed near gates, so a far GPS fix costs at most a bounded amount,
-- with the telemetry's time span [t_start, t_end], a slot must be reachable: its
-  straight-line course distance from the race's first slot is at most max_speed *
-  (t - t_start), its distance to the last slot at most max_speed * (t_end - t) (this
-  is what tells laps apart: every lap passes the same gates at the same places),
+- with the telemetry's time span [t_start, t_end], laps can be told apart (every lap
+  passes the same gates at the same places) by how much course the log leaves before
+  and after a passage.  If the log starts before the race, a slot at time t is at most
+  max_speed * (t - t_start) of straight-line course from the race's first slot; if it
+  ends after the race, the course left after it is at most max_speed * (t_end - t).
+  Whether the log covers the race's start and end is not something a log states: a
+  log may start and end anywhere on the course (cropped around a passage, a logger
+  started late).  So each bound is a hypothesis about the log (both, only the start,
+  only the end, neither), the alignment is made under each, and the most constrained
+  hypothesis is kept unless a less constrained one explains the passages better, by
+  more than the tie-break below (which only orders equal alignments): a bound is kept
+  as long as the passages do not contradict it.  A log cropped around one passage
+  contradicts both (its gate cannot be reached from the race's start in the log's few
+  seconds), so the passage gets its gate, in the earliest lap that fits (nothing else
+  in such a log tells the lap),
 - between consecutive matches on a leg without a maneuver, the distance flown (speed x
   time) is close to the straight-line gate distance (RBAR legs are nearly straight): a
   Gaussian cost on their ratio, so that a passage is not given to a nearer gate it
@@ -94,11 +105,23 @@ def associate(
     speeds = np.array([c.speed for c in candidates])
     match = np.array([[_match_score(c, g, p) for g in gates] for c in candidates])
     match -= 1e-3 * np.arange(k)[None, :]  # tie-break: the earliest slots
-    if span is not None:
-        reach_from = along[None, :] <= p.max_speed * (times[:, None] - span[0])
-        reach_to = (along[-1] - along[None, :]) <= p.max_speed * (span[1] - times[:, None])
-        match = np.where(reach_from & reach_to, match, -np.inf)
+    if span is None:
+        return _align(match, times, along, turn, speeds, p)[1]
+    # the log's coverage of the race, most constrained first (module docstring)
+    reach_from = along[None, :] <= p.max_speed * (times[:, None] - span[0])  # the log starts before the race
+    reach_to = (along[-1] - along[None, :]) <= p.max_speed * (span[1] - times[:, None])  # it ends after it
+    hypotheses = (reach_from & reach_to, reach_from, reach_to, np.ones_like(reach_from))
+    aligned = [_align(np.where(h, match, -np.inf), times, along, turn, speeds, p) for h in hypotheses]
+    # two alignments that differ only by the tie-break are equal: it sums to less than 1e-3 k per match
+    tie = 1e-3 * k * m
+    best = max(score for score, _ in aligned)
+    return next(result for score, result in aligned if score >= best - tie)
 
+
+def _align(match, times, along, turn, speeds, p: AssociationParams) -> tuple[float, list[int]]:
+    """The best order-preserving alignment of candidates to slots: (its score, slot per candidate or -1)."""
+    m, k = match.shape
+    nothing = -p.cost_drop_candidate * m - p.cost_skip_slot * k  # every candidate dropped, every slot skipped
     # best[i, j]: best score with candidate i matched to slot j, candidates before i all decided
     best = np.full((m, k), -np.inf)
     back = np.full((m, k, 2), -1, dtype=int)
@@ -127,10 +150,11 @@ def associate(
     # end: the remaining candidates dropped, the remaining slots skipped
     final = best - p.cost_drop_candidate * (m - 1 - np.arange(m))[:, None] - p.cost_skip_slot * (k - 1 - np.arange(k))
     result = [-1] * m
-    if not np.isfinite(final.max()) or final.max() < -p.cost_drop_candidate * m - p.cost_skip_slot * k:
-        return result
+    if not np.isfinite(final.max()) or final.max() < nothing:
+        return nothing, result
     i, j = np.unravel_index(int(np.argmax(final)), final.shape)
+    score = float(final[i, j])
     while i >= 0:
         result[i] = int(j)
         i, j = back[i, j]
-    return result
+    return score, result

@@ -99,3 +99,17 @@ def test_a_passage_goes_to_the_gate_its_flight_time_reaches_not_the_nearer_one()
     assert associate(cands, course) == [0, 3]
     # without a speed there is nothing to tell them apart: the earliest slot wins
     assert associate([Candidate(0.0, "blue"), Candidate(1100.0 / 90.0, "blue")], course) == [0, 1]
+
+
+def test_a_log_cut_around_one_passage_gives_its_gate_not_nothing():
+    """The log starts and ends mid-course: gate C (700 m of course from the first gate) cannot be reached from
+    the race's start in 1 s, nor the rest of the race flown in 1 s; those bounds assume the log covers the
+    race, which this one contradicts.  C is C, in the earliest lap that fits."""
+    course = _course()
+    c = _cands([6], course, gps=True)  # lap 2's C
+    assert associate(c, course, span=(TIMES[6] - 1.0, TIMES[6] + 1.0)) == [2]
+    # a log started late in lap 1 (1 s before D) that ends after the race: D, flown south 1 s into the
+    # log, contradicts a race start in the log (the first gate, A, is flown north), so only the end bound
+    # is kept: D of lap 1, then lap 2
+    slots = [3, 4, 5, 6, 7]
+    assert associate(_cands(slots, course, gps=True), course, span=(TIMES[3] - 1.0, TIMES[7] + 1.0)) == slots

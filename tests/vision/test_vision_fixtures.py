@@ -155,3 +155,23 @@ def test_without_telemetry_a_clip_from_the_first_gate_gives_its_gates_by_colour_
     assert found and set(found) <= {("G1", 1), ("G2", 1)} and len(set(found)) == len(found)
     for f in res.fixes:
         assert abs(f.time - truth.loc[(f.gate_id, f.lap), "time"]) < 0.010  # the issue's 10 ms
+
+
+@pytest.mark.parametrize("name", ["knife_edge_g3", "high_g_turn"])
+def test_telemetry_cropped_around_a_passage_still_gives_its_gate(race, tmp_path, name):  # noqa: F811
+    """Issue 16 item 12: a log cut to the clip's seconds (+-1 s) starts and ends mid-course; its few
+    seconds cannot reach the passage's gate from the race's first gate, so the association must not
+    assume that the log covers the race (it gave 0 fixes).  The gate is the true one, in lap 1 (its
+    true lap: nothing in a 5-s log tells laps apart, the earliest lap that fits is given)."""
+    meta = json.loads((FIXTURES / f"{name}.json").read_text())
+    track = load_track(FIXTURES / "race" / "gates.yaml")
+    table = pd.read_csv(race / "telemetry.csv")
+    cropped = tmp_path / "telemetry.csv"
+    table[(table.time >= meta["start"] - 1.0) & (table.time <= meta["end"] + 1.0)].to_csv(cropped, index=False)
+    attitude, gps = telemetry_inputs(load_telemetry(cropped, track))
+    res = run_vision(FIXTURES / f"{name}.mp4", course_of_track(track), Camera.from_dict(meta["camera"]),
+                     meta["video_offset"], attitude, gps)
+    expected = _expected(meta)
+    assert [(f.lap, f.gate_id) for f in res.fixes] == list(zip(expected.lap, expected.gate_id, strict=True))
+    truth = expected.set_index("gate_id").time
+    assert all(abs(f.time - truth[f.gate_id]) < 0.010 for f in res.fixes)
