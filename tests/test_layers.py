@@ -18,7 +18,7 @@ ALLOWED_THIRD_PARTY = {
     "estimation": {"numpy", "scipy", "numba", "gtsam"},
     "vision": {"numpy", "scipy", "numba", "cv2", "av"},
 }
-RERUN_USERS = {"pipeline/stages/record.py"}
+RERUN_USERS = {"pipeline/stages/record.py", "pipeline/stages/record_views.py"}
 
 
 def imports_of(source: str) -> set[str]:

@@ -20,11 +20,12 @@ Entities::
     world/<variant>/position    Points3D per estimate sample
     world/<variant>/ellipse     Ellipsoids3D: flat 0.99 horizontal ellipse (decimated)
     telemetry/imu/acc, /gyro, telemetry/ahrs, /baro, /tas   Scalars
-    estimation/<variant>/innovation/<stream>, /s_k, /model_prob, /error   Scalars
+    estimation/<variant>/innovation/<stream>, /s_k, /model_prob, /error, /ellipse_major   Scalars
     map/gates, map/gps, map/truth, map/<variant>   GeoPoints / GeoLineStrings
 
 :attr:`Recorder.rows` counts the rows sent per entity, so a test can compare the
-file read back with what was logged.
+file read back with what was logged.  :attr:`Recorder.story` collects what the default blueprint
+needs (:mod:`pipeline.stages.record_views`), which :meth:`Recorder.close` sends.
 """
 
 from __future__ import annotations
@@ -38,11 +39,11 @@ from pathlib import Path
 
 import numpy as np
 import rerun as rr
-import rerun.blueprint as rrb
 
 from pipeline.io.atomic import UMASK
 from pipeline.io.telemetry import Series
 from pipeline.stages.ellipses import horizontal_ellipses
+from pipeline.stages.record_views import Story, story_blueprint
 from pipeline.stages.results import Detections, Estimate, VideoInfo
 
 COLOURS = {"blue": (40, 90, 230), "red": (220, 40, 40), "yellow": (240, 200, 30), "green": (40, 180, 60)}
@@ -58,6 +59,21 @@ VARIANT_COLOURS = {  # filter family -> base colour; "+ G" brighter, smoother da
 }
 ELLIPSE_RATE_HZ = 5.0  # ellipses in the 3-D view: enough to follow, small enough to keep the file light
 MAP_POINTS = 2000  # map tracks decimated to at most this many vertices
+# per innovation stream: (plot title with unit, names of its components, tab of the story)
+INNOVATIONS = {
+    "gps": ("GPS innovation [m]", ["north", "east"], "estimate"),
+    "camera": ("camera fix innovation [m]", ["north", "east"], "estimate"),
+    "ahrs": ("AHRS innovation [quaternion, -]", ["e0", "e1", "e2", "e3"], "sensors"),
+    "baro": ("baro innovation [m]", ["altitude"], "sensors"),
+    "tas": ("TAS innovation [m/s]", ["tas"], "sensors"),
+}
+TELEMETRY = {  # entity -> (plot title with unit, column slice of the series, names)
+    "telemetry/imu/acc": ("IMU specific force [m/s²]", slice(0, 3), ["A_x", "A_y", "A_z"]),
+    "telemetry/imu/gyro": ("IMU angular rate [rad/s]", slice(3, 6), ["p", "q", "r"]),
+    "telemetry/ahrs": ("AHRS attitude [rad]", slice(0, 3), ["roll", "pitch", "yaw"]),
+    "telemetry/baro": ("baro altitude [m]", slice(0, 1), ["baro_alt"]),
+    "telemetry/tas": ("true airspeed [m/s]", slice(0, 1), ["tas"]),
+}
 
 
 def variant_colour(estimate: Estimate) -> tuple[int, int, int]:
@@ -67,27 +83,6 @@ def variant_colour(estimate: Estimate) -> tuple[int, int, int]:
     if estimate.variant.smoothed:
         base = base * 0.7
     return tuple(int(c) for c in np.clip(base, 0, 255))
-
-
-def default_blueprint() -> rrb.Blueprint:
-    """Video and map on the left, the 3-D world in the middle, time series on the right."""
-    return rrb.Blueprint(
-        rrb.Horizontal(
-            rrb.Vertical(
-                rrb.Spatial2DView(origin="/video", name="cockpit video"),
-                rrb.MapView(origin="/map", name="map"),
-            ),
-            rrb.Spatial3DView(origin="/world", name="world (NED)"),
-            rrb.Tabs(
-                rrb.TimeSeriesView(origin="/estimation", name="estimation"),
-                rrb.TimeSeriesView(origin="/telemetry", name="telemetry"),
-                rrb.TextLogView(origin="/video/passages", name="passages"),
-            ),
-            column_shares=[1, 2, 1],
-        ),
-        rrb.TimePanel(timeline="time"),
-        collapse_panels=True,
-    )
 
 
 def _decimate(n: int, max_points: int) -> np.ndarray:
@@ -113,8 +108,9 @@ class Recorder:
         self._tmp = Path(tmp)
         self.origin = origin  # pipeline.gates.Origin for the map view (None: no map entities)
         self.rows: Counter[str] = Counter()
+        self.story = Story(origin_lat=None if origin is None else float(origin.lat))
         self.rec = rr.RecordingStream("racepath", recording_id=run_id)
-        self.rec.save(self._tmp, default_blueprint=default_blueprint())
+        self.rec.save(self._tmp)  # the blueprint is sent by close(), when the story is known
         self._log_static("world", rr.ViewCoordinates.RIGHT_HAND_Z_DOWN)  # NED: x north, y east, z down
         self._closed = False
 
@@ -130,11 +126,15 @@ class Recorder:
         self.rec.send_columns(entity, indexes=indexes, columns=columns)
         self.rows[entity] += rows
 
-    def _scalars(self, entity: str, t: np.ndarray, values: np.ndarray, names, colors=None) -> None:
+    def _scalars(self, entity: str, t: np.ndarray, values: np.ndarray, names, colors=None, plot=None,
+                 variant: str | None = None) -> None:
+        """One scalar series per column; ``plot``: (key, title, tab[, fixed range]) of its blueprint plot."""
         values = np.asarray(values, dtype=float).reshape(len(t), -1)
         keep = np.all(np.isfinite(values), axis=1)  # never log NaN samples
         if not keep.any():
             return
+        if plot is not None:
+            self.story.plot(*plot).add(entity, variant, values[keep])
         names = list(names)
         style = rr.SeriesLines(names=names, colors=colors) if colors is not None else rr.SeriesLines(names=names)
         self._log_static(entity, style)
@@ -154,6 +154,7 @@ class Recorder:
             for pylon in gate.pylons:
                 top = pylon - np.array([0.0, 0.0, gate.height])
                 strips.append(np.stack([pylon, top]))
+                self.story.course = np.vstack([c for c in (self.story.course, strips[-1]) if c is not None])
                 colours.append(COLOURS.get(gate.colour, (128, 128, 128)))
                 labels.append(gid)
             lines.append(np.concatenate([gate.pylons[:, :2], np.zeros((2, 1))], axis=1))
@@ -170,14 +171,10 @@ class Recorder:
 
     def log_telemetry(self, telemetry) -> None:
         """Raw sensors as time series (``telemetry`` has Series-like ``imu ahrs baro tas`` with time/values)."""
-        imu = getattr(telemetry, "imu", None)
-        if imu is not None and len(imu.time):
-            self._scalars("telemetry/imu/acc", imu.time, imu.values[:, :3], ["A_x", "A_y", "A_z"])
-            self._scalars("telemetry/imu/gyro", imu.time, imu.values[:, 3:6], ["p", "q", "r"])
-        for name, labels in (("ahrs", ["roll", "pitch", "yaw"]), ("baro", ["baro_alt"]), ("tas", ["tas"])):
-            s = getattr(telemetry, name, None)
+        for entity, (title, cols, labels) in TELEMETRY.items():
+            s = getattr(telemetry, entity.split("/")[1], None)
             if s is not None and len(s.time):
-                self._scalars(f"telemetry/{name}", s.time, s.values, labels)
+                self._scalars(entity, s.time, s.values[:, cols], labels, plot=(entity, title, "sensors"))
 
     def log_gps(self, gps: Series, down: np.ndarray, flagged: np.ndarray | None = None) -> None:
         """GPS north/east drawn at ``down`` (e.g. -baro), split by the unreliable flag (IMM P(model 2) > 0.5)."""
@@ -220,6 +217,7 @@ class Recorder:
     def log_estimate(self, est: Estimate, truth_time=None, truth_ned=None) -> None:
         """A variant's path, moving position, 0.99 ellipses and its own signals (innovations, s_k, P(model))."""
         key, colour = est.variant.key, variant_colour(est)
+        self.story.variants.append(key)
         pos = est.position
         self._log_static(f"world/{key}/path", rr.LineStrips3D([pos[_decimate(len(pos), 20000)]], colors=colour,
                                                                radii=0.3, labels=[est.variant.label]))
@@ -237,23 +235,33 @@ class Recorder:
         self._send(f"world/{key}/ellipse", [_time(est.time[idx])],
                    rr.Ellipsoids3D.columns(half_sizes=half3, centers=pos[idx], quaternions=quat), len(idx))
 
+        label = est.variant.label
+        if truth_time is not None:
+            err = np.linalg.norm(est.position_at(truth_time)[:, :2] - np.asarray(truth_ned)[:, :2], axis=1)
+            self._scalars(f"estimation/{key}/error", truth_time, err, [label], colors=[colour],
+                          plot=("error", "horizontal error vs truth [m]", "estimate"), variant=key)
         for stream, inn in est.innovations.items():
-            m = inn.nu.shape[1]
+            title, names, tab = INNOVATIONS.get(stream, (f"{stream} innovation", None, "sensors"))
+            names = names if names is not None and len(names) == inn.nu.shape[1] else range(inn.nu.shape[1])
             self._scalars(f"estimation/{key}/innovation/{stream}", inn.time, inn.nu,
-                          [f"{stream}[{i}]" for i in range(m)])
+                          [f"{label}: {n}" for n in names], plot=(f"innovation/{stream}", title, tab), variant=key)
+        self._scalars(f"estimation/{key}/ellipse_major", est.time[idx], half[:, 0], [label], colors=[colour],
+                      plot=("ellipse_major", "0.99 horizontal ellipse, semi-major axis [m]", "uncertainty"),
+                      variant=key)
+        if est.model_prob is not None:
+            self._scalars(f"estimation/{key}/model_prob", est.time, est.model_prob,
+                          [f"{label}: P(model 1: GPS reliable)", f"{label}: P(model 2: GPS unreliable)"],
+                          colors=[GPS_OK, GPS_FLAGGED],
+                          plot=("model_prob", "IMM model probability [-]", "uncertainty", (-0.05, 1.05)), variant=key)
+        if est.s_k is not None:
+            self._scalars(f"estimation/{key}/s_k", est.s_k.time, est.s_k.values, [f"{label}: s_k"],
+                          plot=("s_k", "AUKF-CS covariance scale s_k [-]", "uncertainty"), variant=key)
         for stream, t_rej in est.rejected_time.items():
             if len(t_rej):  # cumulative count of the samples the innovation gate rejected
                 self._scalars(f"estimation/{key}/rejected/{stream}", t_rej, np.arange(1, len(t_rej) + 1),
-                              [f"{stream} samples rejected by the gate"])
-        if est.s_k is not None:
-            self._scalars(f"estimation/{key}/s_k", est.s_k.time, est.s_k.values, ["s_k"])
-        if est.model_prob is not None:
-            self._scalars(f"estimation/{key}/model_prob", est.time, est.model_prob,
-                          ["P(model 1: GPS reliable)", "P(model 2: GPS unreliable)"],
-                          colors=[GPS_OK, GPS_FLAGGED])
-        if truth_time is not None:
-            err = np.linalg.norm(est.position_at(truth_time)[:, :2] - np.asarray(truth_ned)[:, :2], axis=1)
-            self._scalars(f"estimation/{key}/error", truth_time, err, ["horizontal error vs truth [m]"])
+                              [f"{label}: {stream}"],
+                              plot=("rejected", "samples rejected by the innovation gate [count]", "uncertainty"),
+                              variant=key)
         if self.origin is not None:
             self._log_static(f"map/{key}", rr.GeoLineStrings(lat_lon=[self._geo(pos[_decimate(len(pos), MAP_POINTS)])],
                                                              colors=colour, radii=rr.Radius.ui_points(1.5)))
@@ -262,6 +270,7 @@ class Recorder:
         """The clip as an asset with one frame reference per frame, on both timelines."""
         asset = rr.AssetVideo(path=video.path)
         self._log_static("video", asset)
+        self.story.video = True
         ts_ns = asset.read_frame_timestamps_nanos()
         frames = np.arange(len(ts_ns))
         t = ts_ns * 1e-9 - video.video_offset
@@ -288,16 +297,23 @@ class Recorder:
         """Passages found in the video as text events on the telemetry timeline."""
         time = np.asarray(time, dtype=float)
         self._send("video/passages", [_time(time)], rr.TextLog.columns(text=list(text)), len(time))
+        self.story.passages = self.story.passages or len(time) > 0
 
     def log_document(self, entity: str, markdown: str) -> None:
         """A Markdown page (the pilot's sheet), static."""
         self._log_static(entity, rr.TextDocument(markdown, media_type=rr.MediaType.MARKDOWN))
+        self.story.documents.append(entity)
+
+    def blueprint(self):
+        """The default blueprint of what has been logged so far (:mod:`pipeline.stages.record_views`)."""
+        return story_blueprint(self.story)
 
     # ---- end ------------------------------------------------------------------------------------------------
 
     def close(self) -> Path:
         """Write the footer and publish the file under its final name."""
         if not self._closed:
+            self.rec.send_blueprint(self.blueprint(), make_active=True, make_default=True)
             self.rec.flush()
             self.rec.disconnect()
             os.chmod(self._tmp, 0o666 & ~UMASK)  # mkstemp made it 0600; outputs get the usual mode
