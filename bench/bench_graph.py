@@ -1,14 +1,15 @@
 """Smoother 4 + G against Smoother 3 + G on simulated races with GPS faults (docs/graph.md, "Measured").
 
-For each seed and fault kind: simulate the race with clean GPS (no jamming window), inject one
-fault into the telemetry table (pipeline.sim.gps_faults) at a seeded random time and direction,
+For each seed and fault kind: simulate the race with clean GPS (no jamming window) and with one
+fault of the scenario's ``gps.faults`` (pipeline.sim.faults) at a seeded random time (its direction
+drawn by the simulator's own fault stream; every other sample of the race is the clean one's),
 build the problem with the default sensor specs and camera fixes from the true passages (the
 vision stage's typical covariance, as bench_consistency.py), run the variants and score against
 truth at 10 Hz: horizontal RMSE inside the fault, in the 10 s after it and over the whole path,
 0.99-ellipse coverage (whole path, inside the fault), run time.  Kind "jam" is the paper-like
 scenario's own jamming windows (50-200 m slowly varying biases, outliers, dropouts), no injection.
 
-    python bench/bench_graph.py [--seeds 1 .. 10] [--kinds outlier step ramp gap freeze jam]
+    python bench/bench_graph.py [--seeds 1 .. 10] [--kinds outlier step ramp dropout frozen jam]
                                 [--variants smoother3_g smoother4_g] [--kernels gm]
 """
 
@@ -31,8 +32,8 @@ from bench_consistency import truth_fixes  # noqa: E402
 from estimation.graph.smoother import GraphConfig  # noqa: E402
 from pipeline.io.sensor_specs import SensorSpecs  # noqa: E402
 from pipeline.io.telemetry import telemetry_from_frame  # noqa: E402
+from pipeline.sim.faults import KINDS  # noqa: E402
 from pipeline.io.track import default_track_path, load_track  # noqa: E402
-from pipeline.sim.gps_faults import GpsFault, inject_fault  # noqa: E402
 from pipeline.sim.race import simulate_race  # noqa: E402
 from pipeline.sim.scenario import parse_scenario  # noqa: E402
 from pipeline.stages import estimate, graph_variant  # noqa: E402
@@ -45,12 +46,14 @@ OUTLIER_M, STEP_M, RAMP_M = 2000.0, 100.0, 141.0  # m: the issue's fault sizes
 FAULT_S, RAMP_S = 10.0, 3.0
 
 
-def fault_for(kind: str, seed: int, duration: float) -> GpsFault:
+def fault_for(kind: str, seed: int, duration: float) -> dict:
+    """One ``gps.faults`` entry of the scenario (docs/scenario.md) at a seeded random time."""
     rng = np.random.default_rng(seed)
     start = float(rng.uniform(15.0, duration - FAULT_S - AFTER - 5.0))
-    direction = float(rng.uniform(0.0, 2.0 * np.pi))
-    size = {"outlier": OUTLIER_M, "step": STEP_M, "ramp": RAMP_M}.get(kind, 0.0)
-    return GpsFault(kind, start=start, duration=FAULT_S, magnitude=size, direction=direction, ramp=RAMP_S)
+    if kind == "outlier":
+        return {"kind": kind, "time": start, "magnitude": OUTLIER_M}
+    size = {"step": STEP_M, "ramp": RAMP_M}.get(kind, 0.0)
+    return {"kind": kind, "start": start, "end": start + FAULT_S, "magnitude": size, "ramp": RAMP_S}
 
 
 def score(est, truth, windows, fault):
@@ -80,9 +83,11 @@ def run_case(seed, kind, track, variants, kernels, specs):
         race = simulate_race(track, seed=seed, laps=2)
         table, fault = race.telemetry, None
     else:
-        race = simulate_race(track, parse_scenario({"gps": {"windows": []}}), seed=seed, laps=2)
-        table, fault = inject_fault(race.telemetry, track.origin,
-                                    fault_for(kind, 7919 * seed + len(kind), float(race.telemetry["time"].iloc[-1])))
+        clean = simulate_race(track, parse_scenario({"gps": {"windows": []}}), seed=seed, laps=2)
+        spec = fault_for(kind, 7919 * seed + len(kind), float(clean.telemetry["time"].iloc[-1]))
+        race = simulate_race(track, parse_scenario({"gps": {"windows": [], "faults": [spec]}}), seed=seed, laps=2)
+        hit = race.gps["time"][race.gps["fault"] != ""].to_numpy(float)  # the stamps the fault changed
+        table, fault = race.telemetry, (float(hit.min()), float(hit.max()))
     tel = telemetry_from_frame(table, track, f"seed {seed} {kind}")
     problem = estimate.build_problem(tel, truth_fixes(race, track, np.random.default_rng(1000 + seed)), specs)
     truth = truth_from_race(race)
@@ -120,7 +125,8 @@ def disagreement(a, b, truth):
 def main(argv=None):
     ap = argparse.ArgumentParser()
     ap.add_argument("--seeds", type=int, nargs="+", default=list(range(1, 11)))
-    ap.add_argument("--kinds", nargs="+", default=["outlier", "step", "ramp", "gap", "freeze", "jam"])
+    ap.add_argument("--kinds", nargs="+", default=["outlier", "step", "ramp", "dropout", "frozen", "jam"],
+                    choices=KINDS)  # "jam": the paper-like scenario's own jamming windows
     ap.add_argument("--variants", nargs="+", default=["smoother3_g", "smoother4_g"])
     ap.add_argument("--kernels", nargs="+", default=[GraphConfig().kernel])
     ap.add_argument("--csv", help="write every row here")

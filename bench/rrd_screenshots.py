@@ -17,8 +17,6 @@ import sys
 import time
 from pathlib import Path
 
-TABS = ("1 video", "2 estimate", "3 uncertainty", "4 sensors", "pilot's sheet")
-
 
 def _free_port() -> int:
     with socket.socket() as s:
@@ -40,14 +38,12 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("rrd", type=Path)
     ap.add_argument("--out", type=Path, required=True)
-    ap.add_argument("--size", default="1280x720")
-    ap.add_argument("--settle", type=float, default=12.0, help="seconds to let a tab render [s]")
-    ap.add_argument("--time", type=float, default=None, help="time cursor [s] (telemetry clock), default: none")
+    ap.add_argument("--settle", type=float, default=10.0, help="seconds to let a tab render [s]")
+    ap.add_argument("--time", type=float, default=3.7, help="time cursor [s] (telemetry clock)")
     ap.add_argument("--chromium", default="/usr/bin/chromium")
     args = ap.parse_args(argv)
     from playwright.sync_api import sync_playwright
 
-    width, height = (int(v) for v in args.size.split("x"))
     web, grpc = _free_port(), _free_port()
     args.out.mkdir(parents=True, exist_ok=True)
     server = subprocess.Popen([sys.executable, "-m", "rerun", "--serve-web", "--web-viewer-port", str(web),
@@ -60,20 +56,14 @@ def main(argv=None) -> int:
         with sync_playwright() as pw:
             browser = pw.chromium.launch(executable_path=args.chromium, args=[
                 "--use-gl=angle", "--use-angle=swiftshader", "--enable-unsafe-swiftshader", "--ignore-gpu-blocklist"])
-            page = browser.new_page(viewport={"width": width, "height": height})
+            page = browser.new_page(viewport={"width": WIDTH, "height": HEIGHT})
             page.goto(url)
-            page.wait_for_timeout(args.settle * 1000 * 2)  # the wasm viewer loads, then the recording streams in
-            canvas = page.locator("canvas").first
-            box = canvas.bounding_box()
-            for n, tab in enumerate(TABS, 1):
-                name = f"{n}_{tab.split()[-1].strip('\'')}".replace("'", "")
-                shot = args.out / f"{name}.png"
-                if n > 1:  # tabs are painted in the canvas: click the tab's title, found by OCR-free layout:
-                    # the titles sit in the first tab bar row, left to right in TABS order
-                    found = _click_tab(page, box, n)
-                    if not found:
-                        break
-                    page.wait_for_timeout(args.settle * 1000)
+            page.wait_for_timeout(3000 * args.settle)  # the wasm viewer loads, then the recording streams in
+            page.mouse.click(RULER_X0 + RULER_PX_PER_S * args.time, RULER_Y)  # the time cursor
+            for n, (tab, x) in enumerate(TABS.items(), 1):
+                page.mouse.click(x, TAB_Y)
+                page.wait_for_timeout(1000 * args.settle)
+                shot = args.out / f"{n}_{tab}.png"
                 page.screenshot(path=str(shot))
                 print(shot)
             browser.close()
@@ -83,18 +73,13 @@ def main(argv=None) -> int:
     return 0
 
 
-def _click_tab(page, box, n) -> bool:
-    """Rerun draws its UI in one canvas; egui's AccessKit tree is not exposed to the DOM, so a tab is
-    clicked at its title's position, given by TAB_X (measured on the 1280 x 720 layout)."""
-    x = TAB_X.get(n)
-    if x is None:
-        return False
-    page.mouse.click(box["x"] + x, box["y"] + TAB_Y)
-    return True
-
-
-TAB_X: dict[int, float] = {}
-TAB_Y = 0.0
+# Rerun draws its whole UI in one canvas (egui): there is no DOM to query, so the tabs and the time ruler
+# are clicked where they are drawn in a WIDTH x HEIGHT window (read off the first screenshot; the tab bar
+# follows the blueprint's tab titles, the ruler the recording's 83 s demo race).
+WIDTH, HEIGHT = 1280, 720
+TAB_Y = 50
+TABS = {"video": 240, "estimate": 327, "uncertainty": 435, "sensors": 533, "pilot_sheet": 632}
+RULER_X0, RULER_PX_PER_S, RULER_Y = 224.0, 12.58, 613
 
 if __name__ == "__main__":
     sys.exit(main())

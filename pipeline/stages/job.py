@@ -105,7 +105,7 @@ def record_run(path: Path, run_id: str, track, tel, vision: VisionOutput, estima
             labels = [f"{g} lap {lap}" for g, lap in zip(fx["gate_id"], fx["lap"], strict=True)]
             rec.log_fixes(fx["time"].to_numpy(float), ned, labels)
             rec.log_passages(fx["time"].to_numpy(float),
-                             [f"passage {g} lap {lap} at t = {t:.3f} s" for g, lap, t in
+                             [f"{g} lap {lap} at t = {t:.3f} s" for g, lap, t in
                               zip(fx["gate_id"], fx["lap"], fx["time"], strict=True)])
         if truth is not None:
             p = truth.passages

@@ -135,6 +135,7 @@ class Recorder:
             return
         if plot is not None:
             self.story.plot(*plot).add(entity, variant, values[keep])
+        self.story.add_time(np.asarray(t)[keep])
         names = list(names)
         style = rr.SeriesLines(names=names, colors=colors) if colors is not None else rr.SeriesLines(names=names)
         self._log_static(entity, style)
@@ -205,6 +206,7 @@ class Recorder:
         ned = np.asarray(ned, dtype=float)
         idx = _decimate(len(time), 20000)
         self._log_static("world/truth/path", rr.LineStrips3D([ned[idx]], colors=TRUTH, radii=0.25))
+        self.story.paths["truth"] = ned[_decimate(len(ned), 500)]
         self._log_static("world/truth/position", rr.Points3D.from_fields(colors=TRUTH, radii=1.5))
         self._send("world/truth/position", [_time(time)], rr.Points3D.columns(positions=ned), len(time))
         if passages_time is not None and len(passages_time):
@@ -219,6 +221,7 @@ class Recorder:
         key, colour = est.variant.key, variant_colour(est)
         self.story.variants.append(key)
         pos = est.position
+        self.story.paths[key] = pos[_decimate(len(pos), 500)]
         self._log_static(f"world/{key}/path", rr.LineStrips3D([pos[_decimate(len(pos), 20000)]], colors=colour,
                                                                radii=0.3, labels=[est.variant.label]))
         self._log_static(f"world/{key}/position", rr.Points3D.from_fields(colors=colour, radii=1.5))

@@ -15,8 +15,10 @@ One quantity (and unit) per plot.  Every variant's entities are in each view, bu
 variant with that quantity (:data:`pipeline.stages.flight_path.PREFERENCE`) and the truth are
 visible: the others are one click away (the eye icon in the blueprint panel, ``EntityBehavior
 (visible=False)`` here).  A plot's y range is its visible series' 0.5 %-99.5 % quantiles, padded by
-10 % of their span: a few spikes (< 0.5 % of the samples, e.g. the innovations of the seconds after a
-GPS step) no longer squash the rest into a line; zoom and pan stay free.
+10 % of their span below and, above, by 10 % plus 10 % per legend entry (the legend sits in the top left
+corner and would cover the top of the data): a few spikes (< 0.5 % of the samples, e.g. a 2 km GPS
+outlier) no longer squash the rest into a line; zoom and pan stay free.  Its x range is the whole
+recording (the viewer's default follows the time cursor with a window of its own).
 
 This module only builds the blueprint; :class:`pipeline.stages.record.Recorder` collects the plots
 while it logs and sends it when it closes.
@@ -34,13 +36,16 @@ from pipeline.stages.flight_path import PREFERENCE
 
 QUANTILES = (0.005, 0.995)  # y range of a plot: spikes of fewer than 0.5 % of its samples stay off-scale
 PAD = 0.1  # and 10 % of that span on both sides
-# The viewer's layout on a 1280 x 720 browser window with the blueprint and time panels open (measured on
-# the screenshots of docs/recording.md): the "estimate" tab's map is ~430 x 480 px, its 3-D view ~650 x 300 px.
-MAP_PX = (430.0, 480.0)  # (width, height) [px]
-MAP_MARGIN = 1.25  # the course fills at most 80 % of the map
+LEGEND_ROW = 0.1  # headroom above the data per legend entry (fraction of the span), at most LEGEND_MAX
+LEGEND_MAX = 0.6
+# The viewer's layout in a 1280 x 720 browser window with the blueprint panel open and the time panel
+# collapsed (measured on the screenshots of docs/recording.md): in the "estimate" tab the 3-D view is
+# ~430 x 600 px and the map ~325 x 600 px.
+MAP_PX = (325.0, 600.0)  # (width, height) [px]
+MAP_MARGIN = 1.25  # the flown course fills at most 80 % of the map
 EARTH_MPP = 156543.03392  # [m / px] web-Mercator ground resolution at zoom 0 on the equator (256 px tiles)
 FOV_Y = np.radians(55.0)  # Rerun's default vertical field of view of the 3-D view's camera
-VIEW_ASPECT = 650.0 / 300.0  # the 3-D view's width / height in that layout
+VIEW_ASPECT = 430.0 / 600.0  # the 3-D view's width / height in that layout
 ELEVATION = np.radians(35.0)  # the 3-D eye looks down on the course from 35 deg above the horizon
 
 
@@ -53,11 +58,13 @@ class Plot:
     tab: str  # "estimate", "uncertainty" or "sensors"
     entities: dict[str, str | None] = field(default_factory=dict)  # entity path -> variant key (None: no variant)
     ranges: dict[str, tuple[float, float]] = field(default_factory=dict)  # entity -> (low, high) quantiles
+    series: dict[str, int] = field(default_factory=dict)  # entity -> its number of series (legend entries)
     fixed_range: tuple[float, float] | None = None  # a quantity with known bounds (probability)
 
     def add(self, entity: str, variant: str | None, values: np.ndarray) -> None:
         self.entities[entity] = variant
         v = np.asarray(values, float)
+        self.series[entity] = 1 if v.ndim < 2 else v.shape[1]
         v = v[np.isfinite(v)]
         if v.size:
             lo, hi = np.quantile(v, QUANTILES)
@@ -70,14 +77,15 @@ class Plot:
         return [e for e, v in self.entities.items() if v is None or v == best]
 
     def y_range(self) -> tuple[float, float] | None:
-        if self.fixed_range is not None:
-            return self.fixed_range
-        spans = [self.ranges[e] for e in self.shown() if e in self.ranges]
+        shown = self.shown()
+        spans = [self.fixed_range] if self.fixed_range is not None else [self.ranges[e] for e in shown
+                                                                          if e in self.ranges]
         if not spans:
             return None
         lo, hi = min(s[0] for s in spans), max(s[1] for s in spans)
-        pad = PAD * (hi - lo) if hi > lo else max(abs(hi), 1.0) * PAD
-        return lo - pad, hi + pad
+        span = hi - lo if hi > lo else max(abs(hi), 1.0)
+        legend = min(LEGEND_ROW * sum(self.series.get(e, 1) for e in shown), LEGEND_MAX)
+        return lo - PAD * span, hi + (PAD + legend) * span
 
 
 @dataclass
@@ -87,6 +95,8 @@ class Story:
     variants: list[str] = field(default_factory=list)  # variant keys logged, in logging order
     plots: dict[str, Plot] = field(default_factory=dict)
     course: np.ndarray | None = None  # (n, 3) NED of the pylon bases and tops [m]
+    paths: dict[str, np.ndarray] = field(default_factory=dict)  # "truth" / variant key -> (n, 3) NED, decimated
+    t_span: tuple[float, float] | None = None  # [s] first and last time of the recording's time series
     origin_lat: float | None = None  # [deg] for the map zoom
     video: bool = False
     passages: bool = False
@@ -100,19 +110,36 @@ class Story:
     def best(self) -> str | None:
         return next((k for k in PREFERENCE if k in self.variants), self.variants[0] if self.variants else None)
 
+    def add_time(self, t: np.ndarray) -> None:
+        if len(t):
+            lo, hi = float(np.min(t)), float(np.max(t))
+            self.t_span = (lo, hi) if self.t_span is None else (min(lo, self.t_span[0]), max(hi, self.t_span[1]))
+
+    def frame(self) -> np.ndarray | None:
+        """The points a view must hold: the pylons, the truth and the best variant's path (a path runs
+        past the gates in its turns)."""
+        parts = [self.course] + [self.paths.get(k) for k in ("truth", self.best())]
+        parts = [p for p in parts if p is not None and len(p)]
+        return np.vstack(parts) if parts else None
+
 
 def _hidden(paths) -> dict[str, rrb.EntityBehavior]:
     return {p: rrb.EntityBehavior(visible=False) for p in paths}
 
 
-def _time_series(plot: Plot) -> rrb.TimeSeriesView:
+def _time_series(plot: Plot, t_span) -> rrb.TimeSeriesView:
     shown = set(plot.shown())
     y = plot.y_range()
+    x = None
+    if t_span is not None:
+        x = rrb.TimeAxis(view_range=rrb.TimeRange(start=rrb.TimeRangeBoundary.absolute(seconds=t_span[0]),
+                                                  end=rrb.TimeRangeBoundary.absolute(seconds=t_span[1])))
     return rrb.TimeSeriesView(
         origin="/",
         contents=[f"+ /{e}" for e in plot.entities],
         name=plot.title,
         overrides=_hidden(e for e in plot.entities if e not in shown),
+        axis_x=x,
         axis_y=rrb.ScalarAxis(range=y, zoom_lock=False) if y is not None else None,
         plot_legend=rrb.PlotLegend(corner="LeftTop", visible=True),
     )
@@ -172,35 +199,37 @@ def story_blueprint(story: Story) -> rrb.Blueprint:
         stage1 = []
         if story.video:
             stage1.append(rrb.Spatial2DView(origin="/video", name="cockpit video: detected pylons"))
-        if story.passages:
+        if story.passages:  # the text carries the time: the time column (too narrow for it) is hidden
             stage1.append(rrb.TextLogView(
                 origin="/video/passages", name="passages",
-                columns=rrb.TextLogColumns(timeline_columns=[TimelineColumn("time", visible=True),
+                columns=rrb.TextLogColumns(timeline_columns=[TimelineColumn("time", visible=False),
                                                              TimelineColumn("frame", visible=False)],
                                            text_log_columns=[TextLogColumn("Body", visible=True),
                                                              TextLogColumn("EntityPath", visible=False),
                                                              TextLogColumn("LogLevel", visible=False)])))
         tabs.append(rrb.Horizontal(*stage1, column_shares=[3, 1][: len(stage1)], name="1 video"))
 
+    frame = story.frame()
     world = rrb.Spatial3DView(
-        origin="/world", name="world (NED): best estimate, GPS, fixes, truth",
+        origin="/world", name="world (NED)",
         overrides=_hidden(f"/world/{k}" for k in others),
-        eye_controls=eye_for(story.course) if story.course is not None else None,
+        eye_controls=eye_for(frame) if frame is not None else None,
     )
     geo = rrb.MapView(
         origin="/map", name="map",
         overrides=_hidden(f"/map/{k}" for k in others),
-        zoom=map_zoom(story.course, story.origin_lat)
-        if story.course is not None and story.origin_lat is not None else None,
+        zoom=map_zoom(frame, story.origin_lat) if frame is not None and story.origin_lat is not None else None,
     )
-    below = [_time_series(p) for p in story.plots.values() if p.tab == "estimate"]
-    left = rrb.Vertical(world, rrb.Horizontal(*below), row_shares=[3, 2]) if below else world
-    tabs.append(rrb.Horizontal(left, geo, column_shares=[3, 2], name="2 estimate"))
+    stage2 = [world, geo]
+    plots = [_time_series(p, story.t_span) for p in story.plots.values() if p.tab == "estimate"]
+    if plots:
+        stage2.append(rrb.Vertical(*plots))
+    tabs.append(rrb.Horizontal(*stage2, column_shares=[4, 3, 3][: len(stage2)], name="2 estimate"))
 
-    uncertainty = [_time_series(p) for p in story.plots.values() if p.tab == "uncertainty"]
+    uncertainty = [_time_series(p, story.t_span) for p in story.plots.values() if p.tab == "uncertainty"]
     if uncertainty:
         tabs.append(rrb.Grid(*uncertainty, grid_columns=2, name="3 uncertainty"))
-    sensors = [_time_series(p) for p in story.plots.values() if p.tab == "sensors"]
+    sensors = [_time_series(p, story.t_span) for p in story.plots.values() if p.tab == "sensors"]
     if sensors:
         tabs.append(rrb.Grid(*sensors, grid_columns=3, name="4 sensors"))
     for doc in story.documents:
@@ -209,5 +238,5 @@ def story_blueprint(story: Story) -> rrb.Blueprint:
         rrb.Tabs(*tabs, active_tab=0),
         rrb.BlueprintPanel(state="expanded"),
         rrb.SelectionPanel(state="collapsed"),
-        rrb.TimePanel(timeline="time", state="expanded"),
+        rrb.TimePanel(timeline="time", state="collapsed"),
     )

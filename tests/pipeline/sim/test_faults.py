@@ -67,6 +67,39 @@ def test_faults_do_not_change_the_other_noise():
     np.testing.assert_array_equal(imu[0], imu[1])
 
 
+def _apply(fault, t, meas):
+    def position(tt):
+        return np.column_stack([10.0 * np.asarray(tt), -3.0 * np.asarray(tt), np.full(len(tt), -20.0)])
+
+    return apply_faults(t, meas, position, 1.0, parse_faults([fault], "test", "faults"), np.random.default_rng(0))
+
+
+def test_a_fault_moves_exactly_the_fixes_of_its_window_by_its_size():
+    """On a noiseless 5 Hz path: a step moves the fixes in [start, end] by its magnitude, one direction, and
+    no other; a ramp grows linearly over ``ramp`` s then holds; an outlier moves one fix; a dropout removes
+    and a frozen receiver repeats the fixes of its window."""
+    t = np.round(np.arange(0.0, 30.0, 0.2), 6)
+    meas = np.column_stack([10.0 * t, -3.0 * t, np.full(len(t), -20.0)])
+    inside = (t >= 10.0) & (t <= 15.0)
+    moved = _apply({"kind": "step", "start": 10.0, "end": 15.0, "magnitude": 100.0}, t, meas).measured - meas
+    np.testing.assert_allclose(np.linalg.norm(moved[inside], axis=1), 100.0)
+    np.testing.assert_allclose(moved[inside], np.broadcast_to(moved[inside][0], moved[inside].shape))
+    assert np.all(moved[inside][:, 2] == 0.0) and np.all(moved[~inside] == 0.0)  # horizontal, only the window
+    fg = _apply({"kind": "ramp", "start": 10.0, "end": 20.0, "magnitude": 141.0, "ramp": 3.0}, t, meas)
+    window = (t >= 10.0) & (t <= 20.0)
+    size = np.linalg.norm(fg.measured - meas, axis=1)
+    np.testing.assert_allclose(size[window], 141.0 * np.clip((t[window] - 10.0) / 3.0, 0.0, 1.0), atol=1e-9)
+    assert np.all(size[~window] == 0.0)
+    size = np.linalg.norm(_apply({"kind": "outlier", "time": 7.01, "magnitude": 2000.0}, t, meas).measured - meas,
+                          axis=1)
+    assert np.sum(size > 0.0) == 1 and size[np.argmin(np.abs(t - 7.01))] == pytest.approx(2000.0)
+    gone = _apply({"kind": "dropout", "start": 10.0, "end": 15.0}, t, meas).measured
+    assert np.all(np.isnan(gone[inside])) and np.all(np.isfinite(gone[~inside]))
+    stuck = _apply({"kind": "frozen", "start": 10.0, "end": 15.0}, t, meas).measured
+    np.testing.assert_array_equal(stuck[inside], np.broadcast_to(meas[np.flatnonzero(inside)[0] - 1],
+                                                                 stuck[inside].shape))
+
+
 @pytest.mark.parametrize("bad, key", [
     ({"kind": "spoof", "start": 1, "end": 2}, "gps.faults[0].kind"),
     ({"kind": "step", "start": 3, "end": 2}, "gps.faults[0].end"),

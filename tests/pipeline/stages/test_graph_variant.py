@@ -1,7 +1,8 @@
 """Smoother 4 (the factor graph) on a simulated race: GPS faults do not move its path outside them.
 
-One lap with clean GPS (no jamming window), then the same telemetry with a 2 km outlier and with a
-100 m step held 10 s (pipeline.sim.gps_faults).  The robust kernel must reject the faulty fixes, so
+One lap with clean GPS (no jamming window), then the same race with a 2 km outlier and with a
+100 m step held 10 s (the scenario's ``gps.faults``, pipeline.sim.faults: the faults draw from their own
+random stream, so every other sample of the race is the clean one's).  The robust kernel must reject the faulty fixes, so
 the path outside the fault stays within 1 m of the clean run's (the issue's bar); Smoother 3 moves
 by tens of metres on the same step (tested here too, so the test is about a real difference).
 """
@@ -12,7 +13,6 @@ import pytest
 from pipeline.io.sensor_specs import SensorSpecs
 from pipeline.io.telemetry import telemetry_from_frame
 from pipeline.io.track import default_track_path, load_track
-from pipeline.sim.gps_faults import GpsFault, inject_fault
 from pipeline.sim.race import simulate_race
 from pipeline.sim.scenario import parse_scenario
 from pipeline.stages import estimate, graph_variant
@@ -21,10 +21,25 @@ from pipeline.stages.results import VARIANT_BY_KEY
 MOVE_MAX = 1.0  # m, the issue's bound outside a fault window
 
 
+OUTLIER = {"kind": "outlier", "time": 20.0, "magnitude": 2000.0}
+STEP = {"kind": "step", "start": 15.0, "end": 25.0, "magnitude": 100.0}
+
+
+def _race(track, faults=()):
+    return simulate_race(track, parse_scenario({"gps": {"windows": [], "faults": list(faults)}}), seed=5, laps=1)
+
+
 @pytest.fixture(scope="module")
 def race():
     track = load_track(default_track_path())
-    return track, simulate_race(track, parse_scenario({"gps": {"windows": []}}), seed=5, laps=1)
+    return track, _race(track)
+
+
+def _faulted(track, fault):
+    """The race with one GPS fault, its telemetry and the fault's window [s] (the stamps it changed)."""
+    r = _race(track, [fault])
+    t = r.gps["time"][r.gps["fault"] != ""].to_numpy(float)
+    return r.telemetry, (float(t.min()), float(t.max()))
 
 
 def _problem(track, table):
@@ -41,12 +56,10 @@ def clean(race):
     return graph_variant.run_graph(_problem(track, r.telemetry), camera=False)
 
 
-@pytest.mark.parametrize("fault", [GpsFault("outlier", start=20.0, magnitude=2000.0, direction=0.7),
-                                   GpsFault("step", start=15.0, duration=10.0, magnitude=100.0, direction=2.0)],
-                         ids=["outlier_2km", "step_100m"])
+@pytest.mark.parametrize("fault", [OUTLIER, STEP], ids=["outlier_2km", "step_100m"])
 def test_a_gps_fault_moves_smoother4_less_than_1_m_outside_its_window(race, clean, fault):
     track, r = race
-    table, window = inject_fault(r.telemetry, track.origin, fault)
+    table, window = _faulted(track, fault)
     res = graph_variant.run_graph(_problem(track, table), camera=False)
     np.testing.assert_array_equal(res.time[:3], clean.time[:3])
     out = _outside(res.time, window)
@@ -60,8 +73,7 @@ def test_a_gps_fault_moves_smoother4_less_than_1_m_outside_its_window(race, clea
 def test_the_two_filter_smoother_is_moved_by_the_same_step(race):
     """The contrast: Smoother 3 (IMM two-filter) follows a 100 m step by far more than 1 m outside it."""
     track, r = race
-    fault = GpsFault("step", start=15.0, duration=10.0, magnitude=100.0, direction=2.0)
-    table, window = inject_fault(r.telemetry, track.origin, fault)
+    table, window = _faulted(track, STEP)
     v = VARIANT_BY_KEY["smoother3"]
     base = estimate.run_variants(_problem(track, r.telemetry), [v])["smoother3"]
     hit = estimate.run_variants(_problem(track, table), [v])["smoother3"]

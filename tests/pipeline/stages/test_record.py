@@ -172,15 +172,17 @@ def test_a_plot_y_range_is_not_stretched_by_a_spike(recording):
 
 
 def test_the_3d_view_and_the_map_are_framed_to_the_course(recording):
-    """Every pylon in a pinhole of the viewer's field of view at the blueprint's eye, the course spanning at
-    least half the view's width; on the map, the course within the map view and at least half its height or width."""
+    """Every pylon and the whole flown path (truth and best variant: the turns run past the gates) in a pinhole
+    of the viewer's field of view at the blueprint's eye, spanning at least half the view's width; on the map,
+    the same within the map view and at least half its height or width."""
     _, rec, *_ = recording
     tabs = _tabs(rec)
     world = next(v for v in tabs["2 estimate"] if isinstance(v, rrb.Spatial3DView))
     eye = world.properties["EyeControls3D"]
     pos, target = np.array(_values(eye.position)[0]), np.array(_values(eye.look_target)[0])
     up = -np.array(_values(eye.eye_up)[0])  # NED: the eye's up is -down
-    course = rec.story.course
+    course = rec.story.frame()
+    assert len(course) > len(rec.story.course)  # the paths are in it
     fwd = (target - pos) / np.linalg.norm(target - pos)
     right = np.cross(fwd, -up)
     right /= np.linalg.norm(right)
@@ -207,3 +209,16 @@ def test_the_passages_log_gives_its_text_the_width(recording):
     log = next(v for v in _tabs(rec)["1 video"] if isinstance(v, rrb.TextLogView))
     columns = {c["kind"]: c["visible"] for c in _values(log.properties["TextLogColumns"].text_log_columns)}
     assert columns == {3: True, 1: False, 2: False}  # body shown; entity path and level hidden
+    timelines = _values(log.properties["TextLogColumns"].timeline_columns)
+    assert all(not c["visible"] for c in timelines)  # the text has the time; the narrow time column is hidden
+
+
+def test_every_plot_spans_the_whole_recording(recording):
+    """The viewer's default x range follows the cursor with a window of its own: the plots open on the race."""
+    _, rec, n_t, *_ = recording
+    lo, hi = rec.story.t_span
+    for views in _tabs(rec).values():
+        for v in views:
+            if isinstance(v, rrb.TimeSeriesView):
+                rng = v.properties["TimeAxis"].view_range.as_arrow_array().to_pylist()[0]
+                assert rng["start"] == pytest.approx(lo * 1e9) and rng["end"] == pytest.approx(hi * 1e9)  # [ns]
