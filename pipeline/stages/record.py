@@ -162,9 +162,10 @@ class Recorder:
             line_labels.append(gid)
             centres.append(gate.centre)
         self._log_static(
-            "world/gates/pylons", rr.LineStrips3D(strips, colors=colours, radii=0.8, labels=labels, show_labels=False)
+            "world/gates/pylons", rr.LineStrips3D(strips, colors=colours, radii=rr.Radius.ui_points(3.0), labels=labels,
+                                                  show_labels=False)
         )
-        self._log_static("world/gates/lines", rr.LineStrips3D(lines, colors=(200, 200, 200), radii=0.3,
+        self._log_static("world/gates/lines", rr.LineStrips3D(lines, colors=(200, 200, 200), radii=rr.Radius.ui_points(1.0),
                                                                labels=line_labels, show_labels=True))
         if self.origin is not None:
             geo = self._geo(np.array(centres))
@@ -185,7 +186,7 @@ class Recorder:
         pos = np.concatenate([ne, np.asarray(down)[:, None]], axis=1)
         for name, sel, colour in (("reliable", ok & ~flagged, GPS_OK), ("flagged", ok & flagged, GPS_FLAGGED)):
             n = int(sel.sum())
-            self._log_static(f"world/gps/{name}", rr.Points3D.from_fields(colors=colour, radii=1.0))
+            self._log_static(f"world/gps/{name}", rr.Points3D.from_fields(colors=colour, radii=rr.Radius.ui_points(3.0)))
             self._send(f"world/gps/{name}", [_time(gps.time[sel])], rr.Points3D.columns(positions=pos[sel]), n)
         if self.origin is not None and ok.any():
             colours = np.where(flagged[ok, None], np.array(GPS_FLAGGED), np.array(GPS_OK)).astype(np.uint8)
@@ -197,7 +198,8 @@ class Recorder:
         time = np.asarray(time, dtype=float)
         if len(time) == 0:
             return
-        self._log_static("world/fixes", rr.Points3D.from_fields(colors=FIX, radii=2.0, show_labels=True))
+        self._log_static("world/fixes", rr.Points3D.from_fields(colors=FIX, radii=rr.Radius.ui_points(5.0),
+                                                                show_labels=False))  # labels on hover
         self._send("world/fixes", [_time(time)],
                    rr.Points3D.columns(positions=np.asarray(ned, dtype=float), labels=list(labels)), len(time))
 
@@ -205,13 +207,14 @@ class Recorder:
         time = np.asarray(time, dtype=float)
         ned = np.asarray(ned, dtype=float)
         idx = _decimate(len(time), 20000)
-        self._log_static("world/truth/path", rr.LineStrips3D([ned[idx]], colors=TRUTH, radii=0.25))
+        self._log_static("world/truth/path", rr.LineStrips3D([ned[idx]], colors=TRUTH, radii=rr.Radius.ui_points(1.0)))
         self.story.paths["truth"] = ned[_decimate(len(ned), 500)]
-        self._log_static("world/truth/position", rr.Points3D.from_fields(colors=TRUTH, radii=1.5))
+        self._log_static("world/truth/position", rr.Points3D.from_fields(colors=TRUTH, radii=rr.Radius.ui_points(5.0)))
         self._send("world/truth/position", [_time(time)], rr.Points3D.columns(positions=ned), len(time))
         if passages_time is not None and len(passages_time):
             self._log_static("world/truth/passages", rr.Points3D(np.asarray(passages_ned, float), colors=TRUTH,
-                                                                 radii=1.0, labels=list(passages_labels)))
+                                                                 radii=rr.Radius.ui_points(3.0),
+                                                                 labels=list(passages_labels), show_labels=False))
         if self.origin is not None:
             self._log_static("map/truth", rr.GeoLineStrings(lat_lon=[self._geo(ned[_decimate(len(ned), MAP_POINTS)])],
                                                             colors=TRUTH, radii=rr.Radius.ui_points(1.5)))
@@ -223,8 +226,9 @@ class Recorder:
         pos = est.position
         self.story.paths[key] = pos[_decimate(len(pos), 500)]
         self._log_static(f"world/{key}/path", rr.LineStrips3D([pos[_decimate(len(pos), 20000)]], colors=colour,
-                                                               radii=0.3, labels=[est.variant.label]))
-        self._log_static(f"world/{key}/position", rr.Points3D.from_fields(colors=colour, radii=1.5))
+                                                               radii=rr.Radius.ui_points(1.5), labels=[est.variant.label],
+                                                               show_labels=False))
+        self._log_static(f"world/{key}/position", rr.Points3D.from_fields(colors=colour, radii=rr.Radius.ui_points(6.0)))
         self._send(f"world/{key}/position", [_time(est.time)], rr.Points3D.columns(positions=pos), len(est.time))
 
         span = est.time[-1] - est.time[0] if len(est.time) > 1 else 0.0

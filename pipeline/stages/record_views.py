@@ -159,25 +159,29 @@ def _in_view(points: np.ndarray, eye: np.ndarray, target: np.ndarray) -> np.ndar
 
 
 def eye_for(course: np.ndarray) -> rrb.EyeControls3D:
-    """An orbital eye on the course's centre, from the side of its long axis, elevated ``ELEVATION``, at the
-    nearest distance where every pylon is inside 90 % of the view (pinhole projection, :func:`_in_view`;
-    perspective spreads the near side, so the distance is found by projecting, not from the length)."""
+    """An orbital eye on the course's centre, elevated ``ELEVATION``, at the nearest distance where every
+    point is inside 90 % of the view (pinhole projection, :func:`_in_view`; perspective spreads the near
+    side, so the distance is found by projecting).  Of the four horizontal directions along and across
+    the course's long axis, the one that frames it from nearest (the largest picture) wins: broadside in
+    a wide view, end-on in a tall one."""
     ne = course[:, :2]
     centre = np.r_[0.5 * (ne.min(axis=0) + ne.max(axis=0)), 0.5 * (course[:, 2].min() + course[:, 2].max())]
     rel = ne - centre[:2]
     _, _, vt = np.linalg.svd(rel - rel.mean(axis=0), full_matrices=False)
     long_axis = vt[0] if len(rel) > 1 else np.array([1.0, 0.0])
-    length = max(float(np.ptp(rel @ long_axis)), 50.0)
     side = np.array([-long_axis[1], long_axis[0]])
-    if side[0] > 0:  # deterministic: look from the southern side of the long axis
-        side = -side
-    direction = np.r_[np.cos(ELEVATION) * side, -np.sin(ELEVATION)]  # NED: up is -down
-    half_fov_x = np.arctan(VIEW_ASPECT * np.tan(0.5 * FOV_Y))
-    distance = length / (2.0 * np.tan(half_fov_x))  # the length broadside, filling the width: a lower bound
-    for _ in range(60):  # 1.05^60 = 19: far more than any perspective spread
-        if np.abs(_in_view(course, centre + direction * distance, centre)).max() <= 0.9:
-            break
-        distance *= 1.05
+    size = max(float(np.ptp(rel, axis=0).max()), 50.0)
+    best = None
+    for horizontal in (-side, side, -long_axis, long_axis):
+        direction = np.r_[np.cos(ELEVATION) * horizontal, -np.sin(ELEVATION)]  # NED: up is -down
+        distance = 0.1 * size
+        for _ in range(120):  # 1.05^120 = 350 x: far more than any course needs
+            if np.abs(_in_view(course, centre + direction * distance, centre)).max() <= 0.9:
+                break
+            distance *= 1.05
+        if best is None or distance < best[0] - 1e-9:
+            best = (distance, direction)
+    distance, direction = best
     return rrb.EyeControls3D(kind="Orbital", position=centre + direction * distance, look_target=centre,
                              eye_up=(0.0, 0.0, -1.0))
 
