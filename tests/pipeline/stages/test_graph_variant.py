@@ -35,9 +35,15 @@ def race():
     return track, _race(track)
 
 
+_FAULTED: dict = {}
+
+
 def _faulted(track, fault):
     """The race with one GPS fault, its telemetry and the fault's window [s] (the stamps it changed)."""
-    r = _race(track, [fault])
+    key = fault["kind"]
+    if key not in _FAULTED:
+        _FAULTED[key] = _race(track, [fault])
+    r = _FAULTED[key]
     t = r.gps["time"][r.gps["fault"] != ""].to_numpy(float)
     return r.telemetry, (float(t.min()), float(t.max()))
 
