@@ -32,8 +32,8 @@ from bench_consistency import truth_fixes  # noqa: E402
 from estimation.graph.smoother import GraphConfig  # noqa: E402
 from pipeline.io.sensor_specs import SensorSpecs  # noqa: E402
 from pipeline.io.telemetry import telemetry_from_frame  # noqa: E402
-from pipeline.sim.faults import KINDS  # noqa: E402
 from pipeline.io.track import default_track_path, load_track  # noqa: E402
+from pipeline.sim.faults import KINDS  # noqa: E402
 from pipeline.sim.race import simulate_race  # noqa: E402
 from pipeline.sim.scenario import parse_scenario  # noqa: E402
 from pipeline.stages import estimate, graph_variant  # noqa: E402

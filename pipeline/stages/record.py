@@ -165,7 +165,8 @@ class Recorder:
             "world/gates/pylons", rr.LineStrips3D(strips, colors=colours, radii=rr.Radius.ui_points(3.0), labels=labels,
                                                   show_labels=False)
         )
-        self._log_static("world/gates/lines", rr.LineStrips3D(lines, colors=(200, 200, 200), radii=rr.Radius.ui_points(1.0),
+        self._log_static("world/gates/lines", rr.LineStrips3D(lines, colors=(200, 200, 200),
+                                                               radii=rr.Radius.ui_points(1.0),
                                                                labels=line_labels, show_labels=True))
         if self.origin is not None:
             geo = self._geo(np.array(centres))
@@ -186,7 +187,8 @@ class Recorder:
         pos = np.concatenate([ne, np.asarray(down)[:, None]], axis=1)
         for name, sel, colour in (("reliable", ok & ~flagged, GPS_OK), ("flagged", ok & flagged, GPS_FLAGGED)):
             n = int(sel.sum())
-            self._log_static(f"world/gps/{name}", rr.Points3D.from_fields(colors=colour, radii=rr.Radius.ui_points(3.0)))
+            self._log_static(f"world/gps/{name}",
+                             rr.Points3D.from_fields(colors=colour, radii=rr.Radius.ui_points(3.0)))
             self._send(f"world/gps/{name}", [_time(gps.time[sel])], rr.Points3D.columns(positions=pos[sel]), n)
         if self.origin is not None and ok.any():
             colours = np.where(flagged[ok, None], np.array(GPS_FLAGGED), np.array(GPS_OK)).astype(np.uint8)
@@ -226,9 +228,10 @@ class Recorder:
         pos = est.position
         self.story.paths[key] = pos[_decimate(len(pos), 500)]
         self._log_static(f"world/{key}/path", rr.LineStrips3D([pos[_decimate(len(pos), 20000)]], colors=colour,
-                                                               radii=rr.Radius.ui_points(1.5), labels=[est.variant.label],
-                                                               show_labels=False))
-        self._log_static(f"world/{key}/position", rr.Points3D.from_fields(colors=colour, radii=rr.Radius.ui_points(6.0)))
+                                                               radii=rr.Radius.ui_points(1.5),
+                                                               labels=[est.variant.label], show_labels=False))
+        self._log_static(f"world/{key}/position",
+                         rr.Points3D.from_fields(colors=colour, radii=rr.Radius.ui_points(6.0)))
         self._send(f"world/{key}/position", [_time(est.time)], rr.Points3D.columns(positions=pos), len(est.time))
 
         span = est.time[-1] - est.time[0] if len(est.time) > 1 else 0.0

@@ -2,7 +2,8 @@
 
 One lap with clean GPS (no jamming window), then the same race with a 2 km outlier and with a
 100 m step held 10 s (the scenario's ``gps.faults``, pipeline.sim.faults: the faults draw from their own
-random stream, so every other sample of the race is the clean one's).  The robust kernel must reject the faulty fixes, so
+random stream, so every other sample of the race is the clean one's).  The robust kernel must reject
+the faulty fixes, so
 the path outside the fault stays within 1 m of the clean run's (the issue's bar); Smoother 3 moves
 by tens of metres on the same step (tested here too, so the test is about a real difference).
 """
@@ -112,7 +113,7 @@ def test_smoother4_keeps_a_flight_that_ends_in_a_long_gps_gap_with_honest_ellips
 
     track, r = race
     t_end = float(r.telemetry["time"].iloc[-1])
-    table, _ = inject_fault(r.telemetry, track.origin, GpsFault("gap", start=t_end - 15.0, duration=16.0))
+    table, _ = _faulted(track, {"kind": "dropout", "start": t_end - 15.0, "end": t_end + 1.0})
     res = graph_variant.run_graph(_problem(track, table), camera=False)
     t = r.truth["time"].to_numpy(float)
     ne = np.stack([np.interp(res.time, t, r.truth[c]) for c in ("x_E", "y_E")], axis=1)

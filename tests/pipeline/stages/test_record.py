@@ -25,7 +25,7 @@ def recording(tmp_path_factory):
     estimates = synthetic.fake_estimates(t, ned)
     estimates["filter3_g"].rejected_time["gps"] = t[[40, 90, 91]]  # three samples the gate rejected
     estimates["filter3_g"].rejected["gps"] = 3
-    estimates["smoother3_g"].innovations["gps"].nu[5] = 2000.0  # one spike [m] among ~N(0, 2 m) innovations
+    estimates["smoother4_g"].innovations["gps"].nu[5] = 2000.0  # one spike [m] among ~N(0, 2 m) innovations
     clip = tmp / "clip.mp4"
     pts = synthetic.write_clip(clip)
     path = tmp / "racepath.rrd"
@@ -147,21 +147,23 @@ def test_truth_and_the_best_variant_are_shown_the_others_are_one_click_away(reco
     tabs = _tabs(rec)
     world = next(v for v in tabs["2 estimate"] if isinstance(v, rrb.Spatial3DView))
     geo = next(v for v in tabs["2 estimate"] if isinstance(v, rrb.MapView))
-    keys = rec.story.variants
-    assert len(keys) == 14 and "smoother3_g" in keys
-    assert _hidden(world) == {f"world/{k}" for k in keys if k != "smoother3_g"}  # truth, GPS, fixes shown
-    assert _hidden(geo) == {f"map/{k}" for k in keys if k != "smoother3_g"}
+    keys = rec.story.variants  # the best: Smoother 4 + G (pipeline.stages.flight_path.PREFERENCE)
+    assert len(keys) == 14 and "smoother4_g" in keys
+    assert _hidden(world) == {f"world/{k}" for k in keys if k != "smoother4_g"}  # truth, GPS, fixes shown
+    assert _hidden(geo) == {f"map/{k}" for k in keys if k != "smoother4_g"}
     by_title = {v.name: v for views in tabs.values() for v in views if isinstance(v, rrb.TimeSeriesView)}
-    assert _visible(by_title["horizontal error vs truth [m]"]) == ["estimation/smoother3_g/error"]
+    assert _visible(by_title["horizontal error vs truth [m]"]) == ["estimation/smoother4_g/error"]
     assert len(by_title["horizontal error vs truth [m]"].contents) == 14
+    # the best variant that has the quantity: Smoother 4 has no IMM, Smoother 3 + G's model probability
     assert _visible(by_title["IMM model probability [-]"]) == ["estimation/smoother3_g/model_prob"]
-    # the best variant that has the quantity: the AUKF-CS scale of Smoother 2 + G
+    # the AUKF-CS scale of Smoother 2 + G
     assert _visible(by_title["AUKF-CS covariance scale s_k [-]"]) == ["estimation/smoother2_g/s_k"]
-    assert _visible(by_title["samples rejected by the innovation gate [count]"]) == ["estimation/filter3_g/rejected/gps"]
+    rejected = by_title["samples rejected by the innovation gate [count]"]
+    assert _visible(rejected) == ["estimation/filter3_g/rejected/gps"]
 
 
 def test_a_plot_y_range_is_not_stretched_by_a_spike(recording):
-    """Smoother 3 + G's GPS innovations are N(0, 2 m) with one 2000 m spike: the range covers the 2 m
+    """Smoother 4 + G's GPS innovations are N(0, 2 m) with one 2000 m spike: the range covers the 2 m
     scatter (99.5 % within +-5.2 m), not the spike; probabilities keep [0, 1]."""
     _, rec, *_ = recording
     views = {v.name: v for vs in _tabs(rec).values() for v in vs}
