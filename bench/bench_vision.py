@@ -79,7 +79,7 @@ def bench(video: Path, frames: int, threads: bool):
 MATCH_S = 0.5  # [s] a fix within this of a true passage is that passage's (gates are >= 3 s apart)
 
 
-def score_clip(video: Path, race: Path, with_telemetry: bool) -> dict:
+def score_clip(video: Path, race: Path, with_telemetry: bool, guided: bool = True) -> dict:
     """Fixes of one clip against the true passages inside it."""
     from pipeline.io.race_folder import load_race
     from pipeline.io.sidecar import video_offset_for
@@ -93,7 +93,7 @@ def score_clip(video: Path, race: Path, with_telemetry: bool) -> dict:
     true = r.passages[(r.passages.time >= meta["start"]) & (r.passages.time <= reach)]
     tel = load_telemetry(r.telemetry_path, r.track) if with_telemetry else None
     t0 = time.perf_counter()
-    out = run_vision_stage(video, r.track, tel, video_offset_for(video, None))
+    out = run_vision_stage(video, r.track, tel, video_offset_for(video, None), guided=guided)
     seconds = time.perf_counter() - t0
     fixes = out.fixes
     found, wrong, false, errors = 0, 0, 0, []
@@ -110,24 +110,27 @@ def score_clip(video: Path, race: Path, with_telemetry: bool) -> dict:
     return {"true": len(true), "found": found, "false": false, "wrong": wrong,
             "rms_ms": float(1e3 * np.sqrt(np.mean(e**2))) if e.size else float("nan"),
             "max_ms": float(1e3 * np.abs(e).max()) if e.size else float("nan"),
-            "fps": meta["frames"] / seconds, "frames": meta["frames"]}
+            "fps": meta["frames"] / seconds, "frames": meta["frames"], "guided": out.stats.get("guided", {})}
 
 
-def score(folder: Path) -> None:
+def score(folder: Path, modes=("guided", "attitude", "none")) -> None:
+    """Per clip and mode: ``guided`` (telemetry-guided detection, the default with telemetry), ``attitude``
+    (telemetry as attitude and GPS hints only, the detector unguided), ``none`` (no telemetry)."""
     import vision_clips as vc
 
     print(f"{'clip':<30} {'use':<6} {'telemetry':<9} {'found/true':>10} {'false':>5} {'wrong':>5} "
-          f"{'RMS ms':>7} {'max ms':>7} {'fps':>6}")
+          f"{'RMS ms':>7} {'max ms':>7} {'fps':>6}  guided candidates")
     for spec in vc.all_specs():
         video = vc.clip_path(folder / "clips", spec)
         if not video.is_file():
             print(f"{spec.name:<30} not rendered")
             continue
-        for tel in (True, False):
-            s = score_clip(video, folder / f"race_s{spec.seed}", tel)
-            print(f"{spec.name:<30} {'tuning' if spec.tuning else 'test':<6} {'yes' if tel else 'no':<9} "
+        for mode in modes:
+            s = score_clip(video, folder / f"race_s{spec.seed}", mode != "none", mode == "guided")
+            counts = ", ".join(f"{k}: {v}" for k, v in sorted(s["guided"].items()))
+            print(f"{spec.name:<30} {'tuning' if spec.tuning else 'test':<6} {mode:<9} "
                   f"{s['found']:>4}/{s['true']:<5} {s['false']:>5} {s['wrong']:>5} {s['rms_ms']:7.2f} "
-                  f"{s['max_ms']:7.2f} {s['fps']:6.1f}", flush=True)
+                  f"{s['max_ms']:7.2f} {s['fps']:6.1f}  {counts}", flush=True)
 
 
 def make(folder: Path, workers: int, size: tuple[int, int]) -> None:
@@ -156,6 +159,8 @@ def main():
     ap.add_argument("--no-threads", action="store_true", help="single-threaded decoding")
     ap.add_argument("--make", type=Path, help="render the evaluation clips into this folder")
     ap.add_argument("--score", type=Path, help="score the evaluation clips of this folder")
+    ap.add_argument("--modes", default="guided,attitude,none",
+                    help="--score: comma-separated modes (guided, attitude, none)")
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--size", default="1280x720", help="WxH of --make (evaluation: 1280x720; smaller for development)")
     args = ap.parse_args()
@@ -165,7 +170,7 @@ def main():
         make(args.make, args.workers, (w, h))
         return
     if args.score:
-        score(args.score)
+        score(args.score, tuple(args.modes.split(",")))
         return
     with tempfile.TemporaryDirectory() as tmp:
         if args.video:

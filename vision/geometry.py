@@ -157,7 +157,14 @@ def pylon_bearings(blobs: list[Blob], view: View, bins: int = 12) -> list[PylonB
         return []
     downs = view.vertical_at(np.array([b.centre for b in blobs]))
     edges = [vertical_edge(b, d, bins) for b, d in zip(blobs, downs, strict=True)]
-    lines = [b.centre_line for b in blobs] + [e for e in edges if e is not None]
+    # the ends of the pylon: its outermost points along the axis, half a pixel out (the centre line's
+    # points are bin midpoints, half a bin short of each end: 1/12 of the angular height in all)
+    ends = []
+    for b in blobs:
+        s = (b.points - b.centre) @ b.axis
+        ends.append(b.centre + np.outer([s.min() - 0.5, s.max() + 0.5], b.axis))
+    lines = [np.concatenate([b.centre_line, e]) for b, e in zip(blobs, ends, strict=True)]
+    lines += [e for e in edges if e is not None]
     counts = [len(x) for x in lines]
     rays, ok = view.rays(np.concatenate(lines))
     az_all = np.arctan2(rays[:, 1], rays[:, 0])
@@ -172,7 +179,10 @@ def pylon_bearings(blobs: list[Blob], view: View, bins: int = 12) -> list[PylonB
         if not good.any():
             out.append(PylonBearing(np.nan, np.nan, np.nan, False, False))
             continue
-        az, tan_el = az_all[sl][good], tan_all[sl][good]
+        az, tan_el = az_all[sl][:-2][good[:-2]], tan_all[sl][good]
+        if az.size == 0:
+            out.append(PylonBearing(np.nan, np.nan, np.nan, False, False))
+            continue
         azimuth = _mean_azimuth(az)
         edge_az, side = np.nan, 0
         if i in edge_index:

@@ -136,3 +136,30 @@ class TimingParams:
     asymmetric_inset: float = 2.5  # [m] base radius of the asymmetric Air Gate (5 m at the water): its inner edge
     #                                stands vertically over the base circle's inner point
     ahrs_heading_sigma: float = 0.0175  # [rad] AHRS heading error (1 deg: MEMS AHRS in turns) in the lateral sigma
+
+
+@dataclass(frozen=True)
+class GuideParams:
+    """Telemetry-guided detection (vision.guide): the tolerances of the predicted pylon regions.
+
+    Every test compares a measurement with a prediction and allows ``gate_sigmas`` standard deviations of
+    their difference: 3.29 = the two-sided 99.9 % point of the normal distribution, so that a true pylon
+    fails a test in 1 of 1000 frames (and a track of 20 frames loses none with 98 % probability).
+    """
+
+    gate_sigmas: float = 3.29  # two-sided 99.9 % normal quantile
+    camera_sigma: float = 0.0105  # [rad] 0.6 deg of camera attitude the AHRS does not see: engine vibration
+    #                                (up to 0.3 deg on the mount) and the mount's calibration (0.5 deg),
+    #                                in quadrature; the AHRS's own errors come with the prior (sensor specs)
+    half_width: float = 2.5  # [m] base radius of the widest pylon (the Air Gate: 5 m at the water): the
+    #                          blob's axis may be that far beside the predicted axis point
+    end_px: float = 2.0  # [px] error of one end (base or top) of a detected pylon: one chroma pixel of 4:2:0
+    #                      (where the colour edges are) plus blur
+    shortfall: float = 0.1  # fraction of the angular height the whole-pylon walk may miss at an end (its
+    #                         completeness, measured on the tuning clip banded-overcast-pinhole: q10 0.91)
+    min_range: float = 5.0  # [m] nearer pylons are not predicted: they fill the image (passage, cut by the edge)
+    recovery: float = 3.0  # [s] the horizontal position is not trusted this long around any instant where
+    #                        the filter flagged GPS unreliable (IMM model 2, or a GPS sample refused by the
+    #                        innovation gate): before the flag the fault already pulls the estimate, after
+    #                        it the filter needs ~ 3 s (15 fixes at 5 Hz) to converge back (measured on the
+    #                        seed-4 race: 4 m error 1.5 s after the jammed window)

@@ -17,7 +17,8 @@ from vision.course import Course
 from vision.decode import DecodeStats, iter_frames, prefetch
 from vision.detect import Detection, detect_blobs, score_blob
 from vision.geometry import View, estimate_roll, pylon_bearings, rotation_from_euler
-from vision.params import DetectorParams, TimingParams, TrackerParams
+from vision.guide import CONFIRMED, PosePrior, Prediction, PriorAt, judge, predict
+from vision.params import DetectorParams, GuideParams, TimingParams, TrackerParams
 from vision.passages import PassageWindow, fit_window, is_passage, passage_window
 from vision.planes import Planes, planes_from_yuv
 from vision.pylon_tracks import GateTrack, PylonObs, build_tracks, pair_tracks
@@ -68,9 +69,19 @@ class Positions:
         return np.array([np.interp(t, self.time, self.north), np.interp(t, self.time, self.east)])
 
 
+@dataclass
+class FrameGuide:
+    """What the telemetry-guided detector saw in one frame: the predicted pylons (search regions) and
+    the candidates it rejected, each with its reason (vision.guide.REASONS)."""
+
+    prediction: Prediction
+    rejected: list[tuple[Detection, str]]
+
+
 @dataclass(frozen=True)
 class VisionParams:
     detector: DetectorParams = field(default_factory=DetectorParams)
+    guide: GuideParams = field(default_factory=GuideParams)
     tracker: TrackerParams = field(default_factory=TrackerParams)
     timing: TimingParams = field(default_factory=TimingParams)
     association: AssociationParams = field(default_factory=AssociationParams)
@@ -110,13 +121,21 @@ class VisionResult:
     frames_with_pylons: int = 0
     messages: list[str] = field(default_factory=list)
     rejected: Counter = field(default_factory=Counter)  # degenerate passage fits and fixes, by reason
+    guides: dict[int, FrameGuide] = field(default_factory=dict)  # frame -> guided detection (kept when asked)
+    guide_counts: Counter = field(default_factory=Counter)  # candidates confirmed / rejected by reason
 
 
 def frame_observations(
-    planes: Planes, colours, camera, attitude_rpy, t_frame, frame, p: DetectorParams, prior_roll
-) -> tuple[list[Detection], list[PylonObs], float | None]:
-    """Detections and their level-frame bearings in one frame.  Returns also the roll used."""
+    planes: Planes, colours, camera, attitude_rpy, t_frame, frame, p: DetectorParams, prior_roll,
+    guide: tuple[Course, PriorAt, GuideParams] | None = None,
+) -> tuple[list[Detection], list[PylonObs], float | None, FrameGuide | None]:
+    """Detections and their level-frame bearings in one frame.  Returns also the roll used and, with
+    ``guide`` (the course, the telemetry pass at this frame and the tolerances; attitude known), the
+    predicted pylons and the candidates the prediction rejected (vision.guide): only confirmed
+    candidates become detections."""
     view = View.from_attitude(camera, *attitude_rpy) if attitude_rpy is not None else None
+    prediction = predict(guide[0], guide[1], view, camera, guide[2]) if guide is not None and view is not None else None
+    fg = FrameGuide(prediction, []) if prediction is not None else None
     if view is not None:
         blobs = detect_blobs(planes, colours, p, view.vertical_at)
     else:
@@ -129,7 +148,7 @@ def frame_observations(
         if not blobs:
             blobs = detect_blobs(planes, colours, p, None)
     if not blobs:
-        return [], [], prior_roll
+        return [], [], prior_roll, fg
     if view is not None:
         roll = attitude_rpy[0]
     else:
@@ -143,9 +162,21 @@ def frame_observations(
     verticals = view.vertical_at(np.array([b.centre for b in blobs]))
     scored = [(blob, score_blob(blob, p, vert)) for blob, vert in zip(blobs, verticals, strict=True)]
     scored = [(blob, conf) for blob, conf in scored if conf >= p.min_confidence]
+    bearings = pylon_bearings([bl for bl, _ in scored], view)
+    if fg is not None and scored:
+        m = 2.0 * guide[2].end_px  # an end this close to the image edge may be cut: not measured
+        whole = [not bl.touches_border and bl.box[0] >= m - 0.5 and bl.box[1] >= m - 0.5
+                 and bl.box[2] <= camera.width - 0.5 - m and bl.box[3] <= camera.height - 0.5 - m for bl, _ in scored]
+        verdicts = judge([bl.colour for bl, _ in scored], bearings, whole, prediction, guide[2],
+                         guide[2].end_px / float(camera.K[1, 1]))
+    else:
+        verdicts = [None] * len(scored)
     dets, obs = [], []
-    for (blob, conf), b in zip(scored, pylon_bearings([bl for bl, _ in scored], view), strict=True):
+    for (blob, conf), b, verdict in zip(scored, bearings, verdicts, strict=True):
         if not np.isfinite(b.azimuth):
+            continue
+        if verdict is not None and verdict.status != CONFIRMED:
+            fg.rejected.append((Detection(blob, conf), verdict.status))
             continue
         t = t_frame + camera.readout_time * (blob.centre[1] + 0.5) / camera.height  # rolling shutter row
         dets.append(Detection(blob, conf))
@@ -153,7 +184,7 @@ def frame_observations(
             PylonObs(frame, t, blob.colour, b.azimuth, b.tan_top, b.tan_base, b.full_height, b.usable, conf,
                      blob.box, len(dets) - 1, b.edge_azimuth, b.edge_side)
         )
-    return dets, obs, roll
+    return dets, obs, roll, fg
 
 
 def _widths(course: Course) -> dict[str, tuple[float, float]]:
@@ -257,13 +288,15 @@ def run_vision(
     video_offset: float = 0.0,
     attitude: Attitude | None = None,
     gps: Positions | None = None,
+    pose: PosePrior | None = None,
     params: VisionParams | None = None,
     keep_detections: bool = False,
     max_frames: int | None = None,
     progress=None,
 ) -> VisionResult:
     """Camera fixes of a video (see the module docstring).  Raises vision.decode.VideoError for a file
-    that is not a readable video.  ``progress(n)`` (optional) is called once per decoded frame with n = 1."""
+    that is not a readable video.  ``progress(n)`` (optional) is called once per decoded frame with n = 1.
+    ``pose`` (the telemetry pass, with ``attitude``): telemetry-guided detection (vision.guide)."""
     params = params or VisionParams()
     stats = DecodeStats()
     colours = sorted(c for c in course.colours if c in params.detector.colours)
@@ -278,6 +311,8 @@ def run_vision(
     fps = 0.0
     sized = None
     with_pylons = 0
+    guides: dict[int, FrameGuide] = {}
+    guide_counts: Counter = Counter()
     for k, fr in enumerate(prefetch(iter_frames(video, video_offset, stats))):
         if max_frames is not None and k >= max_frames:
             break
@@ -289,12 +324,19 @@ def run_vision(
         frame_times[fr.index] = fr.time
         planes = planes_from_yuv(fr.y, fr.u, fr.v, fr.full_range)
         rpy = attitude.at(fr.time) if attitude is not None and attitude.covers(fr.time) else None
-        dets, obs, prior_roll = frame_observations(
-            planes, colours, sized, rpy, fr.time, fr.index, params.detector, prior_roll
+        prior = pose.at(fr.time) if pose is not None and rpy is not None else None
+        guide = (course, prior, params.guide) if prior is not None else None
+        dets, obs, prior_roll, fg = frame_observations(
+            planes, colours, sized, rpy, fr.time, fr.index, params.detector, prior_roll, guide
         )
         with_pylons += bool(obs)
+        if fg is not None:
+            guide_counts[CONFIRMED] += len(dets)
+            guide_counts.update(reason for _, reason in fg.rejected)
         if keep_detections:
             detections[fr.index] = dets
+            if fg is not None:
+                guides[fr.index] = fg
         frames_obs.append(obs)
         if progress is not None:
             progress(1)
@@ -322,4 +364,5 @@ def run_vision(
             fixes.append(fix)
     if not fixes:
         messages.append("no gate passage found in the video: the set of fixes is empty")
-    return VisionResult(fixes, cands, detections, frame_times, stats, with_pylons, messages, rejected)
+    return VisionResult(fixes, cands, detections, frame_times, stats, with_pylons, messages, rejected, guides,
+                        guide_counts)

@@ -225,7 +225,8 @@ def _config(problem: Problem):
     return FilterConfig(**problem.config)
 
 
-def _forward(problem: Problem, filter_name: str, camera: bool):
+def forward(problem: Problem, filter_name: str, camera: bool = False):
+    """One filter's forward run over the problem (``camera``: with the camera fixes)."""
     from estimation.filters import run_filter
 
     return run_filter(problem.t_u, problem.u, _streams(problem, camera), problem.x0, problem.P0, Q1=problem.Q1,
@@ -249,7 +250,7 @@ def _job(args):
             return None, graph_variant.run_graph(problem, camera), 0.0, _time.perf_counter() - t0
         except RuntimeError as exc:  # GTSAM: an indeterminate (ill-conditioned) system; the other variants go on
             return None, str(exc).strip().splitlines()[0], 0.0, _time.perf_counter() - t0
-    fwd = _forward(problem, filter_name, camera)
+    fwd = forward(problem, filter_name, camera)
     t1 = _time.perf_counter()
     smo = _smoothed(problem, filter_name, camera, fwd) if want_smoother else None
     t2 = _time.perf_counter()

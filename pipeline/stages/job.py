@@ -123,6 +123,8 @@ def record_run(path: Path, run_id: str, track, tel, vision: VisionOutput, estima
             rec.log_video(vision.video)
             if vision.detections is not None and vision.frame_times is not None:
                 rec.log_detections(vision.detections, vision.frame_times)
+                if vision.regions is not None and vision.rejected is not None:
+                    rec.log_guide(vision.regions, vision.rejected, vision.frame_times)
     return rec
 
 

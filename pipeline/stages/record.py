@@ -11,6 +11,8 @@ Entities::
 
     video                       AssetVideo + VideoFrameReference per frame
     video/detections            Boxes2D, one partition per frame
+    video/regions               Boxes2D: guided detection's predicted pylon regions (gate, pylon, range)
+    video/rejected              Boxes2D: candidates guided detection rejected, labelled with the reason
     video/passages              TextLog of the passages found in the video
     world/gates/pylons, /lines  LineStrips3D
     world/gps/reliable, /flagged  Points3D per GPS sample (flag: IMM P(model 2) > 0.5)
@@ -58,6 +60,8 @@ VARIANT_COLOURS = {  # filter family -> base colour; "+ G" brighter, smoother da
 }
 ELLIPSE_RATE_HZ = 5.0  # ellipses in the 3-D view: enough to follow, small enough to keep the file light
 MAP_POINTS = 2000  # map tracks decimated to at most this many vertices
+REGION_COLOUR = (80, 220, 120)  # guided detection: predicted pylon regions
+REJECTED_COLOUR = (255, 60, 60)  # guided detection: rejected candidates
 
 
 def variant_colour(estimate: Estimate) -> tuple[int, int, int]:
@@ -268,8 +272,11 @@ class Recorder:
         self._send("video", [_time(t), rr.TimeColumn("frame", sequence=frames)],
                    rr.VideoFrameReference.columns_nanos(ts_ns), len(ts_ns))
 
-    def log_detections(self, det: Detections, frame_times: np.ndarray) -> None:
-        """Boxes over the video, one partition per frame (empty partitions clear the previous boxes)."""
+    def log_detections(self, det: Detections, frame_times: np.ndarray, entity: str = "video/detections",
+                       colour=None) -> None:
+        """Boxes over the video, one partition per frame (empty partitions clear the previous boxes):
+        the detections, and with guided detection the predicted pylon regions (``video/regions``) and the
+        rejected candidates with their reason (``video/rejected``)."""
         n_frames = len(frame_times)
         frame = np.asarray(det.frame, dtype=int)
         if np.any(np.diff(frame) < 0) or (len(frame) and (frame.min() < 0 or frame.max() >= n_frames)):
@@ -279,10 +286,18 @@ class Recorder:
         kwargs = {"centers": np.asarray(det.mins, float) + half, "half_sizes": half}
         if det.labels:
             kwargs["labels"] = list(det.labels)
+        if colour is not None:
+            kwargs["colors"] = [colour] * len(frame)
         if len(frame) == 0:
             return
-        self._send("video/detections", [_time(frame_times), rr.TimeColumn("frame", sequence=np.arange(n_frames))],
+        self._send(entity, [_time(frame_times), rr.TimeColumn("frame", sequence=np.arange(n_frames))],
                    rr.Boxes2D.columns(**kwargs).partition(lengths), n_frames)
+
+    def log_guide(self, regions: Detections, rejected: Detections, frame_times: np.ndarray) -> None:
+        """Guided detection over the video: the predicted pylon regions (green) and the rejected candidates
+        (red), each labelled (gate, pylon, range; colour and reason)."""
+        self.log_detections(regions, frame_times, "video/regions", REGION_COLOUR)
+        self.log_detections(rejected, frame_times, "video/rejected", REJECTED_COLOUR)
 
     def log_passages(self, time, text) -> None:
         """Passages found in the video as text events on the telemetry timeline."""

@@ -134,6 +134,8 @@ class VisionOutput:
     fixes: pd.DataFrame  # the camera-fix contract (docs/architecture.md)
     video: VideoInfo | None = None
     detections: Detections | None = None
+    regions: Detections | None = None  # guided detection: predicted pylon regions (labels: gate, pylon, range)
+    rejected: Detections | None = None  # guided detection: rejected candidates (labels: colour and reason)
     frame_times: np.ndarray | None = None  # telemetry time of each frame
     stats: dict = field(default_factory=dict)
     messages: list[str] = field(default_factory=list)

@@ -21,6 +21,8 @@ from pipeline.stages.progress import Progress
 from pipeline.stages.results import Detections, VideoInfo, VisionOutput
 from vision.course import Course, make_gate
 from vision.decode import VideoError, probe
+from vision.guide import PosePrior, trusted_mask
+from vision.params import GuideParams
 from vision.stage import Attitude, Positions, run_vision
 
 # The vision stage takes the AHRS attitude as a prior (pylons near-vertical after removing the roll) and
@@ -108,6 +110,39 @@ def telemetry_inputs(tel) -> tuple[Attitude | None, Positions | None]:
     return attitude, gps
 
 
+def pose_prior(tel, specs=None, recovery: float = GuideParams().recovery) -> tuple[PosePrior | None, str | None]:
+    """The telemetry pass of guided detection (vision.guide): Filter 3 (the IMM, robust profile: GPS + AHRS +
+    IMU + baro + airspeed, compiled kernels) forward over the whole log, its CG position and covariance, the
+    horizontal position trusted except within ``recovery`` s of where the filter flagged GPS unreliable
+    (model 2 more probable, or a GPS sample refused by the innovation gate); the AHRS heading and roll/pitch
+    sigmas of the sensor specs (dynamic accuracy and the high-g-turn error at the measured load factor).
+    Returns (None, reason) when the log cannot be filtered (the stage then runs unguided)."""
+    from estimation import model
+    from estimation.constants import GRAVITY
+    from pipeline.io.sensor_specs import SensorSpecs
+    from pipeline.stages.estimate import build_problem, forward
+
+    specs = specs or SensorSpecs()
+    try:
+        problem = build_problem(tel, None, specs, "robust")
+    except RacepathError as exc:
+        return None, f"no telemetry-guided detection ({exc})"
+    res = forward(problem, "imm")
+    flagged = [res.time[np.asarray(res.model_prob)[:, 1] > 0.5]] if res.model_prob is not None else []
+    gps = res.innovations.get("gps")
+    if gps is not None:
+        flagged.append(gps.time[~gps.accepted])
+    trusted = trusted_mask(res.time, np.concatenate(flagged) if flagged else np.zeros(0), recovery)
+    t_a = tel.ahrs.time
+    load = np.interp(t_a, problem.t_u, np.linalg.norm(problem.u[:, :3], axis=1)) / GRAVITY
+    turn = np.interp(res.time, t_a, specs.ahrs_turn_sigma(t_a, load))
+    heading = np.hypot(np.radians(specs.ahrs_yaw), turn)
+    tilt = np.hypot(np.radians(specs.ahrs_roll_pitch), turn)
+    pos = np.asarray(res.x)[:, model.POS]
+    cov = np.asarray(res.P)[:, model.POS, model.POS]
+    return PosePrior(np.asarray(res.time), pos, cov, trusted, heading, tilt), None
+
+
 def lens_warning(video: Path, camera, camera_file) -> str | None:
     """The warning for a video with neither a calibration file nor a sidecar camera: the lens assumed, named."""
     from pipeline.io.sidecar import read_sidecar
@@ -134,27 +169,48 @@ def _frame_total(video: Path) -> int:
     return info.frames or int(info.duration * info.fps)
 
 
-def _detections_table(res) -> tuple[Detections, np.ndarray]:
-    frames = np.array(sorted(res.frame_times))
-    frame_times = np.array([res.frame_times[k] for k in frames])
+def _boxes(frames, per_frame) -> Detections:
+    """One Detections table from ``per_frame(k) -> [(box x0 y0 x1 y1, label, confidence)]`` over frames."""
     det_frame, mins, sizes, labels, conf = [], [], [], [], []
-    index_of = {k: i for i, k in enumerate(frames)}
-    for k in frames:
-        for d in res.detections.get(k, []):
-            x0, y0, x1, y1 = d.blob.box
-            det_frame.append(index_of[k])
+    for i, k in enumerate(frames):
+        for (x0, y0, x1, y1), label, c in per_frame(k):
+            det_frame.append(i)
             mins.append((x0, y0))
             sizes.append((x1 - x0, y1 - y0))
-            labels.append(d.blob.colour)
-            conf.append(d.confidence)
-    detections = Detections(np.asarray(det_frame, int), np.asarray(mins, float).reshape(-1, 2),
-                            np.asarray(sizes, float).reshape(-1, 2), tuple(labels), np.asarray(conf, float))
-    return detections, frame_times
+            labels.append(label)
+            conf.append(c)
+    return Detections(np.asarray(det_frame, int), np.asarray(mins, float).reshape(-1, 2),
+                      np.asarray(sizes, float).reshape(-1, 2), tuple(labels), np.asarray(conf, float))
+
+
+def _region_rows(fg):
+    if fg is None:
+        return []
+    p = fg.prediction
+    if not p.trusted:  # one region: the whole frame (GPS flagged unreliable)
+        return [(tuple(p.box[0]), "GPS unreliable: whole frame, water-plane test only", 1.0)] if len(p.box) else []
+    return [(tuple(b), f"{g} {'LR'[i]} {d:.0f} m", 1.0) for b, g, i, d in zip(p.box, p.gate_id, p.index, p.range,
+                                                                           strict=True)]
+
+
+def _detections_table(res) -> tuple[Detections, Detections | None, Detections | None, np.ndarray]:
+    """Detections, predicted regions and rejected candidates (guided only), frame times."""
+    frames = np.array(sorted(res.frame_times))
+    frame_times = np.array([res.frame_times[k] for k in frames])
+    detections = _boxes(frames, lambda k: [(d.blob.box, d.blob.colour, d.confidence)
+                                           for d in res.detections.get(k, [])])
+    if not res.guides:
+        return detections, None, None, frame_times
+    regions = _boxes(frames, lambda k: _region_rows(res.guides.get(k)))
+    rejected = _boxes(frames, lambda k: [(d.blob.box, f"{d.blob.colour}: {why}", d.confidence)
+                                         for d, why in (res.guides[k].rejected if k in res.guides else [])])
+    return detections, regions, rejected, frame_times
 
 
 def run_vision_stage(video: Path, track: Track, tel, video_offset: float, camera_file=None,
-                     use_attitude: bool = USE_ATTITUDE, announce=None) -> VisionOutput:
-    """Detections, passages and camera fixes of ``video``; ``tel`` (optional) gives the AHRS and GPS priors.
+                     use_attitude: bool = USE_ATTITUDE, announce=None, guided: bool = True) -> VisionOutput:
+    """Detections, passages and camera fixes of ``video``; ``tel`` (optional) gives the AHRS and GPS priors
+    and, with ``guided`` (the default), the telemetry pass of guided detection (:func:`pose_prior`).
 
     The stage's messages are in ``VisionOutput.messages`` and, with ``announce``, each passed to
     ``announce("vision: ...")`` as well.  An
@@ -166,25 +222,35 @@ def run_vision_stage(video: Path, track: Track, tel, video_offset: float, camera
     attitude, gps = telemetry_inputs(tel) if tel is not None else (None, None)
     if not use_attitude:
         attitude = None
+    pose, note = (pose_prior(tel) if tel is not None and attitude is not None and guided else (None, None))
     bar = Progress("video", _frame_total(video))
     try:
         res = run_vision(video, course_of_track(track), camera, video_offset, attitude=attitude, gps=gps,
-                         keep_detections=True, progress=bar.update)
+                         pose=pose, keep_detections=True, progress=bar.update)
     except VideoError as exc:
         raise VideoUnreadable(str(exc)) from None
     finally:
         bar.close()
+    if note:
+        res.messages.insert(0, note)
+    if pose is not None and res.guides:
+        trusted = np.mean([fg.prediction.trusted for fg in res.guides.values()])
+        counts = ", ".join(f"{n} {why}" for why, n in res.guide_counts.most_common())
+        res.messages.append(f"telemetry-guided detection: position trusted in {100 * trusted:.0f} % of the frames; "
+                            f"candidates: {counts or 'none'}")
     if warning:
         res.messages.insert(0, warning)
     if announce is not None:
         for m in res.messages:
             announce(f"vision: {m}")
-    detections, frame_times = _detections_table(res)
+    detections, regions, rejected, frame_times = _detections_table(res)
     s = res.stats
     stats = {"frames_decoded": s.frames_decoded, "frames_failed": s.frames_failed,
              "frames_expected": s.frames_expected, "decode_errors": s.errors,
              "frames_with_pylons": res.frames_with_pylons, "fixes": len(res.fixes),
-             "candidates": len(res.candidates), "rejected": dict(res.rejected)}
+             "candidates": len(res.candidates), "rejected": dict(res.rejected),
+             "guided": dict(res.guide_counts)}
     return VisionOutput(fixes=fixes_frame(res.fixes), video=VideoInfo(str(video), video_offset,
-                        frame_times + video_offset), detections=detections, frame_times=frame_times,
+                        frame_times + video_offset), detections=detections, regions=regions,
+                        rejected=rejected, frame_times=frame_times,
                         stats=stats, messages=list(res.messages))

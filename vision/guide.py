@@ -1,0 +1,241 @@
+"""Telemetry-guided pylon detection: where each pylon of the course must appear in a frame, and which
+detected blobs are those pylons.
+
+Before the video, a pass over the telemetry (a GPS + AHRS + IMU filter: the pipeline runs it and hands
+the result in as a :class:`PosePrior`) gives the CG position and its covariance at every instant.  With
+the AHRS attitude of the frame, each gate's pylon (base on the water at down = 0, top at down = -H) is
+predicted in the level frame of the camera: azimuth, horizontal range, elevations of base and top, and
+their standard deviations by first-order propagation of the position covariance (the Jacobian of
+azimuth and range with respect to the horizontal position) plus the AHRS heading error.  A detected
+blob (its level-frame bearing from :func:`vision.geometry.pylon_bearings`) is **confirmed** when
+
+1. *it stands on the water plane*: the depression of its base and the elevation of its top split the
+   pylon's angular height as the camera's height above the water splits the pylon's height,
+   ``-tan_base / (tan_top - tan_base) = h / H`` (independent of the range, hence of GPS: the height
+   comes from the filter's barometric altitude); a red roof, a boat's mast or a coloured fragment of a
+   pylon does not;
+2. with a trusted horizontal position, *it lies in a predicted region*: its azimuth within ``k`` sigma
+   of a pylon of its colour, and its range from angular height within ``k`` sigma of that pylon's
+   range (size consistent with range).
+
+Otherwise it is **rejected with a reason** (:data:`REASONS`).  Where the filter flags the GPS as
+unreliable (jamming, spoofing: IMM model 2, or GPS samples refused by the innovation gate) the
+horizontal position is not trusted at all: the region is the whole frame and only test 1 applies
+(the attitude and the barometric height do not depend on GPS).  A blob cut by the image edge has no
+measurable base or top; it is judged on its azimuth alone (the passage: a pylon leaving the image).
+
+Every tolerance is in :class:`vision.params.GuideParams` with its derivation.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from vision.course import Course
+from vision.params import GuideParams
+
+CONFIRMED = "confirmed"
+REASONS = (
+    "outside predicted regions",  # no pylon of its colour predicted at its azimuth
+    "size inconsistent with range",  # the angular height gives a range off the predicted one
+    "not on the water plane",  # base and top do not split the angular height as a standing pylon does
+)
+
+
+@dataclass(frozen=True)
+class PriorAt:
+    position: np.ndarray  # (3,) CG, NED [m]
+    cov: np.ndarray  # (3, 3) [m^2]
+    trusted: bool  # horizontal position trusted (GPS not flagged unreliable near this instant)
+    heading_sigma: float  # [rad] AHRS heading error
+    tilt_sigma: float  # [rad] AHRS roll/pitch error
+
+
+@dataclass(frozen=True)
+class PosePrior:
+    """The telemetry pass: CG position (K, 3) NED and its covariance (K, 3, 3) at times (K,) [s]; whether
+    the horizontal position is trusted there (False where GPS was flagged unreliable); the AHRS heading
+    and roll/pitch standard deviations (K,) [rad] the frames' attitude carries (sensor specs)."""
+
+    time: np.ndarray
+    position: np.ndarray
+    cov: np.ndarray
+    trusted: np.ndarray
+    heading_sigma: np.ndarray
+    tilt_sigma: np.ndarray
+
+    def at(self, t: float) -> PriorAt | None:
+        """The prior at ``t`` (linear interpolation), None outside the pass."""
+        if self.time.size < 2 or not self.time[0] <= t <= self.time[-1]:
+            return None
+        i = int(np.clip(np.searchsorted(self.time, t) - 1, 0, self.time.size - 2))
+        w = (t - self.time[i]) / max(self.time[i + 1] - self.time[i], 1e-12)
+
+        def lerp(a):
+            return (1 - w) * a[i] + w * a[i + 1]
+
+        return PriorAt(lerp(self.position), lerp(self.cov), bool(self.trusted[i] and self.trusted[i + 1]),
+                       float(lerp(self.heading_sigma)), float(lerp(self.tilt_sigma)))
+
+
+@dataclass(frozen=True)
+class Prediction:
+    """The pylons of the course as this frame must show them (arrays over P pylons in view)."""
+
+    gate_id: tuple[str, ...]
+    index: np.ndarray  # (P,) 0 = left, 1 = right pylon of its gate (flight direction)
+    colour: tuple[str, ...]
+    height: np.ndarray  # (P,) [m] pylon height
+    azimuth: np.ndarray  # (P,) [rad] level-frame azimuth from the camera
+    sigma_az: np.ndarray  # (P,) [rad] (inf: horizontal position not trusted)
+    range: np.ndarray  # (P,) [m] horizontal, camera to pylon axis
+    sigma_range: np.ndarray  # (P,) [m]
+    box: np.ndarray  # (P, 4) x0 y0 x1 y1 [px]: the search region (k sigma), clipped to the image
+    inside: np.ndarray  # (P,) base and top (at the predicted pose) inside the image: both ends measurable
+    trusted: bool
+    height_above_water: float  # [m] camera centre
+    sigma_height: float  # [m]
+
+
+@dataclass(frozen=True)
+class Verdict:
+    status: str  # CONFIRMED or one of REASONS
+    gate_id: str | None = None  # the predicted pylon it was matched to (confirmed, position trusted)
+    index: int = -1
+
+
+def predict(course: Course, prior: PriorAt, view, camera, p: GuideParams) -> Prediction:
+    """Predicted pylons of one frame.  ``prior``: :meth:`PosePrior.at` of the frame time; ``view``: the
+    frame's :class:`vision.geometry.View` (AHRS attitude)."""
+    r_bn = view.r_cn @ camera.rotation.T
+    c = np.asarray(prior.position, dtype=float) + r_bn @ camera.lever_arm  # camera centre, NED
+    gates = list(course.gates.values())
+    base = np.array([pl for g in gates for pl in g.pylons], dtype=float).reshape(-1, 2)  # (P, 2) north/east
+    height = np.repeat(np.array([g.height for g in gates], dtype=float), 2)
+    rel = base - c[:2]
+    rng = np.hypot(rel[:, 0], rel[:, 1])
+    az = np.arctan2(rel[:, 1], rel[:, 0])
+    along = rel / np.maximum(rng, 1e-9)[:, None]
+    perp = np.stack([-along[:, 1], along[:, 0]], axis=1)
+    ph = prior.cov[:2, :2]
+    h = float(-c[2])
+    if prior.trusted:
+        # first order in the horizontal position: d(az) = perp . dp / range, d(range) = along . dp; the
+        # AHRS heading error adds directly, its roll/pitch error through the elevation (tan el x tilt)
+        tan_el = np.maximum(np.abs(height - h), h) / np.maximum(rng, 1e-9)
+        var_az = (np.einsum("pi,ij,pj->p", perp, ph, perp) / np.maximum(rng, 1e-9) ** 2
+                  + prior.heading_sigma**2 + (prior.tilt_sigma * tan_el) ** 2 + p.camera_sigma**2)
+        sigma_az = np.sqrt(var_az)
+        sigma_rng = np.sqrt(np.einsum("pi,ij,pj->p", along, ph, along))
+    else:
+        sigma_az = np.full(len(base), np.inf)
+        sigma_rng = np.full(len(base), np.inf)
+    box, inside = _regions(view, camera, c, base, height, az, rng, sigma_az, sigma_rng, p)
+    sel = np.flatnonzero(np.isfinite(box[:, 0]) & (rng > p.min_range))
+    gid = [g.id for g in gates for _ in range(2)]
+    colour = [g.colour for g in gates for _ in range(2)]
+    return Prediction(tuple(gid[i] for i in sel), np.tile([0, 1], len(gates))[sel], tuple(colour[i] for i in sel),
+                      height[sel], az[sel], sigma_az[sel], rng[sel], sigma_rng[sel], box[sel], inside[sel],
+                      prior.trusted, h,
+                      float(np.sqrt(max(prior.cov[2, 2], 0.0))))
+
+
+def _regions(view, camera, c, base, height, az, rng, sigma_az, sigma_rng, p: GuideParams):
+    """Pixel box (P, 4) of each pylon's search region: base and top of the pylon at the azimuths
+    az +- (k sigma_az + its half width) and the ranges range +- k sigma_range, projected; the whole
+    image when the position is not trusted or the region reaches behind the camera; NaN when no point
+    of it is in front of the camera and inside the image.  And (P,) whether the pylon's base and top at
+    the predicted pose are inside the image by ``p.end_px`` (else an end is cut or hidden: not measured)."""
+    w, h_img = camera.width, camera.height
+    whole = np.array([-0.5, -0.5, w - 0.5, h_img - 0.5])
+    k = p.gate_sigmas
+    da = np.minimum(k * sigma_az, np.pi / 2) + p.half_width / np.maximum(rng, 1e-9)
+    d = np.stack([np.maximum(rng - k * np.where(np.isfinite(sigma_rng), sigma_rng, 0.0), p.min_range), rng,
+                  rng + k * np.where(np.isfinite(sigma_rng), sigma_rng, 0.0)], axis=1)  # (P, 3)
+    a = az[:, None] + np.stack([-da, np.zeros_like(da), da], axis=1)  # (P, 3)
+    aa = np.repeat(a, 3, axis=1)  # (P, 9): every azimuth x every range
+    dd = np.tile(d, (1, 3))
+    ne = c[:2] + np.stack([dd * np.cos(aa), dd * np.sin(aa)], axis=2)  # (P, 9, 2)
+    down = np.broadcast_to(np.stack([np.zeros_like(height), -height], axis=1)[:, :, None], (len(base), 2, 9))
+    pts = np.concatenate([np.broadcast_to(ne[:, None], (len(base), 2, 9, 2)), down[..., None]], axis=3)
+    pix, ok = camera.project_camera((pts.reshape(-1, 3) - c) @ view.r_cn)
+    pix, ok = pix.reshape(len(base), 18, 2), ok.reshape(len(base), 18)
+    ends = pix[:, [4, 13]]  # base and top at the predicted azimuth and range
+    m = p.end_px
+    inside = (ok[:, 4] & ok[:, 13] & np.all((ends[..., 0] >= m - 0.5) & (ends[..., 0] <= w - 0.5 - m)
+                                            & (ends[..., 1] >= m - 0.5) & (ends[..., 1] <= h_img - 0.5 - m), axis=1))
+    out = np.full((len(base), 4), np.nan)
+    for i in range(len(base)):
+        if not np.isfinite(sigma_az[i]) or k * sigma_az[i] >= np.pi / 2:
+            out[i] = whole
+            continue
+        if not ok[i].any():
+            continue
+        q = pix[i][ok[i]]
+        x0, y0 = q.min(axis=0)
+        x1, y1 = q.max(axis=0)
+        if x1 < whole[0] or y1 < whole[1] or x0 > whole[2] or y0 > whole[3]:
+            continue
+        if not ok[i].all():  # part of the region behind the camera: it reaches the image edge
+            out[i] = whole
+            continue
+        out[i] = (max(x0, whole[0]), max(y0, whole[1]), min(x1, whole[2]), min(y1, whole[3]))
+    return out, inside
+
+
+def judge(colours, bearings, whole, pred: Prediction, p: GuideParams, tan_sigma: float) -> list[Verdict]:
+    """A verdict per blob: ``colours`` (n,) their paint, ``bearings`` (n,) their
+    :class:`vision.geometry.PylonBearing`, ``whole`` (n,) True when base and top are both measured (not
+    cut by the image edge); ``tan_sigma``: the error of one end's elevation tangent (``p.end_px`` over the
+    focal length)."""
+    out = []
+    k = p.gate_sigmas
+    same_colour = {c: np.array([x == c for x in pred.colour], bool) for c in set(colours)}
+    rng = np.maximum(pred.range, 1e-9)
+    for colour, b, full in zip(colours, bearings, whole, strict=True):
+        same = same_colour[colour]
+        ang = b.tan_top - b.tan_base
+        # both ends measured: the blob is not cut by the image edge and (position trusted) the pylon it
+        # would be lies wholly inside the image: a near pylon is cut or hidden by the canopy frame
+        measured = (bool(full) and ang > 0) & (pred.inside if pred.trusted else True)
+        if np.any(measured):
+            # standing on the water: -tan_base / (tan_top - tan_base) = h / H, whatever the range
+            frac = -b.tan_base / ang
+            tol = k * np.hypot(np.sqrt(2.0) * tan_sigma / ang, pred.sigma_height / pred.height) + p.shortfall
+            on_water = ~measured | (np.abs(frac - pred.height_above_water / pred.height) <= tol)
+        else:
+            on_water = np.ones(len(pred.colour), bool)
+        if not pred.trusted:  # the position cannot tell which pylon it is: geometry only
+            out.append(Verdict(CONFIRMED) if (same & on_water).any() or not same.any() else Verdict(REASONS[2]))
+            continue
+        d_az = np.abs(np.angle(np.exp(1j * (b.azimuth - pred.azimuth))))
+        in_az = same & (d_az <= k * pred.sigma_az + p.half_width / rng)
+        if not in_az.any():
+            out.append(Verdict(REASONS[0]))
+            continue
+        if np.any(measured):
+            # range from angular height vs the predicted range, in log: relative errors of both
+            rel = np.hypot(np.sqrt(2.0) * tan_sigma / ang, pred.sigma_range / rng)
+            size_ok = ~measured | (np.abs(np.log(pred.height / ang / rng)) <= k * rel + np.log1p(p.shortfall))
+        else:
+            size_ok = np.ones(len(pred.colour), bool)
+        ok = in_az & size_ok & on_water
+        if not ok.any():
+            out.append(Verdict(REASONS[1] if not (in_az & size_ok).any() else REASONS[2]))
+            continue
+        j = int(np.argmin(np.where(ok, d_az / np.maximum(pred.sigma_az, 1e-12), np.inf)))
+        out.append(Verdict(CONFIRMED, pred.gate_id[j], int(pred.index[j])))
+    return out
+
+
+def trusted_mask(time: np.ndarray, flagged_times: np.ndarray, recovery: float) -> np.ndarray:
+    """False within ``recovery`` seconds of any instant where the GPS was flagged unreliable."""
+    time = np.asarray(time, dtype=float)
+    flagged = np.sort(np.asarray(flagged_times, dtype=float))
+    if flagged.size == 0:
+        return np.ones(time.size, bool)
+    i = np.clip(np.searchsorted(flagged, time), 1, flagged.size - 1) if flagged.size > 1 else np.zeros(time.size, int)
+    near = np.minimum(np.abs(time - flagged[np.clip(i, 0, flagged.size - 1)]), np.abs(time - flagged[np.maximum(i - 1, 0)]))
+    return near > recovery
