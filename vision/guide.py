@@ -181,7 +181,8 @@ def _regions(view, camera, c, base, height, az, rng, sigma_az, sigma_rng, p: Gui
         if not ok[i].all():  # part of the region behind the camera: it reaches the image edge
             out[i] = whole
             continue
-        out[i] = (max(x0, whole[0]), max(y0, whole[1]), min(x1, whole[2]), min(y1, whole[3]))
+        m = p.end_px  # the detected ends may lie this far beyond the projected ones
+        out[i] = (max(x0 - m, whole[0]), max(y0 - m, whole[1]), min(x1 + m, whole[2]), min(y1 + m, whole[3]))
     return out, inside
 
 

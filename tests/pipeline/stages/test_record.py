@@ -36,6 +36,7 @@ def recording(tmp_path_factory):
     video = VideoInfo(str(clip), video_offset=0.37, frame_pts=pts)
     rec.log_video(video)
     rec.log_detections(synthetic.detections(len(pts)), pts - 0.37)
+    rec.log_guide(synthetic.detections(len(pts)), synthetic.detections(len(pts)), pts - 0.37)
     rec.log_passages(passages.time[:3], ["a", "b", "c"])
     rec.close()
     return path, rec, len(t), len(tel.gps.time), int(flagged.sum()), len(pts)
@@ -44,7 +45,7 @@ def recording(tmp_path_factory):
 def test_rrd_holds_every_design_entity(recording):
     path, rec, *_ = recording
     rows = {k.lstrip("/"): v for k, v in rrd_rows(path).items()}
-    for entity in ("video", "video/detections", "video/passages", "world/gates/pylons", "world/gates/lines",
+    for entity in ("video", "video/detections", "video/regions", "video/rejected", "video/passages", "world/gates/pylons", "world/gates/lines",
                    "world/gps/reliable", "world/gps/flagged", "world/fixes", "world/truth/path",
                    "world/filter3_g/path", "world/filter3_g/ellipse", "world/smoother1/position",
                    "telemetry/imu/acc", "telemetry/baro", "estimation/filter3/model_prob",
@@ -65,6 +66,7 @@ def test_rrd_row_counts_equal_what_was_logged(recording):
     assert logged["world/gps/reliable"] == n_gps - n_flagged + 1
     assert logged["video"] == n_frames + 1  # the asset + one frame reference per frame
     assert logged["video/detections"] == n_frames  # one partition per frame, empty ones clear the boxes
+    assert logged["video/regions"] == logged["video/rejected"] == n_frames  # guided detection, the same way
     assert logged["estimation/filter3_g/rejected/gps"] == 3 + 1  # one row per rejected sample + the style
 
 

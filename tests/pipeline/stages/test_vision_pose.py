@@ -1,0 +1,49 @@
+"""The telemetry pass of guided detection (pipeline.stages.vision.pose_prior): where the GPS is
+trusted the true position lies inside the predicted 99.9 % region; the race's unreliable-GPS window
+(the simulator's jammed/biased GPS between G5 and G8 of lap 1) is not trusted, so the pylon regions
+there become the whole frame.  On 22 s of the seed-1 race around that window (a short log: fast)."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pandas as pd
+import yaml
+
+from pipeline.io.race_folder import load_race
+from pipeline.io.telemetry import load_telemetry
+from pipeline.stages.vision import pose_prior
+from tests.support.vision_race import race  # noqa: F401  (session fixture)
+
+SPAN = (14.0, 36.0)  # [s] around lap 1's unreliable window (21.9-31.6 s)
+
+
+def _cut(tel, lo, hi):
+    def part(s):
+        m = (s.time >= lo) & (s.time <= hi)
+        return dataclasses.replace(s, time=s.time[m], values=s.values[m])
+
+    fields = {f.name: getattr(tel, f.name) for f in dataclasses.fields(tel)}
+    cut = {k: part(v) for k, v in fields.items() if hasattr(v, "time") and hasattr(v, "values")}
+    return dataclasses.replace(tel, **cut)
+
+
+def test_pose_prior_is_honest_where_trusted_and_distrusts_the_unreliable_window(race):  # noqa: F811
+    r = load_race(race)
+    tel = _cut(load_telemetry(r.telemetry_path, r.track), *SPAN)
+    pose, note = pose_prior(tel)
+    assert note is None and pose is not None
+    truth = pd.read_parquet(race / "truth.parquet")
+    truth = truth[(truth.time >= pose.time[0]) & (truth.time <= pose.time[-1])]
+    t = truth.time.to_numpy()
+    k = np.clip(np.searchsorted(pose.time, t), 0, len(pose.time) - 1)
+    err = pose.position[k, :2] - truth[["x_E", "y_E"]].to_numpy()
+    m2 = np.einsum("ki,kij,kj->k", err, np.linalg.inv(pose.cov[k, :2, :2]), err)
+    trusted = pose.trusted[k]
+    window = yaml.safe_load((race / "meta.yaml").read_text())["unreliable_gps"][0]
+    inside = (t > window["start"]) & (t < window["end"])
+    assert not trusted[inside].any()  # GPS unreliable: the horizontal position is not used
+    assert trusted[t < window["start"] - 4.0].mean() > 0.9  # good GPS before it: trusted
+    assert trusted.any() and np.mean(m2[trusted] < 13.8) >= 0.999  # chi2(2) 99.9 %: the region holds the truth
+    assert np.all(np.isfinite(pose.cov)) and np.all(pose.heading_sigma > 0)

@@ -1,0 +1,159 @@
+"""Telemetry-guided detection (vision.guide): the predicted pylons confirm the true ones and reject
+impostors with a reason; where GPS is jammed the region grows and still holds the pylons.
+
+Synthetic 640x360 frames drawn through the project's camera model (a 100 deg pinhole tilted 5 deg
+down) from a known pose: the aircraft 20 m above the water flying north, level; gate G1 (red) 150 m
+ahead, pylons 14 m apart, 25 m tall, tapering from 5 m to 1 m; pale sky, dark water, 2 DN noise.
+Impostors are red, tall and thin - shapes the colour detector takes for pylons: a red object on the
+bank that does not stand on the water (a roof ridge or a mast on a building, 20-45 m above the water)
+and the coloured top third of a pylon alone (the fragment the issue's detector returned).
+"""
+
+from __future__ import annotations
+
+from collections import Counter
+
+import cv2
+import numpy as np
+
+from vision.camera import Camera, mount_rotation
+from vision.course import Course, make_gate
+from vision.guide import CONFIRMED, REASONS, PosePrior, trusted_mask
+from vision.params import DetectorParams, GuideParams
+from vision.planes import planes_from_yuv
+from vision.stage import frame_observations
+
+W, H = 640, 360
+CAMERA = Camera.from_fov((W, H), 100.0, model="pinhole", rotation=mount_rotation(pitch_deg=-5.0))
+POSITION = np.array([0.0, 0.0, -20.0])  # CG, NED
+RED = (30, 30, 200)  # BGR, hue 0
+COURSE = Course({"G1": make_gate("G1", "red", np.array([[150.0, -7.0], [150.0, 7.0]]), 25.0,
+                                 np.array([1.0, 0.0]))}, ((1, "G1"),))
+
+
+def _project(ned):
+    pix, ok = CAMERA.project(np.atleast_2d(ned), POSITION, np.array([1.0, 0.0, 0.0, 0.0]))
+    assert ok.all()
+    return pix
+
+
+def _cone(img, north, east, bottom, top, r_bottom, r_top):
+    """A vertical cone frustum from height ``bottom`` to ``top`` [m above the water], radii [m]."""
+    pts = _project([[north, east - r_bottom, -bottom], [north, east + r_bottom, -bottom],
+                    [north, east + r_top, -top], [north, east - r_top, -top]])
+    cv2.fillConvexPoly(img, np.round(pts * 16).astype(np.int32), RED, lineType=cv2.LINE_AA, shift=4)
+
+
+def _frame(impostor=True, fragment=False):
+    rng = np.random.default_rng(5)
+    img = np.empty((H, W, 3), np.uint8)
+    horizon = int(round(_project([[10000.0, 0.0, 0.0]])[0, 1]))
+    img[:horizon] = (230, 205, 180)
+    img[horizon:] = (80, 55, 25)
+    for east in (-7.0, 7.0):
+        if fragment and east > 0:  # only the coloured top third of the right pylon shows
+            _cone(img, 150.0, east, 25.0 * 2 / 3, 25.0, 0.5 + 2.0 * (1 / 3), 0.5)
+        else:
+            _cone(img, 150.0, east, 0.0, 25.0, 2.5, 0.5)
+    if impostor:  # a red mast on a building on the bank, 40 deg to the right, 20 to 45 m above the water
+        _cone(img, 100.0, 84.0, 20.0, 45.0, 1.2, 0.8)
+    img = np.clip(img + rng.normal(0.0, 2.0, img.shape), 0, 255).astype(np.uint8)
+    ycc = cv2.cvtColor(img, cv2.COLOR_BGR2YCrCb)
+    cr = cv2.resize(ycc[..., 1], (W // 2, H // 2), interpolation=cv2.INTER_AREA)
+    cb = cv2.resize(ycc[..., 2], (W // 2, H // 2), interpolation=cv2.INTER_AREA)
+    return planes_from_yuv(ycc[..., 0].copy(), cb, cr, full_range=True)
+
+
+def _prior(offset=(0.0, 0.0, 0.0), sigma=2.0, trusted=True, sigma_z=1.0):
+    """A telemetry pass of two samples around t = 1 s: the position (true + offset) and its covariance."""
+    pos = POSITION + np.asarray(offset, float)
+    cov = np.diag([sigma**2, sigma**2, sigma_z**2])
+    return PosePrior(np.array([0.0, 2.0]), np.stack([pos, pos]), np.stack([cov, cov]), np.array([trusted, trusted]),
+                     np.radians([2.0, 2.0]), np.radians([1.0, 1.0])).at(1.0)
+
+
+def _observe(planes, prior=None):
+    guide = (COURSE, prior, GuideParams()) if prior is not None else None
+    dets, obs, _, fg = frame_observations(planes, ["red"], CAMERA, (0.0, 0.0, 0.0), 1.0, 0, DetectorParams(), None,
+                                          guide)
+    return dets, obs, fg
+
+
+def _pylon_columns():
+    return _project([[150.0, -7.0, 0.0], [150.0, 7.0, 0.0]])[:, 0]
+
+
+def _is_pylon(det):
+    x0, _, x1, _ = det.blob.box
+    return any(x0 - 2 <= c <= x1 + 2 for c in _pylon_columns())
+
+
+def test_unguided_detector_takes_the_impostor_for_a_pylon():
+    dets, _, fg = _observe(_frame())
+    assert fg is None
+    assert len(dets) == 3 and sum(_is_pylon(d) for d in dets) == 2  # the mast passes the shape tests
+
+
+def test_guided_detection_keeps_both_pylons_and_rejects_the_impostor_outside_the_regions():
+    dets, obs, fg = _observe(_frame(), _prior())
+    assert len(dets) == 2 and all(_is_pylon(d) for d in dets) and len(obs) == 2
+    assert [why for _, why in fg.rejected] == [REASONS[0]]  # outside predicted regions
+    # the two predicted regions hold the two detections, each pylon in its own
+    p = fg.prediction
+    assert p.gate_id == ("G1", "G1") and p.trusted
+    for d in dets:
+        x0, y0, x1, y1 = d.blob.box
+        assert any(b[0] <= x0 and b[1] <= y0 and x1 <= b[2] and y1 <= b[3] for b in p.box)
+    assert np.all(p.box[:, 2] - p.box[:, 0] < 0.25 * W)  # a region, not the frame
+
+
+def test_jammed_gps_region_is_the_whole_frame_and_still_holds_the_pylons():
+    # GPS flagged unreliable, the filter's position 60 m off: the position is not used at all
+    dets, _, fg = _observe(_frame(), _prior(offset=(-40.0, 45.0, 0.0), sigma=5.0, trusted=False))
+    p = fg.prediction
+    assert not p.trusted and np.allclose(p.box, [-0.5, -0.5, W - 0.5, H - 0.5])
+    assert len(dets) == 2 and all(_is_pylon(d) for d in dets)
+    assert [why for _, why in fg.rejected] == [REASONS[2]]  # the mast does not stand on the water
+
+
+def test_the_region_grows_with_the_position_covariance():
+    # position 40 m east of the truth: with a 1 m sigma the regions miss the pylons, with the 15 m sigma
+    # of a degraded GPS they are wider and hold them
+    tight = _observe(_frame(impostor=False), _prior(offset=(0.0, 40.0, 0.0), sigma=1.0))
+    wide = _observe(_frame(impostor=False), _prior(offset=(0.0, 40.0, 0.0), sigma=15.0))
+    assert len(tight[0]) == 0 and Counter(w for _, w in tight[2].rejected)[REASONS[0]] == 2
+    assert len(wide[0]) == 2 and all(_is_pylon(d) for d in wide[0])
+    width = lambda fg: fg.prediction.box[:, 2] - fg.prediction.box[:, 0]  # noqa: E731
+    assert np.all(width(wide[2]) > 2.0 * width(tight[2]))
+
+
+def test_a_coloured_fragment_of_a_pylon_is_rejected_by_its_size():
+    dets, _, fg = _observe(_frame(impostor=False, fragment=True), _prior())
+    assert len(dets) == 1 and _is_pylon(dets[0])
+    assert [why for _, why in fg.rejected] in ([REASONS[1]], [REASONS[2]])
+    assert fg.rejected[0][0].blob.box[0] > _pylon_columns().mean()  # the right pylon's fragment
+    unguided, _, _ = _observe(_frame(impostor=False, fragment=True))
+    assert len(unguided) == 2  # the old detector kept it
+
+
+def test_confirmed_verdicts_name_the_gate():
+    from vision.guide import judge, predict
+    from vision.geometry import View, pylon_bearings
+    from vision.detect import detect_blobs
+
+    view = View.from_attitude(CAMERA, 0.0, 0.0, 0.0)
+    prior = _prior()
+    pred = predict(COURSE, prior, view, CAMERA, GuideParams())
+    blobs = detect_blobs(_frame(impostor=False), ["red"], DetectorParams(), view.vertical_at)
+    verdicts = judge([b.colour for b in blobs], pylon_bearings(blobs, view), [True] * len(blobs), pred,
+                     GuideParams(), 2.0 / CAMERA.K[1, 1])
+    assert sorted((v.status, v.gate_id, v.index) for v in verdicts) == [(CONFIRMED, "G1", 0), (CONFIRMED, "G1", 1)]
+
+
+def test_trusted_mask_excludes_the_recovery_time_around_each_flag():
+    t = np.arange(0.0, 20.0, 0.5)
+    m = trusted_mask(t, np.array([10.0]), 3.0)
+    assert np.array_equal(m, np.abs(t - 10.0) > 3.0)
+    assert trusted_mask(t, np.zeros(0), 3.0).all()
+    m2 = trusted_mask(t, np.array([2.0, 15.0]), 1.0)
+    assert np.array_equal(m2, (np.abs(t - 2.0) > 1.0) & (np.abs(t - 15.0) > 1.0))
