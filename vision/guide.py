@@ -16,7 +16,10 @@ blob (its level-frame bearing from :func:`vision.geometry.pylon_bearings`) is **
    pylon does not;
 2. with a trusted horizontal position, *it lies in a predicted region*: its azimuth within ``k`` sigma
    of a pylon of its colour, and its range from angular height within ``k`` sigma of that pylon's
-   range (size consistent with range).
+   range (size consistent with range).  A candidate shorter than the pylon whose top and base lie
+   inside the predicted pylon's span is confirmed as a *part* of it (``Verdict.partial``): its
+   azimuth is the pylon's (the pylon is vertical), its angular height is not, so its range is only an
+   upper bound downstream (``PylonObs.full_height`` False).
 
 Otherwise it is **rejected with a reason** (:data:`REASONS`).  Where the filter flags the GPS as
 unreliable (jamming, spoofing: IMM model 2, or GPS samples refused by the innovation gate) the
@@ -104,6 +107,8 @@ class Verdict:
     status: str  # CONFIRMED or one of REASONS
     gate_id: str | None = None  # the predicted pylon it was matched to (confirmed, position trusted)
     index: int = -1
+    partial: bool = False  # confirmed as a part of that pylon (shorter than it, inside its span): its
+    #                        azimuth is the pylon's, its angular height is not (range an upper bound)
 
 
 def predict(course: Course, prior: PriorAt, view, camera, p: GuideParams) -> Prediction:
@@ -223,11 +228,20 @@ def judge(colours, bearings, whole, pred: Prediction, p: GuideParams, tan_sigma:
         else:
             size_ok = np.ones(len(pred.colour), bool)
         ok = in_az & size_ok & on_water
+        partial = np.zeros_like(ok)
+        if not ok.any() and np.any(measured):
+            # a part of the predicted pylon (a coloured segment the walk could not extend, a pylon partly
+            # hidden): its top and base inside the pylon's predicted span, within the errors of both
+            h = pred.height_above_water
+            top, base = (pred.height - h) / rng, -h / rng
+            slack = k * np.hypot(tan_sigma, np.hypot(pred.sigma_range / rng * np.abs(top), pred.sigma_height / rng))
+            partial = in_az & measured & (b.tan_top <= top + slack) & (b.tan_base >= base - slack)
+            ok = partial
         if not ok.any():
             out.append(Verdict(REASONS[1] if not (in_az & size_ok).any() else REASONS[2]))
             continue
         j = int(np.argmin(np.where(ok, d_az / np.maximum(pred.sigma_az, 1e-12), np.inf)))
-        out.append(Verdict(CONFIRMED, pred.gate_id[j], int(pred.index[j])))
+        out.append(Verdict(CONFIRMED, pred.gate_id[j], int(pred.index[j]), bool(partial[j])))
     return out
 
 

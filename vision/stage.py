@@ -76,6 +76,7 @@ class FrameGuide:
 
     prediction: Prediction
     rejected: list[tuple[Detection, str]]
+    partial: int = 0  # confirmed candidates that are a part of their pylon (vision.guide.Verdict.partial)
 
 
 @dataclass(frozen=True)
@@ -178,10 +179,13 @@ def frame_observations(
         if verdict is not None and verdict.status != CONFIRMED:
             fg.rejected.append((Detection(blob, conf), verdict.status))
             continue
+        full = b.full_height and not (verdict is not None and verdict.partial)
+        if verdict is not None and verdict.partial:
+            fg.partial += 1
         t = t_frame + camera.readout_time * (blob.centre[1] + 0.5) / camera.height  # rolling shutter row
         dets.append(Detection(blob, conf))
         obs.append(
-            PylonObs(frame, t, blob.colour, b.azimuth, b.tan_top, b.tan_base, b.full_height, b.usable, conf,
+            PylonObs(frame, t, blob.colour, b.azimuth, b.tan_top, b.tan_base, full, b.usable, conf,
                      blob.box, len(dets) - 1, b.edge_azimuth, b.edge_side)
         )
     return dets, obs, roll, fg
@@ -331,7 +335,9 @@ def run_vision(
         )
         with_pylons += bool(obs)
         if fg is not None:
-            guide_counts[CONFIRMED] += len(dets)
+            guide_counts[CONFIRMED] += len(dets) - fg.partial
+            if fg.partial:
+                guide_counts["confirmed as part of a pylon"] += fg.partial
             guide_counts.update(reason for _, reason in fg.rejected)
         if keep_detections:
             detections[fr.index] = dets

@@ -6,7 +6,8 @@ down) from a known pose: the aircraft 20 m above the water flying north, level; 
 ahead, pylons 14 m apart, 25 m tall, tapering from 5 m to 1 m; pale sky, dark water, 2 DN noise.
 Impostors are red, tall and thin - shapes the colour detector takes for pylons: a red object on the
 bank that does not stand on the water (a roof ridge or a mast on a building, 20-45 m above the water)
-and the coloured top third of a pylon alone (the fragment the issue's detector returned).
+and the coloured top third of a pylon alone (the fragment the issue's detector returned: kept as a
+part of its pylon, whose range it cannot give, where the position is trusted).
 """
 
 from __future__ import annotations
@@ -127,13 +128,18 @@ def test_the_region_grows_with_the_position_covariance():
     assert np.all(width(wide[2]) > 2.0 * width(tight[2]))
 
 
-def test_a_coloured_fragment_of_a_pylon_is_rejected_by_its_size():
-    dets, _, fg = _observe(_frame(impostor=False, fragment=True), _prior())
-    assert len(dets) == 1 and _is_pylon(dets[0])
-    assert [why for _, why in fg.rejected] in ([REASONS[1]], [REASONS[2]])
-    assert fg.rejected[0][0].blob.box[0] > _pylon_columns().mean()  # the right pylon's fragment
-    unguided, _, _ = _observe(_frame(impostor=False, fragment=True))
-    assert len(unguided) == 2  # the old detector kept it
+def test_a_coloured_fragment_is_kept_as_part_of_its_predicted_pylon_with_its_range_unknown():
+    planes = _frame(impostor=False, fragment=True)
+    unguided, obs_old, _ = _observe(planes)
+    assert len(unguided) == 2 and all(o.full_height for o in obs_old)  # old: a pylon 3x too far
+    dets, obs, fg = _observe(planes, _prior())
+    # inside the right pylon's predicted span: its azimuth is kept, its range only an upper bound
+    assert len(dets) == 2 and fg.partial == 1 and not fg.rejected
+    right = max(obs, key=lambda o: o.azimuth)
+    assert not right.full_height and min(obs, key=lambda o: o.azimuth).full_height
+    # with the position 40 m off (and believed to 1 m) the fragment is nobody's part: rejected
+    dets, _, fg = _observe(planes, _prior(offset=(0.0, 40.0, 0.0), sigma=1.0))
+    assert not dets and len(fg.rejected) == 2
 
 
 def test_confirmed_verdicts_name_the_gate():
