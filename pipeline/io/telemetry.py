@@ -17,6 +17,8 @@ The simulator builds the same contract as a DataFrame and writes it with
 
 from __future__ import annotations
 
+import dataclasses
+
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -96,6 +98,11 @@ class Series:
         """Time from the first to the last sample [s]."""
         return float(self.time[-1] - self.time[0]) if len(self.time) else 0.0
 
+    def between(self, lo: float, hi: float) -> Series:
+        """The samples stamped in [lo, hi] [s]."""
+        m = (self.time >= lo) & (self.time <= hi)
+        return Series(self.time[m], self.values[m], self.names)
+
     def gaps(self, factor: float = GAP_FACTOR) -> np.ndarray:
         """Gaps as rows ``(start, end)`` [s]: steps longer than ``factor`` median steps (GPS outages, dropouts)."""
         if len(self.time) < 2:
@@ -133,6 +140,11 @@ class Telemetry:
 
     def sensors(self) -> dict[str, Series]:
         return {"imu": self.imu, "ahrs": self.ahrs, "baro": self.baro, "tas": self.tas, "gps": self.gps}
+
+    def between(self, lo: float, hi: float) -> Telemetry:
+        """The log cut to the samples stamped in [lo, hi] [s] (every sensor, the raw GPS columns too)."""
+        return dataclasses.replace(self, **{k: s.between(lo, hi) for k, s in self.sensors().items()},
+                                   gps_raw=self.gps_raw.between(lo, hi))
 
     @property
     def start(self) -> float:

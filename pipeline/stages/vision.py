@@ -110,19 +110,24 @@ def telemetry_inputs(tel) -> tuple[Attitude | None, Positions | None]:
     return attitude, gps
 
 
-def pose_prior(tel, specs=None, recovery: float = GuideParams().recovery) -> tuple[PosePrior | None, str | None]:
+def pose_prior(tel, specs=None, recovery: float = GuideParams().recovery,
+               until: float | None = None) -> tuple[PosePrior | None, str | None]:
     """The telemetry pass of guided detection (vision.guide): Filter 3 (the IMM, robust profile: GPS + AHRS +
     IMU + baro + airspeed, compiled kernels) forward over the whole log, its CG position and covariance, the
     horizontal position trusted except within ``recovery`` s of where the filter flagged GPS unreliable
     (model 2 more probable, or a GPS sample refused by the innovation gate); the AHRS heading and roll/pitch
     sigmas of the sensor specs (dynamic accuracy and the high-g-turn error at the measured load factor).
-    Returns (None, reason) when the log cannot be filtered (the stage then runs unguided)."""
+    ``until`` [s]: the pass ends there (the video's last frame; it starts with the log, where the filter
+    starts from the first GPS fixes). Returns (None, reason) when the log cannot be filtered (the stage then
+    runs unguided)."""
     from estimation import model
     from estimation.constants import GRAVITY
     from pipeline.io.sensor_specs import SensorSpecs
     from pipeline.stages.estimate import build_problem, forward
 
     specs = specs or SensorSpecs()
+    if until is not None:
+        tel = tel.between(tel.start, until + recovery)
     try:
         problem = build_problem(tel, None, specs, "robust")
     except RacepathError as exc:
@@ -222,7 +227,13 @@ def run_vision_stage(video: Path, track: Track, tel, video_offset: float, camera
     attitude, gps = telemetry_inputs(tel) if tel is not None else (None, None)
     if not use_attitude:
         attitude = None
-    pose, note = (pose_prior(tel) if tel is not None and attitude is not None and guided else (None, None))
+    pose, note = None, None
+    if tel is not None and attitude is not None and guided:
+        try:
+            until = video_span(video)[1] - video_offset
+        except (av.error.FFmpegError, IndexError, OSError):
+            until = None
+        pose, note = pose_prior(tel, until=until)
     bar = Progress("video", _frame_total(video))
     try:
         res = run_vision(video, course_of_track(track), camera, video_offset, attitude=attitude, gps=gps,

@@ -5,8 +5,6 @@ there become the whole frame.  On 22 s of the seed-1 race around that window (a 
 
 from __future__ import annotations
 
-import dataclasses
-
 import numpy as np
 import pandas as pd
 import yaml
@@ -19,19 +17,9 @@ from tests.support.vision_race import race  # noqa: F401  (session fixture)
 SPAN = (14.0, 36.0)  # [s] around lap 1's unreliable window (21.9-31.6 s)
 
 
-def _cut(tel, lo, hi):
-    def part(s):
-        m = (s.time >= lo) & (s.time <= hi)
-        return dataclasses.replace(s, time=s.time[m], values=s.values[m])
-
-    fields = {f.name: getattr(tel, f.name) for f in dataclasses.fields(tel)}
-    cut = {k: part(v) for k, v in fields.items() if hasattr(v, "time") and hasattr(v, "values")}
-    return dataclasses.replace(tel, **cut)
-
-
 def test_pose_prior_is_honest_where_trusted_and_distrusts_the_unreliable_window(race):  # noqa: F811
     r = load_race(race)
-    tel = _cut(load_telemetry(r.telemetry_path, r.track), *SPAN)
+    tel = load_telemetry(r.telemetry_path, r.track).between(*SPAN)
     pose, note = pose_prior(tel)
     assert note is None and pose is not None
     truth = pd.read_parquet(race / "truth.parquet")
