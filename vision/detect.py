@@ -50,6 +50,9 @@ class Blob:
     side_clipped: bool  # the edge cuts the blob along its side (its bearing is biased)
     area: float  # [px^2]
     centre_line: np.ndarray  # (k, 2) midpoints across the blob along its axis [px]: on the pylon's axis
+    n_painted: int = -1  # the first n_painted of ``points`` outline the paint found (the rest were added by the
+    #                      whole-pylon walk along a fitted taper: not measured edges); -1: all
+    pixel: float = 1.0  # [px] size of a segmentation pixel (2 where segmented at the 4:2:0 chroma resolution)
 
 
 @dataclass(frozen=True)
@@ -184,7 +187,7 @@ def pylon_contours(mask: np.ndarray, kernel: np.ndarray | None) -> list[np.ndarr
 
 def describe_blob(
     colour: str, contour: np.ndarray, size: tuple[int, int], p: DetectorParams, area_seg: float | None = None,
-    pixel: float = 1.0,
+    pixel: float = 1.0, n_painted: int = -1,
 ) -> Blob | None:
     """Shape of one contour, or the points of merged contours, in full-resolution pixels (``pixel``: the
     size of a segmentation pixel there); None if too small.  ``area_seg`` [px^2, full resolution] is the
@@ -247,7 +250,7 @@ def describe_blob(
     x1, y1 = pts.max(axis=0) + 0.5 * inv
     return Blob(
         colour, pts, (float(x0), float(y0), float(x1), float(y1)), centre, ax, float(length), float(thickness),
-        min(fill, 1.0), float(taper), wide_end, touches, side, float(area), centre_line,
+        min(fill, 1.0), float(taper), wide_end, touches, side, float(area), centre_line, n_painted, inv,
     )
 
 
@@ -398,9 +401,10 @@ def detect_blobs(planes: Planes, colours: list[str], p: DetectorParams, vertical
                 extent = contour.max(axis=0) - contour.min(axis=0)
                 if area < p.min_area or float(np.hypot(*extent)) + comps[group[0]][4] < p.min_length:
                     continue  # too small to be a pylon: skip the shape analysis
+                painted = len(contour)
                 contour, added = whole_pylon(planes, contour, vert, p)  # white segments, prints, the base
                 area += added
-                blob = describe_blob(name, contour, size, p, area, comps[group[0]][4])
+                blob = describe_blob(name, contour, size, p, area, comps[group[0]][4], painted)
                 if blob is not None:
                     blobs.append(blob)
     return _dedupe(blobs)

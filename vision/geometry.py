@@ -119,10 +119,14 @@ MIN_TAPER = 0.05  # [px/px] width change per length below which the two edges ca
 def vertical_edge(blob: Blob, down: np.ndarray, bins: int) -> np.ndarray | None:
     """Points (k, 2) on the blob's vertical edge when it has one (one edge along the image of the world
     vertical ``down``, the other inclined: the asymmetric cone), else None.  Edges are the outermost
-    contour points per axis bin, half a pixel outward; each edge is a least-squares line."""
+    contour points of the painted outline per axis bin, half a segmentation pixel outward; each edge is a
+    least-squares line."""
     u = np.asarray(down, dtype=float)
     n = np.array([-u[1], u[0]])
-    rel = blob.points - blob.centre
+    # the measured outline only: the whole-pylon walk adds points on a symmetric fitted taper, which would
+    # pull the asymmetric cone's straight edge towards its axis
+    pts = blob.points[: blob.n_painted] if blob.n_painted >= 3 else blob.points
+    rel = pts - blob.centre
     s, t = rel @ u, rel @ n
     lo, span = s.min(), max(float(np.ptp(s)), 1e-9)
     k = np.clip(((s - lo) / span * bins).astype(int), 0, bins - 1)
@@ -138,10 +142,11 @@ def vertical_edge(blob: Blob, down: np.ndarray, bins: int) -> np.ndarray | None:
     taper = abs(a_hi - a_lo)
     if taper < MIN_TAPER:
         return None
+    half = 0.5 * blob.pixel  # contour points are pixel centres: the edge is half a segmentation pixel out
     if abs(a_lo) <= STRAIGHT_EDGE * taper:
-        edge = t_min[ok] - 0.5
+        edge = t_min[ok] - half
     elif abs(a_hi) <= STRAIGHT_EDGE * taper:
-        edge = t_max[ok] + 0.5
+        edge = t_max[ok] + half
     else:
         return None
     return blob.centre + np.outer(s_mid, u) + np.outer(edge, n)

@@ -12,6 +12,7 @@ from pathlib import Path
 
 import av
 import numpy as np
+from scipy.spatial.transform import Rotation
 
 from pipeline.errors import RacepathError
 from pipeline.io.camera_file import camera_for_video
@@ -111,15 +112,18 @@ def telemetry_inputs(tel) -> tuple[Attitude | None, Positions | None]:
 
 
 def pose_prior(tel, specs=None, recovery: float = GuideParams().recovery,
-               until: float | None = None) -> tuple[PosePrior | None, str | None]:
+               until: float | None = None) -> tuple[PosePrior | None, Attitude | None, str | None]:
     """The telemetry pass of guided detection (vision.guide): Filter 3 (the IMM, robust profile: GPS + AHRS +
     IMU + baro + airspeed, compiled kernels) forward over the whole log, its CG position and covariance, the
     horizontal position trusted except within ``recovery`` s of where the filter flagged GPS unreliable
     (model 2 more probable, or a GPS sample refused by the innovation gate); the AHRS heading and roll/pitch
     sigmas of the sensor specs (dynamic accuracy and the high-g-turn error at the measured load factor).
     ``until`` [s]: the pass ends there (the video's last frame; it starts with the log, where the filter
-    starts from the first GPS fixes). Returns (None, reason) when the log cannot be filtered (the stage then
-    runs unguided)."""
+    starts from the first GPS fixes). Returns also the filter's attitude: the AHRS fused with the gyros, as
+    accurate as the AHRS but ~ 9x less noisy from frame to frame (measured on the seed-2 race: heading
+    differences over 20 ms 0.13 deg RMS against the AHRS's 1.15 deg, absolute error 0.91 vs 1.05 deg), which
+    the bearings of every frame are rotated with.  Returns (None, None, reason) when the log cannot be
+    filtered (the stage then runs unguided, with the AHRS)."""
     from estimation import model
     from estimation.constants import GRAVITY
     from pipeline.io.sensor_specs import SensorSpecs
@@ -131,7 +135,7 @@ def pose_prior(tel, specs=None, recovery: float = GuideParams().recovery,
     try:
         problem = build_problem(tel, None, specs, "robust")
     except RacepathError as exc:
-        return None, f"no telemetry-guided detection ({exc})"
+        return None, None, f"no telemetry-guided detection ({exc})"
     res = forward(problem, "imm")
     flagged = [res.time[np.asarray(res.model_prob)[:, 1] > 0.5]] if res.model_prob is not None else []
     gps = res.innovations.get("gps")
@@ -145,7 +149,9 @@ def pose_prior(tel, specs=None, recovery: float = GuideParams().recovery,
     tilt = np.hypot(np.radians(specs.ahrs_roll_pitch), turn)
     pos = np.asarray(res.x)[:, model.POS]
     cov = np.asarray(res.P)[:, model.POS, model.POS]
-    return PosePrior(np.asarray(res.time), pos, cov, trusted, heading, tilt), None
+    roll, pitch, yaw = Rotation.from_quat(np.asarray(res.x)[:, model.QUAT], scalar_first=True).as_euler("ZYX").T[::-1]
+    return (PosePrior(np.asarray(res.time), pos, cov, trusted, heading, tilt),
+            Attitude(np.asarray(res.time), roll, pitch, yaw), None)
 
 
 def lens_warning(video: Path, camera, camera_file) -> str | None:
@@ -233,7 +239,11 @@ def run_vision_stage(video: Path, track: Track, tel, video_offset: float, camera
             until = video_span(video)[1] - video_offset
         except (av.error.FFmpegError, IndexError, OSError):
             until = None
-        pose, note = pose_prior(tel, until=until)
+        pose, filtered, note = pose_prior(tel, until=until)
+        if filtered is not None:  # the filter's attitude over its pass, the AHRS's outside it (the log's span)
+            before, after = attitude.time < filtered.time[0], attitude.time > filtered.time[-1]
+            attitude = Attitude(*(np.r_[getattr(attitude, k)[before], getattr(filtered, k), getattr(attitude, k)[after]]
+                                  for k in ("time", "roll", "pitch", "yaw")))
     bar = Progress("video", _frame_total(video))
     try:
         res = run_vision(video, course_of_track(track), camera, video_offset, attitude=attitude, gps=gps,

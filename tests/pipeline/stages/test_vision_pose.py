@@ -20,7 +20,7 @@ SPAN = (14.0, 36.0)  # [s] around lap 1's unreliable window (21.9-31.6 s)
 def test_pose_prior_is_honest_where_trusted_and_distrusts_the_unreliable_window(race):  # noqa: F811
     r = load_race(race)
     tel = load_telemetry(r.telemetry_path, r.track).between(*SPAN)
-    pose, note = pose_prior(tel)
+    pose, attitude, note = pose_prior(tel)
     assert note is None and pose is not None
     truth = pd.read_parquet(race / "truth.parquet")
     truth = truth[(truth.time >= pose.time[0]) & (truth.time <= pose.time[-1])]
@@ -35,3 +35,11 @@ def test_pose_prior_is_honest_where_trusted_and_distrusts_the_unreliable_window(
     assert trusted[t < window["start"] - 4.0].mean() > 0.9  # good GPS before it: trusted
     assert trusted.any() and np.mean(m2[trusted] < 13.8) >= 0.999  # chi2(2) 99.9 %: the region holds the truth
     assert np.all(np.isfinite(pose.cov)) and np.all(pose.heading_sigma > 0)
+    # the filter's attitude (AHRS fused with the gyros) is as good as the AHRS and far less noisy
+    quat = truth[["e0", "e1", "e2", "e3"]].to_numpy()
+    true_yaw = np.arctan2(2 * (quat[:, 0] * quat[:, 3] + quat[:, 1] * quat[:, 2]), 1 - 2 * (quat[:, 2] ** 2 + quat[:, 3] ** 2))
+    yaw_err = np.degrees(np.angle(np.exp(1j * (np.array([attitude.at(x)[2] for x in t]) - true_yaw))))
+    ahrs_err = np.degrees(np.angle(np.exp(1j * (np.interp(t, tel.ahrs.time, np.unwrap(tel.ahrs.column("yaw")))
+                                                     - true_yaw))))
+    assert np.sqrt(np.mean(yaw_err**2)) < 1.5 * np.sqrt(np.mean(ahrs_err**2))
+    assert np.std(np.diff(yaw_err)) < 0.3 * np.std(np.diff(ahrs_err))
