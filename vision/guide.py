@@ -70,7 +70,7 @@ class PosePrior:
     tilt_sigma: np.ndarray
 
     def at(self, t: float) -> PriorAt | None:
-        """The prior at ``t`` (linear interpolation), None outside the pass."""
+        """The prior at ``t`` (linear interpolation), None outside the pass or where it is not finite."""
         if self.time.size < 2 or not self.time[0] <= t <= self.time[-1]:
             return None
         i = int(np.clip(np.searchsorted(self.time, t) - 1, 0, self.time.size - 2))
@@ -79,8 +79,11 @@ class PosePrior:
         def lerp(a):
             return (1 - w) * a[i] + w * a[i + 1]
 
-        return PriorAt(lerp(self.position), lerp(self.cov), bool(self.trusted[i] and self.trusted[i + 1]),
-                       float(lerp(self.heading_sigma)), float(lerp(self.tilt_sigma)))
+        out = PriorAt(lerp(self.position), lerp(self.cov), bool(self.trusted[i] and self.trusted[i + 1]),
+                      float(lerp(self.heading_sigma)), float(lerp(self.tilt_sigma)))
+        finite = (np.all(np.isfinite(out.position)) and np.all(np.isfinite(out.cov)) and np.isfinite(out.heading_sigma)
+                  and np.isfinite(out.tilt_sigma))
+        return out if finite else None  # a broken sample: that frame is detected unguided
 
 
 @dataclass(frozen=True)

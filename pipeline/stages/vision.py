@@ -136,7 +136,10 @@ def pose_prior(tel, specs=None, recovery: float = GuideParams().recovery,
         problem = build_problem(tel, None, specs, "robust")
     except RacepathError as exc:
         return None, None, f"no telemetry-guided detection ({exc})"
-    res = forward(problem, "imm")
+    try:
+        res = forward(problem, "imm")
+    except (FloatingPointError, ValueError, np.linalg.LinAlgError) as exc:  # a log the filter cannot run on
+        return None, None, f"no telemetry-guided detection (the telemetry pass failed: {exc})"
     flagged = [res.time[np.asarray(res.model_prob)[:, 1] > 0.5]] if res.model_prob is not None else []
     gps = res.innovations.get("gps")
     if gps is not None:

@@ -163,3 +163,11 @@ def test_trusted_mask_excludes_the_recovery_time_around_each_flag():
     assert trusted_mask(t, np.zeros(0), 3.0).all()
     m2 = trusted_mask(t, np.array([2.0, 15.0]), 1.0)
     assert np.array_equal(m2, (np.abs(t - 2.0) > 1.0) & (np.abs(t - 15.0) > 1.0))
+
+
+def test_a_non_finite_prior_sample_leaves_the_frame_unguided():
+    pose = PosePrior(np.arange(4.0), np.array([POSITION, [np.nan, 0.0, -20.0], POSITION, POSITION]),
+                     np.stack([np.eye(3)] * 4), np.ones(4, bool), np.full(4, 0.03), np.full(4, 0.02))
+    assert pose.at(2.5) is not None and pose.at(0.5) is None and pose.at(1.5) is None and pose.at(5.0) is None
+    dets, _, fg = _observe(_frame(), None)
+    assert fg is None and len(dets) == 3  # what frame_observations does with no prior: the old detector
