@@ -12,8 +12,9 @@ blob (its level-frame bearing from :func:`vision.geometry.pylon_bearings`) is **
 1. *it stands on the water plane*: the depression of its base and the elevation of its top split the
    pylon's angular height as the camera's height above the water splits the pylon's height,
    ``-tan_base / (tan_top - tan_base) = h / H`` (independent of the range, hence of GPS: the height
-   comes from the filter's barometric altitude); a red roof, a boat's mast or a coloured fragment of a
-   pylon does not;
+   comes from the filter's barometric altitude; the tolerance includes the attitude's error in
+   elevation, which moves both ends alike); a red roof, a boat's mast or a coloured fragment of a pylon
+   does not;
 2. with a trusted horizontal position, *it lies in a predicted region*: its azimuth within ``k`` sigma
    of a pylon of its colour, and its range from angular height within ``k`` sigma of that pylon's
    range (size consistent with range).  A candidate shorter than the pylon whose top and base lie
@@ -103,6 +104,7 @@ class Prediction:
     trusted: bool
     height_above_water: float  # [m] camera centre
     sigma_height: float  # [m]
+    tilt_sigma: float = 0.0  # [rad] attitude error in elevation (AHRS roll/pitch): shifts both ends alike
 
 
 @dataclass(frozen=True)
@@ -147,7 +149,7 @@ def predict(course: Course, prior: PriorAt, view, camera, p: GuideParams) -> Pre
     return Prediction(tuple(gid[i] for i in sel), np.tile([0, 1], len(gates))[sel], tuple(colour[i] for i in sel),
                       height[sel], az[sel], sigma_az[sel], rng[sel], sigma_rng[sel], box[sel], inside[sel],
                       prior.trusted, h,
-                      float(np.sqrt(max(prior.cov[2, 2], 0.0))))
+                      float(np.sqrt(max(prior.cov[2, 2], 0.0))), float(np.hypot(prior.tilt_sigma, p.camera_sigma)))
 
 
 def _regions(view, camera, c, base, height, az, rng, sigma_az, sigma_rng, p: GuideParams):
@@ -212,7 +214,10 @@ def judge(colours, bearings, whole, pred: Prediction, p: GuideParams, tan_sigma:
         if np.any(measured):
             # standing on the water: -tan_base / (tan_top - tan_base) = h / H, whatever the range
             frac = -b.tan_base / ang
-            tol = k * np.hypot(np.sqrt(2.0) * tan_sigma / ang, pred.sigma_height / pred.height) + p.shortfall
+            # errors: each end's pixel error, the camera height's, and the attitude's error in elevation,
+            # which moves both ends alike (a 1 deg pitch error on a far pylon 3 deg tall moves frac by 1/3)
+            tol = k * np.sqrt(2.0 * (tan_sigma / ang) ** 2 + (pred.sigma_height / pred.height) ** 2
+                              + (pred.tilt_sigma / ang) ** 2) + p.shortfall
             on_water = ~measured | (np.abs(frac - pred.height_above_water / pred.height) <= tol)
         else:
             on_water = np.ones(len(pred.colour), bool)
@@ -237,7 +242,8 @@ def judge(colours, bearings, whole, pred: Prediction, p: GuideParams, tan_sigma:
             # hidden): its top and base inside the pylon's predicted span, within the errors of both
             h = pred.height_above_water
             top, base = (pred.height - h) / rng, -h / rng
-            slack = k * np.hypot(tan_sigma, np.hypot(pred.sigma_range / rng * np.abs(top), pred.sigma_height / rng))
+            slack = k * np.sqrt(tan_sigma**2 + (pred.sigma_range / rng * np.abs(top)) ** 2
+                                + (pred.sigma_height / rng) ** 2 + pred.tilt_sigma**2)
             partial = in_az & measured & (b.tan_top <= top + slack) & (b.tan_base >= base - slack)
             ok = partial
         if not ok.any():

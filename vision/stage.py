@@ -222,15 +222,19 @@ def find_candidates(
             continue
         heading = float(np.angle(np.exp(-1j * fit.heading))) if with_attitude else np.nan
         out.append(PassageCandidate(g, w, fit, heading))
-    return _consistent(_distinct(out, 1.0 / max(fps, 1.0)), params.timing.max_misfit_ratio, rejected)
+    return _consistent(_distinct(out, 1.0 / max(fps, 1.0)), params.timing.max_misfit_ratio, rejected, sigma)
 
 
-def _consistent(cands: list[PassageCandidate], ratio: float, rejected: Counter | None) -> list[PassageCandidate]:
+def _consistent(cands: list[PassageCandidate], ratio: float, rejected: Counter | None,
+                floor: float = 0.0) -> list[PassageCandidate]:
     """Passages whose bearing residual RMS is within ``ratio`` x the clip's median one: the pixel noise of
-    one clip is common to its passages, a pair mixing two pylons or a track that swapped objects misfits."""
+    one clip is common to its passages, a pair mixing two pylons or a track that swapped objects misfits.
+    The median is taken no lower than ``floor``, the bearing noise the fits assume (1 px): with the
+    telemetry pass's smooth attitude good fits reach below it, and a fit within twice the assumed noise
+    is no misfit."""
     if len(cands) < 3:
         return cands
-    typical = float(np.median([c.fit.rms_residual for c in cands]))
+    typical = max(float(np.median([c.fit.rms_residual for c in cands])), floor)
     kept = [c for c in cands if c.fit.rms_residual <= ratio * typical]
     if rejected is not None and len(kept) < len(cands):
         rejected["misfit"] += len(cands) - len(kept)

@@ -157,6 +157,23 @@ def pose_prior(tel, specs=None, recovery: float = GuideParams().recovery,
             Attitude(np.asarray(res.time), roll, pitch, yaw), None)
 
 
+def merged_attitude(ahrs: Attitude, filtered: Attitude, pose: PosePrior) -> Attitude:
+    """The filter's attitude where the telemetry pass trusts the GPS, the AHRS's elsewhere (outside the pass,
+    and where GPS faults may have pulled the filter's attitude through its velocity: measured on the demo
+    race, a passage in the jammed window misfit with the filter's attitude and fitted with the AHRS's)."""
+    good = filtered.time[pose.trusted]  # the pass's grid: one attitude and one prior per stamp
+    near = np.interp(ahrs.time, pose.time, pose.trusted.astype(float)) > 0.5
+    inside = (ahrs.time >= filtered.time[0]) & (ahrs.time <= filtered.time[-1])
+    keep_ahrs = ~(near & inside)
+    t = np.r_[ahrs.time[keep_ahrs], good]
+    order = np.argsort(t, kind="stable")
+    cols = [np.r_[getattr(ahrs, k)[keep_ahrs], getattr(filtered, k)[pose.trusted]][order]
+            for k in ("roll", "pitch", "yaw")]
+    t = t[order]
+    keep = np.r_[True, np.diff(t) > 0]  # strictly increasing stamps
+    return Attitude(t[keep], *(np.angle(np.exp(1j * c[keep])) for c in cols))
+
+
 def lens_warning(video: Path, camera, camera_file) -> str | None:
     """The warning for a video with neither a calibration file nor a sidecar camera: the lens assumed, named."""
     from pipeline.io.sidecar import read_sidecar
@@ -243,10 +260,8 @@ def run_vision_stage(video: Path, track: Track, tel, video_offset: float, camera
         except (av.error.FFmpegError, IndexError, OSError):
             until = None
         pose, filtered, note = pose_prior(tel, until=until)
-        if filtered is not None:  # the filter's attitude over its pass, the AHRS's outside it (the log's span)
-            before, after = attitude.time < filtered.time[0], attitude.time > filtered.time[-1]
-            attitude = Attitude(*(np.r_[getattr(attitude, k)[before], getattr(filtered, k), getattr(attitude, k)[after]]
-                                  for k in ("time", "roll", "pitch", "yaw")))
+        if filtered is not None:
+            attitude = merged_attitude(attitude, filtered, pose)
     bar = Progress("video", _frame_total(video))
     try:
         res = run_vision(video, course_of_track(track), camera, video_offset, attitude=attitude, gps=gps,

@@ -143,3 +143,15 @@ def test_a_non_finite_bearing_is_rejected_as_non_finite_input():
     with pytest.raises(FitRejected) as exc:
         fit_passage(t, beta, WIDTH, 0.5 / F_PX, np.zeros_like(t))
     assert exc.value.reason == "non_finite_input"
+
+
+def test_misfit_test_never_judges_against_less_than_the_assumed_bearing_noise():
+    from collections import Counter
+    from types import SimpleNamespace
+
+    from vision.stage import _consistent
+
+    cands = [SimpleNamespace(fit=SimpleNamespace(rms_residual=r)) for r in (0.5e-3, 0.6e-3, 0.7e-3, 1.7e-3)]
+    rejected = Counter()
+    assert len(_consistent(cands, 2.0, rejected)) == 3 and rejected["misfit"] == 1  # 1.7 > 2 x median 0.65
+    assert len(_consistent(cands, 2.0, Counter(), floor=1e-3)) == 4  # within 2 x the 1e-3 noise floor

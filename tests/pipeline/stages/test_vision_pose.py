@@ -11,7 +11,7 @@ import yaml
 
 from pipeline.io.race_folder import load_race
 from pipeline.io.telemetry import load_telemetry
-from pipeline.stages.vision import pose_prior
+from pipeline.stages.vision import merged_attitude, pose_prior, telemetry_inputs
 from tests.support.vision_race import race  # noqa: F401  (session fixture)
 
 SPAN = (14.0, 36.0)  # [s] around lap 1's unreliable window (21.9-31.6 s)
@@ -43,3 +43,10 @@ def test_pose_prior_is_honest_where_trusted_and_distrusts_the_unreliable_window(
                                                      - true_yaw))))
     assert np.sqrt(np.mean(yaw_err**2)) < 1.5 * np.sqrt(np.mean(ahrs_err**2))
     assert np.std(np.diff(yaw_err)) < 0.3 * np.std(np.diff(ahrs_err))
+
+    # the bearings are rotated with the filter's attitude where GPS is trusted, with the AHRS's elsewhere
+    ahrs = telemetry_inputs(tel)[0]
+    merged = merged_attitude(ahrs, attitude, pose)
+    good, bad = t[trusted & (t < window["start"] - 4.0)][::25], t[inside][::25]
+    assert all(np.allclose(merged.at(x), attitude.at(x), atol=1e-6) for x in good)
+    assert all(np.allclose(merged.at(x), ahrs.at(x), atol=1e-6) for x in bad)
