@@ -229,9 +229,8 @@ def _consistent(cands: list[PassageCandidate], ratio: float, rejected: Counter |
                 floor: float = 0.0) -> list[PassageCandidate]:
     """Passages whose bearing residual RMS is within ``ratio`` x the clip's median one: the pixel noise of
     one clip is common to its passages, a pair mixing two pylons or a track that swapped objects misfits.
-    The median is taken no lower than ``floor``, the bearing noise the fits assume (1 px): with the
-    telemetry pass's smooth attitude good fits reach below it, and a fit within twice the assumed noise
-    is no misfit."""
+    The median is taken no lower than ``floor``, the bearing noise the fits assume (1 px): on a clean clip
+    good fits reach below it, and a fit within twice the assumed noise is no misfit."""
     if len(cands) < 3:
         return cands
     typical = max(float(np.median([c.fit.rms_residual for c in cands])), floor)

@@ -12,7 +12,6 @@ from pathlib import Path
 
 import av
 import numpy as np
-from scipy.spatial.transform import Rotation
 
 from pipeline.errors import RacepathError
 from pipeline.io.camera_file import camera_for_video
@@ -112,18 +111,19 @@ def telemetry_inputs(tel) -> tuple[Attitude | None, Positions | None]:
 
 
 def pose_prior(tel, specs=None, recovery: float = GuideParams().recovery,
-               until: float | None = None) -> tuple[PosePrior | None, Attitude | None, str | None]:
+               until: float | None = None) -> tuple[PosePrior | None, str | None]:
     """The telemetry pass of guided detection (vision.guide): Filter 3 (the IMM, robust profile: GPS + AHRS +
     IMU + baro + airspeed, compiled kernels) forward over the whole log, its CG position and covariance, the
     horizontal position trusted except within ``recovery`` s of where the filter flagged GPS unreliable
     (model 2 more probable, or a GPS sample refused by the innovation gate); the AHRS heading and roll/pitch
     sigmas of the sensor specs (dynamic accuracy and the high-g-turn error at the measured load factor).
     ``until`` [s]: the pass ends there (the video's last frame; it starts with the log, where the filter
-    starts from the first GPS fixes). Returns also the filter's attitude: the AHRS fused with the gyros, as
-    accurate as the AHRS but ~ 9x less noisy from frame to frame (measured on the seed-2 race: heading
-    differences over 20 ms 0.13 deg RMS against the AHRS's 1.15 deg, absolute error 0.91 vs 1.05 deg), which
-    the bearings of every frame are rotated with.  Returns (None, None, reason) when the log cannot be
-    filtered (the stage then runs unguided, with the AHRS)."""
+    starts from the first GPS fixes). Returns (None, reason) when the log cannot be filtered (the stage then
+    runs unguided).  The bearings stay rotated with the AHRS attitude: the filter's attitude is ~ 9x less
+    noisy from frame to frame (seed-2 race: heading differences over 20 ms 0.13 deg RMS against 1.15 deg),
+    but GPS faults pull it, and a clip's passages timed with two attitude sources of different noise break
+    the misfit test (measured on the demo race: 16 or 17 of 18 passages with it, 18 with the AHRS).
+    """
     from estimation import model
     from estimation.constants import GRAVITY
     from pipeline.io.sensor_specs import SensorSpecs
@@ -135,11 +135,11 @@ def pose_prior(tel, specs=None, recovery: float = GuideParams().recovery,
     try:
         problem = build_problem(tel, None, specs, "robust")
     except RacepathError as exc:
-        return None, None, f"no telemetry-guided detection ({exc})"
+        return None, f"no telemetry-guided detection ({exc})"
     try:
         res = forward(problem, "imm")
     except (FloatingPointError, ValueError, np.linalg.LinAlgError) as exc:  # a log the filter cannot run on
-        return None, None, f"no telemetry-guided detection (the telemetry pass failed: {exc})"
+        return None, f"no telemetry-guided detection (the telemetry pass failed: {exc})"
     flagged = [res.time[np.asarray(res.model_prob)[:, 1] > 0.5]] if res.model_prob is not None else []
     gps = res.innovations.get("gps")
     if gps is not None:
@@ -152,26 +152,7 @@ def pose_prior(tel, specs=None, recovery: float = GuideParams().recovery,
     tilt = np.hypot(np.radians(specs.ahrs_roll_pitch), turn)
     pos = np.asarray(res.x)[:, model.POS]
     cov = np.asarray(res.P)[:, model.POS, model.POS]
-    roll, pitch, yaw = Rotation.from_quat(np.asarray(res.x)[:, model.QUAT], scalar_first=True).as_euler("ZYX").T[::-1]
-    return (PosePrior(np.asarray(res.time), pos, cov, trusted, heading, tilt),
-            Attitude(np.asarray(res.time), roll, pitch, yaw), None)
-
-
-def merged_attitude(ahrs: Attitude, filtered: Attitude, pose: PosePrior) -> Attitude:
-    """The filter's attitude where the telemetry pass trusts the GPS, the AHRS's elsewhere (outside the pass,
-    and where GPS faults may have pulled the filter's attitude through its velocity: measured on the demo
-    race, a passage in the jammed window misfit with the filter's attitude and fitted with the AHRS's)."""
-    good = filtered.time[pose.trusted]  # the pass's grid: one attitude and one prior per stamp
-    near = np.interp(ahrs.time, pose.time, pose.trusted.astype(float)) > 0.5
-    inside = (ahrs.time >= filtered.time[0]) & (ahrs.time <= filtered.time[-1])
-    keep_ahrs = ~(near & inside)
-    t = np.r_[ahrs.time[keep_ahrs], good]
-    order = np.argsort(t, kind="stable")
-    cols = [np.r_[getattr(ahrs, k)[keep_ahrs], getattr(filtered, k)[pose.trusted]][order]
-            for k in ("roll", "pitch", "yaw")]
-    t = t[order]
-    keep = np.r_[True, np.diff(t) > 0]  # strictly increasing stamps
-    return Attitude(t[keep], *(np.angle(np.exp(1j * c[keep])) for c in cols))
+    return PosePrior(np.asarray(res.time), pos, cov, trusted, heading, tilt), None
 
 
 def lens_warning(video: Path, camera, camera_file) -> str | None:
@@ -259,9 +240,7 @@ def run_vision_stage(video: Path, track: Track, tel, video_offset: float, camera
             until = video_span(video)[1] - video_offset
         except (av.error.FFmpegError, IndexError, OSError):
             until = None
-        pose, filtered, note = pose_prior(tel, until=until)
-        if filtered is not None:
-            attitude = merged_attitude(attitude, filtered, pose)
+        pose, note = pose_prior(tel, until=until)
     bar = Progress("video", _frame_total(video))
     try:
         res = run_vision(video, course_of_track(track), camera, video_offset, attitude=attitude, gps=gps,

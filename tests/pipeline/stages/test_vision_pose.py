@@ -11,7 +11,7 @@ import yaml
 
 from pipeline.io.race_folder import load_race
 from pipeline.io.telemetry import load_telemetry
-from pipeline.stages.vision import merged_attitude, pose_prior, telemetry_inputs
+from pipeline.stages.vision import pose_prior
 from tests.support.vision_race import race  # noqa: F401  (session fixture)
 
 SPAN = (14.0, 36.0)  # [s] around lap 1's unreliable window (21.9-31.6 s)
@@ -20,7 +20,7 @@ SPAN = (14.0, 36.0)  # [s] around lap 1's unreliable window (21.9-31.6 s)
 def test_pose_prior_is_honest_where_trusted_and_distrusts_the_unreliable_window(race):  # noqa: F811
     r = load_race(race)
     tel = load_telemetry(r.telemetry_path, r.track).between(*SPAN)
-    pose, attitude, note = pose_prior(tel)
+    pose, note = pose_prior(tel)
     assert note is None and pose is not None
     truth = pd.read_parquet(race / "truth.parquet")
     truth = truth[(truth.time >= pose.time[0]) & (truth.time <= pose.time[-1])]
@@ -35,18 +35,3 @@ def test_pose_prior_is_honest_where_trusted_and_distrusts_the_unreliable_window(
     assert trusted[t < window["start"] - 4.0].mean() > 0.9  # good GPS before it: trusted
     assert trusted.any() and np.mean(m2[trusted] < 13.8) >= 0.999  # chi2(2) 99.9 %: the region holds the truth
     assert np.all(np.isfinite(pose.cov)) and np.all(pose.heading_sigma > 0)
-    # the filter's attitude (AHRS fused with the gyros) is as good as the AHRS and far less noisy
-    quat = truth[["e0", "e1", "e2", "e3"]].to_numpy()
-    true_yaw = np.arctan2(2 * (quat[:, 0] * quat[:, 3] + quat[:, 1] * quat[:, 2]), 1 - 2 * (quat[:, 2] ** 2 + quat[:, 3] ** 2))
-    yaw_err = np.degrees(np.angle(np.exp(1j * (np.array([attitude.at(x)[2] for x in t]) - true_yaw))))
-    ahrs_err = np.degrees(np.angle(np.exp(1j * (np.interp(t, tel.ahrs.time, np.unwrap(tel.ahrs.column("yaw")))
-                                                     - true_yaw))))
-    assert np.sqrt(np.mean(yaw_err**2)) < 1.5 * np.sqrt(np.mean(ahrs_err**2))
-    assert np.std(np.diff(yaw_err)) < 0.3 * np.std(np.diff(ahrs_err))
-
-    # the bearings are rotated with the filter's attitude where GPS is trusted, with the AHRS's elsewhere
-    ahrs = telemetry_inputs(tel)[0]
-    merged = merged_attitude(ahrs, attitude, pose)
-    good, bad = t[trusted & (t < window["start"] - 4.0)][::25], t[inside][::25]
-    assert all(np.allclose(merged.at(x), attitude.at(x), atol=1e-6) for x in good)
-    assert all(np.allclose(merged.at(x), ahrs.at(x), atol=1e-6) for x in bad)
