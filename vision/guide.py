@@ -260,6 +260,7 @@ def trusted_mask(time: np.ndarray, flagged_times: np.ndarray, recovery: float) -
     flagged = np.sort(np.asarray(flagged_times, dtype=float))
     if flagged.size == 0:
         return np.ones(time.size, bool)
-    i = np.clip(np.searchsorted(flagged, time), 1, flagged.size - 1) if flagged.size > 1 else np.zeros(time.size, int)
-    near = np.minimum(np.abs(time - flagged[np.clip(i, 0, flagged.size - 1)]), np.abs(time - flagged[np.maximum(i - 1, 0)]))
-    return near > recovery
+    i = np.searchsorted(flagged, time)  # the flags on either side of each instant
+    after = flagged[np.minimum(i, flagged.size - 1)]
+    before = flagged[np.maximum(i - 1, 0)]
+    return np.minimum(np.abs(time - after), np.abs(time - before)) > recovery

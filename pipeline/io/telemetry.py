@@ -18,7 +18,6 @@ The simulator builds the same contract as a DataFrame and writes it with
 from __future__ import annotations
 
 import dataclasses
-
 from dataclasses import dataclass
 from pathlib import Path
 

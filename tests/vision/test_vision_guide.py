@@ -143,9 +143,9 @@ def test_a_coloured_fragment_is_kept_as_part_of_its_predicted_pylon_with_its_ran
 
 
 def test_confirmed_verdicts_name_the_gate():
-    from vision.guide import judge, predict
-    from vision.geometry import View, pylon_bearings
     from vision.detect import detect_blobs
+    from vision.geometry import View, pylon_bearings
+    from vision.guide import judge, predict
 
     view = View.from_attitude(CAMERA, 0.0, 0.0, 0.0)
     prior = _prior()
