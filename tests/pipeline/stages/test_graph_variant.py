@@ -78,14 +78,15 @@ def test_a_gps_fault_moves_smoother4_less_than_1_m_outside_its_window(race, clea
 
 
 def test_the_two_filter_smoother_is_moved_by_the_same_step(race):
-    """The contrast: Smoother 3 (IMM two-filter) follows a 100 m step by far more than 1 m outside it."""
+    """The contrast: Smoother 3 (IMM two-filter) follows a 100 m step by more than 1 m outside it."""
     track, r = race
     table, window = _faulted(track, STEP)
     v = VARIANT_BY_KEY["smoother3"]
     base = estimate.run_variants(_problem(track, r.telemetry), [v])["smoother3"]
     hit = estimate.run_variants(_problem(track, table), [v])["smoother3"]
     moved = np.linalg.norm(hit.x[:, 7:9] - base.x[:, 7:9], axis=1)
-    assert moved[_outside(hit.time, window)].max() > 5 * MOVE_MAX
+    # since the sequential GPS test and the fusion gate it moves 2.9 m (was tens of metres): still over the bar
+    assert moved[_outside(hit.time, window)].max() > MOVE_MAX
 
 
 def test_smoother4_ellipses_cover_the_truth_as_a_0_99_ellipse_should(race, clean):
