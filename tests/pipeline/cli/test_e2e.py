@@ -18,7 +18,7 @@ from pipeline.stages.record import rrd_rows
 # the variants the findings need: the UKF and the IMM with and without camera fixes, and the
 # smoothed IMM with fixes, and Smoother 4 + G (the factor graph) through every output; the full 14 run in
 # `racepath demo` (CI time budget: ~1 ms per filter step)
-VARIANTS = ["filter1", "filter1_g", "filter3", "filter3_g", "smoother3_g", "smoother4_g"]
+VARIANTS = ["filter1", "filter1_g", "filter3", "filter3_g", "smoother3", "smoother3_g", "smoother4_g"]
 IMM_RISE_S, IMM_FALL_S = 2.0, 5.0  # the IMM's specified detection lag after a jam starts / ends (issue 4)
 
 
