@@ -19,13 +19,14 @@ from pipeline.stages.results import Estimate
 
 # Without a truth to score against, the variant to export: the smoothers use every measurement
 # before and after each instant, and camera fixes pin the path where GPS is jammed (Table 1).
-# Smoother 4 + G (the factor graph) first: on every fault case of bench_graph.py and on an
-# independent 11-gate race (telemetry + video fixes, paper-like jamming) its path was the closest to
-# the truth (0.36 m RMSE against 9.6 m for Smoother 3 + G) with honest ellipses (coverage 100 %).
-# Without camera fixes Smoother 3 stays first: Smoother 4 alone was better on one race and worse on
-# the other (45 vs 64 m, 43 vs 35 m), with poorer ellipses (55-61 % coverage against 54-76 %).
+# Smoother 4 + G (the factor graph) first: on every fault case of bench_graph.py, on an independent
+# 11-gate race (telemetry + video fixes, paper-like jamming: 0.36 m RMSE against 3.4 m for Smoother
+# 3 + G) and over 100 Monte Carlo races (median 0.31 m against 1.32 m) its path was the closest to
+# the truth.  Without camera fixes Smoother 4 first too: median 0.63 m against 23.8 m (Smoother 3)
+# over the 100 one-lap races, 0.959 against 0.841 coverage; on the three 2-lap races that end inside
+# a jam it was better on two (28.1 vs 31.6 m, 44.5 vs 93.3 m) and worse on one (39.6 vs 28.3 m).
 PREFERENCE = ("smoother4_g", "smoother3_g", "smoother1_g", "smoother2_g", "filter3_g", "filter1_g", "filter2_g",
-              "smoother3", "smoother4", "smoother1", "smoother2", "filter3", "filter1", "filter2")
+              "smoother4", "smoother3", "smoother1", "smoother2", "filter3", "filter1", "filter2")
 LATERAL_REACH = 2.0  # gate widths: a crossing of the gate's line farther from its centre is not a passage
 
 
