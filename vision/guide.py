@@ -221,8 +221,8 @@ def judge(colours, bearings, whole, pred: Prediction, p: GuideParams, tan_sigma:
             on_water = ~measured | (np.abs(frac - pred.height_above_water / pred.height) <= tol)
         else:
             on_water = np.ones(len(pred.colour), bool)
-        if not pred.trusted:  # the position cannot tell which pylon it is: no verdict (see GuideParams)
-            out.append(Verdict(CONFIRMED))
+        if not pred.trusted:  # the position cannot tell which pylon it is: geometry only
+            out.append(Verdict(CONFIRMED) if (same & on_water).any() or not same.any() else Verdict(REASONS[2]))
             continue
         d_az = np.abs(np.angle(np.exp(1j * (b.azimuth - pred.azimuth))))
         in_az = same & (d_az <= k * pred.sigma_az + p.half_width / rng)

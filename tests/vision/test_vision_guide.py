@@ -108,15 +108,13 @@ def test_guided_detection_keeps_both_pylons_and_rejects_the_impostor_outside_the
     assert np.all(p.box[:, 2] - p.box[:, 0] < 0.25 * W)  # a region, not the frame
 
 
-def test_jammed_gps_region_is_the_whole_frame_and_the_guide_rejects_nothing():
-    # GPS flagged unreliable, the filter's position 60 m off: the position is not used at all, and
-    # without it the guide judges nothing (its water-plane test alone rejected the demo's last
-    # approach frames, a near pylon's base hidden by the canopy frame: that passage 27 ms late)
+def test_jammed_gps_region_is_the_whole_frame_and_still_holds_the_pylons():
+    # GPS flagged unreliable, the filter's position 60 m off: the position is not used at all
     dets, _, fg = _observe(_frame(), _prior(offset=(-40.0, 45.0, 0.0), sigma=5.0, trusted=False))
     p = fg.prediction
     assert not p.trusted and np.allclose(p.box, [-0.5, -0.5, W - 0.5, H - 0.5])
-    assert fg.rejected == []
-    assert sum(_is_pylon(d) for d in dets) == 2  # both pylons kept (the mast too: the unguided detector's call)
+    assert len(dets) == 2 and all(_is_pylon(d) for d in dets)
+    assert [why for _, why in fg.rejected] == [REASONS[2]]  # the mast does not stand on the water
 
 
 def test_the_region_grows_with_the_position_covariance():
