@@ -100,10 +100,12 @@ def _lm(graph, values, config):
     return result, opt.iterations()
 
 
-def _gnc(graph, values, n_fixed, config, loss):
+def _gnc(graph, values, n_fixed, known, config, loss):
+    """GNC over the fixes; ``known``: factor indices held as inliers (every non-fix factor and the
+    camera fixes, whose inlier threshold in their own sigma would reject the right ones: CAMERA_KERNEL_M)."""
     p = gtsam.GncLMParams()
     p.setLossType(loss)
-    p.setKnownInliers(list(range(n_fixed)))
+    p.setKnownInliers(list(known))
     opt = gtsam.GncLMOptimizer(graph, values, p)
     opt.setInlierCostThresholdsAtProbability(config.gnc_inlier_probability)
     result = opt.optimize()
@@ -114,7 +116,7 @@ def _gnc(graph, values, n_fixed, config, loss):
 def solve_window(d: WindowData, config) -> WindowResult:
     """Solve the window's graph with ``config.kernel`` and read the keyframe marginals."""
     values = _initial_values(d)
-    g2, n_fixed, _ = _graph(d, config, "l2")
+    g2, n_fixed, idx2 = _graph(d, config, "l2")
     result, it = _lm(g2, values, config)
     weights = np.ones(len(d.gps_kf) + len(d.cam_kf))
     final = g2
@@ -126,7 +128,8 @@ def solve_window(d: WindowData, config) -> WindowResult:
         weights = np.array([_robust_weight(final.at(i), result) for i in idx])
     elif kernel in ("gnc_gm", "gnc_tls"):
         loss = gtsam.GncLossType.GM if kernel == "gnc_gm" else gtsam.GncLossType.TLS
-        result, weights = _gnc(g2, result, n_fixed, config, loss)
+        known = list(range(n_fixed)) + idx2[len(d.gps_kf):]  # the camera fixes follow the GPS fixes
+        result, weights = _gnc(g2, result, n_fixed, known, config, loss)
     if kernel != "l2":  # marginals of the reweighted Gaussian graph at the solution
         scale = np.where(weights > config.min_weight, 1.0 / np.maximum(weights, config.min_weight), np.inf)
         final, _, _ = _graph(d, config, "l2", scale)

@@ -146,3 +146,15 @@ def test_a_camera_fix_given_to_the_wrong_gate_is_rejected_like_a_gps_outlier(rac
     assert moved[out].max() < MOVE_MAX, moved[out].max()
     assert hit.cam_weight[k] < 0.1 and np.all(np.delete(hit.cam_weight, k) > 0.5), hit.cam_weight
     assert np.all(good.cam_weight > 0.5)
+
+
+def test_gnc_holds_the_camera_fixes_as_known_inliers(race):
+    """GNC's inlier threshold is in a factor's own sigma: the camera fixes (0.1-0.5 m) are held as known
+    inliers, as every non-GPS factor, instead of being judged by it."""
+    from pipeline.stages.monte_carlo import fixes_from_truth
+
+    track, r = race
+    tel = telemetry_from_frame(r.telemetry, track, "test")
+    res = graph_variant.run_graph(estimate.build_problem(tel, fixes_from_truth(r, np.random.default_rng(3)),
+                                                         SensorSpecs()), camera=True, kernel="gnc_gm")
+    np.testing.assert_array_equal(res.cam_weight, 1.0)  # judged by GNC they got weights down to 0.08
