@@ -9,7 +9,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from estimation import adaptive, imm
+from estimation import adaptive, gps_offset, imm, model
+from estimation.gps_offset import GpsOffset
 from estimation.gating import accepted_samples, block_nis, rows_of
 from estimation.gps_monitor import make_window
 from estimation.measurements import MeasurementVector
@@ -119,20 +120,45 @@ class _IMMEngine(_UKFEngine):
         if self.Pi.shape != (2, 2) or self.mu.shape != (2,):
             raise ValueError("IMM needs a (2, 2) transition matrix and a (2,) prior")
         self.scales = np.array([1.0, cfg.imm_gps_scale])
-        xs = np.stack([x0, x0])
-        Ps = np.stack([P0, P0])
-        self.xs, self.Ps, self.c = imm.imm_mix(xs, Ps, self.mu, self.Pi)  # start of the first cycle
+        self.n = x0.shape[0]
+        self.offset = None if cfg.gps_offset is None else GpsOffset(*cfg.gps_offset)
+        if self.offset is None:
+            self.steps_j = (steps, steps)
+            xs, Ps = np.stack([x0, x0]), np.stack([P0, P0])
+            self.xs, self.Ps, self.c = imm.imm_mix(xs, Ps, self.mu, self.Pi)  # start of the first cycle
+        else:  # model 2 carries the GPS offset (estimation.gps_offset): its own steps on n + 2 states
+            if self.n != model.N_STATE_WIND:
+                raise ValueError(f"GPS offset states need the {model.N_STATE_WIND}-state model (with the wind), "
+                                 f"got {self.n} states")
+            Q2 = np.zeros((model.N_STATE_OFFSET,) * 2)
+            Q2[: self.n, : self.n] = steps.Q2  # no Q2 on b: gps_offset.propagate adds its noise
+            self.steps_j = (steps, type(steps)(steps.Q1, Q2, steps.rule, steps.normalize))
+            xa, Pa = gps_offset.prior(x0, P0, self.offset, cfg.gps_offset_prior)
+            self.xs, self.Ps, self.c = imm.imm_mix_offset([x0, xa], [P0, Pa], self.mu, self.Pi, self.offset)
         self.log_lik = None  # (2,) model log-likelihoods of the data since the last mixing
 
+    def offset_estimate(self):
+        """Model 2's GPS offset (mean (2,), covariance (2, 2)), or None without offset states."""
+        if self.offset is None:
+            return None
+        return self.xs[1][model.OFFSET].copy(), self.Ps[1][model.OFFSET, model.OFFSET].copy()
+
     def state(self):
-        return imm.imm_combine(self.xs, self.Ps, self.c)
+        n = self.n
+        return imm.imm_combine(np.stack([self.xs[0], self.xs[1][:n]]), np.stack([self.Ps[0], self.Ps[1][:n, :n]]),
+                               self.c)
 
     def forecast(self, u0, u1, dt, q1_scale, q2_scale):  # both model-matched filters, eq. (10)
         for j in range(2):
-            self.xs[j], self.Ps[j] = self.steps.forecast(self.xs[j], self.Ps[j], u0, u1, dt, q1_scale, q2_scale)
+            self.xs[j], self.Ps[j] = self.steps_j[j].forecast(self.xs[j], self.Ps[j], u0, u1, dt, q1_scale, q2_scale)
+        if self.offset is not None:
+            self.xs[1], self.Ps[1] = gps_offset.propagate(self.xs[1], self.Ps[1], dt, self.offset)
 
     def _measure(self, j, batch, R):
-        y, y_hat, P_yy0, P_xy = self.steps.measure(self.xs[j], self.Ps[j], batch)  # eq. (10)
+        y, y_hat, P_yy0, P_xy = self.steps_j[j].measure(self.xs[j], self.Ps[j], batch)  # eq. (10)
+        if j == 1 and self.offset is not None and batch.adaptive_slice is not None:  # model 2: h = p + b
+            y_hat, P_yy0, P_xy = gps_offset.add_offset(self.xs[1], self.Ps[1], y_hat, P_yy0, P_xy,
+                                                       batch.adaptive_slice)
         return y, y_hat, P_yy0 + R, P_xy
 
     def assimilate(self, t, batch):
@@ -145,7 +171,7 @@ class _IMMEngine(_UKFEngine):
                 R = batch.R.copy()
                 R[sl, sl] *= self.scales[j]  # model 2: GPS variances x100 (or the jamming budget)
             Rs.append(R)
-        if sl is None and cfg.gate_sigma is None and cfg.imm_evidence == "gps":
+        if sl is None and cfg.gate_sigma is None and cfg.imm_evidence == "gps" and self.offset is None:
             # the paper's filter between GPS epochs: both models assimilate alike, no model evidence
             y_hats, P_yys = [], []
             for j in range(2):
@@ -166,8 +192,8 @@ class _IMMEngine(_UKFEngine):
             if flagged and self.log_lik is not None:
                 self._flag_evidence(meas[0], sl)
             for j, (y, y_hat, P_yy, P_xy) in enumerate(meas):
-                self.xs[j], self.Ps[j] = _assimilate_kept(self.steps, self.xs[j], self.Ps[j], y, y_hat, P_yy, P_xy,
-                                                          batch.slices, keeps[j])  # eq. (11)
+                self.xs[j], self.Ps[j] = _assimilate_kept(self.steps_j[j], self.xs[j], self.Ps[j], y, y_hat, P_yy,
+                                                          P_xy, batch.slices, keeps[j])  # eq. (11)
             y_hats = [m[1] for m in meas]
             P_yys = [m[2] for m in meas]
         w = self.c
@@ -183,7 +209,10 @@ class _IMMEngine(_UKFEngine):
             if self.log_lik is not None:
                 self.mu = imm.imm_update_probabilities(self.c, self.log_lik)  # step 4
             self.log_lik = None
-            self.xs, self.Ps, self.c = imm.imm_mix(self.xs, self.Ps, self.mu, self.Pi)  # step 1 of next cycle
+            if self.offset is None:
+                self.xs, self.Ps, self.c = imm.imm_mix(self.xs, self.Ps, self.mu, self.Pi)  # step 1 of next cycle
+            else:
+                self.xs, self.Ps, self.c = imm.imm_mix_offset(self.xs, self.Ps, self.mu, self.Pi, self.offset)
         return y - y_hat_c, S, R, keep_any
 
     def _flag_evidence(self, meas0, sl):

@@ -193,7 +193,7 @@ if AVAILABLE:
         (S S^T = P) only for the nonlinear TAS row (with the wind states: airspeed, :func:`_tas`).
         """
         n = x.shape[0]
-        wind = n == 18
+        wind = n >= 18  # the wind states (and the IMM model 2's GPS offsets after them)
         sel, sgn = _rows(kinds, m)
         y_hat = np.empty(m)
         P_xy = np.empty((n, m))

@@ -76,7 +76,9 @@ class FilterConfig:
     or "all" (every sensor's innovation since the last mixing); ``backward_imm_prior`` =
     "gamma0" (the paper) or "forward" (the smoother's backward IMM starts from the forward
     filter's final model probabilities); ``gps_window`` (s, needs ``gate_sigma``): the sequential
-    GPS consistency test over that window (:mod:`estimation.gps_monitor`; IMM: model 1's).
+    GPS consistency test over that window (:mod:`estimation.gps_monitor`; IMM: model 1's);
+    ``gps_offset`` = (sigma [m], tau [s]) or None: the IMM's model 2 estimates a Gauss-Markov GPS
+    position offset (:mod:`estimation.gps_offset`; needs the 18-state model with the wind).
     """
 
     sigma: SigmaRule = CUBATURE
@@ -95,6 +97,8 @@ class FilterConfig:
     imm_evidence: str = "gps"
     backward_imm_prior: str = "gamma0"
     gps_window: float | None = None
+    gps_offset: tuple | None = None
+    gps_offset_prior: tuple | None = None  # (mean (2,), cov (2, 2)) of model 2's offset at the start; None: stationary
 
     def __post_init__(self):
         if self.gate_sigma is not None and not (np.isfinite(self.gate_sigma) and self.gate_sigma > 0):
@@ -105,6 +109,12 @@ class FilterConfig:
             raise ValueError(f"backward_imm_prior must be 'gamma0' or 'forward', got {self.backward_imm_prior!r}")
         if self.gps_window is not None and not (np.isfinite(self.gps_window) and self.gps_window > 0):
             raise ValueError(f"gps_window must be a positive number of seconds or None, got {self.gps_window!r}")
+        if self.gps_offset is not None:
+            from estimation.gps_offset import GpsOffset
+
+            if len(self.gps_offset) != 2:
+                raise ValueError(f"gps_offset must be (sigma, tau) or None, got {self.gps_offset!r}")
+            GpsOffset(*self.gps_offset)  # positive and finite, or ValueError
 
     @property
     def P0(self) -> np.ndarray:
@@ -161,6 +171,7 @@ class FilterResult:
     s_k: np.ndarray | None = None
     s_k_time: np.ndarray | None = None
     model_prob: np.ndarray | None = None
+    gps_offset_end: tuple | None = None  # IMM with offset states: model 2's final offset (mean, cov)
 
     @property
     def rejected(self) -> dict[str, int]:
@@ -319,6 +330,8 @@ def run_filter(
         o = np.argsort(engine.s_k_time, kind="stable")
         result.s_k = np.asarray(engine.s_k, dtype=float)[o]
         result.s_k_time = np.asarray(engine.s_k_time, dtype=float)[o]
+    if variant == "imm":
+        result.gps_offset_end = engine.offset_estimate()
     return result
 
 

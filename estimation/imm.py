@@ -93,3 +93,25 @@ def imm_update_probabilities(c: np.ndarray, log_lik: np.ndarray) -> np.ndarray:
     log_lik = np.asarray(log_lik, dtype=float)
     w = c * np.exp(log_lik - np.max(log_lik))
     return w / np.sum(w)
+
+
+def imm_mix_offset(xs, Ps, mu: np.ndarray, Pi: np.ndarray, offset):
+    """Bar-Shalom step 1 for models with different states: model 1 (n states, no GPS offset) and
+    model 2 (n + 2: the offset b of :mod:`estimation.gps_offset`).  Returns ([x1, x2], [P1, P2], c).
+
+    Into model 1 only the common n states are mixed (b does not exist for "GPS good": a jam that
+    ends takes its offset with it).  Into model 2, model 1's estimate enters augmented with the
+    offset's stationary prior N(0, sigma^2 I) (:func:`estimation.gps_offset.prior`: a jam that begins
+    now), model 2's own with its estimated b, and the moments of that mixture are matched on all
+    n + 2 states: the states a model lacks enter with their prior, not as zeros with zero variance
+    (cf. Granström, Willett & Bar-Shalom 2015 on IMM mixing of unequal state vectors).
+    """
+    from estimation.gps_offset import prior
+
+    c = Pi.T @ mu
+    W = (Pi * mu[:, None]) / c[None, :]  # W[i, j] = mu_{i|j}
+    n = xs[0].shape[0]
+    x1, P1 = imm_combine(np.stack([xs[0], xs[1][:n]]), np.stack([Ps[0], Ps[1][:n, :n]]), W[:, 0])
+    xa, Pa = prior(xs[0], Ps[0], offset)
+    x2, P2 = imm_combine(np.stack([xa, xs[1]]), np.stack([Pa, Ps[1]]), W[:, 1])
+    return [x1, x2], [P1, P2], c

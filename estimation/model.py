@@ -39,6 +39,10 @@ N_STATE_WIND = 18  # the 16 states + the horizontal wind
 WIND = slice(16, 18)  # w_N w_E, NED velocity of the air mass [m/s]
 WIND_NAMES = ("w_N", "w_E")
 STATE_SIZES = (N_STATE, N_STATE_WIND)
+# the robust profile's IMM model 2 appends the GPS receiver's horizontal position offset [b_N b_E] [m]
+# to the 18 states (estimation.gps_offset); only that model's filter carries it, never a result
+N_STATE_OFFSET = 20
+OFFSET = slice(18, 20)
 
 
 def state_names(n: int) -> tuple[str, ...]:
@@ -49,8 +53,8 @@ def state_names(n: int) -> tuple[str, ...]:
 
 
 def has_wind(x: np.ndarray) -> bool:
-    """True for states (..., 18) that carry the wind."""
-    return np.shape(x)[-1] == N_STATE_WIND
+    """True for states (..., 18) that carry the wind, and (..., 20): the IMM's model 2 with its GPS offsets."""
+    return np.shape(x)[-1] in (N_STATE_WIND, N_STATE_OFFSET)
 INPUT_NAMES = ("A_x", "A_y", "A_z", "p", "q", "r")
 
 

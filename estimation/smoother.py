@@ -63,7 +63,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from estimation import model
+from estimation import gps_offset, model
 from estimation.filters import (
     VARIANTS,
     FilterConfig,
@@ -297,6 +297,8 @@ def _filter_pass(g: TimeGrid, streams, variant: str, x0, P0, Q1, Q2, cfg: Filter
         o = np.argsort(engine.s_k_time, kind="stable")
         sig.s_k = np.asarray(engine.s_k, dtype=float)[o]
         sig.s_k_time = np.asarray(engine.s_k_time, dtype=float)[o]
+    if variant == "imm":
+        sig.gps_offset_end = engine.offset_estimate()
     return sig, at_meas, c
 
 
@@ -380,6 +382,9 @@ def smooth(
     if variant == "imm" and cfg.backward_imm_prior == "forward":
         # the backward IMM starts in the mode the forward filter ended in (not gamma_0 inside a jammed window)
         cfg_b = dataclasses.replace(cfg, imm_prior=np.asarray(signals.model_prob[-1], dtype=float).copy())
+        if signals.gps_offset_end is not None:  # ... and in model 2 with the forward's offset (gps_offset.backward_prior)
+            cfg_b = dataclasses.replace(cfg_b, gps_offset_prior=gps_offset.backward_prior(
+                signals.gps_offset_end, signals.P_pos[-1, :2, :2]))
     result.backward, _, c_b = _filter_pass(g, streams, variant, xb0, Pb0, Q1, Q2, cfg_b, backward=True, sink=fuse)
     if variant == "imm":
         other = result.backward.model_prob if literal_paper else c_b

@@ -29,6 +29,7 @@ class FilterSignals:
     s_k: np.ndarray | None = None
     s_k_time: np.ndarray | None = None
     model_prob: np.ndarray | None = None
+    gps_offset_end: tuple | None = None  # IMM with offset states: model 2's final offset (mean, cov)
 
     @classmethod
     def of(cls, res: FilterResult) -> FilterSignals:
@@ -42,6 +43,7 @@ class FilterSignals:
             s_k=res.s_k,
             s_k_time=res.s_k_time,
             model_prob=res.model_prob,
+            gps_offset_end=res.gps_offset_end,
         )
 
 

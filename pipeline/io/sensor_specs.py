@@ -19,12 +19,24 @@ key                    default      meaning and source
 ``tas_wind``           3.5 m/s      unmodelled along-track wind, added to the TAS R (eq. 9
                                     has no wind): rms of a 5 m/s wind over random headings
 ``gps``                2.5 m        GPS horizontal noise per axis, open sky (1 sigma)
-``gps_jammed``         250 m        GPS error budget (1 sigma per axis) when jammed/spoofed: the
-                                    IMM's model 2 of the robust profile (its GPS R factor =
-                                    (gps_jammed / gps)^2): offsets of up to ~2.5 sigma = 600 m,
-                                    the class of a TV transmitter's jamming and of a spoofer's
-                                    drag-off before it is flagged.  The paper profile keeps the
-                                    paper's x100 (25 m) whatever this says
+``gps_jammed``         250 m        GPS offset budget (1 sigma per axis) when jammed/spoofed: the
+                                    stationary sigma of the IMM model 2's GPS offset states (robust
+                                    profile, estimation.gps_offset): offsets of up to ~2.5 sigma =
+                                    600 m, the class of a TV transmitter's jamming and of a
+                                    spoofer's drag-off before it is flagged.  The paper profile keeps
+                                    the paper's white x100 (25 m) and no offset whatever this says
+``gps_jam_drift``      10 m/s       rms change of that offset over one second: a spoofer drags the
+                                    fix at a few m/s to stay inside a navigation filter's gates (a
+                                    faster one is caught by the innovation and sequential tests), a
+                                    jammed receiver's tracking errors wander over seconds.  Gives
+                                    the offset's correlation time tau = 2 gps_jammed^2 / drift^2
+                                    (1250 s: over a race the offset is a random walk of 10 m/sqrt(s),
+                                    bounded by gps_jammed)
+``gps_jammed_noise``   25 m         white GPS noise (1 sigma per axis) on top of the offset when
+                                    jammed: the code-tracking jitter of a receiver near loss of lock
+                                    (delay-lock loop, 1 chip spacing, 1 Hz loop bandwidth at a
+                                    C/N0 of 25 dB-Hz: 293 m x sqrt(1/(2 x 316)) = 12 m per
+                                    pseudorange) times an HDOP of 2; the paper's model 2 (x100)
 ``innovation_gate``    5.0 sigma    innovation gate of the robust profile: a sample whose
                                     normalised innovation exceeds the n-sigma chi-square quantile
                                     is rejected (PX4 EKF2's default gate for GPS position is
@@ -115,7 +127,9 @@ class SensorSpecs:
     tas: float = 1.0  # m/s
     tas_wind: float | None = None  # m/s; None: derived from wind_speed and wind_gust
     gps: float = 2.5  # m
-    gps_jammed: float = 250.0  # m, 1 sigma per axis under jamming (IMM model 2 of the robust profile)
+    gps_jammed: float = 250.0  # m, 1 sigma per axis of the jamming offset (IMM model 2 of the robust profile)
+    gps_jam_drift: float = 25.0  # m/s, rms change of the jamming offset over 1 s
+    gps_jammed_noise: float = 25.0  # m, white GPS noise per axis when jammed (model 2)
     innovation_gate: float = 5.0  # sigma (robust profile)
     gps_consistency_window: float = 1.0  # s, sequential GPS test (robust profile)
     gps_hdop_nominal: float = 1.0  # HDOP at which the GPS sigma is ``gps`` (robust profile scales by HDOP)
@@ -164,6 +178,14 @@ class SensorSpecs:
     def wind_Q(self, period: float) -> np.ndarray:
         """Random-walk variances (2,) of the wind states over ``period`` s: ``wind_walk``^2 x period."""
         return np.full(2, self.wind_walk**2 * period)
+
+    def gps_offset(self) -> tuple[float, float]:
+        """(sigma [m], tau [s]) of the jamming offset, a first-order Gauss-Markov process.
+
+        Its increment over dt << tau has variance 2 sigma^2 dt / tau; setting that to
+        ``gps_jam_drift``^2 x dt (the rms change per second) gives tau = 2 sigma^2 / drift^2.
+        """
+        return float(self.gps_jammed), float(2.0 * self.gps_jammed**2 / max(self.gps_jam_drift, 1e-9) ** 2)
 
     def bias_P0(self) -> np.ndarray:
         """Prior variances (6,) of the accelerometer and gyro bias states from the turn-on biases."""

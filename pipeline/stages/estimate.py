@@ -64,7 +64,8 @@ def profile_config(profile: str, specs: SensorSpecs) -> dict:
 
     ``paper``: the paper's filters exactly (no gate, IMM model 2 = GPS R x100, model likelihood from
     the GPS block, backward IMM from gamma_0).  ``robust`` (default): every sample gated at
-    ``specs.innovation_gate`` sigma, model 2's GPS R from the jamming budget ``specs.gps_jammed``,
+    ``specs.innovation_gate`` sigma, model 2 = a GPS offset of the jamming budget (``specs.gps_offset()``,
+    :mod:`estimation.gps_offset`) plus the jammed receiver's white noise ``specs.gps_jammed_noise``,
     model likelihood from every sensor, backward IMM from the forward filter's final model
     probabilities, the sequential GPS test over ``specs.gps_consistency_window``, and the two wind states
     (18 states: Q2 of :func:`wind_Q2`; docs/estimation.md, "Profiles").
@@ -76,7 +77,7 @@ def profile_config(profile: str, specs: SensorSpecs) -> dict:
         # confident dead-reckoned state would otherwise veto (measured: 2 of 9 fixes of the 1-lap demo
         # rejected, Filter 3 + G no better than Filter 3); vision drops its own outliers (misfit, association)
         return {"gate_sigma": float(specs.innovation_gate), "gate_exempt": ("camera",),
-                "imm_gps_scale": (specs.gps_jammed / specs.gps) ** 2,
+                "imm_gps_scale": (specs.gps_jammed_noise / specs.gps) ** 2, "gps_offset": specs.gps_offset(),
                 "imm_evidence": "all", "backward_imm_prior": "forward", "Q2": wind_Q2(specs),
                 "gps_window": float(specs.gps_consistency_window) or None}  # 0: the test off
     raise RacepathError(f"unknown estimation profile '{profile}' (choose from {', '.join(PROFILES)})")
