@@ -208,6 +208,9 @@ class _IMMEngine(_UKFEngine):
         if sl is not None:
             if self.log_lik is not None:
                 self.mu = imm.imm_update_probabilities(self.c, self.log_lik)  # step 4
+            if cfg.imm_hold is not None and t >= cfg.imm_hold[0]:  # the smoother's backward run in a trailing jam
+                t_h, mu_h = cfg.imm_hold[1], cfg.imm_hold[2]
+                self.mu = np.asarray(mu_h[min(int(np.searchsorted(t_h, t)), len(t_h) - 1)], dtype=float)
             self.log_lik = None
             if self.offset is None:
                 self.xs, self.Ps, self.c = imm.imm_mix(self.xs, self.Ps, self.mu, self.Pi)  # step 1 of next cycle

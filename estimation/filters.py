@@ -99,6 +99,7 @@ class FilterConfig:
     gps_window: float | None = None
     gps_offset: tuple | None = None
     gps_offset_prior: tuple | None = None  # (mean (2,), cov (2, 2)) of model 2's offset at the start; None: stationary
+    imm_hold: tuple | None = None  # (t_from, time (K,), mu (K, 2)): model probabilities held at mu(t) for t >= t_from
 
     def __post_init__(self):
         if self.gate_sigma is not None and not (np.isfinite(self.gate_sigma) and self.gate_sigma > 0):

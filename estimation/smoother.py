@@ -302,6 +302,31 @@ def _filter_pass(g: TimeGrid, streams, variant: str, x0, P0, Q1, Q2, cfg: Filter
     return sig, at_meas, c
 
 
+def _trailing_jam(time, model_prob, window):
+    """(t_from, time, mu) for FilterConfig.imm_hold: the flight's trailing GPS-unreliable stretch, or None.
+
+    Where the forward IMM ends with the GPS flagged, the backward filter starts with no absolute
+    reference: the jammed GPS agrees with both models under its diffuse prior, and model 1's tighter
+    R wins (it then locks onto the jam and rejects the good GPS before it).  Its model evidence
+    means something only once it has passed GPS that the forward found good for a whole sequential-
+    test window (``window`` s, the time over which a consistent filter's innovations are white).  So
+    from the end back to the last such stretch the backward run takes the forward's model
+    probabilities at each epoch; before it, its own IMM runs.  None if the flight ends in good GPS.
+    """
+    good = model_prob[:, 1] <= 0.5
+    r = len(good) - 1
+    while r >= 0:
+        if not good[r]:
+            r -= 1
+            continue
+        end = r
+        while r >= 0 and good[r]:
+            r -= 1
+        if time[end] - time[r + 1] >= window:  # the last good stretch of a whole window
+            return None if end == len(good) - 1 else (float(time[end + 1]), time, np.asarray(model_prob, float))
+    return float(time[0]), time, np.asarray(model_prob, dtype=float)
+
+
 def _stationary(Pi) -> np.ndarray:
     w, V = np.linalg.eig(np.asarray(Pi, dtype=float).T)
     v = np.real(V[:, np.argmin(np.abs(w - 1.0))])
@@ -384,7 +409,8 @@ def smooth(
         cfg_b = dataclasses.replace(cfg, imm_prior=np.asarray(signals.model_prob[-1], dtype=float).copy())
         if signals.gps_offset_end is not None:  # ... and in model 2 with the forward's offset (gps_offset.backward_prior)
             cfg_b = dataclasses.replace(cfg_b, gps_offset_prior=gps_offset.backward_prior(
-                signals.gps_offset_end, signals.P_pos[-1, :2, :2]))
+                signals.gps_offset_end, signals.P_pos[-1, :2, :2]),
+                imm_hold=_trailing_jam(g.time, signals.model_prob, cfg.gps_window or 1.0))
     result.backward, _, c_b = _filter_pass(g, streams, variant, xb0, Pb0, Q1, Q2, cfg_b, backward=True, sink=fuse)
     if variant == "imm":
         other = result.backward.model_prob if literal_paper else c_b
