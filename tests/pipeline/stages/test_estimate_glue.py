@@ -68,7 +68,10 @@ def test_paper_profile_is_the_papers_filter_and_robust_gates_with_the_jamming_bu
     assert estimate.profile_config("paper", specs) == {}
     cfg = FilterConfig(**estimate.profile_config("robust", specs))
     assert cfg.gate_sigma == specs.innovation_gate == 5.0
-    assert cfg.imm_gps_scale == pytest.approx((specs.gps_jammed / specs.gps) ** 2)
+    assert cfg.imm_gps_scale == pytest.approx((specs.gps_jammed_noise / specs.gps) ** 2)  # model 2's white part
+    sigma, tau = cfg.gps_offset  # ... and its offset: Gauss-Markov of the jamming budget
+    assert sigma == specs.gps_jammed and tau == pytest.approx(2 * specs.gps_jammed**2 / specs.gps_jam_drift**2)
+    assert FilterConfig(**estimate.profile_config("paper", specs)).gps_offset is None
     assert cfg.imm_evidence == "all" and cfg.backward_imm_prior == "forward"
     with pytest.raises(RacepathError, match="profile 'fast'"):
         estimate.profile_config("fast", specs)

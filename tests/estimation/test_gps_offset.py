@@ -1,0 +1,114 @@
+"""GPS offset states in the IMM's model 2 (estimation.gps_offset; issue 13, item 2).
+
+Maths: model 2's GPS prediction is the unscented transform of h = p + b; the offset propagates as a
+first-order Gauss-Markov process either way in time; both backends agree.  Behaviour, on the robust
+profile's 18-state filter over a short real-flight-like log without camera fixes: a 100 m offset is
+absorbed by the offset states (the path stays within a few metres, inside its ellipses, and is back
+under 3 m within 5 s of the end); a flight that ends inside it is smoothed no worse than filtered.
+"""
+
+import numpy as np
+import pytest
+
+from estimation import fastukf, gps_offset, model, ukf
+from estimation.filters import run_filter
+from estimation.gps_offset import GpsOffset
+from estimation.smoother import _trailing_jam, smooth
+from tests.support import offset_flight as of
+
+
+def _random_state(rng):
+    x = np.zeros(model.N_STATE_OFFSET)
+    x[:3] = [70.0, 2.0, -1.0]
+    x[model.QUAT] = model.euler_to_quaternion(0.3, 0.1, 1.2)
+    x[model.POS] = [100.0, -50.0, -30.0]
+    x[model.WIND] = [3.0, -4.0]
+    x[model.OFFSET] = [80.0, -40.0]
+    A = rng.normal(size=(20, 20))
+    P = 0.5 * A @ A.T / 20 + np.diag(np.r_[np.full(3, 1.0), np.full(4, 1e-4), np.full(3, 25.0), np.full(6, 1e-4),
+                                           np.full(2, 4.0), np.full(2, 900.0)])
+    return x, 0.5 * (P + P.T)
+
+
+def test_model_2_gps_prediction_is_the_unscented_transform_of_p_plus_b():
+    x, P = _random_state(np.random.default_rng(1))
+    gps = slice(1, 3)
+    y1, Pyy1, Pxy1 = ukf.predict_measurements(x, P, [model.h_tas, model.h_gps], ukf.CUBATURE)
+    got = gps_offset.add_offset(x, P, y1, Pyy1, Pxy1, gps)
+    want = ukf.predict_measurements(x, P, [model.h_tas, lambda z: z[..., 7:9] + z[..., 18:20]], ukf.CUBATURE)
+    for g, w in zip(got, want, strict=True):
+        np.testing.assert_allclose(g, w, rtol=1e-10, atol=1e-8)
+    assert abs(got[0][1] - y1[1] - 80.0) < 1e-9  # the offset shifts the predicted fix
+
+
+@pytest.mark.parametrize("direction", [1.0, -1.0])
+def test_offset_propagates_as_a_first_order_gauss_markov_process_either_way_in_time(direction):
+    off = GpsOffset(sigma=250.0, tau=200.0)
+    x, P = _random_state(np.random.default_rng(2))
+    x0, P0 = x.copy(), P.copy()
+    for _ in range(500):  # 100 s in 0.2 s steps
+        x, P = gps_offset.propagate(x, P, direction * 0.2, off)
+    a = np.exp(-100.0 / off.tau)
+    np.testing.assert_allclose(x[model.OFFSET], a * x0[model.OFFSET], rtol=1e-12)
+    np.testing.assert_allclose(P[model.OFFSET, model.OFFSET],
+                               a**2 * P0[model.OFFSET, model.OFFSET] + off.variance * (1 - a**2) * np.eye(2),
+                               rtol=1e-10)
+    np.testing.assert_allclose(P[:18, model.OFFSET], a * P0[:18, model.OFFSET], rtol=1e-10)
+    np.testing.assert_array_equal(P[:18, :18], P0[:18, :18])  # the other states are not touched
+
+
+def test_the_backward_run_holds_the_forward_mode_over_a_trailing_jam_only():
+    t = np.arange(0.0, 20.0, 0.2)
+    mu2 = np.where((t >= 6.0) & (t < 10.0), 1.0, 0.0)
+    prob = np.column_stack([1 - mu2, mu2])
+    assert _trailing_jam(t, prob, 1.0) is None  # the flight ends in good GPS: the backward IMM runs freely
+    mu2 = np.where(t >= 14.0, 0.9, 0.0)
+    mu2[(t > 17.0) & (t < 17.5)] = 0.2  # a dip shorter than the window inside the final jam
+    prob = np.column_stack([1 - mu2, mu2])
+    t_from, _, held = _trailing_jam(t, prob, 1.0)
+    assert t_from == pytest.approx(14.0) and held is not None
+
+
+@pytest.mark.skipif(not fastukf.available(), reason="numba is not installed")
+def test_numba_backend_equals_numpy_backend_with_offset_states():
+    f, (x0, P0, Q1, Q2) = of.flight(6.0)
+    streams = of.streams(f, {"kind": "step", "start": 2.0, "end": 4.5, "magnitude": 100.0})
+    a, b = (run_filter(f.t_u, f.u, streams, x0, P0, Q1, Q2, variant="imm", config=of.config(Q2, backend=be))
+            for be in ("numpy", "numba"))
+    assert a.model_prob[f.t_u.searchsorted(4.0), 1] > 0.5  # model 2 and its offset states did run
+    np.testing.assert_allclose(a.x, b.x, rtol=1e-9, atol=1e-9)
+    np.testing.assert_allclose(a.P, b.P, rtol=1e-8, atol=1e-9)
+    np.testing.assert_allclose(a.model_prob, b.model_prob, atol=1e-9)
+
+
+@pytest.fixture(scope="module")
+def step_runs():
+    f, (x0, P0, Q1, Q2) = of.flight(20.0)
+    streams = of.streams(f, {"kind": "step", "start": 6.0, "end": 14.0, "magnitude": 100.0})
+    return f, {o: run_filter(f.t_u, f.u, streams, x0, P0, Q1, Q2, variant="imm", config=of.config(Q2, offset=o))
+               for o in (True, False)}
+
+
+def test_a_100m_gps_offset_without_camera_fixes_is_absorbed_by_the_offset_states_and_recovered_within_5s(step_runs):
+    f, runs = step_runs
+    res = runs[True]
+    err, inside = of.errors(f, res.time, res.x, res.P[:, model.POS, model.POS])
+    old, _ = of.errors(f, runs[False].time, runs[False].x, runs[False].P[:, model.POS, model.POS])
+    fault = (res.time >= 6.0) & (res.time <= 14.0)
+    assert np.sqrt(np.mean(err[fault] ** 2)) < 5.0
+    assert 2.0 * np.sqrt(np.mean(err[fault] ** 2)) < np.sqrt(np.mean(old[fault] ** 2))  # white 250 m noise: pulled
+    assert inside.mean() >= 0.97 and inside[fault].mean() >= 0.97
+    assert err[res.time >= 19.0].max() < 3.0  # back under 3 m within 5 s of the end
+    assert res.model_prob[fault & (res.time > 7.0), 1].mean() > 0.95
+
+
+def test_a_flight_ending_inside_a_gps_offset_is_smoothed_no_worse_than_filtered():
+    f, (x0, P0, Q1, Q2) = of.flight(20.0)
+    streams = of.streams(f, {"kind": "step", "start": 15.0, "end": 21.0, "magnitude": 100.0})
+    res = smooth("imm", f.t_u, f.u, streams, x0, P0, Q1, Q2, config=of.config(Q2))
+    err_f, in_f = of.errors(f, res.time, res.forward.x, res.forward.P_pos)
+    err_s, in_s = of.errors(f, res.time, res.x, res.P[:, model.POS, model.POS])
+    jam = res.time >= 15.0
+    assert np.sqrt(np.mean(err_s**2)) <= np.sqrt(np.mean(err_f**2))
+    assert np.sqrt(np.mean(err_s[jam] ** 2)) < 5.0 and np.sqrt(np.mean(err_f[jam] ** 2)) < 5.0
+    assert in_s.mean() >= 0.97 and in_f.mean() >= 0.97
