@@ -47,7 +47,11 @@ def streams_with_fault(f, fault):
 
 
 def robust_config(window=True, **kw) -> FilterConfig:
-    cfg = FilterConfig(**profile_config("robust", SensorSpecs()), **kw)
+    """The robust profile's filter on these 16 states: without the GPS offset states (they need the wind
+    states, 18; tests/support/offset_flight.py has them), model 2 as white noise of the jamming budget."""
+    specs = SensorSpecs()
+    cfg = FilterConfig(**{**profile_config("robust", specs), "gps_offset": None,
+                          "imm_gps_scale": (specs.gps_jammed / specs.gps) ** 2}, **kw)
     return cfg if window else dataclasses.replace(cfg, gps_window=None)
 
 
