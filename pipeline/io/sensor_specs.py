@@ -25,13 +25,13 @@ key                    default      meaning and source
                                     600 m, the class of a TV transmitter's jamming and of a
                                     spoofer's drag-off before it is flagged.  The paper profile keeps
                                     the paper's white x100 (25 m) and no offset whatever this says
-``gps_jam_drift``      10 m/s       rms change of that offset over one second: a spoofer drags the
-                                    fix at a few m/s to stay inside a navigation filter's gates (a
-                                    faster one is caught by the innovation and sequential tests), a
-                                    jammed receiver's tracking errors wander over seconds.  Gives
-                                    the offset's correlation time tau = 2 gps_jammed^2 / drift^2
-                                    (1250 s: over a race the offset is a random walk of 10 m/sqrt(s),
-                                    bounded by gps_jammed)
+``gps_jam_drift``      25 m/s       rms change of that offset over one second: under jamming the
+                                    receiver's satellite set changes about every second as weak
+                                    signals drop in and out of lock, each change moving the fix by a
+                                    fresh pseudorange error x HDOP (~ gps_jammed_noise); a spoofer
+                                    dragging faster is caught by the gate and the sequential test.
+                                    Gives the correlation time tau = 2 gps_jammed^2 / drift^2 = 200 s.
+                                    gps_jammed or gps_jam_drift 0: no offset states (model 2 white)
 ``gps_jammed_noise``   25 m         white GPS noise (1 sigma per axis) on top of the offset when
                                     jammed: the code-tracking jitter of a receiver near loss of lock
                                     (delay-lock loop, 1 chip spacing, 1 Hz loop bandwidth at a

@@ -73,11 +73,14 @@ def profile_config(profile: str, specs: SensorSpecs) -> dict:
     if profile == "paper":
         return {}
     if profile == "robust":
+        if not specs.gps_jammed_noise > 0:
+            raise RacepathError("sensor specs: 'gps_jammed_noise' must be positive (the jammed GPS's white noise)")
+        offset = specs.gps_offset() if specs.gps_jammed > 0 and specs.gps_jam_drift > 0 else None  # 0: states off
         # camera fixes are never gated: in a jammed window they are the absolute reference an over-
         # confident dead-reckoned state would otherwise veto (measured: 2 of 9 fixes of the 1-lap demo
         # rejected, Filter 3 + G no better than Filter 3); vision drops its own outliers (misfit, association)
         return {"gate_sigma": float(specs.innovation_gate), "gate_exempt": ("camera",),
-                "imm_gps_scale": (specs.gps_jammed_noise / specs.gps) ** 2, "gps_offset": specs.gps_offset(),
+                "imm_gps_scale": (specs.gps_jammed_noise / specs.gps) ** 2, "gps_offset": offset,
                 "imm_evidence": "all", "backward_imm_prior": "forward", "Q2": wind_Q2(specs),
                 "gps_window": float(specs.gps_consistency_window) or None}  # 0: the test off
     raise RacepathError(f"unknown estimation profile '{profile}' (choose from {', '.join(PROFILES)})")
