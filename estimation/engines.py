@@ -10,9 +10,9 @@ from __future__ import annotations
 import numpy as np
 
 from estimation import adaptive, gps_offset, imm, model
-from estimation.gps_offset import GpsOffset
 from estimation.gating import accepted_samples, block_nis, rows_of
 from estimation.gps_monitor import make_window
+from estimation.gps_offset import GpsOffset
 from estimation.measurements import MeasurementVector
 from estimation.ukf import align_quaternion_sign
 

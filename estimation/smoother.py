@@ -407,7 +407,7 @@ def smooth(
     if variant == "imm" and cfg.backward_imm_prior == "forward":
         # the backward IMM starts in the mode the forward filter ended in (not gamma_0 inside a jammed window)
         cfg_b = dataclasses.replace(cfg, imm_prior=np.asarray(signals.model_prob[-1], dtype=float).copy())
-        if signals.gps_offset_end is not None:  # ... and in model 2 with the forward's offset (gps_offset.backward_prior)
+        if signals.gps_offset_end is not None:  # ... and in model 2 with the forward's offset (backward_prior)
             cfg_b = dataclasses.replace(cfg_b, gps_offset_prior=gps_offset.backward_prior(
                 signals.gps_offset_end, signals.P_pos[-1, :2, :2]),
                 imm_hold=_trailing_jam(g.time, signals.model_prob, cfg.gps_window or 1.0))
