@@ -75,6 +75,9 @@ def test_paper_profile_is_the_papers_filter_and_robust_gates_with_the_jamming_bu
     assert cfg.imm_evidence == "all" and cfg.backward_imm_prior == "forward"
     with pytest.raises(RacepathError, match="profile 'fast'"):
         estimate.profile_config("fast", specs)
+    assert estimate.profile_config("robust", SensorSpecs(gps_jammed=0.0))["gps_offset"] is None  # 0: states off
+    with pytest.raises(RacepathError, match="gps_jammed_noise"):
+        estimate.profile_config("robust", SensorSpecs(gps_jammed_noise=0.0))
 
 
 class _Raw:
