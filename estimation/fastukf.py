@@ -5,7 +5,8 @@ Same maths and signatures as :func:`estimation.ukf.forecast`, :func:`~estimation
 and :func:`~estimation.ukf.data_assimilation`, for the sensors of eq. (9) only: a measurement
 is given as a tuple of *kinds* instead of Python callables
 (``KIND_QUATERNION`` = e (4), ``KIND_TAS`` = |V| (1), ``KIND_HORIZONTAL`` = [x_E, y_E] (2, GPS and
-camera), ``KIND_BARO`` = -z_E (1)).  :func:`kind_of` maps the ``h`` of a stream to its kind
+camera), ``KIND_BARO`` = -z_E (1), and beyond eq. (9) ``KIND_BEARING`` = the chart of a pylon's rays (4,
+:mod:`estimation.bearing`, with its per-sample parameters)).  :func:`kind_of` maps the ``h`` of a stream to its kind
 (None: not one of eq. (9), use the numpy path).
 
 Why: a vectorised numpy step costs ~500 us here, almost all of it numpy call overhead on
@@ -17,7 +18,8 @@ of both paths agree to 1e-9.
 How: the forecast kernel holds the 44 augmented sigma points as a structure of arrays
 (16 x 44) so that RK4 vectorises over them; the measurement kernel uses that the UT is exact
 for the linear rows of eq. (9) (quaternion, GPS/camera and baro select a state), so only the
-TAS row is evaluated on sigma points - the same numbers as the sigma-point path to round-off.
+nonlinear rows (TAS, bearings) are evaluated on sigma points, jointly (their cross-covariances
+too) - the same numbers as the sigma-point path to round-off.
 
 Square roots: the lower Cholesky factor is computed in the kernel; if it fails the wrapper
 falls back to :func:`estimation.ukf.robust_sqrt` (clipped eigenvalues) and the numpy step.
@@ -29,7 +31,7 @@ import math
 
 import numpy as np
 
-from estimation import model, ukf
+from estimation import bearing, model, ukf
 from estimation.fastukf_kernels import AVAILABLE as _NUMBA
 from estimation.ukf import CUBATURE, SigmaRule, robust_sqrt, sigma_weights
 
@@ -42,9 +44,11 @@ if _NUMBA:
         update_kernel,
     )
 
-KIND_QUATERNION, KIND_TAS, KIND_HORIZONTAL, KIND_BARO = 0, 1, 2, 3
-KIND_DIM = (4, 1, 2, 1)
+KIND_QUATERNION, KIND_TAS, KIND_HORIZONTAL, KIND_BARO, KIND_BEARING = 0, 1, 2, 3, 4
+KIND_DIM = (4, 1, 2, 1, 4)
+_NO_PARAMS = np.zeros((0, bearing.N_PARAMS))
 _KINDS = {
+    bearing.h_bearing: KIND_BEARING,
     model.h_quaternion: KIND_QUATERNION,
     model.h_tas: KIND_TAS,
     model.h_gps: KIND_HORIZONTAL,
@@ -111,23 +115,25 @@ class FastUKF:
         Q1 = None if self.Q1 is None else q1_scale * self.Q1
         return ukf.forecast(x, P, u0, u1, dt, Q1, q2_scale * self.Q2, self.rule, self.normalize)
 
-    def update(self, x, P, y, R, kinds):
+    def update(self, x, P, y, R, kinds, params=None):
         wm, wc, c, centre = self.wm
         m = y.shape[0]
-        x_new, P_new, nu, P_yy, y_hat, ok = update_kernel(x, P, y, R, kinds, m, wm, wc, c, centre, self.normalize)
+        params = _NO_PARAMS if params is None else params
+        x_new, P_new, nu, P_yy, y_hat, ok = update_kernel(x, P, y, R, kinds, m, wm, wc, c, centre, self.normalize,
+                                                          params)
         if ok:
             return x_new, P_new, nu, P_yy, y_hat
-        y_hat, P_yy0, P_xy = self.measure(x, P, kinds)
+        y_hat, P_yy0, P_xy = self.measure(x, P, kinds, params)
         yy = _align(y, y_hat, kinds)
         x_new, P_new, nu = ukf.data_assimilation(x, P, yy, y_hat, P_yy0 + R, P_xy, self.normalize)
         return x_new, P_new, nu, P_yy0 + R, y_hat
 
-    def measure(self, x, P, kinds):
-        """y_hat, P_yy (without R), P_xy."""
+    def measure(self, x, P, kinds, params=None):
+        """y_hat, P_yy (without R), P_xy; ``params`` (b, 27): the bearing samples' (kind order)."""
         wm, wc, c, centre = self.wm
         m = int(sum(KIND_DIM[k] for k in kinds))
-        S = _sqrt(P) if KIND_TAS in kinds else _NO_Q1
-        return measure_kernel(x, P, S, kinds, m, wm, wc, c, centre)
+        S = _sqrt(P) if (KIND_TAS in kinds or KIND_BEARING in kinds) else _NO_Q1
+        return measure_kernel(x, P, S, kinds, m, wm, wc, c, centre, _NO_PARAMS if params is None else params)
 
     def assimilate(self, x, P, y, y_hat, P_yy, P_xy):
         return data_assimilation(x, P, y, y_hat, P_yy, P_xy, self.normalize)

@@ -16,6 +16,8 @@ except ImportError:  # pragma: no cover - numba is installed in this project's e
     AVAILABLE = False
 
 if AVAILABLE:
+    from estimation.bearing import bearing_point
+
     _jit = numba.njit(cache=True, fastmath=True, nogil=True, error_model="numpy")
 
     @_jit
@@ -159,9 +161,11 @@ if AVAILABLE:
             v2 -= wn * 2.0 * (e1 * e3 + e0 * e2) + we * 2.0 * (e2 * e3 - e0 * e1)
         return np.sqrt(v0 * v0 + v1 * v1 + v2 * v2)
 
+    _DIM = (4, 1, 2, 1, 4)  # rows per kind (estimation.fastukf.KIND_DIM)
+
     @_jit
     def _rows(kinds, m):
-        """Per measurement row: the state it selects (-1: TAS, nonlinear) and its sign (baro: -z_E)."""
+        """Per measurement row: the state it selects (-1: TAS or bearing, nonlinear) and its sign (baro: -z_E)."""
         sel = np.empty(m, dtype=np.int64)
         sgn = np.ones(m)
         o = 0
@@ -177,20 +181,39 @@ if AVAILABLE:
                 sel[o] = 7
                 sel[o + 1] = 8
                 o += 2
-            else:
+            elif kind == 3:
                 sel[o] = 9
                 sgn[o] = -1.0
                 o += 1
+            else:  # bearing: 4 nonlinear rows
+                for i in range(4):
+                    sel[o + i] = -1
+                o += 4
         return sel, sgn
 
     @_jit
-    def measure_kernel(x, P, S, kinds, m, wm, wc, c, centre):
-        """y_hat, P_yy (without R), P_xy of the eq. (9) functions ``kinds`` under N(x, P).
+    def _nonlinear(X, kinds, params, wind, out):
+        """The nonlinear rows (TAS, bearings; in row order) of one point X into out."""
+        o = 0
+        b = 0
+        for kind in kinds:
+            if kind == 1:
+                out[o] = _tas(X, wind)
+                o += 1
+            elif kind == 4:
+                bearing_point(X, params[b], out, o)
+                b += 1
+                o += 4
+
+    @_jit
+    def measure_kernel(x, P, S, kinds, m, wm, wc, c, centre, params):
+        """y_hat, P_yy (without R), P_xy of the measurement functions ``kinds`` under N(x, P).
 
         Same numbers as the sigma-point transform of estimation.ukf.predict_measurements, computed
         as the UT is for these functions: exact moments for the linear rows (quaternion, GPS/camera,
         baro select a state: P_xy column = +-P[:, s], P_yy = +-P[s, s']), the cubature points of S
-        (S S^T = P) only for the nonlinear TAS row (with the wind states: airspeed, :func:`_tas`).
+        (S S^T = P) only for the nonlinear rows, all of them on the same points (TAS: :func:`_tas`;
+        bearings: estimation.bearing.bearing_point with their ``params`` rows, in kind order).
         """
         n = x.shape[0]
         wind = n == 18
@@ -198,38 +221,53 @@ if AVAILABLE:
         y_hat = np.empty(m)
         P_xy = np.empty((n, m))
         P_yy = np.empty((m, m))
+        nl = 0
         for a in range(m):
             if sel[a] >= 0:
                 y_hat[a] = sgn[a] * x[sel[a]]
                 for i in range(n):
                     P_xy[i, a] = sgn[a] * P[i, sel[a]]
-                continue
-            # TAS: sigma points x +- c S[:, col] (and the centre for the unscented rule)
+            else:
+                nl += 1
+        if nl > 0:
+            rows = np.empty(nl, dtype=np.int64)
+            k = 0
+            for a in range(m):
+                if sel[a] < 0:
+                    rows[k] = a
+                    k += 1
+            # sigma points x +- c S[:, col] (and the centre for the unscented rule)
             npts = 2 * n + (1 if centre else 0)
-            Y = np.empty(npts)
+            Y = np.empty((npts, nl))
             Xp = np.empty(n)
             for pt in range(npts):
+                if centre and pt == 0:
+                    _nonlinear(x, kinds, params, wind, Y[pt])
+                    continue
                 col = pt - (1 if centre else 0)
                 sign = 1.0
                 if col >= n:
                     col -= n
                     sign = -1.0
-                if centre and pt == 0:
-                    Y[pt] = _tas(x, wind)
-                else:
-                    for i in range(n):
-                        Xp[i] = x[i] + sign * c * S[i, col]
-                    Y[pt] = _tas(Xp, wind)
-            ym = 0.0
+                for i in range(n):
+                    Xp[i] = x[i] + sign * c * S[i, col]
+                _nonlinear(Xp, kinds, params, wind, Y[pt])
+            ym = np.zeros(nl)
             for pt in range(npts):
-                ym += wm[pt] * Y[pt]
-            y_hat[a] = ym
-            vyy = 0.0
-            for i in range(n):
-                P_xy[i, a] = 0.0
+                for k in range(nl):
+                    ym[k] += wm[pt] * Y[pt, k]
+            for k in range(nl):
+                y_hat[rows[k]] = ym[k]
+                for i in range(n):
+                    P_xy[i, rows[k]] = 0.0
+                for q in range(nl):
+                    P_yy[rows[k], rows[q]] = 0.0
             for pt in range(npts):
-                dy = Y[pt] - ym
-                vyy += wc[pt] * dy * dy
+                for k in range(nl):
+                    Y[pt, k] -= ym[k]
+                for k in range(nl):
+                    for q in range(nl):
+                        P_yy[rows[k], rows[q]] += wc[pt] * Y[pt, k] * Y[pt, q]
                 if centre and pt == 0:
                     continue
                 col = pt - (1 if centre else 0)
@@ -237,10 +275,10 @@ if AVAILABLE:
                 if col >= n:
                     col -= n
                     sign = -1.0
-                f = wc[pt] * dy * sign * c
-                for i in range(n):
-                    P_xy[i, a] += f * S[i, col]
-            P_yy[a, a] = vyy
+                for k in range(nl):
+                    f = wc[pt] * Y[pt, k] * sign * c
+                    for i in range(n):
+                        P_xy[i, rows[k]] += f * S[i, col]
         for a in range(m):
             for b in range(m):
                 if sel[a] >= 0:
@@ -252,7 +290,7 @@ if AVAILABLE:
     @_jit
     def _needs_sqrt(kinds):
         for kind in kinds:
-            if kind == 1:
+            if kind == 1 or kind == 4:
                 return True
         return False
 
@@ -295,13 +333,13 @@ if AVAILABLE:
         return x, P
 
     @_jit
-    def update_kernel(x, P, y, R, kinds, m, wm, wc, c, centre, normalize):
+    def update_kernel(x, P, y, R, kinds, m, wm, wc, c, centre, normalize, params):
         """Fused eq. (10) measurement part + eq. (11): returns x, P, nu, P_yy, ok (False: P or P_yy not PD)."""
         n = x.shape[0]
         L = np.empty((n, n))
         if _needs_sqrt(kinds) and not cholesky(P, L):
             return x, P, y, R, y, False
-        y_hat, P_yy, P_xy = measure_kernel(x, P, L, kinds, m, wm, wc, c, centre)
+        y_hat, P_yy, P_xy = measure_kernel(x, P, L, kinds, m, wm, wc, c, centre, params)
         yy = y.copy()
         o = 0
         for kind in kinds:  # q and -q: align the AHRS quaternion with its prediction
@@ -311,10 +349,8 @@ if AVAILABLE:
                     for i in range(4):
                         yy[o + i] = -yy[o + i]
                 o += 4
-            elif kind == 2:
-                o += 2
             else:
-                o += 1
+                o += _DIM[kind]
         for i in range(m):
             for j in range(m):
                 P_yy[i, j] += R[i, j]

@@ -15,6 +15,8 @@ name       values                      h (estimation.model)
 ``baro``   altitude H = -z_E (1)       ``h_baro``
 ``gps``    north, east (2)             ``h_gps``
 ``camera`` north, east of a gate (2)   ``h_camera``, per-fix 2x2 covariance
+``bearing`` 0 (4): chart of the rays   ``estimation.bearing.h_bearing(x, params)``,
+           to a pylon's base and top   per-sample parameters (pylon, measured rays)
 =========  ==========================  =========================================
 
 A sample whose value or covariance is not finite is skipped by the filter and
@@ -25,6 +27,7 @@ from __future__ import annotations
 
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
+from functools import partial
 
 import numpy as np
 
@@ -50,6 +53,7 @@ class MeasurementStream:
     R: np.ndarray
     h: Callable[[np.ndarray], np.ndarray]
     quaternion: bool = False
+    params: np.ndarray | None = None  # (n, k) per-sample parameters of h(x, params[j]) (bearings), or None
 
     def __post_init__(self):
         times = np.asarray(self.times, dtype=float)
@@ -72,7 +76,15 @@ class MeasurementStream:
             )
         if not np.all(np.isfinite(times)):
             raise ValueError(f"stream {self.name!r}: times must be finite")
-        probe = np.asarray(self.h(np.zeros((2, model.N_STATE)) + np.eye(1, model.N_STATE, 3)))
+        x_probe = np.zeros((2, model.N_STATE)) + np.eye(1, model.N_STATE, 3)
+        if self.params is not None:
+            params = np.asarray(self.params, dtype=float)
+            if params.ndim != 2 or params.shape[0] != times.shape[0] or times.shape[0] == 0:
+                raise ValueError(f"stream {self.name!r}: params must have shape ({times.shape[0]}, k), n >= 1")
+            object.__setattr__(self, "params", params)
+            probe = np.asarray(self.h(x_probe, params[0]))
+        else:
+            probe = np.asarray(self.h(x_probe))
         if probe.shape != (2, m):
             raise ValueError(f"stream {self.name!r}: h returns shape {probe.shape[1:]} for values of width {m}")
         object.__setattr__(self, "times", times)
@@ -229,6 +241,7 @@ class MeasurementVector:
     R: np.ndarray
     adaptive_slice: slice | None
     kinds: np.ndarray | None
+    params: np.ndarray | None = None  # (b, k) parameters of the samples with per-sample h (bearings), in order
 
 
 def _layout(streams, key, adaptive_name):
@@ -273,4 +286,10 @@ def stack_measurements(streams, items, adaptive_name: str = "gps", cache: dict |
     R = np.zeros((m, m))  # block-diagonal R of the sensors present
     for sl, (s_idx, j) in zip(slices, items, strict=True):
         R[sl, sl] = streams[s_idx].R[j]
-    return MeasurementVector(names, [j for _, j in items], slices, quat, hs, y, R, adaptive_slice, kinds)
+    params = None
+    if any(streams[s_idx].params is not None for s_idx, _ in items):  # h(x, params[j]): bind each sample's
+        rows = [streams[s_idx].params[j] for s_idx, j in items if streams[s_idx].params is not None]
+        params = np.ascontiguousarray(rows, dtype=float)
+        hs = [h if streams[s_idx].params is None else partial(h, params=streams[s_idx].params[j])
+              for h, (s_idx, j) in zip(hs, items, strict=True)]
+    return MeasurementVector(names, [j for _, j in items], slices, quat, hs, y, R, adaptive_slice, kinds, params)

@@ -53,7 +53,7 @@ class NumbaSteps(NumpySteps):
     def measure(self, x, P, vec):
         if vec.kinds is None:
             return super().measure(x, P, vec)
-        y_hat, P_yy0, P_xy = self.fast.measure(x, P, vec.kinds)
+        y_hat, P_yy0, P_xy = self.fast.measure(x, P, vec.kinds, vec.params)
         return ukf.align_quaternion_sign(vec.y, y_hat, vec.quat_slices), y_hat, P_yy0, P_xy
 
     def assimilate(self, x, P, y, y_hat, P_yy, P_xy):
@@ -62,7 +62,7 @@ class NumbaSteps(NumpySteps):
     def update(self, x, P, vec, R):
         if vec.kinds is None:
             return super().update(x, P, vec, R)
-        return self.fast.update(x, P, vec.y, R, vec.kinds)
+        return self.fast.update(x, P, vec.y, R, vec.kinds, vec.params)
 
 
 def make_steps(backend: str, Q1, Q2, rule: ukf.SigmaRule = ukf.CUBATURE, normalize: bool = True):
