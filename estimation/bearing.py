@@ -46,15 +46,13 @@ _FAR = 1e3  # chart value of such a prediction [rad-equivalent]: far outside any
 
 
 def ray_basis(ray: np.ndarray) -> np.ndarray:
-    """Orthonormal bases (..., 3, 3), rows b1 b2 b0 with b0 = the unit ray (..., 3) (camera frame).
+    """Orthonormal bases (..., 3, 3), rows b1 b2 b0 with b0 = the unit ray (..., 3).
 
-    b1 = y x b0 normalised (the image's right for a forward ray), b2 = b0 x b1 (down); the camera's
-    x axis replaces y for a ray within 26 deg of y (never in a lens field below 64 deg off axis)."""
+    b1 = ref x b0 normalised, b2 = b0 x b1, with ref the coordinate axis least aligned with the ray
+    (never within 54.7 deg of it: no degenerate cross product for any ray)."""
     b0 = np.asarray(ray, dtype=float)
     b0 = b0 / np.linalg.norm(b0, axis=-1, keepdims=True)
-    ref = np.broadcast_to(np.array([0.0, 1.0, 0.0]), b0.shape)
-    near = np.abs(b0[..., 1:2]) > 0.9
-    ref = np.where(near, np.array([1.0, 0.0, 0.0]), ref)
+    ref = np.eye(3)[np.argmin(np.abs(b0), axis=-1)]
     b1 = np.cross(ref, b0)
     b1 /= np.linalg.norm(b1, axis=-1, keepdims=True)
     b2 = np.cross(b0, b1)

@@ -13,6 +13,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from vision.associate import AssociationParams, Candidate, associate
+from vision.bearings import identified_bearings
 from vision.course import Course
 from vision.decode import DecodeStats, iter_frames, prefetch
 from vision.detect import Detection, detect_blobs, score_blob
@@ -124,6 +125,7 @@ class VisionResult:
     rejected: Counter = field(default_factory=Counter)  # degenerate passage fits and fixes, by reason
     guides: dict[int, FrameGuide] = field(default_factory=dict)  # frame -> guided detection (kept when asked)
     guide_counts: Counter = field(default_factory=Counter)  # candidates confirmed / rejected by reason
+    bearings: list = field(default_factory=list)  # vision.bearings.PylonBearingObs of the associated passages
 
 
 def frame_observations(
@@ -373,5 +375,6 @@ def run_vision(
             fixes.append(fix)
     if not fixes:
         messages.append("no gate passage found in the video: the set of fixes is empty")
+    bearings = identified_bearings(cands, slots, course, sized, attitude, frame_times)
     return VisionResult(fixes, cands, detections, frame_times, stats, with_pylons, messages, rejected, guides,
-                        guide_counts)
+                        guide_counts, bearings)

@@ -57,6 +57,7 @@ class Problem:
     config: dict = field(default_factory=dict)  # FilterConfig keywords of the profile (profile_config)
     # robust profile: (SensorSpecs, t_start): the baro's slow error added to every estimate's vertical variance
     baro_consider: tuple | None = None
+    bearings: object | None = None  # the pylon-bearing MeasurementStream ("+ B", pipeline.stages.bearings), or None
 
 
 def profile_config(profile: str, specs: SensorSpecs) -> dict:
@@ -144,8 +145,10 @@ def _finite_rows(series) -> np.ndarray:
     return np.all(np.isfinite(series.values), axis=1)
 
 
-def build_problem(tel, fixes: pd.DataFrame | None, specs: SensorSpecs, profile: str = "robust") -> Problem:
-    """Inputs, measurement streams and the initial state of a telemetry log (+ camera fixes), for a profile."""
+def build_problem(tel, fixes: pd.DataFrame | None, specs: SensorSpecs, profile: str = "robust",
+                  bearings: pd.DataFrame | None = None) -> Problem:
+    """Inputs, measurement streams and the initial state of a telemetry log (+ camera fixes, + the pylon
+    bearings table of pipeline.io.bearings), for a profile."""
     config = profile_config(profile, specs)
     from estimation.measurements import ahrs_stream, baro_stream, camera_stream, gps_stream, tas_stream
 
@@ -177,9 +180,14 @@ def build_problem(tel, fixes: pd.DataFrame | None, specs: SensorSpecs, profile: 
         cov = np.stack([fixes["cov_nn"], fixes["cov_ne"], fixes["cov_ne"], fixes["cov_ee"]], axis=1)
         camera = camera_stream(fixes["time"].to_numpy(float), fixes[["north", "east"]].to_numpy(float),
                                cov.reshape(-1, 2, 2))
+    bearing = None
+    if bearings is not None and len(bearings):
+        from pipeline.stages.bearings import bearing_stream
+
+        bearing = bearing_stream(bearings)
     return Problem(t_u=t_u, u=u, streams=streams, camera=camera, x0=x0, Q1=specs.Q1(_rate(t_u)),
                    P0=initial_covariance(specs, wind), profile=profile, config=config,
-                   baro_consider=None if profile == "paper" else (specs, float(t_u[0])))
+                   baro_consider=None if profile == "paper" else (specs, float(t_u[0])), bearings=bearing)
 
 
 def _add_baro_consider(problem: Problem, est: Estimate) -> Estimate:
@@ -261,10 +269,13 @@ def ahrs_covariances(tel, t_u: np.ndarray, u: np.ndarray, specs: SensorSpecs) ->
 # ---- runs ----------------------------------------------------------------------------------------------------
 
 
-def _streams(problem: Problem, camera: bool) -> list:
+def _streams(problem: Problem, camera: bool, bearings: bool = False) -> list:
+    out = list(problem.streams)
     if camera and problem.camera is not None:
-        return [*problem.streams, problem.camera]
-    return list(problem.streams)
+        out.append(problem.camera)
+    if bearings and problem.bearings is not None:
+        out.append(problem.bearings)
+    return out
 
 
 def _config(problem: Problem):
@@ -273,34 +284,35 @@ def _config(problem: Problem):
     return FilterConfig(**problem.config)
 
 
-def forward(problem: Problem, filter_name: str, camera: bool = False):
-    """One filter's forward run over the problem (``camera``: with the camera fixes)."""
+def forward(problem: Problem, filter_name: str, camera: bool = False, bearings: bool = False):
+    """One filter's forward run over the problem (``camera``: with the camera fixes, ``bearings``: the pylon
+    bearings)."""
     from estimation.filters import run_filter
 
-    return run_filter(problem.t_u, problem.u, _streams(problem, camera), problem.x0, problem.P0, Q1=problem.Q1,
-                      variant=filter_name, config=_config(problem))
+    return run_filter(problem.t_u, problem.u, _streams(problem, camera, bearings), problem.x0, problem.P0,
+                      Q1=problem.Q1, variant=filter_name, config=_config(problem))
 
 
-def _smoothed(problem: Problem, filter_name: str, camera: bool, forward):
+def _smoothed(problem: Problem, filter_name: str, camera: bool, forward, bearings: bool = False):
     """Two-filter smoother over the forward run (estimation.smoother)."""
     from estimation import smoother
 
-    return smoother.smooth(filter_name, problem.t_u, problem.u, _streams(problem, camera), problem.x0,
+    return smoother.smooth(filter_name, problem.t_u, problem.u, _streams(problem, camera, bearings), problem.x0,
                            problem.P0, Q1=problem.Q1, forward=forward, config=_config(problem))
 
 
 def _job(args):
     """One unit of work for the pool: a filter's forward run and, if wanted, its smoother."""
-    problem, filter_name, camera, want_smoother = args
+    problem, filter_name, camera, want_smoother, bearings = args
     t0 = _time.perf_counter()
     if filter_name == graph_variant.GRAPH:  # Smoother 4: no forward filter
         try:
             return None, graph_variant.run_graph(problem, camera), 0.0, _time.perf_counter() - t0
         except RuntimeError as exc:  # GTSAM: an indeterminate (ill-conditioned) system; the other variants go on
             return None, str(exc).strip().splitlines()[0], 0.0, _time.perf_counter() - t0
-    fwd = forward(problem, filter_name, camera)
+    fwd = forward(problem, filter_name, camera, bearings)
     t1 = _time.perf_counter()
-    smo = _smoothed(problem, filter_name, camera, fwd) if want_smoother else None
+    smo = _smoothed(problem, filter_name, camera, fwd, bearings) if want_smoother else None
     t2 = _time.perf_counter()
     return fwd, smo, t1 - t0, t2 - t1
 
@@ -341,32 +353,34 @@ def run_variants(problem: Problem, variants: Sequence[Variant] = VARIANTS, jobs:
                  progress: Callable[[str], None] | None = None) -> dict[str, Estimate]:
     """Run the requested variants; returns ``{variant.key: Estimate}`` in the order of ``variants``.
 
-    "+ G" variants need camera fixes: without any they raise RacepathError.
+    "+ G" variants need camera fixes, "+ B" variants pylon bearings: without any they raise RacepathError.
     """
     variants = list(variants)
     if any(v.camera for v in variants) and problem.camera is None:
         raise RacepathError("the '+ G' variants need camera fixes, and the vision stage found none")
+    if any(v.bearings for v in variants) and problem.bearings is None:
+        raise RacepathError("the '+ B' variants need pylon bearings, and the vision stage measured none")
     work = {}
     for v in variants:
-        key = (v.filter, v.camera)
+        key = (v.filter, v.camera, v.bearings)
         work[key] = work.get(key, False) or v.smoothed
-    tasks = [(problem, f, cam, smo) for (f, cam), smo in work.items()]
+    tasks = [(problem, f, cam, smo, brg) for (f, cam, brg), smo in work.items()]
     results = {}
     if jobs > 1 and len(tasks) > 1:
         with ProcessPoolExecutor(max_workers=jobs) as pool:
-            futures = {pool.submit(_job, t): (t[1], t[2]) for t in tasks}
+            futures = {pool.submit(_job, t): (t[1], t[2], t[4]) for t in tasks}
             for fut, key in futures.items():
                 results[key] = fut.result()
                 if progress:
-                    progress(f"{key[0]}{' + G' if key[1] else ''}")
+                    progress(f"{key[0]}{' + B' if key[2] else ''}{' + G' if key[1] else ''}")
     else:
         for t in tasks:
-            results[(t[1], t[2])] = _job(t)
+            results[(t[1], t[2], t[4])] = _job(t)
             if progress:
-                progress(f"{t[1]}{' + G' if t[2] else ''}")
+                progress(f"{t[1]}{' + B' if t[4] else ''}{' + G' if t[2] else ''}")
     out = {}
     for v in variants:
-        fwd, smo, t_f, t_s = results[(v.filter, v.camera)]
+        fwd, smo, t_f, t_s = results[(v.filter, v.camera, v.bearings)]
         if v.filter == graph_variant.GRAPH:
             if isinstance(smo, str):
                 stage(f"{v.label} failed and is left out: GTSAM: {smo}")

@@ -156,6 +156,14 @@ def run_job(out: str | Path, track, tel, vision: VisionOutput, *, truth: Truth |
         notes.append("the vision stage found no gate passage: the '+ G' variants were skipped")
         stage("no camera fixes: skipping the '+ G' variants")
         variants = kept
+    if (vision.bearings is None or not len(vision.bearings)) and any(v.bearings for v in variants):
+        kept = [v for v in variants if not v.bearings]
+        if not kept:
+            raise RacepathError("no pylon bearings were measured, so no '+ B' variant can run")
+        if vision.bearings is not None:  # a video was processed: say so (without one, '+ B' is not expected)
+            notes.append("the vision stage measured no pylon bearing: the '+ B' variants were skipped")
+            stage("no pylon bearings: skipping the '+ B' variants")
+        variants = kept
     out.mkdir(parents=True, exist_ok=True)
     with signals_held():  # a signal between creating the folder and the try below would leave it behind
         staging = Path(tempfile.mkdtemp(prefix=".racepath-staging-", dir=out))
@@ -187,6 +195,8 @@ def run_job(out: str | Path, track, tel, vision: VisionOutput, *, truth: Truth |
             write_estimate(staging / "estimates", est)
         if len(vision.fixes):
             write_fixes(staging, vision.fixes)
+        if vision.bearings is not None and len(vision.bearings):
+            write_bearings(staging, vision.bearings)
         report_stage.write_tables(staging, evaluation, track)
         for name, ev in extra_eval.items():
             report_stage.write_tables(staging, ev, track, suffix=f"_{name}")
@@ -201,8 +211,8 @@ def run_job(out: str | Path, track, tel, vision: VisionOutput, *, truth: Truth |
 
 
 def _estimate(tel, vision: VisionOutput, specs: SensorSpecs, profile: str, variants, jobs: int):
-    problem = estimate_stage.build_problem(tel, vision.fixes, specs, profile)
-    n_tasks = len({(v.filter, v.camera) for v in variants})
+    problem = estimate_stage.build_problem(tel, vision.fixes, specs, profile, bearings=vision.bearings)
+    n_tasks = len({(v.filter, v.camera, v.bearings) for v in variants})
     stage(f"estimating {len(variants)} variants, {profile} profile ({n_tasks} filter runs with their smoothers, "
           f"{jobs} jobs)")
     with Progress(f"filtering ({profile})", n_tasks) as bar:

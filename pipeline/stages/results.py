@@ -5,7 +5,8 @@ result classes: :mod:`pipeline.stages.estimate` converts those into :class:`Esti
 and the evaluator, the Rerun recorder and the report only read these.
 
 The twelve variants of the paper's Table 1 are listed in :data:`VARIANTS` in the
-table's row order, followed by Smoother 4 and Smoother 4 + G (the factor-graph smoother).
+table's row order, followed by Smoother 4 and Smoother 4 + G (the factor-graph smoother) and the
+bearing-aided Filter 3 + B, Smoother 3 + B, Filter 3 + B + G, Smoother 3 + B + G.
 """
 
 from __future__ import annotations
@@ -25,6 +26,7 @@ class Variant:
     filter: str  # "ukf" (Filter 1), "aukf" (Filter 2), "imm" (Filter 3), "graph" (Smoother 4)
     smoothed: bool  # two-filter smoother over the filter's forward and backward runs
     camera: bool  # "+ G": camera gate fixes assimilated
+    bearings: bool = False  # "+ B": per-frame pylon bearings assimilated (estimation.bearing)
 
 
 _FILTERS = (("ukf", 1), ("aukf", 2), ("imm", 3))
@@ -43,6 +45,12 @@ VARIANTS: tuple[Variant, ...] = tuple(
     Variant(key=f"smoother4{'_g' if camera else ''}", label=f"Smoother 4{' + G' if camera else ''}", filter="graph",
             smoothed=True, camera=camera)
     for camera in (False, True)
+) + tuple(  # beyond the paper: Filter / Smoother 3 with the per-frame pylon bearings ("+ B"), and with the fixes
+    Variant(key=f"{'smoother' if smoothed else 'filter'}3_b{'g' if camera else ''}",
+            label=f"{'Smoother' if smoothed else 'Filter'} 3 + B{' + G' if camera else ''}", filter="imm",
+            smoothed=smoothed, camera=camera, bearings=True)
+    for camera in (False, True)
+    for smoothed in (False, True)
 )
 VARIANT_BY_KEY = {v.key: v for v in VARIANTS}
 
@@ -148,3 +156,4 @@ class VisionOutput:
     frame_times: np.ndarray | None = None  # telemetry time of each frame
     stats: dict = field(default_factory=dict)
     messages: list[str] = field(default_factory=list)
+    bearings: pd.DataFrame | None = None  # per-frame pylon bearings (pipeline.io.bearings), None: none measured

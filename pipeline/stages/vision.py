@@ -16,6 +16,7 @@ import numpy as np
 from pipeline.errors import RacepathError
 from pipeline.io.camera_file import camera_for_video
 from pipeline.io.fixes import fixes_frame
+from pipeline.stages.bearings import bearings_frame
 from pipeline.io.track import Track
 from pipeline.stages.progress import Progress
 from pipeline.stages.results import Detections, VideoInfo, VisionOutput
@@ -267,8 +268,8 @@ def run_vision_stage(video: Path, track: Track, tel, video_offset: float, camera
              "frames_expected": s.frames_expected, "decode_errors": s.errors,
              "frames_with_pylons": res.frames_with_pylons, "fixes": len(res.fixes),
              "candidates": len(res.candidates), "rejected": dict(res.rejected),
-             "guided": dict(res.guide_counts)}
+             "guided": dict(res.guide_counts), "bearings": len(res.bearings)}
     return VisionOutput(fixes=fixes_frame(res.fixes), video=VideoInfo(str(video), video_offset,
                         frame_times + video_offset), detections=detections, regions=regions,
                         rejected=rejected, frame_times=frame_times,
-                        stats=stats, messages=list(res.messages))
+                        stats=stats, messages=list(res.messages), bearings=bearings_frame(res.bearings, camera))

@@ -16,7 +16,7 @@ def _chart(points_cam, rays):
     out = []
     for p, r in zip(points_cam, rays, strict=True):
         b0 = r / np.linalg.norm(r)
-        b1 = np.cross([0.0, 1.0, 0.0], b0)
+        b1 = np.cross(np.eye(3)[np.argmin(np.abs(b0))], b0)
         b1 /= np.linalg.norm(b1)
         b2 = np.cross(b0, b1)
         out += [p @ b1 / (p @ b0), p @ b2 / (p @ b0)]

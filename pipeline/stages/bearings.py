@@ -1,0 +1,123 @@
+"""Pylon bearings between the vision stage and the estimators: the table, its noise model, the stream.
+
+Vision (vision.bearings) emits, per identified pylon and frame, the camera-frame rays to the pylon's base
+and top and the lens' angle of one pixel there.  Here they become the ``bearings.csv`` table
+(pipeline.io.bearings: rays in body axes, the camera's mounting applied; the detector's angular sigmas)
+and the estimators' measurement stream (estimation.bearing).
+
+Noise model (docs/estimation.md, "Bearings"), per end of the pylon, in the chart about the measured ray:
+
+    R_end = (s_c k_c)^2 c c^T + (s_a k_a)^2 a a^T          (a: the pylon's image axis, c across it)
+
+with k the lens' angle of one pixel there (vision.bearings.pixel_scales), s_c / s_a the detector's pixel
+sigmas across / along the axis, MEASURED on rendered clips against the projected truth
+(bench/bench_bearing_noise.py; the table in docs/estimation.md), and the two ends' across-axis errors
+correlated by ``RHO_CROSS`` (one azimuth is fitted to the pylon's whole centre line).  The camera's
+mounting (boresight) error ``MOUNT_SIGMA`` rotates both rays alike: J sigma_m^2 J^T with J the charts'
+derivative with respect to a small rotation.  It is a bias of the installation, entered as noise: a
+consider-like inflation that keeps the NEES honest while the pixel noise averages down.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pandas as pd
+
+from pipeline.io.bearings import BEARING_COLUMNS, empty_bearings
+
+# Detector pixel noise at the pylon ends [px], measured (bench/bench_bearing_noise.py, docs/estimation.md)
+SIGMA_CROSS_PX = 1.0
+SIGMA_ALONG_PX = 2.0
+RHO_CROSS = 0.5
+# Boresight of a camera mount calibrated against a known target: 0.1 deg (1.7 mrad) -- at a 50 m pylon 9 cm
+MOUNT_SIGMA = np.radians(0.1)
+# Which frames: every EVERY-th frame of a pylon track (module docstring of choose_frames)
+EVERY = 1
+
+
+def bearings_frame(observations, camera) -> pd.DataFrame:
+    """vision.bearings.PylonBearingObs -> the bearings table (rays turned into body axes)."""
+    if not observations:
+        return empty_bearings()
+    rot = np.asarray(camera.rotation, dtype=float)  # camera -> body
+    base = np.array([o.base for o in observations]) @ rot.T
+    top = np.array([o.top for o in observations]) @ rot.T
+    k = np.array([o.rad_per_px for o in observations])  # (n, end, direction)
+    lever = np.broadcast_to(np.asarray(camera.lever_arm, dtype=float), (len(observations), 3))
+    frame = pd.DataFrame({
+        "time": [o.time for o in observations], "frame": [o.frame for o in observations],
+        "gate_id": [o.gate_id for o in observations], "lap": [o.lap for o in observations],
+        "pylon": [o.pylon for o in observations],
+        "base_x": base[:, 0], "base_y": base[:, 1], "base_z": base[:, 2],
+        "top_x": top[:, 0], "top_y": top[:, 1], "top_z": top[:, 2],
+        "north": [o.base_ned[0] for o in observations], "east": [o.base_ned[1] for o in observations],
+        "base_down": [o.base_ned[2] for o in observations], "top_down": [o.top_ned[2] for o in observations],
+        "lever_x": lever[:, 0], "lever_y": lever[:, 1], "lever_z": lever[:, 2],
+        "sigma_cross_base": SIGMA_CROSS_PX * k[:, 0, 0], "sigma_cross_top": SIGMA_CROSS_PX * k[:, 1, 0],
+        "sigma_along_base": SIGMA_ALONG_PX * k[:, 0, 1], "sigma_along_top": SIGMA_ALONG_PX * k[:, 1, 1],
+        "rho_cross": RHO_CROSS, "confidence": [o.confidence for o in observations],
+    })  # fmt: skip
+    keep = np.all(np.isfinite(frame.select_dtypes("number").to_numpy(float)), axis=1)
+    return frame[keep].astype(BEARING_COLUMNS).reset_index(drop=True)
+
+
+def _skew(v):
+    z = np.zeros(v.shape[:-1])
+    return np.stack([np.stack([z, -v[..., 2], v[..., 1]], -1), np.stack([v[..., 2], z, -v[..., 0]], -1),
+                     np.stack([-v[..., 1], v[..., 0], z], -1)], -2)
+
+
+def covariance(table: pd.DataFrame, mount_sigma: float = MOUNT_SIGMA) -> np.ndarray:
+    """R (n, 4, 4) [rad^2] of the table's rows in the chart of estimation.bearing (module docstring)."""
+    from estimation.bearing import ray_basis
+
+    rays = [table[c].to_numpy(float) for c in (["base_x", "base_y", "base_z"], ["top_x", "top_y", "top_z"])]
+    axis3 = rays[1] - rays[0]  # base -> top, the pylon's image axis for both ends
+    n = len(table)
+    R = np.zeros((n, 4, 4))
+    cross, along, jac = [], [], []
+    for b0 in rays:
+        B = ray_basis(b0)[:, :2]  # (n, 2, 3) rows b1 b2
+        a = axis3 - np.sum(axis3 * b0, axis=1, keepdims=True) * b0
+        a /= np.maximum(np.linalg.norm(a, axis=1, keepdims=True), 1e-12)
+        c = np.cross(b0, a)
+        along.append(np.einsum("nij,nj->ni", B, a))
+        cross.append(np.einsum("nij,nj->ni", B, c))
+        jac.append(-B @ _skew(b0))  # d chart / d small rotation: delta b0 = dtheta x b0
+    s_c = table[["sigma_cross_base", "sigma_cross_top"]].to_numpy(float)
+    s_a = table[["sigma_along_base", "sigma_along_top"]].to_numpy(float)
+    rho = table["rho_cross"].to_numpy(float)
+    for i in range(2):
+        sl = slice(2 * i, 2 * i + 2)
+        R[:, sl, sl] = (s_c[:, i, None, None] ** 2 * np.einsum("ni,nj->nij", cross[i], cross[i])
+                        + s_a[:, i, None, None] ** 2 * np.einsum("ni,nj->nij", along[i], along[i]))
+    off = (rho * s_c[:, 0] * s_c[:, 1])[:, None, None] * np.einsum("ni,nj->nij", cross[0], cross[1])
+    R[:, 0:2, 2:4] = off
+    R[:, 2:4, 0:2] = np.swapaxes(off, 1, 2)
+    J = np.concatenate(jac, axis=1)  # (n, 4, 3)
+    return R + mount_sigma**2 * J @ np.swapaxes(J, 1, 2)
+
+
+def choose_frames(table: pd.DataFrame, every: int = EVERY) -> pd.DataFrame:
+    """Every ``every``-th frame of each pylon's track (by frame number): the choice of docs/estimation.md."""
+    if every <= 1 or not len(table):
+        return table
+    return table[(table["frame"] % every) == 0].reset_index(drop=True)
+
+
+def bearing_stream(table: pd.DataFrame, every: int = EVERY, mount_sigma: float = MOUNT_SIGMA):
+    """The estimators' stream (estimation.bearing) of a bearings table, or None for an empty one."""
+    from estimation.bearing import bearing_params
+    from estimation.bearing import bearing_stream as make_stream
+
+    table = choose_frames(table, every)
+    if not len(table):
+        return None
+    base = table[["base_x", "base_y", "base_z"]].to_numpy(float)
+    top = table[["top_x", "top_y", "top_z"]].to_numpy(float)
+    ne = table[["north", "east"]].to_numpy(float)
+    p_base = np.c_[ne, table["base_down"].to_numpy(float)]
+    p_top = np.c_[ne, table["top_down"].to_numpy(float)]
+    lever = table[["lever_x", "lever_y", "lever_z"]].to_numpy(float)
+    params = bearing_params(base, top, p_base, p_top, np.eye(3), lever)  # rays already in body axes
+    return make_stream(table["time"].to_numpy(float), params, covariance(table, mount_sigma))
