@@ -14,8 +14,9 @@ its own attitude).  The 3-D points they see:
 - asymmetric cones timed from their inner edges (the passage window's ``inset`` > 0): the vertical inner
   edge, over the base circle's inner point, ``inset`` towards the gate centre, and the edge's azimuth.
 
-Only whole pylons (base and top measured, not side-clipped) are used.  Time: the blob's centre row
-(rolling shutter) as the stage stamps it.
+Only frames where both pylons are whole (base and top measured, not side-clipped) are used, and only
+while the pair's geometry is continuous with the passage's fitted window (:func:`identified_bearings`).
+Time: the blob's centre row (rolling shutter) as the stage stamps it.
 """
 
 from __future__ import annotations
@@ -48,35 +49,95 @@ def _level_ray(azimuth: float, tan_el: float) -> np.ndarray:
     return r / np.linalg.norm(r)
 
 
-def identified_bearings(candidates, slots, course, camera, attitude, frame_times: dict[int, float]) -> list[PylonBearingObs]:
-    """Bearing observations of the associated passages (``slots[i]`` >= 0: index into ``course.sequence``)."""
+def identified_bearings(candidates, slots, course, camera, attitude, frame_times: dict[int, float],
+                        sigma_az_px: float = 1.0, sigma_end_px: float = 2.0, n_sigma: float = 5.0
+                        ) -> list[PylonBearingObs]:
+    """Bearing observations of the associated passages (``slots[i]`` >= 0: index into ``course.sequence``).
+
+    Which frames: those of the passage's fitted window (the pair the passage was timed from), and before it
+    the common frames of the two tracks as long as the pair's relative geometry continues smoothly:
+    walking back frame by frame, the azimuth difference of the two pylons and each one's angular height
+    must lie within ``n_sigma`` of the straight-line extrapolation of the two later frames (noise of a
+    second difference: sqrt(6) x that of a value; the azimuth difference carries both pylons' ``sigma_az_px``,
+    an angular height both ends' ``sigma_end_px``; the gate's own motion over three frames is far below it).
+    A track that swapped objects (a far pylon of another gate, merged blobs) jumps there and is cut: the
+    pair's relative geometry does not depend on the attitude, so this holds with GPS jammed too.
+    """
     out = []
+    f_px = float(camera.K[0, 0])
+    tol_az = n_sigma * np.sqrt(6.0) * np.sqrt(2.0) * sigma_az_px / f_px
+    tol_h = n_sigma * np.sqrt(6.0) * np.sqrt(2.0) * sigma_end_px / f_px
     for cand, slot in zip(candidates, slots, strict=True):
         if slot < 0 or attitude is None:
             continue
         lap, gid = course.sequence[slot]
         gate = course.gates[gid]
         inset = float(cand.window.inset)
-        for pylon, track in enumerate((cand.gate.left, cand.gate.right)):
+        pairs = _pairs(cand, inset)
+        frames = sorted(pairs)
+        if not frames:
+            continue
+        window = {int(f) for f in cand.window.frames}
+        first = min((i for i, f in enumerate(frames) if f in window), default=len(frames))
+        keep = [f for f in frames[first:] if f in window]
+        i = first - 1
+        while i >= 0 and len(keep) >= 2:
+            f = frames[i]
+            if keep[0] - f > 3:  # a gap of more than two missed frames: the chain ends
+                break
+            a, b, c = pairs[keep[0]].features, pairs[keep[1]].features, pairs[f].features
+            r = np.abs(c - (a + (keep[0] - f) / max(keep[1] - keep[0], 1) * (a - b)))
+            if r[0] > tol_az or r[1] > tol_h or r[2] > tol_h:
+                break
+            keep.insert(0, f)
+            i -= 1
+        ends_ned = []
+        for pylon in range(2):
             ne = gate.pylons[pylon]
-            side = 1 if pylon == 0 else -1  # the inner edge: the left pylon's at its higher azimuth
             if inset:
                 inward = gate.centre - ne
                 ne = ne + inset * inward / max(np.linalg.norm(inward), 1e-9)
-            base_ned, top_ned = np.r_[ne, 0.0], np.r_[ne, -gate.height]
-            for o in track.obs:
-                if not (o.full_height and o.usable) or o.frame not in frame_times:
-                    continue
+            ends_ned.append((np.r_[ne, 0.0], np.r_[ne, -gate.height]))
+        for f in keep:
+            if f not in frame_times:
+                continue
+            view = View.from_attitude(camera, *attitude.at(frame_times[f]))
+            for pylon, o in enumerate(pairs[f].obs):
                 az = o.edge_azimuth if inset else o.azimuth
-                if inset and o.edge_side != side or not np.isfinite(az):
-                    continue
-                view = View.from_attitude(camera, *attitude.at(frame_times[o.frame]))
                 rays = np.stack([_level_ray(az, o.tan_base), _level_ray(az, o.tan_top)]) @ view.r_cn  # R^T ray
-                out.append(PylonBearingObs(float(o.time), int(o.frame), gid, int(lap), pylon, rays[0], rays[1],
-                                           base_ned, top_ned, float(o.confidence)))
-    scales = pixel_scales(camera, np.array([b.base for b in out]), np.array([b.top for b in out]))
+                out.append(PylonBearingObs(float(o.time), int(f), gid, int(lap), pylon, rays[0], rays[1],
+                                           *ends_ned[pylon], float(o.confidence)))
+    scales = pixel_scales(camera, np.array([b.base for b in out]).reshape(-1, 3),
+                          np.array([b.top for b in out]).reshape(-1, 3))
     out = [replace(b, rad_per_px=s) for b, s in zip(out, scales, strict=True)]
     return sorted(out, key=lambda b: (b.time, b.pylon))
+
+
+@dataclass(frozen=True)
+class _Pair:
+    features: np.ndarray  # (3,): azimuth difference, angular height left, angular height right
+    obs: tuple  # (left, right) PylonObs
+
+
+def _pairs(cand, inset: float) -> dict[int, _Pair]:
+    """Frames where both pylons are whole and unbiased (with ``inset``: both show their inner edge)."""
+    left = {o.frame: o for o in cand.gate.left.obs}
+    out = {}
+    for o2 in cand.gate.right.obs:
+        o1 = left.get(o2.frame)
+        if o1 is None or not (o1.full_height and o1.usable and o2.full_height and o2.usable):
+            continue
+        if inset:
+            if not (o1.edge_side > 0 and o2.edge_side < 0):
+                continue
+            a1, a2 = o1.edge_azimuth, o2.edge_azimuth
+        else:
+            a1, a2 = o1.azimuth, o2.azimuth
+        if not (np.isfinite(a1) and np.isfinite(a2)):
+            continue
+        out[int(o2.frame)] = _Pair(np.array([np.angle(np.exp(1j * (a2 - a1))), o1.angular_height,
+                                             o2.angular_height]), (o1, o2))
+    return out
 
 
 def pixel_scales(camera, base: np.ndarray, top: np.ndarray) -> np.ndarray:

@@ -33,6 +33,7 @@ import pandas as pd
 from pipeline.errors import RacepathError
 from pipeline.io.atomic import write_text
 from pipeline.io.estimates import write_estimate
+from pipeline.io.bearings import write_bearings
 from pipeline.io.fixes import write_fixes
 from pipeline.io.sensor_specs import SensorSpecs
 from pipeline.stages import estimate as estimate_stage
@@ -92,6 +93,38 @@ def gps_flags(estimates: dict[str, Estimate], gps_time: np.ndarray) -> np.ndarra
     return None
 
 
+BEARING_POSE = ("smoother3_bg", "smoother3_b", "filter3_bg", "filter3_b")  # the camera pose the rays start at
+
+
+def bearing_rays(table: pd.DataFrame, estimates: dict[str, Estimate]):
+    """(frame, starts, ends, labels) of the bearing rays: from the camera centre of the first estimate of
+    :data:`BEARING_POSE` present (else the exported one) along each measured body ray, turned to NED by that
+    estimate's attitude, as far as the pylon end (base and top: two rays a row)."""
+    from estimation import model
+    from pipeline.stages.flight_path import best_variant
+
+    est = next((estimates[k] for k in BEARING_POSE if k in estimates), None) or best_variant(estimates)
+    t = table["time"].to_numpy(float)
+    pos = est.position_at(t)
+    q = np.stack([np.interp(t, est.time, est.x[:, i]) for i in range(3, 7)], axis=1)
+    R = model.rotation_body_to_ned(q / np.linalg.norm(q, axis=1, keepdims=True))
+    start = pos + np.einsum("nij,nj->ni", R, table[["lever_x", "lever_y", "lever_z"]].to_numpy(float))
+    ne = table[["north", "east"]].to_numpy(float)
+    frames, starts, ends, labels = [], [], [], []
+    for end, cols in (("base_down", ["base_x", "base_y", "base_z"]), ("top_down", ["top_x", "top_y", "top_z"])):
+        target = np.c_[ne, table[end].to_numpy(float)]
+        ray = np.einsum("nij,nj->ni", R, table[cols].to_numpy(float))
+        reach = np.linalg.norm(target - start, axis=1)
+        frames.append(table["frame"].to_numpy(int))
+        starts.append(start)
+        ends.append(start + ray * reach[:, None])
+        labels += [f"{g} {'LR'[p]} lap {lap}" for g, p, lap in zip(table["gate_id"], table["pylon"], table["lap"],
+                                                                    strict=True)]
+    frame = np.concatenate(frames)
+    order = np.argsort(frame, kind="stable")
+    return frame[order], np.concatenate(starts)[order], np.concatenate(ends)[order], [labels[i] for i in order]
+
+
 def record_run(path: Path, run_id: str, track, tel, vision: VisionOutput, estimates: dict[str, Estimate],
                truth: Truth | None, pilot_sheet: str | None = None) -> Recorder:
     """Log every stage of the run to one .rrd."""
@@ -117,6 +150,8 @@ def record_run(path: Path, run_id: str, track, tel, vision: VisionOutput, estima
                           wind=truth.wind)
         if pilot_sheet is not None:
             rec.log_document("report/pilot_sheet", pilot_sheet)
+        if vision.bearings is not None and len(vision.bearings) and vision.frame_times is not None:
+            rec.log_bearings(vision.frame_times, *bearing_rays(vision.bearings, estimates))
         for est in estimates.values():
             if truth is not None:
                 rec.log_estimate(est, truth.time[::5], truth.ned[::5])

@@ -17,6 +17,7 @@ Entities::
     world/gates/pylons, /lines  LineStrips3D
     world/gps/reliable, /flagged  Points3D per GPS sample (flag: IMM P(model 2) > 0.5)
     world/fixes                 Points3D of the camera fixes
+    world/bearings              LineStrips3D: the pylon bearing rays of the frame at the cursor
     world/truth/path, /position, /passages   (simulated races)
     world/<variant>/path        LineStrips3D of the whole path
     world/<variant>/position    Points3D per estimate sample
@@ -76,6 +77,7 @@ TELEMETRY = {  # entity -> (plot title with unit, column slice of the series, na
     "telemetry/baro": ("baro altitude [m]", slice(0, 1), ["baro_alt"]),
     "telemetry/tas": ("true airspeed [m/s]", slice(0, 1), ["tas"]),
 }
+BEARING = (255, 200, 40)  # pylon bearing rays
 REGION_COLOUR = (80, 220, 120)  # guided detection: predicted pylon regions
 REJECTED_COLOUR = (255, 60, 60)  # guided detection: rejected candidates
 
@@ -210,6 +212,22 @@ class Recorder:
                                                                 show_labels=False))  # labels on hover
         self._send("world/fixes", [_time(time)],
                    rr.Points3D.columns(positions=np.asarray(ned, dtype=float), labels=list(labels)), len(time))
+
+    def log_bearings(self, frame_times: np.ndarray, frame: np.ndarray, starts: np.ndarray, ends: np.ndarray,
+                     labels) -> None:
+        """Pylon bearing rays in the 3-D view (``world/bearings``), one partition per video frame (empty ones
+        clear the last frame's rays): from the estimated camera centre along each measured ray to the
+        pylon end it sees; ``frame`` (n,) sorted frame indices, ``starts``/``ends`` (n, 3) NED."""
+        frame = np.asarray(frame, dtype=int)
+        n_frames = len(frame_times)
+        if not len(frame) or np.any(np.diff(frame) < 0) or frame.min() < 0 or frame.max() >= n_frames:
+            return
+        strips = np.stack([np.asarray(starts, float), np.asarray(ends, float)], axis=1)  # (n, 2, 3)
+        self._log_static("world/bearings", rr.LineStrips3D.from_fields(colors=BEARING, radii=rr.Radius.ui_points(1.0),
+                                                                       show_labels=False))
+        self._send("world/bearings", [_time(frame_times), rr.TimeColumn("frame", sequence=np.arange(n_frames))],
+                   rr.LineStrips3D.columns(strips=list(strips), labels=list(labels)).partition(
+                       np.bincount(frame, minlength=n_frames)), n_frames)
 
     def log_truth(self, time, ned, passages_time=None, passages_ned=None, passages_labels=(), wind=None) -> None:
         time = np.asarray(time, dtype=float)

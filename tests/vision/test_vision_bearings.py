@@ -1,0 +1,67 @@
+"""Per-frame bearings of identified pylons (vision/bearings.py): the rays, and which frames are used."""
+
+from types import SimpleNamespace
+
+import numpy as np
+
+from estimation import model
+from vision.bearings import identified_bearings
+from vision.camera import Camera
+from vision.course import Course, make_gate
+from vision.pylon_tracks import GateTrack, PylonObs, PylonTrack
+from vision.stage import Attitude
+
+FPS = 30.0
+H = 25.0
+
+
+def _approach(swap_before=None):
+    """A straight level approach north at 80 m/s (camera 12 m above the water) to a 14 m gate 240 m ahead;
+    obs of both pylons for 3 s.  ``swap_before`` [s]: before then the right track follows another
+    object 6 m beside the pylon (a swap)."""
+    cam = Camera.default((1280, 720))
+    gate = make_gate("G1", "blue", np.array([[240.0, -7.0], [240.0, 7.0]]), H, np.array([1.0, 0.0]))
+    course = Course({"G1": gate}, ((1, "G1"),))
+    t = np.arange(0.0, 2.9, 1.0 / FPS)
+    frames = np.arange(len(t))
+    pos = np.stack([80.0 * t, np.zeros_like(t), np.full_like(t, -12.0)], axis=1)
+    q = model.euler_to_quaternion(0.0, 0.0, 0.0)
+    c = pos + model.rotation_body_to_ned(q) @ cam.lever_arm
+    tracks = []
+    for k, ne in enumerate(gate.pylons):
+        obs = []
+        for f, ti, ci in zip(frames, t, c, strict=True):
+            e = ne + ([0.0, 6.0] if (k == 1 and swap_before is not None and ti < swap_before) else 0.0)
+            rel = e - ci[:2]
+            rng = np.hypot(*rel)
+            tan_base, tan_top = (0.0 - (-ci[2])) / rng, (H + ci[2]) / rng  # elevation of base and top
+            obs.append(PylonObs(int(f), float(ti), "blue", float(np.arctan2(rel[1], rel[0])), float(tan_top),
+                                float(tan_base), True, True, 0.9, (0, 0, 1, 1), k))
+        tracks.append(PylonTrack(k, "blue", obs))
+    window = SimpleNamespace(frames=frames[t >= t[-1] - 0.8], inset=0.0)
+    cand = SimpleNamespace(gate=GateTrack(tracks[0], tracks[1], "blue", frames, len(frames)), window=window)
+    attitude = Attitude(np.array([-1.0, 10.0]), np.zeros(2), np.zeros(2), np.zeros(2))
+    return cam, course, cand, attitude, dict(zip(frames.tolist(), t.tolist(), strict=True)), pos, q
+
+
+def test_rays_are_the_camera_frame_rays_to_the_pylon_ends():
+    cam, course, cand, att, times, pos, q = _approach()
+    out = identified_bearings([cand], [0], course, cam, att, times)
+    assert len(out) == 2 * len(times)  # every frame continues the window's geometry
+    for b in out[::17]:
+        true = cam.to_camera(np.stack([b.base_ned, b.top_ned]), pos[b.frame], q)
+        true /= np.linalg.norm(true, axis=1, keepdims=True)
+        assert np.allclose(b.base, true[0], atol=1e-9) and np.allclose(b.top, true[1], atol=1e-9)
+        assert b.gate_id == "G1" and b.lap == 1
+        assert np.all(b.rad_per_px > 0) and np.all(b.rad_per_px < 3.0 / cam.K[0, 0])
+    left = [b for b in out if b.pylon == 0]
+    assert all(b.base_ned[1] < 0 for b in left)  # pylon 0 is the left one (east < 0 flying north)
+
+
+def test_frames_of_a_track_that_swapped_objects_are_cut():
+    cam, course, cand, att, times, *_ = _approach(swap_before=1.5)
+    out = identified_bearings([cand], [0], course, cam, att, times)
+    t = np.array([b.time for b in out])
+    assert t.min() >= 1.5 - 1e-9  # nothing before the swap ...
+    assert t.min() < 1.6  # ... and everything after it (the chain reaches back to the swap)
+    assert identified_bearings([cand], [-1], course, cam, att, times) == []  # not associated: no bearing
