@@ -3,7 +3,7 @@
     racepath vision --video clip.mp4 --gates gates.yaml [--telemetry T] [--video-offset S] --out DIR
 
 Writes ``DIR/fixes.csv`` and ``DIR/fixes.parquet`` (contract: docs/architecture.md, "Camera
-fixes") and ``DIR/vision.json`` (decode counts, candidates, messages).  A video that cannot be
+fixes"), ``DIR/bearings.csv`` (per-frame pylon bearings, "Pylon bearings") and ``DIR/vision.json`` (decode counts, candidates, messages).  A video that cannot be
 read gives one clear error and an empty set of fixes, never invented ones.
 """
 
@@ -35,13 +35,15 @@ def add_arguments(parser):
     parser.add_argument("--out", required=True, help="output folder")
 
 
-def _write(out: Path, fixes, report: dict) -> None:
-    """The three outputs as one set: signals are held over the writes (an interrupt cannot mix two runs)."""
+def _write(out: Path, fixes, report: dict, bearings=None) -> None:
+    """The outputs as one set: signals are held over the writes (an interrupt cannot mix two runs)."""
+    from pipeline.io.bearings import empty_bearings, write_bearings
     from pipeline.stages.interrupt import signals_held
 
     text = json.dumps(report, indent=2, allow_nan=False) + "\n"
     with signals_held():
         write_fixes(out, fixes)
+        write_bearings(out, empty_bearings() if bearings is None else bearings)
         write_text(out / "vision.json", text)
 
 
@@ -75,7 +77,8 @@ def main(args) -> int:
         frames_with_pylons=s["frames_with_pylons"], decode_errors=s["decode_errors"],
         messages=[n for n in notes if n] + result.messages,
     )  # fmt: skip
-    _write(out, result.fixes, report)
+    report["bearings"] = s.get("bearings", 0)
+    _write(out, result.fixes, report, result.bearings)
     print(f"vision: {s['frames_decoded']} frames decoded, {s['frames_failed']} failed; "
           f"{s['candidates']} passages, {len(result.fixes)} fixes -> {out}")
     for f in result.fixes.itertuples():
