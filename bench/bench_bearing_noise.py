@@ -86,9 +86,17 @@ def main():
         t0 = time.perf_counter()
         vis = run_vision_stage(clip / "clip.mp4", race.track, tel, float(side["video_offset"]))
         dt = time.perf_counter() - t0
-        table = vis.bearings
+        raw = vis.bearings
         truth = pd.read_parquet(Path(side["race"]) / "truth_highrate.parquet")
+        # what the filters see: each end carried from its row time with the telemetry's gyro (rolling shutter)
+        table = raw.copy()
+        gyro = (tel.imu.time, tel.imu.values[:, 3:6])
+        for end in ("base", "top"):
+            cols = [f"{end}_x", f"{end}_y", f"{end}_z"]
+            table[cols] = bstage.rolling_shutter(raw[cols].to_numpy(float), raw[f"dt_{end}"].to_numpy(float),
+                                                 raw["time"].to_numpy(float), gyro)
         e = errors_px(table, truth)
+        e_raw = errors_px(raw, truth)
         if args.save:
             args.save.mkdir(parents=True, exist_ok=True)
             pd.concat([table, pd.DataFrame(e)], axis=1).to_csv(args.save / f"{clip.name}.csv", index=False)
@@ -97,6 +105,7 @@ def main():
             r[f"{k}_med"] = round(float(np.median(v)), 2)
             r[f"{k}_sig"] = round(robust(v), 2)
             r[f"{k}_rms"] = round(float(np.sqrt(np.mean(v**2))), 2)
+        r["cross_rms_uncorrected"] = round(float(np.sqrt(np.mean(np.r_[e_raw["cross_base"], e_raw["cross_top"]] ** 2))), 2)
         r["rho_cross"] = round(float(np.corrcoef(e["cross_base"], e["cross_top"])[0, 1]), 2) if len(table) > 2 else np.nan
         beyond = ((np.abs(e["cross_base"]) > 5 * bstage.SIGMA_CROSS_PX) | (np.abs(e["cross_top"]) > 5 * bstage.SIGMA_CROSS_PX)
                   | (np.abs(e["along_base"]) > 5 * bstage.SIGMA_ALONG_PX) | (np.abs(e["along_top"]) > 5 * bstage.SIGMA_ALONG_PX))

@@ -42,6 +42,7 @@ class PylonBearingObs:
     confidence: float
     rad_per_px: np.ndarray = None  # (2, 2) [rad/px] angle of one pixel at (base, top) x (across, along the
     #                                pylon's image axis): the lens' local scale, for the pixel noise model
+    row_dt: np.ndarray = None  # (2,) [s] rolling shutter: the base's and the top's row times minus ``time``
 
 
 def _level_ray(azimuth: float, tan_el: float) -> np.ndarray:
@@ -107,9 +108,11 @@ def identified_bearings(candidates, slots, course, camera, attitude, frame_times
                 rays = np.stack([_level_ray(az, o.tan_base), _level_ray(az, o.tan_top)]) @ view.r_cn  # R^T ray
                 out.append(PylonBearingObs(float(o.time), int(f), gid, int(lap), pylon, rays[0], rays[1],
                                            *ends_ned[pylon], float(o.confidence)))
-    scales = pixel_scales(camera, np.array([b.base for b in out]).reshape(-1, 3),
-                          np.array([b.top for b in out]).reshape(-1, 3))
-    out = [replace(b, rad_per_px=s) for b, s in zip(out, scales, strict=True)]
+    base, top = np.array([b.base for b in out]).reshape(-1, 3), np.array([b.top for b in out]).reshape(-1, 3)
+    scales = pixel_scales(camera, base, top)
+    rows = np.stack([camera.project_camera(base)[0][:, 1], camera.project_camera(top)[0][:, 1]], axis=1)
+    t_rows = np.array([frame_times[b.frame] for b in out]).reshape(-1, 1) + camera.readout_time * (rows + 0.5) / camera.height
+    out = [replace(b, rad_per_px=s, row_dt=t - b.time) for b, s, t in zip(out, scales, t_rows, strict=True)]
     return sorted(out, key=lambda b: (b.time, b.pylon))
 
 

@@ -6,7 +6,8 @@ camera's mounting rotation applied) from the camera centre to the pylon's base a
 base_down top_down`` [m, NED]: the points they see; ``lever_x lever_y lever_z`` [m, body]: the camera
 centre from the CG; ``sigma_cross_base sigma_cross_top sigma_along_base sigma_along_top`` [rad]: the
 detector's angular noise at each end across and along the pylon's image axis (pixel noise through the
-lens); ``rho_cross``: the correlation of the two ends' across-axis errors (one azimuth for the pylon).
+lens); ``rho_cross``: the correlation of the two ends' across-axis errors (one azimuth for the pylon);
+``dt_base dt_top`` [s]: a rolling shutter's row time of each end minus ``time`` (0: global shutter).
 """
 
 from __future__ import annotations
@@ -26,7 +27,8 @@ BEARING_COLUMNS = {
     "north": "float64", "east": "float64", "base_down": "float64", "top_down": "float64",
     "lever_x": "float64", "lever_y": "float64", "lever_z": "float64",
     "sigma_cross_base": "float64", "sigma_cross_top": "float64", "sigma_along_base": "float64",
-    "sigma_along_top": "float64", "rho_cross": "float64", "confidence": "float64",
+    "sigma_along_top": "float64", "rho_cross": "float64", "dt_base": "float64", "dt_top": "float64",
+    "confidence": "float64",
 }  # fmt: skip
 FILE = "bearings.csv"
 RAYS = (["base_x", "base_y", "base_z"], ["top_x", "top_y", "top_z"])
@@ -69,6 +71,7 @@ def read_bearings(path: str | Path, track=None) -> pd.DataFrame:
         (lambda f: (f["lap"] >= 1) & (f["lap"] == f["lap"].round()), "'lap' must be an integer >= 1"),
         (lambda f: (f[SIGMAS] > 0).all(axis=1), "the sigmas must be > 0"),
         (lambda f: f["rho_cross"].abs() <= 1.0, "'rho_cross' must lie in [-1, 1]"),
+        (lambda f: (f[["dt_base", "dt_top"]].abs() <= 1.0).all(axis=1), "a row time more than 1 s off (dt_base/dt_top)"),
     ]
     for ray in RAYS:
         norm = np.linalg.norm(frame[ray].to_numpy(float), axis=1)

@@ -60,7 +60,7 @@ def bearings_from_truth(race, rng: np.random.Generator, camera: Camera | None = 
                                            ends[0], ends[1], 1.0))
     scales = pixel_scales(camera, np.array([o.base for o in obs]).reshape(-1, 3),
                           np.array([o.top for o in obs]).reshape(-1, 3))
-    obs = [replace(o, rad_per_px=s) for o, s in zip(obs, scales, strict=True)]
+    obs = [replace(o, rad_per_px=s, row_dt=np.zeros(2)) for o, s in zip(obs, scales, strict=True)]
     return bstage.bearings_frame(sorted(obs, key=lambda o: (o.time, o.pylon)), camera)
 
 

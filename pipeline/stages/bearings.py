@@ -55,7 +55,8 @@ def bearings_frame(observations, camera) -> pd.DataFrame:
         "lever_x": lever[:, 0], "lever_y": lever[:, 1], "lever_z": lever[:, 2],
         "sigma_cross_base": SIGMA_CROSS_PX * k[:, 0, 0], "sigma_cross_top": SIGMA_CROSS_PX * k[:, 1, 0],
         "sigma_along_base": SIGMA_ALONG_PX * k[:, 0, 1], "sigma_along_top": SIGMA_ALONG_PX * k[:, 1, 1],
-        "rho_cross": RHO_CROSS, "confidence": [o.confidence for o in observations],
+        "rho_cross": RHO_CROSS, "dt_base": [o.row_dt[0] for o in observations],
+        "dt_top": [o.row_dt[1] for o in observations], "confidence": [o.confidence for o in observations],
     })  # fmt: skip
     keep = np.all(np.isfinite(frame.select_dtypes("number").to_numpy(float)), axis=1)
     return frame[keep].astype(BEARING_COLUMNS).reset_index(drop=True)
@@ -105,19 +106,34 @@ def choose_frames(table: pd.DataFrame, every: int = EVERY) -> pd.DataFrame:
     return table[(table["frame"] % every) == 0].reset_index(drop=True)
 
 
-def bearing_stream(table: pd.DataFrame, every: int = EVERY, mount_sigma: float = MOUNT_SIGMA):
-    """The estimators' stream (estimation.bearing) of a bearings table, or None for an empty one."""
+def rolling_shutter(rays: np.ndarray, dt: np.ndarray, t: np.ndarray, gyro) -> np.ndarray:
+    """Body-axis rays (n, 3) seen at ``t + dt`` carried to ``t`` with the gyro (t_g (m,), rates (m, 3) [rad/s]):
+    a fixed direction turns in body axes as dv/dt = -omega x v, so v(t) = v(t + dt) + dt omega x v."""
+    if gyro is None or not np.any(dt):
+        return rays
+    t_g, w = gyro
+    omega = np.stack([np.interp(t + dt, t_g, w[:, i]) for i in range(3)], axis=1)
+    v = rays + dt[:, None] * np.cross(omega, rays)
+    return v / np.linalg.norm(v, axis=1, keepdims=True)
+
+
+def bearing_stream(table: pd.DataFrame, every: int = EVERY, mount_sigma: float = MOUNT_SIGMA, gyro=None):
+    """The estimators' stream (estimation.bearing) of a bearings table, or None for an empty one.  ``gyro``
+    ((m,) times, (m, 3) body rates): each end's ray carried from its row time to the row's stamp
+    (:func:`rolling_shutter`; the gyro bias, ~0.2 deg/s, moves a ray by < 0.02 mrad over a 20 ms readout)."""
     from estimation.bearing import bearing_params
     from estimation.bearing import bearing_stream as make_stream
 
     table = choose_frames(table, every)
     if not len(table):
         return None
-    base = table[["base_x", "base_y", "base_z"]].to_numpy(float)
-    top = table[["top_x", "top_y", "top_z"]].to_numpy(float)
+    t = table["time"].to_numpy(float)
+    base = rolling_shutter(table[["base_x", "base_y", "base_z"]].to_numpy(float), table["dt_base"].to_numpy(float), t,
+                           gyro)
+    top = rolling_shutter(table[["top_x", "top_y", "top_z"]].to_numpy(float), table["dt_top"].to_numpy(float), t, gyro)
     ne = table[["north", "east"]].to_numpy(float)
     p_base = np.c_[ne, table["base_down"].to_numpy(float)]
     p_top = np.c_[ne, table["top_down"].to_numpy(float)]
     lever = table[["lever_x", "lever_y", "lever_z"]].to_numpy(float)
     params = bearing_params(base, top, p_base, p_top, np.eye(3), lever)  # rays already in body axes
-    return make_stream(table["time"].to_numpy(float), params, covariance(table, mount_sigma))
+    return make_stream(t, params, covariance(table, mount_sigma))

@@ -184,7 +184,7 @@ def build_problem(tel, fixes: pd.DataFrame | None, specs: SensorSpecs, profile: 
     if bearings is not None and len(bearings):
         from pipeline.stages.bearings import bearing_stream
 
-        bearing = bearing_stream(bearings)
+        bearing = bearing_stream(bearings, gyro=(t_u, u[:, 3:6]))
     return Problem(t_u=t_u, u=u, streams=streams, camera=camera, x0=x0, Q1=specs.Q1(_rate(t_u)),
                    P0=initial_covariance(specs, wind), profile=profile, config=config,
                    baro_consider=None if profile == "paper" else (specs, float(t_u[0])), bearings=bearing)
