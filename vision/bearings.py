@@ -5,10 +5,10 @@ association names its gate and lap (vision.associate).  Each frame of those two 
 georeferenced pylon: this module turns them into bearing observations for the estimator, one per pylon
 and frame: the camera-frame unit rays to the pylon's base and top ends.
 
-The rays are the detector's own (vision.geometry.pylon_bearings): its level-frame azimuth of the pylon's
-vertical line and the elevation tangents of its ends, rotated back into the camera frame with the same
-attitude the stage used for that frame, so they carry the pixels' information only (the estimator has
-its own attitude).  The 3-D points they see:
+The rays are the lens' back-projection of the detector's pixels of the pylon's two axis ends
+(vision.geometry.PylonBearing.ends_px), so they carry the pixels' information only: no AHRS attitude
+enters (the estimator has its own; rotating the level-frame azimuth back with the AHRS put its roll error,
+up to several degrees after a high-g turn, into the rays as a tilt of the pylon: +-6 px at the ends).  The 3-D points they see:
 
 - symmetric pylons (solid, banded): the axis, base at (north, east, 0) and top at (north, east, -H);
 - asymmetric cones timed from their inner edges (the passage window's ``inset`` > 0): the vertical inner
@@ -25,7 +25,6 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from vision.geometry import View
 
 
 @dataclass(frozen=True)
@@ -45,12 +44,18 @@ class PylonBearingObs:
     row_dt: np.ndarray = None  # (2,) [s] rolling shutter: the base's and the top's row times minus ``time``
 
 
-def _level_ray(azimuth: float, tan_el: float) -> np.ndarray:
-    r = np.array([np.cos(azimuth), np.sin(azimuth), -tan_el])
-    return r / np.linalg.norm(r)
+def _ends(o, inset: float) -> np.ndarray:
+    """Pixels (2, 2) of the base and top the rays are taken at: the pylon's axis ends, or with ``inset`` the
+    vertical inner edge's line at the heights of the axis ends (its own points stop half a bin short)."""
+    if not inset:
+        return np.asarray(o.ends_px, dtype=float)
+    e = np.asarray(o.edge_ends_px, dtype=float)
+    d = e[1] - e[0]
+    d /= max(np.linalg.norm(d), 1e-9)
+    return e[0] + np.outer((np.asarray(o.ends_px, dtype=float) - e[0]) @ d, d)
 
 
-def identified_bearings(candidates, slots, course, camera, attitude, frame_times: dict[int, float],
+def identified_bearings(candidates, slots, course, camera, frame_times: dict[int, float],
                         sigma_az_px: float = 1.0, sigma_end_px: float = 2.0, n_sigma: float = 5.0
                         ) -> list[PylonBearingObs]:
     """Bearing observations of the associated passages (``slots[i]`` >= 0: index into ``course.sequence``).
@@ -69,7 +74,7 @@ def identified_bearings(candidates, slots, course, camera, attitude, frame_times
     tol_az = n_sigma * np.sqrt(6.0) * np.sqrt(2.0) * sigma_az_px / f_px
     tol_h = n_sigma * np.sqrt(6.0) * np.sqrt(2.0) * sigma_end_px / f_px
     for cand, slot in zip(candidates, slots, strict=True):
-        if slot < 0 or attitude is None:
+        if slot < 0:
             continue
         lap, gid = course.sequence[slot]
         gate = course.gates[gid]
@@ -102,10 +107,10 @@ def identified_bearings(candidates, slots, course, camera, attitude, frame_times
         for f in keep:
             if f not in frame_times:
                 continue
-            view = View.from_attitude(camera, *attitude.at(frame_times[f]))
             for pylon, o in enumerate(pairs[f].obs):
-                az = o.edge_azimuth if inset else o.azimuth
-                rays = np.stack([_level_ray(az, o.tan_base), _level_ray(az, o.tan_top)]) @ view.r_cn  # R^T ray
+                rays, ok = camera.bearings(_ends(o, inset))
+                if not ok.all():
+                    continue
                 out.append(PylonBearingObs(float(o.time), int(f), gid, int(lap), pylon, rays[0], rays[1],
                                            *ends_ned[pylon], float(o.confidence)))
     base, top = np.array([b.base for b in out]).reshape(-1, 3), np.array([b.top for b in out]).reshape(-1, 3)
@@ -136,7 +141,9 @@ def _pairs(cand, inset: float) -> dict[int, _Pair]:
             a1, a2 = o1.edge_azimuth, o2.edge_azimuth
         else:
             a1, a2 = o1.azimuth, o2.azimuth
-        if not (np.isfinite(a1) and np.isfinite(a2)):
+        if not (np.isfinite(a1) and np.isfinite(a2)) or o1.ends_px is None or o2.ends_px is None:
+            continue
+        if inset and (o1.edge_ends_px is None or o2.edge_ends_px is None):
             continue
         out[int(o2.frame)] = _Pair(np.array([np.angle(np.exp(1j * (a2 - a1))), o1.angular_height,
                                              o2.angular_height]), (o1, o2))

@@ -105,6 +105,8 @@ class PylonBearing:
     edge_azimuth: float = np.nan  # [rad] azimuth of a vertical edge when one edge is vertical and the other
     #                              carries the taper (the asymmetric cone's inner edge), else NaN
     edge_side: int = 0  # +1: that edge is at the higher azimuth (right) of the axis, -1: lower, 0: none
+    ends_px: np.ndarray | None = None  # (2, 2) pixels of the pylon's base and top ends (its own image axis)
+    edge_ends_px: np.ndarray | None = None  # (2, 2) pixels of the vertical edge's base and top ends, or None
 
     def range_from_height(self, height: float) -> float:
         """Horizontal distance [m] from the angular height (an upper bound when not full_height)."""
@@ -189,16 +191,20 @@ def pylon_bearings(blobs: list[Blob], view: View, bins: int = 12) -> list[PylonB
             out.append(PylonBearing(np.nan, np.nan, np.nan, False, False))
             continue
         azimuth = _mean_azimuth(az)
-        edge_az, side = np.nan, 0
+        edge_az, side, edge_ends = np.nan, 0, None
         if i in edge_index:
             j = edge_index[i]
             esl = slice(bounds[j], bounds[j + 1])
             if ok[esl].all():
                 edge_az = _mean_azimuth(az_all[esl])
                 side = int(np.sign(np.angle(np.exp(1j * (edge_az - azimuth)))))
+                e = edges[i]  # ordered along the image of the world's down: the last point is the lowest
+                edge_ends = np.stack([e[-1], e[0]])
+        tan_ends = tan_all[sl][-2:]  # the two axis ends, appended last to the line
+        ends_px = ends[i] if tan_ends[0] <= tan_ends[1] else ends[i][::-1]  # base (lower elevation) first
         out.append(
             PylonBearing(azimuth, float(tan_el.max()), float(tan_el.min()), not blob.touches_border,
-                         (not blob.side_clipped) and bool(good.all()), float(edge_az), side)
+                         (not blob.side_clipped) and bool(good.all()), float(edge_az), side, ends_px, edge_ends)
         )
     return out
 

@@ -188,7 +188,7 @@ def frame_observations(
         dets.append(Detection(blob, conf))
         obs.append(
             PylonObs(frame, t, blob.colour, b.azimuth, b.tan_top, b.tan_base, full, b.usable, conf,
-                     blob.box, len(dets) - 1, b.edge_azimuth, b.edge_side)
+                     blob.box, len(dets) - 1, b.edge_azimuth, b.edge_side, b.ends_px, b.edge_ends_px)
         )
     return dets, obs, roll, fg
 
@@ -375,6 +375,6 @@ def run_vision(
             fixes.append(fix)
     if not fixes:
         messages.append("no gate passage found in the video: the set of fixes is empty")
-    bearings = identified_bearings(cands, slots, course, sized, attitude, frame_times)
+    bearings = identified_bearings(cands, slots, course, sized, frame_times)
     return VisionResult(fixes, cands, detections, frame_times, stats, with_pylons, messages, rejected, guides,
                         guide_counts, bearings)

@@ -9,7 +9,6 @@ from vision.bearings import identified_bearings
 from vision.camera import Camera
 from vision.course import Course, make_gate
 from vision.pylon_tracks import GateTrack, PylonObs, PylonTrack
-from vision.stage import Attitude
 
 FPS = 30.0
 H = 25.0
@@ -35,23 +34,24 @@ def _approach(swap_before=None):
             rel = e - ci[:2]
             rng = np.hypot(*rel)
             tan_base, tan_top = (0.0 - (-ci[2])) / rng, (H + ci[2]) / rng  # elevation of base and top
+            ends = np.array([[e[0], e[1], 0.0], [e[0], e[1], -H]])
+            px, _ = cam.project(ends, pos[f], q)
             obs.append(PylonObs(int(f), float(ti), "blue", float(np.arctan2(rel[1], rel[0])), float(tan_top),
-                                float(tan_base), True, True, 0.9, (0, 0, 1, 1), k))
+                                float(tan_base), True, True, 0.9, (0, 0, 1, 1), k, ends_px=px))
         tracks.append(PylonTrack(k, "blue", obs))
     window = SimpleNamespace(frames=frames[t >= t[-1] - 0.8], inset=0.0)
     cand = SimpleNamespace(gate=GateTrack(tracks[0], tracks[1], "blue", frames, len(frames)), window=window)
-    attitude = Attitude(np.array([-1.0, 10.0]), np.zeros(2), np.zeros(2), np.zeros(2))
-    return cam, course, cand, attitude, dict(zip(frames.tolist(), t.tolist(), strict=True)), pos, q
+    return cam, course, cand, dict(zip(frames.tolist(), t.tolist(), strict=True)), pos, q
 
 
 def test_rays_are_the_camera_frame_rays_to_the_pylon_ends():
-    cam, course, cand, att, times, pos, q = _approach()
-    out = identified_bearings([cand], [0], course, cam, att, times)
+    cam, course, cand, times, pos, q = _approach()
+    out = identified_bearings([cand], [0], course, cam, times)
     assert len(out) == 2 * len(times)  # every frame continues the window's geometry
     for b in out[::17]:
         true = cam.to_camera(np.stack([b.base_ned, b.top_ned]), pos[b.frame], q)
         true /= np.linalg.norm(true, axis=1, keepdims=True)
-        assert np.allclose(b.base, true[0], atol=1e-9) and np.allclose(b.top, true[1], atol=1e-9)
+        assert np.allclose(b.base, true[0], atol=1e-8) and np.allclose(b.top, true[1], atol=1e-8)
         assert b.gate_id == "G1" and b.lap == 1
         assert np.all(b.rad_per_px > 0) and np.all(b.rad_per_px < 3.0 / cam.K[0, 0])
     left = [b for b in out if b.pylon == 0]
@@ -59,9 +59,9 @@ def test_rays_are_the_camera_frame_rays_to_the_pylon_ends():
 
 
 def test_frames_of_a_track_that_swapped_objects_are_cut():
-    cam, course, cand, att, times, *_ = _approach(swap_before=1.5)
-    out = identified_bearings([cand], [0], course, cam, att, times)
+    cam, course, cand, times, *_ = _approach(swap_before=1.5)
+    out = identified_bearings([cand], [0], course, cam, times)
     t = np.array([b.time for b in out])
     assert t.min() >= 1.5 - 1e-9  # nothing before the swap ...
     assert t.min() < 1.6  # ... and everything after it (the chain reaches back to the swap)
-    assert identified_bearings([cand], [-1], course, cam, att, times) == []  # not associated: no bearing
+    assert identified_bearings([cand], [-1], course, cam, times) == []  # not associated: no bearing
