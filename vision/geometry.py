@@ -201,12 +201,27 @@ def pylon_bearings(blobs: list[Blob], view: View, bins: int = 12) -> list[PylonB
                 e = edges[i]  # ordered along the image of the world's down: the last point is the lowest
                 edge_ends = np.stack([e[-1], e[0]])
         tan_ends = tan_all[sl][-2:]  # the two axis ends, appended last to the line
-        ends_px = ends[i] if tan_ends[0] <= tan_ends[1] else ends[i][::-1]  # base (lower elevation) first
+        ends_px = _axis_ends(blob)
+        if (ends_px[0] - ends_px[1]) @ (ends[i][0] - ends[i][1]) * (tan_ends[1] - tan_ends[0]) < 0:
+            ends_px = ends_px[::-1]  # base (the lower elevation) first
         out.append(
             PylonBearing(azimuth, float(tan_el.max()), float(tan_el.min()), not blob.touches_border,
                          (not blob.side_clipped) and bool(good.all()), float(edge_az), side, ends_px, edge_ends)
         )
     return out
+
+
+def _axis_ends(blob: Blob) -> np.ndarray:
+    """Pixels (2, 2) of the blob's two ends on its centre line: the least-squares line through the centre-line
+    points (the pylon's axis, robust to a tapered outline that tilts the rotated rectangle), from the outermost
+    contour point to the outermost along it, half a pixel out."""
+    pts = np.asarray(blob.centre_line, dtype=float)
+    if len(pts) < 2:
+        pts = blob.centre + np.outer([-1.0, 1.0], blob.axis)
+    c = pts.mean(axis=0)
+    d = np.linalg.svd(pts - c, full_matrices=False)[2][0]
+    s = (blob.points - c) @ d
+    return c + np.outer([s.min() - 0.5, s.max() + 0.5], d)
 
 
 def _mean_azimuth(az: np.ndarray) -> float:
