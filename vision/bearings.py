@@ -5,10 +5,13 @@ association names its gate and lap (vision.associate).  Each frame of those two 
 georeferenced pylon: this module turns them into bearing observations for the estimator, one per pylon
 and frame: the camera-frame unit rays to the pylon's base and top ends.
 
-The rays are the lens' back-projection of the detector's pixels of the pylon's two axis ends
-(vision.geometry.PylonBearing.ends_px), so they carry the pixels' information only: no AHRS attitude
-enters (the estimator has its own; rotating the level-frame azimuth back with the AHRS put its roll error,
-up to several degrees after a high-g turn, into the rays as a tilt of the pylon: +-6 px at the ends).  The 3-D points they see:
+The rays are the detector's (vision.geometry.PylonBearing.end_rays): the outline's two ends along the
+axis, moved onto the plane through the camera centre that best holds the back-projected centre line (a
+straight 3-D line lies in such a plane for any lens, however its image curves), in the camera frame.  So
+they carry the pixels' information only: no AHRS attitude enters (the estimator has its own; rotating the
+level-frame azimuth back with the AHRS put its roll error, up to several degrees after a high-g turn, into
+the rays as a tilt of the pylon: +-6 px at the ends), and no straight-line fit in a curved fisheye image
+(a line through the centre-line pixels put fisheye bases 2 px RMS across).  The 3-D points they see:
 
 - symmetric pylons (solid, banded): the axis, base at (north, east, 0) and top at (north, east, -H);
 - asymmetric cones timed from their inner edges (the passage window's ``inset`` > 0): the vertical inner
@@ -42,17 +45,6 @@ class PylonBearingObs:
     rad_per_px: np.ndarray = None  # (2, 2) [rad/px] angle of one pixel at (base, top) x (across, along the
     #                                pylon's image axis): the lens' local scale, for the pixel noise model
     row_dt: np.ndarray = None  # (2,) [s] rolling shutter: the base's and the top's row times minus ``time``
-
-
-def _ends(o, inset: float) -> np.ndarray:
-    """Pixels (2, 2) of the base and top the rays are taken at: the pylon's axis ends, or with ``inset`` the
-    vertical inner edge's line at the heights of the axis ends (its own points stop half a bin short)."""
-    if not inset:
-        return np.asarray(o.ends_px, dtype=float)
-    e = np.asarray(o.edge_ends_px, dtype=float)
-    d = e[1] - e[0]
-    d /= max(np.linalg.norm(d), 1e-9)
-    return e[0] + np.outer((np.asarray(o.ends_px, dtype=float) - e[0]) @ d, d)
 
 
 def identified_bearings(candidates, slots, course, camera, frame_times: dict[int, float],
@@ -108,9 +100,7 @@ def identified_bearings(candidates, slots, course, camera, frame_times: dict[int
             if f not in frame_times:
                 continue
             for pylon, o in enumerate(pairs[f].obs):
-                rays, ok = camera.bearings(_ends(o, inset))
-                if not ok.all():
-                    continue
+                rays = o.edge_end_rays if inset else o.end_rays
                 out.append(PylonBearingObs(float(o.time), int(f), gid, int(lap), pylon, rays[0], rays[1],
                                            *ends_ned[pylon], float(o.confidence)))
     base, top = np.array([b.base for b in out]).reshape(-1, 3), np.array([b.top for b in out]).reshape(-1, 3)
@@ -141,9 +131,9 @@ def _pairs(cand, inset: float) -> dict[int, _Pair]:
             a1, a2 = o1.edge_azimuth, o2.edge_azimuth
         else:
             a1, a2 = o1.azimuth, o2.azimuth
-        if not (np.isfinite(a1) and np.isfinite(a2)) or o1.ends_px is None or o2.ends_px is None:
+        if not (np.isfinite(a1) and np.isfinite(a2)) or o1.end_rays is None or o2.end_rays is None:
             continue
-        if inset and (o1.edge_ends_px is None or o2.edge_ends_px is None):
+        if inset and (o1.edge_end_rays is None or o2.edge_end_rays is None):
             continue
         out[int(o2.frame)] = _Pair(np.array([np.angle(np.exp(1j * (a2 - a1))), o1.angular_height,
                                              o2.angular_height]), (o1, o2))

@@ -105,8 +105,8 @@ class PylonBearing:
     edge_azimuth: float = np.nan  # [rad] azimuth of a vertical edge when one edge is vertical and the other
     #                              carries the taper (the asymmetric cone's inner edge), else NaN
     edge_side: int = 0  # +1: that edge is at the higher azimuth (right) of the axis, -1: lower, 0: none
-    ends_px: np.ndarray | None = None  # (2, 2) pixels of the pylon's base and top ends (its own image axis)
-    edge_ends_px: np.ndarray | None = None  # (2, 2) pixels of the vertical edge's base and top ends, or None
+    end_rays: np.ndarray | None = None  # (2, 3) camera-frame unit rays to the base and top ends on the axis
+    edge_end_rays: np.ndarray | None = None  # (2, 3) the same on the vertical edge (asymmetric cone), or None
 
     def range_from_height(self, height: float) -> float:
         """Horizontal distance [m] from the angular height (an upper bound when not full_height)."""
@@ -191,37 +191,38 @@ def pylon_bearings(blobs: list[Blob], view: View, bins: int = 12) -> list[PylonB
             out.append(PylonBearing(np.nan, np.nan, np.nan, False, False))
             continue
         azimuth = _mean_azimuth(az)
-        edge_az, side, edge_ends = np.nan, 0, None
+        edge_az, side, edge_plane = np.nan, 0, None
         if i in edge_index:
             j = edge_index[i]
             esl = slice(bounds[j], bounds[j + 1])
             if ok[esl].all():
                 edge_az = _mean_azimuth(az_all[esl])
                 side = int(np.sign(np.angle(np.exp(1j * (edge_az - azimuth)))))
-                e = edges[i]  # ordered along the image of the world's down: the last point is the lowest
-                edge_ends = np.stack([e[-1], e[0]])
-        tan_ends = tan_all[sl][-2:]  # the two axis ends, appended last to the line
-        ends_px = _axis_ends(blob)
-        if (ends_px[0] - ends_px[1]) @ (ends[i][0] - ends[i][1]) * (tan_ends[1] - tan_ends[0]) < 0:
-            ends_px = ends_px[::-1]  # base (the lower elevation) first
+                edge_plane = rays[esl]
+        line, ends_ray = rays[sl][:-2][good[:-2]], rays[sl][-2:]
+        if tan_all[sl][-1] < tan_all[sl][-2]:
+            ends_ray = ends_ray[::-1]  # base (the lower elevation) first
+        end_rays = edge_end_rays = None
+        if good[-2:].all() and len(line) >= 2:
+            to_cam = view.r_cn  # rays are NED (view.rays): back to the camera frame, the same rotation
+            end_rays = _on_plane(ends_ray, line) @ to_cam
+            if edge_plane is not None and len(edge_plane) >= 2:
+                edge_end_rays = _on_plane(ends_ray, edge_plane) @ to_cam
         out.append(
             PylonBearing(azimuth, float(tan_el.max()), float(tan_el.min()), not blob.touches_border,
-                         (not blob.side_clipped) and bool(good.all()), float(edge_az), side, ends_px, edge_ends)
+                         (not blob.side_clipped) and bool(good.all()), float(edge_az), side, end_rays,
+                         edge_end_rays)
         )
     return out
 
 
-def _axis_ends(blob: Blob) -> np.ndarray:
-    """Pixels (2, 2) of the blob's two ends on its centre line: the least-squares line through the centre-line
-    points (the pylon's axis, robust to a tapered outline that tilts the rotated rectangle), from the outermost
-    contour point to the outermost along it, half a pixel out."""
-    pts = np.asarray(blob.centre_line, dtype=float)
-    if len(pts) < 2:
-        pts = blob.centre + np.outer([-1.0, 1.0], blob.axis)
-    c = pts.mean(axis=0)
-    d = np.linalg.svd(pts - c, full_matrices=False)[2][0]
-    s = (blob.points - c) @ d
-    return c + np.outer([s.min() - 0.5, s.max() + 0.5], d)
+def _on_plane(ends: np.ndarray, line: np.ndarray) -> np.ndarray:
+    """The end rays (2, 3) moved onto the plane through the camera centre that best holds the rays ``line``
+    (k, 3) of a straight 3-D line (the pylon's axis or edge; a plane for any lens, where its image curves):
+    the line's across position from all its points, the ends' along position from the outline."""
+    n = np.linalg.svd(line, full_matrices=False)[2][-1]
+    on = ends - np.outer(ends @ n, n)
+    return on / np.linalg.norm(on, axis=1, keepdims=True)
 
 
 def _mean_azimuth(az: np.ndarray) -> float:

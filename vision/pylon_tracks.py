@@ -31,8 +31,8 @@ class PylonObs:
     detection: int  # index of the detection within its frame
     edge_azimuth: float = np.nan  # [rad] the vertical edge's azimuth (vision.geometry.PylonBearing), or NaN
     edge_side: int = 0  # +1 / -1: that edge at the higher / lower azimuth of the axis; 0: none
-    ends_px: np.ndarray | None = None  # (2, 2) pixels of the base and top ends (vision.geometry.PylonBearing)
-    edge_ends_px: np.ndarray | None = None  # (2, 2) pixels of the vertical edge's base and top ends, or None
+    end_rays: np.ndarray | None = None  # (2, 3) camera-frame rays to the base and top (vision.geometry.PylonBearing)
+    edge_end_rays: np.ndarray | None = None  # (2, 3) the same on the vertical edge, or None
 
     @property
     def angular_height(self) -> float:

@@ -188,7 +188,7 @@ def frame_observations(
         dets.append(Detection(blob, conf))
         obs.append(
             PylonObs(frame, t, blob.colour, b.azimuth, b.tan_top, b.tan_base, full, b.usable, conf,
-                     blob.box, len(dets) - 1, b.edge_azimuth, b.edge_side, b.ends_px, b.edge_ends_px)
+                     blob.box, len(dets) - 1, b.edge_azimuth, b.edge_side, b.end_rays, b.edge_end_rays)
         )
     return dets, obs, roll, fg
 

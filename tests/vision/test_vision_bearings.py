@@ -35,16 +35,17 @@ def _approach(swap_before=None):
             rng = np.hypot(*rel)
             tan_base, tan_top = (0.0 - (-ci[2])) / rng, (H + ci[2]) / rng  # elevation of base and top
             ends = np.array([[e[0], e[1], 0.0], [e[0], e[1], -H]])
-            px, _ = cam.project(ends, pos[f], q)
+            rays = cam.to_camera(ends, pos[f], q)
             obs.append(PylonObs(int(f), float(ti), "blue", float(np.arctan2(rel[1], rel[0])), float(tan_top),
-                                float(tan_base), True, True, 0.9, (0, 0, 1, 1), k, ends_px=px))
+                                float(tan_base), True, True, 0.9, (0, 0, 1, 1), k,
+                                end_rays=rays / np.linalg.norm(rays, axis=1, keepdims=True)))
         tracks.append(PylonTrack(k, "blue", obs))
     window = SimpleNamespace(frames=frames[t >= t[-1] - 0.8], inset=0.0)
     cand = SimpleNamespace(gate=GateTrack(tracks[0], tracks[1], "blue", frames, len(frames)), window=window)
     return cam, course, cand, dict(zip(frames.tolist(), t.tolist(), strict=True)), pos, q
 
 
-def test_rays_are_the_camera_frame_rays_to_the_pylon_ends():
+def test_each_frame_gives_the_rays_to_its_pylon_ends_with_gate_lap_and_side():
     cam, course, cand, times, pos, q = _approach()
     out = identified_bearings([cand], [0], course, cam, times)
     assert len(out) == 2 * len(times)  # every frame continues the window's geometry
