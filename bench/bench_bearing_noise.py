@@ -105,10 +105,13 @@ def main():
             r[f"{k}_med"] = round(float(np.median(v)), 2)
             r[f"{k}_sig"] = round(robust(v), 2)
             r[f"{k}_rms"] = round(float(np.sqrt(np.mean(v**2))), 2)
-        r["cross_rms_uncorrected"] = round(float(np.sqrt(np.mean(np.r_[e_raw["cross_base"], e_raw["cross_top"]] ** 2))), 2)
-        r["rho_cross"] = round(float(np.corrcoef(e["cross_base"], e["cross_top"])[0, 1]), 2) if len(table) > 2 else np.nan
-        beyond = ((np.abs(e["cross_base"]) > 5 * bstage.SIGMA_CROSS_PX) | (np.abs(e["cross_top"]) > 5 * bstage.SIGMA_CROSS_PX)
-                  | (np.abs(e["along_base"]) > 5 * bstage.SIGMA_ALONG_PX) | (np.abs(e["along_top"]) > 5 * bstage.SIGMA_ALONG_PX))
+        cross_raw = np.r_[e_raw["cross_base"], e_raw["cross_top"]]
+        r["cross_rms_uncorrected"] = round(float(np.sqrt(np.mean(cross_raw**2))), 2)
+        rho = np.corrcoef(e["cross_base"], e["cross_top"])[0, 1] if len(table) > 2 else np.nan
+        r["rho_cross"] = round(float(rho), 2)
+        sc, sa = 5 * bstage.SIGMA_CROSS_PX, 5 * bstage.SIGMA_ALONG_PX
+        beyond = ((np.abs(e["cross_base"]) > sc) | (np.abs(e["cross_top"]) > sc)
+                  | (np.abs(e["along_base"]) > sa) | (np.abs(e["along_top"]) > sa))
         r["beyond_5sigma"] = round(float(np.mean(beyond)), 3) if len(table) else np.nan
         rows.append(r)
         print(pd.DataFrame([r]).to_string(index=False), flush=True)

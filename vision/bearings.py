@@ -29,7 +29,6 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 
-
 @dataclass(frozen=True)
 class PylonBearingObs:
     time: float  # [s] telemetry clock, the blob's centre row
@@ -106,7 +105,8 @@ def identified_bearings(candidates, slots, course, camera, frame_times: dict[int
     base, top = np.array([b.base for b in out]).reshape(-1, 3), np.array([b.top for b in out]).reshape(-1, 3)
     scales = pixel_scales(camera, base, top)
     rows = np.stack([camera.project_camera(base)[0][:, 1], camera.project_camera(top)[0][:, 1]], axis=1)
-    t_rows = np.array([frame_times[b.frame] for b in out]).reshape(-1, 1) + camera.readout_time * (rows + 0.5) / camera.height
+    t_frame = np.array([frame_times[b.frame] for b in out]).reshape(-1, 1)
+    t_rows = t_frame + camera.readout_time * (rows + 0.5) / camera.height
     out = [replace(b, rad_per_px=s, row_dt=t - b.time) for b, s, t in zip(out, scales, t_rows, strict=True)]
     return sorted(out, key=lambda b: (b.time, b.pylon))
 

@@ -3,7 +3,8 @@
     racepath vision --video clip.mp4 --gates gates.yaml [--telemetry T] [--video-offset S] --out DIR
 
 Writes ``DIR/fixes.csv`` and ``DIR/fixes.parquet`` (contract: docs/architecture.md, "Camera
-fixes"), ``DIR/bearings.csv`` (per-frame pylon bearings, "Pylon bearings") and ``DIR/vision.json`` (decode counts, candidates, messages).  A video that cannot be
+fixes"), ``DIR/bearings.csv`` (per-frame pylon bearings, "Pylon bearings") and
+``DIR/vision.json`` (decode counts, candidates, messages).  A video that cannot be
 read gives one clear error and an empty set of fixes, never invented ones.
 """
 

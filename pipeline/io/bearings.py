@@ -71,11 +71,13 @@ def read_bearings(path: str | Path, track=None) -> pd.DataFrame:
         (lambda f: (f["lap"] >= 1) & (f["lap"] == f["lap"].round()), "'lap' must be an integer >= 1"),
         (lambda f: (f[SIGMAS] > 0).all(axis=1), "the sigmas must be > 0"),
         (lambda f: f["rho_cross"].abs() <= 1.0, "'rho_cross' must lie in [-1, 1]"),
-        (lambda f: (f[["dt_base", "dt_top"]].abs() <= 1.0).all(axis=1), "a row time more than 1 s off (dt_base/dt_top)"),
+        (lambda f: (f[["dt_base", "dt_top"]].abs() <= 1.0).all(axis=1),
+         "a row time more than 1 s off (dt_base/dt_top)"),
     ]
     for ray in RAYS:
         norm = np.linalg.norm(frame[ray].to_numpy(float), axis=1)
-        checks.append((lambda f, n=norm: pd.Series(np.abs(n - 1.0) <= 1e-3, index=f.index), f"{ray} is not a unit ray"))
+        checks.append((lambda f, n=norm: pd.Series(np.abs(n - 1.0) <= 1e-3, index=f.index),
+                       f"{ray} is not a unit ray"))
     if track is not None:
         checks.append((lambda f: f["gate_id"].isin(list(track.gates)), "unknown gate id"))
     for test, message in checks:

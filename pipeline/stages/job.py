@@ -32,8 +32,8 @@ import pandas as pd
 
 from pipeline.errors import RacepathError
 from pipeline.io.atomic import write_text
-from pipeline.io.estimates import write_estimate
 from pipeline.io.bearings import write_bearings
+from pipeline.io.estimates import write_estimate
 from pipeline.io.fixes import write_fixes
 from pipeline.io.sensor_specs import SensorSpecs
 from pipeline.stages import estimate as estimate_stage
