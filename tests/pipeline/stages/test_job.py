@@ -81,3 +81,39 @@ def test_a_rerun_replaces_the_previous_result_set_without_stale_files(tmp_path, 
     assert names == {p.relative_to(out).as_posix() for p in res.files}
     assert "fixes.csv" not in names and "estimates/filter3_g.parquet" not in names
     assert set((out / "manifest.txt").read_text().split()) | {"manifest.txt"} == names
+
+
+def _bearings(trk, n_frames=10):
+    """A small bearings table: two pylons of the first gate seen in each of ``n_frames`` frames."""
+    from pipeline.io.bearings import BEARING_COLUMNS
+
+    gid = trk.order[0]
+    base = trk.gates[gid].pylons
+    rows = []
+    for f in range(n_frames):
+        for k in range(2):
+            rows.append({"time": 1.0 + f / 30.0, "frame": f, "gate_id": gid, "lap": 1, "pylon": k,
+                         "base_x": 1.0, "base_y": 0.0, "base_z": 0.0, "top_x": 0.0, "top_y": 0.0, "top_z": -1.0,
+                         "north": base[k][0], "east": base[k][1], "base_down": 0.0, "top_down": -25.0,
+                         "lever_x": 0.0, "lever_y": 0.0, "lever_z": 0.0, "sigma_cross_base": 2e-3,
+                         "sigma_cross_top": 2e-3, "sigma_along_base": 3e-3, "sigma_along_top": 3e-3, "rho_cross": 0.0,
+                         "dt_base": 0.0, "dt_top": 0.0, "confidence": 0.9})
+    return pd.DataFrame(rows).astype(BEARING_COLUMNS)
+
+
+def test_bearings_are_published_and_drawn_and_their_variants_run(tmp_path, job):
+    trk, tel, vision = job
+    vision.bearings = _bearings(trk)
+    vision.frame_times = 1.0 + np.arange(30) / 30.0
+    wanted = FEW + [VARIANT_BY_KEY["smoother3_bg"]]
+    res = job_stage.run_job(tmp_path / "out", trk, tel, vision, variants=wanted)
+    assert (tmp_path / "out" / "bearings.csv").is_file()
+    assert "smoother3_bg" in res.estimates
+    assert res.rrd_rows.get("world/bearings", 0) == 1 + 30  # its style, then one partition per video frame
+
+
+def test_without_bearings_the_b_variants_are_left_out(tmp_path, job):
+    trk, tel, vision = job
+    wanted = FEW + [VARIANT_BY_KEY["smoother3_bg"]]
+    res = job_stage.run_job(tmp_path / "out", trk, tel, vision, variants=wanted)
+    assert "smoother3_bg" not in res.estimates and not (tmp_path / "out" / "bearings.csv").exists()
