@@ -74,7 +74,13 @@ def run_race(out, track, scenario, seed: int, laps, variants, specs, use_fixes: 
     rng = np.random.default_rng([seed, 7])
     fixes = fixes_from_truth(race, rng) if use_fixes else pd.DataFrame(columns=list(FIX_COLUMNS)).astype(FIX_COLUMNS)
     truth = job.truth_from_race(race)
-    result = job.run_job(out, race.track, tel, VisionOutput(fixes=fixes), truth=truth, variants=variants,
+    bearings = None
+    if use_fixes:  # the vision's per-frame pylon bearings, drawn from the truth too (pipeline.sim.bearings)
+        from pipeline.sim.bearings import bearings_from_truth
+
+        bearings = bearings_from_truth(race, np.random.default_rng([seed, 11]))
+    result = job.run_job(out, race.track, tel, VisionOutput(fixes=fixes, bearings=bearings), truth=truth,
+                         variants=variants,
                          specs=specs, jobs=1, notes=[f"Monte Carlo race, seed {seed}"], record=False)
     grid = np.arange(np.ceil(truth.time[0]), truth.time[-1], 1.0 / NEES_RATE)
     summary = result.evaluation.truth_summary.set_index("variant")
