@@ -17,6 +17,7 @@ from __future__ import annotations
 import argparse
 import sys
 import time
+from functools import reduce
 from pathlib import Path
 
 import numpy as np
@@ -104,7 +105,7 @@ def main(argv=None):
     for (every, key), g in df.groupby(["every", "variant"], sort=False):
         n = len(g)
         # ANEES over the races at each common second, and the share inside its 99 % band chi2(3N)/N
-        t_common = np.intersect1d.reduce([np.round(t, 6) for t in g["nees_t"]]) if n > 1 else g["nees_t"].iloc[0]
+        t_common = reduce(np.intersect1d, [np.round(t, 6) for t in g["nees_t"]])
         stack = np.array([np.interp(t_common, t, v) for t, v in zip(g["nees_t"], g["nees"], strict=True)])
         anees = stack.mean(axis=0)
         lo, hi = chi2.ppf(0.005, 3 * n) / n, chi2.ppf(0.995, 3 * n) / n
