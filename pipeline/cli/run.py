@@ -22,7 +22,8 @@ from pipeline.errors import RacepathError
 from pipeline.io.track import MAX_LAPS, default_track_path
 from pipeline.stages.results import VARIANTS
 
-HELP = ("Reconstruct the flight path from telemetry + cockpit video: the 12 variants of Table 1 and Smoother 4, "
+HELP = ("Reconstruct the flight path from telemetry + cockpit video: the 12 variants of Table 1, Smoother 4 and "
+        "the pylon-bearing variants, "
         ".rrd and report.")
 
 
@@ -30,7 +31,7 @@ def add_common(parser) -> None:
     """Options shared with ``racepath demo``."""
     keys = ", ".join(v.key for v in VARIANTS)
     parser.add_argument("--variants", nargs="+", metavar="KEY", default=None,
-                        help=f"variants to run (default: all 14): {keys}")
+                        help=f"variants to run (default: all {len(VARIANTS)}; the '+ B' ones need a video): {keys}")
     parser.add_argument("--sensors", default=None, help="YAML of sensor noise specs (pipeline/io/sensor_specs.py)")
     parser.add_argument("--profile", choices=["robust", "paper", "both"], default="robust",
                         help="estimation profile: robust (default: innovation gate, jamming budget), paper (the "
