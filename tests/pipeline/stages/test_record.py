@@ -11,7 +11,7 @@ import rerun.blueprint as rrb
 
 from pipeline.stages import record_views
 from pipeline.stages.record import Recorder, rrd_rows
-from pipeline.stages.results import VideoInfo
+from pipeline.stages.results import VARIANTS, VideoInfo
 from tests.support import synthetic
 
 
@@ -151,14 +151,14 @@ def test_truth_and_the_best_variant_are_shown_the_others_are_one_click_away(reco
     world = next(v for v in tabs["2 estimate"] if isinstance(v, rrb.Spatial3DView))
     geo = next(v for v in tabs["2 estimate"] if isinstance(v, rrb.MapView))
     keys = rec.story.variants  # the best: Smoother 4 + G (pipeline.stages.flight_path.PREFERENCE)
-    assert len(keys) == 14 and "smoother4_g" in keys
+    assert len(keys) == len(VARIANTS) and "smoother4_g" in keys
     assert _hidden(world) == {f"world/{k}" for k in keys if k != "smoother4_g"}  # truth, GPS, fixes shown
     assert _hidden(geo) == {f"map/{k}" for k in keys if k != "smoother4_g"}
     by_title = {v.name: v for views in tabs.values() for v in views if isinstance(v, rrb.TimeSeriesView)}
     assert _visible(by_title["horizontal error vs truth [m]"]) == ["estimation/smoother4_g/error"]
-    assert len(by_title["horizontal error vs truth [m]"].contents) == 14
-    # the best variant that has the quantity: Smoother 4 has no IMM, Smoother 3 + G's model probability
-    assert _visible(by_title["IMM model probability [-]"]) == ["estimation/smoother3_g/model_prob"]
+    assert len(by_title["horizontal error vs truth [m]"].contents) == len(VARIANTS)
+    # the best variant that has the quantity: Smoother 4 has no IMM, Smoother 3 + B + G's model probability
+    assert _visible(by_title["IMM model probability [-]"]) == ["estimation/smoother3_bg/model_prob"]
     # the AUKF-CS scale of Smoother 2 + G
     assert _visible(by_title["AUKF-CS covariance scale s_k [-]"]) == ["estimation/smoother2_g/s_k"]
     rejected = by_title["samples rejected by the innovation gate [count]"]
