@@ -27,6 +27,7 @@ from hypothesis import strategies as st
 
 from pipeline.errors import RacepathError
 from pipeline.io.camera_file import camera_for_video, read_camera_file
+from pipeline.io.bearings import read_bearings
 from pipeline.io.fixes import read_fixes
 from pipeline.io.sidecar import read_sidecar, video_offset_for
 from pipeline.io.telemetry import load_telemetry
@@ -348,6 +349,43 @@ def test_fixes_files_load_or_name_the_file(scratch, frame, parquet, data):
     check(path, lambda: read_fixes(path, TRACK, lambda t: 80.0))
 
 
+# --- bearings files --------------------------------------------------------------------------------
+
+_R = 1.0 / np.sqrt(2.0)
+BEARINGS = pd.DataFrame({
+    "time": [4.0, 4.0], "frame": [120, 120], "gate_id": ["G1", "G1"], "lap": [1, 1], "pylon": [0, 1],
+    "base_x": [_R, _R], "base_y": [0.0, 0.0], "base_z": [_R, _R], "top_x": [1.0, 1.0], "top_y": [0.0, 0.0],
+    "top_z": [0.0, 0.0], "north": [0.0, 0.0], "east": [-7.0, 7.0], "base_down": [0.0, 0.0],
+    "top_down": [-25.0, -25.0], "lever_x": [-0.4, -0.4], "lever_y": [0.0, 0.0], "lever_z": [-0.5, -0.5],
+    "sigma_cross_base": [2e-3, 2e-3], "sigma_cross_top": [2e-3, 2e-3], "sigma_along_base": [3e-3, 3e-3],
+    "sigma_along_top": [3e-3, 3e-3], "rho_cross": [0.0, 0.0], "dt_base": [0.0, 0.0], "dt_top": [0.0, 0.0],
+    "confidence": [0.9, 0.9]})  # fmt: skip
+
+
+@st.composite
+def bearing_frames(draw):
+    columns = [(name, BEARINGS[name]) for name in BEARINGS.columns]
+    for _ in range(draw(st.integers(1, 3))):
+        j = draw(st.integers(0, len(columns) - 1))
+        if draw(st.integers(0, 4)) == 0:
+            del columns[j]
+        else:
+            columns[j] = (columns[j][0], _broken_column(draw, columns[j][1]))
+        if not columns:
+            break
+    frame = pd.concat([c for _, c in columns], axis=1) if columns else pd.DataFrame(index=BEARINGS.index)
+    frame.columns = [n for n, _ in columns]
+    return frame
+
+
+@FUZZ
+@given(frame=bearing_frames(), data=st.data())
+def test_bearings_files_load_or_name_the_file(scratch, frame, data):
+    path = _write(scratch / "bearings.csv", data.draw(text_edits(frame.to_csv(index=False))).encode(
+        "utf-8", "surrogatepass"))
+    check(path, lambda: read_bearings(path, TRACK))
+
+
 def test_valid_files_of_every_reader_load(scratch):
     """The fuzzers start from files that load: a mutation is what breaks them."""
     (scratch / "g.yaml").write_text(yaml.safe_dump(GATES))
@@ -360,3 +398,5 @@ def test_valid_files_of_every_reader_load(scratch):
     read_camera_file(scratch / "c.yaml")
     FIXES.to_csv(scratch / "f.csv", index=False)
     assert len(read_fixes(scratch / "f.csv", TRACK, lambda t: 80.0)) == 2
+    BEARINGS.to_csv(scratch / "b.csv", index=False)
+    assert len(read_bearings(scratch / "b.csv", TRACK)) == 2
