@@ -26,8 +26,8 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from pipeline.errors import RacepathError
-from pipeline.io.camera_file import camera_for_video, read_camera_file
 from pipeline.io.bearings import read_bearings
+from pipeline.io.camera_file import camera_for_video, read_camera_file
 from pipeline.io.fixes import read_fixes
 from pipeline.io.sidecar import read_sidecar, video_offset_for
 from pipeline.io.telemetry import load_telemetry
