@@ -1,0 +1,161 @@
+"""Per-frame bearings to identified pylons: every frame of an associated passage's pylon tracks.
+
+The vision stage times a passage from a pair of pylon tracks (vision.pylon_tracks.GateTrack) and the
+association names its gate and lap (vision.associate).  Each frame of those two tracks saw a known,
+georeferenced pylon: this module turns them into bearing observations for the estimator, one per pylon
+and frame: the camera-frame unit rays to the pylon's base and top ends.
+
+The rays are the detector's (vision.geometry.PylonBearing.end_rays): the outline's two ends along the
+axis, moved onto the plane through the camera centre that best holds the back-projected centre line (a
+straight 3-D line lies in such a plane for any lens, however its image curves), in the camera frame.  So
+they carry the pixels' information only: no AHRS attitude enters (the estimator has its own; rotating the
+level-frame azimuth back with the AHRS put its roll error, up to several degrees after a high-g turn, into
+the rays as a tilt of the pylon: +-6 px at the ends), and no straight-line fit in a curved fisheye image
+(a line through the centre-line pixels put fisheye bases 2 px RMS across).  The 3-D points they see:
+
+- symmetric pylons (solid, banded): the axis, base at (north, east, 0) and top at (north, east, -H);
+- asymmetric cones timed from their inner edges (the passage window's ``inset`` > 0): the vertical inner
+  edge, over the base circle's inner point, ``inset`` towards the gate centre, and the edge's azimuth.
+
+Only frames where both pylons are whole (base and top measured, not side-clipped) are used, and only
+while the pair's geometry is continuous with the passage's fitted window (:func:`identified_bearings`).
+Time: the blob's centre row (rolling shutter) as the stage stamps it.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, replace
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class PylonBearingObs:
+    time: float  # [s] telemetry clock, the blob's centre row
+    frame: int
+    gate_id: str
+    lap: int
+    pylon: int  # 0 = left, 1 = right pylon of its gate (flight direction)
+    base: np.ndarray  # (3,) unit ray, camera frame, to the base end
+    top: np.ndarray  # (3,) unit ray, camera frame, to the top end
+    base_ned: np.ndarray  # (3,) the point the base ray sees [m, NED]
+    top_ned: np.ndarray  # (3,) the point the top ray sees
+    confidence: float
+    rad_per_px: np.ndarray = None  # (2, 2) [rad/px] angle of one pixel at (base, top) x (across, along the
+    #                                pylon's image axis): the lens' local scale, for the pixel noise model
+    row_dt: np.ndarray = None  # (2,) [s] rolling shutter: the base's and the top's row times minus ``time``
+
+
+def identified_bearings(candidates, slots, course, camera, frame_times: dict[int, float],
+                        sigma_az_px: float = 1.0, sigma_end_px: float = 2.0, n_sigma: float = 5.0
+                        ) -> list[PylonBearingObs]:
+    """Bearing observations of the associated passages (``slots[i]`` >= 0: index into ``course.sequence``).
+
+    Which frames: those of the passage's fitted window (the pair the passage was timed from), and before it
+    the common frames of the two tracks as long as the pair's relative geometry continues smoothly:
+    walking back frame by frame, the azimuth difference of the two pylons and each one's angular height
+    must lie within ``n_sigma`` of the straight-line extrapolation of the two later frames (noise of a
+    second difference: sqrt(6) x that of a value; the azimuth difference carries both pylons' ``sigma_az_px``,
+    an angular height both ends' ``sigma_end_px``; the gate's own motion over three frames is far below it).
+    A track that swapped objects (a far pylon of another gate, merged blobs) jumps there and is cut: the
+    pair's relative geometry does not depend on the attitude, so this holds with GPS jammed too.
+    """
+    out = []
+    f_px = float(camera.K[0, 0])
+    tol_az = n_sigma * np.sqrt(6.0) * np.sqrt(2.0) * sigma_az_px / f_px
+    tol_h = n_sigma * np.sqrt(6.0) * np.sqrt(2.0) * sigma_end_px / f_px
+    for cand, slot in zip(candidates, slots, strict=True):
+        if slot < 0:
+            continue
+        lap, gid = course.sequence[slot]
+        gate = course.gates[gid]
+        inset = float(cand.window.inset)
+        pairs = _pairs(cand, inset)
+        frames = sorted(pairs)
+        if not frames:
+            continue
+        window = {int(f) for f in cand.window.frames}
+        first = min((i for i, f in enumerate(frames) if f in window), default=len(frames))
+        keep = [f for f in frames[first:] if f in window]
+        i = first - 1
+        while i >= 0 and len(keep) >= 2:
+            f = frames[i]
+            if keep[0] - f > 3:  # a gap of more than two missed frames: the chain ends
+                break
+            a, b, c = pairs[keep[0]].features, pairs[keep[1]].features, pairs[f].features
+            r = np.abs(c - (a + (keep[0] - f) / max(keep[1] - keep[0], 1) * (a - b)))
+            if r[0] > tol_az or r[1] > tol_h or r[2] > tol_h:
+                break
+            keep.insert(0, f)
+            i -= 1
+        ends_ned = []
+        for pylon in range(2):
+            ne = gate.pylons[pylon]
+            if inset:
+                inward = gate.centre - ne
+                ne = ne + inset * inward / max(np.linalg.norm(inward), 1e-9)
+            ends_ned.append((np.r_[ne, 0.0], np.r_[ne, -gate.height]))
+        for f in keep:
+            if f not in frame_times:
+                continue
+            for pylon, o in enumerate(pairs[f].obs):
+                rays = o.edge_end_rays if inset else o.end_rays
+                out.append(PylonBearingObs(float(o.time), int(f), gid, int(lap), pylon, rays[0], rays[1],
+                                           *ends_ned[pylon], float(o.confidence)))
+    base, top = np.array([b.base for b in out]).reshape(-1, 3), np.array([b.top for b in out]).reshape(-1, 3)
+    scales = pixel_scales(camera, base, top)
+    rows = np.stack([camera.project_camera(base)[0][:, 1], camera.project_camera(top)[0][:, 1]], axis=1)
+    t_frame = np.array([frame_times[b.frame] for b in out]).reshape(-1, 1)
+    t_rows = t_frame + camera.readout_time * (rows + 0.5) / camera.height
+    out = [replace(b, rad_per_px=s, row_dt=t - b.time) for b, s, t in zip(out, scales, t_rows, strict=True)]
+    return sorted(out, key=lambda b: (b.time, b.pylon))
+
+
+@dataclass(frozen=True)
+class _Pair:
+    features: np.ndarray  # (3,): azimuth difference, angular height left, angular height right
+    obs: tuple  # (left, right) PylonObs
+
+
+def _pairs(cand, inset: float) -> dict[int, _Pair]:
+    """Frames where both pylons are whole and unbiased (with ``inset``: both show their inner edge)."""
+    left = {o.frame: o for o in cand.gate.left.obs}
+    out = {}
+    for o2 in cand.gate.right.obs:
+        o1 = left.get(o2.frame)
+        if o1 is None or not (o1.full_height and o1.usable and o2.full_height and o2.usable):
+            continue
+        if inset:
+            if not (o1.edge_side > 0 and o2.edge_side < 0):
+                continue
+            a1, a2 = o1.edge_azimuth, o2.edge_azimuth
+        else:
+            a1, a2 = o1.azimuth, o2.azimuth
+        if not (np.isfinite(a1) and np.isfinite(a2)) or o1.end_rays is None or o2.end_rays is None:
+            continue
+        if inset and (o1.edge_end_rays is None or o2.edge_end_rays is None):
+            continue
+        out[int(o2.frame)] = _Pair(np.array([np.angle(np.exp(1j * (a2 - a1))), o1.angular_height,
+                                             o2.angular_height]), (o1, o2))
+    return out
+
+
+def pixel_scales(camera, base: np.ndarray, top: np.ndarray) -> np.ndarray:
+    """(n, 2, 2) angle [rad] of a one-pixel step at each end (base, top) across and along the pylon's image
+    axis, through the lens model (pinhole: f / cos^2 radially, fisheye: ~ f; here exactly, by projection)."""
+    n = len(base)
+    if n == 0:
+        return np.zeros((0, 2, 2))
+    pix, _ = camera.project_camera(np.concatenate([base, top]))
+    pb, pt = pix[:n], pix[n:]
+    u = pt - pb
+    u /= np.maximum(np.linalg.norm(u, axis=1, keepdims=True), 1e-9)
+    c = np.stack([-u[:, 1], u[:, 0]], axis=1)
+    ends = np.stack([pb, pt], axis=1)  # (n, 2, 2)
+    steps = np.stack([c, u], axis=1)  # (n, 2 directions, 2)
+    a = ends[:, :, None, :] + 0.5 * steps[:, None, :, :]
+    b = ends[:, :, None, :] - 0.5 * steps[:, None, :, :]
+    ra, _ = camera.bearings(a.reshape(-1, 2))
+    rb, _ = camera.bearings(b.reshape(-1, 2))
+    ang = np.arccos(np.clip(np.sum(ra * rb, axis=1), -1.0, 1.0))
+    return ang.reshape(n, 2, 2)
