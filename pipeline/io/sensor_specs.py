@@ -19,6 +19,12 @@ key                    default      meaning and source
 ``tas_wind``           3.5 m/s      unmodelled along-track wind, added to the TAS R (eq. 9
                                     has no wind): rms of a 5 m/s wind over random headings
 ``gps``                2.5 m        GPS horizontal noise per axis, open sky (1 sigma)
+``gps_vertical``       5.0 m        GNSS height noise (1 sigma): twice ``gps``, as VDOP is 1.5-2 x HDOP
+                                    with satellites above the horizon only; the altitude of a log
+                                    without a baro (telemetry ``altitude: gps_alt``)
+``gps_latency``        0.0 s        how late the logger stamps each GNSS fix after its measurement
+                                    (a receiver's fix reaches the logger 50-200 ms after its epoch
+                                    when the log stamps on arrival); the stamps are moved back by it
 ``gps_jammed``         250 m        GPS error budget (1 sigma per axis) when jammed/spoofed: the
                                     IMM's model 2 of the robust profile (its GPS R factor =
                                     (gps_jammed / gps)^2): offsets of up to ~2.5 sigma = 600 m,
@@ -115,6 +121,8 @@ class SensorSpecs:
     tas: float = 1.0  # m/s
     tas_wind: float | None = None  # m/s; None: derived from wind_speed and wind_gust
     gps: float = 2.5  # m
+    gps_vertical: float = 5.0  # m, GNSS height 1 sigma (VDOP ~ 2 HDOP): the altitude without a baro
+    gps_latency: float = 0.0  # s, the GNSS fixes are stamped this late (subtracted from their stamps)
     gps_jammed: float = 250.0  # m, 1 sigma per axis under jamming (IMM model 2 of the robust profile)
     innovation_gate: float = 5.0  # sigma (robust profile)
     gps_consistency_window: float = 1.0  # s, sequential GPS test (robust profile)

@@ -26,8 +26,10 @@ import pandas as pd
 
 from estimation.constants import GRAVITY
 from pipeline.errors import RacepathError
+from pipeline.io import unit_checks
 from pipeline.io.atomic import atomic_path
 from pipeline.io.columns import apply_column_map, describe_rows, numeric_column, parse_column_map
+from pipeline.io.stamps import is_long, order_rows, widen_long
 from pipeline.io.strict_yaml import read_yaml
 from pipeline.io.track import Origin, Track
 
@@ -42,8 +44,11 @@ SENSORS: dict[str, tuple[str, ...]] = {
     "gps": ("gps_lat", "gps_lon"),
 }
 GPS_OPTIONAL = ("gps_alt", "gps_sats", "gps_hdop")
-REQUIRED = ("time",) + tuple(c for cols in SENSORS.values() for c in cols)
-COLUMNS = REQUIRED + GPS_OPTIONAL  # the file contract, in this order
+#: sensors a log may lack (docs/telemetry.md, "Missing sensors"): no AHRS, no pitot; no baro (then the
+#: altitude is the GNSS height, ``gps_alt``).  The IMU and the GPS position are always needed.
+OPTIONAL_SENSORS = ("ahrs", "baro", "tas")
+REQUIRED = ("time",) + tuple(c for s, cols in SENSORS.items() if s not in OPTIONAL_SENSORS for c in cols)
+COLUMNS = ("time",) + tuple(c for cols in SENSORS.values() for c in cols) + GPS_OPTIONAL  # the contract, in order
 UNITS = {
     "time": "s", "ax": "m/s^2", "ay": "m/s^2", "az": "m/s^2", "p": "rad/s", "q": "rad/s", "r": "rad/s",
     "roll": "rad", "pitch": "rad", "yaw": "rad", "baro_alt": "m", "tas": "m/s", "gps_lat": "deg",
@@ -120,6 +125,8 @@ class Telemetry:
     ``tas``: ``[tas]`` [m/s]; ``gps``: ``[north east]`` [m] in local NED of ``origin``;
     ``gps_raw``: the GPS columns as logged on the same stamps (``gps_lat gps_lon`` [deg] and
     whichever of ``gps_alt`` [m], ``gps_sats``, ``gps_hdop`` the file has).
+    A sensor the log does not have (AHRS, pitot) is an empty Series; without a baro, ``baro`` holds
+    the GNSS height above the origin at the GPS stamps and ``altitude`` says ``"gps_alt"``.
     """
 
     imu: Series
@@ -130,6 +137,13 @@ class Telemetry:
     gps_raw: Series
     origin: Origin
     source: str
+    altitude: str = "baro"  # the source of ``baro``: "baro", or "gps_alt" (the log has no baro)
+
+    def has(self, sensor: str) -> bool:
+        """True when the log has samples of ``sensor`` (``baro``: a barometer, not the GNSS height)."""
+        if sensor == "baro" and self.altitude != "baro":
+            return False
+        return len(getattr(self, sensor)) > 0
 
     @property
     def gps_lla(self) -> np.ndarray:
@@ -147,16 +161,17 @@ class Telemetry:
 
     @property
     def start(self) -> float:
-        return float(min(s.time[0] for s in self.sensors().values()))
+        return float(min(s.time[0] for s in self.sensors().values() if len(s)))
 
     @property
     def end(self) -> float:
-        return float(max(s.time[-1] for s in self.sensors().values()))
+        return float(max(s.time[-1] for s in self.sensors().values() if len(s)))
 
     def to_frame(self) -> pd.DataFrame:
         """Back to the file contract: one row per distinct stamp, NaN where a sensor has no sample."""
         parts = [
-            pd.DataFrame(s.values, index=s.time, columns=SENSORS[k]) for k, s in self.sensors().items() if k != "gps"
+            pd.DataFrame(s.values, index=s.time, columns=SENSORS[k]) for k, s in self.sensors().items()
+            if k != "gps" and self.has(k)
         ]
         parts.append(pd.DataFrame(self.gps_raw.values, index=self.gps_raw.time, columns=self.gps_raw.names))
         frame = pd.concat(parts, axis=1).sort_index()
@@ -168,29 +183,9 @@ class Telemetry:
 # --- validation helpers ---------------------------------------------------------------------------
 
 
-def _check_time(t: np.ndarray, src: str) -> None:
-    empty = np.flatnonzero(np.isnan(t))
-    if len(empty):
-        raise RacepathError(f"{src}: column 'time' is empty at {describe_rows(empty)}")
-    dt = np.diff(t)
-    back = np.flatnonzero(dt < 0) + 1
-    if len(back):
-        k = back[0]
-        raise RacepathError(
-            f"{src}: column 'time' not increasing: goes back at {describe_rows(back)} "
-            f"(first: {t[k]:.6g} s after {t[k - 1]:.6g} s at row {k})"
-        )
-    dup = np.flatnonzero(dt == 0) + 1
-    if len(dup):
-        k = dup[0]
-        raise RacepathError(
-            f"{src}: column 'time' has duplicated stamps at {describe_rows(dup)} "
-            f"(first: {t[k]:.6g} s, same as row {k}); the contract is one row per sample time"
-        )
-
-
-def _sensor_rows(frame: dict[str, np.ndarray], sensor: str, columns: tuple[str, ...], src: str) -> np.ndarray:
-    """Rows where the sensor has a sample; a row with only some of its columns raises."""
+def _sensor_rows(frame: dict[str, np.ndarray], sensor: str, columns: tuple[str, ...], src: str,
+                 orig: np.ndarray) -> np.ndarray:
+    """Rows where the sensor has a sample; a row with only some of its columns raises (``orig``: data rows)."""
     present = np.column_stack([~np.isnan(frame[c]) for c in columns])
     full = present.all(axis=1)
     partial = np.flatnonzero(present.any(axis=1) & ~full)
@@ -199,7 +194,7 @@ def _sensor_rows(frame: dict[str, np.ndarray], sensor: str, columns: tuple[str, 
         have = [c for c, p in zip(columns, present[k], strict=True) if p]
         miss = [c for c, p in zip(columns, present[k], strict=True) if not p]
         raise RacepathError(
-            f"{src}: sensor '{sensor}' incomplete at {describe_rows(partial)}: row {k + 1} has "
+            f"{src}: sensor '{sensor}' incomplete at {describe_rows(orig[partial])}: row {orig[k] + 1} has "
             f"{', '.join(have)} but {', '.join(miss)} empty"
         )
     if not full.any():
@@ -208,8 +203,8 @@ def _sensor_rows(frame: dict[str, np.ndarray], sensor: str, columns: tuple[str, 
         )
     if full.sum() < 2:
         raise RacepathError(
-            f"{src}: sensor '{sensor}' has 1 sample (row {np.flatnonzero(full)[0] + 1}): a sensor needs at least "
-            f"2 samples, a log at least the first seconds of a flight"
+            f"{src}: sensor '{sensor}' has 1 sample (row {orig[np.flatnonzero(full)[0]] + 1}): a sensor needs at "
+            f"least 2 samples, a log at least the first seconds of a flight"
         )
     return np.flatnonzero(full)
 
@@ -227,6 +222,7 @@ def _check_rate(src: str, time: np.ndarray, imu_rows: np.ndarray) -> None:
 
 
 def _check_range(src, name, values, rows, lo, hi, hint):
+    """``rows``: the data rows (0-based, as in the file) of ``values``."""
     bad = np.flatnonzero((values < lo) | (values > hi))
     if len(bad):
         raise RacepathError(
@@ -235,17 +231,19 @@ def _check_range(src, name, values, rows, lo, hi, hint):
         )
 
 
-def _check_plausible(src: str, frame: dict[str, np.ndarray], rows: dict[str, np.ndarray]) -> None:
+def _check_plausible(src: str, frame: dict[str, np.ndarray], rows: dict[str, np.ndarray], orig: np.ndarray) -> None:
     """Unit mistakes that are detectable: degrees for radians, g for m/s^2, load factor sign, km/h for m/s."""
     deg_hint = "looks like degrees where radians are expected (column map: unit: deg), or an unwrapped angle"
     imu = rows["imu"]
     _check_rate(src, frame["time"], imu)
-    for c in ("roll", "yaw"):
-        _check_range(src, c, frame[c][rows["ahrs"]], rows["ahrs"], -ANGLE_LIMIT, ANGLE_LIMIT, deg_hint)
-    _check_range(src, "pitch", frame["pitch"][rows["ahrs"]], rows["ahrs"], -PITCH_LIMIT, PITCH_LIMIT, deg_hint)
+    a = rows["ahrs"]
+    if len(a):
+        for c in ("roll", "yaw"):
+            _check_range(src, c, frame[c][a], orig[a], -ANGLE_LIMIT, ANGLE_LIMIT, deg_hint)
+        _check_range(src, "pitch", frame["pitch"][a], orig[a], -PITCH_LIMIT, PITCH_LIMIT, deg_hint)
     for c in ("p", "q", "r"):
         _check_range(
-            src, c, frame[c][imu], imu, -RATE_LIMIT, RATE_LIMIT,
+            src, c, frame[c][imu], orig[imu], -RATE_LIMIT, RATE_LIMIT,
             "beyond a gyro's full scale of 2000 deg/s: looks like deg/s where rad/s are expected (unit: deg/s)",
         )  # fmt: skip
     median_az = float(np.median(frame["az"][imu]))
@@ -262,20 +260,24 @@ def _check_plausible(src: str, frame: dict[str, np.ndarray], rows: dict[str, np.
             f"{src}: columns 'ax ay az': median |specific force| {median_norm:.3g} m/s^2 is far below 1 g = "
             f"{GRAVITY} m/s^2: looks like units of g (column map: unit: g)"
         )
-    tas = frame["tas"][rows["tas"]]
-    _check_range(
-        src, "tas", tas, rows["tas"], 0.0, TAS_LIMIT,
-        f"a true airspeed must lie in [0, {TAS_LIMIT:g}] m/s (km/h or kt? column map: unit: km/h | kt)",
-    )  # fmt: skip
+    if len(rows["tas"]):
+        _check_range(
+            src, "tas", frame["tas"][rows["tas"]], orig[rows["tas"]], 0.0, TAS_LIMIT,
+            f"a true airspeed must lie in [0, {TAS_LIMIT:g}] m/s (km/h or kt? column map: unit: km/h | kt)",
+        )  # fmt: skip
     g = rows["gps"]
-    _check_range(src, "gps_lat", frame["gps_lat"][g], g, -90.0, 90.0, "a latitude in degrees (degE7? unit: degE7)")
-    _check_range(src, "gps_lon", frame["gps_lon"][g], g, -180.0, 180.0, "a longitude in degrees (degE7? unit: degE7)")
+    _check_range(src, "gps_lat", frame["gps_lat"][g], orig[g], -90.0, 90.0,
+                 "a latitude in degrees (degE7? unit: degE7)")
+    _check_range(src, "gps_lon", frame["gps_lon"][g], orig[g], -180.0, 180.0,
+                 "a longitude in degrees (degE7? unit: degE7)")
     for c, lo in (("gps_sats", 0.0), ("gps_hdop", 0.0)):
         if c in frame:
-            _check_range(src, c, frame[c][g], g, lo, np.inf, "must not be negative")
+            _check_range(src, c, frame[c][g], orig[g], lo, np.inf, "must not be negative")
 
 
 def _series(time, frame, rows, columns) -> Series:
+    if not len(rows):  # a sensor the log does not have
+        return Series(np.empty(0), np.empty((0, len(columns))), tuple(columns))
     return Series(time[rows], np.column_stack([frame[c][rows] for c in columns]), tuple(columns))
 
 
@@ -283,12 +285,16 @@ def telemetry_from_frame(frame: pd.DataFrame, track: Track | Origin, source: str
     """Validate a DataFrame in the telemetry contract (SI units) and split it into sensors.
 
     ``track`` gives the NED origin (a Track or an Origin). Columns outside the contract are
-    ignored. Every problem raises one RacepathError naming ``source``, the column and the rows.
+    ignored; a long table (``time, channel, value``) is widened first. Rows are put in time
+    order and merged per stamp (:mod:`pipeline.io.stamps`). Every problem raises one
+    RacepathError naming ``source``, the column and the rows.
     """
     origin = track.origin if isinstance(track, Track) else track
-    values = _validated_columns(frame, source)
-    rows = _all_sensor_rows(values, source)
-    _check_plausible(source, values, rows)
+    if isinstance(frame, pd.DataFrame) and is_long(frame):
+        frame = widen_long(frame, source)
+    values, orig = _validated_columns(frame, source)
+    rows = _all_sensor_rows(values, source, orig)
+    _check_plausible(source, values, rows, orig)
     t = values["time"]
     g = rows["gps"]
     lat, lon = values["gps_lat"][g], values["gps_lon"][g]
@@ -298,24 +304,53 @@ def telemetry_from_frame(frame: pd.DataFrame, track: Track | Origin, source: str
     far = np.flatnonzero(distance > GPS_DISTANCE_LIMIT)
     if len(far):
         raise RacepathError(
-            f"{source}: GPS {distance[far[0]] / 1e3:.0f} km from the track origin at {describe_rows(g[far])} "
+            f"{source}: GPS {distance[far[0]] / 1e3:.0f} km from the track origin at {describe_rows(orig[g[far]])} "
             f"(limit {GPS_DISTANCE_LIMIT / 1e3:.0f} km): wrong track (give its gates.yaml), swapped lat/lon or radians?"
         )
+    _cross_check(source, t, values, rows, ned, alt - origin.alt if "gps_alt" in values else None)
     gps_cols = SENSORS["gps"] + tuple(c for c in GPS_OPTIONAL if c in values)
+    baro = _series(t, values, rows["baro"], SENSORS["baro"])
+    altitude = "baro"
+    if not len(baro):  # no baro: the GNSS height above the origin is the altitude (its own sigma: gps_vertical)
+        if "gps_alt" not in values:
+            raise RacepathError(
+                f"{source}: no altitude: the log has neither 'baro_alt' (baro) nor 'gps_alt' (GNSS height); "
+                f"the filters need one of them"
+            )
+        baro, altitude = Series(t[g], (alt - origin.alt)[:, None], SENSORS["baro"]), "gps_alt"
     return Telemetry(
         imu=_series(t, values, rows["imu"], SENSORS["imu"]),
         ahrs=_series(t, values, rows["ahrs"], SENSORS["ahrs"]),
-        baro=_series(t, values, rows["baro"], SENSORS["baro"]),
+        baro=baro,
         tas=_series(t, values, rows["tas"], SENSORS["tas"]),
         gps=Series(t[g], ned[:, :2], ("north", "east")),
         gps_raw=_series(t, values, g, gps_cols),
         origin=origin,
         source=source,
+        altitude=altitude,
     )
 
 
-def _validated_columns(frame: pd.DataFrame, source: str) -> dict[str, np.ndarray]:
-    """Contract columns as float arrays; optional GPS columns that are empty everywhere are dropped."""
+def _cross_check(src, t, values, rows, ned, height) -> None:
+    """One sensor against another (pipeline.io.unit_checks): gyro vs AHRS, TAS vs GPS, baro vs GNSS height."""
+    imu, a, g = rows["imu"], rows["ahrs"], rows["gps"]
+    if len(a):
+        unit_checks.check_gyro(src, t[imu], np.column_stack([values[c][imu] for c in ("p", "q", "r")]), t[a],
+                               np.column_stack([values[c][a] for c in ("roll", "pitch", "yaw")]))
+    b = rows["baro"]
+    if len(rows["tas"]):
+        unit_checks.check_airspeed(src, t[rows["tas"]], values["tas"][rows["tas"]], t[g], ned[:, :2],
+                                   t[b] if len(b) else None, values["baro_alt"][b] if len(b) else None)
+    if len(b) and height is not None:
+        unit_checks.check_baro(src, t[b], values["baro_alt"][b], t[g], height)
+
+
+def _validated_columns(frame: pd.DataFrame, source: str) -> tuple[dict[str, np.ndarray], np.ndarray]:
+    """Contract columns as float arrays in time order, one row per stamp, and each row's data row (0-based).
+
+    Optional GPS columns and optional sensors whose columns are empty everywhere are dropped (absent);
+    an optional sensor with only some of its columns in the table raises.
+    """
     if not isinstance(frame, pd.DataFrame):
         raise RacepathError(f"{source}: expected a table, got {type(frame).__name__}")
     missing = [c for c in REQUIRED if c not in frame.columns]
@@ -324,22 +359,40 @@ def _validated_columns(frame: pd.DataFrame, source: str) -> dict[str, np.ndarray
             f"{source}: missing required column{'s' if len(missing) > 1 else ''} {', '.join(repr(c) for c in missing)}"
             f" (has: {', '.join(map(str, frame.columns[:20]))}; another logger's names need --columns MAP)"
         )
+    for sensor in OPTIONAL_SENSORS:
+        have = [c for c in SENSORS[sensor] if c in frame.columns]
+        if have and len(have) < len(SENSORS[sensor]):
+            lack = [c for c in SENSORS[sensor] if c not in frame.columns]
+            raise RacepathError(
+                f"{source}: sensor '{sensor}' has column(s) {', '.join(have)} but not {', '.join(lack)}: give all of "
+                f"them or none (a log without this sensor leaves all of its columns out)"
+            )
     if len(frame) == 0:
         raise RacepathError(f"{source}: no data rows")
     values = {c: numeric_column(frame[c], source, f"'{c}'") for c in COLUMNS if c in frame.columns}
     for c in GPS_OPTIONAL:
         if c in values and np.isnan(values[c]).all():
             del values[c]
-    _check_time(values["time"], source)
-    return values
+    for sensor in OPTIONAL_SENSORS:
+        cols = SENSORS[sensor]
+        if all(c in values and np.isnan(values[c]).all() for c in cols):
+            for c in cols:
+                del values[c]
+    empty = np.flatnonzero(np.isnan(values["time"]))
+    if len(empty):
+        raise RacepathError(f"{source}: column 'time' is empty at {describe_rows(empty)}")
+    return order_rows(values, source)
 
 
-def _all_sensor_rows(values: dict[str, np.ndarray], source: str) -> dict[str, np.ndarray]:
+def _all_sensor_rows(values: dict[str, np.ndarray], source: str, orig: np.ndarray) -> dict[str, np.ndarray]:
     rows = {}
     for sensor, cols in SENSORS.items():
         if sensor == "gps":
             cols = cols + tuple(c for c in GPS_OPTIONAL if c in values)
-        rows[sensor] = _sensor_rows(values, sensor, cols, source)
+        if sensor in OPTIONAL_SENSORS and cols[0] not in values:
+            rows[sensor] = np.zeros(0, dtype=int)
+            continue
+        rows[sensor] = _sensor_rows(values, sensor, cols, source, orig)
     return rows
 
 
@@ -374,6 +427,8 @@ def load_telemetry(path: str | Path, track: Track | Origin, columns: str | Path 
         map_src = str(columns) if not isinstance(columns, dict) else "<column map>"
         column_map = parse_column_map(columns if isinstance(columns, dict) else read_yaml(columns), map_src)
     raw = read_table(path, column_map.csv_options if column_map else None)
+    if is_long(raw):  # the logger's channel names become columns; a column map applies to them
+        raw = widen_long(raw, str(path))
     frame = apply_column_map(raw, column_map, str(path)) if column_map else raw
     return telemetry_from_frame(frame, track, str(path))
 
@@ -385,8 +440,10 @@ def contract_frame(data: Telemetry | pd.DataFrame, source: str = "<telemetry>") 
     extra = [c for c in data.columns if c not in COLUMNS]
     if extra:
         raise RacepathError(f"{source}: column(s) {', '.join(map(repr, extra))} are not in the telemetry contract")
-    values = _validated_columns(data, source)
-    _check_plausible(source, values, _all_sensor_rows(values, source))
+    if is_long(data):
+        data = widen_long(data, source)
+    values, orig = _validated_columns(data, source)
+    _check_plausible(source, values, _all_sensor_rows(values, source, orig), orig)
     return pd.DataFrame({c: values[c] for c in COLUMNS if c in values})
 
 

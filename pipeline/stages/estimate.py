@@ -21,6 +21,7 @@ independent, so they can go to a process pool (``jobs``).
 
 from __future__ import annotations
 
+import dataclasses
 import time as _time
 from collections.abc import Callable, Sequence
 from concurrent.futures import ProcessPoolExecutor
@@ -39,6 +40,12 @@ from pipeline.stages.results import VARIANTS, Estimate, Innovations, Signal, Var
 
 PROFILES = ("robust", "paper")
 INIT_WINDOW = 2.0  # s of GPS/baro used to fit the initial position and velocity
+# Longest IMU gap the filters dead-reckon across (inputs interpolated linearly over it): a race airplane's
+# sustained 3 g of maneuvering (~30 m/s^2) moves it 0.5 a T^2 = 15 m off the interpolated path in T = 1 s,
+# about the 5-sigma gate of the position sigma the paper's velocity noise (7 m/s/sqrt(s)) builds in that time
+# (5 q sqrt(T^3 / 3) = 20 m); at 2 s it is 60 m against 57 m and the fixes after the gap start to be gated out.
+# Measured (1-lap race, UKF): dropouts of 0.5 / 1 s keep 2.2 / 2.6 m RMSE, 2 s gives 49 m, 5 s diverges (1.9 km).
+IMU_GAP_MAX = 1.0  # s
 MIN_INIT_FIXES = 3
 
 
@@ -149,9 +156,14 @@ def build_problem(tel, fixes: pd.DataFrame | None, specs: SensorSpecs, profile: 
     config = profile_config(profile, specs)
     from estimation.measurements import ahrs_stream, baro_stream, camera_stream, gps_stream, tas_stream
 
-    for name in ("imu", "ahrs", "baro", "tas", "gps"):
+    for name in ("imu", "baro", "gps"):
         if len(getattr(tel, name)) < 2:
             raise RacepathError(f"{tel.source}: sensor '{name}' has fewer than 2 samples; cannot estimate")
+    if not len(tel.ahrs):
+        raise RacepathError(f"{tel.source}: no AHRS (roll, pitch, yaw): the filters take their attitude from it; "
+                            f"attitude from the IMU alone is not supported")
+    if specs.gps_latency:  # fixes stamped on arrival: back to their measurement time
+        tel = dataclasses.replace(tel, gps=dataclasses.replace(tel.gps, time=tel.gps.time - specs.gps_latency))
     gps_ok = _finite_rows(tel.gps)
     if not gps_ok.any():
         raise RacepathError(f"{tel.source}: no GPS fix; the filters need at least one to start")
@@ -160,18 +172,32 @@ def build_problem(tel, fixes: pd.DataFrame | None, specs: SensorSpecs, profile: 
     t_u, u = tel.imu.time[imu_ok], tel.imu.values[imu_ok]
     if len(t_u) < 2:
         raise RacepathError(f"{tel.source}: no IMU samples after the first GPS fix at t = {t0:.3f} s")
+    steps = np.diff(t_u)
+    long = np.flatnonzero(steps > IMU_GAP_MAX)
+    if len(long):
+        k = long[int(np.argmax(steps[long]))]
+        raise RacepathError(
+            f"{tel.source}: the IMU has {len(long)} gap(s) longer than {IMU_GAP_MAX:g} s, the longest {steps[k]:.2f} s "
+            f"from t = {t_u[k]:.3f} to {t_u[k + 1]:.3f} s: the filters cannot dead-reckon across it; cut the log "
+            f"into flights at the gaps (racepath telemetry lists them)"
+        )
     x0 = initial_state(tel, t_u[0])
     wind = has_wind(profile)
     if wind:  # zero mean wind: its direction is unknown (P0: SensorSpecs.wind_P0)
         x0 = np.r_[x0, 0.0, 0.0]
+    if tel.altitude == "gps_alt":  # no baro: the GNSS height, white at its own sigma (no baro offset/drift)
+        alt_sigma = specs.gps_vertical
+    else:
+        alt_sigma = specs.baro_sigma(float(t_u[-1] - t_u[0])) if profile == "paper" else specs.baro
     streams = [
         ahrs_stream(tel.ahrs.time, tel.ahrs.values, ahrs_covariances(tel, t_u, u, specs)),
-        tas_stream(tel.tas.time, tel.tas.values[:, 0], specs.tas, wind_sigma=_tas_wind_sigma(tel, specs, wind)),
-        baro_stream(tel.baro.time, tel.baro.values[:, 0],
-                    specs.baro_sigma(float(t_u[-1] - t_u[0])) if profile == "paper" else specs.baro),
+        baro_stream(tel.baro.time, tel.baro.values[:, 0], alt_sigma),
         gps_stream(tel.gps.time[gps_ok], tel.gps.values[gps_ok],
                    specs.gps if profile == "paper" else gps_sigmas(tel, specs)[gps_ok, None, None] ** 2 * np.eye(2)),
     ]
+    if len(tel.tas):  # a log without a pitot: no airspeed (the wind states then keep their prior)
+        streams.insert(1, tas_stream(tel.tas.time, tel.tas.values[:, 0], specs.tas,
+                                     wind_sigma=_tas_wind_sigma(tel, specs, wind)))
     camera = None
     if fixes is not None and len(fixes):
         cov = np.stack([fixes["cov_nn"], fixes["cov_ne"], fixes["cov_ne"], fixes["cov_ee"]], axis=1)
@@ -179,7 +205,7 @@ def build_problem(tel, fixes: pd.DataFrame | None, specs: SensorSpecs, profile: 
                                cov.reshape(-1, 2, 2))
     return Problem(t_u=t_u, u=u, streams=streams, camera=camera, x0=x0, Q1=specs.Q1(_rate(t_u)),
                    P0=initial_covariance(specs, wind), profile=profile, config=config,
-                   baro_consider=None if profile == "paper" else (specs, float(t_u[0])))
+                   baro_consider=None if profile == "paper" or tel.altitude != "baro" else (specs, float(t_u[0])))
 
 
 def _add_baro_consider(problem: Problem, est: Estimate) -> Estimate:

@@ -25,11 +25,26 @@ def run_graph(problem, camera: bool, **config):
 
     fc = FilterConfig()
     streams = list(problem.streams) + ([problem.camera] if camera and problem.camera is not None else [])
+    if not any(s.name == "tas" for s in streams):  # a log without a pitot
+        streams.append(ground_speed_stream(next(s for s in streams if s.name == "gps")))
     imu_period = float(np.median(np.diff(problem.t_u)))
     core = slice(0, model.N_STATE)  # no wind states in the graph (it uses the TAS for its starting path only)
     P0 = (problem.P0 if problem.P0 is not None else fc.P0)[core, core]
     cfg = GraphConfig.from_filter_noise(problem.Q1, fc.Q2, fc.q2_period, P0, imu_period, **config)
     return graph_smooth(problem.t_u, problem.u, streams, problem.x0[core], cfg)
+
+
+def ground_speed_stream(gps):
+    """The GPS ground speed [m/s] between fixes as the "tas" stream of Smoother 4's starting path.
+
+    Smoother 4 has no TAS factor: it uses the airspeed only to dead-reckon its initial guess between
+    fixes, which the GPS factors then pull onto the fixes; the ground speed differs from it by the wind.
+    """
+    from estimation.measurements import tas_stream
+
+    t, ne = np.asarray(gps.times, float), np.asarray(gps.values, float)
+    speed = np.linalg.norm(np.diff(ne, axis=0), axis=1) / np.diff(t)
+    return tas_stream(0.5 * (t[1:] + t[:-1]), speed, 1.0)
 
 
 def to_estimate(variant: Variant, res, runtime: float) -> Estimate:
