@@ -248,12 +248,12 @@ def _set(column, row, value):
     return mutate
 
 
-def _swap_time(f):
-    f.loc[[50, 51], "time"] = f.loc[[51, 50], "time"].to_numpy()
-
-
 def _duplicate_time(f):
-    f.loc[31, "time"] = f.loc[30, "time"]
+    f.loc[31, "time"] = f.loc[30, "time"]  # two IMU samples at one stamp: two values of each column
+
+
+def _clock_reset(f):
+    f.loc[51:, "time"] -= 2.0
 
 
 def _scaled(column, factor):
@@ -268,11 +268,11 @@ def _swap_lat_lon(f):
 
 
 INVALID_TELEMETRY = [
-    ("missing_column", lambda f: f.pop("tas"), r"missing required column 'tas'"),
-    ("time_goes_back", _swap_time, r"column 'time' not increasing: goes back at row 52 \(first: 1 s after 1.02 s"),
-    ("duplicated_stamp", _duplicate_time, r"column 'time' has duplicated stamps at row 32 \(first: 0.6 s, same as"),
+    ("missing_column", lambda f: f.pop("ax"), r"missing required column 'ax'"),
+    ("time_goes_back", _clock_reset, r"column 'time' goes back by 1.98 s at rows 52, .*\(first: -0.98 s after 1 s\)"),
+    ("duplicated_stamp", _duplicate_time, r"column 'ax' has different values at the same stamp 0.6 s \(rows 31, 32"),
     ("empty_time", _set("time", 7, np.nan), r"column 'time' is empty at row 8"),
-    ("all_nan_sensor", _set("tas", slice(None), np.nan), r"sensor 'tas' has no samples"),
+    ("all_nan_sensor", _set(["ax", "ay", "az", "p", "q", "r"], slice(None), np.nan), r"sensor 'imu' has no samples"),
     ("incomplete_imu_row", _set("q", 12, np.nan), r"sensor 'imu' incomplete at row 13: .* but q empty"),
     ("gps_lon_without_lat", _set("gps_lat", 20, np.nan), r"sensor 'gps' incomplete at row 21"),
     ("non_numeric", _set("ax", 9, "1.2.3"), r"column 'ax': non-numeric value '1.2.3' at row 10"),
