@@ -119,6 +119,19 @@ def gps_flag_scores(est: Estimate, gps_time: np.ndarray, windows) -> tuple[float
     return float(precision), float(recall), int(flagged.sum()), int(actual.sum())
 
 
+def in_gaps(time: np.ndarray, t: np.ndarray) -> np.ndarray:
+    """True at the instants ``t`` inside a step of ``time`` longer than GAP_FACTOR (3) of its median steps: a
+    logger dropout (the run cuts the log there, pipeline.stages.segments); the estimate has no sample there
+    and is not scored there."""
+    from pipeline.io.telemetry import GAP_FACTOR
+
+    if len(time) < 2:
+        return np.zeros(len(t), bool)
+    steps = np.diff(time)
+    k = np.clip(np.searchsorted(time, t, side="right") - 1, 0, len(time) - 2)
+    return (steps[k] > GAP_FACTOR * np.median(steps)) & (t > time[k]) & (t < time[k + 1])
+
+
 def truth_summary(estimates: dict[str, Estimate], truth_time, truth_ned, passage_errors: pd.DataFrame,
                   gps_time=None, windows=(), truth_wind=None) -> pd.DataFrame:
     """One row per variant: passage error, whole-path RMSE, 0.99 ellipse coverage, GPS flag precision/recall and,
@@ -127,7 +140,7 @@ def truth_summary(estimates: dict[str, Estimate], truth_time, truth_ned, passage
     truth_ned = np.asarray(truth_ned, dtype=float)
     rows = []
     for est in estimates.values():
-        sel = (truth_time >= est.time[0]) & (truth_time <= est.time[-1])
+        sel = (truth_time >= est.time[0]) & (truth_time <= est.time[-1]) & ~in_gaps(est.time, truth_time)
         tt, tn = truth_time[sel], truth_ned[sel]
         pos = est.position_at(tt)
         d = pos - tn

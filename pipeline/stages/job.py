@@ -201,12 +201,15 @@ def run_job(out: str | Path, track, tel, vision: VisionOutput, *, truth: Truth |
 
 
 def _estimate(tel, vision: VisionOutput, specs: SensorSpecs, profile: str, variants, jobs: int):
-    problem = estimate_stage.build_problem(tel, vision.fixes, specs, profile)
+    from pipeline.stages import segments
+
+    pieces = [p for p in segments.segments(tel) if p[1] - p[0] >= segments.MIN_SEGMENT]
     n_tasks = len({(v.filter, v.camera) for v in variants})
     stage(f"estimating {len(variants)} variants, {profile} profile ({n_tasks} filter runs with their smoothers, "
           f"{jobs} jobs)")
-    with Progress(f"filtering ({profile})", n_tasks) as bar:
-        return estimate_stage.run_variants(problem, variants, jobs=jobs, progress=lambda name: bar.update(note=name))
+    with Progress(f"filtering ({profile})", n_tasks * max(len(pieces), 1)) as bar:
+        return segments.estimate_pieces(tel, vision.fixes, specs, profile, variants, jobs=jobs,
+                                        progress=lambda name: bar.update(note=name))
 
 
 def previous_results(out: Path) -> list[str]:

@@ -206,3 +206,20 @@ def test_an_imu_dropout_beyond_a_second_is_one_clear_error_and_a_short_one_runs(
     with pytest.raises(RacepathError, match=r"x.csv: the IMU has 1 gap\(s\) longer than 1 s, the longest 2.0\d s "
                                             r"from t = 4.0\d* to 6.0\d* s"):
         build_problem(long, None, SensorSpecs(), "robust")
+
+
+def test_a_log_with_dropouts_is_estimated_in_pieces_between_them_without_nan(frame, track, race):
+    from pipeline.stages.results import VARIANT_BY_KEY
+    from pipeline.stages.segments import estimate_pieces, graph_gap, segments
+
+    t = frame["time"]
+    cut = frame[(t <= 16.0) & ~((t > 4.0) & (t < 4.5)) & ~((t > 9.0) & (t < 11.0))]  # 0.5 s and 2 s dropouts
+    tel = telemetry_from_frame(cut, track)
+    assert len(segments(tel)) == 2 and len(segments(tel, graph_gap(tel))) == 3  # filters bridge 0.5 s, Smoother 4 not
+    out = estimate_pieces(tel, None, SensorSpecs(), "robust", [VARIANT_BY_KEY["filter1"], VARIANT_BY_KEY["smoother4"]])
+    truth = race.truth
+    for est in out.values():
+        assert np.isfinite(est.x).all() and np.isfinite(est.P_pos).all()
+        assert not ((est.time > 9.0) & (est.time < 11.0)).any()
+        e = [np.interp(est.time, truth["time"], truth[c]) - est.x[:, k] for k, c in ((7, "x_E"), (8, "y_E"))]
+        assert np.sqrt(np.mean(e[0] ** 2 + e[1] ** 2)) < 5.0
