@@ -21,7 +21,6 @@ from __future__ import annotations
 
 import argparse
 import re
-import resource
 import shutil
 import subprocess
 import sys
@@ -284,17 +283,17 @@ def run_cli(repo: Path, tel: Path, race: Path, out: Path, column_map: Path | Non
            "--truth", str(race), "--out", str(out), "--variants", "filter3", "smoother4", "--jobs", "1"]
     if column_map is not None:
         cmd += ["--columns", str(column_map)]
-    before = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss
     t0 = time.perf_counter()
-    p = subprocess.run(["nice", "-n", "10", *cmd], cwd=repo, capture_output=True, text=True, timeout=3600)
+    p = subprocess.run(["/usr/bin/time", "-f", "PEAK_KB %M", "nice", "-n", "10", *cmd], cwd=repo,
+                       capture_output=True, text=True, timeout=3600)
     wall = time.perf_counter() - t0
-    peak = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss
-    row = {"rc": p.returncode, "wall_s": round(wall, 1), "peak_MB": round(peak / 1024) if peak > before else None}
+    peak = re.findall(r"PEAK_KB (\d+)", p.stderr)
+    row = {"rc": p.returncode, "wall_s": round(wall, 1), "peak_MB": round(int(peak[-1]) / 1024) if peak else None}
     for name, rmse, cov in RESULT.findall(p.stdout):
         key = "f3" if name == "Filter 3" else "s4"
         row[f"{key}_rmse"], row[f"{key}_cov"] = rmse, cov
     if p.returncode:
-        lines = [ln for ln in p.stderr.strip().splitlines() if ln.strip()]
+        lines = [ln for ln in p.stderr.strip().splitlines() if ln.strip() and not ln.startswith("PEAK_KB")]
         row["error"] = lines[-1][:300] if lines else "(no message)"
         row["traceback"] = "Traceback" in p.stderr
     return row
