@@ -55,6 +55,10 @@ def main(args) -> int:
         f"{'sensor':<5} {'samples':>7} {'rate Hz':>8} {'duration':>9} {'first s':>9} {'last s':>9} {'max dt':>8} gaps"
     )
     for sensor, series in tel.sensors().items():
+        if not tel.has(sensor):
+            note = " (the altitude: GNSS height above the origin, gps_alt)" if sensor == "baro" and len(series) else ""
+            print(f"{sensor:<5} {'absent':>7}{note}")
+            continue
         print("\n".join(_row(sensor, series)))
         if sensor == "gps":
             for name in tel.gps_raw.names:

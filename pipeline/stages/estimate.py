@@ -151,6 +151,13 @@ def _finite_rows(series) -> np.ndarray:
     return np.all(np.isfinite(series.values), axis=1)
 
 
+def require_attitude(tel) -> None:
+    """A log without an AHRS raises: the filters start from and are corrected by its attitude."""
+    if not len(tel.ahrs):
+        raise RacepathError(f"{tel.source}: no AHRS (roll, pitch, yaw): the filters take their attitude from it; "
+                            f"attitude from the IMU alone is not supported")
+
+
 def build_problem(tel, fixes: pd.DataFrame | None, specs: SensorSpecs, profile: str = "robust") -> Problem:
     """Inputs, measurement streams and the initial state of a telemetry log (+ camera fixes), for a profile."""
     config = profile_config(profile, specs)
@@ -159,9 +166,7 @@ def build_problem(tel, fixes: pd.DataFrame | None, specs: SensorSpecs, profile: 
     for name in ("imu", "baro", "gps"):
         if len(getattr(tel, name)) < 2:
             raise RacepathError(f"{tel.source}: sensor '{name}' has fewer than 2 samples; cannot estimate")
-    if not len(tel.ahrs):
-        raise RacepathError(f"{tel.source}: no AHRS (roll, pitch, yaw): the filters take their attitude from it; "
-                            f"attitude from the IMU alone is not supported")
+    require_attitude(tel)
     if specs.gps_latency:  # fixes stamped on arrival: back to their measurement time
         tel = dataclasses.replace(tel, gps=dataclasses.replace(tel.gps, time=tel.gps.time - specs.gps_latency))
     gps_ok = _finite_rows(tel.gps)
