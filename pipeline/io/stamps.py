@@ -102,7 +102,8 @@ def widen_long(frame, src: str):
     clash = long.duplicated(["time", "channel"], keep=False).to_numpy()
     if clash.any():
         first = long[clash].iloc[0]
-        both = long[clash & (long["time"] == first["time"]).to_numpy() & (long["channel"] == first["channel"]).to_numpy()]
+        same = (long["time"] == first["time"]).to_numpy() & (long["channel"] == first["channel"]).to_numpy()
+        both = long[clash & same]
         raise RacepathError(
             f"{src}: channel '{first['channel']}' has different values at the same stamp {first['time']:.6g} s "
             f"({describe_rows(both['row'].to_numpy())}): two samples of one sensor cannot share an instant"

@@ -11,7 +11,8 @@ baro in ft, a baro above sea level.  Two sensors that see the same motion tell t
   increment > ``ROT_MIN`` (10x the 1 deg AHRS noise of a 0.2 s increment, ~1.4 deg).
 - airspeed against GPS: k x TAS = |V_ground - wind| with a constant wind, fitted for (k, w_N, w_E)
   to the GPS ground velocity over ``SPEED_STEP`` (1 s: 2.8 m/s noise from a 2 m GPS; the vertical
-  speed from the baro), Huber loss at 3 m/s (gusts, GPS faults); k is 1 in m/s, 0.514 for kt read as m/s, 0.278 for km/h.
+  speed from the baro), Huber loss at 3 m/s (gusts, GPS faults); k is 1 in m/s, 0.514 for kt
+  read as m/s, 0.278 for km/h.
   Decided at sqrt(1 x 1.944) = 1.39 (pitot calibration errors are a few %), only when the
   courses flown spread (mean resultant length of the course unit vectors < 0.5: turns seen, the
   wind and k separable).

@@ -190,7 +190,8 @@ def build_problem(tel, fixes: pd.DataFrame | None, specs: SensorSpecs, profile: 
     wind = has_wind(profile)
     if wind:  # zero mean wind: its direction is unknown (P0: SensorSpecs.wind_P0)
         x0 = np.r_[x0, 0.0, 0.0]
-    if tel.altitude == "gps_alt":  # no baro: the GNSS height, white at its own sigma (no baro offset/drift)
+    from_baro = getattr(tel, "altitude", "baro") == "baro"
+    if not from_baro:  # no baro: the GNSS height, white at its own sigma (no baro offset/drift)
         alt_sigma = specs.gps_vertical
     else:
         alt_sigma = specs.baro_sigma(float(t_u[-1] - t_u[0])) if profile == "paper" else specs.baro
@@ -210,7 +211,7 @@ def build_problem(tel, fixes: pd.DataFrame | None, specs: SensorSpecs, profile: 
                                cov.reshape(-1, 2, 2))
     return Problem(t_u=t_u, u=u, streams=streams, camera=camera, x0=x0, Q1=specs.Q1(_rate(t_u)),
                    P0=initial_covariance(specs, wind), profile=profile, config=config,
-                   baro_consider=None if profile == "paper" or tel.altitude != "baro" else (specs, float(t_u[0])))
+                   baro_consider=None if profile == "paper" or not from_baro else (specs, float(t_u[0])))
 
 
 def _add_baro_consider(problem: Problem, est: Estimate) -> Estimate:

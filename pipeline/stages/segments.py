@@ -60,7 +60,8 @@ def join(parts: list[Estimate]) -> Estimate:
     unfused = [p.fusion_unfused for p in parts]
     return dataclasses.replace(
         first, time=_cat([p.time for p in parts]), x=_cat([p.x for p in parts]), P_pos=_cat([p.P_pos for p in parts]),
-        innovations=innovations, s_k=Signal(_cat([s.time for s in s_k]), _cat([s.values for s in s_k])) if s_k else None,
+        innovations=innovations,
+        s_k=Signal(_cat([s.time for s in s_k]), _cat([s.values for s in s_k])) if s_k else None,
         model_prob=None if first.model_prob is None else _cat([p.model_prob for p in parts]),
         runtime_s=float(sum(p.runtime_s for p in parts)), rejected=rejected, rejected_backward=back,
         rejected_time=rej_t, fusion_unfused=None if None in unfused else int(sum(unfused)),
