@@ -110,6 +110,12 @@ def v_gps_latency(f):
     return merge_rows(parts), None, 0.0
 
 
+def v_baro_offset(f):
+    f = f.copy()
+    f["baro_alt"] += 46.0  # a baro zero set 46 m off (the offset a baro in ft shows at 20 m)
+    return f, None, 0.0
+
+
 def v_jitter(f):
     rng = np.random.default_rng(1)
     f = f.copy()
@@ -261,6 +267,7 @@ def v_baro_ft(f):
 
 TRANSFORMS = {
     "gps_latency_200ms": v_gps_latency, "jitter_1ms": v_jitter, "unsorted_2pct": v_unsorted,
+    "gps_latency_200ms_spec": v_gps_latency, "baro_offset_46m": v_baro_offset,
     "rows_per_sensor": v_rows_per_sensor, "duplicate_rows_1pct": v_dup_rows, "long_format": v_long,
     "gaps_0.5_2_5s": v_gaps, "short_20s": v_short, "time_epoch": v_epoch, "time_gps_week": v_gps_week,
     "time_ms_map": v_ms_map, "time_ms_nomap": v_ms_nomap, "latlon_rad_map": v_latlon_rad_map,
@@ -275,14 +282,18 @@ SIMULATED = {
     "imu_200_ahrs_25": rated(200, **{"ahrs.rate": 25.0}),
 }
 
+SPECS = {"gps_latency_200ms_spec": {"gps_latency": 0.2}}  # variation -> sensor specs given with --sensors
+
 RESULT = re.compile(r"^\s+(Filter 3|Smoother 4)\s+([-\d.na]+)\s+([\d.na]+) %", re.M)
 
 
-def run_cli(repo: Path, tel: Path, race: Path, out: Path, column_map: Path | None) -> dict:
+def run_cli(repo: Path, tel: Path, race: Path, out: Path, column_map: Path | None, specs: Path | None = None) -> dict:
     cmd = [sys.executable, "-m", "pipeline.cli", "run", "--telemetry", str(tel), "--gates", str(race / "gates.yaml"),
            "--truth", str(race), "--out", str(out), "--variants", "filter3", "smoother4", "--jobs", "1"]
     if column_map is not None:
         cmd += ["--columns", str(column_map)]
+    if specs is not None:
+        cmd += ["--sensors", str(specs)]
     t0 = time.perf_counter()
     p = subprocess.run(["/usr/bin/time", "-f", "PEAK_KB %M", "nice", "-n", "10", *cmd], cwd=repo,
                        capture_output=True, text=True, timeout=3600)
@@ -327,7 +338,11 @@ def main(argv=None) -> int:
         out = work / f"out_{name}"
         if out.exists():
             shutil.rmtree(out)
-        row = {"variation": name, **run_cli(Path(args.repo), tel, race, out, column_map)}
+        specs = None
+        if name in SPECS:
+            specs = work / f"{name}_specs.yaml"
+            specs.write_text(yaml.safe_dump(SPECS[name]))
+        row = {"variation": name, **run_cli(Path(args.repo), tel, race, out, column_map, specs)}
         rows.append(row)
         print(row, flush=True)
     table = pd.DataFrame(rows)

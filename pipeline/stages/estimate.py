@@ -46,6 +46,12 @@ INIT_WINDOW = 2.0  # s of GPS/baro used to fit the initial position and velocity
 # (5 q sqrt(T^3 / 3) = 20 m); at 2 s it is 60 m against 57 m and the fixes after the gap start to be gated out.
 # Measured (1-lap race, UKF): dropouts of 0.5 / 1 s keep 2.2 / 2.6 m RMSE, 2 s gives 49 m, 5 s diverges (1.9 km).
 IMU_GAP_MAX = 1.0  # s
+# Attitude error [deg, 1 sigma per axis] at the start of a log without an AHRS (attitude_without_ahrs): the
+# course for the heading is off by the crab (wind / airspeed: 6 / 80 m/s = 4 deg), the coordinated-turn bank
+# by a slipping turn's few degrees and by the course-rate noise of 2 s of 2 m GPS fixes at ~80 m/s (~3 deg),
+# the pitch by the accelerometer's turn-on bias (0.2 m/s^2: 1.2 deg) and the noise of the GPS speed change;
+# 10 deg bounds each.
+ATTITUDE_PRIOR = 10.0
 MIN_INIT_FIXES = 3
 
 
@@ -111,12 +117,38 @@ def _fit_line(t, y, t0):
     return coef[0], coef[1]
 
 
+def attitude_without_ahrs(tel, t0: float) -> tuple[float, float, float]:
+    """Roll, pitch, yaw [rad] at t0 of a log without an AHRS, from the GPS track and the accelerometer.
+
+    A quadratic fit of the GPS track over the first INIT_WINDOW seconds gives the velocity v and the
+    acceleration a at t0: yaw = the course (the crab, wind/airspeed ~ 4 deg, is its error), roll = the bank
+    of a coordinated turn at that course rate, atan(|v| chi' / g); pitch from the accelerometer's x axis less
+    the GPS speed change, asin((A_x - dV/dt) / g).  Their errors: ATTITUDE_PRIOR.
+    """
+    g = (tel.gps.time >= t0) & (tel.gps.time <= t0 + INIT_WINDOW) & np.all(np.isfinite(tel.gps.values), axis=1)
+    if g.sum() < MIN_INIT_FIXES:
+        raise RacepathError(f"{tel.source}: no AHRS and fewer than {MIN_INIT_FIXES} GPS fixes in the first "
+                            f"{INIT_WINDOW:g} s: no initial attitude")
+    c = np.polynomial.polynomial.polyfit(tel.gps.time[g] - t0, tel.gps.values[g], 2)
+    v, a = c[1], 2.0 * c[2]
+    speed = max(float(np.hypot(*v)), 1.0)
+    course_rate = (v[0] * a[1] - v[1] * a[0]) / speed**2
+    first = (tel.imu.time >= t0) & (tel.imu.time <= t0 + 0.2)
+    ax = float(np.mean(tel.imu.values[first, 0])) if first.any() else 0.0
+    dv = float(np.dot(v, a)) / speed
+    pitch = float(np.arcsin(np.clip((ax - dv) / G0, -1.0, 1.0)))
+    return float(np.arctan(speed * course_rate / G0)), pitch, float(np.arctan2(v[1], v[0]))
+
+
 def initial_state(tel, t0: float) -> np.ndarray:
-    """x_0|0 from the first samples (module docstring)."""
+    """x_0|0 from the first samples (module docstring); without an AHRS, :func:`attitude_without_ahrs`."""
     x0 = np.zeros(model.N_STATE)
     ahrs_t, ahrs_v = tel.ahrs.time, tel.ahrs.values
-    k = min(int(np.searchsorted(ahrs_t, t0)), len(ahrs_t) - 1)
-    roll, pitch, yaw = ahrs_v[k]
+    if len(ahrs_t):
+        k = min(int(np.searchsorted(ahrs_t, t0)), len(ahrs_t) - 1)
+        roll, pitch, yaw = ahrs_v[k]
+    else:
+        roll, pitch, yaw = attitude_without_ahrs(tel, t0)
     e = model.euler_to_quaternion(roll, pitch, yaw)
     x0[model.QUAT] = e
     g = (tel.gps.time >= t0) & (tel.gps.time <= t0 + INIT_WINDOW) & np.all(np.isfinite(tel.gps.values), axis=1)
@@ -151,11 +183,11 @@ def _finite_rows(series) -> np.ndarray:
     return np.all(np.isfinite(series.values), axis=1)
 
 
-def require_attitude(tel) -> None:
-    """A log without an AHRS raises: the filters start from and are corrected by its attitude."""
+def require_attitude(tel, what: str = "the vision") -> None:
+    """A log without an AHRS raises for ``what`` needs its attitude (the vision's bearings)."""
     if not len(tel.ahrs):
-        raise RacepathError(f"{tel.source}: no AHRS (roll, pitch, yaw): the filters take their attitude from it; "
-                            f"attitude from the IMU alone is not supported")
+        raise RacepathError(f"{tel.source}: no AHRS (roll, pitch, yaw): {what} needs its attitude; without a "
+                            f"video the filters run on IMU, GPS, baro and airspeed alone")
 
 
 def build_problem(tel, fixes: pd.DataFrame | None, specs: SensorSpecs, profile: str = "robust") -> Problem:
@@ -166,13 +198,13 @@ def build_problem(tel, fixes: pd.DataFrame | None, specs: SensorSpecs, profile: 
     for name in ("imu", "baro", "gps"):
         if len(getattr(tel, name)) < 2:
             raise RacepathError(f"{tel.source}: sensor '{name}' has fewer than 2 samples; cannot estimate")
-    require_attitude(tel)
     if specs.gps_latency:  # fixes stamped on arrival: back to their measurement time
         tel = dataclasses.replace(tel, gps=dataclasses.replace(tel.gps, time=tel.gps.time - specs.gps_latency))
     gps_ok = _finite_rows(tel.gps)
     if not gps_ok.any():
         raise RacepathError(f"{tel.source}: no GPS fix; the filters need at least one to start")
-    t0 = max(tel.imu.time[0], tel.ahrs.time[0], tel.baro.time[0], tel.gps.time[gps_ok][0])
+    t0 = max(tel.imu.time[0], tel.ahrs.time[0] if len(tel.ahrs) else -np.inf, tel.baro.time[0],
+             tel.gps.time[gps_ok][0])
     imu_ok = _finite_rows(tel.imu) & (tel.imu.time >= t0)
     t_u, u = tel.imu.time[imu_ok], tel.imu.values[imu_ok]
     if len(t_u) < 2:
@@ -196,11 +228,12 @@ def build_problem(tel, fixes: pd.DataFrame | None, specs: SensorSpecs, profile: 
     else:
         alt_sigma = specs.baro_sigma(float(t_u[-1] - t_u[0])) if profile == "paper" else specs.baro
     streams = [
-        ahrs_stream(tel.ahrs.time, tel.ahrs.values, ahrs_covariances(tel, t_u, u, specs)),
         baro_stream(tel.baro.time, tel.baro.values[:, 0], alt_sigma),
         gps_stream(tel.gps.time[gps_ok], tel.gps.values[gps_ok],
                    specs.gps if profile == "paper" else gps_sigmas(tel, specs)[gps_ok, None, None] ** 2 * np.eye(2)),
     ]
+    if len(tel.ahrs):  # a log without an AHRS: attitude from the IMU, observed through GPS, TAS and baro
+        streams.insert(0, ahrs_stream(tel.ahrs.time, tel.ahrs.values, ahrs_covariances(tel, t_u, u, specs)))
     if len(tel.tas):  # a log without a pitot: no airspeed (the wind states then keep their prior)
         streams.insert(1, tas_stream(tel.tas.time, tel.tas.values[:, 0], specs.tas,
                                      wind_sigma=_tas_wind_sigma(tel, specs, wind)))
@@ -210,7 +243,7 @@ def build_problem(tel, fixes: pd.DataFrame | None, specs: SensorSpecs, profile: 
         camera = camera_stream(fixes["time"].to_numpy(float), fixes[["north", "east"]].to_numpy(float),
                                cov.reshape(-1, 2, 2))
     return Problem(t_u=t_u, u=u, streams=streams, camera=camera, x0=x0, Q1=specs.Q1(_rate(t_u)),
-                   P0=initial_covariance(specs, wind), profile=profile, config=config,
+                   P0=initial_covariance(specs, wind, attitude=not len(tel.ahrs)), profile=profile, config=config,
                    baro_consider=None if profile == "paper" or not from_baro else (specs, float(t_u[0])))
 
 
@@ -261,9 +294,10 @@ def _rate(t: np.ndarray) -> float:
     return 1.0 / float(np.median(np.diff(t))) if len(t) > 1 else 1.0
 
 
-def initial_covariance(specs: SensorSpecs, wind: bool = False) -> np.ndarray:
+def initial_covariance(specs: SensorSpecs, wind: bool = False, attitude: bool = False) -> np.ndarray:
     """P_0|0: the paper's 5 Q2 for the kinematic states, the sensor's turn-on biases for the bias states,
-    with ``wind`` (18 states) the specs' wind prior for w_N, w_E."""
+    with ``wind`` (18 states) the specs' wind prior for w_N, w_E; with ``attitude`` (a log without an AHRS)
+    ATTITUDE_PRIOR per axis added on the quaternion (a rotation angle theta moves e1..e3 by theta / 2)."""
     from estimation.filters import FilterConfig
 
     n = model.N_STATE_WIND if wind else model.N_STATE
@@ -273,6 +307,8 @@ def initial_covariance(specs: SensorSpecs, wind: bool = False) -> np.ndarray:
     P0[b, b] = specs.bias_P0()
     if wind:
         P0[model.WIND, model.WIND] = np.diag(specs.wind_P0())
+    if attitude:
+        P0[model.QUAT, model.QUAT] += np.eye(4) * (0.5 * np.radians(ATTITUDE_PRIOR)) ** 2
     return P0
 
 
@@ -376,6 +412,10 @@ def run_variants(problem: Problem, variants: Sequence[Variant] = VARIANTS, jobs:
     "+ G" variants need camera fixes: without any they raise RacepathError.
     """
     variants = list(variants)
+    if not any(s.name == "ahrs" for s in problem.streams):  # Smoother 4's attitude factors are the AHRS's
+        for v in [v for v in variants if v.filter == graph_variant.GRAPH]:
+            stage(f"{v.label} needs an AHRS and is left out (the log has none)")
+        variants = [v for v in variants if v.filter != graph_variant.GRAPH]
     if any(v.camera for v in variants) and problem.camera is None:
         raise RacepathError("the '+ G' variants need camera fixes, and the vision stage found none")
     work = {}

@@ -103,13 +103,13 @@ def run_flight(f: Flight, record: bool = True) -> job.RunResult:
             raise RacepathError(f"laps must be between 1 and {MAX_LAPS}, got {f.laps}")
         track = dataclasses.replace(track, laps=f.laps)
     tel = load_telemetry(f.telemetry, track, columns=f.columns)
-    from pipeline.stages.estimate import require_attitude
-
-    require_attitude(tel)  # before the vision's minutes, not after
     video = Path(f.video) if f.video else None
     if video is None and (f.camera or f.video_offset is not None):
         raise RacepathError("a camera and a video offset need a video")
     if video is not None:
+        from pipeline.stages.estimate import require_attitude
+
+        require_attitude(tel)  # before the vision's minutes
         check_video(video)
     file_fixes = read_fixes(f.fixes, track, airspeed(tel)) if f.fixes else None
     truth = truth_of(f.truth, track) if f.truth else None

@@ -130,6 +130,8 @@ def pose_prior(tel, specs=None, recovery: float = GuideParams().recovery,
     from pipeline.stages.estimate import build_problem, forward
 
     specs = specs or SensorSpecs()
+    if not len(tel.ahrs):
+        return None, "no telemetry-guided detection (the log has no AHRS)"
     if until is not None:
         tel = tel.between(tel.start, until + recovery)
     try:

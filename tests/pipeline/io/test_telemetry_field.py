@@ -141,10 +141,31 @@ def test_filter_runs_without_pitot_or_baro_and_stays_on_the_truth(frame, track, 
     assert np.sqrt(np.mean(err[0] ** 2 + err[1] ** 2)) < 5.0  # GPS 2 m noise: metres, not tens
 
 
-def test_no_ahrs_is_one_clear_error_at_estimation(frame, track):
+def test_without_ahrs_the_filter_takes_its_attitude_from_imu_and_gps_and_stays_on_the_truth(frame, track, race):
+    tel = _cut(telemetry_from_frame(frame.drop(columns=["roll", "pitch", "yaw"]), track, "x.csv"), 12.0)
+    problem = build_problem(tel, None, SensorSpecs(), "robust")
+    assert "ahrs" not in {s.name for s in problem.streams}
+    truth = race.truth
+    true_yaw = np.interp(tel.imu.time[0], truth["time"], np.unwrap(
+        np.arctan2(2 * (truth["e0"] * truth["e3"] + truth["e1"] * truth["e2"]),
+                   1 - 2 * (truth["e2"] ** 2 + truth["e3"] ** 2))))
+    from estimation import model
+    e = problem.x0[model.QUAT]
+    yaw0 = np.arctan2(2 * (e[0] * e[3] + e[1] * e[2]), 1 - 2 * (e[2] ** 2 + e[3] ** 2))
+    assert abs(np.degrees(np.angle(np.exp(1j * (yaw0 - true_yaw))))) < 10.0  # the course, within the prior
+    res = forward(problem, "ukf")
+    x = np.asarray(res.x)
+    assert np.isfinite(x).all()
+    err = [np.interp(res.time, truth["time"], truth[c]) - x[:, k] for k, c in ((7, "x_E"), (8, "y_E"))]
+    assert np.sqrt(np.mean(err[0] ** 2 + err[1] ** 2)) < 5.0
+
+
+def test_without_ahrs_a_video_run_is_refused_before_the_vision(frame, track):
+    from pipeline.stages.estimate import require_attitude
+
     tel = telemetry_from_frame(frame.drop(columns=["roll", "pitch", "yaw"]), track, "x.csv")
-    with pytest.raises(RacepathError, match=r"x.csv: no AHRS .*IMU alone is not supported"):
-        build_problem(tel, None, SensorSpecs(), "robust")
+    with pytest.raises(RacepathError, match=r"x.csv: no AHRS .*the vision needs its attitude"):
+        require_attitude(tel)
 
 
 def test_gps_latency_spec_moves_the_fixes_back_to_their_measurement_time(reference):
