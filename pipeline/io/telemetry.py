@@ -64,6 +64,10 @@ AZ_MEDIAN_MAX = 0.0  # az = -g n < 0 in every upright sample; a positive median 
 TAS_LIMIT = 200.0  # m/s: far above any propeller race airplane (~100 m/s): km/h or kt read as m/s
 GPS_DISTANCE_LIMIT = 200e3  # m from the track origin: farther is the wrong track, swapped lat/lon or radians
 GAP_FACTOR = 3.0  # a gap is a step longer than GAP_FACTOR median steps
+# A sensor sampled at its own rate never repeats its exact value in most of its samples (noise, float
+# resolution: a quantised baro of 0.1 m steps under 0.5 m of noise repeats in ~10-20 % at 50 Hz); more than
+# half of the samples equal to the previous one is a logger repeating the last sample (sample-and-hold).
+HOLD_FRACTION = 0.5
 # The IMU drives the filters' prediction, its inputs interpolated linearly across a step. Below 10 Hz a
 # race airplane rolling at ~7 rad/s turns by more than 0.7 rad between samples, beyond what a step can
 # interpolate; above 40 kHz is faster than any MEMS output data rate (32 kHz). A rate outside is a time
@@ -392,8 +396,23 @@ def _all_sensor_rows(values: dict[str, np.ndarray], source: str, orig: np.ndarra
         if sensor in OPTIONAL_SENSORS and cols[0] not in values:
             rows[sensor] = np.zeros(0, dtype=int)
             continue
-        rows[sensor] = _sensor_rows(values, sensor, cols, source, orig)
+        rows[sensor] = _unheld(values, _sensor_rows(values, sensor, cols, source, orig), SENSORS[sensor])
     return rows
+
+
+def _unheld(values: dict[str, np.ndarray], rows: np.ndarray, columns: tuple[str, ...]) -> np.ndarray:
+    """A sensor's rows without the repeats of a sample-and-hold logger (module constant HOLD_FRACTION).
+
+    A logger that writes every sensor on every row repeats a slower sensor's last sample until the next one
+    arrives; the filters would take each repeat for a new, independent measurement (a 5 Hz GPS held at
+    50 Hz counted ten times, each up to 0.2 s stale).  Where more than HOLD_FRACTION of a sensor's samples
+    equal the previous one exactly (all its columns; GPS: lat and lon), only the first of each run is kept.
+    """
+    if len(rows) < 3:
+        return rows
+    block = np.column_stack([values[c][rows] for c in columns])
+    same = np.r_[False, np.all(block[1:] == block[:-1], axis=1)]
+    return rows[~same] if same.mean() > HOLD_FRACTION else rows
 
 
 # --- files ----------------------------------------------------------------------------------------

@@ -244,3 +244,15 @@ def test_a_log_with_dropouts_is_estimated_in_pieces_between_them_without_nan(fra
         assert not ((est.time > 9.0) & (est.time < 11.0)).any()
         e = [np.interp(est.time, truth["time"], truth[c]) - est.x[:, k] for k, c in ((7, "x_E"), (8, "y_E"))]
         assert np.sqrt(np.mean(e[0] ** 2 + e[1] ** 2)) < 5.0
+
+
+def test_a_sample_and_hold_logger_gives_each_sensor_its_own_samples_back(frame, track, reference):
+    imu = frame["ax"].notna()
+    held = frame.ffill()[imu].reset_index(drop=True)  # every row filled with each sensor's last sample
+    assert held["gps_lat"].notna().mean() > 0.99  # a fix on every row after the first
+    tel = telemetry_from_frame(held, track)
+    for name in ("imu", "ahrs", "baro", "tas", "gps"):
+        assert len(getattr(tel, name)) == len(getattr(reference, name)), name
+    lag = tel.gps.time - reference.gps.time  # each fix on the first IMU row at or after it
+    assert (lag >= 0).all() and (lag < reference.imu.median_dt).all()
+    np.testing.assert_array_equal(tel.gps.values, reference.gps.values)
