@@ -274,7 +274,8 @@ def v_baro_ft(f):
 TRANSFORMS = {
     "gps_latency_200ms": v_gps_latency, "jitter_1ms": v_jitter, "unsorted_2pct": v_unsorted,
     "gps_latency_200ms_spec": v_gps_latency, "baro_offset_46m": v_baro_offset,
-    "rows_per_sensor": v_rows_per_sensor, "sample_and_hold": v_held, "duplicate_rows_1pct": v_dup_rows, "long_format": v_long,
+    "rows_per_sensor": v_rows_per_sensor, "sample_and_hold": v_held, "duplicate_rows_1pct": v_dup_rows,
+    "long_format": v_long,
     "gaps_0.5_2_5s": v_gaps, "short_20s": v_short, "time_epoch": v_epoch, "time_gps_week": v_gps_week,
     "time_ms_map": v_ms_map, "time_ms_nomap": v_ms_nomap, "latlon_rad_map": v_latlon_rad_map,
     "latlon_rad_nomap": v_latlon_rad, "baro_msl_250m": v_baro_msl, "heading_0_360": v_heading360,
