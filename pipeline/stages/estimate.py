@@ -416,6 +416,8 @@ def run_variants(problem: Problem, variants: Sequence[Variant] = VARIANTS, jobs:
         for v in [v for v in variants if v.filter == graph_variant.GRAPH]:
             stage(f"{v.label} needs an AHRS and is left out (the log has none)")
         variants = [v for v in variants if v.filter != graph_variant.GRAPH]
+        if not variants:
+            return {}
     if any(v.camera for v in variants) and problem.camera is None:
         raise RacepathError("the '+ G' variants need camera fixes, and the vision stage found none")
     work = {}

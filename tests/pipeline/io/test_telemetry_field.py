@@ -256,3 +256,12 @@ def test_a_sample_and_hold_logger_gives_each_sensor_its_own_samples_back(frame, 
     lag = tel.gps.time - reference.gps.time  # each fix on the first IMU row at or after it
     assert (lag >= 0).all() and (lag < reference.imu.median_dt).all()
     np.testing.assert_array_equal(tel.gps.values, reference.gps.values)
+
+
+def test_without_ahrs_smoother4_alone_is_one_clear_error(frame, track):
+    from pipeline.stages.results import VARIANT_BY_KEY
+    from pipeline.stages.segments import estimate_pieces
+
+    tel = _cut(telemetry_from_frame(frame.drop(columns=["roll", "pitch", "yaw"]), track, "x.csv"), 8.0)
+    with pytest.raises(RacepathError, match=r"x.csv: no variant could be estimated"):
+        estimate_pieces(tel, None, SensorSpecs(), "robust", [VARIANT_BY_KEY["smoother4"]])
