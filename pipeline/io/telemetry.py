@@ -412,7 +412,9 @@ def _unheld(values: dict[str, np.ndarray], rows: np.ndarray, columns: tuple[str,
         return rows
     block = np.column_stack([values[c][rows] for c in columns])
     same = np.r_[False, np.all(block[1:] == block[:-1], axis=1)]
-    return rows[~same] if same.mean() > HOLD_FRACTION else rows
+    if same.mean() <= HOLD_FRACTION or np.count_nonzero(~same) < 2:  # no hold pattern, or a constant signal
+        return rows
+    return rows[~same]
 
 
 # --- files ----------------------------------------------------------------------------------------

@@ -78,7 +78,7 @@ def graph_gap(tel) -> float:
     """
     from pipeline.io.telemetry import GAP_FACTOR
 
-    return GAP_FACTOR * tel.imu.median_dt
+    return GAP_FACTOR * float(np.median(np.diff(tel.imu.time)))
 
 
 def _pieces(tel, gap: float) -> list[tuple[float, float]]:
@@ -105,10 +105,12 @@ def estimate_pieces(tel, fixes, specs, profile: str, variants, jobs: int = 1, pr
         kept = _pieces(tel, gap)
         results = []
         for a, b in kept:
-            part = tel.between(a, b)
+            part = tel if len(kept) == 1 and len(segments(tel, gap)) == 1 else tel.between(a, b)
             fx = None if fixes is None or not len(fixes) else fixes[(fixes["time"] >= a) & (fixes["time"] <= b)]
             problem = estimate_stage.build_problem(part, fx, specs, profile)
-            wanted = [v for v in group if not v.camera or problem.camera is not None]
+            # a piece without camera fixes runs its variants without them (the whole log without any: run_variants
+            # refuses the "+ G" variants as before)
+            wanted = group if fx is None else [v for v in group if not v.camera or len(fx) > 0]
             if wanted:
                 results.append(estimate_stage.run_variants(problem, wanted, jobs=jobs, progress=progress))
         for v in group:
