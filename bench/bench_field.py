@@ -311,7 +311,8 @@ def run_cli(repo: Path, tel: Path, race: Path, out: Path, column_map: Path | Non
         key = "f3" if name == "Filter 3" else "s4"
         row[f"{key}_rmse"], row[f"{key}_cov"] = rmse, cov
     if p.returncode:
-        lines = [ln for ln in p.stderr.strip().splitlines() if ln.strip() and not ln.startswith(("PEAK_KB", "Command exited"))]
+        ours = [ln for ln in p.stderr.strip().splitlines() if not ln.startswith(("PEAK_KB", "Command exited"))]
+        lines = [ln for ln in ours if ln.strip()]
         row["error"] = lines[-1][:300] if lines else "(no message)"
         row["traceback"] = "Traceback" in p.stderr
     return row
