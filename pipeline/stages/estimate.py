@@ -358,19 +358,28 @@ def _smoothed(problem: Problem, filter_name: str, camera: bool, forward):
 
 
 def _job(args):
-    """One unit of work for the pool: a filter's forward run and, if wanted, its smoother."""
-    problem, filter_name, camera, want_smoother = args
+    """One unit of work for the pool: a filter's forward run and, if wanted, its smoother, returned as the
+    Estimates of ``wanted`` (the variants on this run), or a GTSAM failure message (Smoother 4).
+
+    Converted here, in the worker: a run's full per-step covariances (K x n x n: 150 MB for an 18-minute log at
+    18 states) are dropped with the run instead of crossing the process boundary and staying alive until every
+    run has finished (measured: 1.36 GB peak for Filter 3 + Smoother 3 + Smoother 4 of an 18-minute flight).
+    """
+    problem, filter_name, camera, wanted = args
     t0 = _time.perf_counter()
     if filter_name == graph_variant.GRAPH:  # Smoother 4: no forward filter
         try:
-            return None, graph_variant.run_graph(problem, camera), 0.0, _time.perf_counter() - t0
+            res = graph_variant.run_graph(problem, camera)
         except RuntimeError as exc:  # GTSAM: an indeterminate (ill-conditioned) system; the other variants go on
-            return None, str(exc).strip().splitlines()[0], 0.0, _time.perf_counter() - t0
+            return str(exc).strip().splitlines()[0]
+        t = _time.perf_counter() - t0
+        return {v.key: _add_baro_consider(problem, graph_variant.to_estimate(v, res, t)) for v in wanted}
     fwd = forward(problem, filter_name, camera)
     t1 = _time.perf_counter()
-    smo = _smoothed(problem, filter_name, camera, fwd) if want_smoother else None
+    smo = _smoothed(problem, filter_name, camera, fwd) if any(v.smoothed for v in wanted) else None
     t2 = _time.perf_counter()
-    return fwd, smo, t1 - t0, t2 - t1
+    return {v.key: _add_baro_consider(problem, _to_estimate(v, smo, t2 - t0) if v.smoothed
+                                      else _to_estimate(v, fwd, t1 - t0)) for v in wanted}
 
 
 def _rejections(innovations) -> tuple[dict[str, int], dict[str, np.ndarray]]:
@@ -422,9 +431,8 @@ def run_variants(problem: Problem, variants: Sequence[Variant] = VARIANTS, jobs:
         raise RacepathError("the '+ G' variants need camera fixes, and the vision stage found none")
     work = {}
     for v in variants:
-        key = (v.filter, v.camera)
-        work[key] = work.get(key, False) or v.smoothed
-    tasks = [(problem, f, cam, smo) for (f, cam), smo in work.items()]
+        work.setdefault((v.filter, v.camera), []).append(v)
+    tasks = [(problem, f, cam, wanted) for (f, cam), wanted in work.items()]
     results = {}
     if jobs > 1 and len(tasks) > 1:
         with ProcessPoolExecutor(max_workers=jobs) as pool:
@@ -440,15 +448,11 @@ def run_variants(problem: Problem, variants: Sequence[Variant] = VARIANTS, jobs:
                 progress(f"{t[1]}{' + G' if t[2] else ''}")
     out = {}
     for v in variants:
-        fwd, smo, t_f, t_s = results[(v.filter, v.camera)]
-        if v.filter == graph_variant.GRAPH:
-            if isinstance(smo, str):
-                stage(f"{v.label} failed and is left out: GTSAM: {smo}")
-                continue
-            out[v.key] = _add_baro_consider(problem, graph_variant.to_estimate(v, smo, t_s))
-        else:
-            est = _to_estimate(v, smo, t_f + t_s) if v.smoothed else _to_estimate(v, fwd, t_f)
-            out[v.key] = _add_baro_consider(problem, est)
+        res = results[(v.filter, v.camera)]
+        if isinstance(res, str):
+            stage(f"{v.label} failed and is left out: GTSAM: {res}")
+            continue
+        out[v.key] = res[v.key]
     if not out:
         raise RacepathError("no variant could be estimated (see the messages above)")
     return out
