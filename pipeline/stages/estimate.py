@@ -21,6 +21,7 @@ independent, so they can go to a process pool (``jobs``).
 
 from __future__ import annotations
 
+import dataclasses
 import time as _time
 from collections.abc import Callable, Sequence
 from concurrent.futures import ProcessPoolExecutor
@@ -39,6 +40,18 @@ from pipeline.stages.results import VARIANTS, Estimate, Innovations, Signal, Var
 
 PROFILES = ("robust", "paper")
 INIT_WINDOW = 2.0  # s of GPS/baro used to fit the initial position and velocity
+# Longest IMU gap the filters dead-reckon across (inputs interpolated linearly over it): a race airplane's
+# sustained 3 g of maneuvering (~30 m/s^2) moves it 0.5 a T^2 = 15 m off the interpolated path in T = 1 s,
+# about the 5-sigma gate of the position sigma the paper's velocity noise (7 m/s/sqrt(s)) builds in that time
+# (5 q sqrt(T^3 / 3) = 20 m); at 2 s it is 60 m against 57 m and the fixes after the gap start to be gated out.
+# Measured (1-lap race, UKF): dropouts of 0.5 / 1 s keep 2.2 / 2.6 m RMSE, 2 s gives 49 m, 5 s diverges (1.9 km).
+IMU_GAP_MAX = 1.0  # s
+# Attitude error [deg, 1 sigma per axis] at the start of a log without an AHRS (attitude_without_ahrs): the
+# course for the heading is off by the crab (wind / airspeed: 6 / 80 m/s = 4 deg), the coordinated-turn bank
+# by a slipping turn's few degrees and by the course-rate noise of 2 s of 2 m GPS fixes at ~80 m/s (~3 deg),
+# the pitch by the accelerometer's turn-on bias (0.2 m/s^2: 1.2 deg) and the noise of the GPS speed change;
+# 10 deg bounds each.
+ATTITUDE_PRIOR = 10.0
 MIN_INIT_FIXES = 3
 
 
@@ -109,12 +122,38 @@ def _fit_line(t, y, t0):
     return coef[0], coef[1]
 
 
+def attitude_without_ahrs(tel, t0: float) -> tuple[float, float, float]:
+    """Roll, pitch, yaw [rad] at t0 of a log without an AHRS, from the GPS track and the accelerometer.
+
+    A quadratic fit of the GPS track over the first INIT_WINDOW seconds gives the velocity v and the
+    acceleration a at t0: yaw = the course (the crab, wind/airspeed ~ 4 deg, is its error), roll = the bank
+    of a coordinated turn at that course rate, atan(|v| chi' / g); pitch from the accelerometer's x axis less
+    the GPS speed change, asin((A_x - dV/dt) / g).  Their errors: ATTITUDE_PRIOR.
+    """
+    g = (tel.gps.time >= t0) & (tel.gps.time <= t0 + INIT_WINDOW) & np.all(np.isfinite(tel.gps.values), axis=1)
+    if g.sum() < MIN_INIT_FIXES:
+        raise RacepathError(f"{tel.source}: no AHRS and fewer than {MIN_INIT_FIXES} GPS fixes in the first "
+                            f"{INIT_WINDOW:g} s: no initial attitude")
+    c = np.polynomial.polynomial.polyfit(tel.gps.time[g] - t0, tel.gps.values[g], 2)
+    v, a = c[1], 2.0 * c[2]
+    speed = max(float(np.hypot(*v)), 1.0)
+    course_rate = (v[0] * a[1] - v[1] * a[0]) / speed**2
+    first = (tel.imu.time >= t0) & (tel.imu.time <= t0 + 0.2)
+    ax = float(np.mean(tel.imu.values[first, 0])) if first.any() else 0.0
+    dv = float(np.dot(v, a)) / speed
+    pitch = float(np.arcsin(np.clip((ax - dv) / G0, -1.0, 1.0)))
+    return float(np.arctan(speed * course_rate / G0)), pitch, float(np.arctan2(v[1], v[0]))
+
+
 def initial_state(tel, t0: float) -> np.ndarray:
-    """x_0|0 from the first samples (module docstring)."""
+    """x_0|0 from the first samples (module docstring); without an AHRS, :func:`attitude_without_ahrs`."""
     x0 = np.zeros(model.N_STATE)
     ahrs_t, ahrs_v = tel.ahrs.time, tel.ahrs.values
-    k = min(int(np.searchsorted(ahrs_t, t0)), len(ahrs_t) - 1)
-    roll, pitch, yaw = ahrs_v[k]
+    if len(ahrs_t):
+        k = min(int(np.searchsorted(ahrs_t, t0)), len(ahrs_t) - 1)
+        roll, pitch, yaw = ahrs_v[k]
+    else:
+        roll, pitch, yaw = attitude_without_ahrs(tel, t0)
     e = model.euler_to_quaternion(roll, pitch, yaw)
     x0[model.QUAT] = e
     g = (tel.gps.time >= t0) & (tel.gps.time <= t0 + INIT_WINDOW) & np.all(np.isfinite(tel.gps.values), axis=1)
@@ -149,6 +188,13 @@ def _finite_rows(series) -> np.ndarray:
     return np.all(np.isfinite(series.values), axis=1)
 
 
+def require_attitude(tel, what: str = "the vision") -> None:
+    """A log without an AHRS raises for ``what`` needs its attitude (the vision's bearings)."""
+    if not len(tel.ahrs):
+        raise RacepathError(f"{tel.source}: no AHRS (roll, pitch, yaw): {what} needs its attitude; without a "
+                            f"video the filters run on IMU, GPS, baro and airspeed alone")
+
+
 def build_problem(tel, fixes: pd.DataFrame | None, specs: SensorSpecs, profile: str = "robust",
                   bearings: pd.DataFrame | None = None) -> Problem:
     """Inputs, measurement streams and the initial state of a telemetry log (+ camera fixes, + the pylon
@@ -156,29 +202,48 @@ def build_problem(tel, fixes: pd.DataFrame | None, specs: SensorSpecs, profile: 
     config = profile_config(profile, specs)
     from estimation.measurements import ahrs_stream, baro_stream, camera_stream, gps_stream, tas_stream
 
-    for name in ("imu", "ahrs", "baro", "tas", "gps"):
+    for name in ("imu", "baro", "gps"):
         if len(getattr(tel, name)) < 2:
             raise RacepathError(f"{tel.source}: sensor '{name}' has fewer than 2 samples; cannot estimate")
+    if specs.gps_latency:  # fixes stamped on arrival: back to their measurement time
+        tel = dataclasses.replace(tel, gps=dataclasses.replace(tel.gps, time=tel.gps.time - specs.gps_latency))
     gps_ok = _finite_rows(tel.gps)
     if not gps_ok.any():
         raise RacepathError(f"{tel.source}: no GPS fix; the filters need at least one to start")
-    t0 = max(tel.imu.time[0], tel.ahrs.time[0], tel.baro.time[0], tel.gps.time[gps_ok][0])
+    t0 = max(tel.imu.time[0], tel.ahrs.time[0] if len(tel.ahrs) else -np.inf, tel.baro.time[0],
+             tel.gps.time[gps_ok][0])
     imu_ok = _finite_rows(tel.imu) & (tel.imu.time >= t0)
     t_u, u = tel.imu.time[imu_ok], tel.imu.values[imu_ok]
     if len(t_u) < 2:
         raise RacepathError(f"{tel.source}: no IMU samples after the first GPS fix at t = {t0:.3f} s")
+    steps = np.diff(t_u)
+    long = np.flatnonzero(steps > IMU_GAP_MAX)
+    if len(long):
+        k = long[int(np.argmax(steps[long]))]
+        raise RacepathError(
+            f"{tel.source}: the IMU has {len(long)} gap(s) longer than {IMU_GAP_MAX:g} s, the longest {steps[k]:.2f} s "
+            f"from t = {t_u[k]:.3f} to {t_u[k + 1]:.3f} s: the filters cannot dead-reckon across it; cut the log "
+            f"into flights at the gaps (racepath telemetry lists them)"
+        )
     x0 = initial_state(tel, t_u[0])
     wind = has_wind(profile)
     if wind:  # zero mean wind: its direction is unknown (P0: SensorSpecs.wind_P0)
         x0 = np.r_[x0, 0.0, 0.0]
+    from_baro = getattr(tel, "altitude", "baro") == "baro"
+    if not from_baro:  # no baro: the GNSS height, white at its own sigma (no baro offset/drift)
+        alt_sigma = specs.gps_vertical
+    else:
+        alt_sigma = specs.baro_sigma(float(t_u[-1] - t_u[0])) if profile == "paper" else specs.baro
     streams = [
-        ahrs_stream(tel.ahrs.time, tel.ahrs.values, ahrs_covariances(tel, t_u, u, specs)),
-        tas_stream(tel.tas.time, tel.tas.values[:, 0], specs.tas, wind_sigma=_tas_wind_sigma(tel, specs, wind)),
-        baro_stream(tel.baro.time, tel.baro.values[:, 0],
-                    specs.baro_sigma(float(t_u[-1] - t_u[0])) if profile == "paper" else specs.baro),
+        baro_stream(tel.baro.time, tel.baro.values[:, 0], alt_sigma),
         gps_stream(tel.gps.time[gps_ok], tel.gps.values[gps_ok],
                    specs.gps if profile == "paper" else gps_sigmas(tel, specs)[gps_ok, None, None] ** 2 * np.eye(2)),
     ]
+    if len(tel.ahrs):  # a log without an AHRS: attitude from the IMU, observed through GPS, TAS and baro
+        streams.insert(0, ahrs_stream(tel.ahrs.time, tel.ahrs.values, ahrs_covariances(tel, t_u, u, specs)))
+    if len(tel.tas):  # a log without a pitot: no airspeed (the wind states then keep their prior)
+        streams.insert(1, tas_stream(tel.tas.time, tel.tas.values[:, 0], specs.tas,
+                                     wind_sigma=_tas_wind_sigma(tel, specs, wind)))
     camera = None
     if fixes is not None and len(fixes):
         cov = np.stack([fixes["cov_nn"], fixes["cov_ne"], fixes["cov_ne"], fixes["cov_ee"]], axis=1)
@@ -190,8 +255,9 @@ def build_problem(tel, fixes: pd.DataFrame | None, specs: SensorSpecs, profile: 
 
         bearing = bearing_stream(bearings, gyro=(t_u, u[:, 3:6]))
     return Problem(t_u=t_u, u=u, streams=streams, camera=camera, x0=x0, Q1=specs.Q1(_rate(t_u)),
-                   P0=initial_covariance(specs, wind), profile=profile, config=config,
-                   baro_consider=None if profile == "paper" else (specs, float(t_u[0])), bearings=bearing)
+                   P0=initial_covariance(specs, wind, attitude=not len(tel.ahrs)), profile=profile, config=config,
+                   baro_consider=None if profile == "paper" or not from_baro else (specs, float(t_u[0])),
+                   bearings=bearing)
 
 
 def _add_baro_consider(problem: Problem, est: Estimate) -> Estimate:
@@ -241,9 +307,10 @@ def _rate(t: np.ndarray) -> float:
     return 1.0 / float(np.median(np.diff(t))) if len(t) > 1 else 1.0
 
 
-def initial_covariance(specs: SensorSpecs, wind: bool = False) -> np.ndarray:
+def initial_covariance(specs: SensorSpecs, wind: bool = False, attitude: bool = False) -> np.ndarray:
     """P_0|0: the paper's 5 Q2 for the kinematic states, the sensor's turn-on biases for the bias states,
-    with ``wind`` (18 states) the specs' wind prior for w_N, w_E."""
+    with ``wind`` (18 states) the specs' wind prior for w_N, w_E; with ``attitude`` (a log without an AHRS)
+    ATTITUDE_PRIOR per axis added on the quaternion (a rotation angle theta moves e1..e3 by theta / 2)."""
     from estimation.filters import FilterConfig
 
     n = model.N_STATE_WIND if wind else model.N_STATE
@@ -253,6 +320,8 @@ def initial_covariance(specs: SensorSpecs, wind: bool = False) -> np.ndarray:
     P0[b, b] = specs.bias_P0()
     if wind:
         P0[model.WIND, model.WIND] = np.diag(specs.wind_P0())
+    if attitude:
+        P0[model.QUAT, model.QUAT] += np.eye(4) * (0.5 * np.radians(ATTITUDE_PRIOR)) ** 2
     return P0
 
 
@@ -306,19 +375,28 @@ def _smoothed(problem: Problem, filter_name: str, camera: bool, forward, bearing
 
 
 def _job(args):
-    """One unit of work for the pool: a filter's forward run and, if wanted, its smoother."""
-    problem, filter_name, camera, want_smoother, bearings = args
+    """One unit of work for the pool: a filter's forward run and, if wanted, its smoother, returned as the
+    Estimates of ``wanted`` (the variants on this run), or a GTSAM failure message (Smoother 4).
+
+    Converted here, in the worker: a run's full per-step covariances (K x n x n: 150 MB for an 18-minute log at
+    18 states) are dropped with the run instead of crossing the process boundary and staying alive until every
+    run has finished (measured: 1.36 GB peak for Filter 3 + Smoother 3 + Smoother 4 of an 18-minute flight).
+    """
+    problem, filter_name, camera, wanted, bearings = args
     t0 = _time.perf_counter()
     if filter_name == graph_variant.GRAPH:  # Smoother 4: no forward filter
         try:
-            return None, graph_variant.run_graph(problem, camera), 0.0, _time.perf_counter() - t0
+            res = graph_variant.run_graph(problem, camera)
         except RuntimeError as exc:  # GTSAM: an indeterminate (ill-conditioned) system; the other variants go on
-            return None, str(exc).strip().splitlines()[0], 0.0, _time.perf_counter() - t0
+            return str(exc).strip().splitlines()[0]
+        t = _time.perf_counter() - t0
+        return {v.key: _add_baro_consider(problem, graph_variant.to_estimate(v, res, t)) for v in wanted}
     fwd = forward(problem, filter_name, camera, bearings)
     t1 = _time.perf_counter()
-    smo = _smoothed(problem, filter_name, camera, fwd, bearings) if want_smoother else None
+    smo = _smoothed(problem, filter_name, camera, fwd, bearings) if any(v.smoothed for v in wanted) else None
     t2 = _time.perf_counter()
-    return fwd, smo, t1 - t0, t2 - t1
+    return {v.key: _add_baro_consider(problem, _to_estimate(v, smo, t2 - t0) if v.smoothed
+                                      else _to_estimate(v, fwd, t1 - t0)) for v in wanted}
 
 
 def _rejections(innovations) -> tuple[dict[str, int], dict[str, np.ndarray]]:
@@ -360,15 +438,20 @@ def run_variants(problem: Problem, variants: Sequence[Variant] = VARIANTS, jobs:
     "+ G" variants need camera fixes, "+ B" variants pylon bearings: without any they raise RacepathError.
     """
     variants = list(variants)
+    if not any(s.name == "ahrs" for s in problem.streams):  # Smoother 4's attitude factors are the AHRS's
+        for v in [v for v in variants if v.filter == graph_variant.GRAPH]:
+            stage(f"{v.label} needs an AHRS and is left out (the log has none)")
+        variants = [v for v in variants if v.filter != graph_variant.GRAPH]
+        if not variants:
+            return {}
     if any(v.camera for v in variants) and problem.camera is None:
         raise RacepathError("the '+ G' variants need camera fixes, and the vision stage found none")
     if any(v.bearings for v in variants) and problem.bearings is None:
         raise RacepathError("the '+ B' variants need pylon bearings, and the vision stage measured none")
     work = {}
     for v in variants:
-        key = (v.filter, v.camera, v.bearings)
-        work[key] = work.get(key, False) or v.smoothed
-    tasks = [(problem, f, cam, smo, brg) for (f, cam, brg), smo in work.items()]
+        work.setdefault((v.filter, v.camera, v.bearings), []).append(v)
+    tasks = [(problem, f, cam, wanted, brg) for (f, cam, brg), wanted in work.items()]
     results = {}
     if jobs > 1 and len(tasks) > 1:
         with ProcessPoolExecutor(max_workers=jobs) as pool:
@@ -384,15 +467,11 @@ def run_variants(problem: Problem, variants: Sequence[Variant] = VARIANTS, jobs:
                 progress(f"{t[1]}{' + B' if t[4] else ''}{' + G' if t[2] else ''}")
     out = {}
     for v in variants:
-        fwd, smo, t_f, t_s = results[(v.filter, v.camera, v.bearings)]
-        if v.filter == graph_variant.GRAPH:
-            if isinstance(smo, str):
-                stage(f"{v.label} failed and is left out: GTSAM: {smo}")
-                continue
-            out[v.key] = _add_baro_consider(problem, graph_variant.to_estimate(v, smo, t_s))
-        else:
-            est = _to_estimate(v, smo, t_f + t_s) if v.smoothed else _to_estimate(v, fwd, t_f)
-            out[v.key] = _add_baro_consider(problem, est)
+        res = results[(v.filter, v.camera, v.bearings)]
+        if isinstance(res, str):
+            stage(f"{v.label} failed and is left out: GTSAM: {res}")
+            continue
+        out[v.key] = res[v.key]
     if not out:
         raise RacepathError("no variant could be estimated (see the messages above)")
     return out
