@@ -33,9 +33,8 @@ sys.path.insert(0, str(ROOT))
 
 from vision.camera import Camera  # noqa: E402
 from vision.decode import DecodeStats, iter_frames  # noqa: E402
-from vision.params import DetectorParams, TimingParams  # noqa: E402
-from vision.planes import planes_from_yuv  # noqa: E402
-from vision.stage import frame_observations, run_vision  # noqa: E402
+from vision.params import TimingParams  # noqa: E402
+from vision.stage import run_vision  # noqa: E402
 
 
 def render_default(folder: Path) -> Path:
@@ -50,29 +49,46 @@ def render_default(folder: Path) -> Path:
 
 
 def bench(video: Path, frames: int, threads: bool):
-    meta = video.with_suffix(".json")
-    camera = Camera.from_dict(json.loads(meta.read_text())["camera"]) if meta.is_file() else Camera.default()
-    p = DetectorParams()
-    rows = []
-    for name in ("decode", "decode + detection"):
-        n = 0
-        t0, c0 = time.perf_counter(), time.process_time()
-        for fr in iter_frames(video, 0.0, DecodeStats(), threads=threads):
-            if name != "decode":
-                planes = planes_from_yuv(fr.y, fr.u, fr.v, fr.full_range)
-                frame_observations(planes, ["blue", "red"], camera, (0.0, 0.0, 0.0), fr.time, fr.index, p, None)
-            n += 1
-            if n >= frames:
-                break
-        rows.append((name, n, time.perf_counter() - t0, time.process_time() - c0))
+    """Rows (name, frames, wall s, CPU s) of one run: decode only, the whole stage without telemetry and,
+    when the clip's sidecar names its simulated race (the evaluation clips, ``--make``), the telemetry pass
+    of guided detection and the whole guided stage (the pass included), all on the same frames."""
     from pipeline.io.track import default_track_path, load_track
-    from pipeline.stages.vision import course_of_track
+    from pipeline.stages.vision import course_of_track, pose_prior, telemetry_inputs
 
-    course = course_of_track(load_track(default_track_path()))
+    meta = json.loads(video.with_suffix(".json").read_text()) if video.with_suffix(".json").is_file() else {}
+    camera = Camera.from_dict(meta["camera"]) if "camera" in meta else Camera.default()
+    offset = float(meta.get("video_offset", 0.0))
+    rows = []
+    n = 0
     t0, c0 = time.perf_counter(), time.process_time()
-    res = run_vision(video, course, camera, max_frames=frames)
-    rows.append(("whole stage (no telemetry)", res.stats.frames_decoded, time.perf_counter() - t0,
+    for _ in iter_frames(video, offset, DecodeStats(), threads=threads):
+        n += 1
+        if n >= frames:
+            break
+    rows.append(("decode", n, time.perf_counter() - t0, time.process_time() - c0))
+    race = Path(meta["race"]) if "race" in meta else None
+    track = load_track(race / "gates.yaml" if race is not None else default_track_path())
+    course = course_of_track(track)
+    t0, c0 = time.perf_counter(), time.process_time()
+    res = run_vision(video, course, camera, offset, max_frames=frames)
+    rows.append(("whole stage, no telemetry", res.stats.frames_decoded, time.perf_counter() - t0,
                  time.process_time() - c0))
+    if race is not None:
+        from pipeline.io.race_folder import load_race
+        from pipeline.io.telemetry import load_telemetry
+
+        r = load_race(race)
+        tel = load_telemetry(r.telemetry_path, r.track)
+        attitude, gps = telemetry_inputs(tel)
+        end = meta["start"] + frames / float(meta["fps"])
+        pose_prior(tel, until=end)  # compiles the filter kernels once (cached): not part of the timing
+        t0, c0 = time.perf_counter(), time.process_time()
+        pose, _ = pose_prior(tel, until=end)
+        rows.append(("telemetry pass (Filter 3)", 0, time.perf_counter() - t0, time.process_time() - c0))
+        res = run_vision(video, course, camera, offset, attitude=attitude, gps=gps, pose=pose, max_frames=frames)
+        dt, dc = time.perf_counter() - t0, time.process_time() - c0
+        rows.append(("whole stage, guided", res.stats.frames_decoded, dt, dc))
+        rows.append(("  of which per frame", res.stats.frames_decoded, dt - rows[-2][2], dc - rows[-2][3]))
     return rows, camera
 
 
@@ -182,7 +198,12 @@ def main():
     print(f"\nclip {video.name}  {camera.width}x{camera.height}")
     print(f"{'stage':<30} {'frames':>6} {'wall s':>8} {'fps':>8} {'CPU s':>8} {'fps/CPU':>8}")
     for name, n, dt, cpu in rows:
-        print(f"{name:<30} {n:6d} {dt:8.2f} {n / dt:8.1f} {cpu:8.2f} {n / cpu:8.1f}")
+        fps = f"{n / dt:8.1f} {cpu:8.2f} {n / cpu:8.1f}" if n else f"{'':8} {cpu:8.2f} {'':8}"
+        print(f"{name:<30} {n:6d} {dt:8.2f} {fps}")
+    dec = rows[0][1] / rows[0][2]
+    for name, n, dt, _ in rows[1:]:
+        if n:
+            print(f"{name}: {n / dt / dec:.2f} x decode speed")
     print("fps/CPU: frames per second of process CPU time (all threads), i.e. per core if one were free")
     print(f"\nload average {os.getloadavg()[0]:.2f} on {os.cpu_count()} cores (shared machine: taken under load)")
 

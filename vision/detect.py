@@ -29,7 +29,7 @@ import numpy as np
 
 from vision.extent import whole_pylon
 from vision.params import ColourRange, DetectorParams
-from vision.planes import Planes, roi_hsv, scan_hsv
+from vision.planes import Planes, exposure_hsv, roi_hsv, scan_hsv
 
 
 @dataclass(frozen=True)
@@ -67,8 +67,9 @@ def exposure_gain(hsv: np.ndarray, p: DetectorParams) -> float:
     Hue and saturation of a surface do not change with its illumination, its value scales with it:
     at dusk (a third of the noon radiance) the paint and the water it must be told from are both
     three times darker.  The frame's 90th percentile of value (the lit sky and bright surfaces)
-    measures the illumination times the exposure; the floors are scaled down with it, never up."""
-    v90 = float(np.percentile(hsv[::4, ::4, 2], 90.0)) / 255.0
+    measures the illumination times the exposure; the floors are scaled down with it, never up.
+    ``hsv``: :func:`vision.planes.exposure_hsv` of the whole frame (also when only regions are scanned)."""
+    v90 = float(np.percentile(hsv[..., 2], 90.0)) / 255.0
     return float(np.clip(v90 / p.exposure_reference, p.min_exposure_gain, 1.0))
 
 
@@ -77,15 +78,19 @@ def _lit(c: ColourRange, gain: float) -> ColourRange:
 
 
 def candidate_rois(
-    planes: Planes, colours: list[str], p: DetectorParams, hsv: np.ndarray | None = None, gain: float = 1.0
+    planes: Planes, colours: list[str], p: DetectorParams, hsv: np.ndarray | None = None, gain: float = 1.0,
+    area: tuple[int, int, int, int] | None = None,
 ) -> dict[str, list[tuple]]:
     """Per paint, full-resolution regions (x0, y0, x1, y1, small) that may hold a pylon: connected
     components of the chroma-resolution mask of the mixed paint, grown by half their size plus a
     margin (so that the stacked segments of one pylon fall in one region), overlapping regions
     merged; ``small`` when the merged components are at most ``p.small_region`` px.  ``hsv``: the
-    scan image if already computed (:func:`scan_hsv`); ``gain``: :func:`exposure_gain`."""
-    hsv = scan_hsv(planes) if hsv is None else hsv
+    scan image if already computed (:func:`scan_hsv` of ``area``); ``gain``: :func:`exposure_gain`; ``area``
+    (x0, y0, x1, y1, even corners; None: the whole frame): the part of the frame scanned, which the regions
+    are clipped to."""
     h, w = planes.shape
+    ax0, ay0, ax1, ay1 = (0, 0, w, h) if area is None else area
+    hsv = scan_hsv(planes, area) if hsv is None else hsv
     out = {}
     for name in colours:
         mask = _colour_mask(hsv, _lit(p.mixed[name], gain))
@@ -96,9 +101,10 @@ def candidate_rois(
             out[name] = []
             continue
         x, y, bw, bh = (2.0 * st[:, k] for k in range(4))  # chroma -> full-resolution pixels
+        x, y = x + ax0, y + ay0
         grow = 0.5 * np.maximum(bw, bh) + p.roi_margin
         boxes = np.stack([x - grow, y - grow, x + bw + grow, y + bh + grow], axis=1)
-        boxes = 2 * np.round(np.clip(boxes, 0, [w, h, w, h]) / 2)  # even corners: whole chroma pixels
+        boxes = 2 * np.round(np.clip(boxes, [ax0, ay0, ax0, ay0], [ax1, ay1, ax1, ay1]) / 2)  # even: chroma px
         comp = np.stack([x, y, x + bw, y + bh], axis=1)
         small = np.maximum(bw, bh) <= p.small_region
         # small (thin, far) and large components are merged among themselves only: a far pylon beside
@@ -371,43 +377,85 @@ def _merge_groups(comps, p: DetectorParams, vertical_at) -> list[list[int]]:
     return list(groups.values())
 
 
-def detect_blobs(planes: Planes, colours: list[str], p: DetectorParams, vertical_at=None) -> list[Blob]:
+def scan_areas(regions, shape: tuple[int, int], p: DetectorParams) -> list[tuple[int, int, int, int]]:
+    """The parts of a frame (x0, y0, x1, y1; even corners, disjoint) to scan for the search ``regions``
+    (n, 4) [px]: each region grown by the segmentation's reach beyond a painted pixel - the closing along
+    the vertical (``close_px``), the hysteresis (``grow_px``) and one 4:2:0 chroma pixel - so that a pylon
+    inside a region is segmented as in the whole frame; overlapping ones merged."""
+    regions = np.asarray(regions, dtype=float).reshape(-1, 4)
+    regions = regions[np.all(np.isfinite(regions), axis=1)]
+    if len(regions) == 0:
+        return []
+    h, w = shape
+    m = p.close_px + p.grow_px + p.chroma_blur_px
+    lo = 2 * np.floor(np.clip(regions[:, :2] - m, 0, [w, h]) / 2)
+    hi = 2 * np.ceil(np.clip(regions[:, 2:] + 1.0 + m, 0, [w, h]) / 2)
+    boxes = np.concatenate([lo, np.minimum(hi, [w - w % 2, h - h % 2])], axis=1).astype(int)
+    return [tuple(b[:4]) for b in _merge_boxes(boxes, boxes, np.inf)]
+
+
+def detect_blobs(planes: Planes, colours: list[str], p: DetectorParams, vertical_at=None,
+                 regions: dict[str, np.ndarray] | None = None) -> list[Blob]:
     """All blobs of the requested paints (segments of one pylon merged), in full-resolution pixels.
 
     A chroma-resolution scan proposes regions.  Large regions are segmented at that resolution
     with the paint's thresholds (a pylon there is tens of pixels: half resolution loses nothing);
     small ones - thin far pylons, whose pixels mix paint and background - at full resolution with
-    the mixed-paint thresholds."""
+    the mixed-paint thresholds.  ``regions``: per paint, boxes (n, 4) x0 y0 x1 y1 [px] where its pylons
+    may be (the telemetry-guided search regions): only there is that paint segmented (:func:`scan_areas`),
+    and a colour group outside every box is not extended to a whole pylon; a paint without boxes is not
+    looked for.  None: every paint in the whole frame.  The illumination (value floors) is always the
+    whole frame's."""
     size = (planes.shape[1], planes.shape[0])
-    scan = scan_hsv(planes)
-    gain = exposure_gain(scan, p)
+    if regions is None:
+        todo = [(None, colours, None)]
+    else:
+        todo = [(area, [name], np.asarray(regions[name], float).reshape(-1, 4)) for name in colours
+                if name in regions for area in scan_areas(regions[name], planes.shape, p)]
+    if not todo:
+        return []
+    gain = exposure_gain(exposure_hsv(planes), p)
     blobs = []
-    for name, rois in candidate_rois(planes, colours, p, scan, gain).items():
-        for *roi, small in rois:
-            vert = None
-            if vertical_at is not None:
-                vert = vertical_at(np.array([[0.5 * (roi[0] + roi[2]), 0.5 * (roi[1] + roi[3])]], dtype=float))[0]
-            kernel = closing_kernel(p.close_px, vert)
-            if small:
-                mask = _colour_mask(roi_hsv(planes, roi), _lit(p.mixed[name], gain))
-                comps = _components(mask, kernel, p.min_area, roi[:2], 1)
-            else:
-                x0, y0, x1, y1 = (v // 2 for v in roi)
-                mask = segment_roi(scan[y0:y1, x0:x1], _lit(p.colours[name], gain), p)
-                comps = _components(mask, kernel, p.min_area, (roi[0], roi[1]), 2)
-            for group in _merge_groups(comps, p, vertical_at):
-                contour = np.concatenate([comps[k][0] for k in group]) if len(group) > 1 else comps[group[0]][0]
-                area = sum(comps[k][3] for k in group)
-                extent = contour.max(axis=0) - contour.min(axis=0)
-                if area < p.min_area or float(np.hypot(*extent)) + comps[group[0]][4] < p.min_length:
-                    continue  # too small to be a pylon: skip the shape analysis
-                painted = len(contour)
-                contour, added = whole_pylon(planes, contour, vert, p)  # white segments, prints, the base
-                area += added
-                blob = describe_blob(name, contour, size, p, area, comps[group[0]][4], painted)
-                if blob is not None:
-                    blobs.append(blob)
+    for area, names, boxes in todo:
+        ax0, ay0 = (0, 0) if area is None else area[:2]
+        scan = scan_hsv(planes, area)
+        for name, rois in candidate_rois(planes, names, p, scan, gain, area).items():
+            for *roi, small in rois:
+                vert = None
+                if vertical_at is not None:
+                    vert = vertical_at(np.array([[0.5 * (roi[0] + roi[2]), 0.5 * (roi[1] + roi[3])]], dtype=float))[0]
+                kernel = closing_kernel(p.close_px, vert)
+                if small:
+                    mask = _colour_mask(roi_hsv(planes, roi), _lit(p.mixed[name], gain))
+                    comps = _components(mask, kernel, p.min_area, roi[:2], 1)
+                else:
+                    x0, y0, x1, y1 = ((v - o) // 2 for v, o in zip(roi, (ax0, ay0, ax0, ay0), strict=True))
+                    mask = segment_roi(scan[y0:y1, x0:x1], _lit(p.colours[name], gain), p)
+                    comps = _components(mask, kernel, p.min_area, (roi[0], roi[1]), 2)
+                blobs.extend(_group_blobs(planes, name, comps, size, p, vertical_at, vert, boxes))
     return _dedupe(blobs)
+
+
+def _group_blobs(planes, name, comps, size, p: DetectorParams, vertical_at, vert, boxes=None) -> list[Blob]:
+    """The blobs of one region's components: stacked segments merged, each extended to the whole pylon;
+    with search ``boxes`` (n, 4), only the groups that reach into one of them."""
+    out = []
+    for group in _merge_groups(comps, p, vertical_at):
+        contour = np.concatenate([comps[k][0] for k in group]) if len(group) > 1 else comps[group[0]][0]
+        area = sum(comps[k][3] for k in group)
+        lo, hi = contour.min(axis=0), contour.max(axis=0)
+        if area < p.min_area or float(np.hypot(*(hi - lo))) + comps[group[0]][4] < p.min_length:
+            continue  # too small to be a pylon: skip the shape analysis
+        if boxes is not None and not np.any((lo[0] <= boxes[:, 2]) & (hi[0] >= boxes[:, 0])
+                                            & (lo[1] <= boxes[:, 3]) & (hi[1] >= boxes[:, 1])):
+            continue  # in the segmentation's margin only: no pylon of this paint can be there
+        painted = len(contour)
+        contour, added = whole_pylon(planes, contour, vert, p)  # white segments, prints, the base
+        area += added
+        blob = describe_blob(name, contour, size, p, area, comps[group[0]][4], painted)
+        if blob is not None:
+            out.append(blob)
+    return out
 
 
 def _dedupe(blobs: list[Blob]) -> list[Blob]:

@@ -142,19 +142,23 @@ def predict(course: Course, prior: PriorAt, view, camera, p: GuideParams) -> Pre
     else:
         sigma_az = np.full(len(base), np.inf)
         sigma_rng = np.full(len(base), np.inf)
-    box, inside = _regions(view, camera, c, base, height, az, rng, sigma_az, sigma_rng, p)
+    tilt = float(np.hypot(prior.tilt_sigma, p.camera_sigma))
+    box, inside = _regions(view, camera, c, base, height, az, rng, sigma_az, sigma_rng, tilt, p)
     sel = np.flatnonzero(np.isfinite(box[:, 0]) & (rng > p.min_range))
     gid = [g.id for g in gates for _ in range(2)]
     colour = [g.colour for g in gates for _ in range(2)]
     return Prediction(tuple(gid[i] for i in sel), np.tile([0, 1], len(gates))[sel], tuple(colour[i] for i in sel),
                       height[sel], az[sel], sigma_az[sel], rng[sel], sigma_rng[sel], box[sel], inside[sel],
                       prior.trusted, h,
-                      float(np.sqrt(max(prior.cov[2, 2], 0.0))), float(np.hypot(prior.tilt_sigma, p.camera_sigma)))
+                      float(np.sqrt(max(prior.cov[2, 2], 0.0))), tilt)
 
 
-def _regions(view, camera, c, base, height, az, rng, sigma_az, sigma_rng, p: GuideParams):
+def _regions(view, camera, c, base, height, az, rng, sigma_az, sigma_rng, tilt, p: GuideParams):
     """Pixel box (P, 4) of each pylon's search region: base and top of the pylon at the azimuths
-    az +- (k sigma_az + its half width) and the ranges range +- k sigma_range, projected; the whole
+    az +- (k sigma_az + its half width) and the ranges range +- k sigma_range, projected, and padded by
+    k times the pixel error of the camera's tilt ``tilt`` [rad] (roll/pitch, 1 sigma; the heading's is in
+    sigma_az): a pitch error moves a point by fy x tilt vertically, a roll error (about the optical axis)
+    by its offset from the principal point x tilt across it, in quadrature; the whole
     image when the position is not trusted or the region reaches behind the camera; NaN when no point
     of it is in front of the camera and inside the image.  And (P,) whether the pylon's base and top at
     the predicted pose are inside the image by ``p.end_px`` (else an end is cut or hidden: not measured)."""
@@ -191,8 +195,12 @@ def _regions(view, camera, c, base, height, az, rng, sigma_az, sigma_rng, p: Gui
         if not ok[i].all():  # part of the region behind the camera: it reaches the image edge
             out[i] = whole
             continue
-        m = p.end_px  # the detected ends may lie this far beyond the projected ones
-        out[i] = (max(x0 - m, whole[0]), max(y0 - m, whole[1]), min(x1 + m, whole[2]), min(y1 + m, whole[3]))
+        dx = np.abs(q[:, 0] - camera.K[0, 2]).max()
+        dy = np.abs(q[:, 1] - camera.K[1, 2]).max()
+        # the detected ends may lie end_px beyond the projected ones; the tilt error moves them all
+        mx = p.end_px + k * tilt * dy
+        my = p.end_px + k * tilt * float(np.hypot(camera.K[1, 1], dx))
+        out[i] = (max(x0 - mx, whole[0]), max(y0 - my, whole[1]), min(x1 + mx, whole[2]), min(y1 + my, whole[3]))
     return out, inside
 
 

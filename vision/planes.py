@@ -41,11 +41,27 @@ def _hsv(y, cb, cr, full_range):
     return cv2.cvtColor(bgr, cv2.COLOR_BGR2HSV)
 
 
-def scan_hsv(planes: Planes) -> np.ndarray:
-    """HSV (OpenCV: H in 0-179 = deg/2) at the chroma resolution: luma area-averaged to it."""
+def scan_hsv(planes: Planes, area: tuple[int, int, int, int] | None = None) -> np.ndarray:
+    """HSV (OpenCV: H in 0-179 = deg/2) at the chroma resolution: luma area-averaged to it.  ``area``
+    (x0, y0, x1, y1; even full-resolution corners): that part of the frame only (a search region)."""
     h2, w2 = planes.cb.shape
-    y2 = cv2.resize(planes.y, (w2, h2), interpolation=cv2.INTER_AREA)
-    return _hsv(y2, planes.cb, planes.cr, planes.full_range)
+    x0, y0, x1, y1 = (0, 0, 2 * w2, 2 * h2) if area is None else (int(v) for v in area)
+    cb = planes.cb[y0 // 2 : y1 // 2, x0 // 2 : x1 // 2]
+    cr = planes.cr[y0 // 2 : y1 // 2, x0 // 2 : x1 // 2]
+    y2 = cv2.resize(planes.y[y0 : y0 + 2 * cb.shape[0], x0 : x0 + 2 * cb.shape[1]], (cb.shape[1], cb.shape[0]),
+                    interpolation=cv2.INTER_AREA)
+    return _hsv(y2, cb, cr, planes.full_range)
+
+
+def exposure_hsv(planes: Planes, step: int = 4) -> np.ndarray:
+    """Every ``step``-th pixel of :func:`scan_hsv` in each direction, without converting the rest: the
+    whole frame's illumination when only search regions are scanned.  Only the two luma rows under each
+    kept chroma row are averaged (INTER_AREA at a factor of 2 averages aligned 2x2 blocks: the same values)."""
+    cb, cr = planes.cb[::step, ::step], planes.cr[::step, ::step]
+    rows = (2 * step * np.arange(cb.shape[0])[:, None] + np.arange(2)).ravel()
+    y = planes.y[rows, : 2 * planes.cb.shape[1]]
+    y2 = cv2.resize(y, (y.shape[1] // 2, y.shape[0] // 2), interpolation=cv2.INTER_AREA)[:, ::step]
+    return _hsv(np.ascontiguousarray(y2), np.ascontiguousarray(cb), np.ascontiguousarray(cr), planes.full_range)
 
 
 def roi_hsv(planes: Planes, roi: tuple[int, int, int, int]) -> np.ndarray:

@@ -138,7 +138,12 @@ def frame_observations(
     prediction = predict(guide[0], guide[1], view, camera, guide[2]) if guide is not None and view is not None else None
     fg = FrameGuide(prediction, []) if prediction is not None else None
     if view is not None:
-        blobs = detect_blobs(planes, colours, p, view.vertical_at)
+        # guided: only the predicted pylons' search regions are scanned (none predicted in view: nothing);
+        # where the position is not trusted the region is the whole frame
+        regions = None
+        if prediction is not None:
+            regions = {c: prediction.box[[x == c for x in prediction.colour]] for c in set(prediction.colour)}
+        blobs = detect_blobs(planes, colours, p, view.vertical_at, regions)
     else:
         # no attitude: the last frame's roll (pitch level) gives the vertical that bridges the white rings and
         # merges stacked segments (roll changes by a few degrees a frame); none, or nothing found: without it

@@ -95,10 +95,10 @@ def test_unguided_detector_takes_the_impostor_for_a_pylon():
     assert len(dets) == 3 and sum(_is_pylon(d) for d in dets) == 2  # the mast passes the shape tests
 
 
-def test_guided_detection_keeps_both_pylons_and_rejects_the_impostor_outside_the_regions():
+def test_guided_detection_keeps_both_pylons_and_does_not_scan_the_impostor_outside_the_regions():
     dets, obs, fg = _observe(_frame(), _prior())
     assert len(dets) == 2 and all(_is_pylon(d) for d in dets) and len(obs) == 2
-    assert [why for _, why in fg.rejected] == [REASONS[0]]  # outside predicted regions
+    assert fg.rejected == []  # the mast is outside every predicted region: not even scanned
     # the two predicted regions hold the two detections, each pylon in its own
     p = fg.prediction
     assert p.gate_id == ("G1", "G1") and p.trusted
@@ -122,7 +122,7 @@ def test_the_region_grows_with_the_position_covariance():
     # of a degraded GPS they are wider and hold them
     tight = _observe(_frame(impostor=False), _prior(offset=(0.0, 40.0, 0.0), sigma=1.0))
     wide = _observe(_frame(impostor=False), _prior(offset=(0.0, 40.0, 0.0), sigma=15.0))
-    assert len(tight[0]) == 0 and Counter(w for _, w in tight[2].rejected)[REASONS[0]] == 2
+    assert len(tight[0]) == 0 and all(w == REASONS[0] for _, w in tight[2].rejected)
     assert len(wide[0]) == 2 and all(_is_pylon(d) for d in wide[0])
     width = lambda fg: fg.prediction.box[:, 2] - fg.prediction.box[:, 0]  # noqa: E731
     assert np.all(width(wide[2]) > 2.0 * width(tight[2]))
@@ -139,7 +139,7 @@ def test_a_coloured_fragment_is_kept_as_part_of_its_predicted_pylon_with_its_ran
     assert not right.full_height and min(obs, key=lambda o: o.azimuth).full_height
     # with the position 40 m off (and believed to 1 m) the fragment is nobody's part: rejected
     dets, _, fg = _observe(planes, _prior(offset=(0.0, 40.0, 0.0), sigma=1.0))
-    assert not dets and len(fg.rejected) == 2
+    assert not dets
 
 
 def test_confirmed_verdicts_name_the_gate():
@@ -171,3 +171,48 @@ def test_a_non_finite_prior_sample_leaves_the_frame_unguided():
     assert pose.at(2.5) is not None and pose.at(0.5) is None and pose.at(1.5) is None and pose.at(5.0) is None
     dets, _, fg = _observe(_frame(), None)
     assert fg is None and len(dets) == 3  # what frame_observations does with no prior: the old detector
+
+
+def test_only_the_search_regions_are_scanned_and_a_frame_without_a_pylon_in_view_not_at_all():
+    from vision.detect import detect_blobs
+    from vision.geometry import View
+
+    view = View.from_attitude(CAMERA, 0.0, 0.0, 0.0)
+    planes = _frame()
+    left = _pylon_columns()[0]
+    # a region around the left pylon only (the right one is 25 px away): the right pylon and the mast
+    # are not looked at
+    blobs = detect_blobs(planes, ["red"], DetectorParams(), view.vertical_at,
+                         {"red": np.array([[left - 5.0, 0.0, left + 5.0, H - 1.0]])})
+    assert len(blobs) == 1 and blobs[0].box[0] - 2 <= left <= blobs[0].box[2] + 2
+    assert detect_blobs(planes, ["red"], DetectorParams(), view.vertical_at, {"red": np.zeros((0, 4))}) == []
+    # a paint is looked for only in its own pylons' regions: none of red, nothing found
+    assert detect_blobs(planes, ["red"], DetectorParams(), view.vertical_at,
+                        {"blue": np.array([[0.0, 0.0, W - 1.0, H - 1.0]])}) == []
+    # flying north 200 m past the gate: no pylon predicted in view, the frame is not scanned (before, its
+    # blobs were all segmented, then rejected as outside the predicted regions)
+    dets, _, fg = _observe(planes, _prior(offset=(200.0, 0.0, 0.0)))
+    assert len(fg.prediction.azimuth) == 0 and dets == [] and fg.rejected == []
+
+
+def test_scan_areas_grow_regions_by_the_segmentation_reach_and_merge_overlaps():
+    from vision.detect import scan_areas
+
+    p = DetectorParams()
+    m = p.close_px + p.grow_px + p.chroma_blur_px
+    areas = scan_areas(np.array([[100.0, 50.0, 140.0, 200.0], [130.0, 60.0, 170.0, 210.0],
+                                 [400.0, 10.0, 420.0, 30.0], [np.nan] * 4]), (H, W), p)
+    assert len(areas) == 2 and all(v % 2 == 0 for a in areas for v in a)
+    first = min(areas)
+    assert first[0] <= 100 - m and first[1] <= 50 - m and first[2] >= 171 + m and first[3] >= 211 + m
+    assert first[0] > 100 - m - 2 and first[2] < 171 + m + 2  # grown by the reach, not more
+    # a region reaching past the frame is clipped to it
+    assert scan_areas(np.array([[-0.5, -0.5, W - 0.5, H - 0.5]]), (H, W), p) == [(0, 0, W, H)]
+
+
+def test_the_exposure_sample_equals_the_whole_scan_subsampled():
+    from vision.planes import exposure_hsv, scan_hsv
+
+    planes = _frame()
+    assert np.array_equal(exposure_hsv(planes), scan_hsv(planes)[::4, ::4])
+    assert np.array_equal(scan_hsv(planes, (100, 50, 300, 200)), scan_hsv(planes)[25:100, 50:150])
