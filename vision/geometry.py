@@ -102,66 +102,22 @@ class PylonBearing:
     tan_base: float  # tan of the lowest visible elevation
     full_height: bool  # top and base both in the image: range = H / (tan_top - tan_base)
     usable: bool  # bearing unbiased (not cut by the image edge along its side, rays valid)
-    edge_azimuth: float = np.nan  # [rad] azimuth of a vertical edge when one edge is vertical and the other
-    #                              carries the taper (the asymmetric cone's inner edge), else NaN
-    edge_side: int = 0  # +1: that edge is at the higher azimuth (right) of the axis, -1: lower, 0: none
+    tan_mid: float = 0.0  # mean elevation tangent of the centre-line points the azimuth is the mean of
+    lean: float = 0.0  # d azimuth / d tan(elevation) along the centre line [rad]: the axis' lean (see below)
 
     def range_from_height(self, height: float) -> float:
         """Horizontal distance [m] from the angular height (an upper bound when not full_height)."""
         return height / max(self.tan_top - self.tan_base, 1e-9)
 
 
-STRAIGHT_EDGE = 0.25  # an edge is the vertical one when its slope is under this share of the width's change
-MIN_TAPER = 0.05  # [px/px] width change per length below which the two edges cannot be told apart
-#                   (the designs: (base - top diameter) / height = 0.16-0.18)
-
-
-def vertical_edge(blob: Blob, down: np.ndarray, bins: int) -> np.ndarray | None:
-    """Points (k, 2) on the blob's vertical edge when it has one (one edge along the image of the world
-    vertical ``down``, the other inclined: the asymmetric cone), else None.  Edges are the outermost
-    contour points of the painted outline per axis bin, half a segmentation pixel outward; each edge is a
-    least-squares line."""
-    u = np.asarray(down, dtype=float)
-    n = np.array([-u[1], u[0]])
-    # the measured outline only: the whole-pylon walk adds points on a symmetric fitted taper, which would
-    # pull the asymmetric cone's straight edge towards its axis
-    pts = blob.points[: blob.n_painted] if blob.n_painted >= 3 else blob.points
-    rel = pts - blob.centre
-    s, t = rel @ u, rel @ n
-    lo, span = s.min(), max(float(np.ptp(s)), 1e-9)
-    k = np.clip(((s - lo) / span * bins).astype(int), 0, bins - 1)
-    t_min, t_max = np.full(bins, np.inf), np.full(bins, -np.inf)
-    np.minimum.at(t_min, k, t)
-    np.maximum.at(t_max, k, t)
-    ok = np.isfinite(t_min)
-    if ok.sum() < 4:
-        return None
-    s_mid = (lo + (np.arange(bins) + 0.5) / bins * span)[ok]
-    a_lo = np.polyfit(s_mid, t_min[ok], 1)[0]
-    a_hi = np.polyfit(s_mid, t_max[ok], 1)[0]
-    taper = abs(a_hi - a_lo)
-    if taper < MIN_TAPER:
-        return None
-    half = 0.5 * blob.pixel  # contour points are pixel centres: the edge is half a segmentation pixel out
-    if abs(a_lo) <= STRAIGHT_EDGE * taper:
-        edge = t_min[ok] - half
-    elif abs(a_hi) <= STRAIGHT_EDGE * taper:
-        edge = t_max[ok] + half
-    else:
-        return None
-    return blob.centre + np.outer(s_mid, u) + np.outer(edge, n)
-
-
 def pylon_bearings(blobs: list[Blob], view: View, bins: int = 12) -> list[PylonBearing]:
-    """Bearings of many blobs with one back-projection of all their centre-line (and vertical-edge) points.
+    """Bearings of many blobs with one back-projection of all their centre-line points.
 
     The azimuth is the mean over the blob's centre line (points on the pylon's axis, which the lens
-    may curve); the elevations of its ends give the angular height.  A blob with a vertical edge (see
-    :func:`vertical_edge`) gets that edge's azimuth too."""
+    may curve); the elevations of its ends give the angular height; the slope of azimuth against the
+    elevation tangent along the centre line, the axis' lean (:func:`_lean`)."""
     if not blobs:
         return []
-    downs = view.vertical_at(np.array([b.centre for b in blobs]))
-    edges = [vertical_edge(b, d, bins) for b, d in zip(blobs, downs, strict=True)]
     # the ends of the pylon: its outermost points along the axis, half a pixel out (the centre line's
     # points are bin midpoints, half a bin short of each end: 1/12 of the angular height in all)
     ends = []
@@ -169,14 +125,11 @@ def pylon_bearings(blobs: list[Blob], view: View, bins: int = 12) -> list[PylonB
         s = (b.points - b.centre) @ b.axis
         ends.append(b.centre + np.outer([s.min() - 0.5, s.max() + 0.5], b.axis))
     lines = [np.concatenate([b.centre_line, e]) for b, e in zip(blobs, ends, strict=True)]
-    lines += [e for e in edges if e is not None]
     counts = [len(x) for x in lines]
     rays, ok = view.rays(np.concatenate(lines))
     az_all = np.arctan2(rays[:, 1], rays[:, 0])
     tan_all = -rays[:, 2] / np.hypot(rays[:, 0], rays[:, 1])
     bounds = np.cumsum([0, *counts])
-    with_edge = [i for i, e in enumerate(edges) if e is not None]
-    edge_index = dict(zip(with_edge, range(len(blobs), len(lines)), strict=True))
     out = []
     for i, blob in enumerate(blobs):
         sl = slice(bounds[i], bounds[i + 1])
@@ -189,18 +142,32 @@ def pylon_bearings(blobs: list[Blob], view: View, bins: int = 12) -> list[PylonB
             out.append(PylonBearing(np.nan, np.nan, np.nan, False, False))
             continue
         azimuth = _mean_azimuth(az)
-        edge_az, side = np.nan, 0
-        if i in edge_index:
-            j = edge_index[i]
-            esl = slice(bounds[j], bounds[j + 1])
-            if ok[esl].all():
-                edge_az = _mean_azimuth(az_all[esl])
-                side = int(np.sign(np.angle(np.exp(1j * (edge_az - azimuth)))))
+        tan_c = tan_all[sl][:-2][good[:-2]]
+        tan_mid, lean = float(tan_c.mean()), _lean(az, tan_c)
         out.append(
             PylonBearing(azimuth, float(tan_el.max()), float(tan_el.min()), not blob.touches_border,
-                         (not blob.side_clipped) and bool(good.all()), float(edge_az), side)
+                         (not blob.side_clipped) and bool(good.all()), tan_mid, lean)
         )
     return out
+
+
+def _lean(az: np.ndarray, tan_el: np.ndarray) -> float:
+    """Least-squares slope of azimuth against the elevation tangent along a centre line [rad].
+
+    A pylon whose axis leans - the asymmetric cone's axis runs from the base circle's centre to the top
+    circle's, inward by (base radius - top radius) over the height - has its axis point at height z at
+    A + z L (L: horizontal lean per metre of height).  From a camera at height h and horizontal distance D
+    the point's elevation tangent is (z - h) / D and its azimuth moves by z (L . perp) / D: the slope
+    d az / d tan(el) is L . perp (perp: the horizontal normal of the line of sight), whatever the range.
+    Zero for a vertical pylon; too few points or no spread in elevation: 0 (no lean measured)."""
+    if az.size < 3:
+        return 0.0
+    x = tan_el - tan_el.mean()
+    sxx = float(x @ x)
+    if not sxx > 0.0:
+        return 0.0
+    rel = np.angle(np.exp(1j * (az - az[0])))
+    return float(x @ (rel - rel.mean()) / sxx)
 
 
 def _mean_azimuth(az: np.ndarray) -> float:

@@ -115,6 +115,8 @@ class TrackerParams:
     #                             < 1.2, a partly segmented pylon ~ 2; a far pylon behind a near one >> 2.5
     max_gap_frames: int = 3  # frames a track may miss before it ends
     width_tolerance: float = 0.45  # relative tolerance of the law-of-cosines width against the gate widths
+    max_speed: float = 120.0  # [m/s] fastest range change between frames (ground speed; RBAR ~ 100 m/s), as in
+    #                          the association's reachability (vision.associate.AssociationParams.max_speed)
     min_pair_frames: int = 4  # frames with both pylons before a gate track can give a passage
     range_sigma_rel: float = 0.1  # relative error of a pylon's range from its angular height (1 px of ~10 px
     #                               at the far end, the blurred top): two pylons of one gate differ in range by
@@ -133,8 +135,6 @@ class TimingParams:
     lateral_margin: float = 0.5  # [fraction of half width] |lateral| <= (1 + margin) w/2 to pass between
     max_misfit_ratio: float = 2.0  # a passage fit whose residual RMS exceeds this x the clip's median is
     #                               dropped: variance ratio 4 > F(20, 20) at 99.9 % (3.4), ~20 frames a fit
-    asymmetric_inset: float = 2.5  # [m] base radius of the asymmetric Air Gate (5 m at the water): its inner edge
-    #                                stands vertically over the base circle's inner point
     ahrs_heading_sigma: float = 0.0175  # [rad] AHRS heading error (1 deg: MEMS AHRS in turns) in the lateral sigma
 
 

@@ -28,7 +28,6 @@ class PassageWindow:
     frames: np.ndarray  # (n,)
     confidence: float  # mean detection confidence over the window
     last_frame: int  # last frame with either pylon detected
-    inset: float = 0.0  # [m] the azimuths are of lines this far inside the pylon centres (asymmetric inner edges)
 
 
 def passage_window(gate: GateTrack, p: TimingParams) -> PassageWindow | None:
@@ -42,22 +41,32 @@ def passage_window(gate: GateTrack, p: TimingParams) -> PassageWindow | None:
     pairs = [(a, b) for a, b in pairs if 0.5 * (a.time + b.time) >= t_end - p.window]
     if len(pairs) < p.min_frames:
         return None
-    # asymmetric cones: the inner edges (the left pylon's at its higher azimuth, the right one's at its lower)
-    # are vertical lines over the base circles' inner points, whatever part of the pylon is visible, where
-    # the centre line shifts inward with the visible height; used when both pylons show it in most frames
-    inner = [(a, b) for a, b in pairs if a.edge_side > 0 and b.edge_side < 0]
-    inset = 0.0
-    if len(inner) >= max(p.min_frames, 0.5 * len(pairs)):
-        pairs, inset = inner, p.asymmetric_inset
     times = np.array([0.5 * (a.time + b.time) for a, b in pairs])
-    if inset:
-        az = np.array([[a.edge_azimuth, b.edge_azimuth] for a, b in pairs])
-    else:
-        az = np.array([[a.azimuth, b.azimuth] for a, b in pairs])
+    az = _at_camera_height(np.array([[a.azimuth, b.azimuth] for a, b in pairs]), pairs)
     az = np.unwrap(az, axis=0)
     conf = float(np.mean([0.5 * (a.confidence + b.confidence) for a, b in pairs]))
     last = max(gate.left.obs[-1].frame, gate.right.obs[-1].frame)
-    return PassageWindow(times, az, np.array([a.frame for a, _ in pairs]), conf, last, inset)
+    return PassageWindow(times, az, np.array([a.frame for a, _ in pairs]), conf, last)
+
+
+def _at_camera_height(az: np.ndarray, pairs) -> np.ndarray:
+    """Azimuths (n, 2) of each pylon's axis at the camera's height instead of the mean of its visible part.
+
+    A leaning axis (the asymmetric cone) has, along its centre line, azimuth = az(h) + lean x tan(el)
+    (vision.geometry.PylonBearing.lean): the mean over the visible part sits at the visible part's mean
+    elevation tangent, which moves as the top and then the base leave the image - a drift the looming fit
+    takes for range.  The axis point at the camera's height (tan el = 0) is one fixed point of the pylon:
+    az(h) = mean - lean x tan_mid.  The measured slope is the lean's component across the line of sight,
+    s cos(beta) for a lean s in the gate's plane seen at a bearing beta off the gate's normal; beta is half
+    the two pylons' separation (the gate centre ahead), so the pylon's own lean s is the median of the
+    window's slope / cos(beta) (one frame's slope is noisy) and each frame is corrected with s cos(beta).
+    A vertical pylon has lean 0: unchanged."""
+    cos_b = np.cos(0.5 * np.abs(np.angle(np.exp(1j * (az[:, 1] - az[:, 0])))))
+    out = az.copy()
+    for k in range(2):
+        lean = float(np.median(np.array([pair[k].lean for pair in pairs]) / cos_b))
+        out[:, k] -= lean * cos_b * np.array([pair[k].tan_mid for pair in pairs])
+    return out
 
 
 def fit_window(
@@ -74,7 +83,7 @@ def fit_window(
     else:
         beta, psi = w.azimuths, None
     try:
-        return fit_passage(w.times, beta, width - 2.0 * w.inset, sigma_bearing, psi)
+        return fit_passage(w.times, beta, width, sigma_bearing, psi)
     except FitRejected as exc:
         if rejected is not None:
             rejected[exc.reason] += 1

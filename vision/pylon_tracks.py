@@ -29,8 +29,8 @@ class PylonObs:
     confidence: float
     box: tuple[float, float, float, float]
     detection: int  # index of the detection within its frame
-    edge_azimuth: float = np.nan  # [rad] the vertical edge's azimuth (vision.geometry.PylonBearing), or NaN
-    edge_side: int = 0  # +1 / -1: that edge at the higher / lower azimuth of the axis; 0: none
+    tan_mid: float = 0.0  # mean elevation tangent of the centre-line points ``azimuth`` averages
+    lean: float = 0.0  # d azimuth / d tan(elevation) along the centre line (vision.geometry.PylonBearing.lean)
 
     @property
     def angular_height(self) -> float:
@@ -65,8 +65,25 @@ def _wrap(a):
     return np.angle(np.exp(1j * np.asarray(a))) if np.ndim(a) else float(np.angle(np.exp(1j * a)))
 
 
-def build_tracks(frames_obs: list[list[PylonObs]], p: TrackerParams) -> list[PylonTrack]:
-    """Greedy nearest-azimuth association, frame after frame (observations grouped per frame, in order)."""
+def range_consistent(prev: PylonObs, new: PylonObs, height: float, p: TrackerParams) -> bool:
+    """Whether ``new`` can be the same pylon as ``prev`` by range: between two frames dt apart the range
+    changes by at most ``p.max_speed`` x dt.  The range from the angular height is exact (within
+    ``3 p.range_sigma_rel``) for a pylon seen whole and an upper bound for one cut by the image edge or
+    seen in part, so: a whole pylon cannot be farther than a cut one's bound allows, and a cut one's bound
+    cannot be nearer than a whole one's range allows.  (Two whole ones: the size-ratio test.)"""
+    if prev.full_height == new.full_height:
+        return True
+    reach = p.max_speed * abs(new.time - prev.time)
+    slack = 1.0 + 3.0 * p.range_sigma_rel
+    r_prev, r_new = height / max(prev.angular_height, 1e-9), height / max(new.angular_height, 1e-9)
+    if new.full_height:  # prev is an upper bound
+        return r_new <= r_prev * slack + reach
+    return r_new * slack >= r_prev - reach  # new is an upper bound
+
+
+def build_tracks(frames_obs: list[list[PylonObs]], p: TrackerParams, height: float = 25.0) -> list[PylonTrack]:
+    """Greedy nearest-azimuth association, frame after frame (observations grouped per frame, in order);
+    ``height`` [m]: the pylons' (ranges from angular heights, :func:`range_consistent`)."""
     active: list[PylonTrack] = []
     done: list[PylonTrack] = []
     next_id = 0
@@ -92,6 +109,8 @@ def build_tracks(frames_obs: list[list[PylonObs]], p: TrackerParams) -> list[Pyl
                 ratio = max(o.angular_height, 1e-9) / max(h_prev, 1e-9)
                 limit = p.max_size_ratio ** (frame - t.last.frame)
                 if o.full_height and t.last.full_height and not 1.0 / limit <= ratio <= limit:
+                    continue
+                if not range_consistent(t.last, o, height, p):
                     continue
                 pairs.append((jump / gate, ti, oi))
         pairs.sort()

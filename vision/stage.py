@@ -191,7 +191,7 @@ def frame_observations(
         dets.append(Detection(blob, conf))
         obs.append(
             PylonObs(frame, t, blob.colour, b.azimuth, b.tan_top, b.tan_base, full, b.usable, conf,
-                     blob.box, len(dets) - 1, b.edge_azimuth, b.edge_side)
+                     blob.box, len(dets) - 1, b.tan_mid, b.lean)
         )
     return dets, obs, roll, fg
 
@@ -210,7 +210,7 @@ def find_candidates(
     """Tracks -> gate pairs -> passage fits with the course-free model (nominal width, heading fitted)."""
     widths = _widths(course)
     heights = [g.height for g in course.gates.values()] or [params.detector.pylon_height]
-    tracks = build_tracks(frames_obs, params.tracker)
+    tracks = build_tracks(frames_obs, params.tracker, float(np.median(heights)))
     # the detector reports the whole pylon, base to top (vision.extent), whatever its paint
     gates = pair_tracks(tracks, widths, float(np.median(heights)), params.tracker, exclusive=False)
     sigma = params.timing.sigma_bearing_px / float(camera.K[0, 0])

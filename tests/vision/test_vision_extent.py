@@ -13,7 +13,6 @@ import numpy as np
 import pytest
 
 from vision.detect import detect_pylons
-from vision.geometry import vertical_edge
 from vision.params import DetectorParams
 from vision.planes import planes_from_yuv
 
@@ -88,8 +87,14 @@ def test_a_red_roof_is_not_a_pylon():
     assert _detect(_frame("banded", roof=True), ("red",)) == []
 
 
-def test_the_asymmetric_cones_vertical_inner_edge_is_found_and_a_symmetric_cone_has_none():
-    asym = _detect(_frame("asymmetric"))[0].blob
-    edge = vertical_edge(asym, np.array([0.0, 1.0]), 12)
-    assert edge is not None and np.all(np.abs(edge[:, 0] - 170.5) <= 1.0)  # the drawn edge: column 170
-    assert vertical_edge(_detect(_frame("banded"))[0].blob, np.array([0.0, 1.0]), 12) is None
+def test_the_asymmetric_cones_axis_leans_towards_its_straight_edge_and_a_symmetric_cones_does_not():
+    from vision.camera import Camera, mount_rotation
+    from vision.geometry import View, pylon_bearings
+
+    # a level pinhole looking at the drawn pylon: its centre line runs from column 158 at the base (24 px
+    # wide, inner edge at 170) to 167 at the top (6 px): 9 px over 160 px, d azimuth / d tan(el) = 9 / 160
+    view = View.from_attitude(Camera.from_fov((W, H), 60.0, model="pinhole", rotation=mount_rotation(pitch_deg=0.0)),
+                              0.0, 0.0, 0.0)
+    asym = pylon_bearings([_detect(_frame("asymmetric"))[0].blob], view)[0]
+    banded = pylon_bearings([_detect(_frame("banded"))[0].blob], view)[0]
+    assert abs(asym.lean - 9.0 / 160.0) < 0.012 and abs(banded.lean) < 0.01

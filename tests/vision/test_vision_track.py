@@ -14,7 +14,6 @@ WIDTH = 14.0
 SPEED = 90.0
 T_CROSS = 2.0  # camera crossing of the gate line at north 0 [s]
 PAINTED = 25.0  # the whole pylon: the height pair_tracks works with (vision.stage)
-INSET = 2.5  # [m] the asymmetric cone's inner edge inside the pylon centre (TimingParams.asymmetric_inset)
 
 
 def _course():
@@ -23,11 +22,9 @@ def _course():
     return Course({"G": gate}, ((1, "G"),))
 
 
-def _frames(lateral=1.0, gap=(), shrink_left=1.0, asymmetric=False):
+def _frames(lateral=1.0, gap=(), shrink_left=1.0):
     """Per-frame observations of both pylons flying north at SPEED; the left pylon is missing in the frames
-    ``gap`` and, while full height, seen ``shrink_left`` times its true size (partly hidden).  ``asymmetric``:
-    the centre line of an asymmetric cone leans inward, its visible part's mean 1.1 m inside the pylon far
-    away, less when the top has left the image (inside 40 m); its inner edge is a vertical line INSET inside."""
+    ``gap`` and, while full height, seen ``shrink_left`` times its true size (partly hidden)."""
     rng = np.random.default_rng(5)
     out = []
     for k in range(int(0.35 * FPS), int(T_CROSS * FPS) + 1):
@@ -35,18 +32,12 @@ def _frames(lateral=1.0, gap=(), shrink_left=1.0, asymmetric=False):
         d = SPEED * (T_CROSS - t)
         obs = []
         for side, e in (("L", -WIDTH / 2), ("R", WIDTH / 2)):
-            inward = -np.sign(e)
-            shift = 1.1 * min(1.0, d / 40.0) if asymmetric else 0.0
-            noise = rng.normal(0.0, 3e-4)
-            az = np.arctan2(e + inward * shift - lateral, d) + noise
+            az = np.arctan2(e - lateral, d) + rng.normal(0.0, 3e-4)
             if abs(az) > np.radians(55.0) or d <= 0 or (side == "L" and k in gap):
                 continue
-            edge = (float(np.arctan2(e + inward * INSET - lateral, d) + noise), int(inward)) if asymmetric else (
-                np.nan, 0)
             full = d > 25.0
             h = PAINTED / d * (shrink_left if side == "L" and full else 1.0)
-            obs.append(PylonObs(k, t, "blue", float(az), 0.5 * h, -0.5 * h, full, True, 0.9, (0, 0, 1, 1), len(obs),
-                                *edge))
+            obs.append(PylonObs(k, t, "blue", float(az), 0.5 * h, -0.5 * h, full, True, 0.9, (0, 0, 1, 1), len(obs)))
         out.append(obs)
     return out
 
@@ -87,11 +78,71 @@ def test_a_passage_misfitting_the_clips_typical_residual_is_dropped_and_counted(
     assert _consistent(clip[2:4], 2.0, rejected) == clip[2:4]  # two passages: no median to judge by
 
 
-def test_an_asymmetric_gate_is_timed_from_its_inner_edges_not_its_leaning_centre_lines():
-    frames = _frames(asymmetric=True)
+def _leaning_frames(h=19.0, lean=2.0 / 25.0, up=np.radians(10.0), down=np.radians(35.0)):
+    """The asymmetric cone as the camera sees it, from its geometry: each pylon's axis leans inward by
+    ``lean`` m per m of height (base radius 2.5 m to top radius 0.5 m over 25 m); the camera at height ``h``
+    sees the part of it within +-``half_fov_v`` of its horizon, the centre line 12 points over that part.
+    Per frame: the mean azimuth of those points, their mean elevation tangent and the slope of azimuth
+    against it (what vision.geometry measures).  No inner edge is given."""
+    rng = np.random.default_rng(7)
+    out = []
+    for k in range(int(0.35 * FPS), int(T_CROSS * FPS) + 1):
+        t = k / FPS
+        d = SPEED * (T_CROSS - t)
+        obs = []
+        for e in (-WIDTH / 2, WIDTH / 2):
+            if d <= 0:
+                continue
+            z = np.linspace(max(0.0, h - d * np.tan(down)), min(25.0, h + d * np.tan(up)), 12)
+            lat = e - np.sign(e) * lean * z - 1.0  # camera 1 m right of the gate centre
+            az = np.arctan2(lat, d)
+            tan_el = (z - h) / np.hypot(lat, d)
+            if abs(az.mean()) > np.radians(55.0):
+                continue
+            x = tan_el - tan_el.mean()
+            slope = float(x @ (az - az.mean()) / (x @ x))
+            full = h - d * np.tan(down) <= 0.0 and h + d * np.tan(up) >= 25.0
+            obs.append(PylonObs(k, t, "blue", float(az.mean() + rng.normal(0.0, 3e-4)), float(tan_el.max()),
+                                float(tan_el.min()), full, True, 0.9, (0, 0, 1, 1), len(obs), float(tan_el.mean()),
+                                slope))
+        out.append(obs)
+    return out
+
+
+def test_a_leaning_pylon_axis_is_timed_at_the_camera_height_not_at_its_visible_parts_mean():
+    frames = _leaning_frames()
     cands = _passages(frames)
-    assert len(cands) == 1 and cands[0].window.inset == INSET
-    assert abs(cands[0].fit.t_cross - T_CROSS) < 0.002
-    centre_only = [[dataclasses.replace(o, edge_side=0) for o in obs] for obs in frames]
-    biased = _passages(centre_only)  # what the centre lines alone give: the leaning axis looks like looming
-    assert len(biased) == 1 and abs(biased[0].fit.t_cross - T_CROSS) > 0.005
+    assert len(cands) == 1 and abs(cands[0].fit.t_cross - T_CROSS) < 0.002
+    # without the lean (the mean of the visible part): the drift of that mean looks like looming
+    plain = [[dataclasses.replace(o, lean=0.0) for o in obs] for obs in frames]
+    biased = _passages(plain)
+    assert len(biased) == 1 and abs(biased[0].fit.t_cross - T_CROSS) > 0.004
+    # a vertical pylon (no lean) is timed as before
+    vertical = _passages(_leaning_frames(lean=0.0))
+    assert len(vertical) == 1 and abs(vertical[0].fit.t_cross - T_CROSS) < 0.002
+
+
+def test_a_far_pylon_next_to_where_a_near_one_left_the_image_does_not_continue_its_track():
+    from vision.params import TrackerParams
+    from vision.pylon_tracks import range_consistent
+
+    frames = _frames()
+    # after the right pylon leaves the image (cut, range <= 27 m), a far pylon of the same colour 750 m away
+    # appears at its azimuth + 0.05 rad (another gate, seen whole): measured on the tuning clip
+    # solid-noon-fisheye, where it joined the near pylon's track and timed G2 +48 ms late
+    last = max(k for k, obs in enumerate(frames) if any(o.azimuth > 0 for o in obs))
+    az = max(o.azimuth for o in frames[last] if o.azimuth > 0) + 0.05
+    for k in range(last + 1, min(last + 10, len(frames))):
+        f = frames[k][0].frame if frames[k] else frames[last][0].frame + (k - last)
+        frames[k] = frames[k] + [PylonObs(f, f / FPS, "blue", az, 0.5 * 25.0 / 750.0, -0.5 * 25.0 / 750.0, True, True,
+                                          0.9, (0, 0, 1, 1), len(frames[k]))]
+    cands = _passages(frames)
+    assert len(cands) == 1 and abs(cands[0].fit.t_cross - T_CROSS) < 0.01
+    p = TrackerParams()
+    near_cut = PylonObs(0, 0.0, "blue", 0.4, 0.5, -0.43, False, True, 0.9, (0, 0, 1, 1), 0)  # <= 27 m
+    far = dataclasses.replace(near_cut, time=0.1, tan_top=0.011, tan_base=-0.022, full_height=True)  # 757 m
+    assert not range_consistent(near_cut, far, 25.0, p) and range_consistent(far, far, 25.0, p)
+    assert range_consistent(near_cut, dataclasses.replace(far, tan_top=0.5, tan_base=-0.5), 25.0, p)
+    # a whole pylon 250 m away, then a cut one whose range is at most 25 m a tenth of a second later: not it
+    whole = dataclasses.replace(far, time=0.0, tan_top=0.05, tan_base=-0.05)
+    assert not range_consistent(whole, dataclasses.replace(near_cut, time=0.1, tan_top=0.5, tan_base=-0.5), 25.0, p)
