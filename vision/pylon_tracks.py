@@ -67,15 +67,18 @@ def _wrap(a):
 
 def range_consistent(prev: PylonObs, new: PylonObs, height: float, p: TrackerParams) -> bool:
     """Whether ``new`` can be the same pylon as ``prev`` by range: between two frames dt apart the range
-    changes by at most ``p.max_speed`` x dt.  The range from the angular height is exact (within
-    ``3 p.range_sigma_rel``) for a pylon seen whole and an upper bound for one cut by the image edge or
-    seen in part, so: a whole pylon cannot be farther than a cut one's bound allows, and a cut one's bound
-    cannot be nearer than a whole one's range allows.  (Two whole ones: the size-ratio test.)"""
-    if prev.full_height == new.full_height:
-        return True
+    changes by at most ``p.max_speed`` x dt.  The range from the angular height is exact within a factor
+    ``p.max_size_ratio`` for a pylon seen whole (a partly segmented or partly hidden one looks smaller: its
+    range longer) and an upper bound for one cut by the image edge or seen in part, so: two whole ones
+    within that factor of each other once the flight's range change is allowed; a whole pylon no farther
+    than a cut one's bound allows; a cut one's bound no nearer than a whole one's range allows."""
     reach = p.max_speed * abs(new.time - prev.time)
-    slack = 1.0 + 3.0 * p.range_sigma_rel
     r_prev, r_new = height / max(prev.angular_height, 1e-9), height / max(new.angular_height, 1e-9)
+    if prev.full_height and new.full_height:
+        return (r_prev - reach) / p.max_size_ratio <= r_new <= (r_prev + reach) * p.max_size_ratio
+    if prev.full_height == new.full_height:  # both cut: two upper bounds, no test
+        return True
+    slack = 1.0 + 3.0 * p.range_sigma_rel
     if new.full_height:  # prev is an upper bound
         return r_new <= r_prev * slack + reach
     return r_new * slack >= r_prev - reach  # new is an upper bound
@@ -99,16 +102,11 @@ def build_tracks(frames_obs: list[list[PylonObs]], p: TrackerParams, height: flo
         for ti, t in enumerate(active):
             pred, change = t.predict(frame)
             gate = p.max_bearing_jump + 0.6 * change
-            h_prev = t.last.angular_height
             for oi, o in enumerate(obs):
                 if o.colour != t.colour:
                     continue
                 jump = abs(_wrap(o.azimuth - pred))
                 if jump > gate:
-                    continue
-                ratio = max(o.angular_height, 1e-9) / max(h_prev, 1e-9)
-                limit = p.max_size_ratio ** (frame - t.last.frame)
-                if o.full_height and t.last.full_height and not 1.0 / limit <= ratio <= limit:
                     continue
                 if not range_consistent(t.last, o, height, p):
                     continue

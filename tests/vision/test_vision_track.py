@@ -161,3 +161,19 @@ def test_the_refit_with_the_gate_heading_keeps_the_ahrs_heading_error_as_a_prior
     prior = fit_window(w, WIDTH, sigma, 0.0, p, None, p.ahrs_heading_sigma)
     assert abs(prior.t_cross - T_CROSS) < 0.5 * abs(exact.t_cross - T_CROSS)
     assert abs(prior.t_cross - T_CROSS) < 0.003 and abs(prior.heading + np.radians(3.0)) < np.radians(1.0)  # beta = ... - heading
+
+
+def test_a_far_pylon_seen_whole_does_not_start_a_near_ones_track_after_a_gap():
+    from vision.params import TrackerParams
+    from vision.pylon_tracks import range_consistent
+
+    # measured on asymmetric-low_sun-pinhole: a pylon 357 m away (another gate) tracked, then, 3 frames
+    # later, the gate's own pylon 50 m away at the same azimuth: the old size-ratio test compounded its
+    # factor 2.5 per frame (15.6 over 3 frames) and joined them; the range cannot fall 300 m in 0.1 s
+    p = TrackerParams()
+    far = PylonObs(555, 18.5, "blue", -3.03, 0.01, -0.06, True, True, 0.9, (0, 0, 1, 1), 0)
+    near = dataclasses.replace(far, frame=558, time=18.6, tan_top=0.06, tan_base=-0.44)
+    assert not range_consistent(far, near, 25.0, p)
+    # looming over the same gap, and a partly segmented pylon (half its size): the same pylon
+    assert range_consistent(dataclasses.replace(far, tan_top=0.05, tan_base=-0.37), near, 25.0, p)
+    assert range_consistent(near, dataclasses.replace(near, time=18.633, tan_top=0.03, tan_base=-0.22), 25.0, p)
