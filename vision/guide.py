@@ -95,6 +95,7 @@ class Prediction:
     index: np.ndarray  # (P,) 0 = left, 1 = right pylon of its gate (flight direction)
     colour: tuple[str, ...]
     height: np.ndarray  # (P,) [m] pylon height
+    radius: np.ndarray  # (P,) [m] base radius (the gate's pylon design): the axis may be this far off the centre
     azimuth: np.ndarray  # (P,) [rad] level-frame azimuth from the camera
     sigma_az: np.ndarray  # (P,) [rad] (inf: horizontal position not trusted)
     range: np.ndarray  # (P,) [m] horizontal, camera to pylon axis
@@ -124,6 +125,7 @@ def predict(course: Course, prior: PriorAt, view, camera, p: GuideParams) -> Pre
     gates = list(course.gates.values())
     base = np.array([pl for g in gates for pl in g.pylons], dtype=float).reshape(-1, 2)  # (P, 2) north/east
     height = np.repeat(np.array([g.height for g in gates], dtype=float), 2)
+    radius = np.repeat(np.array([0.5 * g.design.base_width for g in gates], dtype=float), 2)
     rel = base - c[:2]
     rng = np.hypot(rel[:, 0], rel[:, 1])
     az = np.arctan2(rel[:, 1], rel[:, 0])
@@ -143,19 +145,19 @@ def predict(course: Course, prior: PriorAt, view, camera, p: GuideParams) -> Pre
         sigma_az = np.full(len(base), np.inf)
         sigma_rng = np.full(len(base), np.inf)
     tilt = float(np.hypot(prior.tilt_sigma, p.camera_sigma))
-    box, inside = _regions(view, camera, c, base, height, az, rng, sigma_az, sigma_rng, tilt, p)
+    box, inside = _regions(view, camera, c, base, height, radius, az, rng, sigma_az, sigma_rng, tilt, p)
     sel = np.flatnonzero(np.isfinite(box[:, 0]) & (rng > p.min_range))
     gid = [g.id for g in gates for _ in range(2)]
     colour = [g.colour for g in gates for _ in range(2)]
     return Prediction(tuple(gid[i] for i in sel), np.tile([0, 1], len(gates))[sel], tuple(colour[i] for i in sel),
-                      height[sel], az[sel], sigma_az[sel], rng[sel], sigma_rng[sel], box[sel], inside[sel],
+                      height[sel], radius[sel], az[sel], sigma_az[sel], rng[sel], sigma_rng[sel], box[sel], inside[sel],
                       prior.trusted, h,
                       float(np.sqrt(max(prior.cov[2, 2], 0.0))), tilt)
 
 
-def _regions(view, camera, c, base, height, az, rng, sigma_az, sigma_rng, tilt, p: GuideParams):
+def _regions(view, camera, c, base, height, radius, az, rng, sigma_az, sigma_rng, tilt, p: GuideParams):
     """Pixel box (P, 4) of each pylon's search region: base and top of the pylon at the azimuths
-    az +- (k sigma_az + its half width) and the ranges range +- k sigma_range, projected, and padded by
+    az +- (k sigma_az + its base radius) and the ranges range +- k sigma_range, projected, and padded by
     k times the pixel error of the camera's tilt ``tilt`` [rad] (roll/pitch, 1 sigma; the heading's is in
     sigma_az): a pitch error moves a point by fy x tilt vertically, a roll error (about the optical axis)
     by its offset from the principal point x tilt across it, in quadrature; the whole
@@ -165,7 +167,7 @@ def _regions(view, camera, c, base, height, az, rng, sigma_az, sigma_rng, tilt, 
     w, h_img = camera.width, camera.height
     whole = np.array([-0.5, -0.5, w - 0.5, h_img - 0.5])
     k = p.gate_sigmas
-    da = np.minimum(k * sigma_az, np.pi / 2) + p.half_width / np.maximum(rng, 1e-9)
+    da = np.minimum(k * sigma_az, np.pi / 2) + radius / np.maximum(rng, 1e-9)
     d = np.stack([np.maximum(rng - k * np.where(np.isfinite(sigma_rng), sigma_rng, 0.0), p.min_range), rng,
                   rng + k * np.where(np.isfinite(sigma_rng), sigma_rng, 0.0)], axis=1)  # (P, 3)
     a = az[:, None] + np.stack([-da, np.zeros_like(da), da], axis=1)  # (P, 3)
@@ -233,7 +235,7 @@ def judge(colours, bearings, whole, pred: Prediction, p: GuideParams, tan_sigma:
             out.append(Verdict(CONFIRMED) if (same & on_water).any() or not same.any() else Verdict(REASONS[2]))
             continue
         d_az = np.abs(np.angle(np.exp(1j * (b.azimuth - pred.azimuth))))
-        in_az = same & (d_az <= k * pred.sigma_az + p.half_width / rng)
+        in_az = same & (d_az <= k * pred.sigma_az + pred.radius / rng)
         if not in_az.any():
             out.append(Verdict(REASONS[0]))
             continue

@@ -153,8 +153,6 @@ class GuideParams:
     camera_sigma: float = 0.0105  # [rad] 0.6 deg of camera attitude the AHRS does not see: engine vibration
     #                                (up to 0.3 deg on the mount) and the mount's calibration (0.5 deg),
     #                                in quadrature; the AHRS's own errors come with the prior (sensor specs)
-    half_width: float = 2.5  # [m] base radius of the widest pylon (the Air Gate: 5 m at the water): the
-    #                          blob's axis may be that far beside the predicted axis point
     end_px: float = 2.0  # [px] error of one end (base or top) of a detected pylon: one chroma pixel of 4:2:0
     #                      (where the colour edges are) plus blur
     shortfall: float = 0.1  # fraction of the angular height the whole-pylon walk may miss at an end (its

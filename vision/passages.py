@@ -30,8 +30,9 @@ class PassageWindow:
     last_frame: int  # last frame with either pylon detected
 
 
-def passage_window(gate: GateTrack, p: TimingParams) -> PassageWindow | None:
-    """Common, unbiased bearings of the two pylons within ``p.window`` before the last such frame."""
+def passage_window(gate: GateTrack, p: TimingParams, lean: float | None = None) -> PassageWindow | None:
+    """Common, unbiased bearings of the two pylons within ``p.window`` before the last such frame; ``lean``:
+    the pylons' axis lean per metre of height when the track gives their design (else measured)."""
     left = {o.frame: o for o in gate.left.obs}
     pairs: list[tuple[PylonObs, PylonObs]] = [(left[o.frame], o) for o in gate.right.obs if o.frame in left]
     pairs = [(a, b) for a, b in pairs if a.usable and b.usable]
@@ -42,14 +43,14 @@ def passage_window(gate: GateTrack, p: TimingParams) -> PassageWindow | None:
     if len(pairs) < p.min_frames:
         return None
     times = np.array([0.5 * (a.time + b.time) for a, b in pairs])
-    az = _at_camera_height(np.array([[a.azimuth, b.azimuth] for a, b in pairs]), pairs)
+    az = _at_camera_height(np.array([[a.azimuth, b.azimuth] for a, b in pairs]), pairs, lean)
     az = np.unwrap(az, axis=0)
     conf = float(np.mean([0.5 * (a.confidence + b.confidence) for a, b in pairs]))
     last = max(gate.left.obs[-1].frame, gate.right.obs[-1].frame)
     return PassageWindow(times, az, np.array([a.frame for a, _ in pairs]), conf, last)
 
 
-def _at_camera_height(az: np.ndarray, pairs) -> np.ndarray:
+def _at_camera_height(az: np.ndarray, pairs, known: float | None = None) -> np.ndarray:
     """Azimuths (n, 2) of each pylon's axis at the camera's height instead of the mean of its visible part.
 
     A leaning axis (the asymmetric cone) has, along its centre line, azimuth = az(h) + lean x tan(el)
@@ -60,11 +61,15 @@ def _at_camera_height(az: np.ndarray, pairs) -> np.ndarray:
     s cos(beta) for a lean s in the gate's plane seen at a bearing beta off the gate's normal; beta is half
     the two pylons' separation (the gate centre ahead), so the pylon's own lean s is the median of the
     window's slope / cos(beta) (one frame's slope is noisy) and each frame is corrected with s cos(beta).
+    ``known``: s from the track's pylon design (inward, > 0 for the asymmetric cone; 0: vertical) instead.
     A vertical pylon has lean 0: unchanged."""
     cos_b = np.cos(0.5 * np.abs(np.angle(np.exp(1j * (az[:, 1] - az[:, 0])))))
     out = az.copy()
     for k in range(2):
-        lean = float(np.median(np.array([pair[k].lean for pair in pairs]) / cos_b))
+        if known is None:
+            lean = float(np.median(np.array([pair[k].lean for pair in pairs]) / cos_b))
+        else:  # inward: towards the higher azimuth for the left pylon, the lower for the right one
+            lean = known if k == 0 else -known
         out[:, k] -= lean * cos_b * np.array([pair[k].tan_mid for pair in pairs])
     return out
 

@@ -7,6 +7,7 @@ GPS arrays from the telemetry); the pipeline command converts its Track and Tele
 
 from __future__ import annotations
 
+import dataclasses
 from collections import Counter
 from dataclasses import dataclass, field
 
@@ -196,6 +197,28 @@ def frame_observations(
     return dets, obs, roll, fg
 
 
+def _design_leans(course: Course) -> dict[str, float | None]:
+    """Per colour, the pylons' axis lean from the track's designs when all its gates give one and agree
+    (vision.course.PylonDesign.lean), else None: measured from the frames (the passage is not yet a gate)."""
+    out: dict[str, set] = {}
+    for g in course.gates.values():
+        lean = g.design.lean(g.height)
+        out.setdefault(g.colour, set()).add(None if lean is None else round(lean, 6))
+    return {c: next(iter(v)) if len(v) == 1 else None for c, v in out.items()}
+
+
+def design_reach(course: Course, p: DetectorParams) -> DetectorParams:
+    """The detector with the whole-pylon walk's reach for the track's pylon designs: from a colour group as
+    long as the design's longest coloured part (a fraction f of the height) the rest of the pylon lies
+    within (1 - f) / f of its length beyond its ends (vision.extent); the default design's 1/4 gives 3."""
+    fractions = [g.design.coloured_fraction() for g in course.gates.values() if g.design.given]
+    if not fractions:
+        return p
+    default = [0.25] if any(not g.design.given for g in course.gates.values()) else []
+    f = min(fractions + default)
+    return dataclasses.replace(p, extent_search=(1.0 - f) / f)
+
+
 def _widths(course: Course) -> dict[str, tuple[float, float]]:
     out: dict[str, list[float]] = {}
     for g in course.gates.values():
@@ -214,11 +237,12 @@ def find_candidates(
     # the detector reports the whole pylon, base to top (vision.extent), whatever its paint
     gates = pair_tracks(tracks, widths, float(np.median(heights)), params.tracker, exclusive=False)
     sigma = params.timing.sigma_bearing_px / float(camera.K[0, 0])
+    leans = _design_leans(course)
     out = []
     for g in gates:
         if len(g.frames) < params.tracker.min_pair_frames:
             continue
-        w = passage_window(g, params.timing)
+        w = passage_window(g, params.timing, leans.get(g.colour))
         if w is None:
             continue
         width = float(np.mean(widths[g.colour]))
@@ -313,6 +337,7 @@ def run_vision(
     that is not a readable video.  ``progress(n)`` (optional) is called once per decoded frame with n = 1.
     ``pose`` (the telemetry pass, with ``attitude``): telemetry-guided detection (vision.guide)."""
     params = params or VisionParams()
+    params = dataclasses.replace(params, detector=design_reach(course, params.detector))
     stats = DecodeStats()
     colours = sorted(c for c in course.colours if c in params.detector.colours)
     messages = []

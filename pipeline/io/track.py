@@ -2,17 +2,19 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 import pymap3d
 
 from pipeline.errors import RacepathError
+from pipeline.io.pylon_design import parse_design
 from pipeline.io.strict_yaml import brief, finite_number, read_yaml
+from vision.course import PylonDesign
 
-TOP_KEYS = {"track", "origin", "laps", "order", "pylon_height", "gates"}
-GATE_KEYS = {"id", "colour", "pylons", "height", "maneuver_after", "heading"}
+TOP_KEYS = {"track", "origin", "laps", "order", "pylon_height", "pylon", "gates"}
+GATE_KEYS = {"id", "colour", "pylons", "height", "maneuver_after", "heading", "pylon"}
 PYLON_KEYS = {"lat", "lon", "north", "east"}
 MANEUVERS = {"high_g_turn", "vertical_turn", "level_turn"}
 MIN_PYLON_SEPARATION = 2.0  # m: closer pylons are a typo, not a gate
@@ -48,6 +50,7 @@ class Gate:
     pylons: np.ndarray  # (2, 3) NED of the pylon bases [m]
     height: float  # pylon height [m]
     maneuver_after: str | None
+    design: PylonDesign = field(default_factory=PylonDesign)  # gates.yaml `pylon` (default: solid or banded)
 
     @property
     def centre(self) -> np.ndarray:
@@ -165,6 +168,7 @@ def parse_track(data, src: str = "<gates>") -> Track:
     if isinstance(laps, bool) or not isinstance(laps, int) or not 1 <= laps <= MAX_LAPS:
         raise _fail(src, "top level", f"key 'laps' must be an integer from 1 to {MAX_LAPS}, got {brief(laps)}")
     default_height = _number(src, "top level", "pylon_height", data.get("pylon_height", 25.0), 1.0, 200.0)
+    design = parse_design(data["pylon"], src, "top level") if "pylon" in data else PylonDesign()
     if not isinstance(data["gates"], list) or not data["gates"]:
         raise _fail(src, "top level", "key 'gates' must be a non-empty list")
     if len(data["gates"]) > MAX_GATES:
@@ -208,7 +212,10 @@ def parse_track(data, src: str = "<gates>") -> Track:
         height = _number(src, where, "height", g.get("height", default_height), 1.0, 200.0)
         if "heading" in g:
             headings[gid] = np.radians(_number(src, where, "heading", g["heading"], -360.0, 360.0))
-        gates[gid] = Gate(id=gid, colour=colour, pylons=ned, height=height, maneuver_after=maneuver)
+        own = parse_design(g["pylon"], src, where, design) if "pylon" in g else design
+        if own.given and own.base_width >= sep:
+            raise _fail(src, where, f"pylons {sep:.2f} m apart but {own.base_width:g} m wide at the base: they overlap")
+        gates[gid] = Gate(id=gid, colour=colour, pylons=ned, height=height, maneuver_after=maneuver, design=own)
 
     order = data["order"]
     if not isinstance(order, list) or not order:

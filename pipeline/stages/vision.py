@@ -95,7 +95,7 @@ def check_overlap(video: Path, tel, video_offset: float) -> str | None:
 def course_of_track(track: Track) -> Course:
     """pipeline Track -> vision Course (plain arrays; vision never imports pipeline)."""
     gates = {
-        gid: make_gate(gid, g.colour, g.pylons[:, :2], g.height, track.normal(gid), g.maneuver_after)
+        gid: make_gate(gid, g.colour, g.pylons[:, :2], g.height, track.normal(gid), g.maneuver_after, g.design)
         for gid, g in track.gates.items()
     }
     return Course(gates, tuple(track.sequence()))

@@ -177,3 +177,15 @@ def test_a_far_pylon_seen_whole_does_not_start_a_near_ones_track_after_a_gap():
     # looming over the same gap, and a partly segmented pylon (half its size): the same pylon
     assert range_consistent(dataclasses.replace(far, tan_top=0.05, tan_base=-0.37), near, 25.0, p)
     assert range_consistent(near, dataclasses.replace(near, time=18.633, tan_top=0.03, tan_base=-0.22), 25.0, p)
+
+
+def test_the_tracks_asymmetric_design_gives_the_lean_when_the_frames_do_not_measure_it():
+    from vision.course import PylonDesign
+
+    frames = [[dataclasses.replace(o, lean=0.0) for o in obs] for obs in _leaning_frames()]  # slopes not measured
+    gate = _course().gates["G"]
+    design = PylonDesign("asymmetric", 5.0, 1.0, "colour", (), True)  # axis 2 m inward over 25 m
+    course = Course({"G": dataclasses.replace(gate, design=design)}, ((1, "G"),))
+    cands = find_candidates(frames, course, Camera.default(), FPS, True, VisionParams())
+    assert len(cands) == 1 and abs(cands[0].fit.t_cross - T_CROSS) < 0.002
+    assert abs(_passages(frames)[0].fit.t_cross - T_CROSS) > 0.004  # the default design: measured (here 0)
