@@ -111,10 +111,8 @@ class TrackerParams:
     """Frame-to-frame association of pylons and pairing into gates."""
 
     max_bearing_jump: float = 0.12  # [rad] azimuth change between frames (90 m/s at 10 m lateral: 0.3 rad/s)
-    max_size_ratio: float = 2.5  # range-from-height error factor of a pylon seen whole: a partly segmented or
-    #                             hidden one looks ~ 2x smaller; beyond it (once the range change the flight
-    #                             allows, max_speed x dt, is granted: vision.pylon_tracks.range_consistent) a
-    #                             far pylon behind a near one, not the same pylon
+    max_size_ratio: float = 2.5  # apparent length ratio between consecutive frames: looming at 30 fps gives
+    #                             < 1.2, a partly segmented pylon ~ 2; a far pylon behind a near one >> 2.5
     max_gap_frames: int = 3  # frames a track may miss before it ends
     width_tolerance: float = 0.45  # relative tolerance of the law-of-cosines width against the gate widths
     max_speed: float = 120.0  # [m/s] fastest range change between frames (ground speed; RBAR ~ 100 m/s), as in

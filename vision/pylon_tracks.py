@@ -66,19 +66,22 @@ def _wrap(a):
 
 
 def range_consistent(prev: PylonObs, new: PylonObs, height: float, p: TrackerParams) -> bool:
-    """Whether ``new`` can be the same pylon as ``prev`` by range: between two frames dt apart the range
-    changes by at most ``p.max_speed`` x dt.  The range from the angular height is exact within a factor
-    ``p.max_size_ratio`` for a pylon seen whole (a partly segmented or partly hidden one looks smaller: its
-    range longer) and an upper bound for one cut by the image edge or seen in part, so: two whole ones
-    within that factor of each other once the flight's range change is allowed; a whole pylon no farther
-    than a cut one's bound allows; a cut one's bound no nearer than a whole one's range allows."""
-    reach = p.max_speed * abs(new.time - prev.time)
-    r_prev, r_new = height / max(prev.angular_height, 1e-9), height / max(new.angular_height, 1e-9)
+    """Whether ``new`` can be the same pylon as ``prev`` by range.  The range from the angular height is an
+    upper bound for a pylon cut by the image edge or seen in part, and between two frames dt apart the range
+    changes by at most ``p.max_speed`` x dt: a whole pylon cannot be farther than a cut one's bound allows,
+    nor a cut one's bound nearer than a whole one's range allows (3 sigma of the range's relative error on
+    top).  Two whole sightings: within ``p.max_size_ratio`` per frame apart, compounded over a gap - a pylon
+    partly hidden in a banked approach looks whole at up to ~10x its range (measured on the demo race's
+    G9 of lap 2: 615 m, then 54 m four frames later), so their sizes cannot tell two pylons apart."""
     if prev.full_height and new.full_height:
-        return (r_prev - reach) / p.max_size_ratio <= r_new <= (r_prev + reach) * p.max_size_ratio
-    if prev.full_height == new.full_height:  # both cut: two upper bounds, no test
+        ratio = max(new.angular_height, 1e-9) / max(prev.angular_height, 1e-9)
+        limit = p.max_size_ratio ** max(new.frame - prev.frame, 1)
+        return 1.0 / limit <= ratio <= limit
+    if not prev.full_height and not new.full_height:  # two upper bounds: no test
         return True
+    reach = p.max_speed * abs(new.time - prev.time)
     slack = 1.0 + 3.0 * p.range_sigma_rel
+    r_prev, r_new = height / max(prev.angular_height, 1e-9), height / max(new.angular_height, 1e-9)
     if new.full_height:  # prev is an upper bound
         return r_new <= r_prev * slack + reach
     return r_new * slack >= r_prev - reach  # new is an upper bound

@@ -163,20 +163,18 @@ def test_the_refit_with_the_gate_heading_keeps_the_ahrs_heading_error_as_a_prior
     assert abs(prior.t_cross - T_CROSS) < 0.003 and abs(prior.heading + np.radians(3.0)) < np.radians(1.0)  # beta = ... - heading
 
 
-def test_a_far_pylon_seen_whole_does_not_start_a_near_ones_track_after_a_gap():
+def test_a_partly_hidden_pylon_that_looked_far_still_continues_its_track_when_seen_whole():
     from vision.params import TrackerParams
     from vision.pylon_tracks import range_consistent
 
-    # measured on asymmetric-low_sun-pinhole: a pylon 357 m away (another gate) tracked, then, 3 frames
-    # later, the gate's own pylon 50 m away at the same azimuth: the old size-ratio test compounded its
-    # factor 2.5 per frame (15.6 over 3 frames) and joined them; the range cannot fall 300 m in 0.1 s
+    # measured on the demo race's G9 of lap 2 (banked approach): the pylon partly hidden looks whole at
+    # 186 m, then four frames later whole at 54 m - its size cannot tell it from another pylon, so two whole
+    # sightings are only held to the size ratio per frame (compounded over the gap)
     p = TrackerParams()
-    far = PylonObs(555, 18.5, "blue", -3.03, 0.01, -0.06, True, True, 0.9, (0, 0, 1, 1), 0)
-    near = dataclasses.replace(far, frame=558, time=18.6, tan_top=0.06, tan_base=-0.44)
-    assert not range_consistent(far, near, 25.0, p)
-    # looming over the same gap, and a partly segmented pylon (half its size): the same pylon
-    assert range_consistent(dataclasses.replace(far, tan_top=0.05, tan_base=-0.37), near, 25.0, p)
-    assert range_consistent(near, dataclasses.replace(near, time=18.633, tan_top=0.03, tan_base=-0.22), 25.0, p)
+    hidden = PylonObs(2401, 79.663, "blue", 2.962, 0.067, -0.067, True, True, 0.9, (0, 0, 1, 1), 0)
+    whole = dataclasses.replace(hidden, frame=2405, time=79.797, tan_top=0.234, tan_base=-0.234)
+    assert range_consistent(hidden, whole, 25.0, p)
+    assert not range_consistent(hidden, dataclasses.replace(whole, frame=2402, time=79.697), 25.0, p)  # 1 frame
 
 
 def test_the_tracks_asymmetric_design_gives_the_lean_when_the_frames_do_not_measure_it():
