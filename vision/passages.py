@@ -76,21 +76,19 @@ def _at_camera_height(az: np.ndarray, pairs, known: float | None = None) -> np.n
 
 def fit_window(
     w: PassageWindow, width: float, sigma_bearing: float, heading: float | None, p: TimingParams,
-    rejected: Counter | None = None, heading_sigma: float | None = None,
+    rejected: Counter | None = None,
 ) -> PassageFit | None:
-    """Looming fit; ``heading`` = gate flight-direction azimuth when the azimuths are true (AHRS), else None;
-    ``heading_sigma`` [rad]: the error of the attitude the azimuths were rotated with (the fit then keeps a
-    heading offset and drift with that prior, vision.timing.fit_passage), None: taken as exact.
+    """Looming fit; ``heading`` = gate flight-direction azimuth when the azimuths are true (AHRS), else None.
 
     A degenerate fit is None, its reason counted in ``rejected`` (vision.timing.FitRejected.reason)."""
     if heading is not None:
         beta = w.azimuths - heading
         beta = np.angle(np.exp(1j * beta))
-        psi = np.zeros(len(w.times)) if heading_sigma is None else None
+        psi = np.zeros(len(w.times))
     else:
         beta, psi = w.azimuths, None
     try:
-        return fit_passage(w.times, beta, width, sigma_bearing, psi, psi_sigma=heading_sigma)
+        return fit_passage(w.times, beta, width, sigma_bearing, psi)
     except FitRejected as exc:
         if rejected is not None:
             rejected[exc.reason] += 1

@@ -291,10 +291,7 @@ def make_fix(
     correct for the lever arm, and build the fix with its covariance."""
     sigma = params.timing.sigma_bearing_px / float(camera.K[0, 0])
     heading = float(np.arctan2(gate.normal[1], gate.normal[0])) if attitude is not None else None
-    # the azimuths carry the AHRS heading error: its offset and drift over the window are fitted with the
-    # AHRS's sigma as a prior (a turn error of a few degrees biases a fit that takes the heading as exact)
-    h_sigma = params.timing.ahrs_heading_sigma if attitude is not None else None
-    fit = fit_window(cand.window, gate.width, sigma, heading, params.timing, rejected, h_sigma) or cand.fit
+    fit = fit_window(cand.window, gate.width, sigma, heading, params.timing, rejected) or cand.fit
     if attitude is not None:
         r_bn = rotation_from_euler(*attitude.at(fit.t_cross))
         lever = r_bn @ camera.lever_arm

@@ -94,15 +94,11 @@ def fit_passage(
     sigma_beta: np.ndarray | float,
     psi: np.ndarray | None = None,
     iterations: int = 30,
-    psi_sigma: float | None = None,
 ) -> PassageFit:
     """Fit the looming model to bearings ``beta`` (n, 2) = (left, right) pylon [rad] at times ``t`` (n,).
 
     ``sigma_beta`` is the bearing noise [rad] (per frame or scalar), ``psi`` the camera heading
-    relative to the gate normal per frame [rad] when known exactly, else it is fitted (2 more parameters):
-    freely, or with ``psi_sigma`` [rad] around 0 (bearings already rotated by an attitude whose heading
-    error has that standard deviation: a Gaussian prior on the heading offset and on its change over the
-    window, which the bearings overrule where they determine them).
+    relative to the gate normal per frame [rad] when known (AHRS), else it is fitted (2 more parameters).
     Raises FitRejected (a ValueError with a ``reason``) when there are fewer frames than parameters, a
     non-finite input, or the fit is degenerate: every value of a returned PassageFit is finite.
     """
@@ -119,23 +115,17 @@ def fit_passage(
         raise FitRejected("too_few_frames", "the passage window spans no time")
     inv_s = np.repeat(1.0 / sb, 2)
     with np.errstate(all="ignore"):  # a degenerate window is caught by the checks below, not by warnings
-        return _fit(t, beta, width, inv_s, psi, n_par, iterations, psi_sigma)
+        return _fit(t, beta, width, inv_s, psi, n_par, iterations)
 
 
-def _fit(t, beta, width, inv_s, psi, n_par, iterations, psi_sigma=None) -> PassageFit:
+def _fit(t, beta, width, inv_s, psi, n_par, iterations) -> PassageFit:
     p = _initial(t, beta, width, psi)
     if not np.all(np.isfinite(p)):
         raise FitRejected("non_finite_fit", "no finite start for the passage fit")
-    span = max(float(np.ptp(t)), 1e-3)
-    if psi_sigma is not None:
-        p[4:] = 0.0  # the prior's mean: the attitude's heading
 
     def residual(q):
         diff = bearings_model(q, t, width, psi) - beta
-        r = np.angle(np.exp(1j * diff)).ravel() * inv_s  # angles: wrapped (azimuths near +-pi, flying south)
-        if psi_sigma is None:
-            return r
-        return np.r_[r, q[4] / psi_sigma, q[5] * span / psi_sigma]
+        return np.angle(np.exp(1j * diff)).ravel() * inv_s  # angles: wrapped (azimuths near +-pi, flying south)
 
     lam = 1e-3
     r = residual(p)
@@ -172,7 +162,7 @@ def _fit(t, beta, width, inv_s, psi, n_par, iterations, psi_sigma=None) -> Passa
         raise FitRejected("non_finite_fit", "non-finite residual of the passage fit")
     if p[1] <= 0:
         raise FitRejected("non_positive_speed", "the passage fit has no closing speed")
-    rms = float(np.sqrt(np.mean((r[: inv_s.size] / inv_s) ** 2)))
+    rms = float(np.sqrt(np.mean((r / inv_s) ** 2)))
     fit = PassageFit(
         t_cross=float(p[0]),
         sigma_t=float(np.sqrt(cov[0, 0])),

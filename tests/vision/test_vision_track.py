@@ -148,21 +148,6 @@ def test_a_far_pylon_next_to_where_a_near_one_left_the_image_does_not_continue_i
     assert not range_consistent(whole, dataclasses.replace(near_cut, time=0.1, tan_top=0.5, tan_base=-0.5), 25.0, p)
 
 
-def test_the_refit_with_the_gate_heading_keeps_the_ahrs_heading_error_as_a_prior_not_as_exact():
-    from vision.passages import fit_window
-
-    # every azimuth rotated by a 3 deg AHRS heading error (its turn error): a fit taking the heading as exact
-    # explains the rotation with lateral drift and range, the fit with the AHRS's 1 deg sigma as a prior does not
-    frames = [[dataclasses.replace(o, azimuth=o.azimuth + np.radians(3.0)) for o in obs] for obs in _frames()]
-    w = _passages(frames)[0].window
-    p = VisionParams().timing
-    sigma = p.sigma_bearing_px / float(Camera.default().K[0, 0])
-    exact = fit_window(w, WIDTH, sigma, 0.0, p)
-    prior = fit_window(w, WIDTH, sigma, 0.0, p, None, p.ahrs_heading_sigma)
-    assert abs(prior.t_cross - T_CROSS) < 0.5 * abs(exact.t_cross - T_CROSS)
-    assert abs(prior.t_cross - T_CROSS) < 0.003 and abs(prior.heading + np.radians(3.0)) < np.radians(1.0)  # beta = ... - heading
-
-
 def test_a_partly_hidden_pylon_that_looked_far_still_continues_its_track_when_seen_whole():
     from vision.params import TrackerParams
     from vision.pylon_tracks import range_consistent
