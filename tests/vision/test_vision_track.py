@@ -126,18 +126,19 @@ def test_a_far_pylon_next_to_where_a_near_one_left_the_image_does_not_continue_i
     from vision.params import TrackerParams
     from vision.pylon_tracks import range_consistent
 
-    frames = _frames()
+    frames = _frames(lateral=-3.0)  # 3 m left of the centre: the right pylon leaves the image first
     # after the right pylon leaves the image (cut, range <= 27 m), a far pylon of the same colour 750 m away
-    # appears at its azimuth + 0.05 rad (another gate, seen whole): measured on the tuning clip
-    # solid-noon-fisheye, where it joined the near pylon's track and timed G2 +48 ms late
+    # (another gate, seen whole) shows just beside where it left, while the left pylon is still in view:
+    # measured on the tuning clip solid-noon-fisheye, where it joined the near pylon's track and timed G2
+    # +48 ms late (here the old tracker: +13 ms)
     last = max(k for k, obs in enumerate(frames) if any(o.azimuth > 0 for o in obs))
-    az = max(o.azimuth for o in frames[last] if o.azimuth > 0) + 0.05
-    for k in range(last + 1, min(last + 10, len(frames))):
+    az = max(o.azimuth for o in frames[last] if o.azimuth > 0) + 0.01
+    for k in range(last + 1, len(frames)):
         f = frames[k][0].frame if frames[k] else frames[last][0].frame + (k - last)
         frames[k] = frames[k] + [PylonObs(f, f / FPS, "blue", az, 0.5 * 25.0 / 750.0, -0.5 * 25.0 / 750.0, True, True,
                                           0.9, (0, 0, 1, 1), len(frames[k]))]
     cands = _passages(frames)
-    assert len(cands) == 1 and abs(cands[0].fit.t_cross - T_CROSS) < 0.01
+    assert len(cands) == 1 and abs(cands[0].fit.t_cross - T_CROSS) < 0.004
     p = TrackerParams()
     near_cut = PylonObs(0, 0.0, "blue", 0.4, 0.5, -0.43, False, True, 0.9, (0, 0, 1, 1), 0)  # <= 27 m
     far = dataclasses.replace(near_cut, time=0.1, tan_top=0.011, tan_base=-0.022, full_height=True)  # 757 m
