@@ -38,10 +38,9 @@ def true_rays(table: pd.DataFrame, truth: pd.DataFrame) -> list[np.ndarray]:
     x[:, model.QUAT] /= np.linalg.norm(x[:, model.QUAT], axis=1, keepdims=True)
     R = model.rotation_body_to_ned(x[:, model.QUAT])
     lever = table[["lever_x", "lever_y", "lever_z"]].to_numpy(float)
-    ne = table[["north", "east"]].to_numpy(float)
     out = []
-    for down in ("base_down", "top_down"):
-        p = np.c_[ne, table[down].to_numpy(float)]
+    for cols in (["north", "east", "base_down"], ["top_north", "top_east", "top_down"]):
+        p = table[cols].to_numpy(float)
         body = np.einsum("nji,nj->ni", R, p - x[:, model.POS]) - lever
         out.append(body / np.linalg.norm(body, axis=1, keepdims=True))
     return out

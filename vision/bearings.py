@@ -13,9 +13,12 @@ level-frame azimuth back with the AHRS put its roll error, up to several degrees
 the rays as a tilt of the pylon: +-6 px at the ends), and no straight-line fit in a curved fisheye image
 (a line through the centre-line pixels put fisheye bases 2 px RMS across).  The 3-D points they see:
 
-- symmetric pylons (solid, banded): the axis, base at (north, east, 0) and top at (north, east, -H);
-- asymmetric cones timed from their inner edges (the passage window's ``inset`` > 0): the vertical inner
-  edge, over the base circle's inner point, ``inset`` towards the gate centre, and the edge's azimuth.
+- the pylon's axis, base at (north, east, 0) and top at (north, east, -H) moved inward (towards the gate
+  centre) by s H: s is the axis lean per metre of height, 0 for a symmetric cone (solid, banded), (base
+  radius - top radius) / H for the asymmetric cone; from the track's pylon design when gates.yaml gives it
+  (vision.course.PylonDesign.lean), else measured as the passage timing measures it (vision.passages:
+  the median over the frames of the centre line's slope, PylonBearing.lean, / cos(beta), beta half the
+  pylons' separation).
 
 Only frames where both pylons are whole (base and top measured, not side-clipped) are used, and only
 while the pair's geometry is continuous with the passage's fitted window (:func:`identified_bearings`).
@@ -69,8 +72,7 @@ def identified_bearings(candidates, slots, course, camera, frame_times: dict[int
             continue
         lap, gid = course.sequence[slot]
         gate = course.gates[gid]
-        inset = float(cand.window.inset)
-        pairs = _pairs(cand, inset)
+        pairs = _pairs(cand)
         frames = sorted(pairs)
         if not frames:
             continue
@@ -88,18 +90,24 @@ def identified_bearings(candidates, slots, course, camera, frame_times: dict[int
                 break
             keep.insert(0, f)
             i -= 1
+        known = gate.design.lean(gate.height)
+        cos_b = np.cos(0.5 * np.abs(np.array([pairs[f].features[0] for f in keep])))
         ends_ned = []
         for pylon in range(2):
             ne = gate.pylons[pylon]
-            if inset:
-                inward = gate.centre - ne
-                ne = ne + inset * inward / max(np.linalg.norm(inward), 1e-9)
-            ends_ned.append((np.r_[ne, 0.0], np.r_[ne, -gate.height]))
+            if known is None:  # measured: d az / d tan(el) is the lean across the line of sight (+: rightwards)
+                slope = float(np.median(np.array([pairs[f].obs[pylon].lean for f in keep]) / cos_b))
+                s_in = slope if pylon == 0 else -slope  # inward: right for the left pylon, left for the right one
+            else:
+                s_in = known
+            inward = gate.centre - ne
+            top = ne + s_in * gate.height * inward / max(np.linalg.norm(inward), 1e-9)
+            ends_ned.append((np.r_[ne, 0.0], np.r_[top, -gate.height]))
         for f in keep:
             if f not in frame_times:
                 continue
             for pylon, o in enumerate(pairs[f].obs):
-                rays = o.edge_end_rays if inset else o.end_rays
+                rays = o.end_rays
                 out.append(PylonBearingObs(float(o.time), int(f), gid, int(lap), pylon, rays[0], rays[1],
                                            *ends_ned[pylon], float(o.confidence)))
     base, top = np.array([b.base for b in out]).reshape(-1, 3), np.array([b.top for b in out]).reshape(-1, 3)
@@ -117,23 +125,16 @@ class _Pair:
     obs: tuple  # (left, right) PylonObs
 
 
-def _pairs(cand, inset: float) -> dict[int, _Pair]:
-    """Frames where both pylons are whole and unbiased (with ``inset``: both show their inner edge)."""
+def _pairs(cand) -> dict[int, _Pair]:
+    """Frames where both pylons are whole and unbiased, with their end rays."""
     left = {o.frame: o for o in cand.gate.left.obs}
     out = {}
     for o2 in cand.gate.right.obs:
         o1 = left.get(o2.frame)
         if o1 is None or not (o1.full_height and o1.usable and o2.full_height and o2.usable):
             continue
-        if inset:
-            if not (o1.edge_side > 0 and o2.edge_side < 0):
-                continue
-            a1, a2 = o1.edge_azimuth, o2.edge_azimuth
-        else:
-            a1, a2 = o1.azimuth, o2.azimuth
+        a1, a2 = o1.azimuth, o2.azimuth
         if not (np.isfinite(a1) and np.isfinite(a2)) or o1.end_rays is None or o2.end_rays is None:
-            continue
-        if inset and (o1.edge_end_rays is None or o2.edge_end_rays is None):
             continue
         out[int(o2.frame)] = _Pair(np.array([np.angle(np.exp(1j * (a2 - a1))), o1.angular_height,
                                              o2.angular_height]), (o1, o2))

@@ -29,10 +29,9 @@ class PylonObs:
     confidence: float
     box: tuple[float, float, float, float]
     detection: int  # index of the detection within its frame
-    edge_azimuth: float = np.nan  # [rad] the vertical edge's azimuth (vision.geometry.PylonBearing), or NaN
-    edge_side: int = 0  # +1 / -1: that edge at the higher / lower azimuth of the axis; 0: none
+    tan_mid: float = 0.0  # mean elevation tangent of the centre-line points ``azimuth`` averages
+    lean: float = 0.0  # d azimuth / d tan(elevation) along the centre line (vision.geometry.PylonBearing.lean)
     end_rays: np.ndarray | None = None  # (2, 3) camera-frame rays to the base and top (vision.geometry.PylonBearing)
-    edge_end_rays: np.ndarray | None = None  # (2, 3) the same on the vertical edge, or None
 
     @property
     def angular_height(self) -> float:
@@ -67,8 +66,31 @@ def _wrap(a):
     return np.angle(np.exp(1j * np.asarray(a))) if np.ndim(a) else float(np.angle(np.exp(1j * a)))
 
 
-def build_tracks(frames_obs: list[list[PylonObs]], p: TrackerParams) -> list[PylonTrack]:
-    """Greedy nearest-azimuth association, frame after frame (observations grouped per frame, in order)."""
+def range_consistent(prev: PylonObs, new: PylonObs, height: float, p: TrackerParams) -> bool:
+    """Whether ``new`` can be the same pylon as ``prev`` by range.  The range from the angular height is an
+    upper bound for a pylon cut by the image edge or seen in part, and between two frames dt apart the range
+    changes by at most ``p.max_speed`` x dt: a whole pylon cannot be farther than a cut one's bound allows,
+    nor a cut one's bound nearer than a whole one's range allows (3 sigma of the range's relative error on
+    top).  Two whole sightings: within ``p.max_size_ratio`` per frame apart, compounded over a gap - a pylon
+    partly hidden in a banked approach looks whole at up to ~10x its range (measured on the demo race's
+    G9 of lap 2: 615 m, then 54 m four frames later), so their sizes cannot tell two pylons apart."""
+    if prev.full_height and new.full_height:
+        ratio = max(new.angular_height, 1e-9) / max(prev.angular_height, 1e-9)
+        limit = p.max_size_ratio ** max(new.frame - prev.frame, 1)
+        return 1.0 / limit <= ratio <= limit
+    if not prev.full_height and not new.full_height:  # two upper bounds: no test
+        return True
+    reach = p.max_speed * abs(new.time - prev.time)
+    slack = 1.0 + 3.0 * p.range_sigma_rel
+    r_prev, r_new = height / max(prev.angular_height, 1e-9), height / max(new.angular_height, 1e-9)
+    if new.full_height:  # prev is an upper bound
+        return r_new <= r_prev * slack + reach
+    return r_new * slack >= r_prev - reach  # new is an upper bound
+
+
+def build_tracks(frames_obs: list[list[PylonObs]], p: TrackerParams, height: float = 25.0) -> list[PylonTrack]:
+    """Greedy nearest-azimuth association, frame after frame (observations grouped per frame, in order);
+    ``height`` [m]: the pylons' (ranges from angular heights, :func:`range_consistent`)."""
     active: list[PylonTrack] = []
     done: list[PylonTrack] = []
     next_id = 0
@@ -84,16 +106,13 @@ def build_tracks(frames_obs: list[list[PylonObs]], p: TrackerParams) -> list[Pyl
         for ti, t in enumerate(active):
             pred, change = t.predict(frame)
             gate = p.max_bearing_jump + 0.6 * change
-            h_prev = t.last.angular_height
             for oi, o in enumerate(obs):
                 if o.colour != t.colour:
                     continue
                 jump = abs(_wrap(o.azimuth - pred))
                 if jump > gate:
                     continue
-                ratio = max(o.angular_height, 1e-9) / max(h_prev, 1e-9)
-                limit = p.max_size_ratio ** (frame - t.last.frame)
-                if o.full_height and t.last.full_height and not 1.0 / limit <= ratio <= limit:
+                if not range_consistent(t.last, o, height, p):
                     continue
                 pairs.append((jump / gate, ti, oi))
         pairs.sort()

@@ -3,7 +3,8 @@
 Contract (docs/architecture.md, "Pylon bearings"): one row per identified pylon per video frame, on the
 telemetry clock.  ``base_x base_y base_z`` and ``top_x top_y top_z``: unit rays in BODY axes (FRD; the
 camera's mounting rotation applied) from the camera centre to the pylon's base and top ends; ``north east
-base_down top_down`` [m, NED]: the points they see; ``lever_x lever_y lever_z`` [m, body]: the camera
+base_down`` and ``top_north top_east top_down`` [m, NED]: the points they see (the top differs from the base
+horizontally where the pylon's axis leans: the asymmetric cone); ``lever_x lever_y lever_z`` [m, body]: the camera
 centre from the CG; ``sigma_cross_base sigma_cross_top sigma_along_base sigma_along_top`` [rad]: the
 detector's angular noise at each end across and along the pylon's image axis (pixel noise through the
 lens); ``rho_cross``: the correlation of the two ends' across-axis errors (one azimuth for the pylon);
@@ -24,7 +25,8 @@ BEARING_COLUMNS = {
     "time": "float64", "frame": "int64", "gate_id": "object", "lap": "int64", "pylon": "int64",
     "base_x": "float64", "base_y": "float64", "base_z": "float64",
     "top_x": "float64", "top_y": "float64", "top_z": "float64",
-    "north": "float64", "east": "float64", "base_down": "float64", "top_down": "float64",
+    "north": "float64", "east": "float64", "base_down": "float64",
+    "top_north": "float64", "top_east": "float64", "top_down": "float64",
     "lever_x": "float64", "lever_y": "float64", "lever_z": "float64",
     "sigma_cross_base": "float64", "sigma_cross_top": "float64", "sigma_along_base": "float64",
     "sigma_along_top": "float64", "rho_cross": "float64", "dt_base": "float64", "dt_top": "float64",

@@ -55,7 +55,9 @@ def bearings_frame(observations, camera) -> pd.DataFrame:
         "base_x": base[:, 0], "base_y": base[:, 1], "base_z": base[:, 2],
         "top_x": top[:, 0], "top_y": top[:, 1], "top_z": top[:, 2],
         "north": [o.base_ned[0] for o in observations], "east": [o.base_ned[1] for o in observations],
-        "base_down": [o.base_ned[2] for o in observations], "top_down": [o.top_ned[2] for o in observations],
+        "base_down": [o.base_ned[2] for o in observations],
+        "top_north": [o.top_ned[0] for o in observations], "top_east": [o.top_ned[1] for o in observations],
+        "top_down": [o.top_ned[2] for o in observations],
         "lever_x": lever[:, 0], "lever_y": lever[:, 1], "lever_z": lever[:, 2],
         "sigma_cross_base": SIGMA_CROSS_PX * k[:, 0, 0], "sigma_cross_top": SIGMA_CROSS_PX * k[:, 1, 0],
         "sigma_along_base": SIGMA_ALONG_PX * k[:, 0, 1], "sigma_along_top": SIGMA_ALONG_PX * k[:, 1, 1],
@@ -135,9 +137,8 @@ def bearing_stream(table: pd.DataFrame, every: int = EVERY, mount_sigma: float =
     base = rolling_shutter(table[["base_x", "base_y", "base_z"]].to_numpy(float), table["dt_base"].to_numpy(float), t,
                            gyro)
     top = rolling_shutter(table[["top_x", "top_y", "top_z"]].to_numpy(float), table["dt_top"].to_numpy(float), t, gyro)
-    ne = table[["north", "east"]].to_numpy(float)
-    p_base = np.c_[ne, table["base_down"].to_numpy(float)]
-    p_top = np.c_[ne, table["top_down"].to_numpy(float)]
+    p_base = table[["north", "east", "base_down"]].to_numpy(float)
+    p_top = table[["top_north", "top_east", "top_down"]].to_numpy(float)
     lever = table[["lever_x", "lever_y", "lever_z"]].to_numpy(float)
     params = bearing_params(base, top, p_base, p_top, np.eye(3), lever)  # rays already in body axes
     return make_stream(t, params, covariance(table, mount_sigma))

@@ -109,10 +109,10 @@ def bearing_rays(table: pd.DataFrame, estimates: dict[str, Estimate]):
     q = np.stack([np.interp(t, est.time, est.x[:, i]) for i in range(3, 7)], axis=1)
     R = model.rotation_body_to_ned(q / np.linalg.norm(q, axis=1, keepdims=True))
     start = pos + np.einsum("nij,nj->ni", R, table[["lever_x", "lever_y", "lever_z"]].to_numpy(float))
-    ne = table[["north", "east"]].to_numpy(float)
     frames, starts, ends, labels = [], [], [], []
-    for end, cols in (("base_down", ["base_x", "base_y", "base_z"]), ("top_down", ["top_x", "top_y", "top_z"])):
-        target = np.c_[ne, table[end].to_numpy(float)]
+    for end, cols in ((["north", "east", "base_down"], ["base_x", "base_y", "base_z"]),
+                      (["top_north", "top_east", "top_down"], ["top_x", "top_y", "top_z"])):
+        target = table[end].to_numpy(float)
         ray = np.einsum("nij,nj->ni", R, table[cols].to_numpy(float))
         reach = np.linalg.norm(target - start, axis=1)
         frames.append(table["frame"].to_numpy(int))

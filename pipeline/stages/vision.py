@@ -16,8 +16,8 @@ import numpy as np
 from pipeline.errors import RacepathError
 from pipeline.io.camera_file import camera_for_video
 from pipeline.io.fixes import fixes_frame
-from pipeline.stages.bearings import bearings_frame
 from pipeline.io.track import Track
+from pipeline.stages.bearings import bearings_frame
 from pipeline.stages.progress import Progress
 from pipeline.stages.results import Detections, VideoInfo, VisionOutput
 from vision.course import Course, make_gate
@@ -96,7 +96,7 @@ def check_overlap(video: Path, tel, video_offset: float) -> str | None:
 def course_of_track(track: Track) -> Course:
     """pipeline Track -> vision Course (plain arrays; vision never imports pipeline)."""
     gates = {
-        gid: make_gate(gid, g.colour, g.pylons[:, :2], g.height, track.normal(gid), g.maneuver_after)
+        gid: make_gate(gid, g.colour, g.pylons[:, :2], g.height, track.normal(gid), g.maneuver_after, g.design)
         for gid, g in track.gates.items()
     }
     return Course(gates, tuple(track.sequence()))

@@ -14,10 +14,11 @@ FPS = 30.0
 H = 25.0
 
 
-def _approach(swap_before=None):
+def _approach(swap_before=None, lean=0.0):
     """A straight level approach north at 80 m/s (camera 12 m above the water) to a 14 m gate 240 m ahead;
     obs of both pylons for 3 s.  ``swap_before`` [s]: before then the right track follows another
-    object 6 m beside the pylon (a swap)."""
+    object 6 m beside the pylon (a swap).  ``lean``: each axis leans inward by ``lean`` m per m of height (the
+    asymmetric cone), measured on every frame as the detector does (slope across the line of sight)."""
     cam = Camera.default((1280, 720))
     gate = make_gate("G1", "blue", np.array([[240.0, -7.0], [240.0, 7.0]]), H, np.array([1.0, 0.0]))
     course = Course({"G1": gate}, ((1, "G1"),))
@@ -34,13 +35,17 @@ def _approach(swap_before=None):
             rel = e - ci[:2]
             rng = np.hypot(*rel)
             tan_base, tan_top = (0.0 - (-ci[2])) / rng, (H + ci[2]) / rng  # elevation of base and top
-            ends = np.array([[e[0], e[1], 0.0], [e[0], e[1], -H]])
+            inward = (gate.centre - ne) / np.linalg.norm(gate.centre - ne)
+            top = e + lean * H * inward
+            ends = np.array([[e[0], e[1], 0.0], [top[0], top[1], -H]])
             rays = cam.to_camera(ends, pos[f], q)
+            perp = np.array([-rel[1], rel[0]]) / rng  # rightwards across the line of sight
             obs.append(PylonObs(int(f), float(ti), "blue", float(np.arctan2(rel[1], rel[0])), float(tan_top),
                                 float(tan_base), True, True, 0.9, (0, 0, 1, 1), k,
+                                lean=float(lean * inward @ perp),
                                 end_rays=rays / np.linalg.norm(rays, axis=1, keepdims=True)))
         tracks.append(PylonTrack(k, "blue", obs))
-    window = SimpleNamespace(frames=frames[t >= t[-1] - 0.8], inset=0.0)
+    window = SimpleNamespace(frames=frames[t >= t[-1] - 0.8])
     cand = SimpleNamespace(gate=GateTrack(tracks[0], tracks[1], "blue", frames, len(frames)), window=window)
     return cam, course, cand, dict(zip(frames.tolist(), t.tolist(), strict=True)), pos, q
 
@@ -66,3 +71,16 @@ def test_frames_of_a_track_that_swapped_objects_are_cut():
     assert t.min() >= 1.5 - 1e-9  # nothing before the swap ...
     assert t.min() < 1.6  # ... and everything after it (the chain reaches back to the swap)
     assert identified_bearings([cand], [-1], course, cam, times) == []  # not associated: no bearing
+
+
+def test_a_leaning_axis_is_seen_at_its_measured_lean_not_as_a_vertical_pylon():
+    lean = 2.0 / 25.0  # the asymmetric cone: 2 m inward over 25 m
+    cam, course, cand, times, pos, q = _approach(lean=lean)
+    out = identified_bearings([cand], [0], course, cam, times)
+    assert out
+    for b in out[::13]:
+        inward = -np.sign(b.base_ned[1])  # towards the gate centre (east = 0)
+        assert abs(b.top_ned[1] - b.base_ned[1] - inward * lean * H) < 0.05  # the top, 2 m in, to 5 cm
+        true = cam.to_camera(np.stack([b.base_ned, b.top_ned]), pos[b.frame], q)
+        true /= np.linalg.norm(true, axis=1, keepdims=True)
+        assert np.allclose(b.top, true[1], atol=1e-4)

@@ -94,7 +94,8 @@ def _bearings(trk, n_frames=10):
         for k in range(2):
             rows.append({"time": 1.0 + f / 30.0, "frame": f, "gate_id": gid, "lap": 1, "pylon": k,
                          "base_x": 1.0, "base_y": 0.0, "base_z": 0.0, "top_x": 0.0, "top_y": 0.0, "top_z": -1.0,
-                         "north": base[k][0], "east": base[k][1], "base_down": 0.0, "top_down": -25.0,
+                         "north": base[k][0], "east": base[k][1], "base_down": 0.0, "top_north": base[k][0],
+                         "top_east": base[k][1], "top_down": -25.0,
                          "lever_x": 0.0, "lever_y": 0.0, "lever_z": 0.0, "sigma_cross_base": 2e-3,
                          "sigma_cross_top": 2e-3, "sigma_along_base": 3e-3, "sigma_along_top": 3e-3, "rho_cross": 0.0,
                          "dt_base": 0.0, "dt_top": 0.0, "confidence": 0.9})
