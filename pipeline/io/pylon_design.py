@@ -49,7 +49,8 @@ def parse_design(data, src: str, where: str, base: PylonDesign | None = None) ->
         raise _fail(src, where, f"key 'top_width' = {top_w:g} m wider than 'base_width' = {base_w:g} m")
     bands = data.get("bands", list(d.bands))
     if not isinstance(bands, list) or len(bands) > MAX_BANDS:
-        raise _fail(src, where, f"key 'bands' must be a list of at most {MAX_BANDS} [from, to] pairs, got {brief(bands)}")
+        raise _fail(src, where,
+                    f"key 'bands' must be a list of at most {MAX_BANDS} [from, to] pairs, got {brief(bands)}")
     parts = []
     for k, band in enumerate(bands):
         ok = isinstance(band, list) and len(band) == 2 and all(

@@ -356,7 +356,8 @@ BEARINGS = pd.DataFrame({
     "time": [4.0, 4.0], "frame": [120, 120], "gate_id": ["G1", "G1"], "lap": [1, 1], "pylon": [0, 1],
     "base_x": [_R, _R], "base_y": [0.0, 0.0], "base_z": [_R, _R], "top_x": [1.0, 1.0], "top_y": [0.0, 0.0],
     "top_z": [0.0, 0.0], "north": [0.0, 0.0], "east": [-7.0, 7.0], "base_down": [0.0, 0.0],
-    "top_north": [0.0, 0.0], "top_east": [-7.0, 7.0], "top_down": [-25.0, -25.0], "lever_x": [-0.4, -0.4], "lever_y": [0.0, 0.0], "lever_z": [-0.5, -0.5],
+    "top_north": [0.0, 0.0], "top_east": [-7.0, 7.0], "top_down": [-25.0, -25.0],
+    "lever_x": [-0.4, -0.4], "lever_y": [0.0, 0.0], "lever_z": [-0.5, -0.5],
     "sigma_cross_base": [2e-3, 2e-3], "sigma_cross_top": [2e-3, 2e-3], "sigma_along_base": [3e-3, 3e-3],
     "sigma_along_top": [3e-3, 3e-3], "rho_cross": [0.0, 0.0], "dt_base": [0.0, 0.0], "dt_top": [0.0, 0.0],
     "confidence": [0.9, 0.9]})  # fmt: skip

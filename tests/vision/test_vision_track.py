@@ -78,7 +78,7 @@ def test_a_passage_misfitting_the_clips_typical_residual_is_dropped_and_counted(
     assert _consistent(clip[2:4], 2.0, rejected) == clip[2:4]  # two passages: no median to judge by
 
 
-def _leaning_frames(h=19.0, lean=2.0 / 25.0, up=np.radians(10.0), down=np.radians(35.0)):
+def _leaning_frames(h=19.0, lean=2.0 / 25.0, up=0.1745, down=0.6109):  # up, down [rad]: 10 and 35 deg
     """The asymmetric cone as the camera sees it, from its geometry: each pylon's axis leans inward by
     ``lean`` m per m of height (base radius 2.5 m to top radius 0.5 m over 25 m); the camera at height ``h``
     sees the part of it within +-``half_fov_v`` of its horizon, the centre line 12 points over that part.

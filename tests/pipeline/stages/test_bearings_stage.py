@@ -10,7 +10,8 @@ from pipeline.stages import bearings as bstage
 
 def _row(base, top, **kw):
     row = {"time": 1.0, "frame": 30, "gate_id": "G1", "lap": 1, "pylon": 0, "north": 60.0, "east": 5.0,
-           "base_down": 0.0, "top_north": 60.0, "top_east": 5.0, "top_down": -25.0, "lever_x": 0.0, "lever_y": 0.0, "lever_z": 0.0,
+           "base_down": 0.0, "top_north": 60.0, "top_east": 5.0, "top_down": -25.0,
+           "lever_x": 0.0, "lever_y": 0.0, "lever_z": 0.0,
            "sigma_cross_base": 1e-3, "sigma_cross_top": 1e-3, "sigma_along_base": 2e-3, "sigma_along_top": 2e-3,
            "rho_cross": 0.5, "dt_base": 0.0, "dt_top": 0.0, "confidence": 1.0}
     row.update(kw)
