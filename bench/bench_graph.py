@@ -10,7 +10,7 @@ truth at 10 Hz: horizontal RMSE inside the fault, in the 10 s after it and over 
 scenario's own jamming windows (50-200 m slowly varying biases, outliers, dropouts), no injection.
 
     python bench/bench_graph.py [--seeds 1 .. 10] [--kinds outlier step ramp dropout frozen jam]
-                                [--variants smoother3_g smoother4_g] [--kernels gm]
+                                [--variants smoother3_g smoother4_g] [--kernels gm] [--offsets]
 """
 
 from __future__ import annotations
@@ -78,7 +78,7 @@ def score(est, truth, windows, fault):
             "cov99_all": float(cover.mean()), "cov99_in": float(cover[inside].mean()) if inside.any() else np.nan}
 
 
-def run_case(seed, kind, track, variants, kernels, specs):
+def run_case(seed, kind, track, variants, kernels, specs, graph_config=None):
     if kind == "jam":
         race = simulate_race(track, seed=seed, laps=2)
         table, fault = race.telemetry, None
@@ -98,7 +98,8 @@ def run_case(seed, kind, track, variants, kernels, specs):
         for kernel in (kernels if v.filter == graph_variant.GRAPH else [""]):
             t0 = time.perf_counter()
             if v.filter == graph_variant.GRAPH:
-                est = graph_variant.to_estimate(v, graph_variant.run_graph(problem, v.camera, kernel=kernel), 0.0)
+                est = graph_variant.to_estimate(v, graph_variant.run_graph(problem, v.camera, kernel=kernel,
+                                                                                **(graph_config or {})), 0.0)
             else:
                 est = estimate.run_variants(problem, [v])[key]
             rows.append({"seed": seed, "kind": kind, "variant": key + (f":{kernel}" if kernel else ""),
@@ -129,6 +130,7 @@ def main(argv=None):
                     choices=KINDS)  # "jam": the paper-like scenario's own jamming windows
     ap.add_argument("--variants", nargs="+", default=["smoother3_g", "smoother4_g"])
     ap.add_argument("--kernels", nargs="+", default=[GraphConfig().kernel])
+    ap.add_argument("--offsets", action="store_true", help="GPS offset states (GraphConfig.gps_offsets)")
     ap.add_argument("--csv", help="write every row here")
     args = ap.parse_args(argv)
     track = load_track(default_track_path())
@@ -136,7 +138,8 @@ def main(argv=None):
     rows = []
     for kind in args.kinds:
         for s in args.seeds:
-            rows += run_case(s, kind, track, args.variants, args.kernels, specs)
+            cfg = {"gps_offsets": True} if args.offsets else {}
+            rows += run_case(s, kind, track, args.variants, args.kernels, specs, cfg)
             print(pd.DataFrame(rows[-len(args.variants) * len(args.kernels):]).round(3).to_string(index=False,
                   header=len(rows) <= len(args.variants) * len(args.kernels)), flush=True)
     df = pd.DataFrame(rows)

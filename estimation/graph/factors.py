@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import gtsam
 import numpy as np
-from gtsam.symbol_shorthand import B, V, X
+from gtsam.symbol_shorthand import B, O, V, X
 
 from estimation.constants import GRAVITY
 from estimation.graph.keyframes import ImuSteps
@@ -106,3 +106,63 @@ def add_priors(graph, bias_sigmas: np.ndarray, vel0: np.ndarray, vel_sigma: floa
     graph.add(gtsam.PriorFactorConstantBias(B(0), gtsam.imuBias.ConstantBias(),
                                             gtsam.noiseModel.Diagonal.Sigmas(bias_sigmas)))
     graph.add(gtsam.PriorFactorVector(V(0), vel0, gtsam.noiseModel.Isotropic.Sigma(3, vel_sigma)))
+
+
+# --- GPS offset states (docs/graph.md, "GPS offset states") -------------------------------------------
+# O(k) (2,): the horizontal offset b = [b_N, b_E] of the GPS fixes at keyframe k, a first-order
+# Gauss-Markov process  b_{k+1} = phi_k b_k + w_k,  phi_k = exp(-dt_k / tau),  Var w_k = sigma^2 (1 - phi_k^2)
+# (its exact discretisation: the stationary variance sigma^2 at every keyframe), sigma and tau from the
+# sensor specs' jamming budget.  The fix is z = p + b + v (v white, the stream's R); a "no offset" factor
+# b = 0 (sigma ``zero_sigma``) with the robust kernel says the receiver is not jammed: rejected where the
+# fixes carry an offset, so the chain takes it instead of the path.
+
+
+def add_offset_chain(graph, time: np.ndarray, sigma: float, tau: float) -> None:
+    """Gauss-Markov chain on O(0..K-1) at keyframe times ``time`` (K,): stationary prior and one linear factor
+    per interval (a JacobianFactor held exactly by a LinearContainerFactor: the variables are plain vectors)."""
+    graph.add(gtsam.PriorFactorVector(O(0), np.zeros(2), gtsam.noiseModel.Isotropic.Sigma(2, sigma)))
+    phi = np.exp(-np.diff(time) / tau)
+    s = sigma * np.sqrt(1.0 - phi**2)
+    unit = gtsam.noiseModel.Unit.Create(2)
+    eye = np.eye(2)
+    for k in range(len(time) - 1):  # (b_{k+1} - phi b_k) / s ~ N(0, I), linearised at b = 0: exact
+        lin = gtsam.Values()
+        lin.insert(O(k), np.zeros(2))
+        lin.insert(O(k + 1), np.zeros(2))
+        jf = gtsam.JacobianFactor(O(k), -phi[k] / s[k] * eye, O(k + 1), eye / s[k], np.zeros(2), unit)
+        graph.add(gtsam.LinearContainerFactor(jf, lin))
+
+
+def _offset_fix_error(z: np.ndarray):
+    """Error of a GPS fix with offset: p_NE + b - z; Jacobians [0 | R[:2]] (pose, right perturbation) and I."""
+    def error(this, values, H):
+        pose = values.atPose3(this.keys()[0])
+        e = pose.translation()[:2] + values.atVector(this.keys()[1]) - z
+        if H is not None:
+            H[0] = np.hstack([np.zeros((2, 3)), pose.rotation().matrix()[:2, :]])
+            H[1] = np.eye(2)
+        return e
+    return error
+
+
+def add_offset_fix_factors(graph, kf_index: np.ndarray, ne: np.ndarray, R: np.ndarray, kernel: str = "l2",
+                           k=1.0) -> list[int]:
+    """GPS north/east fixes z = p + b (n, 2), covariances R (n, 2, 2), kernel scale ``k``; the factor indices."""
+    first = graph.size()
+    k = np.broadcast_to(np.asarray(k, float), (len(kf_index),))
+    for i in range(len(kf_index)):
+        noise = robust(gtsam.noiseModel.Gaussian.Covariance(R[i]), kernel, float(k[i]))
+        j = int(kf_index[i])
+        graph.add(gtsam.CustomFactor(noise, [X(j), O(j)], _offset_fix_error(np.asarray(ne[i], float))))
+    return list(range(first, graph.size()))
+
+
+def add_offset_zero_factors(graph, kf_index: np.ndarray, sigma: np.ndarray, kernel: str = "l2",
+                            k=1.0) -> list[int]:
+    """"Not jammed": b = 0 at the keyframes of the fixes, sigmas (n,), the robust kernel; the factor indices."""
+    first = graph.size()
+    k = np.broadcast_to(np.asarray(k, float), (len(kf_index),))
+    for i in range(len(kf_index)):
+        noise = robust(gtsam.noiseModel.Isotropic.Sigma(2, float(sigma[i])), kernel, float(k[i]))
+        graph.add(gtsam.PriorFactorVector(O(int(kf_index[i])), np.zeros(2), noise))
+    return list(range(first, graph.size()))

@@ -25,7 +25,7 @@ import scipy.sparse as sp
 from numba import njit
 from scipy.linalg import cholesky_banded
 
-_DIMS = {"x": 6, "v": 3, "b": 6}  # Pose3 tangent [rotation, translation], NED velocity, IMU bias
+_DIMS = {"x": 6, "v": 3, "b": 6, "o": 2}  # Pose3 tangent [rotation, translation], NED velocity, IMU bias, GPS offset
 
 
 def _dim(key) -> int:

@@ -44,13 +44,26 @@ class GraphConfig:
     max_iterations: int = 100
     relative_error_tol: float = 1e-6
     gnc_inlier_probability: float = 0.99
+    gnc_mu_step: float = 3.0  # GNC control parameter factor per stage (GTSAM default 1.4: same path, 3x the time)
     min_weight: float = 1e-3  # GPS fixes weighted below this are left out of the marginals
+    # GPS offset states (docs/graph.md, "GPS offset states"): off by default (measured: no gain in jams, 10-17x
+    # the run time).  First-order Gauss-Markov with the filters' jamming budget (SensorSpecs.gps_offset(), IMM
+    # model 2): sigma = gps_jammed 250 m, tau = 2 sigma^2 / drift^2 = 200 s with an rms drift of 25 m/s over 1 s
+    gps_offsets: bool = False
+    gps_offset_sigma: float = 250.0  # m, stationary sigma per axis
+    gps_offset_tau: float = 200.0  # s, correlation time
+
+    @property
+    def offsets(self) -> bool:
+        return self.gps_offsets
 
     def __post_init__(self):
         if self.kernel not in factors.KERNELS:
             raise ValueError(f"GraphConfig.kernel must be one of {factors.KERNELS}, got {self.kernel!r}")
         if not (self.keyframe_rate > 0 and self.window > 0 and self.margin >= 0):
             raise ValueError("GraphConfig: keyframe_rate and window must be > 0, margin >= 0")
+        if not (self.gps_offset_sigma > 0 and self.gps_offset_tau > 0):
+            raise ValueError("GraphConfig: gps_offset_sigma and gps_offset_tau must be > 0")
 
     @classmethod
     def from_filter_noise(cls, Q1: np.ndarray, Q2: np.ndarray, q2_period: float, P0: np.ndarray, imu_period: float,
@@ -79,6 +92,8 @@ class GraphResult:
     gps_weight: np.ndarray  # (n,) their final weights (1 = Gaussian, ~0 = rejected)
     cam_time: np.ndarray  # (c,) camera fixes in the flight
     cam_weight: np.ndarray  # (c,) their final weights
+    gps_offset: np.ndarray  # (n, 2) the GPS offset b_N, b_E estimated at each fix (zeros without offset states)
+    gps_offset_weight: np.ndarray  # (n,) weight of each fix's "not jammed" factor (~0: the fix carried an offset)
     windows: int
     runtime_s: float
 
@@ -126,6 +141,8 @@ def graph_smooth(t_u, u, streams, x0, config: GraphConfig | None = None) -> Grap
     vel_ned = np.zeros((len(kf), 3))
     P_pos = np.zeros((len(kf), 3, 3))
     gps_w = np.ones(int(gps_in.sum()))
+    off_w = np.ones(len(gps_w))
+    off = np.zeros((len(gps_w), 2))
     cam_w = np.ones(len(cam_kf))
     for w in range(n_win):
         c0 = span[0] + w * config.window
@@ -155,14 +172,17 @@ def graph_smooth(t_u, u, streams, x0, config: GraphConfig | None = None) -> Grap
         x[idx, 10:16] = res.bias[core]
         P_pos[idx] = res.P_pos[core]
         g_core = np.flatnonzero(g_sel)[(kf[gps_kf[g_sel]] >= c0) & ((kf[gps_kf[g_sel]] < c1) | (w == n_win - 1))]
-        gps_w[g_core] = res.gps_weight[np.isin(np.flatnonzero(g_sel), g_core)]
+        in_core = np.isin(np.flatnonzero(g_sel), g_core)
+        gps_w[g_core] = res.gps_weight[in_core]
+        off_w[g_core] = res.offset_weight[in_core]
+        off[g_core] = res.offset[data.gps_kf[in_core]]
         c_core = np.flatnonzero(c_sel)[(kf[cam_kf[c_sel]] >= c0) & ((kf[cam_kf[c_sel]] < c1) | (w == n_win - 1))]
         cam_w[c_core] = res.cam_weight[np.isin(np.flatnonzero(c_sel), c_core)]
     t_out = np.union1d(kf, t_u)
     x_out, P_out = densify(kf, x, vel_ned, P_pos, t_out)
     return GraphResult(time=t_out, x=x_out, P_pos=P_out, keyframes=kf, gps_time=gps.times[gps_in], gps_weight=gps_w,
                        cam_time=cam.times[cam_in] if cam is not None else np.zeros(0), cam_weight=cam_w,
-                       windows=n_win, runtime_s=_time.perf_counter() - t0)
+                       gps_offset=off, gps_offset_weight=off_w, windows=n_win, runtime_s=_time.perf_counter() - t0)
 
 
 @dataclass(frozen=True)

@@ -14,7 +14,7 @@ from dataclasses import dataclass
 
 import gtsam
 import numpy as np
-from gtsam.symbol_shorthand import B, V, X
+from gtsam.symbol_shorthand import B, O, V, X
 
 from estimation.graph import factors
 from estimation.graph.keyframes import ImuSteps
@@ -53,22 +53,27 @@ class WindowResult:
     gps_weight: np.ndarray  # (n,) final weight of each GPS fix (1 = as Gaussian, 0 = rejected)
     cam_weight: np.ndarray  # (c,) the same for each camera fix
     iterations: int
+    offset: np.ndarray  # (K, 2) GPS offset b_N, b_E at the keyframes (zeros without offset states)
+    offset_weight: np.ndarray  # (n,) weight of each fix's "not jammed" factor b = 0 (ones without offset states)
 
 
-def _initial_values(d: WindowData) -> gtsam.Values:
+def _initial_values(d: WindowData, offsets: bool) -> gtsam.Values:
     v = gtsam.Values()
     zero = gtsam.imuBias.ConstantBias()
     for k in range(len(d.time)):
         v.insert(X(k), gtsam.Pose3(gtsam.Rot3.Quaternion(*d.q_init[k]), d.pos_init[k]))
         v.insert(V(k), d.vel_init[k])
         v.insert(B(k), zero)
+        if offsets:
+            v.insert(O(k), np.zeros(2))
     return v
 
 
 def _graph(d: WindowData, config, kernel: str, fix_scale: np.ndarray | None = None):
-    """The window's factor graph.  The position fixes, GPS then camera, carry the robust ``kernel``
-    (a camera fix given to the wrong gate is an outlier like a GPS one); ``fix_scale`` (n + c,)
-    multiplies their covariances (inf: factor left out)."""
+    """The window's factor graph.  The position fixes carry the robust ``kernel`` (a camera fix given to the
+    wrong gate is an outlier like a GPS one), in the order GPS, camera, then (with GPS offset states) each GPS
+    fix's "not jammed" factor b = 0; ``fix_scale`` (one per fix factor) multiplies their covariances (inf:
+    factor left out).  Returns the graph, the number of factors before the fixes and the fixes' indices."""
     g = gtsam.NonlinearFactorGraph()
     factors.add_imu_factors(g, config.imu_params(), d.steps, len(d.time), gtsam.imuBias.ConstantBias())
     factors.add_priors(g, config.bias_sigmas, d.vel_init[0], config.gauge_velocity_sigma)
@@ -76,18 +81,31 @@ def _graph(d: WindowData, config, kernel: str, fix_scale: np.ndarray | None = No
     factors.add_attitude_factors(g, a, d.ahrs_q[a], d.ahrs_cov[a], d.pos_init[a])
     b = np.flatnonzero(np.isfinite(d.baro_var))
     factors.add_baro_factors(g, b, d.baro_alt[b], d.baro_var[b], d.pos_init[b, :2])
+    offsets = config.offsets
+    if offsets:
+        factors.add_offset_chain(g, d.time, config.gps_offset_sigma, config.gps_offset_tau)
     n_fixed = g.size()
-    kf = np.r_[d.gps_kf, d.cam_kf].astype(int)
-    ne = np.concatenate([d.gps_ne, d.cam_ne])
-    R = np.concatenate([d.gps_R, d.cam_R])
-    keep = np.ones(len(kf), bool)
-    if fix_scale is not None:
-        keep = np.isfinite(fix_scale)
-        R = R * np.where(keep, fix_scale, 1.0)[:, None, None]
-    sigma_min = np.sqrt(np.linalg.eigvalsh(d.cam_R)[:, 0]) if len(d.cam_kf) else np.zeros(0)
-    k = np.r_[np.full(len(d.gps_kf), config.kernel_k), factors.CAMERA_KERNEL_M / sigma_min]  # whitened scales
-    idx = factors.add_horizontal_factors(g, kf[keep], ne[keep], R[keep], d.pos_init[kf[keep], 2],
-                                         kernel, k[keep])
+    n, c = len(d.gps_kf), len(d.cam_kf)
+    scale = np.ones(2 * n + c if offsets else n + c) if fix_scale is None else np.asarray(fix_scale, float)
+    keep = np.isfinite(scale)
+    s = np.where(keep, scale, 1.0)
+    sigma_min = np.sqrt(np.linalg.eigvalsh(d.cam_R)[:, 0]) if c else np.zeros(0)
+    k_cam = factors.CAMERA_KERNEL_M / sigma_min  # whitened scales
+    g_keep, c_keep = keep[:n], keep[n:n + c]
+    R_gps = d.gps_R * s[:n, None, None]
+    if offsets:
+        idx = factors.add_offset_fix_factors(g, d.gps_kf[g_keep], d.gps_ne[g_keep], R_gps[g_keep], kernel,
+                                             config.kernel_k)
+    else:
+        idx = factors.add_horizontal_factors(g, d.gps_kf[g_keep], d.gps_ne[g_keep], R_gps[g_keep],
+                                             d.pos_init[d.gps_kf[g_keep], 2], kernel, config.kernel_k)
+    idx += factors.add_horizontal_factors(g, d.cam_kf[c_keep], d.cam_ne[c_keep],
+                                          (d.cam_R * s[n:n + c, None, None])[c_keep],
+                                          d.pos_init[d.cam_kf[c_keep], 2], kernel, k_cam[c_keep])
+    if offsets:  # "not jammed": the offset within the fix's own sigma
+        z_keep = keep[n + c:]
+        sig0 = np.sqrt(np.linalg.eigvalsh(d.gps_R)[:, -1]) * np.sqrt(s[n + c:])
+        idx += factors.add_offset_zero_factors(g, d.gps_kf[z_keep], sig0[z_keep], kernel, config.kernel_k)
     return g, n_fixed, idx
 
 
@@ -103,22 +121,27 @@ def _lm(graph, values, config):
 def _gnc(graph, values, n_fixed, known, config, loss):
     """GNC over the fixes; ``known``: factor indices held as inliers (every non-fix factor and the
     camera fixes, whose inlier threshold in their own sigma would reject the right ones: CAMERA_KERNEL_M)."""
-    p = gtsam.GncLMParams()
+    base = gtsam.LevenbergMarquardtParams()
+    base.setMaxIterations(config.max_iterations)
+    base.setRelativeErrorTol(config.relative_error_tol)
+    p = gtsam.GncLMParams(base)
     p.setLossType(loss)
+    p.setLambdaStep(config.gnc_mu_step)
     p.setKnownInliers(list(known))
     opt = gtsam.GncLMOptimizer(graph, values, p)
     opt.setInlierCostThresholdsAtProbability(config.gnc_inlier_probability)
     result = opt.optimize()
-    w = np.asarray(opt.getWeights())[n_fixed:]
+    w = np.array(opt.getWeights())[n_fixed:]
     return result, w
 
 
 def solve_window(d: WindowData, config) -> WindowResult:
     """Solve the window's graph with ``config.kernel`` and read the keyframe marginals."""
-    values = _initial_values(d)
+    values = _initial_values(d, config.offsets)
     g2, n_fixed, idx2 = _graph(d, config, "l2")
     result, it = _lm(g2, values, config)
-    weights = np.ones(len(d.gps_kf) + len(d.cam_kf))
+    n, c = len(d.gps_kf), len(d.cam_kf)
+    weights = np.ones(len(idx2))
     final = g2
     kernel = config.kernel
     if kernel in ("huber", "cauchy", "gm"):
@@ -128,7 +151,7 @@ def solve_window(d: WindowData, config) -> WindowResult:
         weights = np.array([_robust_weight(final.at(i), result) for i in idx])
     elif kernel in ("gnc_gm", "gnc_tls"):
         loss = gtsam.GncLossType.GM if kernel == "gnc_gm" else gtsam.GncLossType.TLS
-        known = list(range(n_fixed)) + idx2[len(d.gps_kf):]  # the camera fixes follow the GPS fixes
+        known = list(range(n_fixed)) + idx2[n:n + c]  # the camera fixes follow the GPS fixes
         result, weights = _gnc(g2, result, n_fixed, known, config, loss)
     if kernel != "l2":  # marginals of the reweighted Gaussian graph at the solution
         scale = np.where(weights > config.min_weight, 1.0 / np.maximum(weights, config.min_weight), np.inf)
@@ -160,4 +183,8 @@ def _read(d: WindowData, graph, values, weights, iterations) -> WindowResult:
         P_pos[k] = Rn @ S_t[k] @ Rn.T
     quat *= np.sign(quat[:, :1] + (quat[:, :1] == 0))
     w = np.asarray(weights, float)
-    return WindowResult(pos, vel, quat, bias, P_pos, w[:len(d.gps_kf)], w[len(d.gps_kf):], iterations)
+    n, c = len(d.gps_kf), len(d.cam_kf)
+    offsets = values.exists(O(0))
+    offset = np.array([values.atVector(O(k)) for k in range(K)]) if offsets else np.zeros((K, 2))
+    zero_w = w[n + c:] if offsets else np.ones(n)
+    return WindowResult(pos, vel, quat, bias, P_pos, w[:n], w[n:n + c], iterations, offset, zero_w)
