@@ -24,7 +24,7 @@ UNMEASURED = 1e4  # m, sigma of an axis a position factor does not measure
 # (0.1-0.5 m: the graph's path through a 9 g turn can be 0.4 m off, 4 sigma, and a GPS-scaled
 # kernel would reject the fixes that correct it): weight 1/4 at 10 m off, 4e-8 at 350 m.
 CAMERA_KERNEL_M = 10.0
-KERNELS = ("l2", "huber", "cauchy", "gm", "gnc_gm", "gnc_tls")
+KERNELS = ("l2", "huber", "cauchy", "gm", "cauchy_gm", "gnc_gm", "gnc_tls")
 
 
 def imu_params(accel_sigma: float, gyro_sigma: float, imu_period: float, bias_walk_acc: float,

@@ -27,7 +27,7 @@ from estimation.graph.solve import WindowData, solve_window
 class GraphConfig:
     """Smoother 4 settings; the noise levels come from the filters' Q1, Q2 and P0 (:meth:`from_filter_noise`)."""
 
-    kernel: str = "gm"
+    kernel: str = "cauchy_gm"  # L2, then Cauchy, then Geman-McClure (docs/graph.md, "Robust kernel")
     kernel_k: float = 2.5  # whitened residual scale of the M-estimators
     keyframe_rate: float = 10.0  # Hz, at least (GPS and camera stamps are keyframes too)
     window: float = 120.0  # s, core of a batch window

@@ -144,10 +144,11 @@ def solve_window(d: WindowData, config) -> WindowResult:
     weights = np.ones(len(idx2))
     final = g2
     kernel = config.kernel
-    if kernel in ("huber", "cauchy", "gm"):
-        final, _, idx = _graph(d, config, kernel)
-        result, it2 = _lm(final, result, config)
-        it += it2
+    if kernel in ("huber", "cauchy", "gm", "cauchy_gm"):
+        for stage in (("cauchy", "gm") if kernel == "cauchy_gm" else (kernel,)):
+            final, _, idx = _graph(d, config, stage)
+            result, it2 = _lm(final, result, config)
+            it += it2
         weights = np.array([_robust_weight(final.at(i), result) for i in idx])
     elif kernel in ("gnc_gm", "gnc_tls"):
         loss = gtsam.GncLossType.GM if kernel == "gnc_gm" else gtsam.GncLossType.TLS

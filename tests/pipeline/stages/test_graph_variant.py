@@ -158,3 +158,25 @@ def test_gnc_holds_the_camera_fixes_as_known_inliers(race):
     res = graph_variant.run_graph(estimate.build_problem(tel, fixes_from_truth(r, np.random.default_rng(3)),
                                                          SensorSpecs()), camera=True, kernel="gnc_gm")
     np.testing.assert_array_equal(res.cam_weight, 1.0)  # judged by GNC they got weights down to 0.08
+
+
+def test_frozen_fixes_do_not_capture_smoother4():
+    """A receiver that repeats its last fix for 8 s (bench_faults' case ``frozen``, seed 1, no camera
+    fixes): the residuals grow from zero at 90 m/s, the Gaussian solve stops the path part-way, and
+    Geman-McClure started from there kept it (the former default: 76.9 m RMSE inside the fault, 0.99
+    coverage 0.00 there).  The default schedule passes through Cauchy first (L2 -> Cauchy -> GM): the
+    path stays with the IMU and its ellipses hold the truth."""
+    from scipy.stats import chi2
+
+    track = load_track(default_track_path())
+    start = 11.852119470242052  # bench_faults' fault time for seed 1
+    race = simulate_race(track, parse_scenario({"gps": {"windows": [], "faults": [
+        {"kind": "frozen", "start": start, "end": start + 8.0}]}}), seed=1, laps=1)
+    res = graph_variant.run_graph(_problem(track, race.telemetry), camera=False)
+    t = race.truth["time"].to_numpy(float)
+    ne = np.stack([np.interp(res.time, t, race.truth[c]) for c in ("x_E", "y_E")], axis=1)
+    d = res.x[:, 7:9] - ne
+    inside = (res.time >= start) & (res.time <= start + 8.0)
+    assert np.sqrt(np.mean(np.sum(d[inside] ** 2, axis=1))) < 2.0
+    m = np.einsum("ki,kij,kj->k", d, np.linalg.inv(res.P_pos[:, :2, :2]), d)
+    assert np.mean(m <= chi2.ppf(0.99, 2)) >= 0.97
