@@ -4,7 +4,8 @@
 (:class:`WindowData`, built by :mod:`estimation.graph.smoother`) and returns the keyframe
 states with their position covariances.  Kernels (``GraphConfig.kernel``): "l2" (Gaussian
 GPS), the M-estimators "huber", "cauchy", "gm" (Geman-McClure), each solved by
-Levenberg-Marquardt from the L2 solution, and graduated non-convexity "gnc_gm" / "gnc_tls"
+Levenberg-Marquardt from the L2 solution, "cauchy_gm" (the default: L2, then Cauchy, then GM, each
+from the previous solution), and graduated non-convexity "gnc_gm" / "gnc_tls"
 (Yang et al. 2020), which starts from the L2 solution by construction.
 """
 
