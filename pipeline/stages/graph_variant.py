@@ -31,7 +31,7 @@ def run_graph(problem, camera: bool, **config):
     core = slice(0, model.N_STATE)  # no wind states in the graph (it uses the TAS for its starting path only)
     P0 = (problem.P0 if problem.P0 is not None else fc.P0)[core, core]
     specs = problem.baro_consider[0] if problem.baro_consider is not None else None  # robust profile's specs
-    if specs is not None and hasattr(specs, "gps_offset"):  # the filters' jamming budget, for the offset states
+    if specs is not None:  # the filters' jamming budget, for the offset states
         sigma, tau = specs.gps_offset()
         config = {"gps_offset_sigma": sigma, "gps_offset_tau": tau, **config}
     cfg = GraphConfig.from_filter_noise(problem.Q1, fc.Q2, fc.q2_period, P0, imu_period, **config)
