@@ -11,7 +11,10 @@ baro in ft, a baro above sea level.  Two sensors that see the same motion tell t
   increment > ``ROT_MIN`` (10x the 1 deg AHRS noise of a 0.2 s increment, ~1.4 deg).
 - airspeed against GPS: k x TAS = |V_ground - wind| with a constant wind, fitted for (k, w_N, w_E)
   to the GPS ground velocity over ``SPEED_STEP`` (1 s: 2.8 m/s noise from a 2 m GPS; the vertical
-  speed from the baro), Huber loss at 3 m/s (gusts, GPS faults); k is 1 in m/s, 0.514 for kt
+  speed from the baro), Cauchy loss at 3 m/s (gusts, and GPS faults: a fault can hold a fifth of the
+  pairs, where a convex loss's linear tail still pulls the scale - a receiver frozen for 8 s of 38 s gave
+  Huber 4.2); pairs with no displacement at all (a repeated fix) or faster than sound (340 m/s: an
+  outlier or the jump at a frozen fix's end, not a propeller airplane) are not velocities and are left out; k is 1 in m/s, 0.514 for kt
   read as m/s, 0.278 for km/h.
   Decided at sqrt(1 x 1.944) = 1.39 (pitot calibration errors are a few %), only when the
   courses flown spread (mean resultant length of the course unit vectors < 0.5: turns seen, the
@@ -38,6 +41,7 @@ ROT_MIN = np.radians(1.4)  # rad: rms AHRS increment over ROT_STEP below which a
 RATE_RATIO = np.sqrt(180.0 / np.pi)  # 7.6: middle of rad/s (1) and deg/s (57.3) on a log scale
 SPEED_STEP = 1.0  # s between the GPS fixes of a ground velocity
 SPEED_RATIO = np.sqrt(3600.0 / 1852.0)  # 1.39: middle of m/s (1) and kt (1.944)
+SPEED_OF_SOUND = 340.0  # m/s: a GPS ground speed above it is a fault, not a propeller airplane
 COURSE_SPREAD = 0.5  # mean resultant length of the course unit vectors below which the wind fit is tested
 ALT_RATIO = np.sqrt(1.0 / 0.3048)  # 1.81: middle of m (1) and ft (3.28)
 ALT_SPREAD_MIN = np.sqrt(10.0) * 5.0  # m of GNSS-height std before the baro/GNSS slope is tested
@@ -93,6 +97,11 @@ def check_airspeed(src: str, tas_t, tas, gps_t, ne, baro_t=None, baro=None) -> N
     dt = gps_t[j] - gps_t[i]
     mid = 0.5 * (gps_t[i] + gps_t[j])
     v = (ne[j] - ne[i]) / dt[:, None]
+    speed = np.linalg.norm(v, axis=1)
+    real = (speed > 0.0) & (speed < SPEED_OF_SOUND)  # a repeated fix, an outlier's jump: no velocity
+    if real.sum() < 10:
+        return
+    dt, mid, v, i, j = dt[real], mid[real], v[real], i[real], j[real]
     course = v / np.maximum(np.linalg.norm(v, axis=1, keepdims=True), 1e-9)
     if np.linalg.norm(course.mean(axis=0)) >= COURSE_SPREAD:
         return  # one course flown: wind and scale are not separable
@@ -104,11 +113,11 @@ def check_airspeed(src: str, tas_t, tas, gps_t, ne, baro_t=None, baro=None) -> N
     if inside.sum() < 10:
         return
     a, v, vd2 = a[inside], v[inside], (vd2[inside] if np.ndim(vd2) else vd2)
-    # k a = |(v - w, vd)|: the airspeed is the ground velocity less a constant horizontal wind (Huber loss: gusts
+    # k a = |(v - w, vd)|: the airspeed is the ground velocity less a constant horizontal wind (Cauchy loss: gusts
     # and GPS faults are outliers). The linear form in (k^2, w, |w|^2) is ill-conditioned when the speed varies
     # little (k^2 a^2 nearly constant, collinear with |w|^2), hence the three-parameter nonlinear fit.
     fit = least_squares(lambda p: p[0] * a - np.sqrt(np.sum((v - p[1:3]) ** 2, axis=1) + vd2),
-                        [1.0, 0.0, 0.0], loss="huber", f_scale=3.0)
+                        [1.0, 0.0, 0.0], loss="cauchy", f_scale=3.0)
     if not fit.success or fit.x[0] <= 0:
         return
     k = float(fit.x[0])
