@@ -14,8 +14,8 @@ baro in ft, a baro above sea level.  Two sensors that see the same motion tell t
   speed from the baro), Cauchy loss at 3 m/s (gusts, and GPS faults: a fault can hold a fifth of the
   pairs, where a convex loss's linear tail still pulls the scale - a receiver frozen for 8 s of 38 s gave
   Huber 4.2); pairs with no displacement at all (a repeated fix) or faster than sound (340 m/s: an
-  outlier or the jump at a frozen fix's end, not a propeller airplane) are not velocities and are left out; k is 1 in m/s, 0.514 for kt
-  read as m/s, 0.278 for km/h.
+  outlier or the jump at a frozen fix's end, not a propeller airplane) are not velocities and are left
+  out; k is 1 in m/s, 0.514 for kt read as m/s, 0.278 for km/h.
   Decided at sqrt(1 x 1.944) = 1.39 (pitot calibration errors are a few %), only when the
   courses flown spread (mean resultant length of the course unit vectors < 0.5: turns seen, the
   wind and k separable).
