@@ -112,14 +112,16 @@ def print_summary(result) -> None:
         print("average accuracy index ê: no gate passage to evaluate it at (no camera fixes)")
     else:
         print("average accuracy index ê [m] over all passages:")
+        w = max(len(str(a)) for a in mean["algorithm"])
         for _, r in mean.iterrows():
-            print(f"  {r['algorithm']:<16} {r['average']:8.2f}")
+            print(f"  {r['algorithm']:<{w}} {r['average']:8.2f}")
     if result.evaluation.truth_summary is not None:
         s = result.evaluation.truth_summary
         print("against the truth: RMSE horizontal [m], 0.99-ellipse coverage, IMM GPS flag precision/recall")
+        w = max(len(str(a)) for a in s["label"])
         for _, r in s.iterrows():
             extra = ""
             if r["gps_flag_recall"] == r["gps_flag_recall"]:
                 extra = f"  flag P={r['gps_flag_precision']:.2f} R={r['gps_flag_recall']:.2f}"
-            print(f"  {r['label']:<16} {r['rmse_horizontal']:8.2f} {100 * r['ellipse099_coverage']:6.1f} %{extra}")
+            print(f"  {r['label']:<{w}} {r['rmse_horizontal']:8.2f} {100 * r['ellipse099_coverage']:6.1f} %{extra}")
     print("stage timings [s]: " + ", ".join(f"{k} {v:.1f}" for k, v in result.timings.items()))
