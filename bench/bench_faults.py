@@ -184,19 +184,26 @@ def main(argv=None):
     faults = ["none"] + [f for f in args.faults if f != "none"]  # the clean run first: "moved" needs it
     track = load_track(default_track_path())
     specs = SensorSpecs()
+    run_seeds(args.seeds, lambda seed: run_seed(seed, faults, track, specs, args.profile), args.csv, "variant",
+              f"profile {args.profile}, seeds {args.seeds}: mean over seeds")
+
+
+def run_seeds(seeds, run, csv, by: str, title: str) -> None:
+    """``run(seed)`` -> rows for every seed (appended to ``csv`` as they come), then the mean over seeds per
+    fault and ``by``."""
     rows = []
-    for s in args.seeds:
+    for s in seeds:
         t0 = time.perf_counter()
-        new = run_seed(s, faults, track, specs, args.profile)
+        new = run(s)
         rows += new
-        if args.csv:
-            pd.DataFrame(new).to_csv(args.csv, mode="a", header=not Path(args.csv).exists(), index=False)
+        if csv:
+            pd.DataFrame(new).to_csv(csv, mode="a", header=not Path(csv).exists(), index=False)
         print(f"seed {s} done in {time.perf_counter() - t0:.0f} s", file=sys.stderr, flush=True)
     df = pd.DataFrame(rows)
     pd.set_option("display.width", 250)
     pd.set_option("display.max_rows", 500)
-    print(f"profile {args.profile}, seeds {args.seeds}: mean over seeds")
-    print(df.drop(columns="seed").groupby(["fault", "variant"], sort=False).mean().round(3).to_string())
+    print(title)
+    print(df.drop(columns="seed").groupby(["fault", by], sort=False).mean().round(3).to_string())
 
 
 if __name__ == "__main__":

@@ -18,12 +18,11 @@ import time
 from pathlib import Path
 
 import numpy as np
-import pandas as pd
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))  # this checkout, not an installed one
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from bench_faults import FAULTS, fault_window, scenario_for, scores, truth_fixes  # noqa: E402
+from bench_faults import FAULTS, fault_window, run_seeds, scenario_for, scores, truth_fixes  # noqa: E402
 from bench_graph import disagreement  # noqa: E402
 
 from pipeline.io.sensor_specs import SensorSpecs  # noqa: E402
@@ -72,19 +71,8 @@ def main(argv=None):
     args = ap.parse_args(argv)
     track = load_track(default_track_path())
     specs = SensorSpecs()
-    rows = []
-    for s in args.seeds:
-        t0 = time.perf_counter()
-        new = run_seed(s, args.faults, track, specs)
-        rows += new
-        if args.csv:
-            pd.DataFrame(new).to_csv(args.csv, mode="a", header=not Path(args.csv).exists(), index=False)
-        print(f"seed {s} done in {time.perf_counter() - t0:.0f} s", file=sys.stderr, flush=True)
-    df = pd.DataFrame(rows)
-    pd.set_option("display.width", 250)
-    pd.set_option("display.max_rows", 500)
-    print(f"seeds {args.seeds}: mean over seeds")
-    print(df.drop(columns="seed").groupby(["fault", "pair"], sort=False).mean().round(3).to_string())
+    run_seeds(args.seeds, lambda seed: run_seed(seed, args.faults, track, specs), args.csv, "pair",
+              f"seeds {args.seeds}: mean over seeds")
 
 
 if __name__ == "__main__":
