@@ -25,8 +25,12 @@ from pipeline.stages.results import Estimate
 # the truth.  Without camera fixes Smoother 4 first too: median 0.63 m against 23.8 m (Smoother 3)
 # over the 100 one-lap races, 0.959 against 0.841 coverage; on the three 2-lap races that end inside
 # a jam it was better on two (28.1 vs 31.6 m, 44.5 vs 93.3 m) and worse on one (39.6 vs 28.3 m).
-PREFERENCE = ("smoother4_g", "smoother3_bg", "smoother3_g", "smoother1_g", "smoother2_g", "filter3_g", "filter1_g",
-              "filter2_g", "smoother4", "smoother3_b", "smoother3", "smoother1", "smoother2", "filter3", "filter1",
+# The bearing variants after their camera-fix-only twins: over 10 Monte Carlo races with bearings
+# drawn from the truth (white pixel noise) Smoother 3 + B + G was better (7.0 vs 15.3 m in the jams),
+# but from rendered video the detector's end biases made the clean stretches worse (1.30 -> 1.64 m,
+# 1.26 -> 3.01 m on two HD clips; the demo 2.15 -> 4.47 m): the rendered evidence decides.
+PREFERENCE = ("smoother4_g", "smoother3_g", "smoother3_bg", "smoother1_g", "smoother2_g", "filter3_g", "filter1_g",
+              "filter2_g", "smoother4", "smoother3", "smoother3_b", "smoother1", "smoother2", "filter3", "filter1",
               "filter2")
 LATERAL_REACH = 2.0  # gate widths: a crossing of the gate's line farther from its centre is not a passage
 

@@ -157,8 +157,8 @@ def test_truth_and_the_best_variant_are_shown_the_others_are_one_click_away(reco
     by_title = {v.name: v for views in tabs.values() for v in views if isinstance(v, rrb.TimeSeriesView)}
     assert _visible(by_title["horizontal error vs truth [m]"]) == ["estimation/smoother4_g/error"]
     assert len(by_title["horizontal error vs truth [m]"].contents) == len(VARIANTS)
-    # the best variant that has the quantity: Smoother 4 has no IMM, Smoother 3 + B + G's model probability
-    assert _visible(by_title["IMM model probability [-]"]) == ["estimation/smoother3_bg/model_prob"]
+    # the best variant that has the quantity: Smoother 4 has no IMM, Smoother 3 + G's model probability
+    assert _visible(by_title["IMM model probability [-]"]) == ["estimation/smoother3_g/model_prob"]
     # the AUKF-CS scale of Smoother 2 + G
     assert _visible(by_title["AUKF-CS covariance scale s_k [-]"]) == ["estimation/smoother2_g/s_k"]
     rejected = by_title["samples rejected by the innovation gate [count]"]
