@@ -7,14 +7,21 @@ stderr with a non-zero exit code; set RACEPATH_DEBUG=1 to see the traceback.
 
 from __future__ import annotations
 
-import importlib
 import os
-import signal
-import sys
 
-from pipeline.cli.args import OneLineParser
-from pipeline.errors import RacepathError
-from pipeline.stages.interrupt import Interrupted, interruptible
+# One BLAS thread per process, set before numpy loads: racepath parallelises over processes (filter runs,
+# Dask tasks), and OpenBLAS's own threads competing with them on a loaded 2-core machine took a 5715 x 29
+# banded Cholesky of Smoother 4 from 8 ms to 5.4 s.  The user's own setting wins.
+for _var in ("OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_var, "1")
+
+import importlib  # noqa: E402
+import signal  # noqa: E402
+import sys  # noqa: E402
+
+from pipeline.cli.args import OneLineParser  # noqa: E402
+from pipeline.errors import RacepathError  # noqa: E402
+from pipeline.stages.interrupt import Interrupted, interruptible  # noqa: E402
 
 COMMANDS = ("demo", "run", "batch", "simulate", "render", "vision", "gates", "telemetry")
 
