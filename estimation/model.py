@@ -74,6 +74,14 @@ def rotation_body_to_ned(e: np.ndarray) -> np.ndarray:
     return r
 
 
+def skew(v: np.ndarray) -> np.ndarray:
+    """The cross-product matrix [v]x (..., 3, 3) of vectors v (..., 3): skew(v) @ w = v x w."""
+    v = np.asarray(v, dtype=float)
+    z = np.zeros(v.shape[:-1])
+    a, b, c = np.moveaxis(v, -1, 0)
+    return np.stack([np.stack([z, -c, b], -1), np.stack([c, z, -a], -1), np.stack([-b, a, z], -1)], -2)
+
+
 def gravity_body(e: np.ndarray, g: float = GRAVITY) -> np.ndarray:
     """Gravity in body axes, R^T [0 0 g] (the gravity column of eq. 7, sign-corrected)."""
     e0, e1, e2, e3 = np.moveaxis(np.asarray(e, dtype=float), -1, 0)

@@ -37,6 +37,7 @@ from __future__ import annotations
 import numpy as np
 from scipy.spatial.transform import Rotation
 
+from estimation import model
 from estimation.gating import gate_threshold
 
 __all__ = [
@@ -120,31 +121,25 @@ def information_combine(x_f, P_f, y_b, Y_b):
 # ---- quaternion tangent maps (scalar-first, body -> NED, right/body perturbation q = q_ref (x) Exp(theta)) ----
 
 
-def _skew(v: np.ndarray) -> np.ndarray:
-    z = np.zeros(v.shape[:-1])
-    a, b, c = np.moveaxis(v, -1, 0)
-    return np.stack([np.stack([z, -c, b], -1), np.stack([c, z, -a], -1), np.stack([-b, a, z], -1)], -2)
-
-
 def quaternion_tangent(q: np.ndarray) -> np.ndarray:
     """G(q) (..., 3, 4): d theta / d q at q for theta = 2 vec(q^* (x) q'); G(q) q = 0."""
     w, v = q[..., :1], q[..., 1:]
     eye = np.eye(3)
-    return 2.0 * np.concatenate([-v[..., :, None], w[..., None] * eye - _skew(v)], axis=-1)
+    return 2.0 * np.concatenate([-v[..., :, None], w[..., None] * eye - model.skew(v)], axis=-1)
 
 
 def quaternion_tangent_inverse(q: np.ndarray) -> np.ndarray:
     """Xi(q)/2 (..., 4, 3): d q / d theta of q (x) Exp(theta) at theta = 0; G(q) Xi(q)/2 = I."""
     w, v = q[..., :1], q[..., 1:]
     top = -v[..., None, :]
-    bottom = w[..., None] * np.eye(3) + _skew(v)
+    bottom = w[..., None] * np.eye(3) + model.skew(v)
     return 0.5 * np.concatenate([top, bottom], axis=-2)
 
 
 def _right_jacobian(phi: np.ndarray, inverse: bool) -> np.ndarray:
     """SO(3) right Jacobian J_r(phi) or its inverse, (..., 3, 3)."""
     th = np.linalg.norm(phi, axis=-1)[..., None, None]
-    W = _skew(phi)
+    W = model.skew(phi)
     W2 = W @ W
     small = th < 1e-6
     ths = np.where(small, 1.0, th)
