@@ -18,6 +18,17 @@ from pipeline.stages.results import Estimate, Variant
 GRAPH = "graph"  # Variant.filter of Smoother 4
 
 
+def offset_config(problem) -> dict:
+    """GraphConfig keywords of the filters' jamming budget (the offset states' sigma and tau), from the profile's
+    FilterConfig keywords: none where the profile has no offset states (paper; ``gps_jammed`` or ``gps_jam_drift``
+    0), whose GraphConfig defaults then apply."""
+    offset = problem.config.get("gps_offset")
+    if offset is None:
+        return {}
+    sigma, tau = offset
+    return {"gps_offset_sigma": float(sigma), "gps_offset_tau": float(tau)}
+
+
 def run_graph(problem, camera: bool, **config):
     """Smoother 4 over a problem's flight (without / with the camera fixes); ``config``: GraphConfig fields."""
     from estimation.filters import FilterConfig
@@ -30,10 +41,7 @@ def run_graph(problem, camera: bool, **config):
     imu_period = float(np.median(np.diff(problem.t_u)))
     core = slice(0, model.N_STATE)  # no wind states in the graph (it uses the TAS for its starting path only)
     P0 = (problem.P0 if problem.P0 is not None else fc.P0)[core, core]
-    specs = problem.baro_consider[0] if problem.baro_consider is not None else None  # robust profile's specs
-    if specs is not None:  # the filters' jamming budget, for the offset states
-        sigma, tau = specs.gps_offset()
-        config = {"gps_offset_sigma": sigma, "gps_offset_tau": tau, **config}
+    config = {**offset_config(problem), **config}
     cfg = GraphConfig.from_filter_noise(problem.Q1, fc.Q2, fc.q2_period, P0, imu_period, **config)
     return graph_smooth(problem.t_u, problem.u, streams, problem.x0[core], cfg)
 

@@ -180,3 +180,19 @@ def test_frozen_fixes_do_not_capture_smoother4():
     assert np.sqrt(np.mean(np.sum(d[inside] ** 2, axis=1))) < 2.0
     m = np.einsum("ki,kij,kj->k", d, np.linalg.inv(res.P_pos[:, :2, :2]), d)
     assert np.mean(m <= chi2.ppf(0.99, 2)) >= 0.97
+
+
+def test_the_graph_takes_the_jamming_budget_from_the_profile_and_runs_with_the_offset_states_off():
+    """``gps_jammed: 0`` switches the filters' offset states off (docs/estimation.md); the graph then keeps its
+    own defaults instead of being handed sigma = 0 (which GraphConfig refuses: Smoother 4 raised)."""
+    from types import SimpleNamespace
+
+    from estimation.graph.smoother import GraphConfig
+
+    on = graph_variant.offset_config(SimpleNamespace(config=estimate.profile_config("robust", SensorSpecs())))
+    assert on == {"gps_offset_sigma": 250.0, "gps_offset_tau": 200.0}
+    for specs, profile in ((SensorSpecs(gps_jammed=0.0), "robust"), (SensorSpecs(gps_jam_drift=0.0), "robust"),
+                           (SensorSpecs(), "paper")):
+        off = graph_variant.offset_config(SimpleNamespace(config=estimate.profile_config(profile, specs)))
+        assert off == {}
+        GraphConfig(**off)  # no sigma 0 handed over
