@@ -9,12 +9,12 @@ from __future__ import annotations
 
 import numpy as np
 
-from estimation import adaptive, gps_offset, imm, model
+from estimation import adaptive, attitude, gps_offset, imm, model
 from estimation.gating import accepted_samples, block_nis, rows_of
 from estimation.gps_monitor import make_window
 from estimation.gps_offset import GpsOffset
+from estimation.linalg import gaussian_log_likelihood
 from estimation.measurements import MeasurementVector
-from estimation.ukf import align_quaternion_sign
 
 VARIANTS = ("ukf", "aukf", "imm")
 
@@ -197,9 +197,9 @@ class _IMMEngine(_UKFEngine):
             y_hats = [m[1] for m in meas]
             P_yys = [m[2] for m in meas]
         w = self.c
-        y = align_quaternion_sign(batch.y, y_hats[int(np.argmax(w))], batch.quat_slices)
+        y = attitude.align_blocks(batch.y, y_hats[int(np.argmax(w))], batch.quat_slices)
         if batch.quat_slices:
-            y_hats = [align_quaternion_sign(yh, y, batch.quat_slices) for yh in y_hats]
+            y_hats = [attitude.align_blocks(yh, y, batch.quat_slices) for yh in y_hats]
         # moments of the two-component mixture of predictions (the IMM's combined innovation)
         y_hat_c = w[0] * y_hats[0] + w[1] * y_hats[1]
         d = y_hats[0] - y_hats[1]
@@ -245,7 +245,7 @@ class _IMMEngine(_UKFEngine):
             rows = rows_of(batch.slices, keep_any)
             if rows.size == 0:
                 return
-        ll = np.array([imm.gaussian_log_likelihood(y[rows] - y_hat[rows], P_yy[np.ix_(rows, rows)])
+        ll = np.array([gaussian_log_likelihood(y[rows] - y_hat[rows], P_yy[np.ix_(rows, rows)])
                        for y, y_hat, P_yy, _ in meas])
         self.log_lik = ll if self.log_lik is None else self.log_lik + ll
 

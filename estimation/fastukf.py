@@ -22,7 +22,7 @@ nonlinear rows (TAS, bearings) are evaluated on sigma points, jointly (their cro
 too) - the same numbers as the sigma-point path to round-off.
 
 Square roots: the lower Cholesky factor is computed in the kernel; if it fails the wrapper
-falls back to :func:`estimation.ukf.robust_sqrt` (clipped eigenvalues) and the numpy step.
+falls back to :func:`estimation.linalg.robust_sqrt` (clipped eigenvalues) and the numpy step.
 """
 
 from __future__ import annotations
@@ -31,9 +31,10 @@ import math
 
 import numpy as np
 
-from estimation import bearing, model, ukf
+from estimation import attitude, bearing, model, ukf
 from estimation.fastukf_kernels import AVAILABLE as _NUMBA
-from estimation.ukf import CUBATURE, SigmaRule, robust_sqrt, sigma_weights
+from estimation.linalg import robust_sqrt
+from estimation.ukf import CUBATURE, SigmaRule, sigma_weights
 
 if _NUMBA:
     from estimation.fastukf_kernels import (
@@ -145,7 +146,7 @@ def _align(y, y_hat, kinds):
         if k == KIND_QUATERNION:
             quat.append(slice(o, o + 4))
         o += KIND_DIM[k]
-    return ukf.align_quaternion_sign(y, y_hat, quat)
+    return attitude.align_blocks(y, y_hat, quat)
 
 
 def forecast(x, P, u_start, u_end, dt, Q1, Q2, rule: SigmaRule = CUBATURE, normalize: bool = True):

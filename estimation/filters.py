@@ -46,7 +46,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from estimation import adaptive, imm, model
+from estimation import adaptive, attitude, imm, model
 from estimation.engines import VARIANTS, make_engine
 from estimation.grid import TimeGrid, build_grid, interp_inputs  # noqa: F401  (re-exported)
 from estimation.measurements import MeasurementStream
@@ -208,7 +208,7 @@ def _check_inputs(t_u, u, streams, x0, P0, Q1, Q2):
     qn = np.linalg.norm(x0[model.QUAT])
     if abs(qn - 1.0) > 1e-3:
         raise ValueError(f"x0 quaternion must have unit norm, got |e| = {qn:.6g}")
-    x0[model.QUAT] /= qn
+    attitude.normalize(x0, model.QUAT)
     mats = {}
     for name, M, n in (("P0", P0, n_x), ("Q2", Q2, n_x), ("Q1", Q1, model.N_INPUT)):
         if M is None:

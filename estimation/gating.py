@@ -27,6 +27,8 @@ from functools import lru_cache
 import numpy as np
 from scipy.stats import chi2, norm
 
+from estimation.linalg import symmetrize
+
 
 @lru_cache(maxsize=64)
 def gate_threshold(n_sigma: float, dof: int) -> float:
@@ -37,7 +39,7 @@ def gate_threshold(n_sigma: float, dof: int) -> float:
 def block_nis(nu: np.ndarray, S: np.ndarray) -> float:
     """nu^T S^-1 nu of one block (Cholesky; a non-positive-definite S gives +inf: not trusted)."""
     try:
-        L = np.linalg.cholesky(0.5 * (S + S.T))
+        L = np.linalg.cholesky(symmetrize(S))
     except np.linalg.LinAlgError:
         return np.inf
     z = np.linalg.solve(L, nu)

@@ -30,33 +30,21 @@ from __future__ import annotations
 
 import numpy as np
 
-from estimation import model
+from estimation import attitude, model
+from estimation.linalg import symmetrize
 
 PAPER_TRANSITION = np.array([[0.96, 0.04], [0.04, 0.96]])
 PAPER_PRIOR = np.array([0.5, 0.5])
 PAPER_GPS_SCALE = 100.0  # model 2: GPS variances x100
 
 
-def _aligned(xs: np.ndarray, ref: np.ndarray) -> np.ndarray:
-    """States xs (r, 16) with each quaternion flipped into the hemisphere of ref (4,) (a copy if any flips)."""
-    flip = xs[:, model.QUAT] @ ref < 0.0
-    if not flip.any():
-        return xs
-    xs = np.array(xs, dtype=float, copy=True)
-    xs[flip, model.QUAT] *= -1.0
-    return xs
-
-
 def imm_combine(xs: np.ndarray, Ps: np.ndarray, weights: np.ndarray):
     """Moment-matched combination sum_j w_j N(x_j, P_j) -> (x, P), quaternion-aware."""
     weights = np.asarray(weights, dtype=float)
-    xs = _aligned(xs, xs[int(np.argmax(weights)), model.QUAT])
-    x = weights @ xs
-    q = x[model.QUAT]
-    x[model.QUAT] = q / np.sqrt(q @ q)
+    xs = attitude.align_rows(xs, xs[int(np.argmax(weights)), model.QUAT], model.QUAT)
+    x = attitude.normalize(weights @ xs, model.QUAT)
     D = xs - x
-    P = np.tensordot(weights, Ps, axes=1) + (D.T * weights) @ D
-    return x, 0.5 * (P + P.T)
+    return x, symmetrize(np.tensordot(weights, Ps, axes=1) + (D.T * weights) @ D)
 
 
 def imm_mix(xs: np.ndarray, Ps: np.ndarray, mu: np.ndarray, Pi: np.ndarray):
@@ -72,20 +60,6 @@ def imm_mix(xs: np.ndarray, Ps: np.ndarray, mu: np.ndarray, Pi: np.ndarray):
     for j in range(xs.shape[0]):  # r = 2 models, not a loop over sigma points
         x0[j], P0[j] = imm_combine(xs, Ps, W[:, j])
     return x0, P0, c
-
-
-def gaussian_log_likelihood(nu: np.ndarray, S: np.ndarray) -> float:
-    """log N(nu; 0, S) (Bar-Shalom step 3, the model likelihood rho_j)."""
-    S = 0.5 * (S + S.T)
-    try:
-        L = np.linalg.cholesky(S)
-        z = np.linalg.solve(L, nu)
-        maha, logdet = z @ z, 2.0 * np.sum(np.log(np.diag(L)))
-    except np.linalg.LinAlgError:  # same fallback as estimation.ukf: clipped eigenvalues
-        w, V = np.linalg.eigh(S)
-        w = np.maximum(w, max(1e-12 * max(float(w[-1]), 0.0), 1e-30))
-        maha, logdet = np.sum((V.T @ nu) ** 2 / w), np.sum(np.log(w))
-    return float(-0.5 * maha - 0.5 * logdet - 0.5 * nu.shape[0] * np.log(2.0 * np.pi))
 
 
 def imm_update_probabilities(c: np.ndarray, log_lik: np.ndarray) -> np.ndarray:

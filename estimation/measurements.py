@@ -31,7 +31,7 @@ from functools import partial
 
 import numpy as np
 
-from estimation import model
+from estimation import attitude, model
 from estimation.ukf import CUBATURE, SigmaRule, sigma_points_from_sqrt
 
 # rms along-track component of a 5 m/s horizontal wind seen from a random heading: 5/sqrt(2)
@@ -143,7 +143,7 @@ def euler_to_quaternion_ut(euler: np.ndarray, cov: np.ndarray, rule: SigmaRule =
         pts = euler[finite][:, None, :] + np.einsum("kij,pj->kpi", S, unit)
         qs = model.euler_to_quaternion(pts[..., 0], pts[..., 1], pts[..., 2])  # (k, npts, 4)
         qc = q_m[finite][:, None, :]
-        qs = np.where(np.sum(qs * qc, axis=-1, keepdims=True) < 0.0, -qs, qs)
+        qs = attitude.align(qs, qc)
         D = qs - qc
         Rt = np.einsum("p,kpi,kpj->kij", wc, D, D)
         # the radial direction q_m carries no attitude information: give it the mean tangent variance

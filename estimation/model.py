@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from estimation import attitude
 from estimation.constants import GRAVITY
 
 N_STATE = 16
@@ -72,14 +73,6 @@ def rotation_body_to_ned(e: np.ndarray) -> np.ndarray:
     r[..., 2, 1] = 2.0 * (e2 * e3 + e0 * e1)
     r[..., 2, 2] = e0 * e0 - e1 * e1 - e2 * e2 + e3 * e3
     return r
-
-
-def skew(v: np.ndarray) -> np.ndarray:
-    """The cross-product matrix [v]x (..., 3, 3) of vectors v (..., 3): skew(v) @ w = v x w."""
-    v = np.asarray(v, dtype=float)
-    z = np.zeros(v.shape[:-1])
-    a, b, c = np.moveaxis(v, -1, 0)
-    return np.stack([np.stack([z, -c, b], -1), np.stack([c, z, -a], -1), np.stack([-b, a, z], -1)], -2)
 
 
 def gravity_body(e: np.ndarray, g: float = GRAVITY) -> np.ndarray:
@@ -173,13 +166,6 @@ def state_derivative(
     return xdot
 
 
-def normalize_quaternion(x: np.ndarray) -> np.ndarray:
-    """Return a copy of x (..., n) with its quaternion scaled to unit norm."""
-    x = np.array(x, dtype=float, copy=True)
-    x[..., QUAT] /= np.linalg.norm(x[..., QUAT], axis=-1, keepdims=True)
-    return x
-
-
 def rk4_step(
     x: np.ndarray,
     u_start: np.ndarray,
@@ -200,7 +186,7 @@ def rk4_step(
     k2 = state_derivative(x + 0.5 * dt * k1, u_mid, w1, g)
     k3 = state_derivative(x + 0.5 * dt * k2, u_mid, w1, g)
     k4 = state_derivative(x + dt * k3, u_end, w1, g)
-    return normalize_quaternion(x + (dt / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4))
+    return attitude.normalize(x + (dt / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4), QUAT)
 
 
 # ---- measurement functions, eq. (9): each maps x (..., n) to y (..., m) ----

@@ -63,7 +63,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from estimation import gps_offset, model
+from estimation import attitude, gps_offset, model
 from estimation.filters import (
     VARIANTS,
     FilterConfig,
@@ -77,7 +77,7 @@ from estimation.filters import (
 from estimation.measurements import MeasurementStream
 from estimation.smoother_results import FilterSignals, SmootherResult
 from estimation.steps import make_steps
-from estimation.two_filter import quaternion_tangent_inverse, two_filter_combine
+from estimation.two_filter import two_filter_combine
 from estimation.urts import urts_pass
 
 __all__ = [
@@ -130,10 +130,10 @@ def default_backward_prior(x_end, P0_forward, prior: BackwardPrior = BackwardPri
     after a fraction of a second (its double counting is confined to the last samples).
     """
     x = np.array(x_end, dtype=float)
-    x[model.QUAT] /= np.linalg.norm(x[model.QUAT])
+    attitude.normalize(x, model.QUAT)
     P = np.zeros((x.shape[0], x.shape[0]))
     P[model.VEL, model.VEL] = prior.velocity**2 * np.eye(3)
-    Xi = quaternion_tangent_inverse(x[model.QUAT])
+    Xi = attitude.tangent_inverse(x[model.QUAT])
     # rank-3 attitude spread plus a tiny radial variance so that P has a Cholesky factor
     P[model.QUAT, model.QUAT] = prior.attitude**2 * Xi @ Xi.T + 1e-12 * np.outer(x[model.QUAT], x[model.QUAT])
     P[model.POS, model.POS] = prior.position**2 * np.eye(3)

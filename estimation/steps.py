@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from estimation import fastukf, model, ukf
+from estimation import attitude, fastukf, model, ukf
 
 
 class NumpySteps:
@@ -30,7 +30,7 @@ class NumpySteps:
 
     def measure(self, x, P, vec):
         y_hat, P_yy0, P_xy = ukf.predict_measurements(x, P, vec.hs, self.rule)
-        return ukf.align_quaternion_sign(vec.y, y_hat, vec.quat_slices), y_hat, P_yy0, P_xy
+        return attitude.align_blocks(vec.y, y_hat, vec.quat_slices), y_hat, P_yy0, P_xy
 
     def assimilate(self, x, P, y, y_hat, P_yy, P_xy):
         return ukf.data_assimilation(x, P, y, y_hat, P_yy, P_xy, self.normalize)
@@ -54,7 +54,7 @@ class NumbaSteps(NumpySteps):
         if vec.kinds is None:
             return super().measure(x, P, vec)
         y_hat, P_yy0, P_xy = self.fast.measure(x, P, vec.kinds, vec.params)
-        return ukf.align_quaternion_sign(vec.y, y_hat, vec.quat_slices), y_hat, P_yy0, P_xy
+        return attitude.align_blocks(vec.y, y_hat, vec.quat_slices), y_hat, P_yy0, P_xy
 
     def assimilate(self, x, P, y, y_hat, P_yy, P_xy):
         return self.fast.assimilate(x, P, y, y_hat, P_yy, P_xy)

@@ -37,21 +37,15 @@ from __future__ import annotations
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from estimation import model
+from estimation.attitude import align, error_state_map, right_jacobian, tangent_inverse, unit
 from estimation.gating import gate_threshold
+from estimation.linalg import symmetrize
 
 __all__ = [
     "two_filter_combine",
     "fusion_keep",
     "information_combine",
-    "quaternion_tangent",
-    "quaternion_tangent_inverse",
-    "attitude_error_covariance",
 ]
-
-
-def _sym(P: np.ndarray) -> np.ndarray:
-    return 0.5 * (P + np.swapaxes(P, -1, -2))
 
 
 def _combine_vector_space(x_f, P_f, x_b, P_b, gate=None):
@@ -81,7 +75,7 @@ def _combine_vector_space(x_f, P_f, x_b, P_b, gate=None):
     x_s = x_f + np.einsum("...ij,...j->...i", K, d)  # eq. (18)
     I_K = np.eye(n) - K
     P_s = I_K @ P_f @ np.swapaxes(I_K, -1, -2) + K @ P_b @ KT  # eq. (17)
-    return x_s, _sym(P_s), keep
+    return x_s, symmetrize(P_s), keep
 
 
 def fusion_keep(d, S, n_sigma: float, blocks) -> np.ndarray:
@@ -97,7 +91,7 @@ def fusion_keep(d, S, n_sigma: float, blocks) -> np.ndarray:
     """
     keep = np.empty(d.shape[:-1] + (len(blocks),), dtype=bool)
     for i, sl in enumerate(blocks):
-        Sb = _sym(S[..., sl, sl])
+        Sb = symmetrize(S[..., sl, sl])
         db = d[..., sl]
         nis = np.einsum("...i,...i->...", db, np.linalg.solve(Sb, db[..., None])[..., 0])
         keep[..., i] = np.isfinite(nis) & (nis <= gate_threshold(n_sigma, sl.stop - sl.start))
@@ -113,63 +107,9 @@ def information_combine(x_f, P_f, y_b, Y_b):
     ``x_s = P_s (P_f^-1 x_f + y_b) = x_f + P_s (y_b - Y_b x_f)``.
     """
     n = P_f.shape[-1]
-    P_s = _sym(np.linalg.solve(np.eye(n) + P_f @ Y_b, P_f))  # eq. (17)
+    P_s = symmetrize(np.linalg.solve(np.eye(n) + P_f @ Y_b, P_f))  # eq. (17)
     x_s = x_f + np.einsum("...ij,...j->...i", P_s, y_b - np.einsum("...ij,...j->...i", Y_b, x_f))  # eq. (18)
     return x_s, P_s
-
-
-# ---- quaternion tangent maps (scalar-first, body -> NED, right/body perturbation q = q_ref (x) Exp(theta)) ----
-
-
-def quaternion_tangent(q: np.ndarray) -> np.ndarray:
-    """G(q) (..., 3, 4): d theta / d q at q for theta = 2 vec(q^* (x) q'); G(q) q = 0."""
-    w, v = q[..., :1], q[..., 1:]
-    eye = np.eye(3)
-    return 2.0 * np.concatenate([-v[..., :, None], w[..., None] * eye - model.skew(v)], axis=-1)
-
-
-def quaternion_tangent_inverse(q: np.ndarray) -> np.ndarray:
-    """Xi(q)/2 (..., 4, 3): d q / d theta of q (x) Exp(theta) at theta = 0; G(q) Xi(q)/2 = I."""
-    w, v = q[..., :1], q[..., 1:]
-    top = -v[..., None, :]
-    bottom = w[..., None] * np.eye(3) + model.skew(v)
-    return 0.5 * np.concatenate([top, bottom], axis=-2)
-
-
-def _right_jacobian(phi: np.ndarray, inverse: bool) -> np.ndarray:
-    """SO(3) right Jacobian J_r(phi) or its inverse, (..., 3, 3)."""
-    th = np.linalg.norm(phi, axis=-1)[..., None, None]
-    W = model.skew(phi)
-    W2 = W @ W
-    small = th < 1e-6
-    ths = np.where(small, 1.0, th)
-    if inverse:  # J_r^-1 = I + W/2 + (1/th^2 - (1 + cos th) / (2 th sin th)) W^2
-        c2 = np.where(small, 1.0 / 12.0, 1.0 / ths**2 - (1.0 + np.cos(ths)) / (2.0 * ths * np.sin(ths)))
-        return np.eye(3) + 0.5 * W + c2 * W2
-    c1 = np.where(small, 0.5, (1.0 - np.cos(ths)) / ths**2)
-    c2 = np.where(small, 1.0 / 6.0, (ths - np.sin(ths)) / ths**3)
-    return np.eye(3) - c1 * W + c2 * W2
-
-
-def _error_state_map(q: np.ndarray, n: int, quat: slice) -> np.ndarray:
-    """T (..., n-1, n): identity on the non-quaternion states, G(q) on the quaternion block."""
-    i0 = quat.start
-    T = np.zeros(q.shape[:-1] + (n - 1, n))
-    other_x = np.r_[0:i0, i0 + 4 : n]
-    other_e = np.r_[0:i0, i0 + 3 : n - 1]
-    T[..., other_e, other_x] = 1.0
-    T[..., i0 : i0 + 3, i0 : i0 + 4] = quaternion_tangent(q)
-    return T
-
-
-def attitude_error_covariance(x: np.ndarray, P: np.ndarray, quat: slice) -> np.ndarray:
-    """Map a state covariance with a quaternion to the (n-1)-dim error-state covariance T P T^T.
-
-    Use it for NEES on the full state: the 16x16 quaternion covariance is rank-deficient
-    (or nearly so) along the norm direction, the 15x15 error covariance is not.
-    """
-    T = _error_state_map(x[..., quat], x.shape[-1], quat)
-    return T @ P @ np.swapaxes(T, -1, -2)
 
 
 def _rot(q):
@@ -205,8 +145,8 @@ def two_filter_combine(x_f, P_f, x_b, P_b, quat: slice | None = None, gate=None)
     n = x_f.shape[-1]
     batch = x_f.shape[:-1]
     i0 = quat.start
-    q_f = x_f[..., quat] / np.linalg.norm(x_f[..., quat], axis=-1, keepdims=True)
-    q_b = x_b[..., quat] / np.linalg.norm(x_b[..., quat], axis=-1, keepdims=True)
+    q_f = unit(x_f[..., quat])
+    q_b = unit(x_b[..., quat])
     # align q / -q of the backward estimate with the forward one; the sign flip of q_b
     # flips the quaternion rows/columns of P_b, which G(q_b) P G(q_b)^T absorbs
     sign = np.where(np.sum(q_f * q_b, axis=-1, keepdims=True) < 0.0, -1.0, 1.0)
@@ -217,10 +157,10 @@ def two_filter_combine(x_f, P_f, x_b, P_b, quat: slice | None = None, gate=None)
 
     # backward attitude relative to the forward one, in the forward body tangent
     d = (_rot(q_f).inv() * _rot(q_b)).as_rotvec().reshape(batch + (3,))
-    T_f = _error_state_map(q_f, n, quat)
-    T_b = _error_state_map(q_b, n, quat)
+    T_f = error_state_map(q_f, n, quat)
+    T_b = error_state_map(q_b, n, quat)
     Jb = np.broadcast_to(np.eye(n - 1), batch + (n - 1, n - 1)).copy()
-    Jb[..., i0 : i0 + 3, i0 : i0 + 3] = _right_jacobian(d, inverse=True)  # Log(Exp(d)Exp(eps)) ~ d + J_r^-1 eps
+    Jb[..., i0 : i0 + 3, i0 : i0 + 3] = right_jacobian(d, inverse=True)  # Log(Exp(d)Exp(eps)) ~ d + J_r^-1 eps
     Pe_f = T_f @ P_f @ np.swapaxes(T_f, -1, -2)
     Tb = Jb @ T_b
     Pe_b = Tb @ P_b @ np.swapaxes(Tb, -1, -2)
@@ -235,15 +175,15 @@ def two_filter_combine(x_f, P_f, x_b, P_b, quat: slice | None = None, gate=None)
 
     delta = e_s[..., i0 : i0 + 3]
     q_s = (_rot(q_f) * Rotation.from_rotvec(delta.reshape(-1, 3))).as_quat(scalar_first=True).reshape(batch + (4,))
-    q_s = np.where(np.sum(q_s * q_f, axis=-1, keepdims=True) < 0.0, -q_s, q_s)
+    q_s = align(q_s, q_f)
     # re-centre the attitude error at q_s: q_f Exp(delta + eta) ~ q_s Exp(J_r(delta) eta)
     Js = np.broadcast_to(np.eye(n - 1), batch + (n - 1, n - 1)).copy()
-    Js[..., i0 : i0 + 3, i0 : i0 + 3] = _right_jacobian(delta, inverse=False)
+    Js[..., i0 : i0 + 3, i0 : i0 + 3] = right_jacobian(delta, inverse=False)
     Pe_s = Js @ Pe_s @ np.swapaxes(Js, -1, -2)
-    U = np.swapaxes(_error_state_map(q_s, n, quat), -1, -2)  # (n, n-1) with the wrong quaternion block
-    U[..., i0 : i0 + 4, i0 : i0 + 3] = quaternion_tangent_inverse(q_s)
+    U = np.swapaxes(error_state_map(q_s, n, quat), -1, -2)  # (n, n-1) with the wrong quaternion block
+    U[..., i0 : i0 + 4, i0 : i0 + 3] = tangent_inverse(q_s)
     x_s = np.empty(batch + (n,))
     x_s[..., other] = e_s[..., np.r_[0:i0, i0 + 3 : n - 1]]
     x_s[..., quat] = q_s
     P_s = U @ Pe_s @ np.swapaxes(U, -1, -2)
-    return (x_s, _sym(P_s)) if gate is None else (x_s, _sym(P_s), keep)
+    return (x_s, symmetrize(P_s)) if gate is None else (x_s, symmetrize(P_s), keep)

@@ -19,7 +19,7 @@ Input noise Q1
     steps (see :mod:`estimation.filters`).
 
 Square roots and positive definiteness
-    :func:`robust_sqrt` returns the lower Cholesky factor; if Cholesky fails it
+    :func:`estimation.linalg.robust_sqrt` returns the lower Cholesky factor; if Cholesky fails it
     symmetrises, clips the eigenvalues to ``1e-12 * max(eig)`` (at least 1e-30) and
     returns ``V sqrt(w)``, a valid (non-triangular) square root.  Every covariance
     leaving a function here is symmetrised.  The innovation covariance is inverted
@@ -40,12 +40,9 @@ from dataclasses import dataclass
 from functools import lru_cache
 
 import numpy as np
-import scipy.linalg
 
-from estimation import model
-
-_CLIP_REL = 1e-12
-_CLIP_ABS = 1e-30
+from estimation import attitude, model
+from estimation.linalg import robust_sqrt, solve_spd, symmetrize
 
 
 @dataclass(frozen=True)
@@ -86,21 +83,6 @@ def sigma_weights(rule: SigmaRule, n: int) -> tuple[np.ndarray, np.ndarray, floa
     return wm, wc, float(np.sqrt(n + lam))
 
 
-def symmetrize(P: np.ndarray) -> np.ndarray:
-    """(P + P^T) / 2 over the last two axes."""
-    return 0.5 * (P + np.swapaxes(P, -1, -2))
-
-
-def robust_sqrt(P: np.ndarray) -> np.ndarray:
-    """A square root S with S S^T = P: lower Cholesky, else the clipped-eigenvalue fallback."""
-    try:
-        return np.linalg.cholesky(P)
-    except np.linalg.LinAlgError:
-        w, V = np.linalg.eigh(symmetrize(P))
-        floor = max(_CLIP_REL * max(float(w[-1]), 0.0), _CLIP_ABS)
-        return V * np.sqrt(np.maximum(w, floor))
-
-
 def sigma_points_from_sqrt(x: np.ndarray, S: np.ndarray, rule: SigmaRule = CUBATURE):
     """Sigma points (npts, n) of mean x (n,) and square root S (n, n), with wm and wc."""
     n = x.shape[-1]
@@ -120,7 +102,7 @@ def sigma_points(x: np.ndarray, P: np.ndarray, rule: SigmaRule = CUBATURE):
 def weighted_mean_cov(X: np.ndarray, wm: np.ndarray, wc: np.ndarray, normalize: bool):
     xm = wm @ X
     if normalize:
-        xm[model.QUAT] /= np.linalg.norm(xm[model.QUAT])
+        attitude.normalize(xm, model.QUAT)
     D = X - xm
     return xm, D, (D.T * wc) @ D
 
@@ -214,25 +196,6 @@ def predict_measurements(x_pred: np.ndarray, P_pred: np.ndarray, hs, rule: Sigma
     return y_hat, symmetrize(P_yy), P_xy
 
 
-def _solve_spd(A: np.ndarray, B: np.ndarray) -> np.ndarray:
-    """Solve A Z = B for symmetric positive definite A: Cholesky, else clipped eigenvalues."""
-    try:
-        return scipy.linalg.cho_solve((np.linalg.cholesky(A), True), B, check_finite=False)
-    except np.linalg.LinAlgError:
-        w, V = np.linalg.eigh(symmetrize(A))
-        w = np.maximum(w, max(_CLIP_REL * max(float(w[-1]), 0.0), _CLIP_ABS))
-        return V @ ((V.T @ B) / w[:, None])
-
-
-def align_quaternion_sign(y: np.ndarray, y_hat: np.ndarray, quat_slices) -> np.ndarray:
-    """Copy of y with each quaternion block flipped to the hemisphere of its prediction."""
-    y = np.array(y, dtype=float, copy=True)
-    for sl in quat_slices:
-        if float(y[sl] @ y_hat[sl]) < 0.0:
-            y[sl] = -y[sl]
-    return y
-
-
 def data_assimilation(
     x_pred: np.ndarray,
     P_pred: np.ndarray,
@@ -245,13 +208,13 @@ def data_assimilation(
     """Eq. (11): update with measurement y given the forecast; returns x, P and the innovation.
 
     ``P_yy`` must already include R.  Quaternion blocks of y must already be sign-aligned
-    (:func:`align_quaternion_sign`).  Gain K = P_xy P_yy^-1 through a Cholesky solve,
+    (:func:`estimation.attitude.align_blocks`).  Gain K = P_xy P_yy^-1 through a Cholesky solve,
     P = P_pred - K P_yy K^T, symmetrised.
     """
     nu = y - y_hat  # eq. (12), the innovation
-    K = _solve_spd(P_yy, P_xy.T).T
+    K = solve_spd(P_yy, P_xy.T).T
     x = x_pred + K @ nu
     if normalize:
-        x[model.QUAT] /= np.linalg.norm(x[model.QUAT])
+        attitude.normalize(x, model.QUAT)
     P = symmetrize(P_pred - K @ P_yy @ K.T)
     return x, P, nu

@@ -26,16 +26,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from estimation import model
-from estimation.ukf import (
-    CUBATURE,
-    SigmaRule,
-    augmented_sigma_points,
-    robust_sqrt,
-    sigma_weights,
-    symmetrize,
-    weighted_mean_cov,
-)
+from estimation import attitude, model
+from estimation.linalg import robust_sqrt, symmetrize
+from estimation.ukf import CUBATURE, SigmaRule, augmented_sigma_points, sigma_weights, weighted_mean_cov
 
 __all__ = ["forecast_with_cross", "forecast_with_cross_batch", "urts_pass"]
 
@@ -93,7 +86,7 @@ def forecast_with_cross_batch(x, P, u0, u1, dt, q1_scale, q2_scale, Q1, Q2, rule
         Xf = model.rk4_step(X, u0[:, None, :], u1[:, None, :], dt3)
     x_pred = wm @ Xf
     if normalize:
-        x_pred[:, model.QUAT] /= np.linalg.norm(x_pred[:, model.QUAT], axis=1, keepdims=True)
+        attitude.normalize(x_pred, model.QUAT)
     D = Xf - x_pred[:, None, :]
     Dw = np.swapaxes(D * wc[:, None], 1, 2)  # (B, n, npts), weighted deviations
     P_pred = Dw @ D
@@ -131,13 +124,12 @@ def urts_pass(x_f, P_f, u0, u1, dt, q1_scale, q2_scale, Q1, Q2, rule: SigmaRule 
         except np.linalg.LinAlgError:
             D = np.stack([np.linalg.lstsq(Pp, Cb.T, rcond=1e-12)[0].T for Pp, Cb in zip(P_pred, C, strict=True)])
         for i in range(hi - lo - 1, -1, -1):
-            if float(xs[q] @ x_pred[i, q]) < 0.0:
-                xs[q] = -xs[q]
+            xs[q] = attitude.align(xs[q], x_pred[i, q])
             xs = xk[i] + D[i] @ (xs - x_pred[i])
             if normalize:
-                xs[q] /= np.linalg.norm(xs[q])
+                attitude.normalize(xs, q)
             Ps = Pk[i] + D[i] @ (Ps - P_pred[i]) @ D[i].T
-            Ps = 0.5 * (Ps + Ps.T)
+            Ps = symmetrize(Ps)
             out_x[lo + i], out_P[lo + i] = xs, Ps
         hi = lo
     return out_x, out_P

@@ -13,9 +13,9 @@ import gtsam
 import numpy as np
 from gtsam.symbol_shorthand import B, O, V, X
 
+from estimation.attitude import tangent as quaternion_tangent
 from estimation.constants import GRAVITY
 from estimation.graph.keyframes import ImuSteps
-from estimation.two_filter import quaternion_tangent
 
 UNMEASURED = 1e4  # m, sigma of an axis a position factor does not measure
 # A camera fix is a gate passage: right, it lies within the gate (half-width ~7 m) up to the timing

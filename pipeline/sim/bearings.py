@@ -18,6 +18,7 @@ from dataclasses import replace
 import numpy as np
 import pandas as pd
 
+from estimation import attitude
 from pipeline.stages import bearings as bstage
 from vision.bearings import PylonBearingObs, pixel_scales
 from vision.camera import Camera
@@ -68,8 +69,7 @@ def _pose(race, t):
     truth = race.truth_highrate
     pos = np.stack([np.interp(t, truth["time"], truth[c]) for c in ("x_E", "y_E", "z_E")], axis=1)
     q = np.stack([np.interp(t, truth["time"], truth[c]) for c in ("e0", "e1", "e2", "e3")], axis=1)
-    q /= np.linalg.norm(q, axis=1, keepdims=True)
-    return pos, q
+    return pos, attitude.unit(q)
 
 
 def _ordered_pylons(track, gate):

@@ -23,7 +23,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from estimation import model
+from estimation import attitude, model
 from estimation.constants import GRAVITY as G0
 from pipeline.errors import RacepathError
 from pipeline.sim.scenario import TrajectoryConfig, WindConfig
@@ -122,8 +122,8 @@ class FlightModel:
         t = np.asarray(t, float)
         r_nb, vel, acc, v_air, tas, alpha, beta, load = self._angles_and_rotation(t)
         e = _continuous(Rotation.from_matrix(r_nb).as_quat(scalar_first=True))
-        e_plus = _align(self.quaternion(t + DIFF_STEP), e)
-        e_minus = _align(self.quaternion(t - DIFF_STEP), e)
+        e_plus = attitude.align(self.quaternion(t + DIFF_STEP), e)
+        e_minus = attitude.align(self.quaternion(t - DIFF_STEP), e)
         e_dot = (e_plus - e_minus) / (2.0 * DIFF_STEP)
         omega = 2.0 * _quat_mul(_conj(e), e_dot)[:, 1:]  # omega = 2 conj(e) (x) e_dot
         rot = model.rotation_body_to_ned(e)
@@ -163,11 +163,6 @@ def _quat_mul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
         ],
         axis=-1,
     )
-
-
-def _align(e: np.ndarray, ref: np.ndarray) -> np.ndarray:
-    """Flip the sign of each quaternion of e that points away from ref."""
-    return np.where(np.sum(e * ref, axis=-1, keepdims=True) < 0.0, -e, e)
 
 
 def _continuous(e: np.ndarray) -> np.ndarray:

@@ -23,7 +23,7 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 
-from estimation import model
+from estimation import attitude
 from pipeline.io.bearings import BEARING_COLUMNS, empty_bearings
 
 # Detector pixel noise at the pylon ends [px], MEASURED once on 6 rendered 1280x720 clips (2 per pylon design,
@@ -85,7 +85,7 @@ def covariance(table: pd.DataFrame, mount_sigma: float = MOUNT_SIGMA) -> np.ndar
         c = np.cross(b0, a)
         along.append(np.einsum("nij,nj->ni", B, a))
         cross.append(np.einsum("nij,nj->ni", B, c))
-        jac.append(-B @ model.skew(b0))  # d chart / d small rotation: delta b0 = dtheta x b0
+        jac.append(-B @ attitude.skew(b0))  # d chart / d small rotation: delta b0 = dtheta x b0
     s_c = table[["sigma_cross_base", "sigma_cross_top"]].to_numpy(float)
     s_a = table[["sigma_along_base", "sigma_along_top"]].to_numpy(float)
     rho = table["rho_cross"].to_numpy(float)

@@ -100,14 +100,14 @@ def bearing_rays(table: pd.DataFrame, estimates: dict[str, Estimate]):
     """(frame, starts, ends, labels) of the bearing rays: from the camera centre of the first estimate of
     :data:`BEARING_POSE` present (else the exported one) along each measured body ray, turned to NED by that
     estimate's attitude, as far as the pylon end (base and top: two rays a row)."""
-    from estimation import model
+    from estimation import attitude, model
     from pipeline.stages.flight_path import best_variant
 
     est = next((estimates[k] for k in BEARING_POSE if k in estimates), None) or best_variant(estimates)
     t = table["time"].to_numpy(float)
     pos = est.position_at(t)
     q = np.stack([np.interp(t, est.time, est.x[:, i]) for i in range(3, 7)], axis=1)
-    R = model.rotation_body_to_ned(q / np.linalg.norm(q, axis=1, keepdims=True))
+    R = model.rotation_body_to_ned(attitude.unit(q))
     start = pos + np.einsum("nij,nj->ni", R, table[["lever_x", "lever_y", "lever_z"]].to_numpy(float))
     frames, starts, ends, labels = [], [], [], []
     for end, cols in ((["north", "east", "base_down"], ["base_x", "base_y", "base_z"]),

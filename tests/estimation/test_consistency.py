@@ -4,7 +4,7 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 from scipy.stats import binom, chi2
 
-from estimation import consistency, model
+from estimation import attitude, consistency, model
 
 
 def test_nis_of_true_gaussian_samples_fills_the_99_percent_band():
@@ -37,7 +37,7 @@ def test_nees_chart_of_16_state_model_is_chi2_15_for_tangent_errors():
     x_true[:, model.QUAT] *= -1.0  # the sign of the quaternion must not matter
     x_true[:, 7:] += err[:, 6:]
     # the covariance of the 4 quaternion components for a tangent error: (1/4) M^T Sigma M (+ tiny radial)
-    M = consistency.attitude_jacobian(x_est[:, model.QUAT])
+    M = 0.5 * attitude.tangent(x_est[:, model.QUAT])  # d theta = 2 M de
     P = np.zeros((n, 16, 16))
     idx = np.r_[0:3, 7:16]
     P[:, idx, idx] = np.r_[sig[0:3], sig[6:]] ** 2

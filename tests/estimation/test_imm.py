@@ -7,6 +7,7 @@ import pytest
 from estimation import imm, model
 from estimation import measurements as ms
 from estimation.filters import FilterConfig, run_imm, run_ukf
+from estimation.linalg import gaussian_log_likelihood
 from tests.support.est_flight import SIG_GPS, filter_setup, make_flight
 
 JAM = (8.0, 14.0)  # s; inside it the GPS noise is 10x (variance x100, model 2's assumption)
@@ -92,7 +93,7 @@ def test_probability_update_is_bayes_rule():
     c = np.array([0.6, 0.4])
     nu = np.array([3.0, -1.0])
     S1, S2 = np.eye(2) * 4.0, np.eye(2) * 400.0
-    ll = np.array([imm.gaussian_log_likelihood(nu, S1), imm.gaussian_log_likelihood(nu, S2)])
+    ll = np.array([gaussian_log_likelihood(nu, S1), gaussian_log_likelihood(nu, S2)])
     from scipy.stats import multivariate_normal
 
     rho = np.array([multivariate_normal(np.zeros(2), S).pdf(nu) for S in (S1, S2)])

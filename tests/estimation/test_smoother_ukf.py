@@ -13,8 +13,9 @@ import pytest
 from scipy.stats import binom, chi2, norm
 
 from estimation import filters, model, smoother
-from estimation.consistency import error_chart
-from estimation.two_filter import attitude_error_covariance, two_filter_combine
+from estimation.attitude import error_chart
+from estimation.attitude import error_covariance as attitude_error_covariance
+from estimation.two_filter import two_filter_combine
 from estimation.urts import forecast_with_cross, forecast_with_cross_batch
 from tests.support.smoother_flight import make_flights
 
@@ -183,12 +184,12 @@ def test_smoothed_nees_of_thinned_samples_is_inside_its_chi2_band(races):
 
 
 def test_smoothed_attitude_nees_of_thinned_samples_is_inside_its_chi2_band(races):
-    # guards the 3-dof quaternion fusion: the attitude error (rotation vector, consistency.error_chart)
+    # guards the 3-dof quaternion fusion: the attitude error (rotation vector, attitude.error_chart)
     # against the attitude block of the rank-15 smoothed covariance, chi^2_3 per thinned sample
     for method in ("tf", "urts"):
         d = []
         for r in races:
-            e, C = error_chart(r["flight"].x_true, r[method].x, r[method].P)
+            e, C = error_chart(r["flight"].x_true, r[method].x, r[method].P, model.QUAT)
             ea, Ca = e[:, 3:6], C[:, 3:6, 3:6]
             d.append(np.einsum("ki,ki->k", ea, np.linalg.solve(Ca, ea[..., None])[..., 0])[PHASE::THIN])
         d = np.concatenate(d)

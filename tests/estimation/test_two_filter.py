@@ -4,12 +4,10 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from estimation import model
-from estimation.two_filter import (
-    attitude_error_covariance,
-    quaternion_tangent,
-    quaternion_tangent_inverse,
-    two_filter_combine,
-)
+from estimation.attitude import error_covariance as attitude_error_covariance
+from estimation.attitude import tangent as quaternion_tangent
+from estimation.attitude import tangent_inverse as quaternion_tangent_inverse
+from estimation.two_filter import two_filter_combine
 
 Q = model.QUAT
 

@@ -7,6 +7,7 @@ from filterpy.kalman import JulierSigmaPoints, UnscentedKalmanFilter
 
 from estimation import measurements as ms
 from estimation import model, ukf
+from estimation.linalg import robust_sqrt
 from tests.support.est_flight import SIG_EULER, filter_setup, make_flight
 
 
@@ -75,7 +76,7 @@ def test_sigma_points_reproduce_mean_and_covariance():
 
 def test_robust_sqrt_falls_back_on_indefinite_matrix_without_nan():
     P = np.diag([4.0, 1.0, 0.0, -1e-14])  # singular and slightly indefinite (round-off)
-    S = ukf.robust_sqrt(P)
+    S = robust_sqrt(P)
     assert np.all(np.isfinite(S))
     np.testing.assert_allclose(S @ S.T, np.diag([4.0, 1.0, 0.0, 0.0]), atol=1e-10)
     x, Pn = ukf.propagate(np.zeros(4), P, lambda X, W: 2.0 * X, None, None)

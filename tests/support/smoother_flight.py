@@ -21,8 +21,8 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial.transform import Rotation
 
+from estimation import attitude, model
 from estimation import measurements as ms
-from estimation import model
 
 
 @dataclass
@@ -102,7 +102,7 @@ def make_flights(seeds, duration: float = 20.0, gps_rate: float = 5.0, slow_rate
         x = x_true[k]
         x_pred = model.rk4_step(x, u[k], u[k], DT)
         u[k + 1] = _controller(x_pred, t[k + 1], x[:, 10:16])
-        x_true[k + 1] = model.normalize_quaternion(model.rk4_step(x, u[k], u[k + 1], DT, w1=w1[k]) + w2[k])
+        x_true[k + 1] = attitude.normalize(model.rk4_step(x, u[k], u[k + 1], DT, w1=w1[k]) + w2[k], model.QUAT)
     sig = {"ahrs": np.radians(0.5), "tas": 0.5, "baro": 1.0, "gps": 2.0, "camera": camera_sigma}
     slow = np.arange(0, N, int(round(1 / (slow_rate * DT))))
     g = np.arange(0, N, int(round(1 / (gps_rate * DT))))
