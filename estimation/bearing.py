@@ -23,7 +23,8 @@ from the detector's pixel covariance through the lens Jacobian (docs/estimation.
 Per sample the stream carries ``params (27,)``: ``M_base = B_base R_cb^T`` (9, row-major),
 ``M_top`` (9), ``p_base`` (3), ``p_top`` (3), ``l`` (3), so that ``d' = M (R^T (p - x_E) - l)`` gives
 the chart coordinates directly.  The same function is compiled for the numba backend
-(:data:`estimation.fastukf.KIND_BEARING`); both are unscented like TAS (sigma points through h).
+(:data:`MODEL`, the declared model named "bearing",
+:data:`estimation.fastukf.COMPILED`); both are unscented like TAS (sigma points through h).
 """
 
 from __future__ import annotations
@@ -31,6 +32,7 @@ from __future__ import annotations
 import numpy as np
 
 from estimation import model
+from estimation.measurement_models import nonlinear
 
 try:  # the compiled twin of h_bearing for the numba backend (estimation.fastukf_kernels)
     import numba
@@ -102,7 +104,11 @@ def bearing_stream(times, params, R, name: str = "bearing"):
     if params.ndim != 2 or params.shape[1] != N_PARAMS:
         raise ValueError(f"stream {name!r}: params must have shape (n, {N_PARAMS}), got {params.shape}")
     n = params.shape[0]
-    return MeasurementStream(name, times, np.zeros((n, DIM)), R, h_bearing, params=params)
+    return MeasurementStream(name, times, np.zeros((n, DIM)), R, MODEL, params=params)
+
+
+# the declared model (estimation.measurement_models): nonlinear, compiled twin bearing_point below
+MODEL = nonlinear("bearing", h_bearing, DIM, doc=h_bearing.__doc__)
 
 
 if AVAILABLE:

@@ -1,18 +1,19 @@
 """Compiled (numba) versions of the three UKF steps for the 16-state model (and its 18-state form
 with the wind, :mod:`estimation.model`; the state size is taken from Q2).
 
-Same maths and signatures as :func:`estimation.ukf.forecast`, :func:`~estimation.ukf.predict_measurements`
-and :func:`~estimation.ukf.data_assimilation`, for the sensors of eq. (9) only: a measurement
-is given as a tuple of *kinds* instead of Python callables
-(``KIND_QUATERNION`` = e (4), ``KIND_TAS`` = |V| (1), ``KIND_HORIZONTAL`` = [x_E, y_E] (2, GPS and
-camera), ``KIND_BARO`` = -z_E (1), and beyond eq. (9) ``KIND_BEARING`` = the chart of a pylon's rays (4,
-:mod:`estimation.bearing`, with its per-sample parameters)).  :func:`kind_of` maps the ``h`` of a stream to its kind
-(None: not one of eq. (9), use the numpy path).
+Same maths and signatures as :func:`estimation.ukf.forecast`,
+:func:`~estimation.ukf.predict_measurements` and :func:`~estimation.ukf.data_assimilation`, for the
+declared measurement models (:mod:`estimation.measurement_models`): the linear ones (a selection of
+states with signs: AHRS quaternion, GPS, camera, baro) from their declaration, the nonlinear ones by name
+from :data:`COMPILED` (``"tas"`` = |V| or the airspeed with the wind states, ``"bearing"`` = the chart of
+a pylon's rays, :mod:`estimation.bearing`, with its per-sample parameters). :func:`plan` turns the models
+of a measurement vector into the kernels' row arrays; a model that is not declared, or whose name has no
+kernel, raises ValueError naming it (no numpy fallback).
 
 Why: a vectorised numpy step costs ~500 us here, almost all of it numpy call overhead on
 arrays of 44 x 16; compiled, a step costs ~20 us of CPU (plus ~10 us of Python dispatch).
 numba is an optional accelerator: ``available()`` is False without it and
-:mod:`estimation.filters` then uses numpy (``FilterConfig.backend``).  The tests check that runs
+:mod:`estimation.filters` then uses numpy (``FilterConfig.backend`` "auto").  The tests check that runs
 of both paths agree to 1e-9.
 
 How: the forecast kernel holds the 44 augmented sigma points as a structure of arrays
@@ -28,12 +29,14 @@ falls back to :func:`estimation.linalg.robust_sqrt` (clipped eigenvalues) and th
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 
 import numpy as np
 
 from estimation import attitude, bearing, model, ukf
 from estimation.fastukf_kernels import AVAILABLE as _NUMBA
 from estimation.linalg import robust_sqrt
+from estimation.measurement_models import MeasurementModel
 from estimation.ukf import CUBATURE, SigmaRule, sigma_weights
 
 if _NUMBA:
@@ -45,26 +48,55 @@ if _NUMBA:
         update_kernel,
     )
 
-KIND_QUATERNION, KIND_TAS, KIND_HORIZONTAL, KIND_BARO, KIND_BEARING = 0, 1, 2, 3, 4
-KIND_DIM = (4, 1, 2, 1, 4)
+# the nonlinear measurement functions with a compiled kernel (fastukf_kernels._nonlinear): name -> code
+COMPILED = {"tas": 0, "bearing": 1}
 _NO_PARAMS = np.zeros((0, bearing.N_PARAMS))
-_KINDS = {
-    bearing.h_bearing: KIND_BEARING,
-    model.h_quaternion: KIND_QUATERNION,
-    model.h_tas: KIND_TAS,
-    model.h_gps: KIND_HORIZONTAL,
-    model.h_camera: KIND_HORIZONTAL,
-    model.h_baro: KIND_BARO,
-}
 
 
 def available() -> bool:
     return _NUMBA
 
 
-def kind_of(h) -> int | None:
-    """The kind code of a measurement function of eq. (9), or None."""
-    return _KINDS.get(h)
+@dataclass(frozen=True)
+class RowPlan:
+    """The kernels' view of a measurement vector: per row the state it selects (-1: nonlinear) and its
+    sign, the codes of the nonlinear blocks in row order, the first rows of the quaternion blocks, m."""
+
+    sel: np.ndarray
+    sgn: np.ndarray
+    codes: np.ndarray
+    quat: np.ndarray
+    m: int
+
+
+def plan(models, names=None) -> RowPlan:
+    """The :class:`RowPlan` of the stacked ``models`` (the streams' declared h, in row order).
+
+    Raises ValueError naming the stream (``names``) for an h that is not a declared model or whose
+    nonlinear function has no compiled kernel.
+    """
+    sel, sgn, codes, quat = [], [], [], []
+    for i, h in enumerate(models):
+        who = f"stream {names[i]!r}" if names is not None else "a stream"
+        if not isinstance(h, MeasurementModel):
+            raise ValueError(f"{who}: its h {getattr(h, '__name__', type(h).__name__)!r} is not a declared "
+                             f"measurement model (estimation.measurement_models.linear / nonlinear), so the compiled "
+                             f"backend cannot run it; declare it, or run with FilterConfig(backend='numpy')")
+        if h.quaternion:
+            quat.append(len(sel))
+        if h.is_linear:
+            sel.extend(h.select)
+            sgn.extend(h.signs)
+            continue
+        if h.name not in COMPILED:
+            raise ValueError(f"{who}: the nonlinear measurement model {h.name!r} has no compiled kernel "
+                             f"(estimation.fastukf.COMPILED: {sorted(COMPILED)}); add one, or run with "
+                             f"FilterConfig(backend='numpy')")
+        codes.append(COMPILED[h.name])
+        sel.extend([-1] * h.dim)
+        sgn.extend([1.0] * h.dim)
+    return RowPlan(np.array(sel, dtype=np.int64), np.array(sgn, dtype=float), np.array(codes, dtype=np.int64),
+                   np.array(quat, dtype=np.int64), len(sel))
 
 
 _NO_Q1 = np.zeros((0, 0))
@@ -86,7 +118,7 @@ class FastUKF:
     """Compiled UKF steps with constant Q1, Q2 and sigma rule; noise scaled per step by scalars.
 
     ``forecast(x, P, u0, u1, dt, q1_scale, q2_scale)`` propagates with input noise
-    ``q1_scale * Q1`` and additive ``q2_scale * Q2``; ``update(x, P, y, R, kinds)`` is the fused
+    ``q1_scale * Q1`` and additive ``q2_scale * Q2``; ``update(x, P, y, R, plan)`` is the fused
     measurement forecast + data assimilation (quaternion sign aligned), returning
     ``x, P, nu, P_yy, y_hat``; ``measure`` and
     ``assimilate`` are the two halves for the adaptive filters.  Falls back to the numpy
@@ -116,37 +148,27 @@ class FastUKF:
         Q1 = None if self.Q1 is None else q1_scale * self.Q1
         return ukf.forecast(x, P, u0, u1, dt, Q1, q2_scale * self.Q2, self.rule, self.normalize)
 
-    def update(self, x, P, y, R, kinds, params=None):
+    def update(self, x, P, y, R, rows: RowPlan, params=None):
         wm, wc, c, centre = self.wm
-        m = y.shape[0]
         params = _NO_PARAMS if params is None else params
-        x_new, P_new, nu, P_yy, y_hat, ok = update_kernel(x, P, y, R, kinds, m, wm, wc, c, centre, self.normalize,
-                                                          params)
+        x_new, P_new, nu, P_yy, y_hat, ok = update_kernel(x, P, y, R, rows.sel, rows.sgn, rows.codes, rows.quat,
+                                                          rows.m, wm, wc, c, centre, self.normalize, params)
         if ok:
             return x_new, P_new, nu, P_yy, y_hat
-        y_hat, P_yy0, P_xy = self.measure(x, P, kinds, params)
-        yy = _align(y, y_hat, kinds)
+        y_hat, P_yy0, P_xy = self.measure(x, P, rows, params)
+        yy = attitude.align_blocks(y, y_hat, [slice(o, o + 4) for o in rows.quat])
         x_new, P_new, nu = ukf.data_assimilation(x, P, yy, y_hat, P_yy0 + R, P_xy, self.normalize)
         return x_new, P_new, nu, P_yy0 + R, y_hat
 
-    def measure(self, x, P, kinds, params=None):
-        """y_hat, P_yy (without R), P_xy; ``params`` (b, 27): the bearing samples' (kind order)."""
+    def measure(self, x, P, rows: RowPlan, params=None):
+        """y_hat, P_yy (without R), P_xy; ``params`` (b, 27): the bearing samples' (in order)."""
         wm, wc, c, centre = self.wm
-        m = int(sum(KIND_DIM[k] for k in kinds))
-        S = _sqrt(P) if (KIND_TAS in kinds or KIND_BEARING in kinds) else _NO_Q1
-        return measure_kernel(x, P, S, kinds, m, wm, wc, c, centre, _NO_PARAMS if params is None else params)
+        S = _sqrt(P) if rows.codes.size else _NO_Q1
+        return measure_kernel(x, P, S, rows.sel, rows.sgn, rows.codes, rows.m, wm, wc, c, centre,
+                              _NO_PARAMS if params is None else params)
 
     def assimilate(self, x, P, y, y_hat, P_yy, P_xy):
         return data_assimilation(x, P, y, y_hat, P_yy, P_xy, self.normalize)
-
-
-def _align(y, y_hat, kinds):
-    o, quat = 0, []
-    for k in kinds:
-        if k == KIND_QUATERNION:
-            quat.append(slice(o, o + 4))
-        o += KIND_DIM[k]
-    return attitude.align_blocks(y, y_hat, quat)
 
 
 def forecast(x, P, u_start, u_end, dt, Q1, Q2, rule: SigmaRule = CUBATURE, normalize: bool = True):

@@ -161,63 +161,35 @@ if AVAILABLE:
             v2 -= wn * 2.0 * (e1 * e3 + e0 * e2) + we * 2.0 * (e2 * e3 - e0 * e1)
         return np.sqrt(v0 * v0 + v1 * v1 + v2 * v2)
 
-    _DIM = (4, 1, 2, 1, 4)  # rows per kind (estimation.fastukf.KIND_DIM)
-
     @_jit
-    def _rows(kinds, m):
-        """Per measurement row: the state it selects (-1: TAS or bearing, nonlinear) and its sign (baro: -z_E)."""
-        sel = np.empty(m, dtype=np.int64)
-        sgn = np.ones(m)
-        o = 0
-        for kind in kinds:
-            if kind == 0:
-                for i in range(4):
-                    sel[o + i] = 3 + i
-                o += 4
-            elif kind == 1:
-                sel[o] = -1
-                o += 1
-            elif kind == 2:
-                sel[o] = 7
-                sel[o + 1] = 8
-                o += 2
-            elif kind == 3:
-                sel[o] = 9
-                sgn[o] = -1.0
-                o += 1
-            else:  # bearing: 4 nonlinear rows
-                for i in range(4):
-                    sel[o + i] = -1
-                o += 4
-        return sel, sgn
-
-    @_jit
-    def _nonlinear(X, kinds, params, wind, out):
-        """The nonlinear rows (TAS, bearings; in row order) of one point X into out."""
+    def _nonlinear(X, codes, params, wind, out):
+        """The nonlinear blocks ``codes`` (estimation.fastukf.COMPILED: 0 TAS, 1 bearing; in row order) of one
+        point X into out; the bearings take the rows of ``params`` in order."""
         o = 0
         b = 0
-        for kind in kinds:
-            if kind == 1:
+        for code in codes:
+            if code == 0:
                 out[o] = _tas(X, wind)
                 o += 1
-            elif kind == 4:
+            else:
                 bearing_point(X, params[b], out, o)
                 b += 1
                 o += 4
 
     @_jit
-    def measure_kernel(x, P, S, kinds, m, wm, wc, c, centre, params):
-        """y_hat, P_yy (without R), P_xy of the measurement functions ``kinds`` under N(x, P).
+    def measure_kernel(x, P, S, sel, sgn, codes, m, wm, wc, c, centre, params):
+        """y_hat, P_yy (without R), P_xy under N(x, P) of the measurement vector whose row a selects state
+        ``sel[a]`` with sign ``sgn[a]`` (linear rows, estimation.measurement_models) or is nonlinear
+        (``sel[a] = -1``: the blocks ``codes`` of :func:`_nonlinear`, in row order).
 
         Same numbers as the sigma-point transform of estimation.ukf.predict_measurements, computed
-        as the UT is for these functions: exact moments for the linear rows (quaternion, GPS/camera,
-        baro select a state: P_xy column = +-P[:, s], P_yy = +-P[s, s']), the cubature points of S
-        (S S^T = P) only for the nonlinear rows, all of them on the same points (TAS: :func:`_tas`;
-        bearings: estimation.bearing.bearing_point with their ``params`` rows, in kind order).
+        as the UT is for these functions: exact moments for the linear rows (P_xy column = +-P[:, s],
+        P_yy = +-P[s, s']), the cubature points of S (S S^T = P) only for the nonlinear rows, all of
+        them on the same points (TAS: :func:`_tas`; bearings: estimation.bearing.bearing_point with
+        their ``params`` rows, in order).
         """
         n = x.shape[0]
         wind = n >= 18  # the wind states (and the IMM model 2's GPS offsets after them)
-        sel, sgn = _rows(kinds, m)
         y_hat = np.empty(m)
         P_xy = np.empty((n, m))
         P_yy = np.empty((m, m))
@@ -242,7 +214,7 @@ if AVAILABLE:
             Xp = np.empty(n)
             for pt in range(npts):
                 if centre and pt == 0:
-                    _nonlinear(x, kinds, params, wind, Y[pt])
+                    _nonlinear(x, codes, params, wind, Y[pt])
                     continue
                 col = pt - (1 if centre else 0)
                 sign = 1.0
@@ -251,7 +223,7 @@ if AVAILABLE:
                     sign = -1.0
                 for i in range(n):
                     Xp[i] = x[i] + sign * c * S[i, col]
-                _nonlinear(Xp, kinds, params, wind, Y[pt])
+                _nonlinear(Xp, codes, params, wind, Y[pt])
             ym = np.zeros(nl)
             for pt in range(npts):
                 for k in range(nl):
@@ -286,13 +258,6 @@ if AVAILABLE:
                 elif sel[b] >= 0:
                     P_yy[a, b] = sgn[b] * P_xy[sel[b], a]
         return y_hat, P_yy, P_xy
-
-    @_jit
-    def _needs_sqrt(kinds):
-        for kind in kinds:
-            if kind == 1 or kind == 4:
-                return True
-        return False
 
     @_jit
     def assimilate_kernel(x_pred, P_pred, nu, P_yy, P_xy, L, normalize):
@@ -333,24 +298,20 @@ if AVAILABLE:
         return x, P
 
     @_jit
-    def update_kernel(x, P, y, R, kinds, m, wm, wc, c, centre, normalize, params):
-        """Fused eq. (10) measurement part + eq. (11): returns x, P, nu, P_yy, ok (False: P or P_yy not PD)."""
+    def update_kernel(x, P, y, R, sel, sgn, codes, quat, m, wm, wc, c, centre, normalize, params):
+        """Fused eq. (10) measurement part + eq. (11): returns x, P, nu, P_yy, ok (False: P or P_yy not PD).
+        Rows as :func:`measure_kernel`; ``quat``: first rows of the quaternion blocks."""
         n = x.shape[0]
         L = np.empty((n, n))
-        if _needs_sqrt(kinds) and not cholesky(P, L):
+        if codes.shape[0] > 0 and not cholesky(P, L):
             return x, P, y, R, y, False
-        y_hat, P_yy, P_xy = measure_kernel(x, P, L, kinds, m, wm, wc, c, centre, params)
+        y_hat, P_yy, P_xy = measure_kernel(x, P, L, sel, sgn, codes, m, wm, wc, c, centre, params)
         yy = y.copy()
-        o = 0
-        for kind in kinds:  # q and -q: align the AHRS quaternion with its prediction
-            if kind == 0:
-                d = yy[o] * y_hat[o] + yy[o + 1] * y_hat[o + 1] + yy[o + 2] * y_hat[o + 2] + yy[o + 3] * y_hat[o + 3]
-                if d < 0.0:
-                    for i in range(4):
-                        yy[o + i] = -yy[o + i]
-                o += 4
-            else:
-                o += _DIM[kind]
+        for o in quat:  # q and -q: align the AHRS quaternion with its prediction
+            d = yy[o] * y_hat[o] + yy[o + 1] * y_hat[o + 1] + yy[o + 2] * y_hat[o + 2] + yy[o + 3] * y_hat[o + 3]
+            if d < 0.0:
+                for i in range(4):
+                    yy[o + i] = -yy[o + i]
         for i in range(m):
             for j in range(m):
                 P_yy[i, j] += R[i, j]

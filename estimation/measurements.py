@@ -15,9 +15,14 @@ name       values                      h (estimation.model)
 ``baro``   altitude H = -z_E (1)       ``h_baro``
 ``gps``    north, east (2)             ``h_gps``
 ``camera`` north, east of a gate (2)   ``h_camera``, per-fix 2x2 covariance
-``bearing`` 0 (4): chart of the rays   ``estimation.bearing.h_bearing(x, params)``,
+``bearing`` 0 (4): chart of the rays   ``estimation.bearing.MODEL(x, params)``,
            to a pylon's base and top   per-sample parameters (pylon, measured rays)
 =========  ==========================  =========================================
+
+Every h above is a declared :class:`estimation.measurement_models.MeasurementModel` (a linear
+selection of states, or the named nonlinear TAS / bearing), which both backends read.  A stream may
+carry any other vectorised callable ``h(x)``: the numpy backend runs it, the compiled backend refuses
+it with an error naming the stream (:func:`estimation.fastukf.plan`).
 
 A sample whose value or covariance is not finite is skipped by the filter and
 counted (``FilterResult.n_skipped``); wrong shapes raise ValueError here.
@@ -32,6 +37,7 @@ from functools import partial
 import numpy as np
 
 from estimation import attitude, model
+from estimation.measurement_models import MeasurementModel
 from estimation.ukf import CUBATURE, SigmaRule, sigma_points_from_sqrt
 
 # rms along-track component of a 5 m/s horizontal wind seen from a random heading: 5/sqrt(2)
@@ -40,10 +46,11 @@ DEFAULT_WIND_SIGMA = 3.5  # m/s
 
 @dataclass(frozen=True, eq=False)
 class MeasurementStream:
-    """One sensor: ``times (n,)``, ``values (n, m)``, ``R (n, m, m)`` and ``h: x (..., 16) -> (..., m)``.
+    """One sensor: ``times (n,)``, ``values (n, m)``, ``R (n, m, m)`` and ``h: x (..., 16) -> (..., m)``
+    (a declared MeasurementModel, module docstring).
 
     ``quaternion=True`` marks a stream whose values are quaternions (sign resolved
-    against the prediction at assimilation).  The adaptive filters act on the stream
+    against the prediction at assimilation; a declared model must say the same).  The adaptive filters act on the stream
     named by their ``adaptive_stream`` option (default ``"gps"``).
     """
 
@@ -76,6 +83,9 @@ class MeasurementStream:
             )
         if not np.all(np.isfinite(times)):
             raise ValueError(f"stream {self.name!r}: times must be finite")
+        if isinstance(self.h, MeasurementModel) and self.h.quaternion != bool(self.quaternion):
+            raise ValueError(f"stream {self.name!r}: quaternion={self.quaternion} but its model {self.h.name!r} "
+                             f"{'is' if self.h.quaternion else 'is not'} a quaternion")
         x_probe = np.zeros((2, model.N_STATE)) + np.eye(1, model.N_STATE, 3)
         if self.params is not None:
             params = np.asarray(self.params, dtype=float)
@@ -228,8 +238,8 @@ class MeasurementVector:
 
     ``y (m,)``, block-diagonal ``R (m, m)``, the functions ``hs``, per sample its stream name,
     sample index and slice in y; ``quat_slices`` of quaternion blocks; ``adaptive_slice`` of the
-    adaptive stream (GPS) or None; ``kinds`` (int codes of :mod:`estimation.fastukf`, None if
-    some h is not one of eq. (9)).
+    adaptive stream (GPS) or None; ``models``: the streams' h per sample (unbound: the compiled backend
+    reads their declared structure, :meth:`estimation.fastukf.FastUKF.plan`).
     """
 
     names: list[str]
@@ -240,14 +250,12 @@ class MeasurementVector:
     y: np.ndarray
     R: np.ndarray
     adaptive_slice: slice | None
-    kinds: np.ndarray | None
+    models: tuple
     params: np.ndarray | None = None  # (b, k) parameters of the samples with per-sample h (bearings), in order
 
 
 def _layout(streams, key, adaptive_name):
-    from estimation.fastukf import kind_of
-
-    names, slices, quat, hs, kinds = [], [], [], [], []
+    names, slices, quat, hs = [], [], [], []
     start = 0
     adaptive_slice = None
     for s_idx in key:
@@ -260,11 +268,8 @@ def _layout(streams, key, adaptive_name):
         if s.name == adaptive_name and adaptive_slice is None:
             adaptive_slice = sl
         hs.append(s.h)
-        kind = kind_of(s.h)
-        kinds.append(kind if (kind == 0) == s.quaternion else None)
         start += s.dim
-    k = None if any(c is None for c in kinds) else np.array(kinds, dtype=np.int64)
-    return names, slices, quat, hs, adaptive_slice, k, start
+    return names, slices, quat, hs, adaptive_slice, tuple(hs), start
 
 
 def stack_measurements(streams, items, adaptive_name: str = "gps", cache: dict | None = None):
@@ -281,7 +286,7 @@ def stack_measurements(streams, items, adaptive_name: str = "gps", cache: dict |
         layout = _layout(streams, key, adaptive_name)
         if cache is not None:
             cache[key] = layout
-    names, slices, quat, hs, adaptive_slice, kinds, m = layout
+    names, slices, quat, hs, adaptive_slice, models, m = layout
     y = np.concatenate([streams[s_idx].values[j] for s_idx, j in items])
     R = np.zeros((m, m))  # block-diagonal R of the sensors present
     for sl, (s_idx, j) in zip(slices, items, strict=True):
@@ -292,4 +297,4 @@ def stack_measurements(streams, items, adaptive_name: str = "gps", cache: dict |
         params = np.ascontiguousarray(rows, dtype=float)
         hs = [h if streams[s_idx].params is None else partial(h, params=streams[s_idx].params[j])
               for h, (s_idx, j) in zip(hs, items, strict=True)]
-    return MeasurementVector(names, [j for _, j in items], slices, quat, hs, y, R, adaptive_slice, kinds, params)
+    return MeasurementVector(names, [j for _, j in items], slices, quat, hs, y, R, adaptive_slice, models, params)

@@ -24,6 +24,7 @@ import numpy as np
 
 from estimation import attitude
 from estimation.constants import GRAVITY
+from estimation.measurement_models import linear, nonlinear
 
 N_STATE = 16
 N_INPUT = 6
@@ -192,12 +193,7 @@ def rk4_step(
 # ---- measurement functions, eq. (9): each maps x (..., n) to y (..., m) ----
 
 
-def h_quaternion(x: np.ndarray) -> np.ndarray:
-    """AHRS attitude as a quaternion e_m."""
-    return x[..., QUAT]
-
-
-def h_tas(x: np.ndarray) -> np.ndarray:
+def _tas(x: np.ndarray) -> np.ndarray:
     """Pitot true airspeed: |V| (eq. 9, the paper: no wind) or, with the wind states,
     |V - R^T [w_N, w_E, 0]| (the air-relative velocity in body axes; the vertical wind is
     zero-mean and left in the noise).  R = R_B^NED of the (not renormalised) quaternion."""
@@ -208,19 +204,14 @@ def h_tas(x: np.ndarray) -> np.ndarray:
     return np.linalg.norm(vel, axis=-1, keepdims=True)
 
 
-def h_gps(x: np.ndarray) -> np.ndarray:
-    """GPS horizontal position [x_E, y_E]."""
-    return x[..., 7:9]
-
-
-def h_baro(x: np.ndarray) -> np.ndarray:
-    """Barometric altitude H = -z_E."""
-    return -x[..., 9:10]
-
-
-def h_camera(x: np.ndarray) -> np.ndarray:
-    """Camera gate fix [x_E,g, y_E,g]: the CG's horizontal position at the passage."""
-    return x[..., 7:9]
+# eq. (9): the measurement models, declared (estimation.measurement_models): linear selections of states, or the
+# named nonlinear TAS (compiled twin: estimation.fastukf_kernels._tas)
+h_quaternion = linear("quaternion", range(QUAT.start, QUAT.stop), quaternion=True, doc="AHRS attitude e_m")
+h_tas = nonlinear("tas", _tas, 1, doc=_tas.__doc__)
+h_gps = linear("gps", (POS.start, POS.start + 1), doc="GPS horizontal position [x_E, y_E]")
+h_baro = linear("baro", (POS.start + 2,), (-1.0,), doc="barometric altitude H = -z_E")
+h_camera = linear("camera", (POS.start, POS.start + 1),
+                  doc="camera gate fix [x_E,g, y_E,g]: the CG's horizontal position at the passage")
 
 
 def euler_to_quaternion(roll, pitch, yaw) -> np.ndarray:

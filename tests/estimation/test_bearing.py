@@ -66,7 +66,8 @@ def test_both_backends_give_the_same_bearing_aided_filter_and_numba_compiles_the
     t, p, R, _ = bearing_samples(f, np.random.default_rng(0))
     streams = f.streams(gps=False) + [bearing.bearing_stream(t, p, R)]
     vec = ms.stack_measurements(streams, [(3, 0)])
-    assert vec.kinds is not None and list(vec.kinds) == [fastukf.KIND_BEARING]  # no silent numpy fallback
+    rows = fastukf.plan(vec.models, vec.names)  # the kernels' row plan: the bearing's 4 rows, compiled
+    assert list(rows.codes) == [fastukf.COMPILED["bearing"]] and list(rows.sel) == [-1] * 4
     out = {be: run_filter(f.t_u, f.u, streams, x0, P0, Q1, Q2, variant="imm",
                           config=FilterConfig(backend=be, gate_sigma=5.0)) for be in ("numpy", "numba")}
     assert np.abs(out["numpy"].x - out["numba"].x).max() < 1e-9

@@ -1,11 +1,14 @@
 """Guards that the compiled kernels (estimation/fastukf.py) compute the numpy path's numbers."""
 
+import dataclasses
+
 import numpy as np
 import pytest
 
 from estimation import fastukf, ukf
 from estimation import measurements as ms
 from estimation.filters import FilterConfig, run_filter
+from estimation.measurement_models import nonlinear
 from tests.support.est_flight import filter_setup, make_flight, with_wind_states
 
 pytestmark = pytest.mark.skipif(not fastukf.available(), reason="numba not installed")
@@ -94,3 +97,34 @@ def test_numba_backend_equals_numpy_backend_with_wind_states(windy_flight, varia
     np.testing.assert_allclose(runs[0].P, runs[1].P, atol=1e-9, rtol=0)
     for name in runs[0].innovations:
         np.testing.assert_allclose(runs[0].innovations[name].nu, runs[1].innovations[name].nu, atol=1e-9)
+
+
+def test_a_sensor_with_an_undeclared_model_is_refused_by_the_compiled_backend_and_runs_in_numpy(short_flight):
+    # a new sensor whose h is a plain function: the old code dropped every vector holding it to numpy silently
+    f, streams, (x0, P0, Q1, Q2) = short_flight
+    speed = ms.MeasurementStream("groundspeed", f.t_gps, np.full(len(f.t_gps), 80.0), np.eye(1),
+                                 lambda x: np.linalg.norm(x[..., 0:2], axis=-1, keepdims=True))
+    with pytest.raises(ValueError, match="stream 'groundspeed'.*not a declared measurement model.*backend='numpy'"):
+        run_filter(f.t_u, f.u, streams + [speed], x0, P0, Q1, Q2, config=FilterConfig(backend="numba"))
+    from estimation import smoother
+
+    with pytest.raises(ValueError, match="stream 'groundspeed'"):
+        smoother.smooth("ukf", f.t_u, f.u, streams + [speed], x0, P0, Q1, Q2, config=FilterConfig(backend="numba"))
+    # declared as nonlinear but without a kernel: refused too, by name
+    undeclared = nonlinear("groundspeed", speed.h, 1)
+    with pytest.raises(ValueError, match="'groundspeed' has no compiled kernel"):
+        run_filter(f.t_u, f.u, streams + [dataclasses.replace(speed, h=undeclared)], x0, P0, Q1, Q2,
+                   config=FilterConfig(backend="numba"))
+    res = run_filter(f.t_u, f.u, streams + [speed], x0, P0, Q1, Q2, config=FilterConfig(backend="numpy"))
+    assert len(res.innovations["groundspeed"].time) == len(f.t_gps)
+
+
+def test_the_kernels_read_the_declared_rows_of_every_model_of_eq9():
+    from estimation import bearing, model
+
+    rows = fastukf.plan((model.h_quaternion, model.h_tas, model.h_gps, model.h_baro, model.h_camera, bearing.MODEL))
+    assert list(rows.sel) == [3, 4, 5, 6, -1, 7, 8, 9, 7, 8, -1, -1, -1, -1]
+    assert list(rows.sgn) == [1, 1, 1, 1, 1, 1, 1, -1, 1, 1, 1, 1, 1, 1]  # baro = -z_E
+    assert list(rows.codes) == [fastukf.COMPILED["tas"], fastukf.COMPILED["bearing"]] and list(rows.quat) == [0]
+    x = np.arange(18.0)
+    assert np.array_equal(model.h_baro(x), [-9.0]) and np.array_equal(model.h_gps(x[None]), [[7.0, 8.0]])
