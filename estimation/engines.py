@@ -51,9 +51,17 @@ class _UKFEngine:
     (:mod:`estimation.gating`); ``assimilate`` returns which samples passed.
     """
 
+    # the variant's signals the pass records (estimation.filter_pass): output name -> attribute, per row before
+    # the row's data (PRE) and after it (ROW); end_signals() at the end of the pass
+    PRE_SIGNALS: dict = {}
+    ROW_SIGNALS: dict = {}
+
     def __init__(self, x0, P0, cfg, steps):
         self.x, self.P, self.cfg, self.steps = x0.copy(), P0.copy(), cfg, steps
         self.gps_test = make_window(cfg)  # sequential GPS test (robust profile); None: off
+
+    def end_signals(self) -> dict:
+        return {}
 
     def state(self):
         return self.x, self.P
@@ -89,6 +97,11 @@ class _AUKFEngine(_UKFEngine):
         self.window = adaptive.ScaleWindow(cfg.aukf_window)
         self.s_k, self.s_k_time = [], []
 
+    def end_signals(self) -> dict:
+        """s_k at the adaptive stream's epochs, in ascending time (a backward pass records them in reverse)."""
+        o = np.argsort(self.s_k_time, kind="stable")
+        return {"s_k": np.asarray(self.s_k, dtype=float)[o], "s_k_time": np.asarray(self.s_k_time, dtype=float)[o]}
+
     def assimilate(self, t, batch):
         sl = batch.adaptive_slice
         if sl is None:
@@ -112,6 +125,12 @@ class _AUKFEngine(_UKFEngine):
 
 class _IMMEngine(_UKFEngine):
     """Filter 3: IMM with two model-matched UKFs; the cycle is one adaptive-stream (GPS) epoch."""
+
+    PRE_SIGNALS = {"c": "c"}  # predicted model probabilities before the row's data (the smoother's c^b)
+    ROW_SIGNALS = {"model_prob": "mu"}  # posterior model probabilities of the last GPS epoch
+
+    def end_signals(self) -> dict:
+        return {"gps_offset_end": self.offset_estimate()}
 
     def __init__(self, x0, P0, cfg, steps):
         super().__init__(x0, P0, cfg, steps)

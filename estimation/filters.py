@@ -47,10 +47,10 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from estimation import adaptive, attitude, imm, model
-from estimation.engines import VARIANTS, make_engine
+from estimation.engines import VARIANTS, make_engine  # noqa: F401  (re-exported)
+from estimation.filter_pass import InnovationRecord, StoreCovariance, filter_pass
 from estimation.grid import TimeGrid, build_grid, interp_inputs  # noqa: F401  (re-exported)
 from estimation.measurements import MeasurementStream
-from estimation.steps import make_steps
 from estimation.ukf import CUBATURE, SigmaRule
 
 
@@ -121,26 +121,6 @@ class FilterConfig:
     def P0(self) -> np.ndarray:
         """P_0|0 = 5 Q2 (paper, section 5)."""
         return 5.0 * self.Q2
-
-
-@dataclass
-class InnovationRecord:
-    """Innovations of one stream: per assimilated sample its time, sample index, grid row,
-    innovation ``nu (n, m)``, innovation covariance ``S (n, m, m)`` (P_yy block incl. R), the
-    R used (``R (n, m, m)``, scaled for AUKF-CS) and ``accepted (n,)``: passed the innovation
-    gate and was assimilated (always True without a gate; IMM: accepted by some model)."""
-
-    time: np.ndarray
-    index: np.ndarray
-    row: np.ndarray
-    nu: np.ndarray
-    S: np.ndarray
-    R: np.ndarray
-    accepted: np.ndarray
-
-    @property
-    def n_rejected(self) -> int:
-        return int(np.count_nonzero(~self.accepted))
 
 
 @dataclass
@@ -260,80 +240,13 @@ def run_filter(
         t_u, u, streams, x0, cfg.P0 if P0 is None else P0, Q1, cfg.Q2 if Q2 is None else Q2
     )
     g = build_grid(t_u, u, streams, cfg)
-    grid, at_input, K = g.time, g.at_input, g.time.shape[0]
-
-    steps = make_steps(cfg.backend, Q1, Q2, cfg.sigma, cfg.normalize_quaternion)
-    engine = make_engine(variant, x0, P0, cfg, steps)
-    n = x0.shape[0]
-    x_out = np.empty((K, n))
-    P_out = np.empty((K, n, n))
-    x_pred = np.empty_like(x_out) if store_predicted else None
-    P_pred = np.empty_like(P_out) if store_predicted else None
-    at_meas = np.zeros(K, dtype=bool)
-    prob = np.empty((K, 2)) if variant == "imm" else None
-    skipped = {s.name: 0 for s in streams}
-    rec: dict[str, list] = {s.name: [] for s in streams}
-    layouts: dict = {}
-
-    order = range(K - 1, -1, -1) if backward else range(K)
-    prev = None
-    for r in order:
-        t = float(grid[r])
-        if prev is not None:
-            engine.forecast(*g.step(prev, r))
-        if store_predicted:
-            x_pred[r], P_pred[r] = engine.state()
-        batch = g.measurement(r, streams, skipped, cfg.adaptive_stream, layouts)
-        if batch is not None:
-            nu, S, R, keep = engine.assimilate(t, batch)
-            at_meas[r] = True
-            for name, j, sl, ok in zip(batch.names, batch.indices, batch.slices, keep, strict=True):
-                rec[name].append((t, j, r, nu[sl], S[sl, sl], R[sl, sl], bool(ok)))
-        x_out[r], P_out[r] = engine.state()
-        if prob is not None:
-            prob[r] = engine.mu
-        prev = r
-    finite = np.all(np.isfinite(x_out), axis=1) & np.all(np.isfinite(P_out), axis=(1, 2))
-    if not finite.all():  # never expected: the covariances are kept positive definite
-        first = np.nonzero(~finite)[0][-1 if backward else 0]
-        raise FloatingPointError(f"{variant}: non-finite state at t = {grid[first]:.6f} s")
-
-    innovations = {}
-    for s in streams:
-        lst = sorted(rec[s.name], key=lambda e: e[0])
-        m = s.dim
-        innovations[s.name] = InnovationRecord(
-            time=np.array([e[0] for e in lst], dtype=float),
-            index=np.array([e[1] for e in lst], dtype=int),
-            row=np.array([e[2] for e in lst], dtype=int),
-            nu=np.array([e[3] for e in lst], dtype=float).reshape(-1, m),
-            S=np.array([e[4] for e in lst], dtype=float).reshape(-1, m, m),
-            R=np.array([e[5] for e in lst], dtype=float).reshape(-1, m, m),
-            accepted=np.array([e[6] for e in lst], dtype=bool),
-        )
-    result = FilterResult(
-        variant=variant,
-        direction=-1 if backward else 1,
-        time=grid,
-        x=x_out,
-        P=P_out,
-        at_input=at_input,
-        at_measurement=at_meas,
-        innovations=innovations,
-        n_skipped=int(sum(skipped.values())),
-        skipped=skipped,
-        n_outside=g.n_outside,
-        x_pred=x_pred,
-        P_pred=P_pred,
-        model_prob=prob,
-    )
-    if variant == "aukf":
-        o = np.argsort(engine.s_k_time, kind="stable")
-        result.s_k = np.asarray(engine.s_k, dtype=float)[o]
-        result.s_k_time = np.asarray(engine.s_k_time, dtype=float)[o]
-    if variant == "imm":
-        result.gps_offset_end = engine.offset_estimate()
-    return result
+    sink = StoreCovariance(g.time.shape[0], x0.shape[0], predicted=store_predicted)
+    out = filter_pass(g, streams, variant, x0, P0, Q1, Q2, cfg, backward, sink)
+    return FilterResult(variant=variant, direction=out.direction, time=g.time, x=out.x, P=sink.P, at_input=g.at_input,
+                        at_measurement=out.at_measurement, innovations=out.innovations,
+                        n_skipped=int(sum(out.skipped.values())), skipped=out.skipped, n_outside=g.n_outside,
+                        x_pred=sink.x_pred, P_pred=sink.P_pred,
+                        **out.signals_of(FilterResult))
 
 
 def run_ukf(t_u, u, streams, x0, P0=None, Q1=None, Q2=None, **kw) -> FilterResult:

@@ -2,9 +2,9 @@
 unscented RTS smoother (Särkkä 2008).  One entry point: :func:`smooth`.
 
 Two-filter smoother (``method="two_filter"``)
-    1. The forward filter (UKF, AUKF-CS or IMM: the engines of :mod:`estimation.filters`, stepped
-       over run_filter's grid by :func:`_filter_pass`, which hands each row's covariance to a
-       sink instead of storing everything; or a given :func:`estimation.run.run_filter` result).
+    1. The forward filter (UKF, AUKF-CS or IMM: the engines of :mod:`estimation.engines`, stepped over
+       run_filter's grid by :func:`estimation.filter_pass.filter_pass`, which hands each row's covariance
+       to a sink instead of storing everything; or a given :func:`estimation.filters.run_filter` result).
     2. The *same* filter run backward in time on the time-reversed model (eq. 15-16):
        inputs and measurements in reverse order, RK4 with negative dt, the same grid
        (union of input and measurement stamps) and the same partial-step noise as the
@@ -50,10 +50,9 @@ Memory (1 h at 100 Hz = 360 000 grid points; float64 16 x 16 = 2 kB)
     ``tests/test_smoother_memory.py`` measures the peak: 3.9 kB per point, 1.4 GB per hour.
 
 Coupling to estimation.filters
-    The passes step run_filter's own grid and engines (``build_grid``, ``TimeGrid.step``,
-    ``TimeGrid.measurement``, ``make_engine``) and its input checks (``_check_inputs``);
-    ``tests/test_smoother_ukf.py`` holds them equal to run_filter's, forward and backward,
-    for every variant.
+    The forward and backward passes are :func:`estimation.filter_pass.filter_pass`, the one time loop
+    that :func:`estimation.filters.run_filter` runs too, over the same grid (``build_grid``) after the
+    same input checks (``_check_inputs``).
 """
 
 from __future__ import annotations
@@ -64,19 +63,17 @@ from dataclasses import dataclass
 import numpy as np
 
 from estimation import attitude, gps_offset, model
+from estimation.filter_pass import StoreCovariance, filter_pass
 from estimation.filters import (
     VARIANTS,
     FilterConfig,
     FilterResult,
-    InnovationRecord,
     TimeGrid,
     _check_inputs,
     build_grid,
-    make_engine,
 )
 from estimation.measurements import MeasurementStream
 from estimation.smoother_results import FilterSignals, SmootherResult
-from estimation.steps import make_steps
 from estimation.two_filter import two_filter_combine
 from estimation.urts import urts_pass
 
@@ -162,51 +159,7 @@ def _forward_steps(g: TimeGrid):
 
 
 # ---------------------------------------------------------------------------------------------
-# one filter pass over the grid (either direction), with a per-row sink for the covariances
-
-
-class _Innovations:
-    """Innovation records in arrays preallocated per stream (no per-sample Python objects)."""
-
-    def __init__(self, streams):
-        self.streams = {s.name: s for s in streams}
-        self.n = {s.name: 0 for s in streams}
-        self.arr = {
-            s.name: dict(time=np.empty(len(s)), index=np.empty(len(s), dtype=int), row=np.empty(len(s), dtype=int),
-                         nu=np.empty((len(s), s.dim)), S=np.empty((len(s), s.dim, s.dim)),
-                         R=np.empty((len(s), s.dim, s.dim)), accepted=np.empty(len(s), dtype=bool))
-            for s in streams
-        }
-
-    def add(self, t, r, batch, nu, S, R, keep):
-        for name, j, sl, ok in zip(batch.names, batch.indices, batch.slices, keep, strict=True):
-            a, i = self.arr[name], self.n[name]
-            a["time"][i], a["index"][i], a["row"][i], a["accepted"][i] = t, j, r, ok
-            a["nu"][i], a["S"][i], a["R"][i] = nu[sl], S[sl, sl], R[sl, sl]
-            self.n[name] = i + 1
-
-    def records(self) -> dict[str, InnovationRecord]:
-        out = {}
-        for name, a in self.arr.items():
-            n = self.n[name]
-            o = np.argsort(a["time"][:n], kind="stable")
-            out[name] = InnovationRecord(**{k: v[:n][o] for k, v in a.items()})
-        return out
-
-
-class _StoreCovariance:
-    """Sink of the forward pass: keep the filtered covariance of every row (what eq. 17-18 needs)."""
-
-    wants_pred = False
-
-    def __init__(self, K: int, n: int):
-        self.P = np.empty((K, n, n))
-
-    def __call__(self, r, pred, filt):
-        self.P[r] = filt[1]
-
-    def finish(self):
-        pass
+# the backward pass's sink: fusion as the rows come
 
 
 class _Fuse:
@@ -248,58 +201,13 @@ class _Fuse:
         self.n = 0
 
 
-def _filter_pass(g: TimeGrid, streams, variant: str, x0, P0, Q1, Q2, cfg: FilterConfig, backward: bool, sink):
-    """Filter 1/2/3 over the grid, forward or backward (eq. 15-16: dt < 0, data in reverse order).
-
-    Keeps per row the filtered mean, position covariance and diagonal, the innovations and the
-    variant's signals; hands (predicted, filtered) (x, P) of each row to ``sink``, which decides
-    what of the covariances to keep.  Returns (FilterSignals, at_measurement (K,), c (K, 2) or
-    None: the IMM predicted model probabilities before the row's data).
-    """
-    K = g.time.shape[0]
-    steps = make_steps(cfg.backend, Q1, Q2, cfg.sigma, cfg.normalize_quaternion)
-    engine = make_engine(variant, x0, P0, cfg, steps)
-    n = np.shape(x0)[0]
-    x = np.empty((K, n))
-    P_pos = np.empty((K, 3, 3))
-    P_diag = np.empty((K, n))
-    at_meas = np.zeros(K, dtype=bool)
-    prob = np.empty((K, 2)) if variant == "imm" else None
-    c = np.empty((K, 2)) if variant == "imm" else None
-    skipped = {s.name: 0 for s in streams}
-    innov = _Innovations(streams)
-    layouts: dict = {}
-    prev = None
-    for r in range(K - 1, -1, -1) if backward else range(K):
-        if prev is not None:
-            engine.forecast(*g.step(prev, r))  # eq. (10); backward: dt < 0, the time-reversed model (15)
-        pred = engine.state() if sink.wants_pred else None
-        if c is not None:
-            c[r] = engine.c
-        batch = g.measurement(r, streams, skipped, cfg.adaptive_stream, layouts)
-        if batch is not None:
-            nu, S, R, keep = engine.assimilate(g.time[r], batch)  # eq. (11); backward: y_{-k}, eq. (16)
-            at_meas[r] = True
-            innov.add(g.time[r], r, batch, nu, S, R, keep)
-        filt = engine.state()
-        if not (np.all(np.isfinite(filt[0])) and np.all(np.isfinite(filt[1]))):
-            raise FloatingPointError(f"{'backward ' if backward else ''}{variant}: non-finite state at t = "
-                                     f"{g.time[r]:.6f} s")
-        x[r], P_pos[r], P_diag[r] = filt[0], filt[1][model.POS, model.POS], np.diagonal(filt[1])
-        if prob is not None:
-            prob[r] = engine.mu
-        sink(r, pred if pred is not None else filt, filt)
-        prev = r
-    sink.finish()
-    sig = FilterSignals(-1 if backward else 1, x, P_pos, P_diag, innov.records(), int(sum(skipped.values())),
-                        model_prob=prob)
-    if variant == "aukf":
-        o = np.argsort(engine.s_k_time, kind="stable")
-        sig.s_k = np.asarray(engine.s_k, dtype=float)[o]
-        sig.s_k_time = np.asarray(engine.s_k_time, dtype=float)[o]
-    if variant == "imm":
-        sig.gps_offset_end = engine.offset_estimate()
-    return sig, at_meas, c
+def _run_pass(g: TimeGrid, streams, variant: str, x0, P0, Q1, Q2, cfg: FilterConfig, backward: bool, sink):
+    """:func:`estimation.filter_pass.filter_pass` -> (FilterSignals, at_measurement (K,), c (K, 2) or None: the
+    IMM's predicted model probabilities before each row's data)."""
+    out = filter_pass(g, streams, variant, x0, P0, Q1, Q2, cfg, backward, sink)
+    sig = FilterSignals(out.direction, out.x, out.P_pos, out.P_diag, out.innovations, int(sum(out.skipped.values())),
+                        **out.signals_of(FilterSignals))
+    return sig, out.at_measurement, out.signals.get("c")
 
 
 def _trailing_jam(time, model_prob, window):
@@ -379,8 +287,8 @@ def smooth(
     g = build_grid(t_u, u, streams, cfg)
     K = g.time.shape[0]
     if forward is None:  # our own forward pass: keeps only what the smoother needs
-        store = _StoreCovariance(K, x0.shape[0])
-        signals, at_meas, _ = _filter_pass(g, streams, variant, x0, P0, Q1, Q2, cfg, backward=False, sink=store)
+        store = StoreCovariance(K, x0.shape[0])
+        signals, at_meas, _ = _run_pass(g, streams, variant, x0, P0, Q1, Q2, cfg, backward=False, sink=store)
         x_f, P_f = signals.x, store.P
         out_P = P_f  # reused: every row is read before the smoothed row is written
     else:
@@ -411,7 +319,7 @@ def smooth(
             cfg_b = dataclasses.replace(cfg_b, gps_offset_prior=gps_offset.backward_prior(
                 signals.gps_offset_end, signals.P_pos[-1, :2, :2]),
                 imm_hold=_trailing_jam(g.time, signals.model_prob, cfg.gps_window or 1.0))
-    result.backward, _, c_b = _filter_pass(g, streams, variant, xb0, Pb0, Q1, Q2, cfg_b, backward=True, sink=fuse)
+    result.backward, _, c_b = _run_pass(g, streams, variant, xb0, Pb0, Q1, Q2, cfg_b, backward=True, sink=fuse)
     if variant == "imm":
         other = result.backward.model_prob if literal_paper else c_b
         result.model_prob = smoothed_model_probabilities(signals.model_prob, other, _stationary(cfg.imm_transition))
