@@ -162,10 +162,17 @@ class _IMMEngine(_UKFEngine):
             return None
         return self.xs[1][model.OFFSET].copy(), self.Ps[1][model.OFFSET, model.OFFSET].copy()
 
+    _combined = (None, None)  # (the arrays it was combined from, the combined (x, P))
+
     def state(self):
-        n = self.n
-        return imm.imm_combine(np.stack([self.xs[0], self.xs[1][:n]]), np.stack([self.Ps[0], self.Ps[1][:n, :n]]),
-                               self.c)
+        """The combined estimate (Bar-Shalom step 5), computed once per change of the models' estimates (the
+        arrays are replaced, never changed in place, so their identity says whether they changed)."""
+        of = (self.xs[0], self.xs[1], self.Ps[0], self.Ps[1], self.c)
+        if self._combined[0] is None or any(a is not b for a, b in zip(of, self._combined[0], strict=True)):
+            n = self.n
+            x, P = self.steps.combine(self.xs[0], self.xs[1][:n], self.Ps[0], self.Ps[1][:n, :n], self.c)
+            self._combined = (of, (x, P))
+        return self._combined[1]
 
     def forecast(self, u0, u1, dt, q1_scale, q2_scale):  # both model-matched filters, eq. (10)
         for j in range(2):

@@ -43,6 +43,7 @@ if _NUMBA:
     from estimation.fastukf_kernels import (
         assimilate_kernel,
         cholesky,
+        combine2_kernel,
         forecast_P,
         measure_kernel,
         update_kernel,
@@ -169,6 +170,11 @@ class FastUKF:
 
     def assimilate(self, x, P, y, y_hat, P_yy, P_xy):
         return data_assimilation(x, P, y, y_hat, P_yy, P_xy, self.normalize)
+
+    @staticmethod
+    def combine(xa, xb, Pa, Pb, w):
+        """Compiled :func:`estimation.imm.imm_combine` of two models (the IMM's combined estimate)."""
+        return combine2_kernel(xa, xb, Pa, Pb, float(w[0]), float(w[1]))
 
 
 def forecast(x, P, u_start, u_end, dt, Q1, Q2, rule: SigmaRule = CUBATURE, normalize: bool = True):

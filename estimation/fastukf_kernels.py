@@ -323,6 +323,42 @@ if AVAILABLE:
         return xn, Pn, nu, P_yy, y_hat, True
 
     @_jit
+    def combine2_kernel(xa, xb, Pa, Pb, wa, wb):
+        """estimation.imm.imm_combine of two models (weights wa, wb): quaternions sign-aligned to the more
+        probable model's, weighted mean with the quaternion renormalised, P = sum w_j (P_j + D_j D_j^T),
+        symmetrised."""
+        n = xa.shape[0]
+        d = xa[3] * xb[3] + xa[4] * xb[4] + xa[5] * xb[5] + xa[6] * xb[6]
+        sa, sb = 1.0, 1.0
+        if d < 0.0:
+            if wa >= wb:
+                sb = -1.0
+            else:
+                sa = -1.0
+        A = xa.copy()
+        B = xb[:n].copy()
+        for i in range(3, 7):
+            A[i] *= sa
+            B[i] *= sb
+        x = np.empty(n)
+        for i in range(n):
+            x[i] = wa * A[i] + wb * B[i]
+        qn = np.sqrt(x[3] ** 2 + x[4] ** 2 + x[5] ** 2 + x[6] ** 2)
+        for i in range(3, 7):
+            x[i] /= qn
+        for i in range(n):
+            A[i] -= x[i]
+            B[i] -= x[i]
+        P = np.empty((n, n))
+        for i in range(n):
+            for j in range(i + 1):
+                v = 0.5 * (wa * (Pa[i, j] + Pa[j, i]) + wb * (Pb[i, j] + Pb[j, i]))
+                v += wa * A[i] * A[j] + wb * B[i] * B[j]
+                P[i, j] = v
+                P[j, i] = v
+        return x, P
+
+    @_jit
     def forecast_P(x, P, SQ1, c1, Q2, q2s, u0, u1, dt, wm, wc, c, centre, normalize, g):
         L = np.empty_like(P)
         if not cholesky(P, L):

@@ -11,13 +11,14 @@ the backend cannot run (numba: undeclared, or no compiled kernel). The run loop
     measure(x, P, vec) -> y (quaternion sign aligned), y_hat, P_yy (without R), P_xy
     assimilate(x, P, y, y_hat, P_yy, P_xy) -> x, P, nu
     update(x, P, vec, R) -> x, P, nu, P_yy, y_hat          (measure + assimilate)
+    combine(xa, xb, Pa, Pb, w) -> x, P                      (the IMM's two-model combination)
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-from estimation import attitude, fastukf, model, ukf
+from estimation import attitude, fastukf, imm, model, ukf
 
 
 class NumpySteps:
@@ -39,6 +40,10 @@ class NumpySteps:
 
     def assimilate(self, x, P, y, y_hat, P_yy, P_xy):
         return ukf.data_assimilation(x, P, y, y_hat, P_yy, P_xy, self.normalize)
+
+    def combine(self, xa, xb, Pa, Pb, w):
+        """The moment-matched mixture w[0] N(xa, Pa) + w[1] N(xb, Pb) (the IMM's combined estimate)."""
+        return imm.imm_combine(np.stack([xa, xb]), np.stack([Pa, Pb]), w)
 
     def update(self, x, P, vec, R):
         y, y_hat, P_yy0, P_xy = self.measure(x, P, vec)
@@ -73,6 +78,9 @@ class NumbaSteps(NumpySteps):
 
     def assimilate(self, x, P, y, y_hat, P_yy, P_xy):
         return self.fast.assimilate(x, P, y, y_hat, P_yy, P_xy)
+
+    def combine(self, xa, xb, Pa, Pb, w):
+        return self.fast.combine(xa, xb, Pa, Pb, w)
 
     def update(self, x, P, vec, R):
         return self.fast.update(x, P, vec.y, R, self._plan(vec), vec.params)
