@@ -323,6 +323,28 @@ if AVAILABLE:
         return xn, Pn, nu, P_yy, y_hat, True
 
     @_jit
+    def quadratic_logdet_kernel(nu, S):
+        """(ok, nu^T S^-1 nu, log det S) of the symmetrised S through its Cholesky factor (ok False: not PD)."""
+        m = nu.shape[0]
+        A = np.empty((m, m))
+        for i in range(m):
+            for j in range(m):
+                A[i, j] = 0.5 * (S[i, j] + S[j, i])
+        L = np.empty((m, m))
+        if not cholesky(A, L):
+            return False, np.inf, 0.0
+        maha, logdet = 0.0, 0.0
+        z = np.empty(m)
+        for i in range(m):
+            t = nu[i]
+            for k in range(i):
+                t -= L[i, k] * z[k]
+            z[i] = t / L[i, i]
+            maha += z[i] * z[i]
+            logdet += 2.0 * np.log(L[i, i])
+        return True, maha, logdet
+
+    @_jit
     def combine2_kernel(xa, xb, Pa, Pb, wa, wb):
         """estimation.imm.imm_combine of two models (weights wa, wb): quaternions sign-aligned to the more
         probable model's, weighted mean with the quaternion renormalised, P = sum w_j (P_j + D_j D_j^T),

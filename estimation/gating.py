@@ -27,7 +27,7 @@ from functools import lru_cache
 import numpy as np
 from scipy.stats import chi2, norm
 
-from estimation.linalg import symmetrize
+from estimation.linalg import quadratic_logdet
 
 
 @lru_cache(maxsize=64)
@@ -38,12 +38,8 @@ def gate_threshold(n_sigma: float, dof: int) -> float:
 
 def block_nis(nu: np.ndarray, S: np.ndarray) -> float:
     """nu^T S^-1 nu of one block (Cholesky; a non-positive-definite S gives +inf: not trusted)."""
-    try:
-        L = np.linalg.cholesky(symmetrize(S))
-    except np.linalg.LinAlgError:
-        return np.inf
-    z = np.linalg.solve(L, nu)
-    return float(z @ z)
+    q = quadratic_logdet(nu, S)
+    return np.inf if q is None else q[0]
 
 
 def accepted_samples(nu: np.ndarray, S: np.ndarray, slices, quat_slices, n_sigma: float | None,

@@ -14,7 +14,12 @@ import scipy.linalg
 CLIP_REL = 1e-12
 CLIP_ABS = 1e-30
 
-__all__ = ["symmetrize", "clipped_eigh", "robust_sqrt", "solve_spd", "gaussian_log_likelihood"]
+__all__ = ["symmetrize", "clipped_eigh", "robust_sqrt", "solve_spd", "quadratic_logdet", "gaussian_log_likelihood"]
+
+from estimation.fastukf_kernels import AVAILABLE as _NUMBA  # noqa: E402
+
+if _NUMBA:
+    from estimation.fastukf_kernels import quadratic_logdet_kernel
 
 
 def symmetrize(P: np.ndarray) -> np.ndarray:
@@ -46,14 +51,28 @@ def solve_spd(A: np.ndarray, B: np.ndarray) -> np.ndarray:
         return V @ ((V.T @ B) / w[:, None])
 
 
+def quadratic_logdet(nu: np.ndarray, S: np.ndarray):
+    """(nu^T S^-1 nu, log det S) of the symmetrised S by Cholesky, or None if S is not positive definite.
+
+    Called per sample by the innovation gate and per GPS epoch by the IMM on blocks of 1-8 rows, where
+    numpy's per-call overhead is most of the cost: compiled when numba is installed (same maths).
+    """
+    if _NUMBA:
+        ok, maha, logdet = quadratic_logdet_kernel(np.asarray(nu, dtype=float), np.asarray(S, dtype=float))
+        return (maha, logdet) if ok else None
+    try:
+        L = np.linalg.cholesky(symmetrize(S))
+    except np.linalg.LinAlgError:
+        return None
+    z = np.linalg.solve(L, nu)
+    return float(z @ z), float(2.0 * np.sum(np.log(np.diag(L))))
+
+
 def gaussian_log_likelihood(nu: np.ndarray, S: np.ndarray) -> float:
     """log N(nu; 0, S) (the IMM's model likelihood rho_j); S symmetrised, :func:`clipped_eigh` if not SPD."""
-    S = symmetrize(S)
-    try:
-        L = np.linalg.cholesky(S)
-        z = np.linalg.solve(L, nu)
-        maha, logdet = z @ z, 2.0 * np.sum(np.log(np.diag(L)))
-    except np.linalg.LinAlgError:
+    q = quadratic_logdet(nu, S)
+    if q is None:
         w, V = clipped_eigh(S)
-        maha, logdet = np.sum((V.T @ nu) ** 2 / w), np.sum(np.log(w))
+        q = np.sum((V.T @ nu) ** 2 / w), np.sum(np.log(w))
+    maha, logdet = q
     return float(-0.5 * maha - 0.5 * logdet - 0.5 * nu.shape[0] * np.log(2.0 * np.pi))
