@@ -8,7 +8,8 @@ the run loop uses (estimation.steps: numpy, and the compiled kernels of estimati
 (estimation.model.rk4_step), same data (a synthetic flight), same sigma points (filterpy's
 JulierSigmaPoints(kappa=0) = our cubature rule plus a zero-weight centre).  filterpy has only
 additive noise, so the comparison uses the additive form (Q1 = None); our augmented-Q1 step
-(the filters' default) is listed too.  Figures depend on machine load.
+(the filters' default) is listed too.  filterpy's column is NaN when it is not installed (it is no
+dependency).  Figures depend on machine load.
 """
 
 from __future__ import annotations
@@ -23,7 +24,10 @@ import numpy as np
 sys.path.insert(0, os.path.join(os.path.dirname(__file__), "..", "tests"))
 sys.path.insert(0, os.path.join(os.path.dirname(__file__), ".."))
 
-from filterpy.kalman import JulierSigmaPoints, UnscentedKalmanFilter  # noqa: E402
+try:  # filterpy is not a dependency: its column is left out when it is not installed
+    from filterpy.kalman import JulierSigmaPoints, UnscentedKalmanFilter
+except ImportError:
+    UnscentedKalmanFilter = None
 
 from estimation import model  # noqa: E402
 from estimation.measurements import stack_measurements  # noqa: E402
@@ -68,6 +72,9 @@ def _bench_case(present, k, j_gps, x0, P0, Q1, Q2, u0, u1, repeats):
             if backend == "numba":
                 out[f"numba {label} cpu"] = _cpu_us(step, 10 * repeats)
 
+    if UnscentedKalmanFilter is None:
+        out["filterpy additive"] = float("nan")
+        return out
     fp = UnscentedKalmanFilter(16, vec.y.size, 0.02, hx=None, fx=None, points=JulierSigmaPoints(16, kappa=0.0))
     fp.Q = Q2
 
@@ -112,7 +119,7 @@ def main(argv=None):
         )
     print("median wall time per step; 'cpu' = process CPU time per step (robust to the load of other processes)")
     print("ratios on the same (additive-noise) model; '+Q1' = input noise by state augmentation (44 points)")
-    print("goal: <= 20 us per step")
+    print("goal: <= 10 us per step")
 
 
 if __name__ == "__main__":
