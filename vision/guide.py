@@ -24,8 +24,10 @@ blob (its level-frame bearing from :func:`vision.geometry.pylon_bearings`) is **
 
 Otherwise it is **rejected with a reason** (:data:`REASONS`).  Where the filter flags the GPS as
 unreliable (jamming, spoofing: IMM model 2, or GPS samples refused by the innovation gate) the
-horizontal position is not trusted at all: the region is the whole frame and only test 1 applies
-(the attitude and the barometric height do not depend on GPS).  A blob cut by the image edge has no
+horizontal position does not tell which pylon a blob is: only test 1 applies (the attitude and the
+barometric height do not depend on GPS), but the regions still come from the position covariance, which
+the IMM's GPS offset states keep honest under jamming (the region grows with it; it is the whole frame
+only when it reaches behind the camera or past +-90 deg).  A blob cut by the image edge has no
 measurable base or top; it is judged on its azimuth alone (the passage: a pylon leaving the image).
 
 Every tolerance is in :class:`vision.params.GuideParams` with its derivation.
@@ -97,7 +99,7 @@ class Prediction:
     height: np.ndarray  # (P,) [m] pylon height
     radius: np.ndarray  # (P,) [m] base radius (the gate's pylon design): the axis may be this far off the centre
     azimuth: np.ndarray  # (P,) [rad] level-frame azimuth from the camera
-    sigma_az: np.ndarray  # (P,) [rad] (inf: horizontal position not trusted)
+    sigma_az: np.ndarray  # (P,) [rad]
     range: np.ndarray  # (P,) [m] horizontal, camera to pylon axis
     sigma_range: np.ndarray  # (P,) [m]
     box: np.ndarray  # (P, 4) x0 y0 x1 y1 [px]: the search region (k sigma), clipped to the image
@@ -133,19 +135,25 @@ def predict(course: Course, prior: PriorAt, view, camera, p: GuideParams) -> Pre
     perp = np.stack([-along[:, 1], along[:, 0]], axis=1)
     ph = prior.cov[:2, :2]
     h = float(-c[2])
-    if prior.trusted:
-        # first order in the horizontal position: d(az) = perp . dp / range, d(range) = along . dp; the
-        # AHRS heading error adds directly, its roll/pitch error through the elevation (tan el x tilt)
-        tan_el = np.maximum(np.abs(height - h), h) / np.maximum(rng, 1e-9)
-        var_az = (np.einsum("pi,ij,pj->p", perp, ph, perp) / np.maximum(rng, 1e-9) ** 2
-                  + prior.heading_sigma**2 + (prior.tilt_sigma * tan_el) ** 2 + p.camera_sigma**2)
-        sigma_az = np.sqrt(var_az)
-        sigma_rng = np.sqrt(np.einsum("pi,ij,pj->p", along, ph, along))
-    else:
-        sigma_az = np.full(len(base), np.inf)
-        sigma_rng = np.full(len(base), np.inf)
+    # first order in the horizontal position: d(az) = perp . dp / range, d(range) = along . dp; the AHRS
+    # heading error adds directly, its roll/pitch error through the elevation (tan el x tilt).  Also where
+    # the GPS is flagged unreliable: the robust profile's IMM then carries GPS offset states and its
+    # position covariance grows with the jamming (docs/estimation.md), so the regions grow with it instead
+    # of becoming the whole frame; only the judging is then by geometry alone (see judge)
+    tan_el = np.maximum(np.abs(height - h), h) / np.maximum(rng, 1e-9)
+    var_pos = np.einsum("pi,ij,pj->p", perp, ph, perp)
+    var_att = prior.heading_sigma**2 + (prior.tilt_sigma * tan_el) ** 2 + p.camera_sigma**2
+    sigma_az = np.sqrt(var_pos / np.maximum(rng, 1e-9) ** 2 + var_att)
+    sigma_rng = np.sqrt(np.einsum("pi,ij,pj->p", along, ph, along))
+    # the region's half-width: a position error k sigma across the line of sight turns the bearing by
+    # asin(k sigma / range) (exact, not first order: it matters where sigma is tens of metres, GPS jammed);
+    # a pylon inside the k-sigma position ellipse may be in any direction: the whole frame
+    k = p.gate_sigmas
+    half = np.hypot(np.arcsin(np.minimum(k * np.sqrt(var_pos) / np.maximum(rng, 1e-9), 1.0)), k * np.sqrt(var_att))
+    major = np.sqrt(max(float(np.linalg.eigvalsh(ph)[-1]), 0.0))
+    half = np.where(k * major >= rng, np.inf, half)
     tilt = float(np.hypot(prior.tilt_sigma, p.camera_sigma))
-    box, inside = _regions(view, camera, c, base, height, radius, az, rng, sigma_az, sigma_rng, tilt, p)
+    box, inside = _regions(view, camera, c, base, height, radius, az, rng, half, sigma_rng, tilt, p)
     sel = np.flatnonzero(np.isfinite(box[:, 0]) & (rng > p.min_range))
     gid = [g.id for g in gates for _ in range(2)]
     colour = [g.colour for g in gates for _ in range(2)]
@@ -155,19 +163,19 @@ def predict(course: Course, prior: PriorAt, view, camera, p: GuideParams) -> Pre
                       float(np.sqrt(max(prior.cov[2, 2], 0.0))), tilt)
 
 
-def _regions(view, camera, c, base, height, radius, az, rng, sigma_az, sigma_rng, tilt, p: GuideParams):
+def _regions(view, camera, c, base, height, radius, az, rng, half, sigma_rng, tilt, p: GuideParams):
     """Pixel box (P, 4) of each pylon's search region: base and top of the pylon at the azimuths
-    az +- (k sigma_az + its base radius) and the ranges range +- k sigma_range, projected, and padded by
+    az +- (``half`` + its base radius) and the ranges range +- k sigma_range, projected, and padded by
     k times the pixel error of the camera's tilt ``tilt`` [rad] (roll/pitch, 1 sigma; the heading's is in
-    sigma_az): a pitch error moves a point by fy x tilt vertically, a roll error (about the optical axis)
-    by its offset from the principal point x tilt across it, in quadrature; the whole
-    image when the position is not trusted or the region reaches behind the camera; NaN when no point
+    ``half``, the k-sigma azimuth half-width, inf for any direction): a pitch error moves a point by
+    fy x tilt vertically, a roll error (about the optical axis) by its offset from the principal point x tilt across it, in quadrature; the whole
+    image when ``half`` reaches +-90 deg or the region reaches behind the camera; NaN when no point
     of it is in front of the camera and inside the image.  And (P,) whether the pylon's base and top at
     the predicted pose are inside the image by ``p.end_px`` (else an end is cut or hidden: not measured)."""
     w, h_img = camera.width, camera.height
     whole = np.array([-0.5, -0.5, w - 0.5, h_img - 0.5])
     k = p.gate_sigmas
-    da = np.minimum(k * sigma_az, np.pi / 2) + radius / np.maximum(rng, 1e-9)
+    da = np.minimum(half, np.pi / 2) + radius / np.maximum(rng, 1e-9)
     d = np.stack([np.maximum(rng - k * np.where(np.isfinite(sigma_rng), sigma_rng, 0.0), p.min_range), rng,
                   rng + k * np.where(np.isfinite(sigma_rng), sigma_rng, 0.0)], axis=1)  # (P, 3)
     a = az[:, None] + np.stack([-da, np.zeros_like(da), da], axis=1)  # (P, 3)
@@ -184,7 +192,7 @@ def _regions(view, camera, c, base, height, radius, az, rng, sigma_az, sigma_rng
                                             & (ends[..., 1] >= m - 0.5) & (ends[..., 1] <= h_img - 0.5 - m), axis=1))
     out = np.full((len(base), 4), np.nan)
     for i in range(len(base)):
-        if not np.isfinite(sigma_az[i]) or k * sigma_az[i] >= np.pi / 2:
+        if half[i] >= np.pi / 2:
             out[i] = whole
             continue
         if not ok[i].any():

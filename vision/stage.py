@@ -142,7 +142,7 @@ def frame_observations(
     fg = FrameGuide(prediction, []) if prediction is not None else None
     if view is not None:
         # guided: only the predicted pylons' search regions are scanned (none predicted in view: nothing);
-        # where the position is not trusted the region is the whole frame
+        # where GPS is flagged unreliable the regions grow with the position covariance (vision.guide)
         regions = None
         if prediction is not None:
             regions = {c: prediction.box[[x == c for x in prediction.colour]] for c in set(prediction.colour)}
@@ -347,7 +347,6 @@ def run_vision(
     detections: dict[int, list[Detection]] = {}
     frame_times: dict[int, float] = {}
     prior_roll = None
-    fps = 0.0
     sized = None
     with_pylons = 0
     guides: dict[int, FrameGuide] = {}
@@ -381,11 +380,23 @@ def run_vision(
         frames_obs.append(obs)
         if progress is not None:
             progress(1)
-    times = np.array(sorted(frame_times.values()))
-    fps = 1.0 / float(np.median(np.diff(times))) if times.size > 1 else 30.0
     if sized is None:
         messages.append("no decodable frame: no fixes")
         return VisionResult([], [], detections, frame_times, stats, 0, messages)
+    cands, fixes, bearings, rejected = passages_of(frames_obs, frame_times, course, sized, attitude, gps, params)
+    if not fixes:
+        messages.append("no gate passage found in the video: the set of fixes is empty")
+    return VisionResult(fixes, cands, detections, frame_times, stats, with_pylons, messages, rejected, guides,
+                        guide_counts, bearings)
+
+
+def passages_of(frames_obs: list[list[PylonObs]], frame_times: dict[int, float], course: Course, sized,
+                attitude: Attitude | None, gps: Positions | None, params: VisionParams):
+    """What follows the per-frame path: tracks -> passages -> association -> fixes and bearings.  Returns
+    (candidates, fixes, bearings, rejected counts).  Depends on the frames only through their
+    observations (benches replay it on kept observations)."""
+    times = np.array(sorted(frame_times.values()))
+    fps = 1.0 / float(np.median(np.diff(times))) if times.size > 1 else 30.0
     rejected: Counter = Counter()
     cands = find_candidates(frames_obs, course, sized, fps, attitude is not None, params, rejected)
     hints = [
@@ -403,8 +414,5 @@ def run_vision(
         fix = make_fix(cand, course.gates[gid], lap, sized, attitude, params, rejected)
         if fix is not None:
             fixes.append(fix)
-    if not fixes:
-        messages.append("no gate passage found in the video: the set of fixes is empty")
     bearings = identified_bearings(cands, slots, course, sized, frame_times)
-    return VisionResult(fixes, cands, detections, frame_times, stats, with_pylons, messages, rejected, guides,
-                        guide_counts, bearings)
+    return cands, fixes, bearings, rejected

@@ -154,8 +154,28 @@ def pose_prior(tel, specs=None, recovery: float = GuideParams().recovery,
     heading = np.hypot(np.radians(specs.ahrs_yaw), turn)
     tilt = np.hypot(np.radians(specs.ahrs_roll_pitch), turn)
     pos = np.asarray(res.x)[:, model.POS]
-    cov = np.asarray(res.P)[:, model.POS, model.POS]
+    cov = no_shrink_while_distrusted(np.asarray(res.P)[:, model.POS, model.POS], trusted)
     return PosePrior(np.asarray(res.time), pos, cov, trusted, heading, tilt), None
+
+
+def no_shrink_while_distrusted(cov: np.ndarray, trusted: np.ndarray) -> np.ndarray:
+    """Position covariances (K, 3, 3) whose horizontal part does not shrink within a run of distrusted
+    instants: there the GPS is flagged unreliable, so no trustworthy horizontal information arrives and
+    the error cannot have become smaller than it was.  The IMM's combined covariance does shrink there
+    when its GPS-fault model loses probability to a biased fix (seed-1 race, 14-36 s excerpt: the major
+    sigma fell from 53 m to 8 m at 29 s with the position 74 m off): each distrusted instant's horizontal
+    covariance gets the isotropic term that brings its major sigma up to the run's largest so far."""
+    out = cov.copy()
+    run_max = 0.0
+    for i in range(len(cov)):
+        if trusted[i]:
+            run_max = 0.0
+            continue
+        major = float(np.linalg.eigvalsh(cov[i, :2, :2])[-1])
+        if major < run_max:
+            out[i, :2, :2] += (run_max - major) * np.eye(2)
+        run_max = max(run_max, major)
+    return out
 
 
 def lens_warning(video: Path, camera, camera_file) -> str | None:
@@ -202,10 +222,10 @@ def _region_rows(fg):
     if fg is None:
         return []
     p = fg.prediction
-    if not p.trusted:  # one region: the whole frame (GPS flagged unreliable)
-        return [(tuple(p.box[0]), "GPS unreliable: whole frame, water-plane test only", 1.0)] if len(p.box) else []
-    return [(tuple(b), f"{g} {'LR'[i]} {d:.0f} m", 1.0) for b, g, i, d in zip(p.box, p.gate_id, p.index, p.range,
-                                                                           strict=True)]
+    # GPS flagged unreliable: the regions grow with the covariance and candidates are judged by geometry only
+    note = "" if p.trusted else ", GPS unreliable: water-plane test only"
+    return [(tuple(b), f"{g} {'LR'[i]} {d:.0f} m{note}", 1.0) for b, g, i, d in zip(p.box, p.gate_id, p.index, p.range,
+                                                                                  strict=True)]
 
 
 def _detections_table(res) -> tuple[Detections, Detections | None, Detections | None, np.ndarray]:

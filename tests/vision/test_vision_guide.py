@@ -106,11 +106,23 @@ def test_guided_detection_keeps_both_pylons_and_does_not_scan_the_impostor_outsi
     assert np.all(p.box[:, 2] - p.box[:, 0] < 0.25 * W)  # a region, not the frame
 
 
-def test_jammed_gps_region_is_the_whole_frame_and_still_holds_the_pylons():
-    # GPS flagged unreliable, the filter's position 60 m off: the position is not used at all
-    dets, _, fg = _observe(_frame(), _prior(offset=(-40.0, 45.0, 0.0), sigma=5.0, trusted=False))
+def test_jammed_gps_regions_grow_with_the_covariance_and_still_hold_the_pylons():
+    # GPS flagged unreliable, the filter's position 60 m off with the 30 m sigma its GPS offset states give:
+    # the regions grow with the covariance (before: the whole frame was scanned) and hold both pylons;
+    # the candidates are judged by geometry only
+    dets, _, fg = _observe(_frame(), _prior(offset=(-40.0, 45.0, 0.0), sigma=30.0, trusted=False))
     p = fg.prediction
-    assert not p.trusted and np.allclose(p.box, [-0.5, -0.5, W - 0.5, H - 0.5])
+    assert not p.trusted and len(p.box) == 2
+    assert np.all((p.box[:, 2] - p.box[:, 0]) * (p.box[:, 3] - p.box[:, 1]) < 0.5 * W * H)  # not the frame
+    assert len(dets) == 2 and all(_is_pylon(d) for d in dets)
+    # the mast, 40 deg to the right, is outside both regions: not even scanned
+    assert fg.rejected == []
+
+
+def test_jammed_gps_region_is_the_whole_frame_when_the_pylon_may_lie_in_any_direction():
+    # a 60 m sigma at 150 m: the pylon lies inside the 3.29-sigma position ellipse, any azimuth possible
+    dets, _, fg = _observe(_frame(), _prior(offset=(-40.0, 45.0, 0.0), sigma=60.0, trusted=False))
+    assert np.allclose(fg.prediction.box, [-0.5, -0.5, W - 0.5, H - 0.5])
     assert len(dets) == 2 and all(_is_pylon(d) for d in dets)
     assert [why for _, why in fg.rejected] == [REASONS[2]]  # the mast does not stand on the water
 

@@ -1,7 +1,8 @@
 """The telemetry pass of guided detection (pipeline.stages.vision.pose_prior): where the GPS is
 trusted the true position lies inside the predicted 99.9 % region; the race's unreliable-GPS window
-(the simulator's jammed/biased GPS between G5 and G8 of lap 1) is not trusted, so the pylon regions
-there become the whole frame.  On 22 s of the seed-1 race around that window (a short log: fast)."""
+(the simulator's jammed/biased GPS between G5 and G8 of lap 1) is not trusted (candidates there are
+judged by geometry only), and the covariance still holds the truth there: the pylon regions grow with
+it (the IMM's GPS offset states) instead of becoming the whole frame.  On 22 s of the seed-1 race around that window (a short log: fast)."""
 
 from __future__ import annotations
 
@@ -34,4 +35,6 @@ def test_pose_prior_is_honest_where_trusted_and_distrusts_the_unreliable_window(
     assert not trusted[inside].any()  # GPS unreliable: the horizontal position is not used
     assert trusted[t < window["start"] - 4.0].mean() > 0.9  # good GPS before it: trusted
     assert trusted.any() and np.mean(m2[trusted] < 13.8) >= 0.999  # chi2(2) 99.9 %: the region holds the truth
+    # jammed: tens of metres off, and the covariance says so (the regions are drawn from it there too)
+    assert np.abs(err[inside]).max() > 10.0 and np.mean(m2[~trusted] < 13.8) >= 0.999
     assert np.all(np.isfinite(pose.cov)) and np.all(pose.heading_sigma > 0)
