@@ -432,23 +432,34 @@ def detect_blobs(planes: Planes, colours: list[str], p: DetectorParams, vertical
                     x0, y0, x1, y1 = ((v - o) // 2 for v, o in zip(roi, (ax0, ay0, ax0, ay0), strict=True))
                     mask = segment_roi(scan[y0:y1, x0:x1], _lit(p.colours[name], gain), p)
                     comps = _components(mask, kernel, p.min_area, (roi[0], roi[1]), 2)
-                blobs.extend(_group_blobs(planes, name, comps, size, p, vertical_at, vert, boxes))
+                blobs.extend(_group_blobs(planes, name, comps, size, p, vertical_at, vert, boxes, blobs))
     return _dedupe(blobs)
 
 
-def _group_blobs(planes, name, comps, size, p: DetectorParams, vertical_at, vert, boxes=None) -> list[Blob]:
+def _group_blobs(planes, name, comps, size, p: DetectorParams, vertical_at, vert, boxes=None,
+                 found: list[Blob] = ()) -> list[Blob]:
     """The blobs of one region's components: stacked segments merged, each extended to the whole pylon;
-    with search ``boxes`` (n, 4), only the groups that reach into one of them."""
-    out = []
+    with search ``boxes`` (n, 4), only the groups that reach into one of them.  A group lying wholly
+    inside a whole pylon already found (``found``, or an earlier group here) of its paint is not walked:
+    it is another coloured band of that pylon (the banded design has three), whose walk would find the
+    same pylon again and be dropped as its duplicate (:func:`_dedupe`); the longest group goes first."""
+    out: list[Blob] = []
+    groups = []
     for group in _merge_groups(comps, p, vertical_at):
         contour = np.concatenate([comps[k][0] for k in group]) if len(group) > 1 else comps[group[0]][0]
-        area = sum(comps[k][3] for k in group)
         lo, hi = contour.min(axis=0), contour.max(axis=0)
-        if area < p.min_area or float(np.hypot(*(hi - lo))) + comps[group[0]][4] < p.min_length:
+        groups.append((float(np.hypot(*(hi - lo))), group, contour, lo, hi))
+    for extent, group, contour, lo, hi in sorted(groups, key=lambda g: -g[0]):
+        area = sum(comps[k][3] for k in group)
+        if area < p.min_area or extent + comps[group[0]][4] < p.min_length:
             continue  # too small to be a pylon: skip the shape analysis
         if boxes is not None and not np.any((lo[0] <= boxes[:, 2]) & (hi[0] >= boxes[:, 0])
                                             & (lo[1] <= boxes[:, 3]) & (hi[1] >= boxes[:, 1])):
             continue  # in the segmentation's margin only: no pylon of this paint can be there
+        tol = p.chroma_blur_px  # a band's edge may stand out of the walked taper line by a chroma pixel
+        if any(b.colour == name and b.box[0] - tol <= lo[0] and b.box[1] - tol <= lo[1] and hi[0] <= b.box[2] + tol
+               and hi[1] <= b.box[3] + tol for b in (*found, *out)):
+            continue  # a band of a pylon already whole
         painted = len(contour)
         contour, added = whole_pylon(planes, contour, vert, p)  # white segments, prints, the base
         area += added
