@@ -98,3 +98,22 @@ def test_the_asymmetric_cones_axis_leans_towards_its_straight_edge_and_a_symmetr
     asym = pylon_bearings([_detect(_frame("asymmetric"))[0].blob], view)[0]
     banded = pylon_bearings([_detect(_frame("banded"))[0].blob], view)[0]
     assert abs(asym.lean - 9.0 / 160.0) < 0.012 and abs(banded.lean) < 0.01
+
+
+def test_a_banded_pylon_is_walked_once_not_once_per_band(monkeypatch):
+    import vision.detect as detect
+
+    calls = []
+    real = detect.whole_pylon
+
+    def counted(planes, contour, down, p):
+        calls.append(len(contour))
+        return real(planes, contour, down, p)
+
+    monkeypatch.setattr(detect, "whole_pylon", counted)
+    dets = _detect(_frame("banded"))
+    # three blue bands, three colour groups: the first walk finds the whole pylon, the other two bands lie
+    # inside it and are not walked again (before: three walks, two duplicates dropped afterwards)
+    assert len(dets) == 1 and len(calls) == 1
+    x0, y0, x1, y1 = dets[0].blob.box
+    assert y0 <= TOP + 0.04 * (BASE - TOP + 1) and y1 >= BASE - 0.04 * (BASE - TOP + 1)
