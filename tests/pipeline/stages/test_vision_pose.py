@@ -38,3 +38,17 @@ def test_pose_prior_is_honest_where_trusted_and_distrusts_the_unreliable_window(
     # jammed: tens of metres off, and the covariance says so (the regions are drawn from it there too)
     assert np.abs(err[inside]).max() > 10.0 and np.mean(m2[~trusted] < 13.8) >= 0.999
     assert np.all(np.isfinite(pose.cov)) and np.all(pose.heading_sigma > 0)
+
+
+def test_the_covariance_does_not_shrink_within_a_distrusted_run():
+    from pipeline.stages.vision import no_shrink_while_distrusted
+
+    sig = np.array([3.0, 3.0, 20.0, 50.0, 8.0, 60.0, 3.0, 2.0])  # [m] horizontal sigma of each sample
+    trusted = np.array([True, False, False, False, False, False, True, False])
+    cov = np.stack([np.diag([s**2, (0.5 * s) ** 2, 4.0]) for s in sig])
+    out = no_shrink_while_distrusted(cov, trusted)
+    major = np.sqrt(np.linalg.eigvalsh(out[:, :2, :2])[:, -1])
+    # the IMM's 8 m after 50 m (no trustworthy fix in between) is held at 50 m; trusted samples and a new
+    # distrusted run start from their own covariance
+    assert np.allclose(major, [3.0, 3.0, 20.0, 50.0, 50.0, 60.0, 3.0, 2.0])
+    assert np.array_equal(out[:, 2, 2], cov[:, 2, 2]) and np.array_equal(out[:4], cov[:4])
