@@ -88,9 +88,23 @@ def range_consistent(prev: PylonObs, new: PylonObs, height: float, p: TrackerPar
     return r_new * slack >= r_prev - reach  # new is an upper bound
 
 
+def range_follows(prev: PylonObs, new: PylonObs, height: float, p: TrackerParams) -> bool:
+    """Whether two whole sightings' ranges differ by no more than the aircraft can fly between them
+    (``p.max_speed`` x dt) plus 3 sigma of the range's relative error: the continuation physics allows
+    without the excuse :func:`range_consistent` grants a partly hidden pylon.  True when either is cut."""
+    if not (prev.full_height and new.full_height):
+        return True
+    r_prev, r_new = height / max(prev.angular_height, 1e-9), height / max(new.angular_height, 1e-9)
+    return abs(r_new - r_prev) <= p.max_speed * abs(new.time - prev.time) + 3.0 * p.range_sigma_rel * max(r_prev, r_new)
+
+
 def build_tracks(frames_obs: list[list[PylonObs]], p: TrackerParams, height: float = 25.0) -> list[PylonTrack]:
     """Greedy nearest-azimuth association, frame after frame (observations grouped per frame, in order);
-    ``height`` [m]: the pylons' (ranges from angular heights, :func:`range_consistent`)."""
+    ``height`` [m]: the pylons' (ranges from angular heights, :func:`range_consistent`).  A sighting that
+    two tracks may take goes first to the one whose range it follows physically (:func:`range_follows`),
+    then to the nearer in azimuth: before, a far pylon's young track (790 m, two frames, a wide gate from
+    its fast azimuth change) took the near pylon of a passage (46 m, 67 frames) four frames later, and the
+    passage was lost (asymmetric-dusk-pinhole, G7 lap 2)."""
     active: list[PylonTrack] = []
     done: list[PylonTrack] = []
     next_id = 0
@@ -114,10 +128,10 @@ def build_tracks(frames_obs: list[list[PylonObs]], p: TrackerParams, height: flo
                     continue
                 if not range_consistent(t.last, o, height, p):
                     continue
-                pairs.append((jump / gate, ti, oi))
+                pairs.append((not range_follows(t.last, o, height, p), jump / gate, ti, oi))
         pairs.sort()
         used_t, used_o = set(), set()
-        for _, ti, oi in pairs:
+        for _, _, ti, oi in pairs:
             if ti in used_t or oi in used_o:
                 continue
             active[ti].obs.append(obs[oi])

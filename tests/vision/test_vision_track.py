@@ -173,3 +173,30 @@ def test_the_tracks_asymmetric_design_gives_the_lean_when_the_frames_do_not_meas
     cands = find_candidates(frames, course, Camera.default(), FPS, True, VisionParams())
     assert len(cands) == 1 and abs(cands[0].fit.t_cross - T_CROSS) < 0.002
     assert abs(_passages(frames)[0].fit.t_cross - T_CROSS) > 0.004  # the default design: measured (here 0)
+
+
+def test_a_near_pylons_sighting_continues_its_own_track_not_a_far_pylons_young_one():
+    from vision.params import TrackerParams
+    from vision.pylon_tracks import build_tracks
+
+    # measured on asymmetric-dusk-pinhole (G7 lap 2, frames 630-655): the near pylon tracked for 25 frames
+    # (64 -> 46 m, azimuth 178 deg with 1 deg of jitter); a far pylon of another gate (760-790 m) seen in two
+    # frames, its azimuth moving 2 deg a frame towards the near one's.  Four frames later its track's wide
+    # gate (from that fast change) made it the nearer match in gate units for the near pylon's next sighting,
+    # whose range it cannot follow (790 -> 43 m in 0.13 s): the near track ended and the passage was lost
+    def obs(frame, az_deg, rng):
+        h = 25.0 / rng
+        return PylonObs(frame, frame / FPS, "red", float(np.radians(az_deg)), 0.5 * h, -0.5 * h, True, True, 0.9,
+                        (0, 0, 1, 1), 0)
+
+    near = {k: 178.0 + 0.5 * (-1) ** k for k in range(630, 653)} | {653: 176.7, 654: 178.4}
+    frames = []
+    for k in range(630, 656):
+        f = [obs(k, near[k], 64.0 - 18.0 * (k - 630) / 24.0)] if k in near else [obs(k, 176.2, 42.8)]
+        if k in (650, 651):
+            f.append(obs(k, 169.4 + 2.1 * (k - 650), 760.0 + 30.0 * (k - 650)))
+        frames.append(f)
+    tracks = build_tracks(frames, TrackerParams(), 25.0)
+    long = max(tracks, key=lambda t: len(t.obs))
+    assert len(long.obs) == 26 and long.obs[-1].frame == 655  # the near pylon's track goes on
+    assert sorted(len(t.obs) for t in tracks) == [2, 26]
