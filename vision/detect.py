@@ -439,11 +439,13 @@ def detect_blobs(planes: Planes, colours: list[str], p: DetectorParams, vertical
 def _group_blobs(planes, name, comps, size, p: DetectorParams, vertical_at, vert, boxes=None,
                  found: list[Blob] = ()) -> list[Blob]:
     """The blobs of one region's components: stacked segments merged, each extended to the whole pylon;
-    with search ``boxes`` (n, 4), only the groups that reach into one of them.  A group mostly inside a
-    whole pylon already found of its paint (``found``, or an earlier group here; more than half of its box,
-    :func:`_dedupe`'s test) is not walked: it is another coloured band of that pylon (the banded design has
-    three), whose walk would find the same pylon again and be dropped as its duplicate; the longest group
-    goes first."""
+    with search ``boxes`` (n, 4), only the groups that reach into one of them.  A group wholly inside (to
+    a chroma pixel) a whole pylon already found of its paint (``found``, or an earlier group here) is not
+    walked: it is another coloured band of that pylon, which the first walk went through, and its own walk
+    would find the same pylon again to be dropped as its duplicate (:func:`_dedupe`); the longest group goes
+    first.  Not :func:`_dedupe`'s looser test (more than half of the box inside): a group sticking out of a
+    walk that stopped short may reach farther (measured: asymmetric-dusk-fisheye, the tuning clip, median
+    angular height 0.131 -> 0.095 and 6/6 -> 0/6 with it)."""
     out: list[Blob] = []
     groups = []
     for group in _merge_groups(comps, p, vertical_at):
@@ -457,9 +459,10 @@ def _group_blobs(planes, name, comps, size, p: DetectorParams, vertical_at, vert
         if boxes is not None and not np.any((lo[0] <= boxes[:, 2]) & (hi[0] >= boxes[:, 0])
                                             & (lo[1] <= boxes[:, 3]) & (hi[1] >= boxes[:, 1])):
             continue  # in the segmentation's margin only: no pylon of this paint can be there
-        box = (float(lo[0]), float(lo[1]), float(hi[0]), float(hi[1]))
-        if any(b.colour == name and _overlap(box, b.box) > 0.5 for b in (*found, *out)):
-            continue  # a band of a pylon already whole: _dedupe's test (its walk could only grow the box)
+        tol = p.chroma_blur_px  # a band's edge may stand out of the walked taper line by a chroma pixel
+        if any(b.colour == name and b.box[0] - tol <= lo[0] and b.box[1] - tol <= lo[1] and hi[0] <= b.box[2] + tol
+               and hi[1] <= b.box[3] + tol for b in (*found, *out)):
+            continue  # a band inside a pylon already whole: its walk went through it
         painted = len(contour)
         contour, added = whole_pylon(planes, contour, vert, p)  # white segments, prints, the base
         area += added
