@@ -3,6 +3,7 @@ tracks -> passages -> association -> fixes on them again without decoding (visio
 depends on the frames only through their observations).
 
     python bench/vision_replay.py --keep /work/vclips --out DIR [--only NAME,...]   # per-frame path, timed
+    python bench/vision_replay.py --clip demo/clip.mp4 --out DIR                    # one clip (sidecar race)
     python bench/vision_replay.py --replay DIR [--passages]                         # score again
 
 ``--keep`` runs ``run_vision_stage``'s inputs exactly (course, camera, attitude, GPS, the telemetry pass)
@@ -25,8 +26,9 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / "bench"))
 
-import vision.stage as vstage  # noqa: E402
 from bench_vision import MATCH_S  # noqa: E402
+
+import vision.stage as vstage  # noqa: E402
 from vision.params import TimingParams  # noqa: E402
 
 
@@ -42,7 +44,8 @@ def score_fixes(fixes, true, passages: bool = False, name: str = "") -> dict:
             found += 1
             errors.append(f.time - float(near.time.iloc[0]))
             if passages:
-                print(f"  {name} {f.gate_id} lap {f.lap} err {1e3 * errors[-1]:+7.2f} ms sigma {1e3 * f.sigma_time:.2f} ms")
+                print(f"  {name} {f.gate_id} lap {f.lap} err {1e3 * errors[-1]:+7.2f} ms "
+                      f"sigma {1e3 * f.sigma_time:.2f} ms")
         else:
             wrong += 1
             if passages:
@@ -63,7 +66,9 @@ def _true(race, meta):
     return race.passages[(race.passages.time >= meta["start"]) & (race.passages.time <= reach)]
 
 
-def keep(folder: Path, out: Path, only: set[str] | None) -> None:
+def keep(folder: Path | None, out: Path, only: set[str] | None, clip: Path | None = None) -> None:
+    """``clip``: one video whose sidecar names its simulated race (the demo's render) instead of the
+    evaluation clips of ``folder``."""
     import json
 
     import vision_clips as vc
@@ -85,14 +90,16 @@ def keep(folder: Path, out: Path, only: set[str] | None) -> None:
     vstage.passages_of = spy
     print(f"{'clip':<30} {'found/true':>10} {'false':>5} {'wrong':>5} {'RMS ms':>7} {'max ms':>7} "
           f"{'pass CPU s':>10} {'frames CPU s':>12} {'frames':>6}  whole-frame regions")
-    for spec in vc.all_specs():
-        if only and spec.name not in only:
-            continue
-        video = vc.clip_path(folder / "clips", spec)
+    if clip is not None:
+        jobs = [(clip.parent.name, clip, Path(json.loads(clip.with_suffix(".json").read_text())["race"]))]
+    else:
+        jobs = [(s.name, vc.clip_path(folder / "clips", s), folder / f"race_s{s.seed}") for s in vc.all_specs()
+                if not only or s.name in only]
+    for name, video, race in jobs:
         if not video.is_file():
             continue
         meta = json.loads(video.with_suffix(".json").read_text())
-        r = load_race(folder / f"race_s{spec.seed}")
+        r = load_race(race)
         tel = load_telemetry(r.telemetry_path, r.track)
         offset = video_offset_for(video, None)
         camera = camera_for_video(video, None)
@@ -108,10 +115,10 @@ def keep(folder: Path, out: Path, only: set[str] | None) -> None:
         whole = np.mean([np.any((fg.prediction.box[:, 2] - fg.prediction.box[:, 0] >= w - 1)
                                 & (fg.prediction.box[:, 3] - fg.prediction.box[:, 1] >= h - 1))
                          for fg in res.guides.values()]) if res.guides else float("nan")
-        with open(out / f"{spec.name}.pkl", "wb") as fh:
-            pickle.dump({"args": kept["args"], "true": _true(r, meta), "seed": spec.seed}, fh)
+        with open(out / f"{name}.pkl", "wb") as fh:
+            pickle.dump({"args": kept["args"], "true": _true(r, meta)}, fh)
         s = score_fixes(res.fixes, _true(r, meta))
-        print(f"{spec.name:<30} {s['found']:>4}/{s['true']:<5} {s['false']:>5} {s['wrong']:>5} {s['rms_ms']:7.2f} "
+        print(f"{name:<30} {s['found']:>4}/{s['true']:<5} {s['false']:>5} {s['wrong']:>5} {s['rms_ms']:7.2f} "
               f"{s['max_ms']:7.2f} {c1 - c0:10.2f} {c2 - c1:12.2f} {meta['frames']:6d}  {100 * whole:.0f} %",
               flush=True)
 
@@ -134,11 +141,12 @@ def main():
     ap.add_argument("--keep", type=Path, help="evaluation clip folder (bench_vision.py --make)")
     ap.add_argument("--out", type=Path, help="--keep: where the observations go")
     ap.add_argument("--only", help="--keep: comma-separated clip names")
+    ap.add_argument("--clip", type=Path, help="keep this one video instead (its sidecar names its race)")
     ap.add_argument("--replay", type=Path, help="folder of kept observations")
     ap.add_argument("--passages", action="store_true", help="--replay: every passage's error and the misses")
     args = ap.parse_args()
-    if args.keep:
-        keep(args.keep, args.out, set(args.only.split(",")) if args.only else None)
+    if args.keep or args.clip:
+        keep(args.keep, args.out, set(args.only.split(",")) if args.only else None, args.clip)
     elif args.replay:
         replay(args.replay, args.passages)
     else:

@@ -2,7 +2,8 @@
 trusted the true position lies inside the predicted 99.9 % region; the race's unreliable-GPS window
 (the simulator's jammed/biased GPS between G5 and G8 of lap 1) is not trusted (candidates there are
 judged by geometry only), and the covariance still holds the truth there: the pylon regions grow with
-it (the IMM's GPS offset states) instead of becoming the whole frame.  On 22 s of the seed-1 race around that window (a short log: fast)."""
+it (the IMM's GPS offset states) instead of becoming the whole frame.  On 22 s of the seed-1 race
+around that window (a short log: fast)."""
 
 from __future__ import annotations
 
