@@ -170,8 +170,9 @@ def _regions(view, camera, c, base, height, radius, az, rng, half, sigma_rng, ti
     ``half``, the k-sigma azimuth half-width, inf for any direction): a pitch error moves a point by
     fy x tilt vertically, a roll error (about the optical axis) by its offset from the principal point
     x tilt across it, in quadrature; the whole image when ``half`` reaches +-90 deg or the region reaches
-    behind the camera; NaN when no point of it is in front of the camera and inside the image.  And (P,) whether the pylon's base and top at
-    the predicted pose are inside the image by ``p.end_px`` (else an end is cut or hidden: not measured)."""
+    behind the camera; NaN when no point of it is in front of the camera and inside the image.  And (P,)
+    whether the pylon's base and top at the predicted pose are inside the image by ``p.end_px`` (else an
+    end is cut or hidden: not measured)."""
     w, h_img = camera.width, camera.height
     whole = np.array([-0.5, -0.5, w - 0.5, h_img - 0.5])
     k = p.gate_sigmas
