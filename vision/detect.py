@@ -22,11 +22,12 @@ vertical) lives in :mod:`vision.geometry`.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import cv2
 import numpy as np
 
+from vision.ends import subpixel_ends
 from vision.extent import whole_pylon
 from vision.params import ColourRange, DetectorParams
 from vision.planes import Planes, exposure_hsv, roi_hsv, scan_hsv
@@ -53,6 +54,8 @@ class Blob:
     n_painted: int = -1  # the first n_painted of ``points`` outline the paint found (the rest were added by the
     #                      whole-pylon walk along a fitted taper: not measured edges); -1: all
     pixel: float = 1.0  # [px] size of a segmentation pixel (2 where segmented at the 4:2:0 chroma resolution)
+    ends: np.ndarray | None = None  # (2, 2) [px] the two ends along the axis (lower, then higher axis coordinate)
+    #                                 at their edges' 50 % points (vision.ends); None: the outline's extremes
 
 
 @dataclass(frozen=True)
@@ -454,7 +457,9 @@ def _group_blobs(planes, name, comps, size, p: DetectorParams, vertical_at, vert
         area += added
         blob = describe_blob(name, contour, size, p, area, comps[group[0]][4], painted)
         if blob is not None:
-            out.append(blob)
+            s = (blob.points - blob.centre) @ blob.axis  # the outline's extremes, half a pixel out: its pixels' edges
+            ends = subpixel_ends(planes, blob.centre, blob.axis, (s.min() - 0.5, s.max() + 0.5), blob.centre_line, p)
+            out.append(replace(blob, ends=ends))
     return out
 
 

@@ -119,10 +119,13 @@ def pylon_bearings(blobs: list[Blob], view: View, bins: int = 12) -> list[PylonB
     elevation tangent along the centre line, the axis' lean (:func:`_lean`)."""
     if not blobs:
         return []
-    # the ends of the pylon: its outermost points along the axis, half a pixel out (the centre line's
-    # points are bin midpoints, half a bin short of each end: 1/12 of the angular height in all)
+    # the ends of the pylon: at their edges' 50 % points (vision.ends), else its outermost points along the
+    # axis half a pixel out (the centre line's points are bin midpoints, half a bin short of each end)
     ends = []
     for b in blobs:
+        if b.ends is not None:
+            ends.append(np.asarray(b.ends, dtype=float))
+            continue
         s = (b.points - b.centre) @ b.axis
         ends.append(b.centre + np.outer([s.min() - 0.5, s.max() + 0.5], b.axis))
     lines = [np.concatenate([b.centre_line, e]) for b, e in zip(blobs, ends, strict=True)]
