@@ -26,13 +26,15 @@ import pandas as pd
 from estimation import model
 from pipeline.io.bearings import BEARING_COLUMNS, empty_bearings
 
-# Detector pixel noise at the pylon ends [px], MEASURED once on 6 rendered 1280x720 clips (2 per pylon design,
-# both lenses, 4 lights; bench/bench_bearing_noise.py, docs/estimation.md "Pylon bearings"): the pooled 68th
-# percentile of |error| against the projected truth, across 2.0 (base) / 1.4 (top) -> 2.0, along 2.7 / 3.0
-# (the ends' localisation, biased outward by 1-3 px) -> 3.0; the two ends' across errors correlate by -0.8 to
-# +0.65 from clip to clip -> 0.  Heavier tails (p95 4-8 px across) are the innovation gate's.
+# Detector pixel noise at the pylon ends [px], MEASURED once on the three TUNING clips of bench/vision_clips.py
+# (solid-noon-fisheye, banded-overcast-pinhole, asymmetric-dusk-fisheye: every design, both lenses, three
+# lights; bench/bench_bearing_noise.py, docs/estimation.md "Pylon bearings") with the ends at their edges'
+# 50 % points (vision.ends): the pooled 68th percentile of |error| against the projected truth, across 1.29
+# (base) / 2.09 (top) -> 2.0, along 0.89 / 0.39 -> 1.0 (medians within 0.3 px: no bias left to remove); the
+# two ends' across errors correlate by -0.33 to +0.76 from clip to clip -> 0.  Heavier tails (p95 of 5-15 px:
+# a base hidden by the canopy frame, dusk) are the innovation gate's.  The other clips only test it.
 SIGMA_CROSS_PX = 2.0
-SIGMA_ALONG_PX = 3.0
+SIGMA_ALONG_PX = 1.0
 RHO_CROSS = 0.0
 # Boresight of a camera mount calibrated against a known target: 0.1 deg (1.7 mrad) -- at a 50 m pylon 9 cm
 MOUNT_SIGMA = np.radians(0.1)
