@@ -55,6 +55,7 @@ def main(argv=None):
     ap.add_argument("clips", nargs="+", type=Path)
     ap.add_argument("--variants", nargs="+", default=["smoother3_g", "smoother3_bg", "filter3_g", "filter3_bg"])
     ap.add_argument("--out", type=Path, default=None, help="CSV of the rows")
+    ap.add_argument("--save", type=Path, default=None, help="folder for each clip's bearings and each variant's path")
     args = ap.parse_args(argv)
     specs = SensorSpecs()
     rows = []
@@ -66,9 +67,15 @@ def main(argv=None):
         problem = estimate.build_problem(tel, vis.fixes, specs, bearings=vis.bearings)
         truth = truth_from_race(race)
         t0, t1 = float(side["start"]), float(side["end"])
+        if args.save:
+            args.save.mkdir(parents=True, exist_ok=True)
+            vis.bearings.to_csv(args.save / f"{clip.name}_bearings.csv", index=False)
         for key in args.variants:
             c0 = time.perf_counter()
             est = estimate.run_variants(problem, [VARIANT_BY_KEY[key]])[key]
+            if args.save:
+                pd.DataFrame(np.c_[est.time, est.x[:, :10], est.P_pos.reshape(-1, 9)]).to_csv(
+                    args.save / f"{clip.name}_{key}.csv", index=False)
             rej = f"{est.rejected.get('bearing', 0)} / {(est.rejected_backward or {}).get('bearing', 0)}"
             rows.append({"clip": clip.name, "variant": key, "bearings": len(vis.bearings), "rejected": rej,
                          "fixes": len(vis.fixes), **score(est, truth, t0, t1),

@@ -22,6 +22,14 @@ the rays as a tilt of the pylon: +-6 px at the ends), and no straight-line fit i
 
 Only frames where both pylons are whole (base and top measured, not side-clipped) are used, and only
 while the pair's geometry is continuous with the passage's fitted window (:func:`identified_bearings`).
+And only a pylon that spans at most ``MAX_SPAN`` (the angle between its base and top rays): nearer, in the
+last few tenths of a second before the gate, its base runs into what lies beside the aircraft on the water
+(wakes, reflections, a blurred object) and the canopy frame, and the outline's base end is dragged along
+with it, by tens of pixels and growing frame by frame (smoothly: no continuity test catches it, and the
+filter follows it).  MEASURED on the three TUNING clips (bench/bench_bearing_noise.py, rows with an end
+more than 6 px off): pylons spanning up to 15 deg 0-1 % (noon, overcast), 15-20 deg 0-1 %, 20-25 deg 8 %,
+25-30 deg 17-19 %, 30-40 deg 27-71 %, beyond 40 deg 73-100 %; hence 20 deg (a 25 m pylon ~70 m away).
+An angle, not pixels: the same for every resolution and lens.
 Time: the blob's centre row (rolling shutter) as the stage stamps it.
 """
 
@@ -30,6 +38,8 @@ from __future__ import annotations
 from dataclasses import dataclass, replace
 
 import numpy as np
+
+MAX_SPAN = np.radians(20.0)  # [rad] largest angle between a pylon's base and top rays used (module docstring)
 
 
 @dataclass(frozen=True)
@@ -108,6 +118,8 @@ def identified_bearings(candidates, slots, course, camera, frame_times: dict[int
                 continue
             for pylon, o in enumerate(pairs[f].obs):
                 rays = o.end_rays
+                if span(rays[0], rays[1]) > MAX_SPAN:
+                    continue
                 out.append(PylonBearingObs(float(o.time), int(f), gid, int(lap), pylon, rays[0], rays[1],
                                            *ends_ned[pylon], float(o.confidence)))
     base, top = np.array([b.base for b in out]).reshape(-1, 3), np.array([b.top for b in out]).reshape(-1, 3)
@@ -139,6 +151,11 @@ def _pairs(cand) -> dict[int, _Pair]:
         out[int(o2.frame)] = _Pair(np.array([np.angle(np.exp(1j * (a2 - a1))), o1.angular_height,
                                              o2.angular_height]), (o1, o2))
     return out
+
+
+def span(base: np.ndarray, top: np.ndarray) -> np.ndarray:
+    """Angle [rad] between unit rays to a pylon's base and top (..., 3): how large it looks."""
+    return np.arccos(np.clip(np.sum(np.asarray(base) * np.asarray(top), axis=-1), -1.0, 1.0))
 
 
 def pixel_scales(camera, base: np.ndarray, top: np.ndarray) -> np.ndarray:

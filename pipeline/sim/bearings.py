@@ -3,7 +3,8 @@
 The Monte Carlo study's stand-in for the vision stage's per-frame bearings (vision.bearings), as
 ``fixes_from_truth`` is for its passages: for every passage of the race, each of the gate's two pylons in
 every 30 fps frame of the ``LEAD`` seconds before it (the pylon tracks of a passage: in view 2-4 s before
-the gate), when both of its ends project inside the image by ``MARGIN_PX``.  The true pose is taken at the
+the gate), when both of its ends project inside the image by ``MARGIN_PX`` and it spans at most the
+detector's ``vision.bearings.MAX_SPAN`` (the frames the vision stage uses).  The true pose is taken at the
 frame's centre-row time (rolling shutter); the ends' pixels get the noise of pipeline.stages.bearings
 (across the pylon's image axis ``SIGMA_CROSS_PX`` with the two ends correlated by ``RHO_CROSS``, along it
 ``SIGMA_ALONG_PX``) and are back-projected through the lens, so the rays carry the lens' local scale as the
@@ -19,7 +20,7 @@ import numpy as np
 import pandas as pd
 
 from pipeline.stages import bearings as bstage
-from vision.bearings import PylonBearingObs, pixel_scales
+from vision.bearings import MAX_SPAN, PylonBearingObs, pixel_scales, span
 from vision.camera import Camera
 
 FPS = 30.0
@@ -54,7 +55,7 @@ def bearings_from_truth(race, rng: np.random.Generator, camera: Camera | None = 
             for f in np.flatnonzero(inside & (rng_h > MIN_RANGE)):
                 noisy = _noisy_pixels(pix[f], rng)
                 rays, good = camera.bearings(noisy)
-                if not good.all():
+                if not good.all() or span(rays[0], rays[1]) > MAX_SPAN:
                     continue
                 obs.append(PylonBearingObs(float(t[f]), int(frames[f]), gate.id, int(p["lap"]), k, rays[0], rays[1],
                                            ends[0], ends[1], 1.0))

@@ -5,7 +5,7 @@ from types import SimpleNamespace
 import numpy as np
 
 from estimation import model
-from vision.bearings import identified_bearings
+from vision.bearings import MAX_SPAN, identified_bearings, span
 from vision.camera import Camera
 from vision.course import Course, make_gate
 from vision.pylon_tracks import GateTrack, PylonObs, PylonTrack
@@ -53,7 +53,10 @@ def _approach(swap_before=None, lean=0.0):
 def test_each_frame_gives_the_rays_to_its_pylon_ends_with_gate_lap_and_side():
     cam, course, cand, times, pos, q = _approach()
     out = identified_bearings([cand], [0], course, cam, times)
-    assert len(out) == 2 * len(times)  # every frame continues the window's geometry
+    seen = [o.end_rays for tr in (cand.gate.left, cand.gate.right) for o in tr.obs]
+    small = sum(span(r[0], r[1]) <= MAX_SPAN for r in seen)  # every frame continues the window's geometry ...
+    assert len(out) == small and 0 < small < 2 * len(times)  # ... but the last, near ones look too large
+    assert all(span(b.base, b.top) <= MAX_SPAN for b in out)
     for b in out[::17]:
         true = cam.to_camera(np.stack([b.base_ned, b.top_ned]), pos[b.frame], q)
         true /= np.linalg.norm(true, axis=1, keepdims=True)
