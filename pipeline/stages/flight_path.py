@@ -25,10 +25,11 @@ from pipeline.stages.results import Estimate
 # the truth.  Without camera fixes Smoother 4 first too: median 0.63 m against 23.8 m (Smoother 3)
 # over the 100 one-lap races, 0.959 against 0.841 coverage; on the three 2-lap races that end inside
 # a jam it was better on two (28.1 vs 31.6 m, 44.5 vs 93.3 m) and worse on one (39.6 vs 28.3 m).
-# The bearing variants after their camera-fix-only twins: over 10 Monte Carlo races with bearings
-# drawn from the truth (white pixel noise) Smoother 3 + B + G was better (7.0 vs 15.3 m in the jams),
-# but from rendered video the detector's end biases made the clean stretches worse (1.30 -> 1.64 m,
-# 1.26 -> 3.01 m on two HD clips; the demo 2.15 -> 4.47 m): the rendered evidence decides.
+# The bearing variants after their camera-fix-only twins: from rendered video, with the detector's ends at
+# their edges' 50 % points and the 20 deg span cut (docs/estimation.md "Pylon bearings", bench_bearings_video),
+# Smoother 3 + B + G was better inside the jams of both evaluation clips (1.27 -> 0.74 m, 4.95 -> 2.31 m) and
+# on solid-noon-pinhole's clean stretch (1.30 -> 1.16 m), but still worse on asymmetric-low_sun-pinhole's
+# clean stretch (1.25 -> 1.52 m: bases in the low sun's glint on the water): not better everywhere, so not first.
 PREFERENCE = ("smoother4_g", "smoother3_g", "smoother3_bg", "smoother1_g", "smoother2_g", "filter3_g", "filter1_g",
               "filter2_g", "smoother4", "smoother3", "smoother3_b", "smoother1", "smoother2", "filter3", "filter1",
               "filter2")
