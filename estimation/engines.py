@@ -187,11 +187,8 @@ class _IMMEngine(_UKFEngine):
             # model 1 (GPS good) also runs the sequential GPS test; model 2 (jammed) is the alternative it flags
             y0, y_hat0, P_yy_0, _ = meas[0]
             flagged = _sequential(self.gps_test, t, y0 - y_hat0, P_yy_0, batch, keeps[0])
-            keep_any = keeps[0] | keeps[1]  # a sample every model rejects is an outlier: no evidence either way ...
-            evidence = keep_any
-            if cfg.evidence_always:  # ... unless it is independent evidence (FilterConfig.evidence_always)
-                evidence = keep_any | np.array([n in cfg.evidence_always for n in batch.names], dtype=bool)
-            self._add_evidence(batch, meas, evidence)
+            keep_any = keeps[0] | keeps[1]  # a sample every model rejects is an outlier: no evidence either way
+            self._add_evidence(batch, meas, keep_any)
             if flagged and self.log_lik is not None:
                 self._flag_evidence(meas[0], sl)
             for j, (y, y_hat, P_yy, P_xy) in enumerate(meas):

@@ -79,12 +79,6 @@ class FilterConfig:
     GPS consistency test over that window (:mod:`estimation.gps_monitor`; IMM: model 1's);
     ``gps_offset`` = (sigma [m], tau [s]) or None: the IMM's model 2 estimates a Gauss-Markov GPS
     position offset (:mod:`estimation.gps_offset`; needs the 18-state model with the wind).
-    ``evidence_always``: names of streams whose samples enter the IMM's model evidence
-    (``imm_evidence`` "all") even when every model's gate refused them (the states still do not take
-    them): a sensor independent of the GPS whose disagreement with a model is evidence against that
-    model, screened for outliers before the filter (the pylon bearings: association, continuity, span;
-    docs/estimation.md "Pylon bearings").  Without it, once model 1 has followed a jammed GPS and mixing
-    has pulled model 2 after it, the bearings that both refuse say nothing and the lock holds.
     """
 
     sigma: SigmaRule = CUBATURE
@@ -106,7 +100,6 @@ class FilterConfig:
     gps_offset: tuple | None = None
     gps_offset_prior: tuple | None = None  # (mean (2,), cov (2, 2)) of model 2's offset at the start; None: stationary
     imm_hold: tuple | None = None  # (t_from, time (K,), mu (K, 2)): model probabilities held at mu(t) for t >= t_from
-    evidence_always: tuple = ()  # streams whose gated-out samples still count in the IMM's model evidence
 
     def __post_init__(self):
         if self.gate_sigma is not None and not (np.isfinite(self.gate_sigma) and self.gate_sigma > 0):

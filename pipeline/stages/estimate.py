@@ -95,8 +95,7 @@ def profile_config(profile: str, specs: SensorSpecs) -> dict:
         # rejected, Filter 3 + G no better than Filter 3); vision drops its own outliers (misfit, association)
         return {"gate_sigma": float(specs.innovation_gate), "gate_exempt": ("camera",),
                 "imm_gps_scale": (specs.gps_jammed_noise / specs.gps) ** 2, "gps_offset": offset,
-                "imm_evidence": "all", "evidence_always": ("bearing",), "backward_imm_prior": "forward",
-                "Q2": wind_Q2(specs),
+                "imm_evidence": "all", "backward_imm_prior": "forward", "Q2": wind_Q2(specs),
                 "gps_window": float(specs.gps_consistency_window) or None}  # 0: the test off
     raise RacepathError(f"unknown estimation profile '{profile}' (choose from {', '.join(PROFILES)})")
 

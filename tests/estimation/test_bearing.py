@@ -105,38 +105,3 @@ def test_a_wrongly_associated_pylon_is_rejected_by_the_gate(flight):
     assert not inn.accepted[wrong].any()  # every wrong sample refused ...
     assert inn.accepted[~wrong].mean() > 0.99  # ... and the right ones kept
     assert res.rejected["bearing"] == int((~inn.accepted).sum())
-
-
-def test_a_bearing_every_model_refuses_still_counts_against_the_model_it_contradicts_most():
-    """Model 1 has followed a jammed GPS 60 m off, model 2 only 20 m (mixing pulled it after model 1): a pylon
-    bearing from the true position is refused by both gates; with ``evidence_always`` it is evidence for model
-    2 (the states still do not take it), without it it says nothing (the old rule: the lock held)."""
-    from estimation.engines import make_engine
-    from estimation.steps import make_steps
-
-    x = np.zeros(16)
-    x[model.QUAT] = model.euler_to_quaternion(0.0, 0.0, 0.0)
-    x[model.POS] = [0.0, 0.0, -12.0]
-    cam = Camera.default((1280, 720))
-    ends = np.array([[150.0, 7.0, 0.0], [150.0, 7.0, -25.0]])
-    rays = cam.to_camera(ends, x[model.POS], x[model.QUAT])
-    params = bearing.bearing_params(rays[:1], rays[1:], ends[0], ends[1], cam.rotation, cam.lever_arm)
-    stream = bearing.bearing_stream([0.0], params, np.eye(4)[None] * (2.0 / 640.0) ** 2)
-    vec = ms.stack_measurements([stream], [(0, 0)])
-    P = np.diag(np.r_[np.full(3, 1.0), np.full(4, 1e-8), np.full(3, 4.0), np.full(6, 1e-8)])
-    steps = make_steps("numpy", np.eye(6) * 1e-4, np.eye(16) * 1e-8)
-    log_lik = {}
-    for always in ((), ("bearing",)):
-        eng = make_engine("imm", x, P, FilterConfig(backend="numpy", gate_sigma=5.0, imm_evidence="all",
-                                                    evidence_always=always), steps)
-        for j, off in enumerate((60.0, 20.0)):
-            eng.xs[j] = x.copy()
-            eng.xs[j][model.POS][1] += off  # east of the truth: the pylon looks far off to the left
-            eng.Ps[j] = P.copy()
-        before = [xj.copy() for xj in eng.xs]
-        _, _, _, accepted = eng.assimilate(0.0, vec)
-        assert not accepted.any()  # both gates refuse it ...
-        assert all(np.array_equal(a, b) for a, b in zip(before, eng.xs, strict=True))  # ... and no state takes it
-        log_lik[always] = eng.log_lik
-    assert log_lik[()] is None  # the old rule: no evidence
-    assert log_lik[("bearing",)][1] - log_lik[("bearing",)][0] > 100.0  # model 2 contradicted far less
