@@ -12,6 +12,7 @@ from __future__ import annotations
 import gtsam
 import numpy as np
 from gtsam.symbol_shorthand import B, O, V, X
+from scipy.spatial.transform import Rotation
 
 from estimation.constants import GRAVITY
 from estimation.graph.keyframes import ImuSteps
@@ -39,9 +40,28 @@ def imu_params(accel_sigma: float, gyro_sigma: float, imu_period: float, bias_wa
     return p
 
 
+def start_frame_acceleration(acc: np.ndarray, gyro: np.ndarray, dt: np.ndarray) -> np.ndarray:
+    """The sub-steps' midpoint specific force (S, 3) expressed in the body frame at each sub-step's start.
+
+    GTSAM's preintegration (``NavState::update`` / ``TangentPreintegration::UpdatePreintegrated``) turns a
+    step's acceleration into the preintegration frame with the rotation at the step's *start*, a first-order
+    rule: over a step the body turns by omega dt, so the specific force is applied rotated back by half of
+    it, an error of (omega dt / 2) x a on every step of the same sign.  Through a 9 g turn at 80 m/s
+    (omega = a / v = 1.1 rad/s, 50 Hz steps) that is 0.011 rad x 88 m/s^2 = 0.97 m/s^2 along track: 0.92 m/s and
+    0.46 m after one second of turn (test_graph_keyframes), far beyond the IMU noise (0.014 m/s^2/sqrt(Hz))
+    the preintegration covariance holds: the path between two camera fixes bent with a 0.1 m sigma and
+    0.3-0.6 m error (docs/graph.md, "IMU steps").  Rotating the midpoint value forward by Exp(omega dt / 2)
+    (the body rotation from the step's start to its midpoint, constant rate over the step) makes GTSAM's
+    R_start a equal R_mid a: the midpoint rule, second order.  The bias GTSAM subtracts then misses the
+    same half-step rotation, (omega dt / 2) x b_a <= 0.011 x 0.2 m/s^2 = 2 mm/s^2 (turn-on bias 1 sigma):
+    below the noise."""
+    return Rotation.from_rotvec(gyro * (0.5 * dt)[:, None]).apply(acc)
+
+
 def add_imu_factors(graph, params, steps: ImuSteps, n_kf: int, bias0: gtsam.imuBias.ConstantBias) -> None:
     """One CombinedImuFactor per keyframe interval (Forster et al. 2017), sub-steps by the midpoint rule."""
-    acc, gyro, dt = steps.u[:, :3], steps.u[:, 3:], steps.dt
+    gyro, dt = steps.u[:, 3:], steps.dt
+    acc = start_frame_acceleration(steps.u[:, :3], gyro, dt)
     bounds = np.searchsorted(steps.interval, np.arange(n_kf))
     for k in range(n_kf - 1):
         pim = gtsam.PreintegratedCombinedMeasurements(params, bias0)

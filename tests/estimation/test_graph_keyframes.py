@@ -47,3 +47,28 @@ def test_hermite_output_follows_a_turn_far_closer_than_the_chord():
     chord = np.linalg.norm(np.column_stack([np.interp(t, t_k, circle(t_k)[:, i]) for i in range(2)]) - circle(t),
                            axis=1).max()
     assert chord > 0.1 and err < 0.01 * chord
+
+
+@pytest.mark.parametrize("rate", [50.0, 100.0])
+def test_imu_factors_follow_a_9g_turn_without_the_half_step_rotation_lag(rate):
+    """A level 9 g turn at 80 m/s (yaw rate a / v = 1.1 rad/s, constant body specific force), noise-free IMU,
+    sub-steps of imu_steps, the CombinedImuFactor of add_imu_factors: after 1 s the predicted velocity and
+    position stay within 1 cm/s and 1 cm of the circle.  GTSAM's start-of-step rotation alone (the raw
+    midpoint values) left 0.92 m/s at 50 Hz and 0.46 m/s at 100 Hz (measured on the old code)."""
+    import gtsam
+
+    from estimation.constants import GRAVITY
+    from estimation.graph.factors import add_imu_factors, imu_params
+
+    v, w, T = 80.0, 1.1, 1.0
+    t_u = np.arange(0.0, T + 1e-9, 1.0 / rate)
+    u = np.tile(np.r_[0.0, v * w, -GRAVITY, 0.0, 0.0, w], (len(t_u), 1))
+    graph = gtsam.NonlinearFactorGraph()
+    add_imu_factors(graph, imu_params(0.1, 0.003, 1.0 / rate, 2e-4, 5e-9, 1e-3), imu_steps(t_u, u, np.array([0.0, T])),
+                    2, gtsam.imuBias.ConstantBias())
+    pim = graph.at(0).preintegratedMeasurements()
+    pred = pim.predict(gtsam.NavState(gtsam.Rot3(), np.zeros(3), np.array([v, 0.0, 0.0])), gtsam.imuBias.ConstantBias())
+    vel = v * np.array([np.cos(w * T), np.sin(w * T), 0.0])
+    pos = v / w * np.array([np.sin(w * T), 1.0 - np.cos(w * T), 0.0])
+    assert np.linalg.norm(pred.velocity() - vel) < 0.01
+    assert np.linalg.norm(pred.position() - pos) < 0.01
