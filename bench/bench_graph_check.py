@@ -5,7 +5,8 @@ Same races as bench_faults (1 lap of the default track, no jamming window, one i
 time; camera fixes = the true passages with the vision stage's measured errors), both without and with the
 camera fixes.  Per seed, fault and pair: horizontal RMSE (whole race, inside the fault), 0.99-ellipse
 coverage, and "disagree": the share of 10 Hz samples where the two paths differ beyond the 0.99 bound of
-P_3 + P_4, with "s4_closer": there, the share where Smoother 4 is the closer to truth.
+P_3 + P_4, with "s4_closer": there, the share where Smoother 4 is the closer to truth; each variant's run
+time (``s3_runtime_s``: the forward and backward filters and the fusion; ``s4_runtime_s``: the graph).
 
     python bench/bench_graph_check.py [--seeds 1 .. 5] [--faults ...] [--csv out.csv]
 """
@@ -55,7 +56,7 @@ def run_seed(seed, faults, track, specs):
                 sc = scores(e, race, window)
                 tag = "s3" if k == s3 else "s4"
                 row.update({f"{tag}_rmse": sc["rmse"], f"{tag}_rmse_in": sc["rmse_in"], f"{tag}_cov99": sc["cov99"],
-                            f"{tag}_cov99_in": sc["cov99_in"]})
+                            f"{tag}_cov99_in": sc["cov99_in"], f"{tag}_runtime_s": e.runtime_s})
             d = disagreement(est[s3], est[s4], truth)
             row.update({"disagree": d["disagree"], "s4_closer": d["second_closer"],
                         "wall_s": time.perf_counter() - t0})

@@ -196,3 +196,30 @@ def test_the_graph_takes_the_jamming_budget_from_the_profile_and_runs_with_the_o
         off = graph_variant.offset_config(SimpleNamespace(config=estimate.profile_config(profile, specs)))
         assert off == {}
         GraphConfig(**off)  # no sigma 0 handed over
+
+
+def test_smoother4_g_ellipses_hold_the_truth_with_camera_fixes():
+    """Smoother 4 + G on three one-lap races (seeds 6-8, clean GPS, camera fixes at the true passages with the
+    vision's timing and lateral errors): the camera fixes (0.1 m along track) shrink the ellipses, so any
+    model error of the IMU factors shows.  With GTSAM's start-of-step rotation of the specific force (0.97 m/s^2
+    along track in a 9 g turn at 50 Hz) the coverage was 0.92, 1.00, 0.85 here (old code); the issue's bar is
+    0.97, here on every seed."""
+    from scipy.stats import chi2
+
+    from pipeline.stages.monte_carlo import fixes_from_truth
+
+    track = load_track(default_track_path())
+    cover = []
+    for seed in (6, 7, 8):
+        r = simulate_race(track, parse_scenario({"gps": {"windows": []}}), seed=seed, laps=1)
+        fixes = fixes_from_truth(r, np.random.default_rng(1000 + seed))
+        tel = telemetry_from_frame(r.telemetry, track, "test")
+        res = graph_variant.run_graph(estimate.build_problem(tel, fixes, SensorSpecs()), camera=True)
+        t = r.truth["time"].to_numpy(float)[::5]
+        t = t[(t >= res.time[0]) & (t <= res.time[-1])]
+        ne = np.stack([np.interp(t, r.truth["time"], r.truth[c]) for c in ("x_E", "y_E")], axis=1)
+        est = graph_variant.to_estimate(VARIANT_BY_KEY["smoother4_g"], res, 0.0)
+        d = est.position_at(t)[:, :2] - ne
+        m = np.einsum("ki,kij,kj->k", d, np.linalg.inv(est.P_pos_at(t)[:, :2, :2]), d)
+        cover.append(float(np.mean(m <= chi2.ppf(0.99, 2))))
+    assert min(cover) >= 0.97, cover
