@@ -4,7 +4,9 @@ Keyframes sit at every GPS and camera stamp (so those factors need no interpolat
 filled in evenly wherever two keyframes are more than ``1 / rate`` apart.  The IMU is
 piecewise linear between its stamps (as the filters' RK4 reads it); every interval between
 consecutive IMU stamps or keyframes becomes one sub-step integrated with its midpoint value
-(the midpoint rule on the linear input: exact for a constant input rate of change).
+(the midpoint rule on the linear input: exact for a constant input rate of change).  GTSAM applies a
+step's specific force with the rotation at the step's start; ``factors.start_frame_acceleration`` turns
+the midpoint value into that frame (docs/graph.md, "IMU steps").
 """
 
 from __future__ import annotations
