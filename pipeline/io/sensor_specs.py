@@ -89,7 +89,25 @@ key                    default      meaning and source
 ``wind_walk``          0.087        random walk of the wind states [m/s/sqrt(s)] (robust
                                     profile): the mean wind changes by about one gust sigma
                                     (1.5 m/s) over a 5-minute race session, 1.5/sqrt(300)
+``accel_scale_error``  0.005        unmodelled specific-force error of the IMU as a fraction of the
+                                    load, per axis: scale factor 0.5 % plus cross-axis sensitivity
+                                    0.5 % (the datasheet class of factory-calibrated MEMS IMUs),
+                                    neither estimated by the bias states (robust profile)
+``race_load``          10.0 g       load factor of a race turn (race airplanes pull 8-12 g)
+``manoeuvre_time``     3.0 s        duration of such a turn: the error above is a bias over it
+                                    (robust profile: the velocity process noise, ``velocity_walk``)
 =====================  ===========  =====================================================
+
+Velocity process noise (robust profile, Q2 on the body velocities u, v): the paper's Q2 gives u, v
+1 (m/s)^2 per 50 Hz step, a 7 m/s/sqrt(s) random walk, with which the estimated velocity follows a
+100 m drag-off ramped in over 3 s (33 m/s) and the innovations stay white, so no test sees the
+ramp and the filter is locked out when it ends (docs/estimation.md, "Recovery").  What the IMU
+does not measure is its own scale and cross-axis errors at the load of a turn:
+a = sqrt(2) x ``accel_scale_error`` x ``race_load`` x g = 0.69 m/s^2, held over a turn of
+``manoeuvre_time`` T, changes the velocity by a T; as a random walk with that variance over T,
+its density is q = a^2 T = 1.44 (m/s)^2/s (``velocity_walk``), 0.029 (m/s)^2 per 50 Hz step, the
+same physics at any logger rate (Q2 is stated per second and scaled by the step).  The paper's w
+(0.32 (m/s)^2/s) is kept: the vertical is held by the baro.
 
 Wind states (robust profile, ``estimation.model.WIND``): the states follow the *mean* wind (a random
 walk of density ``wind_walk``, prior sigma ``wind_speed`` per axis: a 99 % circle of 3 x 6 = 18 m/s);
@@ -154,6 +172,9 @@ class SensorSpecs:
     wind_time_constant: float = 0.0  # s (0: white)
     wind_gust_length: float = 150.0  # m, Dryden low-altitude turbulence length scale at 25-30 m
     wind_walk: float = 1.5 / np.sqrt(300.0)  # m/s/sqrt(s): the mean wind drifts one gust sigma in 5 min
+    accel_scale_error: float = 0.005  # fraction of the load, per axis: scale factor and cross-axis each
+    race_load: float = 10.0  # g
+    manoeuvre_time: float = 3.0  # s
 
     def Q1(self, rate: float) -> np.ndarray:
         """Input noise covariance per IMU sample at ``rate`` Hz (the paper's Q1): density^2 x rate.
@@ -186,6 +207,17 @@ class SensorSpecs:
     def wind_Q(self, period: float) -> np.ndarray:
         """Random-walk variances (2,) of the wind states over ``period`` s: ``wind_walk``^2 x period."""
         return np.full(2, self.wind_walk**2 * period)
+
+    def velocity_walk(self) -> float:
+        """Velocity random-walk density q [(m/s)^2/s] of u, v (robust profile): a^2 T (module doc).
+
+        a = sqrt(2) ``accel_scale_error`` ``race_load`` g (scale factor and cross-axis error, each
+        ``accel_scale_error`` of the load), a bias over a turn of T = ``manoeuvre_time`` s.
+        """
+        from estimation.constants import GRAVITY
+
+        a = np.sqrt(2.0) * self.accel_scale_error * self.race_load * GRAVITY
+        return float(a * a * self.manoeuvre_time)
 
     def gps_offset(self) -> tuple[float, float]:
         """(sigma [m], tau [s]) of the jamming offset, a first-order Gauss-Markov process.

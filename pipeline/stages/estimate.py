@@ -82,7 +82,7 @@ def profile_config(profile: str, specs: SensorSpecs) -> dict:
     :mod:`estimation.gps_offset`) plus the jammed receiver's white noise ``specs.gps_jammed_noise``,
     model likelihood from every sensor, backward IMM from the forward filter's final model
     probabilities, the sequential GPS test over ``specs.gps_consistency_window``, and the two wind states
-    (18 states: Q2 of :func:`wind_Q2`; docs/estimation.md, "Profiles").
+    (18 states: Q2 of :func:`robust_Q2`; docs/estimation.md, "Profiles").
     """
     if profile == "paper":
         return {}
@@ -95,7 +95,7 @@ def profile_config(profile: str, specs: SensorSpecs) -> dict:
         # rejected, Filter 3 + G no better than Filter 3); vision drops its own outliers (misfit, association)
         return {"gate_sigma": float(specs.innovation_gate), "gate_exempt": ("camera",),
                 "imm_gps_scale": (specs.gps_jammed_noise / specs.gps) ** 2, "gps_offset": offset,
-                "imm_evidence": "all", "backward_imm_prior": "forward", "Q2": wind_Q2(specs),
+                "imm_evidence": "all", "backward_imm_prior": "forward", "Q2": robust_Q2(specs),
                 "gps_window": float(specs.gps_consistency_window) or None}  # 0: the test off
     raise RacepathError(f"unknown estimation profile '{profile}' (choose from {', '.join(PROFILES)})")
 
@@ -105,12 +105,29 @@ def has_wind(profile: str) -> bool:
     return profile == "robust"
 
 
-def wind_Q2(specs: SensorSpecs) -> np.ndarray:
-    """Q2 (18, 18) per q2_period: the paper's for the 16 states, the specs' wind random walk for w_N, w_E."""
+POS_FLOOR = 1e-3  # m per q2_period step: the horizontal position's own process noise (robust_Q2)
+
+
+def robust_Q2(specs: SensorSpecs) -> np.ndarray:
+    """Q2 (18, 18) per q2_period: the paper's for the 16 states but the horizontal channel, and the specs'
+    wind random walk for w_N, w_E.
+
+    Horizontal channel (docs/estimation.md, "Recovery"): the paper's Q2 gives u, v a 7 m/s/sqrt(s) and
+    x_E, y_E a 5 m/sqrt(s) random walk, with which the estimate follows a drag-off of 33 m/s and its
+    innovations stay white.  Physically u, v err by what the IMU does not measure (the specs'
+    ``velocity_walk``: scale and cross-axis error at a race turn's load, 1.2 m/s/sqrt(s)), and the
+    position has no error of its own: eq. (7) is exact kinematics, the step's integration error
+    (linear input interpolation at 50 Hz under a 200 m/s^3 jerk) is ~1e-5 m per step.  Q2 on x_E, y_E is
+    POS_FLOOR^2 per step, a floor for the square root's conditioning far below anything GPS resolves.
+    The vertical (w, z_E) keeps the paper's: it is held by the baro and its NEES was measured ~1 with it.
+    """
     from estimation.filters import FilterConfig, paper_Q2
 
     Q2 = np.zeros((model.N_STATE_WIND, model.N_STATE_WIND))
     Q2[: model.N_STATE, : model.N_STATE] = paper_Q2()
+    Q2[0, 0] = Q2[1, 1] = specs.velocity_walk() * FilterConfig.q2_period  # u, v (eq. 3's first states)
+    h = np.r_[model.POS.start, model.POS.start + 1]  # x_E, y_E
+    Q2[h, h] = POS_FLOOR**2
     Q2[model.WIND, model.WIND] = np.diag(specs.wind_Q(FilterConfig.q2_period))
     return Q2
 

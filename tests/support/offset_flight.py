@@ -1,7 +1,8 @@
 """The robust profile's filter on a short real-flight-like log with one GPS fault, 18 states.
 
 The synthetic flight of tests/support/est_flight.py with a steady wind (3, -4) m/s, tuned as the
-pipeline tunes a log: the paper's Q2 with the specs' wind states (18 states), TAS R = the gusts'
+pipeline tunes a log: the robust profile's Q2 (``estimate.robust_Q2``: the specs' velocity random walk
+and wind states, 18 states; ``paper_q2=True``: the paper's Q2 there, the code before it), TAS R = the gusts'
 white equivalent, GPS sigma 2.5 m (the specs'), and the robust profile's FilterConfig from the
 sensor specs.  ``offset=False`` is the same profile with IMM model 2 as it was before the GPS offset
 states: white GPS noise of the jamming budget (250 m).  No camera fixes.
@@ -17,17 +18,19 @@ from estimation import measurements as ms
 from estimation.filters import FilterConfig, paper_Q2
 from pipeline.io.sensor_specs import SensorSpecs
 from pipeline.sim.faults import apply_faults, parse_faults
-from pipeline.stages.estimate import profile_config
+from pipeline.stages.estimate import profile_config, robust_Q2
 from tests.support import est_flight as ef
 
 SPECS = SensorSpecs()
 
 
-def flight(duration: float):
+def flight(duration: float, paper_q2: bool = False):
     f = ef.make_flight(duration, seed=5, wind=(3.0, -4.0))
     x0, P0, Q1, _ = ef.filter_setup(f, seed=6)
     xw, Pw, Qw = ef.with_wind_states(x0, P0, paper_Q2(), wind_sigma=SPECS.wind_speed,
                                      wind_walk_var=SPECS.wind_walk**2 * 0.02)
+    if not paper_q2:
+        Qw = robust_Q2(SPECS)
     return f, (xw, Pw, Q1, Qw)
 
 
