@@ -68,13 +68,16 @@ def test_the_alarm_ends_when_the_window_has_forgotten_the_bias_or_the_gate_rejec
 
 def test_a_held_offset_of_3_sigma_of_the_dead_reckoned_prediction_stays_rejected():
     """The stated conservative choice: rejected fixes count as independent, so a held offset is
-    re-accepted only when its mean is within ~2.2 per-fix sigma, not at the 5-sigma gate."""
+    re-accepted only when its mean is within ~2.2 per-fix sigma, not at the 5-sigma gate, and only
+    over half a window at least (re-acquisition after dead reckoning)."""
     S = 30.0**2 * np.eye(2) + R  # a prediction that has dead-reckoned for seconds
     win = ConsistencyWindow(1.0, 5.0)
     win.enforced = True
     offset = np.array([3.0 * np.sqrt(S[0, 0]), 0.0])  # d^2 = 9 per fix: inside the gate
     ok = [win.accept(0.2 * k, offset, S, True) for k in range(20)]
-    assert ok[:2] == [True, True] and not any(ok[3:])
+    # re-acquisition after dead reckoning: not the first fixes of the fresh window, judged alone at the
+    # gate (the code before took the first two, and the filter was pulled onto a held jam)
+    assert not any(ok)
     ok = [win.accept(4.0 + 0.2 * k, 0.5 * offset, S, True) for k in range(12)]  # back to 1.5 sigma
     assert ok[-1]
 
@@ -102,15 +105,18 @@ def test_a_drag_off_ramp_is_caught_and_the_filter_returns_to_gps_after_it(flight
     res, err = _run(flight, RAMP, variant)
     old, err_old = _run(flight, RAMP, variant, window=False)
     inside = (res.time >= RAMP["start"]) & (res.time <= RAMP["end"])
-    after = res.time >= RAMP["end"] + 2.0
-    # caught ~1 s into the ramp (33 m/s): the filter had followed ~1/3 of it, not all
+    after = res.time >= RAMP["end"] + 4.0
+    # caught ~1 s into the ramp (33 m/s): the filter had followed ~1/3 of it, not all (this flight has the
+    # paper's Q2); 34 m off when it ends, it re-acquires once a half window's mean is consistent with its grown
+    # dead-reckoned covariance: 3.6-3.8 s measured (the first fix alone, at the gate, took 2 s; issue 13's bar: 5 s)
     assert err[inside].max() < 40.0, f"{variant}: {err[inside].max():.1f} m inside the ramp"
-    assert err[after].max() < 5.0, f"{variant}: {err[after].max():.1f} m 2 s after it (no lock-out)"
+    assert err[after].max() < 5.0, f"{variant}: {err[after].max():.1f} m 4 s after it (no lock-out)"
     assert err_old[inside].max() > 90.0 and err_old[after].max() > 50.0  # before: followed, then locked out
     if variant == "imm":
         f = flight[0]
-        caught, false = ff.flagged_fraction(f, res, RAMP["start"], RAMP["end"])
-        assert caught > 0.7 and false <= 3
+        caught = ff.flagged_fraction(f, res, RAMP["start"], RAMP["end"])[0]
+        # flagged after the ramp only until re-acquisition (19 fixes measured, before end + 4 s), not after it
+        assert caught > 0.7 and ff.flagged_fraction(f, res, RAMP["start"], RAMP["end"] + 4.0)[1] <= 3
         assert ff.flagged_fraction(f, old, RAMP["start"], RAMP["end"])[0] < 0.1  # before: never flagged
 
 
