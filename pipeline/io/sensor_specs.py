@@ -51,7 +51,9 @@ key                    default      meaning and source
                                     innovation over it, estimation.gps_monitor): the time over which
                                     the aided speed error (1-3 m/s) moves the dead-reckoned position by
                                     about the GPS sigma, so that a consistent filter's innovations stay
-                                    white over it; also the longest delay of the recovery after a fault (0: off)
+                                    white over it; also the memory of an alarm, and after dead reckoning
+                                    (no fix taken for longer than it) GPS is re-acquired only once half of
+                                    it is consistent in the mean (0: off)
 ``gps_hdop_nominal``   1.0          open-sky HDOP of the receiver: when the log has ``gps_hdop``,
                                     the robust profile gives a fix sigma gps x max(HDOP / this, 1)
                                     (horizontal error = HDOP x range error); < 4 sats: no fix
