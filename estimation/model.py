@@ -22,7 +22,9 @@ from __future__ import annotations
 
 import numpy as np
 
+from estimation import attitude
 from estimation.constants import GRAVITY
+from estimation.measurement_models import linear, nonlinear
 
 N_STATE = 16
 N_INPUT = 6
@@ -72,14 +74,6 @@ def rotation_body_to_ned(e: np.ndarray) -> np.ndarray:
     r[..., 2, 1] = 2.0 * (e2 * e3 + e0 * e1)
     r[..., 2, 2] = e0 * e0 - e1 * e1 - e2 * e2 + e3 * e3
     return r
-
-
-def skew(v: np.ndarray) -> np.ndarray:
-    """The cross-product matrix [v]x (..., 3, 3) of vectors v (..., 3): skew(v) @ w = v x w."""
-    v = np.asarray(v, dtype=float)
-    z = np.zeros(v.shape[:-1])
-    a, b, c = np.moveaxis(v, -1, 0)
-    return np.stack([np.stack([z, -c, b], -1), np.stack([c, z, -a], -1), np.stack([-b, a, z], -1)], -2)
 
 
 def gravity_body(e: np.ndarray, g: float = GRAVITY) -> np.ndarray:
@@ -173,13 +167,6 @@ def state_derivative(
     return xdot
 
 
-def normalize_quaternion(x: np.ndarray) -> np.ndarray:
-    """Return a copy of x (..., n) with its quaternion scaled to unit norm."""
-    x = np.array(x, dtype=float, copy=True)
-    x[..., QUAT] /= np.linalg.norm(x[..., QUAT], axis=-1, keepdims=True)
-    return x
-
-
 def rk4_step(
     x: np.ndarray,
     u_start: np.ndarray,
@@ -200,18 +187,13 @@ def rk4_step(
     k2 = state_derivative(x + 0.5 * dt * k1, u_mid, w1, g)
     k3 = state_derivative(x + 0.5 * dt * k2, u_mid, w1, g)
     k4 = state_derivative(x + dt * k3, u_end, w1, g)
-    return normalize_quaternion(x + (dt / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4))
+    return attitude.normalize(x + (dt / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4), QUAT)
 
 
 # ---- measurement functions, eq. (9): each maps x (..., n) to y (..., m) ----
 
 
-def h_quaternion(x: np.ndarray) -> np.ndarray:
-    """AHRS attitude as a quaternion e_m."""
-    return x[..., QUAT]
-
-
-def h_tas(x: np.ndarray) -> np.ndarray:
+def _tas(x: np.ndarray) -> np.ndarray:
     """Pitot true airspeed: |V| (eq. 9, the paper: no wind) or, with the wind states,
     |V - R^T [w_N, w_E, 0]| (the air-relative velocity in body axes; the vertical wind is
     zero-mean and left in the noise).  R = R_B^NED of the (not renormalised) quaternion."""
@@ -222,19 +204,14 @@ def h_tas(x: np.ndarray) -> np.ndarray:
     return np.linalg.norm(vel, axis=-1, keepdims=True)
 
 
-def h_gps(x: np.ndarray) -> np.ndarray:
-    """GPS horizontal position [x_E, y_E]."""
-    return x[..., 7:9]
-
-
-def h_baro(x: np.ndarray) -> np.ndarray:
-    """Barometric altitude H = -z_E."""
-    return -x[..., 9:10]
-
-
-def h_camera(x: np.ndarray) -> np.ndarray:
-    """Camera gate fix [x_E,g, y_E,g]: the CG's horizontal position at the passage."""
-    return x[..., 7:9]
+# eq. (9): the measurement models, declared (estimation.measurement_models): linear selections of states, or the
+# named nonlinear TAS (compiled twin: estimation.fastukf_kernels._tas)
+h_quaternion = linear("quaternion", range(QUAT.start, QUAT.stop), quaternion=True, doc="AHRS attitude e_m")
+h_tas = nonlinear("tas", _tas, 1, doc=_tas.__doc__)
+h_gps = linear("gps", (POS.start, POS.start + 1), doc="GPS horizontal position [x_E, y_E]")
+h_baro = linear("baro", (POS.start + 2,), (-1.0,), doc="barometric altitude H = -z_E")
+h_camera = linear("camera", (POS.start, POS.start + 1),
+                  doc="camera gate fix [x_E,g, y_E,g]: the CG's horizontal position at the passage")
 
 
 def euler_to_quaternion(roll, pitch, yaw) -> np.ndarray:
