@@ -18,6 +18,7 @@ from vision.bearings import identified_bearings
 from vision.course import Course
 from vision.decode import DecodeStats, iter_frames, prefetch
 from vision.detect import Detection, detect_blobs, score_blob
+from vision.generic import generic_blobs
 from vision.geometry import View, estimate_roll, pylon_bearings, rotation_from_euler
 from vision.guide import CONFIRMED, PosePrior, Prediction, PriorAt, judge, predict
 from vision.params import DetectorParams, GuideParams, TimingParams, TrackerParams
@@ -148,14 +149,16 @@ def frame_observations(
             regions = {c: prediction.box[[x == c for x in prediction.colour]] for c in set(prediction.colour)}
         blobs = detect_blobs(planes, colours, p, view.vertical_at, regions)
     else:
-        # no attitude: the last frame's roll (pitch level) gives the vertical that bridges the white rings and
-        # merges stacked segments (roll changes by a few degrees a frame); none, or nothing found: without it
+        # no attitude: the generic detector (no paint model, vision.generic); the last frame's roll (pitch level)
+        # gives the image's horizontal its thin-object contrast is taken across (roll changes by a few degrees a
+        # frame); none, or nothing found: the orientation-free contrast
         blobs = []
         if prior_roll is not None:
             prior_view = View(camera, rotation_from_euler(prior_roll, 0.0, 0.0) @ camera.rotation)
-            blobs = detect_blobs(planes, colours, p, prior_view.vertical_at)
+            down = prior_view.vertical_at(np.array([[0.5 * camera.width, 0.5 * camera.height]]))[0]
+            blobs = generic_blobs(planes, colours, p, np.array([-down[1], down[0]]))
         if not blobs:
-            blobs = detect_blobs(planes, colours, p, None)
+            blobs = generic_blobs(planes, colours, p, None)
     if not blobs:
         return [], [], prior_roll, fg
     if view is not None:
