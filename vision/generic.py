@@ -84,12 +84,14 @@ def across_kernel(square: int, horizontal: np.ndarray | None) -> np.ndarray:
     return _line(square, horizontal)
 
 
-def thin_contrast(img: np.ndarray, k: np.ndarray) -> np.ndarray:
-    """Signed contrast of the objects thinner than the structuring element ``k`` with their background:
-    2x - open - close (float32; a thin bright object: x - open, a thin dark one: x - close, smooth areas ~ 0)."""
+def thin_contrast(img: np.ndarray, k: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Signed contrast of the objects thinner than the structuring element ``k`` with their background,
+    2x - open - close, and that background (open + close) / 2 (float32; a thin bright object: x - open, a
+    thin dark one: x - close, smooth areas ~ 0)."""
     x = img.astype(np.float32)
-    return 2.0 * x - cv2.morphologyEx(img, cv2.MORPH_OPEN, k).astype(np.float32) - cv2.morphologyEx(
+    both = cv2.morphologyEx(img, cv2.MORPH_OPEN, k).astype(np.float32) + cv2.morphologyEx(
         img, cv2.MORPH_CLOSE, k).astype(np.float32)
+    return 2.0 * x - both, 0.5 * both
 
 
 def _pyramid(planes: Planes, levels):
@@ -110,14 +112,41 @@ def _pyramid(planes: Planes, levels):
     return out
 
 
-def contrast_mask(y, cb, cr, gp: GenericParams, k: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Mask (uint8 0/255) of the thin objects in contrast at one level, and their Cb, Cr contrast."""
-    sy, sb, sr = (thin_contrast(c, k) for c in (y, cb, cr))
+def contrast_mask(y, cb, cr, gp: GenericParams, k: np.ndarray):
+    """Mask (uint8 0/255) of the thin objects in contrast at one level, its threshold [DN], the Cb and Cr
+    contrast and the background (Y, Cb, Cr)."""
+    (sy, by), (sb, bb), (sr, br) = (thin_contrast(c, k) for c in (y, cb, cr))
     mag = cv2.magnitude(sy, cv2.magnitude(sb, sr))
     sub = mag[::4, ::4]
     med = float(np.median(sub))
     thr = max(gp.min_contrast_dn, med + gp.noise_sigmas * 1.4826 * float(np.median(np.abs(sub - med))))
-    return (mag >= thr).astype(np.uint8) * 255, sb, sr
+    return (mag >= thr).astype(np.uint8) * 255, thr, sb, sr, (by, bb, br)
+
+
+def _refined(fine, comp: np.ndarray, box, scale: int, background, thr: float):
+    """The outline of a component found at a coarse level, at the 4:2:0 chroma resolution: the fine pixels
+    that differ from the coarse level's background (interpolated) by the level's threshold, inside the
+    component (whose coarse edge pixels, half covered, pass the threshold too), opened by 3x3 fine pixels
+    (water ripples and waves are contrast at the fine scale only).  (contour (n, 2) in fine pixels, area [fine px]) or None."""
+    f = scale // 2
+    x0, y0, w, h = box
+    gx0, gy0 = max(x0 - 1, 0), max(y0 - 1, 0)
+    gx1, gy1 = min(x0 + w + 1, comp.shape[1]), min(y0 + h + 1, comp.shape[0])
+    fx0, fy0, fx1, fy1 = gx0 * f, gy0 * f, min(gx1 * f, fine[0].shape[1]), min(gy1 * f, fine[0].shape[0])
+    size = (gx1 - gx0) * f, (gy1 - gy0) * f
+    dist = np.zeros((fy1 - fy0, fx1 - fx0), np.float32)
+    for img, bg in zip(fine, background, strict=True):
+        b = cv2.resize(bg[gy0:gy1, gx0:gx1], size, interpolation=cv2.INTER_LINEAR)[: fy1 - fy0, : fx1 - fx0]
+        dist += (img[fy0:fy1, fx0:fx1].astype(np.float32) - b) ** 2
+    inside = cv2.resize(comp[gy0:gy1, gx0:gx1], size, interpolation=cv2.INTER_NEAREST)[: fy1 - fy0, : fx1 - fx0]
+    mask = ((4.0 * dist >= thr * thr) & (inside > 0)).astype(np.uint8)  # |2 (x - b)| >= thr, as at the level
+    mask = cv2.morphologyEx(mask, cv2.MORPH_OPEN, np.ones((3, 3), np.uint8))  # texture finer than the object
+    n, labels, stats, _ = cv2.connectedComponentsWithStats(mask, connectivity=8)
+    if n < 2:
+        return None
+    i = 1 + int(np.argmax(stats[1:, cv2.CC_STAT_AREA]))
+    cs, _ = cv2.findContours((labels == i).astype(np.uint8), cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
+    return max(cs, key=len).reshape(-1, 2).astype(float) + [fx0, fy0], float(stats[i, cv2.CC_STAT_AREA])
 
 
 def _line(length: int, direction) -> np.ndarray:
@@ -169,26 +198,33 @@ def generic_blobs(planes: Planes, colours, p: DetectorParams, horizontal: np.nda
     directions = colour_directions(colours)
     size = (planes.shape[1], planes.shape[0])
     blobs = []
-    for scale, y, cb, cr in _pyramid(planes, gp.levels):
-        mask, sb, sr = contrast_mask(y, cb, cr, gp, k)
+    pyramid = _pyramid(planes, gp.levels)
+    fine = pyramid[0][1:] if pyramid and pyramid[0][0] == 2 else None
+    for scale, y, cb, cr in pyramid:
+        mask, thr, sb, sr, background = contrast_mask(y, cb, cr, gp, k)
         if tall is not None:
             mask = cv2.morphologyEx(mask, cv2.MORPH_OPEN, tall)
         n, labels, stats, _ = cv2.connectedComponentsWithStats(mask, connectivity=8)
         names = _label_colours(labels, n, cb, cr, sb, sr, directions, gp)
         long_side = np.maximum(stats[:, cv2.CC_STAT_WIDTH], stats[:, cv2.CC_STAT_HEIGHT]) * scale
-        off = 0.5 * scale - 0.5
         for i in range(1, n):
             if names[i] is None or long_side[i] < p.min_length or stats[i, cv2.CC_STAT_AREA] * scale**2 < p.min_area:
                 continue
             x0, y0, w, h = (int(v) for v in stats[i, :4])
-            sub = (labels[y0 : y0 + h, x0 : x0 + w] == i).astype(np.uint8)
-            cs, _ = cv2.findContours(sub, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
-            c = max(cs, key=len).reshape(-1, 2).astype(float)
-            contour = (c + [x0, y0]) * scale + off
-            blob = describe_blob(names[i], contour, size, p, float(stats[i, cv2.CC_STAT_AREA]) * scale**2, scale)
+            if scale > 2 and fine is not None:  # the outline at the chroma resolution, not the coarse pixels'
+                found = _refined(fine, (labels == i).astype(np.uint8), (x0, y0, w, h), scale, background, thr)
+                if found is None:
+                    continue
+                contour, area, pix = found[0] * 2 + 0.5, found[1] * 4.0, 2
+            else:
+                sub = (labels[y0 : y0 + h, x0 : x0 + w] == i).astype(np.uint8)
+                cs, _ = cv2.findContours(sub, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
+                c = max(cs, key=len).reshape(-1, 2).astype(float)
+                contour, area, pix = (c + [x0, y0]) * scale + 0.5 * scale - 0.5, float(stats[i, cv2.CC_STAT_AREA]) * scale**2, scale
+            blob = describe_blob(names[i], contour, size, p, area, pix)
             if blob is None or (down is not None and abs(float(blob.axis @ down)) < min_cos):
                 continue  # along the horizon (its staircase, a shore, a wake): the roll is known within max_tilt
-            if _tapered(blob, scale, gp) and score_blob(blob, p, None) > 0.0:
+            if _tapered(blob, pix, gp) and score_blob(blob, p, None) > 0.0:
                 blobs.append(blob)
     return _dedupe(blobs)
 

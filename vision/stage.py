@@ -26,6 +26,7 @@ from vision.passages import PassageWindow, fit_window, is_passage, passage_windo
 from vision.planes import Planes, planes_from_yuv
 from vision.pylon_tracks import GateTrack, PylonObs, build_tracks, pair_tracks
 from vision.timing import PassageFit, lever_arm_correction
+from vision.horizon import horizon_attitude
 
 
 @dataclass(frozen=True)
@@ -137,7 +138,8 @@ def frame_observations(
     """Detections and their level-frame bearings in one frame.  Returns also the roll used and, with
     ``guide`` (the course, the telemetry pass at this frame and the tolerances; attitude known), the
     predicted pylons and the candidates the prediction rejected (vision.guide): only confirmed
-    candidates become detections."""
+    candidates become detections.  Without attitude the roll and pitch are the horizon's (vision.horizon, searched
+    about ``prior_roll``, the last frame's) and the detector is the generic one (vision.generic)."""
     view = View.from_attitude(camera, *attitude_rpy) if attitude_rpy is not None else None
     prediction = predict(guide[0], guide[1], view, camera, guide[2]) if guide is not None and view is not None else None
     fg = FrameGuide(prediction, []) if prediction is not None else None
@@ -148,29 +150,26 @@ def frame_observations(
         if prediction is not None:
             regions = {c: prediction.box[[x == c for x in prediction.colour]] for c in set(prediction.colour)}
         blobs = detect_blobs(planes, colours, p, view.vertical_at, regions)
-    else:
-        # no attitude: the generic detector (no paint model, vision.generic); the last frame's roll (pitch level)
-        # gives the image's horizontal its thin-object contrast is taken across (roll changes by a few degrees a
-        # frame); none, or nothing found: the orientation-free contrast
-        blobs = []
-        if prior_roll is not None:
-            prior_view = View(camera, rotation_from_euler(prior_roll, 0.0, 0.0) @ camera.rotation)
-            down = prior_view.vertical_at(np.array([[0.5 * camera.width, 0.5 * camera.height]]))[0]
-            blobs = generic_blobs(planes, colours, p, np.array([-down[1], down[0]]))
         if not blobs:
-            blobs = generic_blobs(planes, colours, p, None)
-    if not blobs:
-        return [], [], prior_roll, fg
-    if view is not None:
+            return [], [], prior_roll, fg
         roll = attitude_rpy[0]
     else:
-        # thin, whole blobs vote: a long edge across the frame (canopy, a boat wake) touches the border
-        thin = [b for b in blobs if b.length >= 3.0 * b.thickness and not b.touches_border]
-        if thin or prior_roll is None:
-            roll = estimate_roll(thin or blobs, camera, prior_roll)
-        else:  # only pylons cut by the border (the passage) or edges: the roll of the last frame holds
-            roll = prior_roll
-        view = View(camera, rotation_from_euler(roll, 0.0, 0.0) @ camera.rotation)
+        # no attitude: the level frame from the horizon (the last frame's roll where none is seen, pitch level);
+        # the generic detector (no paint model) takes its thin-object contrast across the image of the horizontal
+        level = horizon_attitude(planes, camera, prior_roll)
+        roll, pitch = level if level is not None else (prior_roll, 0.0)
+        horizontal = None
+        if roll is not None:
+            view = View(camera, rotation_from_euler(roll, pitch, 0.0) @ camera.rotation)
+            down = view.vertical_at(np.array([[0.5 * camera.width, 0.5 * camera.height]]))[0]
+            horizontal = np.array([-down[1], down[0]])
+        blobs = generic_blobs(planes, colours, p, horizontal)
+        if not blobs:
+            return [], [], roll, fg
+        if view is None:  # no horizon seen yet: the roll that makes the thin, whole blobs vertical
+            thin = [b for b in blobs if b.length >= 3.0 * b.thickness and not b.touches_border]
+            roll = estimate_roll(thin or blobs, camera, None)
+            view = View(camera, rotation_from_euler(roll, 0.0, 0.0) @ camera.rotation)
     verticals = view.vertical_at(np.array([b.centre for b in blobs]))
     scored = [(blob, score_blob(blob, p, vert)) for blob, vert in zip(blobs, verticals, strict=True)]
     scored = [(blob, conf) for blob, conf in scored if conf >= p.min_confidence]
