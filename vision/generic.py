@@ -30,7 +30,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from vision.detect import Blob, _dedupe, describe_blob, score_blob
+from vision.detect import Blob, _overlap, describe_blob, score_blob
 from vision.params import DetectorParams
 from vision.planes import _C_LUT, _Y_LUT, Planes
 
@@ -58,6 +58,8 @@ class GenericParams:
     min_taper: float = 1.2  # wide end / narrow end of a resolved blob: a cone of top/base 0.2 measures ~2.7, a
     #                         mast or a tower 1.0; ends narrower than ``resolved_px`` are not judged (blur)
     resolved_px: float = 4.0  # [level px] narrow-end width from which the taper is measured
+    min_level_rows: int = 20  # a level is used while its image has this many rows: a cone thin at that level
+    #                           (base <= 4 px) and 5x as tall as wide needs ~ 20 to be seen whole
     tall_px: int = 5  # [level px] the mask is opened with a line this long along the vertical (roll known):
     #                   streaks shorter than that along it (ripples, wakes, a shore line, the horizon) are no
     #                   pylon and would join the pylons that stand on them; the shortest pylon reported
@@ -86,12 +88,13 @@ def across_kernel(square: int, horizontal: np.ndarray | None) -> np.ndarray:
 
 def thin_contrast(img: np.ndarray, k: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Signed contrast of the objects thinner than the structuring element ``k`` with their background,
-    2x - open - close, and that background (open + close) / 2 (float32; a thin bright object: x - open, a
-    thin dark one: x - close, smooth areas ~ 0)."""
+    2x - open - close, and that background (float32).  On a thin bright object the opening is the background
+    and the closing the object itself (a thin dark one: the other way round), so the contrast is x - background
+    there and ~ 0 on smooth areas; the background is whichever of the two is farther from x."""
     x = img.astype(np.float32)
-    both = cv2.morphologyEx(img, cv2.MORPH_OPEN, k).astype(np.float32) + cv2.morphologyEx(
-        img, cv2.MORPH_CLOSE, k).astype(np.float32)
-    return 2.0 * x - both, 0.5 * both
+    opened = cv2.morphologyEx(img, cv2.MORPH_OPEN, k).astype(np.float32)
+    closed = cv2.morphologyEx(img, cv2.MORPH_CLOSE, k).astype(np.float32)
+    return 2.0 * x - opened - closed, np.where(x - opened >= closed - x, opened, closed)
 
 
 def _pyramid(planes: Planes, levels):
@@ -123,10 +126,11 @@ def contrast_mask(y, cb, cr, gp: GenericParams, k: np.ndarray):
     return (mag >= thr).astype(np.uint8) * 255, thr, sb, sr, (by, bb, br)
 
 
-def _refined(fine, comp: np.ndarray, box, scale: int, background, thr: float):
+def _refined(fine, comp: np.ndarray, box, scale: int, background, thr: float, along: np.ndarray):
     """The outline of a component found at a coarse level, at the 4:2:0 chroma resolution: the fine pixels
     that differ from the coarse level's background (interpolated) by the level's threshold, inside the
-    component (whose coarse edge pixels, half covered, pass the threshold too), opened by 3x3 fine pixels
+    component (whose coarse edge pixels, half covered, pass the threshold too) grown by one coarse pixel with
+    ``along`` (a 3 px line along the vertical; a cross when the roll is unknown), opened by 3x3 fine pixels
     (water ripples and waves are contrast at the fine scale only).  (contour (n, 2) in fine pixels, area [fine px]) or None."""
     f = scale // 2
     x0, y0, w, h = box
@@ -138,8 +142,10 @@ def _refined(fine, comp: np.ndarray, box, scale: int, background, thr: float):
     for img, bg in zip(fine, background, strict=True):
         b = cv2.resize(bg[gy0:gy1, gx0:gx1], size, interpolation=cv2.INTER_LINEAR)[: fy1 - fy0, : fx1 - fx0]
         dist += (img[fy0:fy1, fx0:fx1].astype(np.float32) - b) ** 2
-    inside = cv2.resize(comp[gy0:gy1, gx0:gx1], size, interpolation=cv2.INTER_NEAREST)[: fy1 - fy0, : fx1 - fx0]
-    mask = ((4.0 * dist >= thr * thr) & (inside > 0)).astype(np.uint8)  # |2 (x - b)| >= thr, as at the level
+    # the thin top of a cone fades at the level where its base is thin: look one coarse pixel further along the axis
+    grown = cv2.dilate(comp[gy0:gy1, gx0:gx1], along)
+    inside = cv2.resize(grown, size, interpolation=cv2.INTER_NEAREST)[: fy1 - fy0, : fx1 - fx0]
+    mask = ((dist >= thr * thr) & (inside > 0)).astype(np.uint8)  # |x - background| >= thr, as at the level
     mask = cv2.morphologyEx(mask, cv2.MORPH_OPEN, np.ones((3, 3), np.uint8))  # texture finer than the object
     n, labels, stats, _ = cv2.connectedComponentsWithStats(mask, connectivity=8)
     if n < 2:
@@ -194,13 +200,16 @@ def generic_blobs(planes: Planes, colours, p: DetectorParams, horizontal: np.nda
     k = across_kernel(gp.square, horizontal)
     down = None if horizontal is None else np.array([-horizontal[1], horizontal[0]])
     tall = None if down is None else _line(gp.tall_px, down)
+    along = cv2.getStructuringElement(cv2.MORPH_CROSS, (3, 3)) if down is None else _line(3, down)
     min_cos = np.cos(np.radians(p.max_tilt))
     directions = colour_directions(colours)
     size = (planes.shape[1], planes.shape[0])
-    blobs = []
+    blobs, levels = [], []
     pyramid = _pyramid(planes, gp.levels)
     fine = pyramid[0][1:] if pyramid and pyramid[0][0] == 2 else None
     for scale, y, cb, cr in pyramid:
+        if y.shape[0] < gp.min_level_rows:
+            break
         mask, thr, sb, sr, background = contrast_mask(y, cb, cr, gp, k)
         if tall is not None:
             mask = cv2.morphologyEx(mask, cv2.MORPH_OPEN, tall)
@@ -212,7 +221,7 @@ def generic_blobs(planes: Planes, colours, p: DetectorParams, horizontal: np.nda
                 continue
             x0, y0, w, h = (int(v) for v in stats[i, :4])
             if scale > 2 and fine is not None:  # the outline at the chroma resolution, not the coarse pixels'
-                found = _refined(fine, (labels == i).astype(np.uint8), (x0, y0, w, h), scale, background, thr)
+                found = _refined(fine, (labels == i).astype(np.uint8), (x0, y0, w, h), scale, background, thr, along)
                 if found is None:
                     continue
                 contour, area, pix = found[0] * 2 + 0.5, found[1] * 4.0, 2
@@ -226,7 +235,29 @@ def generic_blobs(planes: Planes, colours, p: DetectorParams, horizontal: np.nda
                 continue  # along the horizon (its staircase, a shore, a wake): the roll is known within max_tilt
             if _tapered(blob, pix, gp) and score_blob(blob, p, None) > 0.0:
                 blobs.append(blob)
-    return _dedupe(blobs)
+                levels.append(scale)
+    return _finest(blobs, levels)
+
+
+def _finest(blobs: list[Blob], levels: list[int], shortfall: float = 0.1) -> list[Blob]:
+    """One blob per object found at several levels (same colour, boxes overlapping by half the smaller one,
+    vision.detect._overlap): the finest level's - its outline is the most precise - among those within
+    ``shortfall`` of the longest's length (a coarser level sees the thin top a finer one loses; 0.1 as the
+    whole-pylon walk's incompleteness, vision.params.GuideParams.shortfall)."""
+    order = sorted(range(len(blobs)), key=lambda i: -blobs[i].length)
+    groups: list[list[int]] = []
+    for i in order:
+        for g in groups:
+            if blobs[g[0]].colour == blobs[i].colour and _overlap(blobs[g[0]].box, blobs[i].box) > 0.5:
+                g.append(i)
+                break
+        else:
+            groups.append([i])
+    out = []
+    for g in groups:
+        whole = [i for i in g if blobs[i].length >= (1.0 - shortfall) * blobs[g[0]].length]
+        out.append(blobs[min(whole, key=lambda i: levels[i])])
+    return out
 
 
 def _tapered(blob: Blob, scale: int, gp: GenericParams) -> bool:

@@ -18,7 +18,7 @@ from vision.bearings import identified_bearings
 from vision.course import Course
 from vision.decode import DecodeStats, iter_frames, prefetch
 from vision.detect import Detection, detect_blobs, score_blob
-from vision.generic import generic_blobs
+from vision.generic import NAMED_SRGB, generic_blobs
 from vision.geometry import View, estimate_roll, pylon_bearings, rotation_from_euler
 from vision.guide import CONFIRMED, PosePrior, Prediction, PriorAt, judge, predict
 from vision.params import DetectorParams, GuideParams, TimingParams, TrackerParams
@@ -340,7 +340,10 @@ def run_vision(
     params = params or VisionParams()
     params = dataclasses.replace(params, detector=design_reach(course, params.detector))
     stats = DecodeStats()
-    colours = sorted(c for c in course.colours if c in params.detector.colours)
+    # with attitude the colour windows of the paints (vision.params); without, the generic detector knows a colour
+    # by its name's hue (vision.generic.NAMED_SRGB)
+    known = params.detector.colours if attitude is not None else NAMED_SRGB
+    colours = sorted(c for c in course.colours if c in known)
     messages = []
     unknown = sorted(course.colours - set(colours))
     if unknown:
