@@ -9,7 +9,9 @@ per-frame path: segmentation, blobs, bearings), and the whole stage (tracks, pas
 into ``DIR/race_s<seed>`` first); run it with ``nice``, it takes hours at 1280x720.  ``--score`` runs the
 vision stage on every rendered clip with and without telemetry and prints, per clip, passages found /
 true, false passages, wrong gate, and the passage-time error RMS and max against the simulator's CG
-crossing (passages.csv); tuning clips are marked.
+crossing (passages.csv); tuning clips are marked.  Without telemetry a passage is found when its gate is
+right: nothing in a video tells the lap (a clip of lap 2 looks like lap 1); ``lap?`` counts those of them
+labelled with another lap than the simulator's.
 
 Without ``--video`` it simulates the seed-1 race and renders telemetry 3-9 s (G1 and G2) at
 1280x720 with the project's renderer (a minute or two).  The camera comes from the clip's
@@ -112,18 +114,22 @@ def score_clip(video: Path, race: Path, with_telemetry: bool, guided: bool = Tru
     out = run_vision_stage(video, r.track, tel, video_offset_for(video, None), guided=guided)
     seconds = time.perf_counter() - t0
     fixes = out.fixes
-    found, wrong, false, errors = 0, 0, 0, []
+    found, wrong, false, lap_only, errors = 0, 0, 0, 0, []
     for f in fixes.itertuples():
         near = true[(true.time - f.time).abs() < MATCH_S]
+        gate = near.gate_id == f.gate_id
         if near.empty:
             false += 1
-        elif (near.gate_id == f.gate_id).any() and (near.lap == f.lap).any():
+        elif (gate & ((near.lap == f.lap) | (not with_telemetry))).any():
+            # without telemetry nothing in a video tells the lap (the same gates in the same order every lap): a
+            # passage is scored by its gate, its lap counted apart (``lap_only``)
             found += 1
+            lap_only += int(not (near.lap[gate] == f.lap).any())
             errors.append(f.time - float(near.time.iloc[0]))
         else:
             wrong += 1
     e = np.array(errors)
-    return {"true": len(true), "found": found, "false": false, "wrong": wrong,
+    return {"true": len(true), "found": found, "false": false, "wrong": wrong, "lap_only": lap_only,
             "rms_ms": float(1e3 * np.sqrt(np.mean(e**2))) if e.size else float("nan"),
             "max_ms": float(1e3 * np.abs(e).max()) if e.size else float("nan"),
             "fps": meta["frames"] / seconds, "frames": meta["frames"], "guided": out.stats.get("guided", {})}
@@ -134,7 +140,7 @@ def score(folder: Path, modes=("guided", "attitude", "none")) -> None:
     (telemetry as attitude and GPS hints only, the detector unguided), ``none`` (no telemetry)."""
     import vision_clips as vc
 
-    print(f"{'clip':<30} {'use':<6} {'telemetry':<9} {'found/true':>10} {'false':>5} {'wrong':>5} "
+    print(f"{'clip':<30} {'use':<6} {'telemetry':<9} {'found/true':>10} {'false':>5} {'wrong':>5} {'lap?':>4} "
           f"{'RMS ms':>7} {'max ms':>7} {'fps':>6}  guided candidates")
     for spec in vc.all_specs():
         video = vc.clip_path(folder / "clips", spec)
@@ -145,7 +151,7 @@ def score(folder: Path, modes=("guided", "attitude", "none")) -> None:
             s = score_clip(video, folder / f"race_s{spec.seed}", mode != "none", mode == "guided")
             counts = ", ".join(f"{k}: {v}" for k, v in sorted(s["guided"].items()))
             print(f"{spec.name:<30} {'tuning' if spec.tuning else 'test':<6} {mode:<9} "
-                  f"{s['found']:>4}/{s['true']:<5} {s['false']:>5} {s['wrong']:>5} {s['rms_ms']:7.2f} "
+                  f"{s['found']:>4}/{s['true']:<5} {s['false']:>5} {s['wrong']:>5} {s['lap_only']:>4} {s['rms_ms']:7.2f} "
                   f"{s['max_ms']:7.2f} {s['fps']:6.1f}  {counts}", flush=True)
 
 

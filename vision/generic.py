@@ -58,8 +58,8 @@ class GenericParams:
     min_taper: float = 1.2  # wide end / narrow end of a resolved blob: a cone of top/base 0.2 measures ~2.7, a
     #                         mast or a tower 1.0; ends narrower than ``resolved_px`` are not judged (blur)
     resolved_px: float = 4.0  # [level px] narrow-end width from which the taper is measured
-    min_level_rows: int = 20  # a level is used while its image has this many rows: a cone thin at that level
-    #                           (base <= 4 px) and 5x as tall as wide needs ~ 20 to be seen whole
+    min_level_rows: int = 10  # a level is used while its image has this many rows: a near pylon cut by the image
+    #                           edge (base >= 4 level px) spans >= 2/3 of the frame's height, ~ 7 of them
     tall_px: int = 5  # [level px] the mask is opened with a line this long along the vertical (roll known):
     #                   streaks shorter than that along it (ripples, wakes, a shore line, the horizon) are no
     #                   pylon and would join the pylons that stand on them; the shortest pylon reported
@@ -130,7 +130,7 @@ def _refined(fine, comp: np.ndarray, box, scale: int, background, thr: float, al
     """The outline of a component found at a coarse level, at the 4:2:0 chroma resolution: the fine pixels
     that differ from the coarse level's background (interpolated) by the level's threshold, inside the
     component (whose coarse edge pixels, half covered, pass the threshold too) grown by one coarse pixel with
-    ``along`` (a 3 px line along the vertical; a cross when the roll is unknown), opened by 3x3 fine pixels
+    ``along`` (a 3 px line along the vertical; not grown when the roll is unknown), opened by 3x3 fine pixels
     (water ripples and waves are contrast at the fine scale only).  (contour (n, 2) in fine pixels, area [fine px]) or None."""
     f = scale // 2
     x0, y0, w, h = box
@@ -200,7 +200,7 @@ def generic_blobs(planes: Planes, colours, p: DetectorParams, horizontal: np.nda
     k = across_kernel(gp.square, horizontal)
     down = None if horizontal is None else np.array([-horizontal[1], horizontal[0]])
     tall = None if down is None else _line(gp.tall_px, down)
-    along = cv2.getStructuringElement(cv2.MORPH_CROSS, (3, 3)) if down is None else _line(3, down)
+    along = np.ones((1, 1), np.uint8) if down is None else _line(3, down)
     min_cos = np.cos(np.radians(p.max_tilt))
     directions = colour_directions(colours)
     size = (planes.shape[1], planes.shape[0])
@@ -208,7 +208,9 @@ def generic_blobs(planes: Planes, colours, p: DetectorParams, horizontal: np.nda
     pyramid = _pyramid(planes, gp.levels)
     fine = pyramid[0][1:] if pyramid and pyramid[0][0] == 2 else None
     for scale, y, cb, cr in pyramid:
-        if y.shape[0] < gp.min_level_rows:
+        # orientation-free (roll unknown), the square responds to the horizon's step too: at a level under ~4
+        # squares tall every square holds it, so such levels need twice the rows
+        if y.shape[0] < gp.min_level_rows * (1 if down is not None else 2):
             break
         mask, thr, sb, sr, background = contrast_mask(y, cb, cr, gp, k)
         if tall is not None:

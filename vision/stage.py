@@ -410,6 +410,10 @@ def run_vision(
             fixes.append(fix)
     if not fixes:
         messages.append("no gate passage found in the video: the set of fixes is empty")
+    elif attitude is None and len({lap for lap, _ in course.sequence}) > 1:
+        messages.append("without telemetry the lap of a passage is not observable (every lap passes the same gates "
+                        "in the same order): the gates are identified by colour and order, the laps counted from the "
+                        "earliest that fits; give the telemetry to tell the laps apart")
     bearings = identified_bearings(cands, slots, course, sized, frame_times)
     return VisionResult(fixes, cands, detections, frame_times, stats, with_pylons, messages, rejected, guides,
                         guide_counts, bearings)
