@@ -151,7 +151,8 @@ def score(folder: Path, modes=("guided", "attitude", "none")) -> None:
             s = score_clip(video, folder / f"race_s{spec.seed}", mode != "none", mode == "guided")
             counts = ", ".join(f"{k}: {v}" for k, v in sorted(s["guided"].items()))
             print(f"{spec.name:<30} {'tuning' if spec.tuning else 'test':<6} {mode:<9} "
-                  f"{s['found']:>4}/{s['true']:<5} {s['false']:>5} {s['wrong']:>5} {s['lap_only']:>4} {s['rms_ms']:7.2f} "
+                  f"{s['found']:>4}/{s['true']:<5} {s['false']:>5} {s['wrong']:>5} {s['lap_only']:>4} "
+                  f"{s['rms_ms']:7.2f} "
                   f"{s['max_ms']:7.2f} {s['fps']:6.1f}  {counts}", flush=True)
 
 

@@ -131,7 +131,8 @@ def _refined(fine, comp: np.ndarray, box, scale: int, background, thr: float, al
     that differ from the coarse level's background (interpolated) by the level's threshold, inside the
     component (whose coarse edge pixels, half covered, pass the threshold too) grown by one coarse pixel with
     ``along`` (a 3 px line along the vertical; not grown when the roll is unknown), opened by 3x3 fine pixels
-    (water ripples and waves are contrast at the fine scale only).  (contour (n, 2) in fine pixels, area [fine px]) or None."""
+    (water ripples and waves are contrast at the fine scale only).
+    (contour (n, 2) in fine pixels, area [fine px]) or None."""
     f = scale // 2
     x0, y0, w, h = box
     gx0, gy0 = max(x0 - 1, 0), max(y0 - 1, 0)
@@ -231,7 +232,8 @@ def generic_blobs(planes: Planes, colours, p: DetectorParams, horizontal: np.nda
                 sub = (labels[y0 : y0 + h, x0 : x0 + w] == i).astype(np.uint8)
                 cs, _ = cv2.findContours(sub, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
                 c = max(cs, key=len).reshape(-1, 2).astype(float)
-                contour, area, pix = (c + [x0, y0]) * scale + 0.5 * scale - 0.5, float(stats[i, cv2.CC_STAT_AREA]) * scale**2, scale
+                contour = (c + [x0, y0]) * scale + 0.5 * scale - 0.5
+                area, pix = float(stats[i, cv2.CC_STAT_AREA]) * scale**2, scale
             blob = describe_blob(names[i], contour, size, p, area, pix)
             if blob is None or (down is not None and abs(float(blob.axis @ down)) < min_cos):
                 continue  # along the horizon (its staircase, a shore, a wake): the roll is known within max_tilt

@@ -63,7 +63,8 @@ def horizon_attitude(planes: Planes, camera, prior_roll: float | None = None) ->
     if best is None:
         return None
     r0, p0 = best[1], best[2]
-    fine = _best_split(x, rays, camera, r0 + np.radians(np.arange(-3.0, 3.1, 1.0)), p0 + np.radians(np.arange(-6.0, 6.1, 2.0)))
+    fine = _best_split(x, rays, camera, r0 + np.radians(np.arange(-3.0, 3.1, 1.0)),
+                       p0 + np.radians(np.arange(-6.0, 6.1, 2.0)))
     r, p = (fine[1], fine[2]) if fine is not None and fine[0] >= best[0] else (r0, p0)
     return float(np.angle(np.exp(1j * r))), float(p)
 
@@ -72,7 +73,8 @@ def _best_split(x, rays, camera, rolls, pitches):
     """(scatter, roll, pitch) of the best sky/water split over the grid, or None below MIN_SCATTER."""
     grid_r, grid_p = np.meshgrid(rolls, pitches, indexing="ij")
     r, p = grid_r.ravel(), grid_p.ravel()
-    # world up in camera axes: -(row 2 of R_B^NED(roll, pitch, 0)) @ R_camera->body (vision.geometry.rotation_from_euler)
+    # world up in camera axes: -(row 2 of R_B^NED(roll, pitch, 0)) @ R_camera->body
+    # (vision.geometry.rotation_from_euler)
     ups = -np.stack([-np.sin(p), np.sin(r) * np.cos(p), np.cos(r) * np.cos(p)], axis=1) @ camera.rotation
     sky = (rays @ ups.T) > 0.0  # (pixels, hypotheses)
     n_s = sky.sum(axis=0).astype(float)

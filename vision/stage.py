@@ -21,12 +21,12 @@ from vision.detect import Detection, detect_blobs, score_blob
 from vision.generic import NAMED_SRGB, generic_blobs
 from vision.geometry import View, estimate_roll, pylon_bearings, rotation_from_euler
 from vision.guide import CONFIRMED, PosePrior, Prediction, PriorAt, judge, predict
+from vision.horizon import horizon_attitude
 from vision.params import DetectorParams, GuideParams, TimingParams, TrackerParams
 from vision.passages import PassageWindow, fit_window, is_passage, passage_window
 from vision.planes import Planes, planes_from_yuv
 from vision.pylon_tracks import GateTrack, PylonObs, build_tracks, pair_tracks
 from vision.timing import PassageFit, lever_arm_correction
-from vision.horizon import horizon_attitude
 
 
 @dataclass(frozen=True)
@@ -90,6 +90,11 @@ class VisionParams:
     tracker: TrackerParams = field(default_factory=TrackerParams)
     timing: TimingParams = field(default_factory=TimingParams)
     association: AssociationParams = field(default_factory=AssociationParams)
+    # without telemetry, the generic detector (vision.generic: no paint model) and the horizon's level frame
+    # (vision.horizon) instead of the colour windows and the roll from the detections; off by default: measured
+    # on 8 evaluation clips it finds 21 of 48 passages by gate against 18, 8 to a wrong gate against 11, but
+    # times them worse (docs/vision.md)
+    generic: bool = False
 
 
 @dataclass(frozen=True)
@@ -133,13 +138,14 @@ class VisionResult:
 
 def frame_observations(
     planes: Planes, colours, camera, attitude_rpy, t_frame, frame, p: DetectorParams, prior_roll,
-    guide: tuple[Course, PriorAt, GuideParams] | None = None,
+    guide: tuple[Course, PriorAt, GuideParams] | None = None, generic: bool = False,
 ) -> tuple[list[Detection], list[PylonObs], float | None, FrameGuide | None]:
     """Detections and their level-frame bearings in one frame.  Returns also the roll used and, with
     ``guide`` (the course, the telemetry pass at this frame and the tolerances; attitude known), the
     predicted pylons and the candidates the prediction rejected (vision.guide): only confirmed
-    candidates become detections.  Without attitude the roll and pitch are the horizon's (vision.horizon, searched
-    about ``prior_roll``, the last frame's) and the detector is the generic one (vision.generic)."""
+    candidates become detections.  Without attitude: the colour windows with the roll from the detections
+    (``prior_roll``: the last frame's), or with ``generic`` the generic detector (vision.generic) with the
+    horizon's roll and pitch (vision.horizon, searched about ``prior_roll``)."""
     view = View.from_attitude(camera, *attitude_rpy) if attitude_rpy is not None else None
     prediction = predict(guide[0], guide[1], view, camera, guide[2]) if guide is not None and view is not None else None
     fg = FrameGuide(prediction, []) if prediction is not None else None
@@ -153,9 +159,10 @@ def frame_observations(
         if not blobs:
             return [], [], prior_roll, fg
         roll = attitude_rpy[0]
-    else:
-        # no attitude: the level frame from the horizon (the last frame's roll where none is seen, pitch level);
-        # the generic detector (no paint model) takes its thin-object contrast across the image of the horizontal
+    elif generic:
+        # no attitude, generic: the level frame from the horizon (the last frame's roll where none is seen, pitch
+        # level); the generic detector (no paint model) takes its thin-object contrast across the image of the
+        # horizontal
         level = horizon_attitude(planes, camera, prior_roll)
         roll, pitch = level if level is not None else (prior_roll, 0.0)
         horizontal = None
@@ -170,6 +177,24 @@ def frame_observations(
             thin = [b for b in blobs if b.length >= 3.0 * b.thickness and not b.touches_border]
             roll = estimate_roll(thin or blobs, camera, None)
             view = View(camera, rotation_from_euler(roll, 0.0, 0.0) @ camera.rotation)
+    else:
+        # no attitude: the last frame's roll (pitch level) gives the vertical that bridges the white rings and
+        # merges stacked segments (roll changes by a few degrees a frame); none, or nothing found: without it
+        blobs = []
+        if prior_roll is not None:
+            prior_view = View(camera, rotation_from_euler(prior_roll, 0.0, 0.0) @ camera.rotation)
+            blobs = detect_blobs(planes, colours, p, prior_view.vertical_at)
+        if not blobs:
+            blobs = detect_blobs(planes, colours, p, None)
+        if not blobs:
+            return [], [], prior_roll, fg
+        # thin, whole blobs vote: a long edge across the frame (canopy, a boat wake) touches the border
+        thin = [b for b in blobs if b.length >= 3.0 * b.thickness and not b.touches_border]
+        if thin or prior_roll is None:
+            roll = estimate_roll(thin or blobs, camera, prior_roll)
+        else:  # only pylons cut by the border (the passage) or edges: the roll of the last frame holds
+            roll = prior_roll
+        view = View(camera, rotation_from_euler(roll, 0.0, 0.0) @ camera.rotation)
     verticals = view.vertical_at(np.array([b.centre for b in blobs]))
     scored = [(blob, score_blob(blob, p, vert)) for blob, vert in zip(blobs, verticals, strict=True)]
     scored = [(blob, conf) for blob, conf in scored if conf >= p.min_confidence]
@@ -340,9 +365,10 @@ def run_vision(
     params = params or VisionParams()
     params = dataclasses.replace(params, detector=design_reach(course, params.detector))
     stats = DecodeStats()
-    # with attitude the colour windows of the paints (vision.params); without, the generic detector knows a colour
-    # by its name's hue (vision.generic.NAMED_SRGB)
-    known = params.detector.colours if attitude is not None else NAMED_SRGB
+    # the colour windows know the paints of vision.params; the generic detector (no telemetry) a colour by its
+    # name's hue (vision.generic.NAMED_SRGB)
+    generic = params.generic and attitude is None
+    known = NAMED_SRGB if generic else params.detector.colours
     colours = sorted(c for c in course.colours if c in known)
     messages = []
     unknown = sorted(course.colours - set(colours))
@@ -371,7 +397,7 @@ def run_vision(
         prior = pose.at(fr.time) if pose is not None and rpy is not None else None
         guide = (course, prior, params.guide) if prior is not None else None
         dets, obs, prior_roll, fg = frame_observations(
-            planes, colours, sized, rpy, fr.time, fr.index, params.detector, prior_roll, guide
+            planes, colours, sized, rpy, fr.time, fr.index, params.detector, prior_roll, guide, generic
         )
         with_pylons += bool(obs)
         if fg is not None:
