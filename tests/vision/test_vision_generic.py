@@ -111,3 +111,24 @@ def test_no_horizon_in_a_uniform_haze():
     camera = Camera.from_fov((320, 180), 100.0, model="pinhole")
     haze = np.full((180, 320, 3), 200.0)
     assert horizon_attitude(_planes(haze), camera) is None
+
+
+def test_the_stage_without_telemetry_with_the_generic_detector_finds_the_first_gate_of_a_fixture_clip():
+    """The renderer's g1_g2 fixture (640x360), its first 40 frames (3.0-4.3 s; G1 at 4.0 s): no attitude, no GPS, the
+    generic detector and the horizon's level frame: one passage, gate G1, within 10 ms of the CG crossing."""
+    import json
+
+    import pandas as pd
+
+    from pipeline.io.track import load_track
+    from pipeline.stages.vision import course_of_track
+    from tests.support.vision_race import FIXTURES
+    from vision.stage import VisionParams, run_vision
+
+    meta = json.loads((FIXTURES / "g1_g2.json").read_text())
+    res = run_vision(FIXTURES / "g1_g2.mp4", course_of_track(load_track(FIXTURES / "race" / "gates.yaml")),
+                     Camera.from_dict(meta["camera"]), meta["video_offset"], params=VisionParams(generic=True),
+                     max_frames=40)
+    truth = pd.read_csv(FIXTURES / "race" / "passages.csv").set_index(["gate_id", "lap"])
+    assert [(f.gate_id, f.lap) for f in res.fixes] == [("G1", 1)]
+    assert abs(res.fixes[0].time - truth.loc[("G1", 1), "time"]) < 0.010
