@@ -92,7 +92,7 @@ class VisionParams:
     association: AssociationParams = field(default_factory=AssociationParams)
     # without telemetry, the generic detector (vision.generic: no paint model) and the horizon's level frame
     # (vision.horizon) instead of the colour windows and the roll from the detections; off by default: measured
-    # on 8 evaluation clips it finds 21 of 48 passages by gate against 18, 8 to a wrong gate against 11, but
+    # on 9 evaluation clips it finds 25 of 54 passages by gate against 23, 8 to a wrong gate against 11, but
     # times them worse (docs/vision.md)
     generic: bool = False
 
