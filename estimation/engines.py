@@ -9,12 +9,12 @@ from __future__ import annotations
 
 import numpy as np
 
-from estimation import adaptive, gps_offset, imm, model
+from estimation import adaptive, attitude, gps_offset, imm, model
 from estimation.gating import accepted_samples, block_nis, rows_of
 from estimation.gps_monitor import make_window
 from estimation.gps_offset import GpsOffset
+from estimation.linalg import gaussian_log_likelihood
 from estimation.measurements import MeasurementVector
-from estimation.ukf import align_quaternion_sign
 
 VARIANTS = ("ukf", "aukf", "imm")
 
@@ -51,9 +51,17 @@ class _UKFEngine:
     (:mod:`estimation.gating`); ``assimilate`` returns which samples passed.
     """
 
+    # the variant's signals the pass records (estimation.filter_pass): output name -> attribute, per row before
+    # the row's data (PRE) and after it (ROW); end_signals() at the end of the pass
+    PRE_SIGNALS: dict = {}
+    ROW_SIGNALS: dict = {}
+
     def __init__(self, x0, P0, cfg, steps):
         self.x, self.P, self.cfg, self.steps = x0.copy(), P0.copy(), cfg, steps
         self.gps_test = make_window(cfg)  # sequential GPS test (robust profile); None: off
+
+    def end_signals(self) -> dict:
+        return {}
 
     def state(self):
         return self.x, self.P
@@ -89,6 +97,11 @@ class _AUKFEngine(_UKFEngine):
         self.window = adaptive.ScaleWindow(cfg.aukf_window)
         self.s_k, self.s_k_time = [], []
 
+    def end_signals(self) -> dict:
+        """s_k at the adaptive stream's epochs, in ascending time (a backward pass records them in reverse)."""
+        o = np.argsort(self.s_k_time, kind="stable")
+        return {"s_k": np.asarray(self.s_k, dtype=float)[o], "s_k_time": np.asarray(self.s_k_time, dtype=float)[o]}
+
     def assimilate(self, t, batch):
         sl = batch.adaptive_slice
         if sl is None:
@@ -112,6 +125,12 @@ class _AUKFEngine(_UKFEngine):
 
 class _IMMEngine(_UKFEngine):
     """Filter 3: IMM with two model-matched UKFs; the cycle is one adaptive-stream (GPS) epoch."""
+
+    PRE_SIGNALS = {"c": "c"}  # predicted model probabilities before the row's data (the smoother's c^b)
+    ROW_SIGNALS = {"model_prob": "mu"}  # posterior model probabilities of the last GPS epoch
+
+    def end_signals(self) -> dict:
+        return {"gps_offset_end": self.offset_estimate()}
 
     def __init__(self, x0, P0, cfg, steps):
         super().__init__(x0, P0, cfg, steps)
@@ -143,10 +162,17 @@ class _IMMEngine(_UKFEngine):
             return None
         return self.xs[1][model.OFFSET].copy(), self.Ps[1][model.OFFSET, model.OFFSET].copy()
 
+    _combined = (None, None)  # (the arrays it was combined from, the combined (x, P))
+
     def state(self):
-        n = self.n
-        return imm.imm_combine(np.stack([self.xs[0], self.xs[1][:n]]), np.stack([self.Ps[0], self.Ps[1][:n, :n]]),
-                               self.c)
+        """The combined estimate (Bar-Shalom step 5), computed once per change of the models' estimates (the
+        arrays are replaced, never changed in place, so their identity says whether they changed)."""
+        of = (self.xs[0], self.xs[1], self.Ps[0], self.Ps[1], self.c)
+        if self._combined[0] is None or any(a is not b for a, b in zip(of, self._combined[0], strict=True)):
+            n = self.n
+            x, P = self.steps.combine(self.xs[0], self.xs[1][:n], self.Ps[0], self.Ps[1][:n, :n], self.c)
+            self._combined = (of, (x, P))
+        return self._combined[1]
 
     def forecast(self, u0, u1, dt, q1_scale, q2_scale):  # both model-matched filters, eq. (10)
         for j in range(2):
@@ -197,9 +223,9 @@ class _IMMEngine(_UKFEngine):
             y_hats = [m[1] for m in meas]
             P_yys = [m[2] for m in meas]
         w = self.c
-        y = align_quaternion_sign(batch.y, y_hats[int(np.argmax(w))], batch.quat_slices)
+        y = attitude.align_blocks(batch.y, y_hats[int(np.argmax(w))], batch.quat_slices)
         if batch.quat_slices:
-            y_hats = [align_quaternion_sign(yh, y, batch.quat_slices) for yh in y_hats]
+            y_hats = [attitude.align_blocks(yh, y, batch.quat_slices) for yh in y_hats]
         # moments of the two-component mixture of predictions (the IMM's combined innovation)
         y_hat_c = w[0] * y_hats[0] + w[1] * y_hats[1]
         d = y_hats[0] - y_hats[1]
@@ -245,7 +271,7 @@ class _IMMEngine(_UKFEngine):
             rows = rows_of(batch.slices, keep_any)
             if rows.size == 0:
                 return
-        ll = np.array([imm.gaussian_log_likelihood(y[rows] - y_hat[rows], P_yy[np.ix_(rows, rows)])
+        ll = np.array([gaussian_log_likelihood(y[rows] - y_hat[rows], P_yy[np.ix_(rows, rows)])
                        for y, y_hat, P_yy, _ in meas])
         self.log_lik = ll if self.log_lik is None else self.log_lik + ll
 
