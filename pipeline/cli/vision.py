@@ -34,6 +34,12 @@ def add_arguments(parser):
     )
     parser.add_argument("--camera", help="camera calibration YAML/JSON (default: the sidecar's, else the renderer's)")
     parser.add_argument("--out", required=True, help="output folder")
+    parser.add_argument(
+        "--detector", choices=("colour", "generic"), default="colour",
+        help="without telemetry: 'colour' (the gate colours' windows, default) or 'generic' (paint-free thin "
+             "tapered objects, roll and pitch from the horizon; finds more gates right but times passages worse: "
+             "docs/vision.md)",
+    )
 
 
 def _write(out: Path, fixes, report: dict, bearings=None) -> None:
@@ -62,11 +68,11 @@ def main(args) -> int:
     offset = video_offset_for(video, args.video_offset) if video.is_file() else (args.video_offset or 0.0)
     source = offset_source(video, args.video_offset) if video.is_file() else "--video-offset"
     report = {"video": str(video), "gates": str(args.gates), "telemetry": args.telemetry, "video_offset": offset,
-              "video_offset_source": source}
+              "video_offset_source": source, "detector": args.detector}
     notes = [check_overlap(video, tel, offset)] if tel is not None and video.is_file() else []
     print(f"vision: video offset {offset:+.3f} s ({source})")
     try:
-        result = run_vision_stage(video, track, tel, offset, args.camera)
+        result = run_vision_stage(video, track, tel, offset, args.camera, generic=args.detector == "generic")
     except VideoUnreadable as exc:
         report.update(status="error", message=str(exc), fixes=0)
         _write(out, empty_fixes(), report)

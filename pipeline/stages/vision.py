@@ -24,7 +24,7 @@ from vision.course import Course, make_gate
 from vision.decode import VideoError, probe
 from vision.guide import PosePrior, trusted_mask
 from vision.params import GuideParams
-from vision.stage import Attitude, Positions, run_vision
+from vision.stage import Attitude, Positions, VisionParams, run_vision
 
 # The vision stage takes the AHRS attitude as a prior (pylons near-vertical after removing the roll) and
 # GPS north/east as association hints.  Measured on the demo race (seed 1, 2 laps, 640x360) with the
@@ -243,9 +243,11 @@ def _detections_table(res) -> tuple[Detections, Detections | None, Detections | 
 
 
 def run_vision_stage(video: Path, track: Track, tel, video_offset: float, camera_file=None,
-                     use_attitude: bool = USE_ATTITUDE, announce=None, guided: bool = True) -> VisionOutput:
+                     use_attitude: bool = USE_ATTITUDE, announce=None, guided: bool = True,
+                     generic: bool = False) -> VisionOutput:
     """Detections, passages and camera fixes of ``video``; ``tel`` (optional) gives the AHRS and GPS priors
-    and, with ``guided`` (the default), the telemetry pass of guided detection (:func:`pose_prior`).
+    and, with ``guided`` (the default), the telemetry pass of guided detection (:func:`pose_prior`);
+    ``generic`` takes the paint-free detector (``vision.generic``) for the frames without attitude.
 
     The stage's messages are in ``VisionOutput.messages`` and, with ``announce``, each passed to
     ``announce("vision: ...")`` as well.  An
@@ -267,7 +269,8 @@ def run_vision_stage(video: Path, track: Track, tel, video_offset: float, camera
     bar = Progress("video", _frame_total(video))
     try:
         res = run_vision(video, course_of_track(track), camera, video_offset, attitude=attitude, gps=gps,
-                         pose=pose, keep_detections=True, progress=bar.update)
+                         pose=pose, params=VisionParams(generic=generic), keep_detections=True,
+                         progress=bar.update)
     except VideoError as exc:
         raise VideoUnreadable(str(exc)) from None
     finally:

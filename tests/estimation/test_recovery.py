@@ -6,7 +6,6 @@ and the filter is locked out after it (> 100 m off 5 s later): these tests fail 
 
 from __future__ import annotations
 
-import numpy as np
 import pytest
 
 from estimation import model

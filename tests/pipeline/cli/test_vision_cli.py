@@ -115,3 +115,28 @@ def test_run_takes_a_camera_file_and_names_it_when_it_is_broken(tmp_path, capsys
     errors = [line for line in cap.err.splitlines() if "error" in line]
     assert rc == 2 and len(errors) == 1 and "calib.yaml: not a camera calibration" in errors[0]
     assert not (tmp_path / "run").exists()  # nothing half written
+
+
+def test_the_generic_detector_is_chosen_on_the_command_line_and_times_the_first_gate(tmp_path, capsys):
+    """``--detector generic`` reaches the stage: without telemetry the paint-free detector times G1 of the fixture
+    within 10 ms and the report names the detector."""
+    out = tmp_path / "out"
+    rc, cap = _run(["--video", FIXTURES / "g1_g2.mp4", "--gates", FIXTURES / "race" / "gates.yaml",
+                    "--detector", "generic", "--out", out], capsys)
+    assert rc == 0, cap.err
+    report = json.loads((out / "vision.json").read_text())
+    assert report["detector"] == "generic"
+    truth = pd.read_csv(FIXTURES / "race" / "passages.csv").set_index(["gate_id", "lap"])
+    fixes = pd.read_csv(out / "fixes.csv").set_index(["gate_id", "lap"])
+    assert ("G1", 1) in fixes.index
+    assert abs(fixes.loc[("G1", 1), "time"] - truth.loc[("G1", 1), "time"]) < 0.010
+
+
+def test_an_unknown_detector_is_refused_with_the_choices(tmp_path, capsys):
+    import pytest
+
+    with pytest.raises(SystemExit) as exc:
+        cli.main(["vision", "--video", str(FIXTURES / "g1_g2.mp4"), "--detector", "hough",
+                  "--out", str(tmp_path / "o")])
+    err = capsys.readouterr().err
+    assert exc.value.code == 2 and "generic" in err and "Traceback" not in err and not (tmp_path / "o").exists()
