@@ -169,8 +169,9 @@ class _Fuse:
     ``out_P`` may be ``P_f`` itself: a block's forward rows are read before they are written.
     """
 
-    def __init__(self, x_f, P_f, out_x, out_P, literal_paper: bool, block: int, gate_sigma=None):
+    def __init__(self, x_f, P_f, out_x, out_P, literal_paper: bool, block: int, gate_sigma=None, forward_from=None):
         self.x_f, self.P_f, self.out_x, self.out_P = x_f, P_f, out_x, out_P
+        self.forward_from = x_f.shape[0] if forward_from is None else int(forward_from)  # rows >= it: not fused
         self.literal = literal_paper
         self.wants_pred = not literal_paper
         n = x_f.shape[-1]
@@ -195,9 +196,11 @@ class _Fuse:
         lo, hi = self.hi - self.n, self.hi
         out = two_filter_combine(self.x_f[lo:hi], self.P_f[lo:hi], self.bx[: self.n][::-1], self.bP[: self.n][::-1],
                                  quat=model.QUAT, gate=self.gate)
-        self.out_x[lo:hi], self.out_P[lo:hi] = out[:2]
+        own = np.arange(lo, hi) >= self.forward_from  # the backward estimate is not independent there
+        self.out_x[lo:hi] = np.where(own[:, None], self.x_f[lo:hi], out[0])
+        self.out_P[lo:hi] = np.where(own[:, None, None], self.P_f[lo:hi], out[1])
         if self.gate is not None:
-            self.keep[lo:hi] = out[2]
+            self.keep[lo:hi] = out[2] & ~own[:, None]
         self.n = 0
 
 
@@ -310,7 +313,6 @@ def smooth(
         n = x0.shape[0]
         if xb0.shape != (n,) or Pb0.shape != (n, n):
             raise ValueError(f"backward_prior must be (x ({n},), P ({n}, {n})), the forward state's size")
-    fuse = _Fuse(x_f, P_f, out_x, out_P, literal_paper, block, cfg.gate_sigma)
     cfg_b = cfg
     if variant == "imm" and cfg.backward_imm_prior == "forward":
         # the backward IMM starts in the mode the forward filter ended in (not gamma_0 inside a jammed window)
@@ -319,6 +321,11 @@ def smooth(
             cfg_b = dataclasses.replace(cfg_b, gps_offset_prior=gps_offset.backward_prior(
                 signals.gps_offset_end, signals.P_pos[-1, :2, :2]),
                 imm_hold=_trailing_jam(g.time, signals.model_prob, cfg.gps_window or 1.0))
+    # over a trailing jam (imm_hold) the backward run is not independent of the forward: it holds the forward's
+    # model probabilities, starts on the forward's final mean and offset, and its only absolute reference is the
+    # jammed GPS.  Eq. (17)-(18) need independent estimates, so there the smoothed estimate is the forward one.
+    forward_from = None if cfg_b.imm_hold is None else int(np.searchsorted(g.time, cfg_b.imm_hold[0]))
+    fuse = _Fuse(x_f, P_f, out_x, out_P, literal_paper, block, cfg.gate_sigma, forward_from)
     result.backward, _, c_b = _run_pass(g, streams, variant, xb0, Pb0, Q1, Q2, cfg_b, backward=True, sink=fuse)
     if variant == "imm":
         other = result.backward.model_prob if literal_paper else c_b
