@@ -114,3 +114,22 @@ def test_a_flight_ending_inside_a_gps_offset_is_smoothed_no_worse_than_filtered(
     assert np.sqrt(np.mean(err_s**2)) <= np.sqrt(np.mean(err_f**2))
     assert np.sqrt(np.mean(err_s[jam] ** 2)) < 5.0 and np.sqrt(np.mean(err_f[jam] ** 2)) < 5.0
     assert in_s.mean() >= 0.97 and in_f.mean() >= 0.97
+
+
+def test_a_flight_ending_in_a_long_jam_is_smoothed_no_worse_than_filtered():
+    """37 s of a silent 40 m jam to the end: the forward's dead-reckoned covariance grows until model 1
+    takes the jammed GPS back, and a backward run started from that end state follows the jam.  Over the
+    trailing jam the backward run is not independent of the forward (it holds the forward's model
+    probabilities), so the smoothed estimate there is the forward one (before: smoother 81 m, filter 52 m)."""
+    f, (x0, P0, Q1, Q2) = of.flight(45.0)
+    streams = of.streams(f, {"kind": "jam", "start": 8.0, "end": 46.0, "magnitude": 40.0})
+    res = smooth("imm", f.t_u, f.u, streams, x0, P0, Q1, Q2, config=of.config(Q2))
+    err_f, in_f = of.errors(f, res.time, res.forward.x, res.forward.P_pos)
+    err_s, in_s = of.errors(f, res.time, res.x, res.P[:, model.POS, model.POS])
+    held = res.time >= _trailing_jam(res.time, res.forward.model_prob, of.SPECS.gps_consistency_window)[0]
+    assert held[-1] and held.mean() > 0.7  # the forward flagged the jam: the case is what it says
+    np.testing.assert_array_equal(res.x[held], res.forward.x[held])
+    assert not res.fusion_keep[held].any()
+    # the rows before it are fused (their RMSE moves by 0.08 m); 1 cm of tolerance on 52 m
+    assert np.sqrt(np.mean(err_s**2)) <= np.sqrt(np.mean(err_f**2)) + 0.01
+    assert in_s[held].mean() >= in_f[held].mean()
