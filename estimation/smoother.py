@@ -31,7 +31,10 @@ IMM (Filter 3 / Smoother 3)
     from gamma_0 = [0.5, 0.5] (its stationary distribution), or, with
     ``FilterConfig.backward_imm_prior = "forward"``, from the forward filter's final model
     probabilities (a flight that ends inside a jammed window starts the backward run in the
-    jammed model instead of trusting the jammed GPS half).  Smoothed model
+    jammed model instead of trusting the jammed GPS half).  Over a trailing jam (``imm_hold``,
+    :func:`_trailing_jam`) the backward run holds the forward's model probabilities and starts on its
+    end state: it is not independent of the forward there, so those rows are not fused (the smoothed
+    estimate is the forward one; docs/smoother.md, "No fusion over a trailing jam").  Smoothed model
     probabilities: mu^s_k(j) ~ mu^f_k(j) c^b_k(j) / pi(j), with mu^f the forward
     posterior and c^b the backward predicted probabilities (data after t_k) and pi the
     stationary distribution -- the two-filter rule for a discrete state, which neglects
