@@ -26,10 +26,12 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))  # this checkout
 
 from estimation import model  # noqa: E402
 from estimation.bearing import ray_basis
+from pipeline.io.camera_file import camera_for_video
 from pipeline.io.race_folder import load_race
 from pipeline.io.telemetry import load_telemetry
 from pipeline.stages import bearings as bstage
 from pipeline.stages.vision import run_vision_stage
+from vision.bearings import pixel_scales
 
 
 def true_rays(table: pd.DataFrame, truth: pd.DataFrame) -> list[np.ndarray]:
@@ -46,13 +48,16 @@ def true_rays(table: pd.DataFrame, truth: pd.DataFrame) -> list[np.ndarray]:
     return out
 
 
-def errors_px(table: pd.DataFrame, truth: pd.DataFrame) -> dict[str, np.ndarray]:
-    """Per row: across / along errors of base and top [px] (true minus measured, in the chart)."""
+def errors_px(table: pd.DataFrame, truth: pd.DataFrame, camera) -> dict[str, np.ndarray]:
+    """Per row: across / along errors of base and top [px] (true minus measured, in the chart); the rays'
+    points are the table's (an unresolved tip's middle where vision.bearings models it so)."""
     meas = [table[c].to_numpy(float) for c in (["base_x", "base_y", "base_z"], ["top_x", "top_y", "top_z"])]
     true = true_rays(table, truth)
     axis3 = meas[1] - meas[0]
+    rot = np.asarray(camera.rotation, dtype=float)  # camera -> body
+    k = pixel_scales(camera, meas[0] @ rot, meas[1] @ rot)  # (n, end, across / along) [rad / px]
     out = {}
-    for end, (b0, tr) in zip(("base", "top"), zip(meas, true, strict=True), strict=True):
+    for i, (end, (b0, tr)) in enumerate(zip(("base", "top"), zip(meas, true, strict=True), strict=True)):
         B = ray_basis(b0)
         d = np.einsum("nij,nj->ni", B, tr)
         chart = d[:, :2] / d[:, 2:3]
@@ -61,10 +66,8 @@ def errors_px(table: pd.DataFrame, truth: pd.DataFrame) -> dict[str, np.ndarray]
         c = np.cross(b0, a)
         ac = np.einsum("nij,nj->ni", B[:, :2], a)
         cc = np.einsum("nij,nj->ni", B[:, :2], c)
-        k_c = table[f"sigma_cross_{end}"].to_numpy(float) / bstage.SIGMA_CROSS_PX  # rad per px
-        k_a = table[f"sigma_along_{end}"].to_numpy(float) / bstage.SIGMA_ALONG_PX
-        out[f"cross_{end}"] = np.sum(chart * cc, axis=1) / k_c
-        out[f"along_{end}"] = np.sum(chart * ac, axis=1) / k_a
+        out[f"cross_{end}"] = np.sum(chart * cc, axis=1) / k[:, i, 0]
+        out[f"along_{end}"] = np.sum(chart * ac, axis=1) / k[:, i, 1]
     return out
 
 
@@ -94,8 +97,9 @@ def main():
             cols = [f"{end}_x", f"{end}_y", f"{end}_z"]
             table[cols] = bstage.rolling_shutter(raw[cols].to_numpy(float), raw[f"dt_{end}"].to_numpy(float),
                                                  raw["time"].to_numpy(float), gyro)
-        e = errors_px(table, truth)
-        e_raw = errors_px(raw, truth)
+        camera = camera_for_video(clip / "clip.mp4")
+        e = errors_px(table, truth, camera)
+        e_raw = errors_px(raw, truth, camera)
         if args.save:
             args.save.mkdir(parents=True, exist_ok=True)
             pd.concat([table, pd.DataFrame(e)], axis=1).to_csv(args.save / f"{clip.name}.csv", index=False)

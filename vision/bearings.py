@@ -30,6 +30,20 @@ filter follows it).  MEASURED on the three TUNING clips (bench/bench_bearing_noi
 more than 6 px off): pylons spanning up to 15 deg 0-1 % (noon, overcast), 15-20 deg 0-1 %, 20-25 deg 8 %,
 25-30 deg 17-19 %, 30-40 deg 27-71 %, beyond 40 deg 73-100 %; hence 20 deg (a 25 m pylon ~70 m away).
 An angle, not pixels: the same for every resolution and lens.
+
+The top end of a pylon whose top is in another paint than the gate's colour (the Air Gate's white tip:
+the top 8 % of the height, white on the coloured fabric) is found only where that tip is resolved: the
+colour mask misses it and the whole-pylon walk (vision.extent) must see it against the sky, mostly by its
+chroma; in 4:2:0 video a chroma pixel covers 2 x 2 px, so only a tip at least ``TIP_MIN_PX`` = 4 px wide
+(two chroma pixels) holds a whole chroma pixel for every phase of the sampling grid.  A narrower tip is
+found in some frames and missed in others (the outline's top then at the tip's lower edge, 8 % of the
+pylon's image length short).  MEASURED on the 640x360 demo (its tips 2-4.5 px wide; tuning clips at
+1280x720: 3.4-9 px): rows with the top more than 2 px off along the axis, by span, 71-78 % at 5-10 deg
+(tip ~2 px), 40 % at 10-12.5 deg, 8-16 % at 12.5-20 deg, against 0-5 % on the 1280x720 solid-noon-fisheye.
+So where the tip is narrower than ``TIP_MIN_PX`` (its width from the design's top / height ratio and the
+pylon's image length: no range needed) the top ray is modelled as seeing the middle of the tip, with the
+tip's half-length as an along-axis sigma (``PylonBearingObs.top_sigma_px``): both outcomes then lie
+within one sigma, whichever share of frames misses it (the minimax choice for a two-point ambiguity).
 Time: the blob's centre row (rolling shutter) as the stage stamps it.
 """
 
@@ -40,6 +54,9 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 MAX_SPAN = np.radians(20.0)  # [rad] largest angle between a pylon's base and top rays used (module docstring)
+TIP_MIN_PX = 4.0  # [px] narrowest top tip in another paint found in every frame: two 4:2:0 chroma pixels
+DEFAULT_TIP = 0.08  # top part of the height in another paint when gates.yaml gives no design: the Air Gate's
+#                     white tip (the solid design, vision.course.PylonDesign's default covers)
 
 
 @dataclass(frozen=True)
@@ -57,6 +74,7 @@ class PylonBearingObs:
     rad_per_px: np.ndarray = None  # (2, 2) [rad/px] angle of one pixel at (base, top) x (across, along the
     #                                pylon's image axis): the lens' local scale, for the pixel noise model
     row_dt: np.ndarray = None  # (2,) [s] rolling shutter: the base's and the top's row times minus ``time``
+    top_sigma_px: float = 0.0  # [px] along-axis sigma of the top end from an unresolved tip (module docstring)
 
 
 def identified_bearings(candidates, slots, course, camera, frame_times: dict[int, float],
@@ -128,7 +146,30 @@ def identified_bearings(candidates, slots, course, camera, frame_times: dict[int
     t_frame = np.array([frame_times[b.frame] for b in out]).reshape(-1, 1)
     t_rows = t_frame + camera.readout_time * (rows + 0.5) / camera.height
     out = [replace(b, rad_per_px=s, row_dt=t - b.time) for b, s, t in zip(out, scales, t_rows, strict=True)]
+    length_px = np.linalg.norm(camera.project_camera(top)[0] - camera.project_camera(base)[0], axis=1)
+    out = [_unresolved_tip(b, course.gates[b.gate_id], n) for b, n in zip(out, length_px, strict=True)]
     return sorted(out, key=lambda b: (b.time, b.pylon))
+
+
+def tip_fraction(design) -> float:
+    """The top part of the height in another paint than the gate's colour (vision.course.PylonDesign): a
+    band reaching the top on coloured fabric, the stretch above the last coloured band on white fabric;
+    ``DEFAULT_TIP`` for a design not given."""
+    if not design.given:
+        return DEFAULT_TIP
+    if design.fabric == "white":
+        return 1.0 - max((b for _, b in design.bands), default=0.0)
+    return max((1.0 - a for a, b in design.bands if b >= 1.0), default=0.0)
+
+
+def _unresolved_tip(b: PylonBearingObs, gate, length_px: float) -> PylonBearingObs:
+    """The top of a pylon whose tip (other paint) is narrower than TIP_MIN_PX: the point at the tip's
+    middle, its half-length [px] as the top's along sigma (module docstring)."""
+    tip = tip_fraction(gate.design)
+    if tip <= 0.0 or gate.design.top_width / gate.height * length_px >= TIP_MIN_PX:
+        return b
+    top = b.base_ned + (1.0 - 0.5 * tip) * (b.top_ned - b.base_ned)  # the axis is straight: exact for a lean
+    return replace(b, top_ned=top, top_sigma_px=0.5 * tip * float(length_px))
 
 
 @dataclass(frozen=True)

@@ -50,6 +50,7 @@ def bearings_frame(observations, camera) -> pd.DataFrame:
     base = np.array([o.base for o in observations]) @ rot.T
     top = np.array([o.top for o in observations]) @ rot.T
     k = np.array([o.rad_per_px for o in observations])  # (n, end, direction)
+    tip = np.array([o.top_sigma_px for o in observations])  # an unresolved tip's along sigma (vision.bearings)
     lever = np.broadcast_to(np.asarray(camera.lever_arm, dtype=float), (len(observations), 3))
     frame = pd.DataFrame({
         "time": [o.time for o in observations], "frame": [o.frame for o in observations],
@@ -63,7 +64,7 @@ def bearings_frame(observations, camera) -> pd.DataFrame:
         "top_down": [o.top_ned[2] for o in observations],
         "lever_x": lever[:, 0], "lever_y": lever[:, 1], "lever_z": lever[:, 2],
         "sigma_cross_base": SIGMA_CROSS_PX * k[:, 0, 0], "sigma_cross_top": SIGMA_CROSS_PX * k[:, 1, 0],
-        "sigma_along_base": SIGMA_ALONG_PX * k[:, 0, 1], "sigma_along_top": SIGMA_ALONG_PX * k[:, 1, 1],
+        "sigma_along_base": SIGMA_ALONG_PX * k[:, 0, 1], "sigma_along_top": np.hypot(SIGMA_ALONG_PX, tip) * k[:, 1, 1],
         "rho_cross": RHO_CROSS, "dt_base": [o.row_dt[0] for o in observations],
         "dt_top": [o.row_dt[1] for o in observations], "confidence": [o.confidence for o in observations],
     })  # fmt: skip
