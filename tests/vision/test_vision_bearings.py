@@ -5,22 +5,22 @@ from types import SimpleNamespace
 import numpy as np
 
 from estimation import model
-from vision.bearings import MAX_SPAN, identified_bearings, span
+from vision.bearings import DEFAULT_TIP, MAX_SPAN, TIP_MIN_PX, identified_bearings, span
 from vision.camera import Camera
-from vision.course import Course, make_gate
+from vision.course import Course, PylonDesign, make_gate
 from vision.pylon_tracks import GateTrack, PylonObs, PylonTrack
 
 FPS = 30.0
 H = 25.0
 
 
-def _approach(swap_before=None, lean=0.0):
+def _approach(swap_before=None, lean=0.0, size=(1280, 720), design=None):
     """A straight level approach north at 80 m/s (camera 12 m above the water) to a 14 m gate 240 m ahead;
     obs of both pylons for 3 s.  ``swap_before`` [s]: before then the right track follows another
     object 6 m beside the pylon (a swap).  ``lean``: each axis leans inward by ``lean`` m per m of height (the
     asymmetric cone), measured on every frame as the detector does (slope across the line of sight)."""
-    cam = Camera.default((1280, 720))
-    gate = make_gate("G1", "blue", np.array([[240.0, -7.0], [240.0, 7.0]]), H, np.array([1.0, 0.0]))
+    cam = Camera.default(size)
+    gate = make_gate("G1", "blue", np.array([[240.0, -7.0], [240.0, 7.0]]), H, np.array([1.0, 0.0]), design=design)
     course = Course({"G1": gate}, ((1, "G1"),))
     t = np.arange(0.0, 2.9, 1.0 / FPS)
     frames = np.arange(len(t))
@@ -50,6 +50,11 @@ def _approach(swap_before=None, lean=0.0):
     return cam, course, cand, dict(zip(frames.tolist(), t.tolist(), strict=True)), pos, q
 
 
+def _full_top(b, tip=DEFAULT_TIP):
+    """The pylon's top point of an observation (an unresolved tip's middle moved back to the top)."""
+    return b.base_ned + (b.top_ned - b.base_ned) / (1.0 - 0.5 * tip) if b.top_sigma_px > 0 else b.top_ned
+
+
 def test_each_frame_gives_the_rays_to_its_pylon_ends_with_gate_lap_and_side():
     cam, course, cand, times, pos, q = _approach()
     out = identified_bearings([cand], [0], course, cam, times)
@@ -58,7 +63,7 @@ def test_each_frame_gives_the_rays_to_its_pylon_ends_with_gate_lap_and_side():
     assert len(out) == small and 0 < small < 2 * len(times)  # ... but the last, near ones look too large
     assert all(span(b.base, b.top) <= MAX_SPAN for b in out)
     for b in out[::17]:
-        true = cam.to_camera(np.stack([b.base_ned, b.top_ned]), pos[b.frame], q)
+        true = cam.to_camera(np.stack([b.base_ned, _full_top(b)]), pos[b.frame], q)
         true /= np.linalg.norm(true, axis=1, keepdims=True)
         assert np.allclose(b.base, true[0], atol=1e-8) and np.allclose(b.top, true[1], atol=1e-8)
         assert b.gate_id == "G1" and b.lap == 1
@@ -83,7 +88,26 @@ def test_a_leaning_axis_is_seen_at_its_measured_lean_not_as_a_vertical_pylon():
     assert out
     for b in out[::13]:
         inward = -np.sign(b.base_ned[1])  # towards the gate centre (east = 0)
-        assert abs(b.top_ned[1] - b.base_ned[1] - inward * lean * H) < 0.05  # the top, 2 m in, to 5 cm
-        true = cam.to_camera(np.stack([b.base_ned, b.top_ned]), pos[b.frame], q)
+        assert abs(_full_top(b)[1] - b.base_ned[1] - inward * lean * H) < 0.05  # the top, 2 m in, to 5 cm
+        true = cam.to_camera(np.stack([b.base_ned, _full_top(b)]), pos[b.frame], q)
         true /= np.linalg.norm(true, axis=1, keepdims=True)
         assert np.allclose(b.top, true[1], atol=1e-4)
+
+
+def test_a_white_tip_too_narrow_to_resolve_is_seen_at_its_middle_with_its_half_length_as_sigma():
+    # 640x360: the 1 m tip of a 25 m pylon is narrower than two chroma pixels while the pylon is under 100 px
+    cam, course, cand, times, pos, q = _approach(size=(640, 360))
+    out = identified_bearings([cand], [0], course, cam, times)
+    length = np.array([np.linalg.norm(cam.project_camera(np.stack([b.top, b.base]))[0][0]
+                                      - cam.project_camera(np.stack([b.top, b.base]))[0][1]) for b in out])
+    narrow = 1.0 / H * length < TIP_MIN_PX
+    assert narrow.any() and (~narrow).any()
+    sig = np.array([b.top_sigma_px for b in out])
+    assert np.allclose(sig[narrow], 0.5 * DEFAULT_TIP * length[narrow], rtol=1e-6) and np.all(sig[~narrow] == 0)
+    down = np.array([b.top_ned[2] for b in out])
+    assert np.allclose(down[narrow], -(1 - 0.5 * DEFAULT_TIP) * H) and np.allclose(down[~narrow], -H)
+    # the banded design's coloured top has no tip: the top stays the top, at any size
+    banded = PylonDesign(fabric="white", bands=((0.1, 0.2), (0.6, 1.0)), given=True)
+    cam, course, cand, times, *_ = _approach(size=(640, 360), design=banded)
+    out = identified_bearings([cand], [0], course, cam, times)
+    assert out and all(b.top_sigma_px == 0 and b.top_ned[2] == -H for b in out)

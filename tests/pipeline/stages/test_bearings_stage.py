@@ -50,3 +50,18 @@ def test_rolling_shutter_carries_each_end_to_the_stamp():
     carried = bstage.rolling_shutter(seen, dt, np.array([1.0, 1.0]), gyro)
     assert np.abs(carried - v0).max() < 5e-5  # second order in omega dt (1e-2 rad): ~5e-5
     assert np.abs(seen - v0).max() > 40 * np.abs(carried - v0).max()  # without it: 2 mrad (1.6 px at f = 720)
+
+
+def test_an_unresolved_tip_widens_only_the_tops_along_sigma():
+    from types import SimpleNamespace
+
+    from pipeline.stages.bearings import SIGMA_ALONG_PX, SIGMA_CROSS_PX, bearings_frame
+    from vision.bearings import PylonBearingObs
+
+    ray = np.array([1.0, 0.0, 0.0])
+    obs = [PylonBearingObs(0.1 * i, i, "G1", 1, 0, ray, ray, np.zeros(3), np.array([0.0, 0.0, -24.0]), 0.9,
+                           np.full((2, 2), 2e-3), np.zeros(2), tip) for i, tip in enumerate((0.0, 3.0))]
+    t = bearings_frame(obs, SimpleNamespace(rotation=np.eye(3), lever_arm=np.zeros(3)))
+    assert np.allclose(t["sigma_along_top"], [SIGMA_ALONG_PX * 2e-3, np.hypot(SIGMA_ALONG_PX, 3.0) * 2e-3])
+    assert np.allclose(t["sigma_along_base"], SIGMA_ALONG_PX * 2e-3)
+    assert np.allclose(t["sigma_cross_top"], SIGMA_CROSS_PX * 2e-3)
