@@ -18,8 +18,10 @@ from vision.bearings import identified_bearings
 from vision.course import Course
 from vision.decode import DecodeStats, iter_frames, prefetch
 from vision.detect import Detection, detect_blobs, score_blob
+from vision.generic import NAMED_SRGB, generic_blobs
 from vision.geometry import View, estimate_roll, pylon_bearings, rotation_from_euler
 from vision.guide import CONFIRMED, PosePrior, Prediction, PriorAt, judge, predict
+from vision.horizon import horizon_attitude
 from vision.params import DetectorParams, GuideParams, TimingParams, TrackerParams
 from vision.passages import PassageWindow, fit_window, is_passage, passage_window
 from vision.planes import Planes, planes_from_yuv
@@ -88,6 +90,11 @@ class VisionParams:
     tracker: TrackerParams = field(default_factory=TrackerParams)
     timing: TimingParams = field(default_factory=TimingParams)
     association: AssociationParams = field(default_factory=AssociationParams)
+    # without telemetry, the generic detector (vision.generic: no paint model) and the horizon's level frame
+    # (vision.horizon) instead of the colour windows and the roll from the detections; off by default: measured
+    # on 9 evaluation clips it finds 25 of 54 passages by gate against 23, 8 to a wrong gate against 11, but
+    # times them worse (docs/vision.md)
+    generic: bool = False
 
 
 @dataclass(frozen=True)
@@ -131,12 +138,14 @@ class VisionResult:
 
 def frame_observations(
     planes: Planes, colours, camera, attitude_rpy, t_frame, frame, p: DetectorParams, prior_roll,
-    guide: tuple[Course, PriorAt, GuideParams] | None = None,
+    guide: tuple[Course, PriorAt, GuideParams] | None = None, generic: bool = False,
 ) -> tuple[list[Detection], list[PylonObs], float | None, FrameGuide | None]:
     """Detections and their level-frame bearings in one frame.  Returns also the roll used and, with
     ``guide`` (the course, the telemetry pass at this frame and the tolerances; attitude known), the
     predicted pylons and the candidates the prediction rejected (vision.guide): only confirmed
-    candidates become detections."""
+    candidates become detections.  Without attitude: the colour windows with the roll from the detections
+    (``prior_roll``: the last frame's), or with ``generic`` the generic detector (vision.generic) with the
+    horizon's roll and pitch (vision.horizon, searched about ``prior_roll``)."""
     view = View.from_attitude(camera, *attitude_rpy) if attitude_rpy is not None else None
     prediction = predict(guide[0], guide[1], view, camera, guide[2]) if guide is not None and view is not None else None
     fg = FrameGuide(prediction, []) if prediction is not None else None
@@ -147,6 +156,27 @@ def frame_observations(
         if prediction is not None:
             regions = {c: prediction.box[[x == c for x in prediction.colour]] for c in set(prediction.colour)}
         blobs = detect_blobs(planes, colours, p, view.vertical_at, regions)
+        if not blobs:
+            return [], [], prior_roll, fg
+        roll = attitude_rpy[0]
+    elif generic:
+        # no attitude, generic: the level frame from the horizon (the last frame's roll where none is seen, pitch
+        # level); the generic detector (no paint model) takes its thin-object contrast across the image of the
+        # horizontal
+        level = horizon_attitude(planes, camera, prior_roll)
+        roll, pitch = level if level is not None else (prior_roll, 0.0)
+        horizontal = None
+        if roll is not None:
+            view = View(camera, rotation_from_euler(roll, pitch, 0.0) @ camera.rotation)
+            down = view.vertical_at(np.array([[0.5 * camera.width, 0.5 * camera.height]]))[0]
+            horizontal = np.array([-down[1], down[0]])
+        blobs = generic_blobs(planes, colours, p, horizontal)
+        if not blobs:
+            return [], [], roll, fg
+        if view is None:  # no horizon seen yet: the roll that makes the thin, whole blobs vertical
+            thin = [b for b in blobs if b.length >= 3.0 * b.thickness and not b.touches_border]
+            roll = estimate_roll(thin or blobs, camera, None)
+            view = View(camera, rotation_from_euler(roll, 0.0, 0.0) @ camera.rotation)
     else:
         # no attitude: the last frame's roll (pitch level) gives the vertical that bridges the white rings and
         # merges stacked segments (roll changes by a few degrees a frame); none, or nothing found: without it
@@ -156,11 +186,8 @@ def frame_observations(
             blobs = detect_blobs(planes, colours, p, prior_view.vertical_at)
         if not blobs:
             blobs = detect_blobs(planes, colours, p, None)
-    if not blobs:
-        return [], [], prior_roll, fg
-    if view is not None:
-        roll = attitude_rpy[0]
-    else:
+        if not blobs:
+            return [], [], prior_roll, fg
         # thin, whole blobs vote: a long edge across the frame (canopy, a boat wake) touches the border
         thin = [b for b in blobs if b.length >= 3.0 * b.thickness and not b.touches_border]
         if thin or prior_roll is None:
@@ -338,7 +365,11 @@ def run_vision(
     params = params or VisionParams()
     params = dataclasses.replace(params, detector=design_reach(course, params.detector))
     stats = DecodeStats()
-    colours = sorted(c for c in course.colours if c in params.detector.colours)
+    # the colour windows know the paints of vision.params; the generic detector (no telemetry) a colour by its
+    # name's hue (vision.generic.NAMED_SRGB)
+    generic = params.generic and attitude is None
+    known = NAMED_SRGB if generic else params.detector.colours
+    colours = sorted(c for c in course.colours if c in known)
     messages = []
     unknown = sorted(course.colours - set(colours))
     if unknown:
@@ -365,7 +396,7 @@ def run_vision(
         prior = pose.at(fr.time) if pose is not None and rpy is not None else None
         guide = (course, prior, params.guide) if prior is not None else None
         dets, obs, prior_roll, fg = frame_observations(
-            planes, colours, sized, rpy, fr.time, fr.index, params.detector, prior_roll, guide
+            planes, colours, sized, rpy, fr.time, fr.index, params.detector, prior_roll, guide, generic
         )
         with_pylons += bool(obs)
         if fg is not None:
@@ -386,6 +417,10 @@ def run_vision(
     cands, fixes, bearings, rejected = passages_of(frames_obs, frame_times, course, sized, attitude, gps, params)
     if not fixes:
         messages.append("no gate passage found in the video: the set of fixes is empty")
+    elif attitude is None and len({lap for lap, _ in course.sequence}) > 1:
+        messages.append("without telemetry the lap of a passage is not observable (every lap passes the same gates "
+                        "in the same order): the gates are identified by colour and order, the laps counted from the "
+                        "earliest that fits; give the telemetry to tell the laps apart")
     return VisionResult(fixes, cands, detections, frame_times, stats, with_pylons, messages, rejected, guides,
                         guide_counts, bearings)
 
