@@ -54,6 +54,9 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 MAX_SPAN = np.radians(20.0)  # [rad] largest angle between a pylon's base and top rays used (module docstring)
+# Along-axis pixel noise of an end at its edge's 50 % point (vision.ends), MEASURED on the three TUNING
+# clips (bench/bench_bearing_noise.py; docs/estimation.md): pooled p68 0.89 px (base) / 0.39 px (top) -> 1 px
+SIGMA_ALONG_PX = 1.0
 TIP_MIN_PX = 4.0  # [px] narrowest top tip in another paint found in every frame: two 4:2:0 chroma pixels
 DEFAULT_TIP = 0.08  # top part of the height in another paint when gates.yaml gives no design: the Air Gate's
 #                     white tip (the solid design, vision.course.PylonDesign's default covers)
@@ -132,7 +135,7 @@ def identified_bearings(candidates, slots, course, camera, frame_times: dict[int
             top = ne + s_in * gate.height * inward / max(np.linalg.norm(inward), 1e-9)
             ends_ned.append((np.r_[ne, 0.0], np.r_[top, -gate.height]))
         for f in keep:
-            if f not in frame_times:
+            if f not in frame_times or not ranges_agree(pairs[f].obs, gate, f_px):
                 continue
             for pylon, o in enumerate(pairs[f].obs):
                 rays = o.end_rays
@@ -149,6 +152,27 @@ def identified_bearings(candidates, slots, course, camera, frame_times: dict[int
     length_px = np.linalg.norm(camera.project_camera(top)[0] - camera.project_camera(base)[0], axis=1)
     out = [_unresolved_tip(b, course.gates[b.gate_id], n) for b, n in zip(out, length_px, strict=True)]
     return sorted(out, key=lambda b: (b.time, b.pylon))
+
+
+def ranges_agree(obs, gate, f_px: float, sigma_along_px: float = SIGMA_ALONG_PX, n_sigma: float = 5.0) -> bool:
+    """Whether the two pylons of a gate, seen in one frame, can be where their sizes put them.
+
+    A vertical pylon of height H at horizontal range r spans s = atan(h / r) + atan((H - h) / r) from a camera
+    at height h, i.e. H / r to within a relative (H / r)^2 / 3 (atan x = x - x^3 / 3; <= 4 % up to MAX_SPAN)
+    for any h: so r ~ H / s, from the two end rays alone (no attitude, no GPS).  The two pylons stand the gate's
+    width w apart, so their ranges differ by at most w.  Tolerance: that model error (both ranges' of one
+    sign: the larger one's), a tip missed on one pylon only (the top short by the tip's fraction of the
+    height: that fraction of the range), and ``n_sigma`` times
+    the two ranges' noise from both ends' along-axis pixel noise (dr / r = ds / s, ds = sqrt(2) sigma / f).
+    A pylon measured short (its lower part veiled by the sun's glare and the base found at a ring; a
+    top cut off) or long (the base dragged along the water) breaks it."""
+    sp = np.array([span(o.end_rays[0], o.end_rays[1]) for o in obs])
+    if np.any(sp <= 0.0):
+        return False
+    r = gate.height / sp
+    model = r.max() * (sp.max() ** 2 / 3.0 + tip_fraction(gate.design))  # one sign for both: the larger
+    noise = r * np.sqrt(2.0) * sigma_along_px / (f_px * sp)
+    return bool(abs(r[1] - r[0]) <= gate.width + model + n_sigma * np.hypot(*noise))
 
 
 def tip_fraction(design) -> float:

@@ -25,6 +25,7 @@ import pandas as pd
 
 from estimation import attitude
 from pipeline.io.bearings import BEARING_COLUMNS, empty_bearings
+from vision import bearings as vision_bearings
 
 # Detector pixel noise at the pylon ends [px], MEASURED once on the three TUNING clips of bench/vision_clips.py
 # (solid-noon-fisheye, banded-overcast-pinhole, asymmetric-dusk-fisheye: every design, both lenses, three
@@ -34,7 +35,7 @@ from pipeline.io.bearings import BEARING_COLUMNS, empty_bearings
 # two ends' across errors correlate by -0.33 to +0.76 from clip to clip -> 0.  Heavier tails (p95 of 5-15 px:
 # a base hidden by the canopy frame, dusk) are the innovation gate's.  The other clips only test it.
 SIGMA_CROSS_PX = 2.0
-SIGMA_ALONG_PX = 1.0
+SIGMA_ALONG_PX = vision_bearings.SIGMA_ALONG_PX  # the one definition, beside the vision's own use of it
 RHO_CROSS = 0.0
 # Boresight of a camera mount calibrated against a known target: 0.1 deg (1.7 mrad) -- at a 50 m pylon 9 cm
 MOUNT_SIGMA = np.radians(0.1)

@@ -14,11 +14,13 @@ FPS = 30.0
 H = 25.0
 
 
-def _approach(swap_before=None, lean=0.0, size=(1280, 720), design=None):
+def _approach(swap_before=None, lean=0.0, size=(1280, 720), design=None, veiled=0.0):
     """A straight level approach north at 80 m/s (camera 12 m above the water) to a 14 m gate 240 m ahead;
     obs of both pylons for 3 s.  ``swap_before`` [s]: before then the right track follows another
     object 6 m beside the pylon (a swap).  ``lean``: each axis leans inward by ``lean`` m per m of height (the
-    asymmetric cone), measured on every frame as the detector does (slope across the line of sight)."""
+    asymmetric cone), measured on every frame as the detector does (slope across the line of sight).
+    ``veiled``: the right pylon's lower part of that fraction of the height unseen in every frame (its base
+    found at a ring: the sun's glare)."""
     cam = Camera.default(size)
     gate = make_gate("G1", "blue", np.array([[240.0, -7.0], [240.0, 7.0]]), H, np.array([1.0, 0.0]), design=design)
     course = Course({"G1": gate}, ((1, "G1"),))
@@ -38,6 +40,8 @@ def _approach(swap_before=None, lean=0.0, size=(1280, 720), design=None):
             inward = (gate.centre - ne) / np.linalg.norm(gate.centre - ne)
             top = e + lean * H * inward
             ends = np.array([[e[0], e[1], 0.0], [top[0], top[1], -H]])
+            if k == 1:
+                ends[0] = ends[0] + veiled * (ends[1] - ends[0])
             rays = cam.to_camera(ends, pos[f], q)
             perp = np.array([-rel[1], rel[0]]) / rng  # rightwards across the line of sight
             obs.append(PylonObs(int(f), float(ti), "blue", float(np.arctan2(rel[1], rel[0])), float(tan_top),
@@ -111,3 +115,13 @@ def test_a_white_tip_too_narrow_to_resolve_is_seen_at_its_middle_with_its_half_l
     cam, course, cand, times, *_ = _approach(size=(640, 360), design=banded)
     out = identified_bearings([cand], [0], course, cam, times)
     assert out and all(b.top_sigma_px == 0 and b.top_ned[2] == -H for b in out)
+
+
+def test_a_pylon_measured_short_beside_a_whole_one_is_not_used():
+    # the right pylon's lower 40 % veiled in every frame: its size puts it 1.67 x farther than the left one,
+    # which the 14 m gate does not allow; the continuity chain cannot see it (it is so from the first frame)
+    cam, course, cand, times, *_ = _approach()
+    whole = identified_bearings([cand], [0], course, cam, times)
+    cam, course, cand, times, *_ = _approach(veiled=0.4)
+    out = identified_bearings([cand], [0], course, cam, times)
+    assert len(whole) > 100 and len(out) < 0.1 * len(whole)
