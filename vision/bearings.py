@@ -44,6 +44,11 @@ So where the tip is narrower than ``TIP_MIN_PX`` (its width from the design's to
 pylon's image length: no range needed) the top ray is modelled as seeing the middle of the tip, with the
 tip's half-length as an along-axis sigma (``PylonBearingObs.top_sigma_px``): both outcomes then lie
 within one sigma, whichever share of frames misses it (the minimax choice for a two-point ambiguity).
+And only a frame whose two pylons' sizes agree with the gate (:func:`ranges_agree`: the range from a
+pylon's angular height, H / span, the two at most the gate's width apart): from the first frame of a
+passage's tracks a pylon's lower part can be veiled by the sun's lens glare and its base found at a ring
+(the 640x360 demo, G5 of both laps: the left base 65-130 px high along the axis, 118 vs 190 m for a 14 m
+gate); the continuity test above cannot see a fault that is there in every frame.
 Time: the blob's centre row (rolling shutter) as the stage stamps it.
 """
 
@@ -159,7 +164,7 @@ def ranges_agree(obs, gate, f_px: float, sigma_along_px: float = SIGMA_ALONG_PX,
 
     A vertical pylon of height H at horizontal range r spans s = atan(h / r) + atan((H - h) / r) from a camera
     at height h, i.e. H / r to within a relative (H / r)^2 / 3 (atan x = x - x^3 / 3; <= 4 % up to MAX_SPAN)
-    for any h: so r ~ H / s, from the two end rays alone (no attitude, no GPS).  The two pylons stand the gate's
+    for any h below the tops (the race's rule; 2 H up: 7 (H / r)^2 / 3, the 5-sigma noise covers it): r ~ H / s, from the two end rays alone (no attitude, no GPS).  The two pylons stand the gate's
     width w apart, so their ranges differ by at most w.  Tolerance: that model error (both ranges' of one
     sign: the larger one's), a tip missed on one pylon only (the top short by the tip's fraction of the
     height: that fraction of the range), and ``n_sigma`` times
