@@ -162,15 +162,16 @@ def identified_bearings(candidates, slots, course, camera, frame_times: dict[int
 def ranges_agree(obs, gate, f_px: float, sigma_along_px: float = SIGMA_ALONG_PX, n_sigma: float = 5.0) -> bool:
     """Whether the two pylons of a gate, seen in one frame, can be where their sizes put them.
 
-    A vertical pylon of height H at horizontal range r spans s = atan(h / r) + atan((H - h) / r) from a camera
-    at height h, i.e. H / r to within a relative (H / r)^2 / 3 (atan x = x - x^3 / 3; <= 4 % up to MAX_SPAN)
-    for any h below the tops (the race's rule; 2 H up: 7 (H / r)^2 / 3, the 5-sigma noise covers it): r ~ H / s, from the two end rays alone (no attitude, no GPS).  The two pylons stand the gate's
+    A vertical pylon of height H at horizontal range r spans s = atan(h / r) + atan((H - h) / r) from a
+    camera at height h, i.e. H / r to within a relative (H / r)^2 / 3 (atan x = x - x^3 / 3; <= 4 % up to
+    MAX_SPAN) for any h below the tops (the race's rule; 2 H up: 7 (H / r)^2 / 3, the 5-sigma noise covers
+    it): r ~ H / s, from the two end rays alone (no attitude, no GPS).  The two pylons stand the gate's
     width w apart, so their ranges differ by at most w.  Tolerance: that model error (both ranges' of one
     sign: the larger one's), a tip missed on one pylon only (the top short by the tip's fraction of the
-    height: that fraction of the range), and ``n_sigma`` times
-    the two ranges' noise from both ends' along-axis pixel noise (dr / r = ds / s, ds = sqrt(2) sigma / f).
-    A pylon measured short (its lower part veiled by the sun's glare and the base found at a ring; a
-    top cut off) or long (the base dragged along the water) breaks it."""
+    height: that fraction of the range), and ``n_sigma`` times the two ranges' noise from both ends'
+    along-axis pixel noise (dr / r = ds / s, ds = sqrt(2) sigma / f).  A pylon measured short (its lower
+    part veiled by the sun's glare and the base found at a ring; a top cut off) or long (the base dragged
+    along the water) breaks it."""
     sp = np.array([span(o.end_rays[0], o.end_rays[1]) for o in obs])
     if np.any(sp <= 0.0):
         return False
