@@ -25,6 +25,7 @@ import pandas as pd
 
 from estimation import attitude
 from pipeline.io.bearings import BEARING_COLUMNS, empty_bearings
+from vision import bearings as vision_bearings
 
 # Detector pixel noise at the pylon ends [px], MEASURED once on the three TUNING clips of bench/vision_clips.py
 # (solid-noon-fisheye, banded-overcast-pinhole, asymmetric-dusk-fisheye: every design, both lenses, three
@@ -34,7 +35,7 @@ from pipeline.io.bearings import BEARING_COLUMNS, empty_bearings
 # two ends' across errors correlate by -0.33 to +0.76 from clip to clip -> 0.  Heavier tails (p95 of 5-15 px:
 # a base hidden by the canopy frame, dusk) are the innovation gate's.  The other clips only test it.
 SIGMA_CROSS_PX = 2.0
-SIGMA_ALONG_PX = 1.0
+SIGMA_ALONG_PX = vision_bearings.SIGMA_ALONG_PX  # the one definition, beside the vision's own use of it
 RHO_CROSS = 0.0
 # Boresight of a camera mount calibrated against a known target: 0.1 deg (1.7 mrad) -- at a 50 m pylon 9 cm
 MOUNT_SIGMA = np.radians(0.1)
@@ -50,6 +51,7 @@ def bearings_frame(observations, camera) -> pd.DataFrame:
     base = np.array([o.base for o in observations]) @ rot.T
     top = np.array([o.top for o in observations]) @ rot.T
     k = np.array([o.rad_per_px for o in observations])  # (n, end, direction)
+    tip = np.array([o.top_sigma_px for o in observations])  # an unresolved tip's along sigma (vision.bearings)
     lever = np.broadcast_to(np.asarray(camera.lever_arm, dtype=float), (len(observations), 3))
     frame = pd.DataFrame({
         "time": [o.time for o in observations], "frame": [o.frame for o in observations],
@@ -63,7 +65,7 @@ def bearings_frame(observations, camera) -> pd.DataFrame:
         "top_down": [o.top_ned[2] for o in observations],
         "lever_x": lever[:, 0], "lever_y": lever[:, 1], "lever_z": lever[:, 2],
         "sigma_cross_base": SIGMA_CROSS_PX * k[:, 0, 0], "sigma_cross_top": SIGMA_CROSS_PX * k[:, 1, 0],
-        "sigma_along_base": SIGMA_ALONG_PX * k[:, 0, 1], "sigma_along_top": SIGMA_ALONG_PX * k[:, 1, 1],
+        "sigma_along_base": SIGMA_ALONG_PX * k[:, 0, 1], "sigma_along_top": np.hypot(SIGMA_ALONG_PX, tip) * k[:, 1, 1],
         "rho_cross": RHO_CROSS, "dt_base": [o.row_dt[0] for o in observations],
         "dt_top": [o.row_dt[1] for o in observations], "confidence": [o.confidence for o in observations],
     })  # fmt: skip
