@@ -241,6 +241,31 @@ def _trailing_jam(time, model_prob, window):
     return float(time[0]), time, np.asarray(model_prob, dtype=float)
 
 
+def _trailing_rejection(innovations, g_time, window):
+    """Grid row from which a single-model forward filter (UKF, AUKF-CS) dead-reckons to the end, or None.
+
+    The same test as :func:`_trailing_jam` with the gate's decisions for the IMM's flag: the last stretch
+    of GPS fixes the forward accepted for a whole sequential-test window (``window`` s); if rejected fixes
+    follow it to the end, the backward filter starts there with a diffuse prior whose only absolute
+    reference is the GPS the forward refused, so it is not independent information (eq. 17-18 are not
+    applied).  None if the flight ends in accepted GPS, or without a GPS stream or gate."""
+    rec = innovations.get("gps")
+    if rec is None or rec.time.size == 0 or rec.accepted.all():
+        return None
+    t, ok = rec.time, rec.accepted
+    r = len(ok) - 1
+    while r >= 0:
+        if not ok[r]:
+            r -= 1
+            continue
+        end = r
+        while r >= 0 and ok[r]:
+            r -= 1
+        if t[end] - t[r + 1] >= window:
+            return None if end == len(ok) - 1 else int(np.searchsorted(g_time, t[end + 1]))
+    return 0
+
+
 def _stationary(Pi) -> np.ndarray:
     w, V = np.linalg.eig(np.asarray(Pi, dtype=float).T)
     v = np.real(V[:, np.argmin(np.abs(w - 1.0))])
@@ -328,6 +353,8 @@ def smooth(
     # model probabilities, starts on the forward's final mean and offset, and its only absolute reference is the
     # jammed GPS.  Eq. (17)-(18) need independent estimates, so there the smoothed estimate is the forward one.
     forward_from = None if cfg_b.imm_hold is None else int(np.searchsorted(g.time, cfg_b.imm_hold[0]))
+    if variant != "imm" and cfg.gate_sigma is not None:  # the same for a single model, from its gate's decisions
+        forward_from = _trailing_rejection(signals.innovations, g.time, cfg.gps_window or 1.0)
     fuse = _Fuse(x_f, P_f, out_x, out_P, literal_paper, block, cfg.gate_sigma, forward_from)
     result.backward, _, c_b = _run_pass(g, streams, variant, xb0, Pb0, Q1, Q2, cfg_b, backward=True, sink=fuse)
     if variant == "imm":

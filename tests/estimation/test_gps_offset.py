@@ -133,3 +133,23 @@ def test_a_flight_ending_in_a_long_jam_is_smoothed_no_worse_than_filtered():
     # the rows before it are fused (their RMSE moves by 0.08 m); 1 cm of tolerance on 52 m
     assert np.sqrt(np.mean(err_s**2)) <= np.sqrt(np.mean(err_f**2)) + 0.01
     assert in_s[held].mean() >= in_f[held].mean()
+
+
+@pytest.mark.parametrize("variant", ["ukf", "aukf"])
+def test_a_single_model_smoother_is_no_worse_than_its_filter_over_a_trailing_jam(variant):
+    """The UKF / AUKF-CS smoothers on the same flight: the forward's gate refuses the jammed GPS to the end,
+    a backward filter started there from its diffuse prior takes the jammed GPS (its only absolute
+    reference), so over the trailing stretch of refused fixes the smoothed estimate is the forward one
+    (before: AUKF-CS smoother 42.6 m against its filter's 37.0 m; the UKF's fused backward happened to help
+    here, 85.1 against 97.8 m, so for it the test holds the rule, not the improvement)."""
+    from estimation.smoother import _trailing_rejection
+
+    f, (x0, P0, Q1, Q2) = of.flight(45.0)
+    streams = of.streams(f, {"kind": "jam", "start": 8.0, "end": 46.0, "magnitude": 40.0})
+    res = smooth(variant, f.t_u, f.u, streams, x0, P0, Q1, Q2, config=of.config(Q2))
+    err_f, _ = of.errors(f, res.time, res.forward.x, res.forward.P_pos)
+    err_s, _ = of.errors(f, res.time, res.x, res.P[:, model.POS, model.POS])
+    start = _trailing_rejection(res.forward.innovations, res.time, of.SPECS.gps_consistency_window)
+    assert start is not None and res.time[start] < 20.0  # the forward refused the jam: the case is what it says
+    np.testing.assert_array_equal(res.x[start:], res.forward.x[start:])
+    assert np.sqrt(np.mean(err_s**2)) <= np.sqrt(np.mean(err_f**2)) + 0.01
