@@ -227,7 +227,13 @@ def _trailing_jam(time, model_prob, window):
     from the end back to the last such stretch the backward run takes the forward's model
     probabilities at each epoch; before it, its own IMM runs.  None if the flight ends in good GPS.
     """
-    good = model_prob[:, 1] <= 0.5
+    first = _after_last_good_window(time, model_prob[:, 1] <= 0.5, window)
+    return None if first is None else (float(time[first]), time, np.asarray(model_prob, dtype=float))
+
+
+def _after_last_good_window(time, good, window):
+    """Index of the first sample after the last run of ``good`` samples that spans ``window`` s (0 if there
+    is none), or None if that run reaches the last sample."""
     r = len(good) - 1
     while r >= 0:
         if not good[r]:
@@ -236,9 +242,9 @@ def _trailing_jam(time, model_prob, window):
         end = r
         while r >= 0 and good[r]:
             r -= 1
-        if time[end] - time[r + 1] >= window:  # the last good stretch of a whole window
-            return None if end == len(good) - 1 else (float(time[end + 1]), time, np.asarray(model_prob, float))
-    return float(time[0]), time, np.asarray(model_prob, dtype=float)
+        if time[end] - time[r + 1] >= window:
+            return None if end == len(good) - 1 else end + 1
+    return 0
 
 
 def _trailing_rejection(innovations, g_time, window):
@@ -252,18 +258,8 @@ def _trailing_rejection(innovations, g_time, window):
     rec = innovations.get("gps")
     if rec is None or rec.time.size == 0 or rec.accepted.all():
         return None
-    t, ok = rec.time, rec.accepted
-    r = len(ok) - 1
-    while r >= 0:
-        if not ok[r]:
-            r -= 1
-            continue
-        end = r
-        while r >= 0 and ok[r]:
-            r -= 1
-        if t[end] - t[r + 1] >= window:
-            return None if end == len(ok) - 1 else int(np.searchsorted(g_time, t[end + 1]))
-    return 0
+    first = _after_last_good_window(rec.time, rec.accepted, window)
+    return None if first is None else int(np.searchsorted(g_time, rec.time[first]))
 
 
 def _stationary(Pi) -> np.ndarray:
