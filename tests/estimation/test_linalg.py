@@ -27,4 +27,4 @@ def test_an_indefinite_covariance_has_no_quadratic_form_and_a_finite_clipped_lik
     ll = linalg.gaussian_log_likelihood(np.ones(2), S)  # eigenvalue clipped to 1e-12: very unlikely, finite
     assert np.isfinite(ll) and ll < -1e11
     w, V = linalg.clipped_eigh(S)
-    assert w.min() == pytest.approx(1e-12) and np.all(np.isfinite(linalg.robust_sqrt(S)))
+    assert w.min() == pytest.approx(1e-12, rel=1e-6, abs=0) and np.all(np.isfinite(linalg.robust_sqrt(S)))

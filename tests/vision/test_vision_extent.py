@@ -100,7 +100,7 @@ def test_the_asymmetric_cones_axis_leans_towards_its_straight_edge_and_a_symmetr
     assert abs(asym.lean - 9.0 / 160.0) < 0.012 and abs(banded.lean) < 0.01
 
 
-def test_a_banded_pylon_is_walked_once_not_once_per_band(monkeypatch):
+def test_a_banded_pylon_is_walked_from_its_top_and_base_bands_only_not_once_per_band(monkeypatch):
     import vision.detect as detect
 
     calls = []

@@ -29,12 +29,12 @@ def test_R_is_the_stated_noise_across_and_along_the_pylon_axis():
     B = bearing.ray_basis(t[["base_x", "base_y", "base_z"]].to_numpy(float))[0][:2]
     y = B @ np.array([0.0, 1.0, 0.0])  # the across direction in the base's chart
     y /= np.linalg.norm(y)
-    assert np.isclose(y @ R[:2, :2] @ y, 1e-6, rtol=1e-6)  # sigma_cross^2
+    assert np.isclose(y @ R[:2, :2] @ y, 1e-6, rtol=1e-6, atol=0)  # sigma_cross^2
     z = np.array([-y[1], y[0]])
-    assert np.isclose(z @ R[:2, :2] @ z, 4e-6, rtol=1e-3)  # sigma_along^2
+    assert np.isclose(z @ R[:2, :2] @ z, 4e-6, rtol=1e-3, atol=0)  # sigma_along^2
     y_t = bearing.ray_basis(t[["top_x", "top_y", "top_z"]].to_numpy(float))[0][:2] @ np.array([0.0, 1.0, 0.0])
     y_t /= np.linalg.norm(y_t)
-    assert np.isclose(y @ R[:2, 2:] @ y_t, 0.5e-6, rtol=1e-3)  # rho sigma_b sigma_t across
+    assert np.isclose(y @ R[:2, 2:] @ y_t, 0.5e-6, rtol=1e-3, atol=0)  # rho sigma_b sigma_t across
     R_m = bstage.covariance(t, mount_sigma=1e-3)[0]
     assert np.all(np.linalg.eigvalsh(R_m - R) > -1e-15) and np.trace(R_m - R) > 3e-6  # mounting adds
 
