@@ -131,10 +131,9 @@ def error_chart(x_true: np.ndarray, x_est: np.ndarray, P: np.ndarray, quat: slic
     """(n-1)-dim errors x_true - x_est (attitude: theta = G(e_est) e_true, the sign-aligned true
     quaternion in the estimate's chart) and their covariance T P T^T."""
     x_true, x_est = np.asarray(x_true, dtype=float), np.asarray(x_est, dtype=float)
-    i0, n = quat.start, x_est.shape[-1]
+    i0 = quat.start
     e_est = x_est[..., quat]
     dtheta = np.einsum("...ij,...j->...i", tangent(e_est), align(x_true[..., quat], e_est))
     err = np.concatenate([x_true[..., :i0] - x_est[..., :i0], dtheta, x_true[..., i0 + 4 :] - x_est[..., i0 + 4 :]],
                          axis=-1)
-    T = error_state_map(e_est, n, quat)
-    return err, T @ P @ np.swapaxes(T, -1, -2)
+    return err, error_covariance(x_est, P, quat)

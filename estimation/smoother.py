@@ -234,17 +234,13 @@ def _trailing_jam(time, model_prob, window):
 def _after_last_good_window(time, good, window):
     """Index of the first sample after the last run of ``good`` samples that spans ``window`` s (0 if there
     is none), or None if that run reaches the last sample."""
-    r = len(good) - 1
-    while r >= 0:
-        if not good[r]:
-            r -= 1
-            continue
-        end = r
-        while r >= 0 and good[r]:
-            r -= 1
-        if time[end] - time[r + 1] >= window:
-            return None if end == len(good) - 1 else end + 1
-    return 0
+    edges = np.flatnonzero(np.diff(np.concatenate([[0], np.asarray(good, bool), [0]]).astype(np.int8)))
+    starts, stops = edges[::2], edges[1::2]  # runs of good samples [start, stop)
+    whole = np.flatnonzero(time[stops - 1] - time[starts] >= window)
+    if whole.size == 0:
+        return 0
+    stop = int(stops[whole[-1]])
+    return None if stop == len(good) else stop
 
 
 def _trailing_rejection(innovations, g_time, window):

@@ -124,7 +124,8 @@ def urts_pass(x_f, P_f, u0, u1, dt, q1_scale, q2_scale, Q1, Q2, rule: SigmaRule 
         except np.linalg.LinAlgError:
             D = np.stack([np.linalg.lstsq(Pp, Cb.T, rcond=1e-12)[0].T for Pp, Cb in zip(P_pred, C, strict=True)])
         for i in range(hi - lo - 1, -1, -1):
-            xs[q] = attitude.align(xs[q], x_pred[i, q])
+            if xs[q] @ x_pred[i, q] < 0.0:  # attitude.align for one sample, in place (per-sample loop)
+                xs[q] *= -1.0
             xs = xk[i] + D[i] @ (xs - x_pred[i])
             if normalize:
                 attitude.normalize(xs, q)

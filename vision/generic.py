@@ -126,7 +126,7 @@ def contrast_mask(y, cb, cr, gp: GenericParams, k: np.ndarray):
     return (mag >= thr).astype(np.uint8) * 255, thr, sb, sr, (by, bb, br)
 
 
-def _refined(fine, comp: np.ndarray, box, scale: int, background, thr: float, along: np.ndarray):
+def _refined(fine, labels: np.ndarray, label: int, box, scale: int, background, thr: float, along: np.ndarray):
     """The outline of a component found at a coarse level, at the 4:2:0 chroma resolution: the fine pixels
     that differ from the coarse level's background (interpolated) by the level's threshold, inside the
     component (whose coarse edge pixels, half covered, pass the threshold too) grown by one coarse pixel with
@@ -136,7 +136,7 @@ def _refined(fine, comp: np.ndarray, box, scale: int, background, thr: float, al
     f = scale // 2
     x0, y0, w, h = box
     gx0, gy0 = max(x0 - 1, 0), max(y0 - 1, 0)
-    gx1, gy1 = min(x0 + w + 1, comp.shape[1]), min(y0 + h + 1, comp.shape[0])
+    gx1, gy1 = min(x0 + w + 1, labels.shape[1]), min(y0 + h + 1, labels.shape[0])
     fx0, fy0, fx1, fy1 = gx0 * f, gy0 * f, min(gx1 * f, fine[0].shape[1]), min(gy1 * f, fine[0].shape[0])
     size = (gx1 - gx0) * f, (gy1 - gy0) * f
     dist = np.zeros((fy1 - fy0, fx1 - fx0), np.float32)
@@ -144,7 +144,7 @@ def _refined(fine, comp: np.ndarray, box, scale: int, background, thr: float, al
         b = cv2.resize(bg[gy0:gy1, gx0:gx1], size, interpolation=cv2.INTER_LINEAR)[: fy1 - fy0, : fx1 - fx0]
         dist += (img[fy0:fy1, fx0:fx1].astype(np.float32) - b) ** 2
     # the thin top of a cone fades at the level where its base is thin: look one coarse pixel further along the axis
-    grown = cv2.dilate(comp[gy0:gy1, gx0:gx1], along)
+    grown = cv2.dilate((labels[gy0:gy1, gx0:gx1] == label).astype(np.uint8), along)
     inside = cv2.resize(grown, size, interpolation=cv2.INTER_NEAREST)[: fy1 - fy0, : fx1 - fx0]
     mask = ((dist >= thr * thr) & (inside > 0)).astype(np.uint8)  # |x - background| >= thr, as at the level
     mask = cv2.morphologyEx(mask, cv2.MORPH_OPEN, np.ones((3, 3), np.uint8))  # texture finer than the object
@@ -224,7 +224,7 @@ def generic_blobs(planes: Planes, colours, p: DetectorParams, horizontal: np.nda
                 continue
             x0, y0, w, h = (int(v) for v in stats[i, :4])
             if scale > 2 and fine is not None:  # the outline at the chroma resolution, not the coarse pixels'
-                found = _refined(fine, (labels == i).astype(np.uint8), (x0, y0, w, h), scale, background, thr, along)
+                found = _refined(fine, labels, i, (x0, y0, w, h), scale, background, thr, along)
                 if found is None:
                     continue
                 contour, area, pix = found[0] * 2 + 0.5, found[1] * 4.0, 2

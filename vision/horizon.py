@@ -29,7 +29,7 @@ PITCH_RANGE = np.radians(30.0)  # [rad] level-flight pitch range searched
 COARSE = (np.radians(3.0), np.radians(6.0))  # [rad] roll, pitch steps of the first search; then 1 x 2 deg about it
 MIN_SCATTER = 25.0  # [DN^2] between-class scatter of a visible horizon: a 10 DN step over half the image
 #                     (p (1 - p) = 1/4 x 100); haze or one class only: less
-_RAYS: dict[tuple, tuple[np.ndarray, np.ndarray]] = {}
+_RAYS: dict[tuple, tuple[np.ndarray, np.ndarray, object]] = {}
 
 
 def _rays(camera, shape: tuple[int, int], pixel: int):
@@ -40,8 +40,8 @@ def _rays(camera, shape: tuple[int, int], pixel: int):
         u, v = np.meshgrid((np.arange(w) + 0.5) * pixel - 0.5, (np.arange(h) + 0.5) * pixel - 0.5)
         rays, ok = camera.bearings(np.stack([u.ravel(), v.ravel()], axis=1))
         _RAYS.clear()
-        _RAYS[key] = (np.where(ok[:, None], rays, 0.0), ok)
-    return _RAYS[key]
+        _RAYS[key] = (np.where(ok[:, None], rays, 0.0), ok, camera)  # the camera held: its id is not reused
+    return _RAYS[key][:2]
 
 
 def horizon_attitude(planes: Planes, camera, prior_roll: float | None = None) -> tuple[float, float] | None:

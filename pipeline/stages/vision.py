@@ -166,15 +166,11 @@ def no_shrink_while_distrusted(cov: np.ndarray, trusted: np.ndarray) -> np.ndarr
     sigma fell from 53 m to 8 m at 29 s with the position 74 m off): each distrusted instant's horizontal
     covariance gets the isotropic term that brings its major sigma up to the run's largest so far."""
     out = cov.copy()
-    run_max = 0.0
-    for i in range(len(cov)):
-        if trusted[i]:
-            run_max = 0.0
-            continue
-        major = float(np.linalg.eigvalsh(cov[i, :2, :2])[-1])
-        if major < run_max:
-            out[i, :2, :2] += (run_max - major) * np.eye(2)
-        run_max = max(run_max, major)
+    major = np.linalg.eigvalsh(cov[:, :2, :2])[:, -1]
+    edges = np.flatnonzero(np.diff(np.concatenate([[0], ~np.asarray(trusted, bool), [0]]).astype(np.int8)))
+    for s, e in zip(edges[::2], edges[1::2], strict=True):  # each run of distrusted instants
+        lift = np.maximum.accumulate(major[s:e]) - major[s:e]  # up to the run's largest so far
+        out[s:e, :2, :2] += lift[:, None, None] * np.eye(2)
     return out
 
 
