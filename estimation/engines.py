@@ -9,12 +9,15 @@ from __future__ import annotations
 
 import numpy as np
 
-from estimation import adaptive, attitude, gps_offset, imm, model
+from estimation import adaptive, attitude, fastpass_kernels, gps_offset, imm, model
 from estimation.gating import accepted_samples, block_nis, rows_of
 from estimation.gps_monitor import make_window
 from estimation.gps_offset import GpsOffset
 from estimation.linalg import gaussian_log_likelihood
 from estimation.measurements import MeasurementVector
+
+if fastpass_kernels.AVAILABLE:
+    from estimation.fastpass_kernels import imm_rows, single_rows
 
 VARIANTS = ("ukf", "aukf", "imm")
 
@@ -68,6 +71,14 @@ class _UKFEngine:
 
     def forecast(self, u0, u1, dt, q1_scale, q2_scale):  # eq. (10), state part
         self.x, self.P = self.steps.forecast(self.x, self.P, u0, u1, dt, q1_scale, q2_scale)
+
+    def run_rows(self, p, r, r_end, d, ci):
+        """Rows r, r + d, ... in one compiled call up to the next row for Python (estimation.fastpass_kernels,
+        ``p``: estimation.filter_pass._Pass) or a full chunk: (status, next row, chunk fill)."""
+        st, r, ci, self.x, self.P = single_rows(
+            r, r_end, d, r != p.first, np.ascontiguousarray(self.x), np.ascontiguousarray(self.P), *p.grid,
+            *_kernel_consts(self.steps), *p.pack, p.python_row, *p.outputs, p.want_pred, *p.chunk, ci, *p.records)
+        return st, r, ci
 
     def _update(self, t, x, P, batch, R):
         """Measure, gate, assimilate the kept samples: (x, P, nu, P_yy, y_hat, keep)."""
@@ -180,6 +191,23 @@ class _IMMEngine(_UKFEngine):
         if self.offset is not None:
             self.xs[1], self.Ps[1] = gps_offset.propagate(self.xs[1], self.Ps[1], dt, self.offset)
 
+    def run_rows(self, p, r, r_end, d, ci):
+        """Both models over rows r, r + d, ... in one compiled call (estimation.fastpass_kernels.imm_rows), up to
+        the next row for Python (an adaptive-stream epoch: evidence, mixing) or a full chunk."""
+        fa, fb = _kernel_consts(self.steps_j[0]), _kernel_consts(self.steps_j[1])
+        ll = np.zeros(2) if self.log_lik is None else np.array(self.log_lik, dtype=float)
+        tau, var = (1.0, 0.0) if self.offset is None else (float(self.offset.tau), self.offset.variance)
+        c = lambda a: np.ascontiguousarray(a, dtype=float)  # noqa: E731
+        st, r, ci, x1, P1, x2, P2, ll, has_ll = imm_rows(
+            r, r_end, d, r != p.first, c(self.xs[0]), c(self.Ps[0]), c(self.xs[1]), c(self.Ps[1]), c(self.c),
+            c(self.mu), ll, self.log_lik is not None, self.cfg.imm_evidence == "all", self.offset is not None, tau,
+            var, *p.grid, fa[0], fa[1], fb[1], *fa[2:5], *fb[2:5], fa[5], *fa[6:9], *fb[6:9], fa[9], fa[10], fa[11],
+            *p.pack, p.python_row, *p.outputs, p.pre["c"], p.post["model_prob"], p.want_pred, *p.chunk, ci,
+            *p.records)
+        self.xs[0], self.Ps[0], self.xs[1], self.Ps[1] = x1, P1, x2, P2
+        self.log_lik = ll if has_ll else None
+        return st, r, ci
+
     def _measure(self, j, batch, R):
         y, y_hat, P_yy0, P_xy = self.steps_j[j].measure(self.xs[j], self.Ps[j], batch)  # eq. (10)
         if j == 1 and self.offset is not None and batch.adaptive_slice is not None:  # model 2: h = p + b
@@ -274,6 +302,13 @@ class _IMMEngine(_UKFEngine):
         ll = np.array([gaussian_log_likelihood(y[rows] - y_hat[rows], P_yy[np.ix_(rows, rows)])
                        for y, y_hat, P_yy, _ in meas])
         self.log_lik = ll if self.log_lik is None else self.log_lik + ll
+
+
+def _kernel_consts(steps):
+    """A compiled steps object's constants in the kernels' order: SQ1, Q2, forecast weights (wm, wc, c, centre),
+    measurement weights (wm, wc, c, centre), normalize, g (estimation.fastukf.FastUKF)."""
+    f = steps.fast
+    return (f.SQ1, f.Q2, *f.wf, *f.wm, f.normalize, model.GRAVITY)
 
 
 _ENGINES = {"ukf": _UKFEngine, "aukf": _AUKFEngine, "imm": _IMMEngine}

@@ -48,30 +48,39 @@ class InnovationRecord:
 
 
 class _Innovations:
-    """Innovation records in arrays preallocated per stream (no per-sample Python objects)."""
+    """Innovation records in arrays preallocated per sample of the grid's row pack (estimation.row_pack): sample
+    k's record sits at k (its nu at ``pack.flat[k]``), written by the compiled rows and by Python rows alike;
+    per stream they come out in time order (the pack's order)."""
 
-    def __init__(self, streams):
-        self.n = {s.name: 0 for s in streams}
-        self.arr = {
-            s.name: dict(time=np.empty(len(s)), index=np.empty(len(s), dtype=int), row=np.empty(len(s), dtype=int),
-                         nu=np.empty((len(s), s.dim)), S=np.empty((len(s), s.dim, s.dim)),
-                         R=np.empty((len(s), s.dim, s.dim)), accepted=np.empty(len(s), dtype=bool))
-            for s in streams
-        }
+    def __init__(self, pack, streams):
+        NS, D = pack.R.shape[0], pack.R.shape[1]
+        self.pack, self.streams = pack, streams
+        self.nu = np.zeros(pack.y.shape[0])
+        self.S = np.zeros((NS, D, D))
+        self.R = np.zeros((NS, D, D))
+        self.accepted = np.zeros(NS, dtype=np.bool_)
 
-    def add(self, t, r, batch, nu, S, R, keep):
-        for name, j, sl, ok in zip(batch.names, batch.indices, batch.slices, keep, strict=True):
-            a, i = self.arr[name], self.n[name]
-            a["time"][i], a["index"][i], a["row"][i], a["accepted"][i] = t, j, r, ok
-            a["nu"][i], a["S"][i], a["R"][i] = nu[sl], S[sl, sl], R[sl, sl]
-            self.n[name] = i + 1
+    def add(self, r, batch, nu, S, R, keep):
+        """The stacked vector's records of a row stepped in Python (its samples are the pack's row r, in order)."""
+        k0 = self.pack.row_start[r]
+        for i, (sl, ok) in enumerate(zip(batch.slices, keep, strict=True)):
+            k, d = k0 + i, sl.stop - sl.start
+            f = self.pack.flat[k]
+            self.nu[f:f + d] = nu[sl]
+            self.S[k, :d, :d], self.R[k, :d, :d] = S[sl, sl], R[sl, sl]
+            self.accepted[k] = ok
 
-    def records(self) -> dict[str, InnovationRecord]:
-        out = {}
-        for name, a in self.arr.items():
-            n = self.n[name]
-            o = np.argsort(a["time"][:n], kind="stable")
-            out[name] = InnovationRecord(**{k: v[:n][o] for k, v in a.items()})
+    def arrays(self):
+        return self.nu, self.S, self.R, self.accepted
+
+    def records(self, time) -> dict[str, InnovationRecord]:
+        pk, out = self.pack, {}
+        for s_idx, s in enumerate(self.streams):
+            k = np.flatnonzero(pk.stream == s_idx)
+            d = s.dim
+            out[s.name] = InnovationRecord(time=time[pk.row[k]], index=pk.index[k], row=pk.row[k],
+                                           nu=self.nu[pk.flat[k][:, None] + np.arange(d)], S=self.S[k, :d, :d],
+                                           R=self.R[k, :d, :d], accepted=self.accepted[k])
         return out
 
 
@@ -86,10 +95,13 @@ class StoreCovariance:
         self.x_pred = np.empty((K, n)) if predicted else None
         self.P_pred = np.empty((K, n, n)) if predicted else None
 
-    def __call__(self, r, pred, filt):
-        self.P[r] = filt[1]
+    def rows(self, r0, d, x_pred, P_pred, x, P):
+        """Rows r0, r0 + d, ... (arrival order): predicted and filtered means and covariances."""
+        k = x.shape[0]
+        sl, o = (slice(r0, r0 + k), slice(None)) if d > 0 else (slice(r0 - k + 1, r0 + 1), slice(None, None, -1))
+        self.P[sl] = P[o]
         if self.wants_pred:
-            self.x_pred[r], self.P_pred[r] = pred
+            self.x_pred[sl], self.P_pred[sl] = x_pred[o], P_pred[o]
 
     def finish(self):
         pass
@@ -116,17 +128,41 @@ class PassOutput:
         return {k: v for k, v in self.signals.items() if k in names}
 
 
+CHUNK = 512  # rows handed to the sink at a time (arrival order); ~1.3 MB of buffers per pass at 18 states
+
+
+@dataclass
+class _Pass:
+    """What the engines' compiled rows read and write (estimation.engines ``run_rows``): the grid, the row pack,
+    the per-row outputs, the variant's per-row signals, the chunk for the sink and the innovation records."""
+
+    first: int
+    grid: tuple
+    pack: tuple
+    python_row: np.ndarray
+    outputs: tuple
+    pre: dict
+    post: dict
+    want_pred: bool
+    chunk: tuple
+    records: tuple
+
+
 def filter_pass(g: TimeGrid, streams, variant: str, x0, P0, Q1, Q2, cfg, backward: bool, sink) -> PassOutput:
     """Filter 1/2/3 (``variant``) over the grid ``g`` from (x0, P0), forward or backward (module docstring).
 
-    ``sink(r, (x_pred, P_pred), (x, P))`` receives each row's predicted (only if ``sink.wants_pred``, else
-    the filtered pair again) and filtered estimate; ``sink.finish()`` is called at the end.  A non-finite
-    state (never expected: covariances are kept positive definite) raises FloatingPointError naming the time.
+    ``sink.rows(r0, d, x_pred, P_pred, x, P)`` receives the rows r0, r0 + d, ... (d = -1 backward) in chunks:
+    their predicted (only if ``sink.wants_pred``, else undefined) and filtered estimates; ``sink.finish()`` is
+    called at the end.  With the compiled backend the engine steps runs of rows in one numba call
+    (``engine.run_rows``) and hands back the rows it leaves to Python (the adaptive stream's epochs, numerical
+    fallbacks); the numpy backend steps every row here.  A non-finite state (never expected: covariances are
+    kept positive definite) raises FloatingPointError naming the time.
     """
     K = g.time.shape[0]
     steps = make_steps(cfg.backend, Q1, Q2, cfg.sigma, cfg.normalize_quaternion)
     steps.check(streams)  # a model the backend cannot run: one clear error before any step
     engine = make_engine(variant, x0, P0, cfg, steps)
+    pack = g.row_pack(streams, cfg.adaptive_stream, cfg.gate_sigma, cfg.gate_exempt)
     n = np.shape(x0)[0]
     x = np.empty((K, n))
     P_pos = np.empty((K, 3, 3))
@@ -134,30 +170,48 @@ def filter_pass(g: TimeGrid, streams, variant: str, x0, P0, Q1, Q2, cfg, backwar
     at_meas = np.zeros(K, dtype=bool)
     pre = {name: np.empty((K,) + np.shape(getattr(engine, a))) for name, a in engine.PRE_SIGNALS.items()}
     post = {name: np.empty((K,) + np.shape(getattr(engine, a))) for name, a in engine.ROW_SIGNALS.items()}
-    skipped = {s.name: 0 for s in streams}
-    innov = _Innovations(streams)
+    innov = _Innovations(pack, streams)
+    C = min(CHUNK, K)
+    cxp, cPp, cx, cP = np.empty((C, n)), np.empty((C, n, n)), np.empty((C, n)), np.empty((C, n, n))
+    d = -1 if backward else 1
+    first, r_end = (K - 1, -1) if backward else (0, K)
+    p = _Pass(first, (g.time, g.u_grid, g.T_in, g.q2_period),
+              (pack.row_start, pack.dim, pack.flat, pack.code, pack.quat, pack.thr, pack.R, pack.params, pack.y,
+               pack.sel, pack.sgn), pack.python_row, (x, P_pos, P_diag, at_meas), pre, post, bool(sink.wants_pred),
+              (cxp, cPp, cx, cP), innov.arrays())
+    compiled = steps.compiled
     layouts: dict = {}
-    prev = None
-    for r in range(K - 1, -1, -1) if backward else range(K):
-        if prev is not None:
-            engine.forecast(*g.step(prev, r))  # eq. (10); backward: dt < 0, the time-reversed model (15)
-        pred = engine.state() if sink.wants_pred else None
-        for name, a in engine.PRE_SIGNALS.items():
-            pre[name][r] = getattr(engine, a)
-        batch = g.measurement(r, streams, skipped, cfg.adaptive_stream, layouts)
-        if batch is not None:
-            nu, S, R, keep = engine.assimilate(g.time[r], batch)  # eq. (11); backward: y_{-k}, eq. (16)
-            at_meas[r] = True
-            innov.add(g.time[r], r, batch, nu, S, R, keep)
-        filt = engine.state()
-        if not (np.all(np.isfinite(filt[0])) and np.all(np.isfinite(filt[1]))):
-            raise FloatingPointError(f"{'backward ' if backward else ''}{variant}: non-finite state at t = "
-                                     f"{g.time[r]:.6f} s")
-        x[r], P_pos[r], P_diag[r] = filt[0], filt[1][model.POS, model.POS], np.diagonal(filt[1])
-        for name, a in engine.ROW_SIGNALS.items():
-            post[name][r] = getattr(engine, a)
-        sink(r, pred if pred is not None else filt, filt)
-        prev = r
+    r = r0 = first
+    ci = 0
+    while r != r_end:
+        if compiled:
+            status, r, ci = engine.run_rows(p, r, r_end, d, ci)
+        if (not compiled or status == 1) and r != r_end and ci < C:  # the row r in Python
+            prev = None if r == first else r - d
+            if prev is not None:
+                engine.forecast(*g.step(prev, r))  # eq. (10); backward: dt < 0, the time-reversed model (15)
+            if sink.wants_pred:
+                cxp[ci], cPp[ci] = engine.state()
+            for name, a in engine.PRE_SIGNALS.items():
+                pre[name][r] = getattr(engine, a)
+            batch = g.measurement(r, streams, dict.fromkeys(pack.skipped, 0), cfg.adaptive_stream, layouts)
+            if batch is not None:
+                nu, S, R, keep = engine.assimilate(g.time[r], batch)  # eq. (11); backward: y_{-k}, eq. (16)
+                at_meas[r] = True
+                innov.add(r, batch, nu, S, R, keep)
+            filt = engine.state()
+            if not (np.all(np.isfinite(filt[0])) and np.all(np.isfinite(filt[1]))):
+                raise FloatingPointError(f"{'backward ' if backward else ''}{variant}: non-finite state at t = "
+                                         f"{g.time[r]:.6f} s")
+            x[r], P_pos[r], P_diag[r] = filt[0], filt[1][model.POS, model.POS], np.diagonal(filt[1])
+            for name, a in engine.ROW_SIGNALS.items():
+                post[name][r] = getattr(engine, a)
+            cx[ci], cP[ci] = filt
+            ci += 1
+            r += d
+        if ci == C or r == r_end:
+            sink.rows(r0, d, cxp[:ci], cPp[:ci], cx[:ci], cP[:ci])
+            r0, ci = r, 0
     sink.finish()
-    return PassOutput(-1 if backward else 1, x, P_pos, P_diag, at_meas, innov.records(), skipped,
+    return PassOutput(d, x, P_pos, P_diag, at_meas, innov.records(g.time), dict(pack.skipped),
                       {**pre, **post, **engine.end_signals()})

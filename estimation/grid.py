@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -35,6 +35,7 @@ class TimeGrid:
     valid: list
     n_outside: int
     q2_period: float
+    _packs: list = field(default_factory=list, repr=False, compare=False)
 
     def step(self, prev: int, r: int):
         """(u_start, u_end, dt, q1_scale, q2_scale) of the step from row prev to row r (either direction).
@@ -45,6 +46,19 @@ class TimeGrid:
         dt = float(self.time[r] - self.time[prev])
         a = min(r, prev)  # the interval [time[a], time[a+1]]
         return self.u_grid[prev], self.u_grid[r], dt, float(self.T_in[a]) / abs(dt), abs(dt) / self.q2_period
+
+    def row_pack(self, streams, adaptive_name: str = "gps", gate_sigma=None, exempt=()):
+        """Every row's measurement vector packed once (:mod:`estimation.row_pack`), kept for the passes over
+        this grid with the same streams and gate (a smoother's forward and backward pass)."""
+        from estimation.row_pack import build_row_pack
+
+        key = (adaptive_name, gate_sigma, tuple(exempt))
+        for ss, k, pack in self._packs:
+            if k == key and len(ss) == len(streams) and all(a is b for a, b in zip(ss, streams, strict=True)):
+                return pack
+        pack = build_row_pack(self, streams, adaptive_name, gate_sigma, exempt)
+        self._packs.append((tuple(streams), key, pack))
+        return pack
 
     def measurement(self, r: int, streams, skipped: dict, adaptive_name: str = "gps", layouts: dict | None = None):
         """The MeasurementVector of row r (None if none), counting non-finite samples in ``skipped``."""

@@ -185,13 +185,21 @@ class _Fuse:
         self.bP = np.empty((block, n, n))
         self.n, self.hi = 0, None  # buffer holds rows hi - 1, hi - 2, ... (arrival order)
 
-    def __call__(self, r, pred, filt):
-        if self.n == 0:
-            self.hi = r + 1
-        self.bx[self.n], self.bP[self.n] = filt if self.literal else pred
-        self.n += 1
-        if self.n == self.bx.shape[0]:
-            self.finish()
+    def rows(self, r0, d, x_pred, P_pred, x, P):
+        """Rows r0, r0 - 1, ... of the backward pass (arrival order), fused BLOCK rows at a time."""
+        if d != -1:
+            raise ValueError("the fusion sink takes the backward pass's rows")
+        bx, bP = (x, P) if self.literal else (x_pred, P_pred)
+        i, k, B = 0, bx.shape[0], self.bx.shape[0]
+        while i < k:
+            if self.n == 0:
+                self.hi = r0 - i + 1
+            t = min(k - i, B - self.n)
+            self.bx[self.n:self.n + t], self.bP[self.n:self.n + t] = bx[i:i + t], bP[i:i + t]
+            self.n += t
+            i += t
+            if self.n == B:
+                self.finish()
 
     def finish(self):
         if self.n == 0:

@@ -22,6 +22,8 @@ from estimation import attitude, fastukf, imm, model, ukf
 
 
 class NumpySteps:
+    compiled = False  # the engines step runs of rows in numba only on the compiled backend (estimation.fastpass_kernels)
+
     def __init__(self, Q1, Q2, rule: ukf.SigmaRule = ukf.CUBATURE, normalize: bool = True):
         self.Q1 = None if Q1 is None or not np.any(Q1) else np.asarray(Q1, dtype=float)
         self.Q2 = np.zeros((model.N_STATE,) * 2) if Q2 is None else np.asarray(Q2, dtype=float)
@@ -53,6 +55,8 @@ class NumpySteps:
 
 
 class NumbaSteps(NumpySteps):
+    compiled = True
+
     def __init__(self, Q1, Q2, rule: ukf.SigmaRule = ukf.CUBATURE, normalize: bool = True):
         super().__init__(Q1, Q2, rule, normalize)
         self.fast = fastukf.FastUKF(self.Q1, self.Q2, rule, normalize)

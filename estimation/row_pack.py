@@ -1,0 +1,111 @@
+"""Every row's measurement vector of a grid packed into flat arrays, once, before the time loop.
+
+What a row's :class:`estimation.measurements.MeasurementVector` holds that does not depend on the state
+(the samples present and valid, their values, R blocks, declared models, bearing parameters and gate
+thresholds) is laid out per sample in the grid's row order, so that the compiled pass
+(:mod:`estimation.fastpass_kernels`) reads a row's vector without a Python object per row.  Sample ``k`` of
+row ``r`` (``row_start[r] <= k < row_start[r + 1]``, in the order of ``TimeGrid.row_items``, the invalid
+ones left out: exactly :meth:`estimation.grid.TimeGrid.measurement`'s samples) has:
+
+``stream[k]``, ``index[k]`` (sample in its stream), ``dim[k]``, ``flat[k]`` (its first value in ``y``,
+``sel``, ``sgn``), ``code[k]`` (-1 linear, else :data:`estimation.fastukf.COMPILED`, ``UNCOMPILED``: stepped in Python), ``quat[k]``,
+``thr[k]`` (the gate's chi-square threshold of its dof, :func:`estimation.gating.gate_threshold`; -1: not
+gated: no gate, or an exempt stream), ``R[k]`` (dim x dim block of a D x D, D the widest stream), ``params[k]`` (the bearing's
+27 parameters, zeros for other streams).  ``python_row[r]``: the row holds a sample of the adaptive stream
+(GPS: AUKF-CS window, sequential test, IMM mixing run in Python, at 5 Hz) or an uncompiled model.  ``skipped[name]``: the stream's
+non-finite samples inside the grid (each pass visits every row once).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from estimation import bearing
+from estimation.fastukf import plan
+from estimation.gating import gate_threshold
+
+UNCOMPILED = -2  # code of a model without a kernel (numpy backend only)
+
+
+@dataclass(frozen=True)
+class RowPack:
+    row_start: np.ndarray
+    stream: np.ndarray
+    index: np.ndarray
+    row: np.ndarray
+    dim: np.ndarray
+    flat: np.ndarray
+    code: np.ndarray
+    quat: np.ndarray
+    thr: np.ndarray
+    R: np.ndarray
+    params: np.ndarray
+    y: np.ndarray
+    sel: np.ndarray
+    sgn: np.ndarray
+    python_row: np.ndarray
+    skipped: dict
+
+
+def build_row_pack(g, streams, adaptive_name: str, gate_sigma, exempt) -> RowPack:
+    """The :class:`RowPack` of grid ``g`` (module docstring); ValueError naming a stream the kernels cannot run."""
+    K = g.time.shape[0]
+    info = []
+    for s in streams:
+        try:  # the declared model: rows' selected states and signs, or its kernel
+            p = plan((s.h,), (s.name,))
+            sel, sgn, code = p.sel, p.sgn, (-1 if p.codes.size == 0 else int(p.codes[0]))
+        except ValueError:  # not compiled (numpy backend): its rows are stepped in Python
+            sel, sgn, code = np.full(s.dim, -1), np.ones(s.dim), UNCOMPILED
+        dof = s.dim - (1 if s.quaternion else 0)
+        thr = -1.0 if gate_sigma is None or s.name in exempt else gate_threshold(gate_sigma, dof)
+        info.append((sel, sgn, code, thr))
+    skipped = {s.name: 0 for s in streams}
+    rows, sids, jids = [], [], []
+    for r in sorted(g.row_items):
+        for s_idx, j in g.row_items[r]:
+            if g.valid[s_idx][j]:
+                rows.append(r)
+                sids.append(s_idx)
+                jids.append(j)
+            else:
+                skipped[streams[s_idx].name] += 1
+    row = np.asarray(rows, dtype=np.int64)
+    stream = np.asarray(sids, dtype=np.int64)
+    index = np.asarray(jids, dtype=np.int64)
+    NS = row.shape[0]
+    dims = np.array([s.dim for s in streams], dtype=np.int64)
+    dim = dims[stream] if NS else np.zeros(0, dtype=np.int64)
+    flat = np.concatenate([[0], np.cumsum(dim)]).astype(np.int64)
+    NY = int(flat[-1])
+    y = np.empty(NY)
+    sel = np.empty(NY, dtype=np.int64)
+    sgn = np.empty(NY)
+    R = np.zeros((NS, int(dims.max(initial=1)), int(dims.max(initial=1))))
+    params = np.zeros((NS, bearing.N_PARAMS))
+    code = np.empty(NS, dtype=np.int64)
+    quat = np.zeros(NS, dtype=np.bool_)
+    thr = np.empty(NS)
+    for s_idx, s in enumerate(streams):  # vectorised per stream
+        k = np.flatnonzero(stream == s_idx)
+        if k.size == 0:
+            continue
+        d = s.dim
+        cols = flat[k][:, None] + np.arange(d)
+        y[cols] = s.values[index[k]]
+        sel[cols] = info[s_idx][0]
+        sgn[cols] = info[s_idx][1]
+        R[k, :d, :d] = s.R[index[k]]
+        if s.params is not None:
+            params[k] = s.params[index[k]]
+        code[k], quat[k], thr[k] = info[s_idx][2], bool(s.quaternion), info[s_idx][3]
+    row_start = np.searchsorted(row, np.arange(K + 1)).astype(np.int64)
+    python_row = np.zeros(K, dtype=np.bool_)
+    adaptive = [i for i, s in enumerate(streams) if s.name == adaptive_name]
+    if adaptive:
+        python_row[row[np.isin(stream, adaptive)]] = True
+    python_row[row[code == UNCOMPILED]] = True
+    return RowPack(row_start, stream, index, row, dim, flat[:-1].copy(), code, quat, thr, R, params, y, sel, sgn,
+                   python_row, skipped)
