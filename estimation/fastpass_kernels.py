@@ -34,7 +34,7 @@ if AVAILABLE:
     _LOG_2PI = float(np.log(2.0 * np.pi))
 
     @_jit
-    def row_vector(r, row_start, dim, flat, code, quat, Rs, params_s, y_flat, sel_flat, sgn_flat):
+    def row_vector(r, row_start, dim, flat, code, quat, thr, Rs, roff, params_s, pidx, y_flat, sel_flat, sgn_flat):
         """The stacked vector of row r: y, block-diagonal R, per row selected state and sign, the nonlinear
         codes in order, the first rows of the quaternion blocks, the bearing parameters in order, the first
         row of each sample (estimation.measurements.stack_measurements, fastukf.plan)."""
@@ -65,12 +65,12 @@ if AVAILABLE:
                 sel[o + i] = sel_flat[flat[k] + i]
                 sgn[o + i] = sgn_flat[flat[k] + i]
                 for j in range(d):
-                    R[o + i, o + j] = Rs[k, i, j]
+                    R[o + i, o + j] = Rs[roff[k] + i * d + j]
             if code[k] >= 0:
                 codes[ic] = code[k]
                 ic += 1
             if code[k] == 1:
-                prm[ib, :] = params_s[k]
+                prm[ib, :] = params_s[pidx[k]]
                 ib += 1
             if quat[k]:
                 qs[iq] = o
@@ -174,15 +174,15 @@ if AVAILABLE:
         return True
 
     @_jit
-    def _record(a, b, dim, flat, off, nu, S, R, keep, rec_nu, rec_S, rec_R, rec_acc):
+    def _record(a, b, dim, flat, roff, off, nu, S, R, keep, rec_nu, rec_S, rec_R, rec_acc):
         for k in range(a, b):
             o, d = off[k - a], dim[k]
             rec_acc[k] = keep[k - a]
             for i in range(d):
                 rec_nu[flat[k] + i] = nu[o + i]
                 for j in range(d):
-                    rec_S[k, i, j] = S[o + i, o + j]
-                    rec_R[k, i, j] = R[o + i, o + j]
+                    rec_S[roff[k] + i * d + j] = S[o + i, o + j]
+                    rec_R[roff[k] + i * d + j] = R[o + i, o + j]
 
     @_jit
     def _outputs(r, x, P, X_out, Ppos_out, Pdiag_out):
@@ -198,7 +198,7 @@ if AVAILABLE:
     def single_rows(r, r_end, d, has_prev, x, P,
                     time, u_grid, T_in, q2_period, SQ1, Q2, wfm, wfc, cf, centre_f, wmm, wmc, cm, centre_m,
                     normalize, grav,
-                    row_start, dim, flat, code, quat, thr, Rs, params_s, y_flat, sel_flat, sgn_flat, python_row,
+                    row_start, dim, flat, code, quat, thr, Rs, roff, params_s, pidx, y_flat, sel_flat, sgn_flat, python_row,
                     X_out, Ppos_out, Pdiag_out, at_meas, want_pred, cxp, cPp, cx, cP, ci,
                     rec_nu, rec_S, rec_R, rec_acc):
         """Filter 1 (and Filter 2 between adaptive-stream epochs) over rows r, r + d, ... (module docstring)."""
@@ -217,8 +217,8 @@ if AVAILABLE:
                 cPp[ci] = Pf
             a, b = row_start[r], row_start[r + 1]
             if b > a:
-                y0, R, sel, sgn, codes, qs, prm, off = row_vector(r, row_start, dim, flat, code, quat, Rs, params_s,
-                                                                  y_flat, sel_flat, sgn_flat)
+                y0, R, sel, sgn, codes, qs, prm, off = row_vector(r, row_start, dim, flat, code, quat, thr, Rs, roff,
+                                                                  params_s, pidx, y_flat, sel_flat, sgn_flat)
                 m = y0.shape[0]
                 ok, y_hat, P_yy, P_xy = measure(xf, Pf, sel, sgn, codes, m, wmm, wmc, cm, centre_m, prm)
                 if not ok:
@@ -232,7 +232,7 @@ if AVAILABLE:
                                              normalize)  # eq. (11); backward: y_{-k}, eq. (16)
                 if not ok or not _finite(xf, Pf):
                     return 1, r, ci, x, P
-                _record(a, b, dim, flat, off, nu, P_yy, R, keep, rec_nu, rec_S, rec_R, rec_acc)
+                _record(a, b, dim, flat, roff, off, nu, P_yy, R, keep, rec_nu, rec_S, rec_R, rec_acc)
                 at_meas[r] = True
             _outputs(r, xf, Pf, X_out, Ppos_out, Pdiag_out)
             cx[ci] = xf
@@ -276,7 +276,7 @@ if AVAILABLE:
                  has_offset, tau, var,
                  time, u_grid, T_in, q2_period, SQ1, Q2a, Q2b, wfm_a, wfc_a, cf_a, wfm_b, wfc_b, cf_b, centre_f,
                  wmm_a, wmc_a, cm_a, wmm_b, wmc_b, cm_b, centre_m, normalize, grav,
-                 row_start, dim, flat, code, quat, thr, Rs, params_s, y_flat, sel_flat, sgn_flat, python_row,
+                 row_start, dim, flat, code, quat, thr, Rs, roff, params_s, pidx, y_flat, sel_flat, sgn_flat, python_row,
                  X_out, Ppos_out, Pdiag_out, at_meas, c_out, mu_out, want_pred, cxp, cPp, cx, cP, ci,
                  rec_nu, rec_S, rec_R, rec_acc):
         """Filter 3 between adaptive-stream epochs: both model-matched UKFs step each row in this one call
@@ -309,8 +309,8 @@ if AVAILABLE:
             ll = log_lik.copy()
             hl = has_ll
             if b > a:
-                y0, R, sel, sgn, codes, qs, prm, off = row_vector(r, row_start, dim, flat, code, quat, Rs, params_s,
-                                                                  y_flat, sel_flat, sgn_flat)
+                y0, R, sel, sgn, codes, qs, prm, off = row_vector(r, row_start, dim, flat, code, quat, thr, Rs, roff,
+                                                                  params_s, pidx, y_flat, sel_flat, sgn_flat)
                 m = y0.shape[0]
                 ok1, yh1, Pyy1, Pxy1 = measure(a1, B1, sel, sgn, codes, m, wmm_a, wmc_a, cm_a, centre_m, prm)
                 ok2, yh2, Pyy2, Pxy2 = measure(a2, B2, sel, sgn, codes, m, wmm_b, wmc_b, cm_b, centre_m, prm)
@@ -358,7 +358,7 @@ if AVAILABLE:
                 xc, Pc = combine2_kernel(a1, a2[:n], B1, B2[:n, :n], w0, w1)
                 if not _finite(xc, Pc):
                     return 1, r, ci, x1, P1, x2, P2, log_lik, has_ll
-                _record(a, b, dim, flat, off, nu, S, Rc, keep, rec_nu, rec_S, rec_R, rec_acc)
+                _record(a, b, dim, flat, roff, off, nu, S, Rc, keep, rec_nu, rec_S, rec_R, rec_acc)
                 at_meas[r] = True
             _outputs(r, xc, Pc, X_out, Ppos_out, Pdiag_out)
             c_out[r] = c

@@ -53,21 +53,20 @@ class _Innovations:
     per stream they come out in time order (the pack's order)."""
 
     def __init__(self, pack, streams):
-        NS, D = pack.R.shape[0], pack.R.shape[1]
         self.pack, self.streams = pack, streams
         self.nu = np.zeros(pack.y.shape[0])
-        self.S = np.zeros((NS, D, D))
-        self.R = np.zeros((NS, D, D))
-        self.accepted = np.zeros(NS, dtype=np.bool_)
+        self.S = np.zeros(pack.R.shape[0])  # per sample its dim x dim block at pack.roff, row-major
+        self.R = np.zeros(pack.R.shape[0])
+        self.accepted = np.zeros(pack.row.shape[0], dtype=np.bool_)
 
     def add(self, r, batch, nu, S, R, keep):
         """The stacked vector's records of a row stepped in Python (its samples are the pack's row r, in order)."""
         k0 = self.pack.row_start[r]
         for i, (sl, ok) in enumerate(zip(batch.slices, keep, strict=True)):
             k, d = k0 + i, sl.stop - sl.start
-            f = self.pack.flat[k]
+            f, o = self.pack.flat[k], self.pack.roff[k]
             self.nu[f:f + d] = nu[sl]
-            self.S[k, :d, :d], self.R[k, :d, :d] = S[sl, sl], R[sl, sl]
+            self.S[o:o + d * d], self.R[o:o + d * d] = S[sl, sl].ravel(), R[sl, sl].ravel()
             self.accepted[k] = ok
 
     def arrays(self):
@@ -78,9 +77,11 @@ class _Innovations:
         for s_idx, s in enumerate(self.streams):
             k = np.flatnonzero(pk.stream == s_idx)
             d = s.dim
+            blk = pk.roff[k][:, None] + np.arange(d * d)
             out[s.name] = InnovationRecord(time=time[pk.row[k]], index=pk.index[k], row=pk.row[k],
-                                           nu=self.nu[pk.flat[k][:, None] + np.arange(d)], S=self.S[k, :d, :d],
-                                           R=self.R[k, :d, :d], accepted=self.accepted[k])
+                                           nu=self.nu[pk.flat[k][:, None] + np.arange(d)],
+                                           S=self.S[blk].reshape(-1, d, d), R=self.R[blk].reshape(-1, d, d),
+                                           accepted=self.accepted[k])
         return out
 
 
@@ -171,13 +172,13 @@ def filter_pass(g: TimeGrid, streams, variant: str, x0, P0, Q1, Q2, cfg, backwar
     pre = {name: np.empty((K,) + np.shape(getattr(engine, a))) for name, a in engine.PRE_SIGNALS.items()}
     post = {name: np.empty((K,) + np.shape(getattr(engine, a))) for name, a in engine.ROW_SIGNALS.items()}
     innov = _Innovations(pack, streams)
-    C = min(CHUNK, K)
+    C = CHUNK  # a fixed cost, not per row
     cxp, cPp, cx, cP = np.empty((C, n)), np.empty((C, n, n)), np.empty((C, n)), np.empty((C, n, n))
     d = -1 if backward else 1
     first, r_end = (K - 1, -1) if backward else (0, K)
     p = _Pass(first, (g.time, g.u_grid, g.T_in, g.q2_period),
-              (pack.row_start, pack.dim, pack.flat, pack.code, pack.quat, pack.thr, pack.R, pack.params, pack.y,
-               pack.sel, pack.sgn), pack.python_row, (x, P_pos, P_diag, at_meas), pre, post, bool(sink.wants_pred),
+              (pack.row_start, pack.dim, pack.flat, pack.code, pack.quat, pack.thr, pack.R, pack.roff, pack.params,
+               pack.pidx, pack.y, pack.sel, pack.sgn), pack.python_row, (x, P_pos, P_diag, at_meas), pre, post, bool(sink.wants_pred),
               (cxp, cPp, cx, cP), innov.arrays())
     compiled = steps.compiled
     layouts: dict = {}

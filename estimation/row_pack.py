@@ -10,8 +10,8 @@ ones left out: exactly :meth:`estimation.grid.TimeGrid.measurement`'s samples) h
 ``stream[k]``, ``index[k]`` (sample in its stream), ``dim[k]``, ``flat[k]`` (its first value in ``y``,
 ``sel``, ``sgn``), ``code[k]`` (-1 linear, else :data:`estimation.fastukf.COMPILED`, ``UNCOMPILED``: stepped in Python), ``quat[k]``,
 ``thr[k]`` (the gate's chi-square threshold of its dof, :func:`estimation.gating.gate_threshold`; -1: not
-gated: no gate, or an exempt stream), ``R[k]`` (dim x dim block of a D x D, D the widest stream), ``params[k]`` (the bearing's
-27 parameters, zeros for other streams).  ``python_row[r]``: the row holds a sample of the adaptive stream
+gated: no gate, or an exempt stream), ``R[roff[k]:roff[k] + dim[k]**2]`` (its R block, row-major), ``params[pidx[k]]`` (the bearing's
+27 parameters; pidx -1 for other streams).  ``python_row[r]``: the row holds a sample of the adaptive stream
 (GPS: AUKF-CS window, sequential test, IMM mixing run in Python, at 5 Hz) or an uncompiled model.  ``skipped[name]``: the stream's
 non-finite samples inside the grid (each pass visits every row once).
 """
@@ -41,7 +41,9 @@ class RowPack:
     quat: np.ndarray
     thr: np.ndarray
     R: np.ndarray
+    roff: np.ndarray
     params: np.ndarray
+    pidx: np.ndarray
     y: np.ndarray
     sel: np.ndarray
     sgn: np.ndarray
@@ -83,8 +85,12 @@ def build_row_pack(g, streams, adaptive_name: str, gate_sigma, exempt) -> RowPac
     y = np.empty(NY)
     sel = np.empty(NY, dtype=np.int64)
     sgn = np.empty(NY)
-    R = np.zeros((NS, int(dims.max(initial=1)), int(dims.max(initial=1))))
-    params = np.zeros((NS, bearing.N_PARAMS))
+    roff = np.concatenate([[0], np.cumsum(dim * dim)]).astype(np.int64)
+    R = np.empty(int(roff[-1]))
+    has_params = np.array([s.params is not None for s in streams], dtype=bool)
+    with_p = has_params[stream] if NS else np.zeros(0, dtype=bool)
+    pidx = np.where(with_p, np.cumsum(with_p) - 1, -1).astype(np.int64)
+    params = np.zeros((int(with_p.sum()), bearing.N_PARAMS))
     code = np.empty(NS, dtype=np.int64)
     quat = np.zeros(NS, dtype=np.bool_)
     thr = np.empty(NS)
@@ -97,9 +103,9 @@ def build_row_pack(g, streams, adaptive_name: str, gate_sigma, exempt) -> RowPac
         y[cols] = s.values[index[k]]
         sel[cols] = info[s_idx][0]
         sgn[cols] = info[s_idx][1]
-        R[k, :d, :d] = s.R[index[k]]
+        R[roff[k][:, None] + np.arange(d * d)] = s.R[index[k]].reshape(-1, d * d)
         if s.params is not None:
-            params[k] = s.params[index[k]]
+            params[pidx[k]] = s.params[index[k]]
         code[k], quat[k], thr[k] = info[s_idx][2], bool(s.quaternion), info[s_idx][3]
     row_start = np.searchsorted(row, np.arange(K + 1)).astype(np.int64)
     python_row = np.zeros(K, dtype=np.bool_)
@@ -107,5 +113,6 @@ def build_row_pack(g, streams, adaptive_name: str, gate_sigma, exempt) -> RowPac
     if adaptive:
         python_row[row[np.isin(stream, adaptive)]] = True
     python_row[row[code == UNCOMPILED]] = True
-    return RowPack(row_start, stream, index, row, dim, flat[:-1].copy(), code, quat, thr, R, params, y, sel, sgn,
+    return RowPack(row_start, stream, index, row, dim, flat[:-1].copy(), code, quat, thr, R, roff[:-1].copy(),
+                   params, pidx, y, sel, sgn,
                    python_row, skipped)
