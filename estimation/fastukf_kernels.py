@@ -17,6 +17,7 @@ except ImportError:  # pragma: no cover - numba is installed in this project's e
 
 if AVAILABLE:
     from estimation.bearing import bearing_point
+    from estimation.model import derivative_terms
 
     _jit = numba.njit(cache=True, fastmath=True, nogil=True, error_model="numpy")
 
@@ -43,7 +44,8 @@ if AVAILABLE:
 
     @_jit
     def _derivative(X, um, W, g, out):
-        """eq. (7)-(8) for all sigma points, structure of arrays X (16, npts), W (6, npts) (vectorises)."""
+        """eq. (7)-(8) for all sigma points, structure of arrays X (16, npts), W (6, npts): estimation.model.derivative_terms
+        per point (numba caches this file only: clear __pycache__ after editing model.py's dynamics)."""
         npts = X.shape[1]
         for p in range(npts):
             ax = um[0] - X[10, p] - W[0, p]
@@ -52,21 +54,10 @@ if AVAILABLE:
             pp = um[3] - X[13, p] - W[3, p]
             q = um[4] - X[14, p] - W[4, p]
             r = um[5] - X[15, p] - W[5, p]
-            u, v, ww = X[0, p], X[1, p], X[2, p]
-            e0, e1, e2, e3 = X[3, p], X[4, p], X[5, p], X[6, p]
-            out[0, p] = r * v - q * ww + 2.0 * g * (e1 * e3 - e0 * e2) + ax  # eq. (7) row 1, sign-corrected
-            out[1, p] = -r * u + pp * ww + 2.0 * g * (e2 * e3 + e0 * e1) + ay
-            out[2, p] = q * u - pp * v + g * (e0 * e0 - e1 * e1 - e2 * e2 + e3 * e3) + az
-            out[3, p] = -0.5 * (pp * e1 + q * e2 + r * e3)
-            out[4, p] = 0.5 * (pp * e0 + r * e2 - q * e3)
-            out[5, p] = 0.5 * (q * e0 - r * e1 + pp * e3)
-            out[6, p] = 0.5 * (r * e0 + q * e1 - pp * e2)
-            r00, r01, r02 = e0 * e0 + e1 * e1 - e2 * e2 - e3 * e3, 2.0 * (e1 * e2 - e0 * e3), 2.0 * (e1 * e3 + e0 * e2)
-            r10, r11, r12 = 2.0 * (e1 * e2 + e0 * e3), e0 * e0 - e1 * e1 + e2 * e2 - e3 * e3, 2.0 * (e2 * e3 - e0 * e1)
-            out[7, p] = r00 * u + r01 * v + r02 * ww  # eq. (7) rows 8-10: R_B^NED [u v w]
-            out[8, p] = r10 * u + r11 * v + r12 * ww
-            r20, r21, r22 = 2.0 * (e1 * e3 - e0 * e2), 2.0 * (e2 * e3 + e0 * e1), e0 * e0 - e1 * e1 - e2 * e2 + e3 * e3
-            out[9, p] = r20 * u + r21 * v + r22 * ww
+            t = derivative_terms(X[0, p], X[1, p], X[2, p], X[3, p], X[4, p], X[5, p], X[6, p], ax, ay, az, pp, q,
+                                 r, g)  # eq. (7), estimation.model (the one definition, sign-corrected)
+            for i in range(10):
+                out[i, p] = t[i]
 
     @_jit
     def forecast_kernel(x, S, SQ1, c1, Q2, q2s, u0, u1, dt, wm, wc, c, centre, normalize, g):

@@ -24,6 +24,12 @@ import numpy as np
 
 from estimation import attitude
 from estimation.constants import GRAVITY
+
+try:  # the same function callable from numpy and from the compiled kernels (estimation.fastukf_kernels)
+    from numba.extending import register_jitable as kernel_too
+except ImportError:  # pragma: no cover - numba is installed in this project's environment
+    def kernel_too(f):
+        return f
 from estimation.measurement_models import linear, nonlinear
 
 N_STATE = 16
@@ -60,33 +66,47 @@ def has_wind(x: np.ndarray) -> bool:
 INPUT_NAMES = ("A_x", "A_y", "A_z", "p", "q", "r")
 
 
+@kernel_too
+def rotation_entries(e0, e1, e2, e3):
+    """The 9 entries of R_B^NED(e) (Beard & McLain), row by row, of a unit quaternion's components: scalars or
+    arrays alike (numpy evaluates them on arrays, the compiled kernels on each sigma point)."""
+    return (e0 * e0 + e1 * e1 - e2 * e2 - e3 * e3, 2.0 * (e1 * e2 - e0 * e3), 2.0 * (e1 * e3 + e0 * e2),
+            2.0 * (e1 * e2 + e0 * e3), e0 * e0 - e1 * e1 + e2 * e2 - e3 * e3, 2.0 * (e2 * e3 - e0 * e1),
+            2.0 * (e1 * e3 - e0 * e2), 2.0 * (e2 * e3 + e0 * e1), e0 * e0 - e1 * e1 - e2 * e2 + e3 * e3)
+
+
+@kernel_too
+def derivative_terms(u, v, w, e0, e1, e2, e3, ax, ay, az, p, q, r, g):
+    """x_dot rows 1-10 of eq. (7) from the velocity, the quaternion and the bias-corrected inputs
+    [A_x A_y A_z p q r] (scalars or arrays alike): the one definition of the dynamics, evaluated by
+    :func:`state_derivative` (numpy) and by the compiled forecast (estimation.fastukf_kernels).
+
+    Gravity in body axes is R^T [0 0 g], the third row of R_B^NED times g.  The paper's eq. (7) prints the
+    first row's gravity term as -2g(e1 e3 - e0 e2); R^T [0 0 g] gives +2g(e1 e3 - e0 e2) (corrected here,
+    and only here)."""
+    r00, r01, r02, r10, r11, r12, r20, r21, r22 = rotation_entries(e0, e1, e2, e3)
+    return (r * v - q * w + g * r20 + ax,  # eq. (7) rows 1-3: body-axis kinematics, gravity, specific force
+            -r * u + p * w + g * r21 + ay,
+            q * u - p * v + g * r22 + az,
+            -0.5 * (p * e1 + q * e2 + r * e3),  # rows 4-7: e_dot = 1/2 Omega(omega) e
+            0.5 * (p * e0 + r * e2 - q * e3),
+            0.5 * (q * e0 - r * e1 + p * e3),
+            0.5 * (r * e0 + q * e1 - p * e2),
+            r00 * u + r01 * v + r02 * w,  # rows 8-10: R_B^NED [u v w]
+            r10 * u + r11 * v + r12 * w,
+            r20 * u + r21 * v + r22 * w)
+
+
 def rotation_body_to_ned(e: np.ndarray) -> np.ndarray:
     """R_B^NED(e) (Beard & McLain), shape (..., 3, 3), for unit quaternions e (..., 4)."""
     e0, e1, e2, e3 = np.moveaxis(np.asarray(e, dtype=float), -1, 0)
-    r = np.empty(np.shape(e0) + (3, 3))
-    r[..., 0, 0] = e0 * e0 + e1 * e1 - e2 * e2 - e3 * e3
-    r[..., 0, 1] = 2.0 * (e1 * e2 - e0 * e3)
-    r[..., 0, 2] = 2.0 * (e1 * e3 + e0 * e2)
-    r[..., 1, 0] = 2.0 * (e1 * e2 + e0 * e3)
-    r[..., 1, 1] = e0 * e0 - e1 * e1 + e2 * e2 - e3 * e3
-    r[..., 1, 2] = 2.0 * (e2 * e3 - e0 * e1)
-    r[..., 2, 0] = 2.0 * (e1 * e3 - e0 * e2)
-    r[..., 2, 1] = 2.0 * (e2 * e3 + e0 * e1)
-    r[..., 2, 2] = e0 * e0 - e1 * e1 - e2 * e2 + e3 * e3
-    return r
+    return np.stack(np.broadcast_arrays(*rotation_entries(e0, e1, e2, e3)), axis=-1).reshape(np.shape(e0) + (3, 3))
 
 
 def gravity_body(e: np.ndarray, g: float = GRAVITY) -> np.ndarray:
-    """Gravity in body axes, R^T [0 0 g] (the gravity column of eq. 7, sign-corrected)."""
+    """Gravity in body axes, R^T [0 0 g] (the gravity column of eq. 7, sign-corrected: :func:`derivative_terms`)."""
     e0, e1, e2, e3 = np.moveaxis(np.asarray(e, dtype=float), -1, 0)
-    return g * np.stack(
-        [
-            2.0 * (e1 * e3 - e0 * e2),  # eq. (7) row 1: printed as -2g(...), must be +2g(...)
-            2.0 * (e2 * e3 + e0 * e1),
-            e0 * e0 - e1 * e1 - e2 * e2 + e3 * e3,
-        ],
-        axis=-1,
-    )
+    return g * np.stack(rotation_entries(e0, e1, e2, e3)[6:], axis=-1)
 
 
 def quaternion_derivative(e: np.ndarray, omega: np.ndarray) -> np.ndarray:
@@ -104,66 +124,25 @@ def quaternion_derivative(e: np.ndarray, omega: np.ndarray) -> np.ndarray:
     )
 
 
-def _quadratic_form_tensors():
-    """Constant tensors that turn eq. (7) into a few matrix products (see state_derivative)."""
-    # R_B^NED(e) (row-major, 9 entries) and the gravity direction R^T [0 0 1] (3 entries) are
-    # quadratic forms in e: value = (e outer e).ravel() @ C.  Read C off the reference functions.
-    basis = np.eye(4)
-    C = np.zeros((16, 12))
-    for a in range(4):
-        for b in range(4):
-            ea, eb = basis[a], basis[b]
-            # polarisation: e_a e_b coefficient of a symmetric quadratic form
-            sym = 0.5 * (_rot_ref(ea + eb) - _rot_ref(ea) - _rot_ref(eb))
-            C[4 * a + b] = sym
-    # cross product V x omega = (V outer omega).ravel() @ CC
-    CC = np.zeros((9, 3))
-    for i in range(3):
-        for j in range(3):
-            CC[3 * i + j] = np.cross(np.eye(3)[i], np.eye(3)[j])
-    # e_dot = 1/2 Omega(omega) e = (omega outer e).ravel() @ CE, bilinear
-    CE = np.zeros((12, 4))
-    for i in range(3):
-        for a in range(4):
-            CE[4 * i + a] = quaternion_derivative(np.eye(4)[a], np.eye(3)[i])
-    return C, CC, CE
-
-
-def _rot_ref(e):
-    return np.concatenate([rotation_body_to_ned(e).ravel(), gravity_body(e, 1.0)])
-
-
-_C_QUAD, _C_CROSS, _C_QDOT = _quadratic_form_tensors()
-
-
 def state_derivative(
     x: np.ndarray, u_m: np.ndarray, w1: np.ndarray | None = None, g: float = GRAVITY
 ) -> np.ndarray:
-    """x_dot of eq. (7)-(8) without the additive noise w_2.
+    """x_dot of eq. (7)-(8) without the additive noise w_2 (:func:`derivative_terms` on arrays).
 
     The inputs are corrected for the estimated biases and the input noise w1
     (paper: ``r = r_m - b_r - w_r``).  Shapes broadcast: x (..., n), u_m (..., 6),
-    w1 (..., 6) or None; the wind rows of an 18-state x have zero derivative (random
-    walk).  Evaluated as a handful of matrix products (R_B^NED, the gravity column,
-    omega x V and Omega(omega) e are quadratic/bilinear forms), so
-    that all sigma points cost about as much as one.
+    w1 (..., 6) or None; the bias rows (eq. 8: random walks) and the wind rows of an
+    18-state x have zero derivative.
     """
     x = np.asarray(x, dtype=float)
     corrected = np.asarray(u_m, dtype=float) - x[..., 10:16]
     if w1 is not None:
         corrected = corrected - w1
-    acc, omega = corrected[..., :3], corrected[..., 3:]
-    vel, e = x[..., VEL], x[..., QUAT]
     shape = np.broadcast_shapes(x.shape[:-1], corrected.shape[:-1])
-    quad = (e[..., :, None] * e[..., None, :]).reshape(e.shape[:-1] + (16,)) @ _C_QUAD  # R and gravity
-    rot = quad[..., :9].reshape(quad.shape[:-1] + (3, 3))
-    vxo = (vel[..., :, None] * omega[..., None, :]).reshape(shape + (9,)) @ _C_CROSS
     xdot = np.zeros(shape + (x.shape[-1],))
-    # eq. (7) rows 1-3: omega x V with the sign of body-axis kinematics, gravity (sign-corrected), specific force
-    xdot[..., VEL] = vxo + g * quad[..., 9:] + acc
-    xdot[..., QUAT] = (omega[..., :, None] * e[..., None, :]).reshape(shape + (12,)) @ _C_QDOT  # rows 4-7
-    xdot[..., POS] = (rot @ vel[..., :, None])[..., 0]  # rows 8-10
-    # eq. (8): the biases are random walks, zero mean derivative (and so is the wind)
+    terms = derivative_terms(*np.moveaxis(x[..., :7], -1, 0), *np.moveaxis(corrected, -1, 0), g)
+    for i, t in enumerate(terms):
+        xdot[..., i] = t
     return xdot
 
 
