@@ -31,6 +31,14 @@ if AVAILABLE:
     )
 
     _jit = numba.njit(cache=True, fastmath=True, nogil=True, error_model="numpy")
+    # Copies of the array-returning kernels that Python also calls, for calls from these kernels only: a cached
+    # specialisation first compiled inside another kernel cannot box its arrays when a later process calls it
+    # from Python with the same signature (numba: "NRT_adapt_ndarray_to_python: 'descr' is NULL").  Not cached
+    # themselves: their code is compiled into the cached kernels below.
+    _inner = numba.njit(fastmath=True, nogil=True, error_model="numpy")
+    assimilate_kernel = _inner(assimilate_kernel.py_func)
+    combine2_kernel = _inner(combine2_kernel.py_func)
+    measure_kernel = _inner(measure_kernel.py_func)
     _LOG_2PI = float(np.log(2.0 * np.pi))
 
     @_jit
