@@ -20,8 +20,9 @@ def interp_inputs(t_u, u, t):
 class TimeGrid:
     """The grid a run steps over: union of input and measurement stamps (see :mod:`estimation.filters`).
 
-    ``time (K,)``, ``at_input (K,)``, ``row_items`` {row: [(stream index, sample index), ...]},
-    ``u_grid (K, 6)`` inputs interpolated at every row, ``T_in (K-1,)`` length of the input
+    ``time (K,)``, ``at_input (K,)``; the measurement samples in row order: ``item_row``, ``item_stream``,
+    ``item_index`` (S,) (row k's from ``row_start[k]`` to ``row_start[k + 1]``; ``row_items`` {row: [(stream
+    index, sample index), ...]} the same as a dict), ``u_grid (K, 6)`` inputs interpolated at every row, ``T_in (K-1,)`` length of the input
     interval containing [time[r], time[r+1]], ``valid`` per stream (n,) bool (finite value and
     covariance), ``n_outside`` samples outside the input span.  Public so that other passes
     (smoothers) step exactly the grid and noise of :func:`estimation.run.run_filter`.
@@ -29,7 +30,9 @@ class TimeGrid:
 
     time: np.ndarray
     at_input: np.ndarray
-    row_items: dict
+    item_row: np.ndarray
+    item_stream: np.ndarray
+    item_index: np.ndarray
     u_grid: np.ndarray
     T_in: np.ndarray
     valid: list
@@ -47,6 +50,18 @@ class TimeGrid:
         a = min(r, prev)  # the interval [time[a], time[a+1]]
         return self.u_grid[prev], self.u_grid[r], dt, float(self.T_in[a]) / abs(dt), abs(dt) / self.q2_period
 
+    @property
+    def row_start(self) -> np.ndarray:
+        """(K + 1,): row k's samples are item_row[row_start[k]:row_start[k + 1]]."""
+        return np.searchsorted(self.item_row, np.arange(self.time.shape[0] + 1))
+
+    @property
+    def row_items(self) -> dict:
+        out: dict[int, list] = {}
+        for r, s, j in zip(self.item_row.tolist(), self.item_stream.tolist(), self.item_index.tolist(), strict=True):
+            out.setdefault(r, []).append((s, j))
+        return out
+
     def row_pack(self, streams, adaptive_name: str = "gps", gate_sigma=None, exempt=()):
         """Every row's measurement vector packed once (:mod:`estimation.row_pack`), kept for the passes over
         this grid with the same streams and gate (a smoother's forward and backward pass)."""
@@ -62,11 +77,11 @@ class TimeGrid:
 
     def measurement(self, r: int, streams, skipped: dict, adaptive_name: str = "gps", layouts: dict | None = None):
         """The MeasurementVector of row r (None if none), counting non-finite samples in ``skipped``."""
-        items = self.row_items.get(r)
-        if not items:
+        a, b = np.searchsorted(self.item_row, [r, r + 1])
+        if a == b:
             return None
         good = []
-        for s_idx, j in items:
+        for s_idx, j in zip(self.item_stream[a:b].tolist(), self.item_index[a:b].tolist(), strict=True):
             if self.valid[s_idx][j]:
                 good.append((s_idx, j))
             else:
@@ -82,8 +97,9 @@ def build_grid(t_u, u, streams, cfg) -> TimeGrid:
     n_total = sum(len(s) for s in streams)
     inside = (events.time >= t_u[0] - tol) & (events.time <= t_u[-1] + tol)
     ev_time = events.time[inside]
-    ev_items = [it for it, ok in zip(events.items, inside, strict=True) if ok]
-    n_outside = n_total - sum(len(it) for it in ev_items)
+    counts = np.diff(events.start)
+    keep = np.repeat(inside, counts)  # per sample: its event is inside the input span
+    n_outside = n_total - int(np.count_nonzero(keep))
     # snap an event within tol of an input stamp onto it
     k = np.clip(np.searchsorted(t_u, ev_time), 1, t_u.shape[0] - 1)
     near = np.where(np.abs(t_u[k - 1] - ev_time) <= np.abs(t_u[k] - ev_time), k - 1, k)
@@ -91,15 +107,14 @@ def build_grid(t_u, u, streams, cfg) -> TimeGrid:
     grid = np.union1d(t_u, ev_time)
     at_input = np.zeros(grid.shape[0], dtype=bool)
     at_input[np.searchsorted(grid, t_u)] = True
-    row_items: dict[int, list] = {}
-    for r, it in zip(np.searchsorted(grid, ev_time), ev_items, strict=True):
-        row_items.setdefault(int(r), []).extend(it)
+    # per sample its row (non-decreasing: the events are in time order), in the events' sample order
+    item_row = np.repeat(np.searchsorted(grid, ev_time), counts[inside]).astype(np.int64)
     # length of the input interval that contains [grid[r], grid[r+1]]
     seg = np.clip(np.searchsorted(t_u, grid[:-1], side="right") - 1, 0, t_u.shape[0] - 2)
     valid = [  # a sample is used only if its value and covariance are finite
-        (np.all(np.isfinite(s.values), axis=1) & np.all(np.isfinite(s.R), axis=(1, 2))).tolist() for s in streams
+        np.all(np.isfinite(s.values), axis=1) & np.all(np.isfinite(s.R), axis=(1, 2)) for s in streams
     ]
     return TimeGrid(
-        grid, at_input, row_items, interp_inputs(t_u, u, grid), t_u[seg + 1] - t_u[seg], valid, int(n_outside),
-        float(cfg.q2_period),
+        grid, at_input, item_row, events.stream[keep], events.sample[keep], interp_inputs(t_u, u, grid),
+        t_u[seg + 1] - t_u[seg], valid, int(n_outside), float(cfg.q2_period),
     )

@@ -202,34 +202,45 @@ def camera_stream(times, north_east, cov, name: str = "camera") -> MeasurementSt
 
 @dataclass(frozen=True)
 class Events:
-    """Time-ordered measurement events: ``time (E,)`` and per event the (stream, sample) pairs."""
+    """Time-ordered measurement events: ``time (E,)``; their samples in order, ``stream (S,)``, ``sample (S,)``,
+    event e holding ``start[e]:start[e + 1]``; ``items``: per event the (stream, sample) pairs."""
 
     time: np.ndarray
-    items: list[list[tuple[int, int]]]
+    start: np.ndarray
+    stream: np.ndarray
+    sample: np.ndarray
+
+    @property
+    def items(self) -> list[list[tuple[int, int]]]:
+        return [list(zip(self.stream[a:b].tolist(), self.sample[a:b].tolist(), strict=True))
+                for a, b in zip(self.start[:-1], self.start[1:], strict=True)]
 
 
 def merge_streams(streams: Sequence[MeasurementStream], tol: float = 1e-9) -> Events:
-    """Merge streams into time-ordered events; samples within ``tol`` seconds share one event.
+    """Merge streams into time-ordered events; samples within ``tol`` seconds of an event's first share it.
 
-    The event time is the earliest stamp of the group; inside an event the samples
-    keep the order of ``streams``.
+    The event time is the earliest stamp of the group; inside an event the samples are in time order, then
+    in the order of ``streams``, then of their index.
     """
     if not streams:
-        return Events(np.zeros(0), [])
+        z = np.zeros(0, dtype=np.int64)
+        return Events(np.zeros(0), np.zeros(1, dtype=np.int64), z, z)
     t = np.concatenate([s.times for s in streams])
-    sid = np.concatenate([np.full(len(s), i) for i, s in enumerate(streams)])
-    jid = np.concatenate([np.arange(len(s)) for s in streams])
+    sid = np.concatenate([np.full(len(s), i) for i, s in enumerate(streams)]).astype(np.int64)
+    jid = np.concatenate([np.arange(len(s)) for s in streams]).astype(np.int64)
     order = np.lexsort((jid, sid, t))
     t, sid, jid = t[order], sid[order], jid[order]
-    times, items = [], []
-    start = None
-    for k in range(t.shape[0]):
-        if start is None or t[k] - start > tol:
-            start = t[k]
-            times.append(start)
-            items.append([])
-        items[-1].append((int(sid[k]), int(jid[k])))
-    return Events(np.asarray(times), items)
+    first = np.r_[True, np.diff(t) > tol] if t.size else np.zeros(0, dtype=bool)  # a gap > tol starts an event
+    start = np.flatnonzero(first)
+    span = np.maximum.reduceat(t, start) - t[start] if t.size else np.zeros(0)
+    if np.any(span > tol):  # a chain of stamps closer than tol but wider than it: the events one by one
+        first[:] = False
+        s0 = None
+        for k in range(t.shape[0]):
+            if s0 is None or t[k] - s0 > tol:
+                s0, first[k] = t[k], True
+        start = np.flatnonzero(first)
+    return Events(t[start], np.r_[start, t.shape[0]].astype(np.int64), sid, jid)
 
 
 @dataclass

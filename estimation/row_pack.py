@@ -4,7 +4,7 @@ What a row's :class:`estimation.measurements.MeasurementVector` holds that does 
 (the samples present and valid, their values, R blocks, declared models, bearing parameters and gate
 thresholds) is laid out per sample in the grid's row order, so that the compiled pass
 (:mod:`estimation.fastpass_kernels`) reads a row's vector without a Python object per row.  Sample ``k`` of
-row ``r`` (``row_start[r] <= k < row_start[r + 1]``, in the order of ``TimeGrid.row_items``, the invalid
+row ``r`` (``row_start[r] <= k < row_start[r + 1]``, in the grid's sample order (``TimeGrid.item_row``), the invalid
 ones left out: exactly :meth:`estimation.grid.TimeGrid.measurement`'s samples) has:
 
 ``stream[k]``, ``index[k]`` (sample in its stream), ``dim[k]``, ``flat[k]`` (its first value in ``y``,
@@ -64,19 +64,12 @@ def build_row_pack(g, streams, adaptive_name: str, gate_sigma, exempt) -> RowPac
         dof = s.dim - (1 if s.quaternion else 0)
         thr = -1.0 if gate_sigma is None or s.name in exempt else gate_threshold(gate_sigma, dof)
         info.append((sel, sgn, code, thr))
-    skipped = {s.name: 0 for s in streams}
-    rows, sids, jids = [], [], []
-    for r in sorted(g.row_items):
-        for s_idx, j in g.row_items[r]:
-            if g.valid[s_idx][j]:
-                rows.append(r)
-                sids.append(s_idx)
-                jids.append(j)
-            else:
-                skipped[streams[s_idx].name] += 1
-    row = np.asarray(rows, dtype=np.int64)
-    stream = np.asarray(sids, dtype=np.int64)
-    index = np.asarray(jids, dtype=np.int64)
+    good = np.zeros(g.item_row.shape[0], dtype=bool)
+    for s_idx, v in enumerate(g.valid):
+        k = np.flatnonzero(g.item_stream == s_idx)
+        good[k] = np.asarray(v, dtype=bool)[g.item_index[k]]
+    skipped = {s.name: int(np.count_nonzero(~good[g.item_stream == i])) for i, s in enumerate(streams)}
+    row, stream, index = g.item_row[good], g.item_stream[good], g.item_index[good]
     NS = row.shape[0]
     dims = np.array([s.dim for s in streams], dtype=np.int64)
     dim = dims[stream] if NS else np.zeros(0, dtype=np.int64)
