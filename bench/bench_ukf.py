@@ -93,6 +93,20 @@ def _bench_case(present, k, j_gps, x0, P0, Q1, Q2, u0, u1, repeats):
     return out
 
 
+def _pass_cpu_us(f, streams, x0, P0, Q1, Q2, repeats: int = 3):
+    """CPU time per grid row [us] of whole compiled passes (estimation.filter_pass: the time loop in numba) over
+    the flight, every row carrying the AHRS/TAS/baro vector: the step as the filters run it, no Python per row."""
+    from estimation.filters import FilterConfig, run_filter
+
+    cfg = FilterConfig(backend="numba", Q2=Q2)
+    run = lambda: run_filter(f.t_u, f.u, streams, x0, P0, Q1, Q2, config=cfg)  # noqa: E731
+    K = run().time.shape[0]  # warm-up: kernels loaded
+    t0 = time.process_time()
+    for _ in range(repeats):
+        run()
+    return 1e6 * (time.process_time() - t0) / repeats / K
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeats", type=int, default=500)
@@ -119,6 +133,12 @@ def main(argv=None):
         )
     print("median wall time per step; 'cpu' = process CPU time per step (robust to the load of other processes)")
     print("ratios on the same (additive-noise) model; '+Q1' = input noise by state augmentation (44 points)")
+    long = make_flight(60.0)
+    slow = [s for s in long.streams() if s.name in ("ahrs", "tas", "baro")]
+    lx0, lP0, lQ1, lQ2 = filter_setup(long)
+    print(f"\ncompiled pass (run_filter over a 60 s flight, AHRS/TAS/baro at every 50 Hz row), CPU per row: "
+          f"additive {_pass_cpu_us(long, slow, lx0, lP0, None, lQ2):.1f} us, "
+          f"+Q1 {_pass_cpu_us(long, slow, lx0, lP0, lQ1, lQ2):.1f} us")
     print("goal: <= 10 us per step")
 
 

@@ -164,7 +164,8 @@ class _IMMEngine(_UKFEngine):
             Q2[: self.n, : self.n] = steps.Q2  # no Q2 on b: gps_offset.propagate adds its noise
             self.steps_j = (steps, type(steps)(steps.Q1, Q2, steps.rule, steps.normalize))
             xa, Pa = gps_offset.prior(x0, P0, self.offset, cfg.gps_offset_prior)
-            self.xs, self.Ps, self.c = imm.imm_mix_offset([x0, xa], [P0, Pa], self.mu, self.Pi, self.offset)
+            self.xs, self.Ps, self.c = imm.imm_mix_offset([x0, xa], [P0, Pa], self.mu, self.Pi, self.offset,
+                                                                 steps.combine)
         self.log_lik = None  # (2,) model log-likelihoods of the data since the last mixing
 
     def offset_estimate(self):
@@ -269,7 +270,8 @@ class _IMMEngine(_UKFEngine):
             if self.offset is None:
                 self.xs, self.Ps, self.c = imm.imm_mix(self.xs, self.Ps, self.mu, self.Pi)  # step 1 of next cycle
             else:
-                self.xs, self.Ps, self.c = imm.imm_mix_offset(self.xs, self.Ps, self.mu, self.Pi, self.offset)
+                self.xs, self.Ps, self.c = imm.imm_mix_offset(self.xs, self.Ps, self.mu, self.Pi, self.offset,
+                                                              self.steps.combine)  # compiled or numpy
         return y - y_hat_c, S, R, keep_any
 
     def _flag_evidence(self, meas0, sl):

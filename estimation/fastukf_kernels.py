@@ -54,10 +54,9 @@ if AVAILABLE:
             pp = um[3] - X[13, p] - W[3, p]
             q = um[4] - X[14, p] - W[4, p]
             r = um[5] - X[15, p] - W[5, p]
-            t = derivative_terms(X[0, p], X[1, p], X[2, p], X[3, p], X[4, p], X[5, p], X[6, p], ax, ay, az, pp, q,
-                                 r, g)  # eq. (7), estimation.model (the one definition, sign-corrected)
-            for i in range(10):
-                out[i, p] = t[i]
+            (out[0, p], out[1, p], out[2, p], out[3, p], out[4, p], out[5, p], out[6, p], out[7, p], out[8, p],
+             out[9, p]) = derivative_terms(X[0, p], X[1, p], X[2, p], X[3, p], X[4, p], X[5, p], X[6, p], ax, ay, az,
+                                           pp, q, r, g)  # eq. (7), estimation.model (the one definition, sign-corrected)
 
     @_jit
     def forecast_kernel(x, S, SQ1, c1, Q2, q2s, u0, u1, dt, wm, wc, c, centre, normalize, g):

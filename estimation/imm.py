@@ -69,7 +69,11 @@ def imm_update_probabilities(c: np.ndarray, log_lik: np.ndarray) -> np.ndarray:
     return w / np.sum(w)
 
 
-def imm_mix_offset(xs, Ps, mu: np.ndarray, Pi: np.ndarray, offset):
+def _combine2(xa, xb, Pa, Pb, w):
+    return imm_combine(np.stack([xa, xb]), np.stack([Pa, Pb]), w)
+
+
+def imm_mix_offset(xs, Ps, mu: np.ndarray, Pi: np.ndarray, offset, combine=_combine2):
     """Bar-Shalom step 1 for models with different states: model 1 (n states, no GPS offset) and
     model 2 (n + 2: the offset b of :mod:`estimation.gps_offset`).  Returns ([x1, x2], [P1, P2], c).
 
@@ -79,13 +83,15 @@ def imm_mix_offset(xs, Ps, mu: np.ndarray, Pi: np.ndarray, offset):
     now), model 2's own with its estimated b, and the moments of that mixture are matched on all
     n + 2 states: the states a model lacks enter with their prior, not as zeros with zero variance
     (cf. Granström, Willett & Bar-Shalom 2015 on IMM mixing of unequal state vectors).
+    ``combine(xa, xb, Pa, Pb, w)``: the two-model :func:`imm_combine` (the engines pass their backend's,
+    :meth:`estimation.steps.NumbaSteps.combine` compiled).
     """
     from estimation.gps_offset import prior
 
     c = Pi.T @ mu
     W = (Pi * mu[:, None]) / c[None, :]  # W[i, j] = mu_{i|j}
     n = xs[0].shape[0]
-    x1, P1 = imm_combine(np.stack([xs[0], xs[1][:n]]), np.stack([Ps[0], Ps[1][:n, :n]]), W[:, 0])
+    x1, P1 = combine(xs[0], xs[1][:n], Ps[0], Ps[1][:n, :n], W[:, 0])
     xa, Pa = prior(xs[0], Ps[0], offset)
-    x2, P2 = imm_combine(np.stack([xa, xs[1]]), np.stack([Pa, Ps[1]]), W[:, 1])
+    x2, P2 = combine(xa, xs[1], Pa, Ps[1], W[:, 1])
     return [x1, x2], [P1, P2], c
