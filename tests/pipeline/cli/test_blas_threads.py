@@ -6,7 +6,20 @@ import sys
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[3]
-PROBE = "import pipeline.cli, os; print(os.environ.get('OPENBLAS_NUM_THREADS'))"
+# prints the BLAS setting at the moment numpy is first imported (a meta-path hook sees the import), then after
+PROBE = """
+import os, sys
+class _Watch:
+    def find_spec(self, name, path=None, target=None):
+        if name == "numpy" and not hasattr(self, "seen"):
+            self.seen = os.environ.get("OPENBLAS_NUM_THREADS")
+        return None
+w = _Watch()
+sys.meta_path.insert(0, w)
+import pipeline.cli
+pipeline.cli._load_commands()  # the command modules import numpy, as `racepath` does before any command runs
+print(getattr(w, "seen", "numpy not imported"), os.environ.get("OPENBLAS_NUM_THREADS"))
+"""
 
 
 def _probe(**env) -> str:
@@ -17,5 +30,5 @@ def _probe(**env) -> str:
 
 
 def test_the_cli_sets_one_blas_thread_before_numpy_loads_and_keeps_the_users_choice():
-    assert _probe() == "1"
-    assert _probe(OPENBLAS_NUM_THREADS="4") == "4"
+    assert _probe() == "1 1"  # already 1 when numpy first loads, not only afterwards
+    assert _probe(OPENBLAS_NUM_THREADS="4") == "4 4"
