@@ -206,7 +206,8 @@ if AVAILABLE:
     def single_rows(r, r_end, d, has_prev, x, P,
                     time, u_grid, T_in, q2_period, SQ1, Q2, wfm, wfc, cf, centre_f, wmm, wmc, cm, centre_m,
                     normalize, grav,
-                    row_start, dim, flat, code, quat, thr, Rs, roff, params_s, pidx, y_flat, sel_flat, sgn_flat, python_row,
+                    row_start, dim, flat, code, quat, thr, Rs, roff, params_s, pidx, y_flat, sel_flat, sgn_flat,
+                    python_row,
                     X_out, Ppos_out, Pdiag_out, at_meas, want_pred, cxp, cPp, cx, cP, ci,
                     rec_nu, rec_S, rec_R, rec_acc):
         """Filter 1 (and Filter 2 between adaptive-stream epochs) over rows r, r + d, ... (module docstring)."""
@@ -284,7 +285,8 @@ if AVAILABLE:
                  has_offset, tau, var,
                  time, u_grid, T_in, q2_period, SQ1, Q2a, Q2b, wfm_a, wfc_a, cf_a, wfm_b, wfc_b, cf_b, centre_f,
                  wmm_a, wmc_a, cm_a, wmm_b, wmc_b, cm_b, centre_m, normalize, grav,
-                 row_start, dim, flat, code, quat, thr, Rs, roff, params_s, pidx, y_flat, sel_flat, sgn_flat, python_row,
+                 row_start, dim, flat, code, quat, thr, Rs, roff, params_s, pidx, y_flat, sel_flat, sgn_flat,
+                 python_row,
                  X_out, Ppos_out, Pdiag_out, at_meas, c_out, mu_out, want_pred, cxp, cPp, cx, cP, ci,
                  rec_nu, rec_S, rec_R, rec_acc):
         """Filter 3 between adaptive-stream epochs: both model-matched UKFs step each row in this one call

@@ -44,8 +44,9 @@ if AVAILABLE:
 
     @_jit
     def _derivative(X, um, W, g, out):
-        """eq. (7)-(8) for all sigma points, structure of arrays X (16, npts), W (6, npts): estimation.model.derivative_terms
-        per point (numba caches this file only: clear __pycache__ after editing model.py's dynamics)."""
+        """eq. (7)-(8) for all sigma points, structure of arrays X (16, npts), W (6, npts):
+        estimation.model.derivative_terms per point (numba's cache tracks this file only: after editing model.py's
+        dynamics delete estimation/__pycache__/*.nbi, *.nbc)."""
         npts = X.shape[1]
         for p in range(npts):
             ax = um[0] - X[10, p] - W[0, p]
@@ -56,7 +57,7 @@ if AVAILABLE:
             r = um[5] - X[15, p] - W[5, p]
             (out[0, p], out[1, p], out[2, p], out[3, p], out[4, p], out[5, p], out[6, p], out[7, p], out[8, p],
              out[9, p]) = derivative_terms(X[0, p], X[1, p], X[2, p], X[3, p], X[4, p], X[5, p], X[6, p], ax, ay, az,
-                                           pp, q, r, g)  # eq. (7), estimation.model (the one definition, sign-corrected)
+                                           pp, q, r, g)  # eq. (7): estimation.model's one definition
 
     @_jit
     def forecast_kernel(x, S, SQ1, c1, Q2, q2s, u0, u1, dt, wm, wc, c, centre, normalize, g):

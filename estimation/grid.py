@@ -22,7 +22,8 @@ class TimeGrid:
 
     ``time (K,)``, ``at_input (K,)``; the measurement samples in row order: ``item_row``, ``item_stream``,
     ``item_index`` (S,) (row k's from ``row_start[k]`` to ``row_start[k + 1]``; ``row_items`` {row: [(stream
-    index, sample index), ...]} the same as a dict), ``u_grid (K, 6)`` inputs interpolated at every row, ``T_in (K-1,)`` length of the input
+    index, sample index), ...]} the same as a dict), ``u_grid (K, 6)`` inputs interpolated at every row,
+    ``T_in (K-1,)`` length of the input
     interval containing [time[r], time[r+1]], ``valid`` per stream (n,) bool (finite value and
     covariance), ``n_outside`` samples outside the input span.  Public so that other passes
     (smoothers) step exactly the grid and noise of :func:`estimation.run.run_filter`.

@@ -4,16 +4,17 @@ What a row's :class:`estimation.measurements.MeasurementVector` holds that does 
 (the samples present and valid, their values, R blocks, declared models, bearing parameters and gate
 thresholds) is laid out per sample in the grid's row order, so that the compiled pass
 (:mod:`estimation.fastpass_kernels`) reads a row's vector without a Python object per row.  Sample ``k`` of
-row ``r`` (``row_start[r] <= k < row_start[r + 1]``, in the grid's sample order (``TimeGrid.item_row``), the invalid
-ones left out: exactly :meth:`estimation.grid.TimeGrid.measurement`'s samples) has:
+row ``r`` (``row_start[r] <= k < row_start[r + 1]``, in the grid's sample order, ``TimeGrid.item_row``, the
+invalid ones left out: exactly :meth:`estimation.grid.TimeGrid.measurement`'s samples) has:
 
 ``stream[k]``, ``index[k]`` (sample in its stream), ``dim[k]``, ``flat[k]`` (its first value in ``y``,
-``sel``, ``sgn``), ``code[k]`` (-1 linear, else :data:`estimation.fastukf.COMPILED`, ``UNCOMPILED``: stepped in Python), ``quat[k]``,
-``thr[k]`` (the gate's chi-square threshold of its dof, :func:`estimation.gating.gate_threshold`; -1: not
-gated: no gate, or an exempt stream), ``R[roff[k]:roff[k] + dim[k]**2]`` (its R block, row-major), ``params[pidx[k]]`` (the bearing's
-27 parameters; pidx -1 for other streams).  ``python_row[r]``: the row holds a sample of the adaptive stream
-(GPS: AUKF-CS window, sequential test, IMM mixing run in Python, at 5 Hz) or an uncompiled model.  ``skipped[name]``: the stream's
-non-finite samples inside the grid (each pass visits every row once).
+``sel``, ``sgn``), ``code[k]`` (-1 linear, else :data:`estimation.fastukf.COMPILED`, ``UNCOMPILED``: stepped
+in Python), ``quat[k]``, ``thr[k]`` (the gate's chi-square threshold of its dof,
+:func:`estimation.gating.gate_threshold`; -1: not gated: no gate, or an exempt stream),
+``R[roff[k]:roff[k] + dim[k]**2]`` (its R block, row-major), ``params[pidx[k]]`` (the bearing's 27
+parameters; pidx -1 for other streams).  ``python_row[r]``: the row holds a sample of the adaptive stream
+(GPS: AUKF-CS window, sequential test, IMM mixing run in Python, at 5 Hz) or an uncompiled model.
+``skipped[name]``: the stream's non-finite samples inside the grid (each pass visits every row once).
 """
 
 from __future__ import annotations

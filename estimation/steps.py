@@ -22,7 +22,7 @@ from estimation import attitude, fastukf, imm, model, ukf
 
 
 class NumpySteps:
-    compiled = False  # the engines step runs of rows in numba only on the compiled backend (estimation.fastpass_kernels)
+    compiled = False  # engines step runs of rows in numba on the compiled backend only (estimation.fastpass_kernels)
 
     def __init__(self, Q1, Q2, rule: ukf.SigmaRule = ukf.CUBATURE, normalize: bool = True):
         self.Q1 = None if Q1 is None or not np.any(Q1) else np.asarray(Q1, dtype=float)

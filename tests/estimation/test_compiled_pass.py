@@ -134,9 +134,9 @@ def test_the_row_pack_holds_each_rows_measurement_vector(robust_flight):
     assert pack.skipped == {"ahrs": 0, "tas": 0, "baro": 2, "gps": 0, "camera": 0}
     for r in range(g.time.shape[0]):
         vec = g.measurement(r, streams, dict.fromkeys(pack.skipped, 0))
-        y, R, sel, sgn, codes, qs, prm, off = row_vector.py_func(r, pack.row_start, pack.dim, pack.flat, pack.code, pack.quat,
-                                                                  pack.thr, pack.R, pack.roff, pack.params, pack.pidx,
-                                                                  pack.y, pack.sel, pack.sgn)
+        y, R, sel, sgn, codes, qs, prm, off = row_vector.py_func(
+            r, pack.row_start, pack.dim, pack.flat, pack.code, pack.quat, pack.thr, pack.R, pack.roff, pack.params,
+            pack.pidx, pack.y, pack.sel, pack.sgn)
         if vec is None:
             assert y.size == 0
             continue
