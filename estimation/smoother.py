@@ -50,7 +50,7 @@ Memory (1 h at 100 Hz = 360 000 grid points; float64 16 x 16 = 2 kB)
     forward x, P (2.2 kB per point; the smoothed x, P overwrite the forward P buffer when
     :func:`smooth` runs the forward pass itself) + slim forward / backward signals (x,
     position covariance, diagonal: 0.33 kB each) + innovations (preallocated per stream).
-    ``tests/test_smoother_memory.py`` measures the peak: 4.7 kB per point, 1.7 GB per hour (with the grid's row
+    ``tests/test_smoother_memory.py`` measures the peak: 4.4 kB per point, 1.6 GB per hour (with the grid's row
     pack, :mod:`estimation.row_pack`, which both passes read).
 
 Coupling to estimation.filters
