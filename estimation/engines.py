@@ -322,7 +322,8 @@ def make_engine(variant: str, x0, P0, cfg, steps):
     Interface: ``forecast(u_start, u_end, dt, q1_scale, q2_scale)`` (:meth:`TimeGrid.step` gives
     the arguments), ``assimilate(t, vec) -> (nu, P_yy, R, accepted)`` for a MeasurementVector
     (accepted (n_samples,) bool: passed the innovation gate; IMM: in some model),
-    ``state() -> (x, P)`` (IMM: the combined estimate), and the variant's signals
+    ``state() -> (x, P)`` (IMM: the combined estimate), ``run_rows(pass, r, r_end, d, ci)`` (compiled backend:
+    a run of rows in one numba call, :mod:`estimation.fastpass_kernels`), and the variant's signals
     (``mu`` for the IMM, ``s_k``/``s_k_time`` lists for the AUKF-CS).  ``steps`` from
     :func:`estimation.steps.make_steps`; ``cfg`` an :class:`estimation.run.FilterConfig`.
     """

@@ -10,6 +10,12 @@ sink combines them as they come).  The variant's own signals are asked of the en
 ``engine.ROW_SIGNALS`` (per row, after it: the IMM's model probabilities) and ``engine.end_signals()``
 (at the end: the AUKF-CS's s_k, the IMM's final GPS offset).
 
+With the compiled backend the rows between two adaptive-stream (GPS) epochs are stepped inside one numba
+call (``engine.run_rows``, :mod:`estimation.fastpass_kernels`) on the grid's row pack
+(:mod:`estimation.row_pack`); the GPS epochs, numerical fallbacks and the numpy backend's rows are stepped
+here, row by row, on the engines' Python.  Both write the same per-row arrays, innovation records (one slot
+per packed sample) and sink chunks (``sink.rows``, 512 rows at a time).
+
 :func:`estimation.filters.run_filter` and :func:`estimation.smoother.smooth` both call it.
 """
 
