@@ -70,9 +70,12 @@ INPUT_NAMES = ("A_x", "A_y", "A_z", "p", "q", "r")
 def rotation_entries(e0, e1, e2, e3):
     """The 9 entries of R_B^NED(e) (Beard & McLain), row by row, of a unit quaternion's components: scalars or
     arrays alike (numpy evaluates them on arrays, the compiled kernels on each sigma point)."""
-    return (e0 * e0 + e1 * e1 - e2 * e2 - e3 * e3, 2.0 * (e1 * e2 - e0 * e3), 2.0 * (e1 * e3 + e0 * e2),
-            2.0 * (e1 * e2 + e0 * e3), e0 * e0 - e1 * e1 + e2 * e2 - e3 * e3, 2.0 * (e2 * e3 - e0 * e1),
-            2.0 * (e1 * e3 - e0 * e2), 2.0 * (e2 * e3 + e0 * e1), e0 * e0 - e1 * e1 - e2 * e2 + e3 * e3)
+    a, b, c, d = e0 * e0, e1 * e1, e2 * e2, e3 * e3  # shared products: fewer numpy calls on arrays
+    ad_m, ad_p, bc_m, bc_p = a - d, a + d, b - c, b + c
+    e12, e03, e13, e02, e23, e01 = e1 * e2, e0 * e3, e1 * e3, e0 * e2, e2 * e3, e0 * e1
+    return (ad_m + bc_m, 2.0 * (e12 - e03), 2.0 * (e13 + e02),
+            2.0 * (e12 + e03), ad_m - bc_m, 2.0 * (e23 - e01),
+            2.0 * (e13 - e02), 2.0 * (e23 + e01), ad_p - bc_p)
 
 
 @kernel_too
