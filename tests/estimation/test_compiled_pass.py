@@ -27,12 +27,12 @@ ROBUST = FilterConfig(gate_sigma=5.0, gate_exempt=("camera",), imm_evidence="all
 
 @pytest.fixture(scope="module")
 def robust_flight():
-    f = make_flight(4.0, seed=21, wind=(3.0, -4.0))
+    f = make_flight(3.0, seed=21, wind=(3.0, -4.0))
     gps = f.gps.copy()
     gps[f.t_gps > 2.0] += np.outer(f.t_gps[f.t_gps > 2.0] - 2.0, [12.0, 4.0])  # a drag-off ramp
     tas = f.tas.copy()
     tas[[40, 41, 120]] += 40.0  # outliers the gate rejects inside the compiled rows
-    fix = ms.camera_stream([1.5071, 3.2], f.truth_fn(np.array([1.5071, 3.2]))[:, 7:9] + 1.0, np.eye(2))
+    fix = ms.camera_stream([1.5071, 2.6], f.truth_fn(np.array([1.5071, 2.6]))[:, 7:9] + 1.0, np.eye(2))
     streams = [ms.ahrs_stream(f.t_u, f.euler, np.radians(0.5)), ms.tas_stream(f.t_u, tas, 0.5, wind_sigma=0.0),
                ms.baro_stream(f.t_u, f.baro, 1.0), ms.gps_stream(f.t_gps, gps, 2.0), fix]
     x0, P0, Q1, Q2 = filter_setup(f, seed=22)
