@@ -28,15 +28,21 @@ def _line_fit(x: np.ndarray, y: np.ndarray) -> tuple[float, float]:
     return float(y.mean()), b
 
 
+REMAP_COLS = 16384
+
+
 def _sample(planes: Planes, xy: np.ndarray) -> np.ndarray:
     """YCbCr (n, 3) float at full-resolution points (n, 2), bilinear; chroma from the 4:2:0 planes."""
-    mx = xy[:, 0].astype(np.float32).reshape(1, -1)
-    my = xy[:, 1].astype(np.float32).reshape(1, -1)
+    n = len(xy)
+    cols = max(min(n, REMAP_COLS), 1)  # cv2.remap takes maps of fewer than 32767 rows and columns
+    pad = np.zeros((-n % cols, 2))
+    grid = np.concatenate([xy, pad]).astype(np.float32).reshape(-1, cols, 2)
+    mx, my = grid[..., 0], grid[..., 1]
     y = cv2.remap(planes.y, mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
     cx, cy = 0.5 * mx - 0.25, 0.5 * my - 0.25  # full-resolution pixel -> chroma pixel centre
     cb = cv2.remap(planes.cb, cx, cy, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
     cr = cv2.remap(planes.cr, cx, cy, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
-    return np.stack([y.ravel(), cb.ravel(), cr.ravel()], axis=1).astype(float)
+    return np.stack([y.ravel()[:n], cb.ravel()[:n], cr.ravel()[:n]], axis=1).astype(float)
 
 
 def _reach(on: np.ndarray, max_gap: int) -> int:
@@ -82,7 +88,9 @@ def whole_pylon(
     m_a, m_b = _line_fit(s_mid, 0.5 * (t_max + t_min))  # the axis itself (within the tilt tolerance)
     w_max = float((t_max - t_min + 1.0).max())
     s_mean = float(s_mid.mean())
-    reach = int(np.ceil(p.extent_search * length))
+    # the walk ends at the image edge: no step beyond the image's diagonal can be on the pylon (a design whose
+    # coloured part is a sliver of its height asks for a reach of hundreds of lengths)
+    reach = min(int(np.ceil(p.extent_search * length)), int(np.ceil(np.hypot(*planes.shape))))
     out_pts, added = [pts], 0.0
     for sign, s_end in ((-1.0, s_lo), (1.0, s_hi)):
         ss = s_end + sign * np.arange(1, reach + 1, dtype=float)

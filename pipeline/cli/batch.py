@@ -15,6 +15,7 @@ import time
 from pathlib import Path
 
 from pipeline.errors import RacepathError
+from pipeline.io.atomic import check_output_folder
 from pipeline.io.manifest import read_manifest
 from pipeline.stages.progress import Progress, stage
 
@@ -29,6 +30,26 @@ def add_arguments(parser):
     parser.add_argument("--workers", type=int, default=2, help="local worker processes (default: 2)")
 
 
+def _check_study(mc, source) -> None:
+    """What every race of a Monte Carlo study shares - track, scenarios, sensor specs, variants - is read
+    before the cluster starts: a mistake in it would fail each race the same way, after minutes of work."""
+    from pipeline.io.sensor_specs import load_specs
+    from pipeline.io.track import load_track
+    from pipeline.sim.scenario import load_scenario
+    from pipeline.stages.flight import select_variants
+
+    try:
+        if mc.gates:
+            load_track(mc.gates)
+        for path in mc.scenarios.values():
+            if path is not None:
+                load_scenario(path)
+        load_specs(mc.sensors)
+        select_variants(mc.variants)
+    except RacepathError as exc:
+        raise RacepathError(f"{source}: monte_carlo: {exc}") from None
+
+
 def main(args) -> int:
     from pipeline.stages.batch import run_batch, tasks_of
     from pipeline.stages.batch_report import write_batch_report
@@ -36,9 +57,9 @@ def main(args) -> int:
     if not 1 <= args.workers <= MAX_WORKERS:
         raise RacepathError(f"--workers must be between 1 and {MAX_WORKERS}, got {args.workers}")
     manifest = read_manifest(args.manifest)
-    out = Path(args.out)
-    if out.exists() and not out.is_dir():
-        raise RacepathError(f"--out {out}: exists and is not a folder")
+    out = check_output_folder(args.out)
+    if manifest.monte_carlo is not None:
+        _check_study(manifest.monte_carlo, manifest.source)
     n = len(tasks_of(manifest))
     if n == 0:
         raise RacepathError(f"{args.manifest}: no flight and no Monte Carlo race to run")

@@ -10,6 +10,8 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import numpy as np
+
 from pipeline.errors import RacepathError
 from pipeline.io.sidecar import read_sidecar
 from pipeline.io.strict_yaml import read_yaml
@@ -17,13 +19,34 @@ from vision.camera import Camera
 from vision.decode import VideoError, probe
 
 
+# Farthest a cockpit or wing camera sits from the airplane's reference point [m]: half the span of the
+# largest race airplane (Edge 540 / MXS-R: 7.4 m span, 6.3 m long) is 3.7 m; 10 m is beyond any airframe.
+# A lever arm past it is a unit mistake (millimetres: [-400, 0, -500]).
+MAX_LEVER_ARM = 10.0
+
+
 def _camera_from(data, src: str) -> Camera:
     if isinstance(data, dict) and "camera" in data and "K" not in data:
         data = data["camera"]  # a clip sidecar
     try:
-        return Camera.from_dict(data)
+        camera = Camera.from_dict(data)
     except (ValueError, TypeError, KeyError) as exc:
         raise RacepathError(f"{src}: not a camera calibration: {exc}") from None
+    fx, fy, cx, cy = camera.K[0, 0], camera.K[1, 1], camera.K[0, 2], camera.K[1, 2]
+    if not (0.0 <= cx <= camera.width and 0.0 <= cy <= camera.height):
+        raise RacepathError(
+            f"{src}: the principal point ({cx:g}, {cy:g}) lies outside the {camera.width}x{camera.height} image: "
+            "the optical axis crosses the image (K = [[fx, 0, cx], [0, fy, cy], [0, 0, 1]] in pixels of this size)")
+    if not 0.5 <= fx / fy <= 2.0:
+        raise RacepathError(
+            f"{src}: fx = {fx:g} and fy = {fy:g} px: pixels {fx / fy:.2f} times as wide as high; a video's pixels "
+            "are square or nearly (non-square DV pixels 0.9-1.2, anamorphic lenses up to 2): fx and fy of one calibration?")
+    arm = float(np.linalg.norm(camera.lever_arm))
+    if arm > MAX_LEVER_ARM:
+        raise RacepathError(
+            f"{src}: mount.lever_arm {camera.lever_arm.tolist()} is {arm:g} m from the reference point, farther than "
+            f"{MAX_LEVER_ARM:g} m (beyond any race airframe): metres expected (millimetres?)")
+    return camera
 
 
 def read_camera_file(path: str | Path) -> Camera:
@@ -51,6 +74,11 @@ def camera_for_video(video: str | Path, camera_file: str | Path | None = None) -
         return Camera.default((info.width, info.height)) if info is not None else Camera.default()
     if info is not None:
         check_aspect(camera, (info.width, info.height), src, video)
+        if info.fps > 0 and camera.readout_time > 1.0 / info.fps:
+            raise RacepathError(
+                f"{src}: readout_time {camera.readout_time:g} s is longer than a frame of {video} "
+                f"({1.0 / info.fps:.4f} s at {info.fps:g} fps): a rolling shutter reads every row within one "
+                "frame period (seconds expected: milliseconds?)")
     return camera
 
 

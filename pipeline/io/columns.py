@@ -180,7 +180,22 @@ def parse_column_map(data, src: str = "<column map>") -> ColumnMap:
 
 
 def apply_column_map(raw: pd.DataFrame, column_map: ColumnMap, src: str) -> pd.DataFrame:
-    """The logger's table -> a table in the contract's names and SI units (unmapped columns pass by name)."""
+    """The logger's table -> a table in the contract's names and SI units (unmapped columns pass by name).
+
+    A logger's column feeds one contract column: read as two (``ax: ay`` while ``ay`` passes by name,
+    or two targets naming one source) is a mistake of the map, refused naming both."""
+    readers: dict[str, str] = {}
+    for target in QUANTITY:
+        spec = column_map.specs.get(target)
+        source = spec.column if spec is not None else (target if target in raw.columns else None)
+        if source is None:
+            continue
+        if source in readers:
+            first = readers[source]
+            raise RacepathError(
+                f"{column_map.source}: column '{source}' of {src} would be read as both '{first}' and '{target}'"
+                f" (a column unmapped in the map is read by its own name): map each contract column to its own column")
+        readers[source] = target
     out = {}
     for target in QUANTITY:
         spec = column_map.specs.get(target)

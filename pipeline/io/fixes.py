@@ -68,21 +68,22 @@ def _read_table(path: Path) -> pd.DataFrame:
     raise RacepathError(f"{path}: a fixes file must be .csv or .parquet")
 
 
-def read_fixes(path: str | Path, track, speed_at) -> pd.DataFrame:
+def read_fixes(path: str | Path, track, speed_at, span: tuple[float, float] | None = None) -> pd.DataFrame:
     """A fixes file in the contract, or a reduced one: ``time, gate_id, lap`` and optionally
     ``lateral_offset`` [m, + right of the flight direction], ``sigma_time`` [s], ``speed`` [m/s],
     ``north, east, cov_nn, cov_ne, cov_ee``.  Missing columns are completed from the gate:
     the crossing point is the gate centre + lateral offset along the gate line; its variance
     along the line is the width^2/12 of a pass anywhere between the pylons when no lateral
     offset is given, along the normal (speed * sigma_time)^2, with ``speed_at(t)`` (the
-    telemetry's airspeed) where the file has none.  Errors name the file and row."""
+    telemetry's airspeed) where the file has none.  A gate of one lap passed twice, or (with ``span``, the
+    telemetry's first and last stamp) a fix outside the telemetry, is refused.  Errors name the file and row."""
     path = Path(path)
     frame = _read_table(path)
     missing = [c for c in REQUIRED if c not in frame.columns]
     if missing:
         raise RacepathError(f"{path}: missing column(s) {', '.join(missing)} "
                             f"(a fixes file needs {', '.join(REQUIRED)})")
-    rows = []
+    rows, seen = [], {}
     for i, r in enumerate(frame.to_dict("records")):
         where = f"{path}: row {i + 2 if path.suffix == '.csv' else i + 1}"
         gid = str(r["gate_id"])
@@ -95,6 +96,13 @@ def read_fixes(path: str | Path, track, speed_at) -> pd.DataFrame:
             raise RacepathError(f"{where}: time and lap must be numbers") from None
         if not (np.isfinite(t) and 1 <= lap <= track.laps and float(r["lap"]) == lap):
             raise RacepathError(f"{where}: time must be finite and lap a whole number in 1..{track.laps}")
+        if (lap, gid) in seen:
+            raise RacepathError(f"{where}: gate '{gid}' of lap {lap} again (first on row {seen[(lap, gid)]}): a gate "
+                                "is passed once per lap (wrong lap number?)")
+        seen[(lap, gid)] = where.rsplit(" ", 1)[1]
+        if span is not None and not span[0] <= t <= span[1]:
+            raise RacepathError(f"{where}: time {t:.3f} s lies outside the telemetry ({span[0]:.2f} to {span[1]:.2f} s): "
+                                "a fix from another flight, or on another clock (the video's: subtract its offset)")
         gate, normal = track.gate(gid), track.normal(gid)
         right = np.array([-normal[1], normal[0]])
         lateral_given = "lateral_offset" in r and np.isfinite(_num(r.get("lateral_offset")))

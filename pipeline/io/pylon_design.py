@@ -65,4 +65,7 @@ def parse_design(data, src: str, where: str, base: PylonDesign | None = None) ->
             raise _fail(src, where, f"key 'bands': [{a0:g}, {a1:g}] and the next band overlap")
     if fabric == "white" and not parts:
         raise _fail(src, where, "white fabric needs 'bands' (the parts in the gate's colour): none is coloured")
+    if fabric == "colour" and sum(b - a for a, b in parts) >= 1.0:
+        raise _fail(src, where, "the white bands cover the whole height of the coloured fabric: none is coloured "
+                                "(a white pylon with coloured bands is 'fabric: white' with those bands)")
     return PylonDesign(shape, base_w, top_w, fabric, tuple(parts), True)

@@ -273,6 +273,23 @@ class SensorSpecs:
         return np.diag(s**2)
 
 
+# Keys that cannot be 0: a sensor's noise (no sensor is exact: R = 0 trusts it absolutely and leaves the
+# innovation covariance singular), a noise density (Q1 = 0: the IMU taken as perfect), and the divisors.
+_SENSOR_NOISE = "no sensor is exact: 0 makes the filters trust it absolutely"
+POSITIVE = {
+    **dict.fromkeys(("accel_noise_density", "gyro_noise_density", "ahrs_roll_pitch", "ahrs_yaw", "baro", "tas",
+                     "gps", "gps_vertical", "gps_jammed_noise"), _SENSOR_NOISE),
+    "innovation_gate": "a gate of 0 sigma rejects every sample",
+    "gps_hdop_nominal": "the fix sigma is gps x HDOP / gps_hdop_nominal",
+    "ahrs_time_constant": "the AHRS error's build-up time divides the step",
+    "wind_gust_length": "the gusts' correlation time is this length over the airspeed",
+}
+# The latest a GNSS fix reaches a logger: within one fix period of its epoch, 1 s at 1 Hz (the slowest
+# receiver, also the stamps' reorder window, pipeline.io.stamps).  A larger "latency" moves every fix past
+# the flight and is a clock offset between the receiver and the logger, not a latency.
+MAX_GPS_LATENCY = 1.0
+
+
 def load_specs(path: str | Path | None) -> SensorSpecs:
     """The defaults, overridden by the keys of a YAML file; unknown keys and bad values are errors."""
     if path is None:
@@ -289,8 +306,18 @@ def load_specs(path: str | Path | None) -> SensorSpecs:
         number = finite_number(value)
         if number is None or number < 0:
             raise RacepathError(f"{path}: key '{key}' must be a non-negative number, got {brief(value)}")
+        if number == 0 and key in POSITIVE:
+            raise RacepathError(f"{path}: key '{key}' must be > 0, got 0 ({POSITIVE[key]})")
         values[key] = number
-    return SensorSpecs(**values)
+    specs = SensorSpecs(**values)
+    if specs.gps_latency > MAX_GPS_LATENCY:
+        raise RacepathError(
+            f"{path}: key 'gps_latency' = {specs.gps_latency:g} s, more than {MAX_GPS_LATENCY:g} s: a receiver delivers "
+            "each fix within its own fix period (1 s at 1 Hz, the slowest); more is a clock offset of the log")
+    if specs.ahrs_turn_full <= specs.ahrs_turn_onset:
+        raise RacepathError(f"{path}: key 'ahrs_turn_full' = {specs.ahrs_turn_full:g} g must exceed "
+                            f"'ahrs_turn_onset' = {specs.ahrs_turn_onset:g} g (the error grows between them)")
+    return specs
 
 
 def white_equivalent(sigma, tau: float, rate: float):

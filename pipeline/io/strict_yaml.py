@@ -11,6 +11,7 @@ prints it).
 from __future__ import annotations
 
 import math
+import re
 import reprlib
 from pathlib import Path
 
@@ -53,6 +54,13 @@ def _mapping_without_duplicates(loader: _StrictLoader, node: yaml.MappingNode, d
 
 
 _StrictLoader.add_constructor(yaml.resolver.BaseResolver.DEFAULT_MAPPING_TAG, _mapping_without_duplicates)
+
+# YAML 1.1 (PyYAML) reads a float only with a dot and a signed exponent: ``1e6``, ``2e-1``, ``1.0e6`` and
+# JSON's ``1e-05`` (what Python's json writes for 0.00001) were strings, refused as "must be a number, got
+# str '1e6'".  YAML 1.2 and JSON read them as numbers: so do we (after the 1.1 float and int resolvers,
+# which keep their own forms: ``1_000``, ``.5``, ``.inf``, base 60).
+_FLOAT_12 = re.compile(r"^[-+]?(?:[0-9][0-9_]*(?:\.[0-9_]*)?|\.[0-9_]+)[eE][-+]?[0-9]+$")
+_StrictLoader.add_implicit_resolver("tag:yaml.org,2002:float", _FLOAT_12, list("-+0123456789."))
 
 
 def _children(node: yaml.Node) -> list[yaml.Node]:

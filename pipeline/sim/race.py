@@ -23,7 +23,7 @@ from scipy.optimize import brentq
 from estimation import model
 from estimation.constants import GRAVITY as G0
 from pipeline.errors import RacepathError
-from pipeline.io.track import Track
+from pipeline.io.track import MAX_LAPS, Track
 from pipeline.sim import sensors as sim_sensors
 from pipeline.sim.faults import apply_faults
 from pipeline.sim.flight import FlightModel, Wind
@@ -36,6 +36,10 @@ TELEMETRY_COLUMNS = (
 )
 TRUTH_EXTRA = ("p", "q", "r", "wind_n", "wind_e", "wind_d", "A_x", "A_y", "A_z", "tas", "alpha", "beta", "load")
 SEARCH = 1.0  # s either side of the design passage time searched for the crossing
+# Largest lift load factor of a simulated path [g]: the ultimate load of a race airframe, its +10 g limit
+# load (Edge 540 / MXS-R class) times the certification safety factor 1.5 (14 CFR 23.303).  The designed
+# turns pull at most 10 g (scenario turn_load, pull_load); a path beyond 15 g is not flyable at all.
+MAX_LOAD = 15.0
 
 
 @dataclass
@@ -104,6 +108,21 @@ def find_passages(track: Track, trajectory: Trajectory) -> pd.DataFrame:
     return pd.DataFrame(rows, columns=["lap", "gate_id", "time", "north", "east", "down", "lateral", "altitude"])
 
 
+def _check_flyable(load: np.ndarray, t: np.ndarray, passages: pd.DataFrame) -> None:
+    """Refuse a path no airframe flies: lift beyond MAX_LOAD (a track whose gates leave no room to turn
+    between them without a ``maneuver_after``, e.g. two gates flown back and forth)."""
+    k = int(np.argmax(load))
+    if load[k] <= MAX_LOAD:
+        return
+    before = passages[passages["time"] <= t[k]]
+    after = f" after gate {before['gate_id'].iloc[-1]} of lap {int(before['lap'].iloc[-1])}" if len(before) else ""
+    raise RacepathError(
+        f"simulated path pulls {load[k]:.0f} g at t = {t[k]:.2f} s{after}, beyond the {MAX_LOAD:g} g no race "
+        "airframe survives: the track leaves no room to turn there (give the gate a maneuver_after, e.g. "
+        "high_g_turn, or space the gates)"
+    )
+
+
 def _gate_of(track: Track, ref: str, key: str) -> str:
     """A gate id, or ``#k``: the k-th gate (from 1) of the track's order."""
     if ref.startswith("#"):
@@ -116,6 +135,10 @@ def _gate_of(track: Track, ref: str, key: str) -> str:
     if ref not in track.gates:
         raise RacepathError(f"scenario: key '{key}': unknown gate '{ref}' (track {track.name})")
     return ref
+
+
+def _position_fits(track: Track, ref: str) -> bool:
+    return not ref.startswith("#") or (ref[1:].isdigit() and 1 <= int(ref[1:]) <= len(track.order))
 
 
 def resolve_windows(scenario: Scenario, track: Track, passages: pd.DataFrame, t_end: float) -> list[dict]:
@@ -135,6 +158,8 @@ def resolve_windows(scenario: Scenario, track: Track, passages: pd.DataFrame, t_
             if end > start:
                 out.append({"start": start, "end": end})
             continue
+        if w.builtin and not all(_position_fits(track, getattr(w, k)) for k in ("from_gate", "to_gate")):
+            continue  # the built-in scenario on a track with fewer gates than its window names
         from_gate, to_gate = (_gate_of(track, getattr(w, k), f"{key}.{k}") for k in ("from_gate", "to_gate"))
         if (w.lap, from_gate) not in times:
             continue  # a lap that this race does not fly
@@ -151,8 +176,10 @@ def simulate_race(
     """Simulate a race over ``track``: true trajectory, sensors and passages (in memory)."""
     scenario = scenario or Scenario()
     laps = int(laps if laps is not None else track.laps)
-    if laps < 1:
-        raise RacepathError(f"laps must be a positive integer, got {laps}")
+    if not 1 <= laps <= MAX_LAPS:
+        raise RacepathError(f"laps must be a whole number from 1 to {MAX_LAPS} (a track's limit), got {laps}")
+    if isinstance(seed, bool) or not isinstance(seed, int | np.integer) or seed < 0:
+        raise RacepathError(f"seed must be a whole number >= 0, got {seed!r}")
     streams = np.random.SeedSequence(seed).spawn(9)  # the first 8 as before: a fault changes no other noise
     rng_traj, rng_wind, rng_beta, rng_imu, rng_ahrs, rng_baro, rng_tas, rng_gps, rng_faults = (
         np.random.default_rng(s) for s in streams
@@ -170,6 +197,7 @@ def simulate_race(
     t_imu = t_high[imu_idx]
     ev = {k: v[imu_idx] for k, v in ev_high.items()}
 
+    _check_flyable(ev_high["load"], t_high, find_passages(track, trajectory))
     imu_meas, imu_bias = sim_sensors.imu(t_imu, ev["specific_force"], ev["omega"], scenario.imu, rng_imu)
     bias_high = np.column_stack([np.interp(t_high, t_imu, imu_bias[:, i]) for i in range(6)])
     truth = _truth_table(ev, imu_bias)

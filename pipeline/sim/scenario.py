@@ -116,6 +116,7 @@ class Window:
     from_gate: str | None = None
     to_gate: str | None = None
     lap: int | None = None
+    builtin: bool = False  # a window of the built-in scenario: left out on a track without its gates
 
 
 @dataclass(frozen=True)
@@ -128,9 +129,10 @@ class GpsConfig:
     unreliable: UnreliableConfig = field(default_factory=UnreliableConfig)
     windows: tuple = field(
         default_factory=lambda: (
-            # by position in the track's order, so the default fits any track ("#5": its 5th gate)
-            Window(from_gate="#5", to_gate="#8", lap=1),
-            Window(from_gate="#5", to_gate="#1", lap=2),
+            # by position in the track's order, so the default fits any track of 8 gates or more ("#5": its
+            # 5th gate); on a shorter track (a single gate, a sprint) the built-in windows are left out
+            Window(from_gate="#5", to_gate="#8", lap=1, builtin=True),
+            Window(from_gate="#5", to_gate="#1", lap=2, builtin=True),
         )
     )
     faults: tuple = ()  # pipeline.sim.faults.Fault, injected on top of the windows
@@ -157,7 +159,7 @@ def _plain(obj):
         out = {}
         for f in dataclasses.fields(obj):
             value = getattr(obj, f.name)
-            if isinstance(obj, Window) and value is None:
+            if isinstance(obj, Window) and (value is None or f.name == "builtin"):
                 continue
             out[f.name] = _plain(value)
         return out

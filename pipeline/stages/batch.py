@@ -124,7 +124,10 @@ def run_batch(manifest, out: Path, scheduler: str | None = None, workers: int = 
     out.mkdir(parents=True, exist_ok=True)
     tasks = tasks_of(manifest)
     if scheduler:
-        client, cluster = Client(scheduler), None
+        try:
+            client, cluster = Client(scheduler), None
+        except (OSError, ValueError, TypeError) as exc:  # no scheduler there, or not an address
+            raise RacepathError(f"--scheduler {scheduler}: cannot reach a Dask scheduler: {exc}") from None
     else:
         cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None,
                                silence_logs=40)

@@ -111,7 +111,7 @@ def run_flight(f: Flight, record: bool = True) -> job.RunResult:
 
         require_attitude(tel)  # before the vision's minutes
         check_video(video)
-    file_fixes = read_fixes(f.fixes, track, airspeed(tel)) if f.fixes else None
+    file_fixes = read_fixes(f.fixes, track, airspeed(tel), span=(tel.start, tel.end)) if f.fixes else None
     truth = truth_of(f.truth, track) if f.truth else None
     timings["load"] = time.perf_counter() - t
 

@@ -280,6 +280,16 @@ def run_vision_stage(video: Path, track: Track, tel, video_offset: float, camera
                             f"candidates: {counts or 'none'}")
     if warning:
         res.messages.insert(0, warning)
+    fixes, bearings = fixes_frame(res.fixes), bearings_frame(res.bearings, camera)
+    if tel is not None:  # a passage the telemetry does not cover has no estimate to fix (partial overlap)
+        inside = fixes["time"].between(tel.start, tel.end)
+        if not inside.all():
+            res.messages.append(f"{int((~inside).sum())} passage(s) outside the telemetry ({tel.start:.2f} to "
+                                f"{tel.end:.2f} s) left out: " + ", ".join(
+                                    f"{g} at {t:.2f} s" for g, t in zip(fixes["gate_id"][~inside],
+                                                                         fixes["time"][~inside], strict=True)))
+            fixes = fixes[inside].reset_index(drop=True)
+        bearings = bearings[bearings["time"].between(tel.start, tel.end)].reset_index(drop=True)
     if announce is not None:
         for m in res.messages:
             announce(f"vision: {m}")
@@ -287,10 +297,10 @@ def run_vision_stage(video: Path, track: Track, tel, video_offset: float, camera
     s = res.stats
     stats = {"frames_decoded": s.frames_decoded, "frames_failed": s.frames_failed,
              "frames_expected": s.frames_expected, "decode_errors": s.errors,
-             "frames_with_pylons": res.frames_with_pylons, "fixes": len(res.fixes),
+             "frames_with_pylons": res.frames_with_pylons, "fixes": len(fixes),
              "candidates": len(res.candidates), "rejected": dict(res.rejected),
              "guided": dict(res.guide_counts), "bearings": len(res.bearings)}
-    return VisionOutput(fixes=fixes_frame(res.fixes), video=VideoInfo(str(video), video_offset,
+    return VisionOutput(fixes=fixes, video=VideoInfo(str(video), video_offset,
                         frame_times + video_offset), detections=detections, regions=regions,
                         rejected=rejected, frame_times=frame_times,
-                        stats=stats, messages=list(res.messages), bearings=bearings_frame(res.bearings, camera))
+                        stats=stats, messages=list(res.messages), bearings=bearings)

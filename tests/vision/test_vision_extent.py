@@ -118,3 +118,18 @@ def test_a_banded_pylon_is_walked_from_its_top_and_base_bands_only_not_once_per_
     assert len(dets) == 1 and len(calls) == 2
     x0, y0, x1, y1 = dets[0].blob.box
     assert y0 <= TOP + 0.04 * (BASE - TOP + 1) and y1 >= BASE - 0.04 * (BASE - TOP + 1)
+
+
+def test_sampling_more_points_than_a_remap_row_holds():
+    """Before: a design whose coloured part is a sliver of its height asked the walk for ~1000 lengths, more
+    than the 32767 columns of cv2.remap's one-row map: an internal OpenCV error.  The map is now 2-D; the
+    values are those of the one-row maps, chunk by chunk."""
+    from vision.extent import _sample
+    from vision.planes import Planes
+
+    rng = np.random.default_rng(0)
+    planes = Planes(rng.integers(0, 255, (H, W), dtype=np.uint8), rng.integers(0, 255, (H // 2, W // 2), dtype=np.uint8),
+                    rng.integers(0, 255, (H // 2, W // 2), dtype=np.uint8), False)
+    xy = rng.uniform(0.0, 1.0, (40_001, 2)) * [W - 1, H - 1]
+    chunks = np.concatenate([_sample(planes, c) for c in np.array_split(xy, 5)])
+    assert np.array_equal(_sample(planes, xy), chunks)
