@@ -36,7 +36,7 @@ def _camera_from(data, src: str) -> Camera:
     if not (0.0 <= cx <= camera.width and 0.0 <= cy <= camera.height):
         raise RacepathError(
             f"{src}: the principal point ({cx:g}, {cy:g}) lies outside the {camera.width}x{camera.height} image: "
-            "the optical axis crosses the image (K = [[fx, 0, cx], [0, fy, cy], [0, 0, 1]] in pixels of this size)")
+            "a lens's optical axis crosses its image (K = [[fx, 0, cx], [0, fy, cy], [0, 0, 1]] in pixels of this size)")
     if not 0.5 <= fx / fy <= 2.0:
         raise RacepathError(
             f"{src}: fx = {fx:g} and fy = {fy:g} px: pixels {fx / fy:.2f} times as wide as high; a video's pixels "

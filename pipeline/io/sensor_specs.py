@@ -127,7 +127,9 @@ with s^2 alone would count the same error 2 tau f times (docs/estimation.md, "Tu
 sensor specs").
 
 A YAML file with any subset of these keys (angles in degrees) overrides them:
-``racepath run --sensors specs.yaml``.  Camera fixes carry their own covariance
+``racepath run --sensors specs.yaml``.  Every value is a number >= 0; a sensor's noise, a noise density,
+``innovation_gate`` and ``gps_hdop_nominal`` must be > 0 (``POSITIVE``: no sensor is exact), ``gps_latency``
+at most 1 s (``MAX_GPS_LATENCY``) and ``ahrs_turn_full`` above ``ahrs_turn_onset``; errors name the key.  Camera fixes carry their own covariance
 from the vision stage.
 """
 
@@ -281,8 +283,6 @@ POSITIVE = {
                      "gps", "gps_vertical", "gps_jammed_noise"), _SENSOR_NOISE),
     "innovation_gate": "a gate of 0 sigma rejects every sample",
     "gps_hdop_nominal": "the fix sigma is gps x HDOP / gps_hdop_nominal",
-    "ahrs_time_constant": "the AHRS error's build-up time divides the step",
-    "wind_gust_length": "the gusts' correlation time is this length over the airspeed",
 }
 # The latest a GNSS fix reaches a logger: within one fix period of its epoch, 1 s at 1 Hz (the slowest
 # receiver, also the stamps' reorder window, pipeline.io.stamps).  A larger "latency" moves every fix past

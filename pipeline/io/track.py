@@ -133,16 +133,19 @@ def _pylon_ned(src, where, pylon, origin: Origin) -> np.ndarray:
 
 def _flight_directions(order, gates, headings) -> dict[str, np.ndarray]:
     """Gate normal oriented along the course: the gate's 'heading' if given, else from the
-    previous to the next gate of the lap."""
+    previous to the next gate of the lap.  A spare gate (not in the order, never flown) and the gate of a
+    one-gate lap without 'heading' keep the left-hand normal of their line (pylon 1 to pylon 2)."""
     normals = {}
     n = len(order)
-    for i, gid in enumerate(order):
+    position = {gid: i for i, gid in enumerate(order)}
+    for gid in [*order, *(g for g in gates if g not in position)]:
         line = gates[gid].line
         along = line[1] - line[0]
         normal = np.array([-along[1], along[0]]) / np.linalg.norm(along)
         if gid in headings:
             course = np.array([np.cos(headings[gid]), np.sin(headings[gid])])
-        elif n > 1:
+        elif n > 1 and gid in position:
+            i = position[gid]
             course = gates[order[(i + 1) % n]].centre[:2] - gates[order[i - 1]].centre[:2]
         else:
             course = normal

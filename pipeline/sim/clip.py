@@ -88,6 +88,9 @@ def load_truth_poses(race_dir: Path) -> pd.DataFrame:
     return truth
 
 
+MAX_CRF = 51  # x264's constant-rate-factor scale for 8-bit video: 0 (lossless) to 51; beyond, the encoder fails
+
+
 def frame_schedule(t_first: float, t_last: float, fps: float, start, end, video_offset):
     """(telemetry times of the frames, video_offset) for the requested clip window."""
     if fps <= 0 or not math.isfinite(fps):
@@ -151,6 +154,8 @@ def render_clip(
         raise RacepathError(f"{race_dir}: not a race folder: missing gates.yaml")
     truth = load_truth_poses(race_dir)
     t = truth["time"].to_numpy()
+    if isinstance(crf, bool) or not isinstance(crf, int) or not 0 <= crf <= MAX_CRF:
+        raise RacepathError(f"--crf must be a whole number from 0 to {MAX_CRF} (x264's quality scale), got {crf!r}")
     times, offset = frame_schedule(float(t[0]), float(t[-1]), fps, start, end, video_offset)
     camera = camera or Camera.default(tuple(size))
     if camera.size != tuple(size):

@@ -23,6 +23,7 @@ from pipeline.io.track import MAX_LAPS, default_track_path, load_track
 from pipeline.stages import job
 from pipeline.stages.progress import stage
 from pipeline.stages.results import VARIANT_BY_KEY, VARIANTS, Variant, VisionOutput
+from pipeline.stages.segments import check_duration
 
 
 @dataclass(frozen=True)
@@ -103,6 +104,7 @@ def run_flight(f: Flight, record: bool = True) -> job.RunResult:
             raise RacepathError(f"laps must be between 1 and {MAX_LAPS}, got {f.laps}")
         track = dataclasses.replace(track, laps=f.laps)
     tel = load_telemetry(f.telemetry, track, columns=f.columns)
+    check_duration(tel)
     video = Path(f.video) if f.video else None
     if video is None and (f.camera or f.video_offset is not None):
         raise RacepathError("a camera and a video offset need a video")

@@ -81,6 +81,17 @@ def graph_gap(tel) -> float:
     return GAP_FACTOR * float(np.median(np.diff(tel.imu.time)))
 
 
+def check_duration(tel) -> None:
+    """Refuse a log whose IMU spans less than MIN_SEGMENT: no piece of it can be estimated (the initial
+    position and velocity are fitted over its first MIN_SEGMENT s), said before any vision or estimation."""
+    span = float(tel.imu.time[-1] - tel.imu.time[0])
+    if span < MIN_SEGMENT:
+        raise RacepathError(
+            f"{tel.source}: the IMU spans {span:.2f} s ({tel.imu.time[0]:.2f} to {tel.imu.time[-1]:.2f} s); the "
+            f"estimation needs at least {MIN_SEGMENT:g} s (its initial position and velocity are fitted over the "
+            f"first {MIN_SEGMENT:g} s)")
+
+
 def _pieces(tel, gap: float) -> list[tuple[float, float]]:
     pieces = segments(tel, gap)
     for a, b in pieces:

@@ -43,3 +43,21 @@ def test_batch_checks_its_output_folder_like_every_command(tmp_path, capsys):
     manifest.write_text("flights:\n  - {name: a, telemetry: t.csv}\n")
     code, err = _run(capsys, ["batch", manifest, "--out", "/proc/racepath-x"])
     assert code == 2 and len(err) == 1 and "cannot write in /proc" in err[0], err
+
+
+def test_a_log_shorter_than_the_initial_fit_is_refused_before_any_work(tmp_path, capsys):
+    """Before: "no variant could be estimated (see the messages above)" after the (minutes of) vision, the
+    reason in a line about "the log's piece between IMU gaps"."""
+    import numpy as np
+    import pandas as pd
+
+    t = np.arange(0.0, 1.5, 0.02)
+    log = pd.DataFrame({"time": t, "ax": 0.0, "ay": 0.0, "az": -9.81, "p": 0.0, "q": 0.0, "r": 0.0,
+                        "baro_alt": 20.0, "tas": 80.0, "gps_lat": np.nan, "gps_lon": np.nan})
+    log.loc[::10, "gps_lat"], log.loc[::10, "gps_lon"] = 24.4539 + 1e-5 * t[::10], 54.3773
+    path = tmp_path / "short.csv"
+    log.to_csv(path, index=False)
+    code, err = _run(capsys, ["run", "--telemetry", path, "--out", tmp_path / "out", "--variants", "filter1"])
+    assert code == 2 and len(err) == 1, err
+    assert "the IMU spans 1.48 s (0.00 to 1.48 s); the estimation needs at least 2 s" in err[0], err
+    assert not (tmp_path / "out").exists()

@@ -73,6 +73,8 @@ def test_render_cli_writes_clip_sidecar_and_truth_on_the_offset_clock(race, tmp_
         (["--start", "0.2", "--video-offset", "0.1"], "not both"),
         (["--size", "161x90"], "even"),
         (["--start", "9"], "outside the truth"),
+        (["--crf", "-5"], "--crf must be a whole number from 0 to 51"),  # before: internal OverflowError
+        (["--crf", "99"], "--crf must be a whole number from 0 to 51"),  # before: clamped silently by x264
     ],
 )
 def test_render_cli_rejects_bad_input_with_one_clear_line(race, tmp_path, capsys, args, message):

@@ -43,7 +43,7 @@ def test_exponent_numbers_read_as_numbers_in_every_yaml(tmp_path):
 # --- sensor specs ------------------------------------------------------------------------------------------
 
 @pytest.mark.parametrize("key", ["gps", "baro", "tas", "ahrs_yaw", "gyro_noise_density", "innovation_gate",
-                                 "gps_hdop_nominal", "ahrs_time_constant"])
+                                 "gps_hdop_nominal"])
 def test_sensor_noise_or_divisor_of_zero_is_refused(tmp_path, key):
     """Before: ``gps: 0`` etc. loaded, and ``racepath run`` ended in an internal ZeroDivisionError."""
     path = tmp_path / "specs.yaml"
@@ -52,7 +52,7 @@ def test_sensor_noise_or_divisor_of_zero_is_refused(tmp_path, key):
         load_specs(path)
 
 
-@pytest.mark.parametrize("key", ["gps_latency", "baro_drift", "gps_consistency_window", "wind_time_constant",
+@pytest.mark.parametrize("key", ["gps_latency", "baro_drift", "gps_consistency_window", "wind_time_constant", "wind_gust_length",
                                  "gps_jammed"])
 def test_zero_stays_allowed_where_it_means_off(tmp_path, key):
     path = tmp_path / "specs.yaml"
@@ -176,3 +176,20 @@ def test_a_fix_outside_the_telemetry_is_refused(tmp_path):
     with pytest.raises(RacepathError, match=r"row 3: time 39.000 s lies outside the telemetry \(0.00 to 37.94 s\)"):
         read_fixes(path, TRACK, lambda t: 80.0, span=(0.0, 37.94))
     assert len(read_fixes(path, TRACK, lambda t: 80.0, span=(0.0, 40.0))) == 2
+
+
+# --- tracks ------------------------------------------------------------------------------------------------
+
+def test_a_track_with_spare_gates_gives_vision_a_course(tmp_path):
+    """Before: a spare gate (in ``gates``, not in ``order``) had no normal, and every vision run (``racepath
+    demo --gates`` of a one-gate lap of the default track) ended in an internal KeyError."""
+    from pipeline.stages.vision import course_of_track
+
+    path = tmp_path / "gates.yaml"
+    path.write_text(default_track_path().read_text().replace("order: [G1, G2, G3, G4, G5, G6, G7, G8, G9]",
+                                                             "order: [G1, G5]"))
+    track = load_track(path)
+    assert set(course_of_track(track).gates) == set(TRACK.gates)
+    line = track.gate("G2").line
+    along = (line[1] - line[0]) / np.linalg.norm(line[1] - line[0])
+    assert np.allclose(track.normal("G2"), [-along[1], along[0]])  # the left-hand normal of its line
