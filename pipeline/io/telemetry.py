@@ -359,9 +359,12 @@ def _validated_columns(frame: pd.DataFrame, source: str) -> tuple[dict[str, np.n
         raise RacepathError(f"{source}: expected a table, got {type(frame).__name__}")
     missing = [c for c in REQUIRED if c not in frame.columns]
     if missing:
+        why = {"gps": "no GPS: the filters start from its positions and hold the horizontal position with it between "
+                      "camera fixes; ", "imu": "no IMU: it drives the prediction; "}
+        lacking = "".join(why[k] for k in ("imu", "gps") if set(SENSORS[k]) <= set(missing))
         raise RacepathError(
             f"{source}: missing required column{'s' if len(missing) > 1 else ''} {', '.join(repr(c) for c in missing)}"
-            f" (has: {', '.join(map(str, frame.columns[:20]))}; another logger's names need --columns MAP)"
+            f" ({lacking}has: {', '.join(map(str, frame.columns[:20]))}; another logger's names need --columns MAP)"
         )
     for sensor in OPTIONAL_SENSORS:
         have = [c for c in SENSORS[sensor] if c in frame.columns]

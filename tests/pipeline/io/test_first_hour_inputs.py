@@ -193,3 +193,13 @@ def test_a_track_with_spare_gates_gives_vision_a_course(tmp_path):
     line = track.gate("G2").line
     along = (line[1] - line[0]) / np.linalg.norm(line[1] - line[0])
     assert np.allclose(track.normal("G2"), [-along[1], along[0]])  # the left-hand normal of its line
+
+
+def test_a_log_without_gps_says_why_gps_is_needed():
+    """Before: only "missing required columns 'gps_lat', 'gps_lon'", as for a naming problem."""
+    from pipeline.io.telemetry import telemetry_from_frame
+
+    frame = pd.DataFrame({c: [0.0, 0.02] for c in ("time", "ax", "ay", "az", "p", "q", "r", "baro_alt")})
+    with pytest.raises(RacepathError, match="log.csv: missing required columns 'gps_lat', 'gps_lon' \\(no GPS: the "
+                                            "filters start from its positions"):
+        telemetry_from_frame(frame, TRACK, "log.csv")
