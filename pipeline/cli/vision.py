@@ -58,6 +58,8 @@ def main(args) -> int:
     from pipeline.stages.vision import VideoUnreadable, check_overlap, run_vision_stage
 
     video = Path(args.video)
+    if args.columns and not args.telemetry:
+        raise RacepathError("--columns needs --telemetry: it maps the columns of that log")
     out = check_output_folder(args.out)
     track = load_track(args.gates)
     tel = None

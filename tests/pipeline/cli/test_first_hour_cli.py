@@ -61,3 +61,11 @@ def test_a_log_shorter_than_the_initial_fit_is_refused_before_any_work(tmp_path,
     assert code == 2 and len(err) == 1, err
     assert "the IMU spans 1.48 s (0.00 to 1.48 s); the estimation needs at least 2 s" in err[0], err
     assert not (tmp_path / "out").exists()
+
+
+def test_vision_columns_without_telemetry_is_refused(tmp_path, capsys):
+    """Before: the column map was ignored without a word and the vision ran without telemetry."""
+    code, err = _run(capsys, ["vision", "--video", tmp_path / "v.mp4", "--columns", tmp_path / "acme.yaml",
+                              "--out", tmp_path / "out"])
+    assert code == 2 and err == ["racepath vision: error: --columns needs --telemetry: it maps the columns of that log"]
+    assert not (tmp_path / "out").exists()
