@@ -362,6 +362,9 @@ def _validated_columns(frame: pd.DataFrame, source: str) -> tuple[dict[str, np.n
         why = {"gps": "no GPS: the filters start from its positions and hold the horizontal position with it between "
                       "camera fixes; ", "imu": "no IMU: it drives the prediction; "}
         lacking = "".join(why[k] for k in ("imu", "gps") if set(SENSORS[k]) <= set(missing))
+        if len(missing) == len(REQUIRED):  # not one: the header is not the first line, or another logger's names
+            lacking = ("no column of the contract: a title or comment line above the header (column map csv: "
+                       "comment, skip_rows), or another logger's names; ")
         raise RacepathError(
             f"{source}: missing required column{'s' if len(missing) > 1 else ''} {', '.join(repr(c) for c in missing)}"
             f" ({lacking}has: {', '.join(map(str, frame.columns[:20]))}; another logger's names need --columns MAP)"
@@ -432,7 +435,9 @@ def read_table(path: str | Path, csv_options: dict | None = None) -> pd.DataFram
         if path.suffix.lower() == ".parquet":
             return pd.read_parquet(path)
         if path.name.lower().endswith((".csv", ".txt", ".csv.gz")):
-            return pd.read_csv(path, **(csv_options or {}))  # pandas >= 3 parses floats exactly
+            # pandas >= 3 parses floats exactly; "a, b" (a space after each comma, as hand-edited files and some
+            # loggers write) names the columns "a" and "b", not " b"
+            return pd.read_csv(path, **{"skipinitialspace": True, **(csv_options or {})})
     except (OSError, ValueError, pd.errors.ParserError, pd.errors.EmptyDataError) as exc:
         first = (str(exc).splitlines() or [type(exc).__name__])[0]
         raise RacepathError(f"{path}: cannot read as {path.suffix[1:]}: {first}") from None

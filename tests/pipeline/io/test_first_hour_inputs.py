@@ -203,3 +203,31 @@ def test_a_log_without_gps_says_why_gps_is_needed():
     with pytest.raises(RacepathError, match="log.csv: missing required columns 'gps_lat', 'gps_lon' \\(no GPS: the "
                                             "filters start from its positions"):
         telemetry_from_frame(frame, TRACK, "log.csv")
+
+
+def _tiny_log(tmp_path, text_of):
+    frame = pd.DataFrame({"time": np.arange(0.0, 1.0, 0.02)})
+    for c in ("ax", "ay", "p", "q", "r"):
+        frame[c] = 0.01
+    frame["az"], frame["baro_alt"] = -9.81, 20.0
+    frame["gps_lat"], frame["gps_lon"] = 24.4539 + 1e-6 * np.arange(len(frame)), 54.3773
+    path = tmp_path / "log.csv"
+    path.write_text(text_of(frame.to_csv(index=False)))
+    return path
+
+
+def test_a_csv_with_a_space_after_each_comma_loads(tmp_path):
+    """Before: "a, b" named the columns " ax", " ay", ...: "missing required columns 'ax', ..."."""
+    from pipeline.io.telemetry import load_telemetry
+
+    path = _tiny_log(tmp_path, lambda text: text.replace(",", ", "))
+    assert len(load_telemetry(path, TRACK).imu) == 50
+
+
+def test_a_title_line_above_the_header_is_named_as_such(tmp_path):
+    """Before: the message blamed every contract column as missing, and added nothing else."""
+    from pipeline.io.telemetry import load_telemetry
+
+    path = _tiny_log(tmp_path, lambda text: "# ACME logger v2\n" + text)
+    with pytest.raises(RacepathError, match="no column of the contract: a title or comment line above the header"):
+        load_telemetry(path, TRACK)
