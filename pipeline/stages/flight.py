@@ -104,7 +104,6 @@ def run_flight(f: Flight, record: bool = True) -> job.RunResult:
             raise RacepathError(f"laps must be between 1 and {MAX_LAPS}, got {f.laps}")
         track = dataclasses.replace(track, laps=f.laps)
     tel = load_telemetry(f.telemetry, track, columns=f.columns)
-    check_duration(tel)
     video = Path(f.video) if f.video else None
     if video is None and (f.camera or f.video_offset is not None):
         raise RacepathError("a camera and a video offset need a video")
@@ -113,6 +112,7 @@ def run_flight(f: Flight, record: bool = True) -> job.RunResult:
 
         require_attitude(tel)  # before the vision's minutes
         check_video(video)
+    check_duration(tel)  # before the vision's minutes
     file_fixes = read_fixes(f.fixes, track, airspeed(tel), span=(tel.start, tel.end)) if f.fixes else None
     truth = truth_of(f.truth, track) if f.truth else None
     timings["load"] = time.perf_counter() - t
