@@ -155,9 +155,10 @@ def parse_column_map(data, src: str = "<column map>") -> ColumnMap:
     for key in data:
         if key not in TOP_KEYS:
             raise _fail(src, "top level", f"unknown key '{key}' (allowed: {', '.join(sorted(TOP_KEYS))})")
-    columns = data.get("columns")
-    if not isinstance(columns, dict) or not columns:
-        raise _fail(src, "top level", "key 'columns' must be a non-empty mapping of contract column -> source")
+    columns = data.get("columns", {} if "csv" in data else None)  # a map of csv options alone: contract names
+    if not isinstance(columns, dict) or not (columns or "csv" in data):
+        raise _fail(src, "top level", "key 'columns' must be a non-empty mapping of contract column -> source "
+                                      "(or give only 'csv' for a file with the contract's names)")
     specs = {}
     for target, spec in columns.items():
         if target not in QUANTITY:

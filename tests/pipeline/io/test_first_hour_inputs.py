@@ -231,3 +231,17 @@ def test_a_title_line_above_the_header_is_named_as_such(tmp_path):
     path = _tiny_log(tmp_path, lambda text: "# ACME logger v2\n" + text)
     with pytest.raises(RacepathError, match="no column of the contract: a title or comment line above the header"):
         load_telemetry(path, TRACK)
+
+
+def test_a_column_map_of_csv_options_alone_reads_a_file_with_the_contract_names(tmp_path):
+    """Before: a ';'-separated log with decimal commas and the contract's names needed a dummy 'columns' entry
+    ("key 'columns' must be a non-empty mapping"), and the map's csv mistakes were hidden behind that message."""
+    from pipeline.io.telemetry import load_telemetry
+
+    path = _tiny_log(tmp_path, lambda text: text.replace(",", ";").replace(".", ","))
+    cmap = tmp_path / "eu.yaml"
+    cmap.write_text("csv: {delimiter: ';', decimal: ','}\n")
+    assert len(load_telemetry(path, TRACK, columns=cmap).imu) == 50
+    cmap.write_text("csv: {delimiter: ab}\n")
+    with pytest.raises(RacepathError, match="eu.yaml: csv: key 'delimiter' must be one character"):
+        load_telemetry(path, TRACK, columns=cmap)
