@@ -93,6 +93,20 @@ def check_overlap(video: Path, tel, video_offset: float) -> str | None:
     return None
 
 
+def within_telemetry(fixes, bearings, start: float, end: float):
+    """The fixes and bearings stamped within the telemetry [start, end], and a note naming the passages left
+    out (None when none is): a passage the log does not cover has no estimate to fix (a video that overlaps
+    the log in part; docs/architecture.md, "Fixes file")."""
+    inside = fixes["time"].between(start, end)
+    note = None
+    if not inside.all():
+        out = ", ".join(f"{g} at {t:.2f} s" for g, t in zip(fixes["gate_id"][~inside], fixes["time"][~inside],
+                                                           strict=True))
+        note = f"{int((~inside).sum())} passage(s) outside the telemetry ({start:.2f} to {end:.2f} s) left out: {out}"
+    keep = bearings["time"].between(start, end)
+    return fixes[inside].reset_index(drop=True), bearings[keep].reset_index(drop=True), note
+
+
 def course_of_track(track: Track) -> Course:
     """pipeline Track -> vision Course (plain arrays; vision never imports pipeline)."""
     gates = {
@@ -281,15 +295,10 @@ def run_vision_stage(video: Path, track: Track, tel, video_offset: float, camera
     if warning:
         res.messages.insert(0, warning)
     fixes, bearings = fixes_frame(res.fixes), bearings_frame(res.bearings, camera)
-    if tel is not None:  # a passage the telemetry does not cover has no estimate to fix (partial overlap)
-        inside = fixes["time"].between(tel.start, tel.end)
-        if not inside.all():
-            res.messages.append(f"{int((~inside).sum())} passage(s) outside the telemetry ({tel.start:.2f} to "
-                                f"{tel.end:.2f} s) left out: " + ", ".join(
-                                    f"{g} at {t:.2f} s" for g, t in zip(fixes["gate_id"][~inside],
-                                                                         fixes["time"][~inside], strict=True)))
-            fixes = fixes[inside].reset_index(drop=True)
-        bearings = bearings[bearings["time"].between(tel.start, tel.end)].reset_index(drop=True)
+    if tel is not None:
+        fixes, bearings, note = within_telemetry(fixes, bearings, tel.start, tel.end)
+        if note:
+            res.messages.append(note)
     if announce is not None:
         for m in res.messages:
             announce(f"vision: {m}")

@@ -245,3 +245,20 @@ def test_a_column_map_of_csv_options_alone_reads_a_file_with_the_contract_names(
     cmap.write_text("csv: {delimiter: ab}\n")
     with pytest.raises(RacepathError, match="eu.yaml: csv: key 'delimiter' must be one character"):
         load_telemetry(path, TRACK, columns=cmap)
+
+
+def test_passages_the_telemetry_does_not_cover_are_left_out_and_named():
+    """Before: with a video overlapping the log in part, the vision wrote fixes after the log's end (39.0 and
+    43.2 s for a log ending at 37.9 s), labelled as passages of lap 1."""
+    from pipeline.io.bearings import empty_bearings
+    from pipeline.io.fixes import empty_fixes
+    from pipeline.stages.vision import within_telemetry
+
+    fixes = pd.concat([empty_fixes(), pd.DataFrame({"time": [36.0, 39.01, 43.24], "gate_id": ["G9", "G1", "G2"],
+                                                    "lap": [1, 1, 1]})], ignore_index=True)
+    bearings = pd.concat([empty_bearings(), pd.DataFrame({"time": [35.0, 38.5], "gate_id": ["G9", "G1"]})],
+                         ignore_index=True)
+    kept, kept_b, note = within_telemetry(fixes, bearings, 0.0, 37.94)
+    assert kept["gate_id"].tolist() == ["G9"] and kept_b["time"].tolist() == [35.0]
+    assert note == "2 passage(s) outside the telemetry (0.00 to 37.94 s) left out: G1 at 39.01 s, G2 at 43.24 s"
+    assert within_telemetry(kept, kept_b, 0.0, 37.94)[2] is None
