@@ -132,7 +132,8 @@ def passages_frame(ps: list[Passage]) -> pd.DataFrame:
 
 def lap_times(frame: pd.DataFrame, track) -> pd.DataFrame:
     """Per lap: start (first gate of the lap), time to the next lap's start or, for the last lap, to
-    its last gate (``complete`` says which)."""
+    its last gate (``complete`` says which).  A last lap with no gate after its start has no lap time (not
+    0 s: a log ending at the start gate, a one-gate lap)."""
     first = track.order[0]
     starts = frame[frame["gate_id"] == first].set_index("lap")["time"]
     rows = []
@@ -141,6 +142,8 @@ def lap_times(frame: pd.DataFrame, track) -> pd.DataFrame:
             continue
         nxt = starts.get(lap + 1)
         end = nxt if nxt is not None else frame[frame["lap"] == lap]["time"].max()
+        if end <= starts[lap]:
+            continue
         rows.append({"lap": int(lap), "start": float(starts[lap]), "time": float(end - starts[lap]),
                      "complete": nxt is not None})
     return pd.DataFrame(rows, columns=["lap", "start", "time", "complete"])

@@ -42,7 +42,7 @@ def _markdown(frame: pd.DataFrame, laps: pd.DataFrame, path: pd.DataFrame, varia
         lines += [f"| {r.lap} | {r.start:.3f} | {r.time:.3f} | "
                   f"{'to the next start' if r.complete else 'to its last gate'} |" for r in laps.itertuples()]
     else:
-        lines.append("No lap start (first gate) found on the path.")
+        lines.append("No lap time: no lap start (first gate) followed by another gate on the path.")
     i = int(np.nanargmax(path["load_factor"].to_numpy()))
     t_max = float(path["time"].iloc[i])
     before = frame[frame["time"] <= t_max].tail(1)

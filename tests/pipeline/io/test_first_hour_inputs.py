@@ -262,3 +262,13 @@ def test_passages_the_telemetry_does_not_cover_are_left_out_and_named():
     assert kept["gate_id"].tolist() == ["G9"] and kept_b["time"].tolist() == [35.0]
     assert note == "2 passage(s) outside the telemetry (0.00 to 37.94 s) left out: G1 at 39.01 s, G2 at 43.24 s"
     assert within_telemetry(kept, kept_b, 0.0, 37.94)[2] is None
+
+
+def test_a_lap_of_only_its_start_gate_has_no_lap_time():
+    """Before: a log ending at the start gate (or a one-gate lap) gave the pilot a lap time of 0.000 s."""
+    from pipeline.stages.flight_path import lap_times
+
+    frame = pd.DataFrame({"lap": [1, 1, 1, 2], "gate_id": ["G1", "G2", "G9", "G1"], "time": [4.0, 8.2, 35.0, 40.0]})
+    laps = lap_times(frame, TRACK)
+    assert laps["lap"].tolist() == [1] and laps["time"].tolist() == [36.0] and laps["complete"].tolist() == [True]
+    assert lap_times(frame[frame["lap"] == 2], TRACK).empty
