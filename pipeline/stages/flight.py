@@ -23,6 +23,7 @@ from pipeline.io.track import MAX_LAPS, default_track_path, load_track
 from pipeline.stages import job
 from pipeline.stages.progress import stage
 from pipeline.stages.results import VARIANT_BY_KEY, VARIANTS, Variant, VisionOutput
+from pipeline.stages.segments import check_duration
 
 
 @dataclass(frozen=True)
@@ -111,7 +112,8 @@ def run_flight(f: Flight, record: bool = True) -> job.RunResult:
 
         require_attitude(tel)  # before the vision's minutes
         check_video(video)
-    file_fixes = read_fixes(f.fixes, track, airspeed(tel)) if f.fixes else None
+    check_duration(tel)  # before the vision's minutes
+    file_fixes = read_fixes(f.fixes, track, airspeed(tel), span=(tel.start, tel.end)) if f.fixes else None
     truth = truth_of(f.truth, track) if f.truth else None
     timings["load"] = time.perf_counter() - t
 

@@ -93,6 +93,20 @@ def check_overlap(video: Path, tel, video_offset: float) -> str | None:
     return None
 
 
+def within_telemetry(fixes, bearings, start: float, end: float):
+    """The fixes and bearings stamped within the telemetry [start, end], and a note naming the passages left
+    out (None when none is): a passage the log does not cover has no estimate to fix (a video that overlaps
+    the log in part; docs/architecture.md, "Fixes file")."""
+    inside = fixes["time"].between(start, end)
+    note = None
+    if not inside.all():
+        out = ", ".join(f"{g} at {t:.2f} s" for g, t in zip(fixes["gate_id"][~inside], fixes["time"][~inside],
+                                                           strict=True))
+        note = f"{int((~inside).sum())} passage(s) outside the telemetry ({start:.2f} to {end:.2f} s) left out: {out}"
+    keep = bearings["time"].between(start, end)
+    return fixes[inside].reset_index(drop=True), bearings[keep].reset_index(drop=True), note
+
+
 def course_of_track(track: Track) -> Course:
     """pipeline Track -> vision Course (plain arrays; vision never imports pipeline)."""
     gates = {
@@ -280,6 +294,11 @@ def run_vision_stage(video: Path, track: Track, tel, video_offset: float, camera
                             f"candidates: {counts or 'none'}")
     if warning:
         res.messages.insert(0, warning)
+    fixes, bearings = fixes_frame(res.fixes), bearings_frame(res.bearings, camera)
+    if tel is not None:
+        fixes, bearings, note = within_telemetry(fixes, bearings, tel.start, tel.end)
+        if note:
+            res.messages.append(note)
     if announce is not None:
         for m in res.messages:
             announce(f"vision: {m}")
@@ -287,10 +306,10 @@ def run_vision_stage(video: Path, track: Track, tel, video_offset: float, camera
     s = res.stats
     stats = {"frames_decoded": s.frames_decoded, "frames_failed": s.frames_failed,
              "frames_expected": s.frames_expected, "decode_errors": s.errors,
-             "frames_with_pylons": res.frames_with_pylons, "fixes": len(res.fixes),
+             "frames_with_pylons": res.frames_with_pylons, "fixes": len(fixes),
              "candidates": len(res.candidates), "rejected": dict(res.rejected),
              "guided": dict(res.guide_counts), "bearings": len(res.bearings)}
-    return VisionOutput(fixes=fixes_frame(res.fixes), video=VideoInfo(str(video), video_offset,
+    return VisionOutput(fixes=fixes, video=VideoInfo(str(video), video_offset,
                         frame_times + video_offset), detections=detections, regions=regions,
                         rejected=rejected, frame_times=frame_times,
-                        stats=stats, messages=list(res.messages), bearings=bearings_frame(res.bearings, camera))
+                        stats=stats, messages=list(res.messages), bearings=bearings)
