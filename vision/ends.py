@@ -41,37 +41,44 @@ def subpixel_ends(planes: Planes, centre: np.ndarray, axis: np.ndarray, s_ends: 
     perp = np.array([-axis[1], axis[0]])
     length = s_ends[1] - s_ends[0]
     reach = min(REACH, 0.25 * length)  # the inner samples stay on the pylon's own half
-    out = np.empty((2, 2))
-    for k, (sign, s_end) in enumerate(((-1.0, s_ends[0]), (1.0, s_ends[1]))):
+    signs = np.array([-1.0, 1.0])
+    bases = np.empty((2, 2))
+    for k, (sign, s_end) in enumerate(zip(signs, s_ends, strict=True)):
         t_end = 0.0
         if len(centre_line):
             rel = centre_line - centre
             t_end = float((rel @ perp)[np.argmin(np.abs(rel @ axis - s_end))])
-        base = centre + s_end * axis + t_end * perp
-        out[k] = base + sign * _edge_offset(planes, base, sign * axis, reach, p) * axis
-    return out
+        bases[k] = centre + s_end * axis + t_end * perp
+    offsets = _edge_offsets(planes, bases, signs[:, None] * axis, reach, p)
+    return bases + (signs * offsets)[:, None] * axis
 
 
-def _edge_offset(planes: Planes, end: np.ndarray, out_dir: np.ndarray, reach: float, p: DetectorParams) -> float:
-    """Signed move [px] along ``out_dir`` (outward) from ``end`` to the 50 % point; 0 where not measurable."""
+def _edge_offsets(planes: Planes, ends: np.ndarray, out_dirs: np.ndarray, reach: float,
+                  p: DetectorParams) -> np.ndarray:
+    """Signed moves (2,) [px] along ``out_dirs`` (2, 2; outward) from ``ends`` (2, 2) to their 50 % points; 0
+    where not measurable.  Both profiles are sampled in one call."""
+    out = np.zeros(2)
     if reach < 2.0 * FLAT:
-        return 0.0
+        return out
     s = np.arange(-reach, reach + 0.5 * STEP, STEP)
-    xy = end + np.outer(s, out_dir)
+    xy = ends[:, None, :] + s[None, :, None] * out_dirs[:, None, :]  # (2, S, 2)
     h, w = planes.shape
-    if np.any(xy < 0.0) or np.any(xy[:, 0] > w - 1.0) or np.any(xy[:, 1] > h - 1.0):
-        return 0.0  # the profile leaves the image: the end is the image edge's (never measured as whole)
-    v = _sample(planes, xy)
-    inner = np.median(v[s <= -reach + FLAT], axis=0)
-    outer = np.median(v[s >= reach - FLAT], axis=0)
-    c = inner - outer
-    contrast = float(np.linalg.norm(c))
-    if contrast < p.min_contrast_dn:
-        return 0.0
-    f = (v - outer) @ c / contrast**2  # 1 on the pylon, 0 on the background
-    down = np.flatnonzero((f[:-1] >= 0.5) & (f[1:] < 0.5))  # half-way crossings, from inside out
-    if down.size == 0:
-        return 0.0
-    i = int(down[np.argmin(np.abs(s[down]))])  # the one nearest the outline's end (a band's edge is farther in)
-    f0, f1 = f[i], f[i + 1]
-    return float(s[i] + STEP * (f0 - 0.5) / max(f0 - f1, 1e-12))
+    inside = ~(np.any(xy < 0.0, axis=(1, 2)) | np.any(xy[..., 0] > w - 1.0, axis=1) | np.any(xy[..., 1] > h - 1.0, axis=1))
+    if not inside.any():
+        return out  # a profile that leaves the image: that end is the image edge's (never measured as whole)
+    v = _sample(planes, xy)  # (2, S, 3)
+    inner = np.median(v[:, s <= -reach + FLAT], axis=1)
+    outer = np.median(v[:, s >= reach - FLAT], axis=1)
+    for k in np.flatnonzero(inside):
+        c = inner[k] - outer[k]
+        contrast = float(np.linalg.norm(c))
+        if contrast < p.min_contrast_dn:
+            continue
+        f = (v[k] - outer[k]) @ c / contrast**2  # 1 on the pylon, 0 on the background
+        down = np.flatnonzero((f[:-1] >= 0.5) & (f[1:] < 0.5))  # half-way crossings, from inside out
+        if down.size == 0:
+            continue
+        i = int(down[np.argmin(np.abs(s[down]))])  # the one nearest the outline's end (a band's edge is farther in)
+        f0, f1 = f[i], f[i + 1]
+        out[k] = float(s[i] + STEP * (f0 - 0.5) / max(f0 - f1, 1e-12))
+    return out

@@ -29,14 +29,20 @@ def _line_fit(x: np.ndarray, y: np.ndarray) -> tuple[float, float]:
 
 
 def _sample(planes: Planes, xy: np.ndarray) -> np.ndarray:
-    """YCbCr (n, 3) float at full-resolution points (n, 2), bilinear; chroma from the 4:2:0 planes."""
-    mx = xy[:, 0].astype(np.float32).reshape(1, -1)
-    my = xy[:, 1].astype(np.float32).reshape(1, -1)
+    """YCbCr (..., 3) float at full-resolution points (..., 2), bilinear; chroma from the 4:2:0 planes.  The
+    remap's maps are 2-D (the points' last axis but one as columns): one call for many walks or ends."""
+    xy = np.asarray(xy)
+    shape = xy.shape[:-1]
+    if xy.size == 0:
+        return np.zeros((*shape, 3))
+    rows = (-1, shape[-1]) if len(shape) > 1 else (1, -1)
+    mx = xy[..., 0].astype(np.float32).reshape(rows)
+    my = xy[..., 1].astype(np.float32).reshape(rows)
     y = cv2.remap(planes.y, mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
     cx, cy = 0.5 * mx - 0.25, 0.5 * my - 0.25  # full-resolution pixel -> chroma pixel centre
     cb = cv2.remap(planes.cb, cx, cy, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
     cr = cv2.remap(planes.cr, cx, cy, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
-    return np.stack([y.ravel(), cb.ravel(), cr.ravel()], axis=1).astype(float)
+    return np.stack([y, cb, cr], axis=-1).reshape(*shape, 3).astype(float)
 
 
 def _reach(on: np.ndarray, max_gap: int) -> int:
@@ -83,30 +89,39 @@ def whole_pylon(
     w_max = float((t_max - t_min + 1.0).max())
     s_mean = float(s_mid.mean())
     reach = int(np.ceil(p.extent_search * length))
+    if reach < 1:
+        return contour, 0.0
+    # both walks at once (row 0: beyond the low end, outward; row 1: beyond the high end): (2, reach) samples
+    ss = np.array([[s_lo], [s_hi]]) + np.array([[-1.0], [1.0]]) * np.arange(1, reach + 1, dtype=float)
+    width = np.clip(w_a + w_b * (ss - s_mean), 1.0, w_max)
+    axis = c + ss[..., None] * u + (m_a + m_b * (ss - s_mean))[..., None] * n  # (2, reach, 2)
+    flank = 0.5 * width + np.maximum(p.flank_gap_px, 0.5 * width)
+    probes = [axis + (f * width)[..., None] * n for f in (-0.25, 0.0, 0.25)]
+    sides = [axis - flank[..., None] * n, axis + flank[..., None] * n]
+    probe_all = np.stack(probes + sides)  # (5, 2, reach, 2): three on the axis, the two flanks
+    vals = _sample(planes, probe_all)
+    centre = vals[:3].mean(axis=0)
+    left, right = vals[3], vals[4]
+    d_l = _norm(centre - left)
+    d_r = _norm(centre - right)
+    noise = 1.4826 * np.median(_norm(left - right), axis=-1) / np.sqrt(2.0)  # per flank and walk, robust
+    on = np.minimum(d_l, d_r) > np.maximum(p.min_contrast_dn, p.contrast_sigmas * noise)[:, None]
+    h_img, w_img = planes.shape
+    inside = np.all((probe_all >= 0.0) & (probe_all <= [w_img - 1.0, h_img - 1.0]), axis=(0, 3))
+    on &= np.cumprod(inside, axis=1).astype(bool)  # the walk ends at the image edge
+    gap = max(p.max_gap_px, int(p.max_gap_rel * length))
     out_pts, added = [pts], 0.0
-    for sign, s_end in ((-1.0, s_lo), (1.0, s_hi)):
-        ss = s_end + sign * np.arange(1, reach + 1, dtype=float)
-        width = np.clip(w_a + w_b * (ss - s_mean), 1.0, w_max)
-        axis = c + np.outer(ss, u) + np.outer(m_a + m_b * (ss - s_mean), n)
-        flank = 0.5 * width + np.maximum(p.flank_gap_px, 0.5 * width)
-        probes = [axis + np.outer(f * width, n) for f in (-0.25, 0.0, 0.25)]
-        sides = [axis - np.outer(flank, n), axis + np.outer(flank, n)]
-        vals = _sample(planes, np.concatenate(probes + sides)).reshape(5, len(ss), 3)
-        centre = vals[:3].mean(axis=0)
-        left, right = vals[3], vals[4]
-        d_l = np.linalg.norm(centre - left, axis=1)
-        d_r = np.linalg.norm(centre - right, axis=1)
-        noise = 1.4826 * np.median(np.linalg.norm(left - right, axis=1)) / np.sqrt(2.0)  # per flank, robust
-        on = np.minimum(d_l, d_r) > max(p.min_contrast_dn, p.contrast_sigmas * noise)
-        h_img, w_img = planes.shape
-        probe_all = np.concatenate(probes + sides).reshape(5, len(ss), 2)
-        inside = np.all((probe_all >= 0.0) & (probe_all <= [w_img - 1.0, h_img - 1.0]), axis=(0, 2))
-        on &= np.cumprod(inside).astype(bool)  # the walk ends at the image edge
-        k = _reach(on, max(p.max_gap_px, int(p.max_gap_rel * length)))
+    for j in range(2):
+        k = _reach(on[j], gap)
         if k == 0:
             continue
-        ext = axis[:k]
-        half = 0.5 * width[:k, None] * n
+        ext = axis[j, :k]
+        half = 0.5 * width[j, :k, None] * n
         out_pts += [ext - half, ext + half]
-        added += float(width[:k].sum())
+        added += float(width[j, :k].sum())
     return np.concatenate(out_pts), added
+
+
+def _norm(d: np.ndarray) -> np.ndarray:
+    """Euclidean norm over the last axis (as np.linalg.norm's, without its overhead)."""
+    return np.sqrt(np.add.reduce(d * d, axis=-1))
