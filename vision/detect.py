@@ -398,7 +398,7 @@ def scan_areas(regions, shape: tuple[int, int], p: DetectorParams) -> list[tuple
 
 
 def detect_blobs(planes: Planes, colours: list[str], p: DetectorParams, vertical_at=None,
-                 regions: dict[str, np.ndarray] | None = None) -> list[Blob]:
+                 regions: dict[str, np.ndarray] | None = None, ends: bool = True) -> list[Blob]:
     """All blobs of the requested paints (segments of one pylon merged), in full-resolution pixels.
 
     A chroma-resolution scan proposes regions.  Large regions are segmented at that resolution
@@ -408,7 +408,8 @@ def detect_blobs(planes: Planes, colours: list[str], p: DetectorParams, vertical
     may be (the telemetry-guided search regions): only there is that paint segmented (:func:`scan_areas`),
     and a colour group outside every box is not extended to a whole pylon; a paint without boxes is not
     looked for.  None: every paint in the whole frame.  The illumination (value floors) is always the
-    whole frame's."""
+    whole frame's.  ``ends``: the blobs with their sub-pixel ends (:func:`with_ends`); False: without (a caller
+    that keeps only some of them adds the ends to those)."""
     size = (planes.shape[1], planes.shape[0])
     if regions is None:
         todo = [(None, colours, None)]
@@ -436,7 +437,8 @@ def detect_blobs(planes: Planes, colours: list[str], p: DetectorParams, vertical
                     mask = segment_roi(scan[y0:y1, x0:x1], _lit(p.colours[name], gain), p)
                     comps = _components(mask, kernel, p.min_area, (roi[0], roi[1]), 2)
                 blobs.extend(_group_blobs(planes, name, comps, size, p, vertical_at, vert, boxes, blobs))
-    return _dedupe(blobs)
+    blobs = _dedupe(blobs)
+    return with_ends(planes, blobs, p) if ends else blobs
 
 
 def _group_blobs(planes, name, comps, size, p: DetectorParams, vertical_at, vert, boxes=None,
@@ -471,9 +473,19 @@ def _group_blobs(planes, name, comps, size, p: DetectorParams, vertical_at, vert
         area += added
         blob = describe_blob(name, contour, size, p, area, comps[group[0]][4], painted)
         if blob is not None:
-            s = (blob.points - blob.centre) @ blob.axis  # the outline's extremes, half a pixel out: its pixels' edges
-            ends = subpixel_ends(planes, blob.centre, blob.axis, (s.min() - 0.5, s.max() + 0.5), blob.centre_line, p)
-            out.append(replace(blob, ends=ends))
+            out.append(blob)
+    return out
+
+
+def with_ends(planes: Planes, blobs: list[Blob], p: DetectorParams) -> list[Blob]:
+    """The blobs with their two ends at their edges' 50 % points (vision.ends, ``Blob.ends``), from the
+    outline's extremes along the axis half a pixel out (its pixels' edges).  Nothing before the bearings
+    needs them (shape, duplicates, confidence): the detector adds them to the blobs it keeps only."""
+    out = []
+    for blob in blobs:
+        s = (blob.points - blob.centre) @ blob.axis
+        ends = subpixel_ends(planes, blob.centre, blob.axis, (s.min() - 0.5, s.max() + 0.5), blob.centre_line, p)
+        out.append(replace(blob, ends=ends))
     return out
 
 
@@ -504,13 +516,11 @@ def detect_pylons(
     ``vertical_at(points (n, 2)) -> (n, 2)`` gives the image direction of the world vertical at
     pixels (from camera model and attitude, vision.geometry), or None when the attitude is unknown.
     """
-    blobs = detect_blobs(planes, colours, p, vertical_at)
+    blobs = detect_blobs(planes, colours, p, vertical_at, ends=False)
     if not blobs:
         return []
     verticals = vertical_at(np.array([b.centre for b in blobs])) if vertical_at is not None else [None] * len(blobs)
-    out = []
-    for blob, vert in zip(blobs, verticals, strict=True):
-        conf = score_blob(blob, p, vert)
-        if conf >= p.min_confidence:
-            out.append(Detection(blob, conf))
-    return out
+    scored = [(blob, score_blob(blob, p, vert)) for blob, vert in zip(blobs, verticals, strict=True)]
+    scored = [(blob, conf) for blob, conf in scored if conf >= p.min_confidence]
+    return [Detection(blob, conf) for blob, (_, conf) in zip(with_ends(planes, [b for b, _ in scored], p), scored,
+                                                             strict=True)]

@@ -17,7 +17,7 @@ from vision.associate import AssociationParams, Candidate, associate
 from vision.bearings import identified_bearings
 from vision.course import Course
 from vision.decode import DecodeStats, iter_frames, prefetch
-from vision.detect import Detection, detect_blobs, score_blob
+from vision.detect import Detection, detect_blobs, score_blob, with_ends
 from vision.generic import NAMED_SRGB, generic_blobs
 from vision.geometry import View, estimate_roll, pylon_bearings, rotation_from_euler
 from vision.guide import CONFIRMED, PosePrior, Prediction, PriorAt, judge, predict
@@ -155,7 +155,7 @@ def frame_observations(
         regions = None
         if prediction is not None:
             regions = {c: prediction.box[[x == c for x in prediction.colour]] for c in set(prediction.colour)}
-        blobs = detect_blobs(planes, colours, p, view.vertical_at, regions)
+        blobs = detect_blobs(planes, colours, p, view.vertical_at, regions, ends=False)
         if not blobs:
             return [], [], prior_roll, fg
         roll = attitude_rpy[0]
@@ -183,9 +183,9 @@ def frame_observations(
         blobs = []
         if prior_roll is not None:
             prior_view = View(camera, rotation_from_euler(prior_roll, 0.0, 0.0) @ camera.rotation)
-            blobs = detect_blobs(planes, colours, p, prior_view.vertical_at)
+            blobs = detect_blobs(planes, colours, p, prior_view.vertical_at, ends=False)
         if not blobs:
-            blobs = detect_blobs(planes, colours, p, None)
+            blobs = detect_blobs(planes, colours, p, None, ends=False)
         if not blobs:
             return [], [], prior_roll, fg
         # thin, whole blobs vote: a long edge across the frame (canopy, a boat wake) touches the border
@@ -198,6 +198,8 @@ def frame_observations(
     verticals = view.vertical_at(np.array([b.centre for b in blobs]))
     scored = [(blob, score_blob(blob, p, vert)) for blob, vert in zip(blobs, verticals, strict=True)]
     scored = [(blob, conf) for blob, conf in scored if conf >= p.min_confidence]
+    if not (generic and attitude_rpy is None):  # the colour windows' blobs: sub-pixel ends of those kept only
+        scored = list(zip(with_ends(planes, [bl for bl, _ in scored], p), [c for _, c in scored], strict=True))
     bearings = pylon_bearings([bl for bl, _ in scored], view)
     if fg is not None and scored:
         m = 2.0 * guide[2].end_px  # an end this close to the image edge may be cut: not measured
