@@ -191,27 +191,21 @@ def _regions(view, camera, c, base, height, radius, az, rng, half, sigma_rng, ti
     m = p.end_px
     inside = (ok[:, 4] & ok[:, 13] & np.all((ends[..., 0] >= m - 0.5) & (ends[..., 0] <= w - 0.5 - m)
                                             & (ends[..., 1] >= m - 0.5) & (ends[..., 1] <= h_img - 0.5 - m), axis=1))
-    out = np.full((len(base), 4), np.nan)
-    for i in range(len(base)):
-        if half[i] >= np.pi / 2:
-            out[i] = whole
-            continue
-        if not ok[i].any():
-            continue
-        q = pix[i][ok[i]]
-        x0, y0 = q.min(axis=0)
-        x1, y1 = q.max(axis=0)
-        if x1 < whole[0] or y1 < whole[1] or x0 > whole[2] or y0 > whole[3]:
-            continue
-        if not ok[i].all():  # part of the region behind the camera: it reaches the image edge
-            out[i] = whole
-            continue
-        dx = np.abs(q[:, 0] - camera.K[0, 2]).max()
-        dy = np.abs(q[:, 1] - camera.K[1, 2]).max()
-        # the detected ends may lie end_px beyond the projected ones; the tilt error moves them all
-        mx = p.end_px + k * tilt * dy
-        my = p.end_px + k * tilt * float(np.hypot(camera.K[1, 1], dx))
-        out[i] = (max(x0 - mx, whole[0]), max(y0 - my, whole[1]), min(x1 + mx, whole[2]), min(y1 + my, whole[3]))
+    # per pylon, over its points in front of the camera (masked, all pylons at once)
+    any_ok = ok.any(axis=1)
+    lo = np.where(ok[..., None], pix, np.inf).min(axis=1)  # (P, 2) x0 y0
+    hi = np.where(ok[..., None], pix, -np.inf).max(axis=1)  # (P, 2) x1 y1
+    seen = any_ok & ~((hi[:, 0] < whole[0]) | (hi[:, 1] < whole[1]) | (lo[:, 0] > whole[2]) | (lo[:, 1] > whole[3]))
+    dx = np.where(ok, np.abs(pix[..., 0] - camera.K[0, 2]), 0.0).max(axis=1)  # >= 0: the fill changes no max
+    dy = np.where(ok, np.abs(pix[..., 1] - camera.K[1, 2]), 0.0).max(axis=1)
+    # the detected ends may lie end_px beyond the projected ones; the tilt error moves them all
+    mx = p.end_px + k * tilt * dy
+    my = p.end_px + k * tilt * np.hypot(camera.K[1, 1], dx)
+    out = np.stack([np.maximum(lo[:, 0] - mx, whole[0]), np.maximum(lo[:, 1] - my, whole[1]),
+                    np.minimum(hi[:, 0] + mx, whole[2]), np.minimum(hi[:, 1] + my, whole[3])], axis=1)
+    out[~seen] = np.nan  # no point of the region in front of the camera and inside the image
+    out[seen & ~ok.all(axis=1)] = whole  # part of the region behind the camera: it reaches the image edge
+    out[half >= np.pi / 2] = whole
     return out, inside
 
 
