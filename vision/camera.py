@@ -309,9 +309,11 @@ class Camera:
         ey = np.array([0.0, h])
         zero = np.zeros(xy.shape[:-1])
         for _ in range(50):
-            f = self._distort(xy, zero) - target
-            jx = (self._distort(xy + ex, zero) - self._distort(xy - ex, zero)) / (2 * h)
-            jy = (self._distort(xy + ey, zero) - self._distort(xy - ey, zero)) / (2 * h)
+            # the point and its four finite-difference neighbours in one call (elementwise: the same values)
+            d = self._distort(np.stack([xy, xy + ex, xy - ex, xy + ey, xy - ey]), zero)
+            f = d[0] - target
+            jx = (d[1] - d[2]) / (2 * h)
+            jy = (d[3] - d[4]) / (2 * h)
             det = jx[..., 0] * jy[..., 1] - jy[..., 0] * jx[..., 1]
             det = np.where(np.abs(det) > 1e-12, det, 1e-12)
             dx = (jy[..., 1] * f[..., 0] - jy[..., 0] * f[..., 1]) / det
