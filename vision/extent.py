@@ -23,9 +23,10 @@ from vision.planes import Planes
 
 def _line_fit(x: np.ndarray, y: np.ndarray) -> tuple[float, float]:
     """Least-squares y = a + b (x - mean x): (a, b)."""
-    xm = x.mean()
-    b = float(((x - xm) * (y - y.mean())).sum() / max(((x - xm) ** 2).sum(), 1e-12))
-    return float(y.mean()), b
+    xm, ym = x.sum() / x.size, y.sum() / y.size  # = mean (the same sum, divided)
+    dx = x - xm
+    b = float((dx * (y - ym)).sum() / max((dx * dx).sum(), 1e-12))
+    return float(ym), b
 
 
 def _sample(planes: Planes, xy: np.ndarray) -> np.ndarray:
@@ -51,7 +52,7 @@ def _reach(on: np.ndarray, max_gap: int) -> int:
     idx = np.flatnonzero(on)
     if idx.size == 0:
         return 0
-    gaps = np.diff(np.r_[-1, idx]) - 1  # off samples before each on sample
+    gaps = np.diff(idx, prepend=-1) - 1  # off samples before each on sample
     stop = np.flatnonzero(gaps > max_gap)
     if stop.size == 0:
         return int(idx[-1]) + 1
@@ -65,7 +66,7 @@ def whole_pylon(
     area added [px^2].  ``down``: the image direction of the world vertical at the group (None: the
     group's own long axis)."""
     pts = contour.astype(float)
-    c = pts.mean(axis=0)
+    c = pts.sum(axis=0) / len(pts)  # = mean
     if down is None:
         w, v = np.linalg.eigh(np.cov((pts - c).T) if len(pts) > 2 else np.eye(2))
         down = v[:, -1]
@@ -87,7 +88,7 @@ def whole_pylon(
     w_a, w_b = _line_fit(s_mid, t_max - t_min + 1.0)  # width along the axis: the taper
     m_a, m_b = _line_fit(s_mid, 0.5 * (t_max + t_min))  # the axis itself (within the tilt tolerance)
     w_max = float((t_max - t_min + 1.0).max())
-    s_mean = float(s_mid.mean())
+    s_mean = float(s_mid.sum() / s_mid.size)
     reach = int(np.ceil(p.extent_search * length))
     if reach < 1:
         return contour, 0.0
@@ -96,11 +97,10 @@ def whole_pylon(
     width = np.clip(w_a + w_b * (ss - s_mean), 1.0, w_max)
     axis = c + ss[..., None] * u + (m_a + m_b * (ss - s_mean))[..., None] * n  # (2, reach, 2)
     flank = 0.5 * width + np.maximum(p.flank_gap_px, 0.5 * width)
-    probes = [axis + (f * width)[..., None] * n for f in (-0.25, 0.0, 0.25)]
-    sides = [axis - flank[..., None] * n, axis + flank[..., None] * n]
-    probe_all = np.stack(probes + sides)  # (5, 2, reach, 2): three on the axis, the two flanks
+    across = np.stack([-0.25 * width, 0.0 * width, 0.25 * width, -flank, flank])  # three on the axis, two flanks
+    probe_all = axis + across[..., None] * n  # (5, 2, reach, 2)
     vals = _sample(planes, probe_all)
-    centre = vals[:3].mean(axis=0)
+    centre = (vals[0] + vals[1] + vals[2]) / 3.0
     left, right = vals[3], vals[4]
     d_l = _norm(centre - left)
     d_r = _norm(centre - right)
