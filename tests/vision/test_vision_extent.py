@@ -118,3 +118,19 @@ def test_a_banded_pylon_is_walked_from_its_top_and_base_bands_only_not_once_per_
     assert len(dets) == 1 and len(calls) == 2
     x0, y0, x1, y1 = dets[0].blob.box
     assert y0 <= TOP + 0.04 * (BASE - TOP + 1) and y1 >= BASE - 0.04 * (BASE - TOP + 1)
+
+
+def test_sampling_many_lines_at_once_equals_sampling_them_point_by_point():
+    """The walk samples both ends' five probe lines in one call (2-D remap maps): the same values as the
+    points one line at a time, for any shape of the point array."""
+    from vision.extent import _sample
+
+    planes = _frame("banded")
+    rng = np.random.default_rng(1)
+    xy = np.stack([rng.uniform(-3.0, W + 2.0, (5, 2, 37)), rng.uniform(-3.0, H + 2.0, (5, 2, 37))], axis=-1)
+    many = _sample(planes, xy)
+    assert many.shape == (5, 2, 37, 3)
+    one_by_one = np.array([_sample(planes, p[None])[0] for p in xy.reshape(-1, 2)]).reshape(5, 2, 37, 3)
+    assert np.array_equal(many, one_by_one)
+    assert np.array_equal(_sample(planes, xy[0, 0]), many[0, 0])
+    assert _sample(planes, np.zeros((0, 2))).shape == (0, 3)

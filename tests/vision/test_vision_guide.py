@@ -226,3 +226,53 @@ def test_the_exposure_sample_equals_the_whole_scan_subsampled():
     planes = _frame()
     assert np.array_equal(exposure_hsv(planes), scan_hsv(planes)[::4, ::4])
     assert np.array_equal(scan_hsv(planes, (100, 50, 300, 200)), scan_hsv(planes)[25:100, 50:150])
+
+
+def _same_blob(a, b):
+    for name in a.__dataclass_fields__:
+        x, y = getattr(a, name), getattr(b, name)
+        if isinstance(x, np.ndarray) or isinstance(y, np.ndarray):
+            assert np.array_equal(x, y), name
+        else:
+            assert x == y, name
+
+
+def test_a_region_around_each_pylon_finds_exactly_the_whole_frame_detection():
+    """Scanning only a search region (colour conversion, segmentation and walk inside its crop) gives the
+    whole-frame scan's blob to the last bit: outline, box, axis, taper and sub-pixel ends."""
+    from vision.detect import detect_blobs
+    from vision.geometry import View
+
+    view = View.from_attitude(CAMERA, 0.0, 0.0, 0.0)
+    planes = _frame()
+    whole = detect_blobs(planes, ["red"], DetectorParams(), view.vertical_at)
+    assert len(whole) == 3  # both pylons and the mast
+    for left in _pylon_columns():
+        # a region a little wider than the pylon (the search region's azimuth half-width)
+        region = detect_blobs(planes, ["red"], DetectorParams(), view.vertical_at,
+                              {"red": np.array([[left - 8.0, 0.0, left + 8.0, H - 1.0]])})
+        assert len(region) == 1
+        match = [b for b in whole if b.box[0] - 2 <= left <= b.box[2] + 2]
+        assert len(match) == 1
+        _same_blob(region[0], match[0])
+
+
+def test_sub_pixel_ends_are_added_to_the_kept_blobs_only_and_equal_those_of_the_detector():
+    """The stage adds the ends after the duplicates and the confidence test (detect.with_ends): its
+    detections carry exactly the ends detect_blobs gives every blob."""
+    from vision.detect import detect_blobs, with_ends
+    from vision.geometry import View
+
+    view = View.from_attitude(CAMERA, 0.0, 0.0, 0.0)
+    planes = _frame()
+    bare = detect_blobs(planes, ["red"], DetectorParams(), view.vertical_at, ends=False)
+    full = detect_blobs(planes, ["red"], DetectorParams(), view.vertical_at)
+    assert bare and all(b.ends is None for b in bare) and all(b.ends is not None for b in full)
+    for a, b in zip(with_ends(planes, bare, DetectorParams()), full, strict=True):
+        _same_blob(a, b)
+    dets, obs, fg = _observe(planes, _prior())
+    assert len(dets) == 2
+    for d in dets:
+        match = [b for b in full if b.box == d.blob.box]
+        assert len(match) == 1 and d.blob.ends is not None
+        _same_blob(d.blob, match[0])
