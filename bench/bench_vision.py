@@ -1,7 +1,7 @@
 """Frames per second of the vision stage at 1280x720: decode only, decode + detection (the whole
 per-frame path: segmentation, blobs, bearings), and the whole stage (tracks, passages, fixes).
 
-    python bench/bench_vision.py [--video clip.mp4] [--frames N] [--no-threads]
+    python bench/bench_vision.py [--video clip.mp4] [--frames N] [--no-threads] [--stages none,guided] [--against DIR]
     python bench/bench_vision.py --make DIR [--workers 2] [--size 640x360]   # render the evaluation clips
     python bench/bench_vision.py --score DIR                # score them: per design x light x lens
 
@@ -15,7 +15,12 @@ labelled with another lap than the simulator's.
 
 Without ``--video`` it simulates the seed-1 race and renders telemetry 3-9 s (G1 and G2) at
 1280x720 with the project's renderer (a minute or two).  The camera comes from the clip's
-sidecar.  Prints a table.  Issue 7's goal: >= 150 fps (5x real time at 30 fps) on 2 cores.
+sidecar.  Prints a table.  Issue 7's goal: >= 150 fps (5x real time at 30 fps) on 2 cores; issue 12's: the
+whole guided stage (telemetry pass included) >= 0.5 x the decoder's speed (``x dec``, by wall and by CPU time).
+``--stages guided`` skips the stage without telemetry; the guided per-frame path is also split by part (main
+thread CPU, :data:`PARTS`).  ``--against DIR`` runs the same bench on another checkout's code (e.g. main's
+worktree) in a subprocess, the two side by side in one table; ``--repeat N`` alternates the two N times and
+keeps each figure's least time (the shared machine only ever adds).
 """
 
 from __future__ import annotations
@@ -31,7 +36,10 @@ from pathlib import Path
 import numpy as np
 
 ROOT = Path(__file__).resolve().parent.parent
-sys.path.insert(0, str(ROOT))
+# ``--against DIR`` runs this same bench in a subprocess on another checkout's code (its vision/ and pipeline/
+# first on the path): the two columns of one table come from one run on the same clip and frames
+CODE = Path(os.environ.get("RACEPATH_BENCH_CODE", ROOT))
+sys.path.insert(0, str(CODE))
 
 from vision.camera import Camera  # noqa: E402
 from vision.decode import DecodeStats, iter_frames  # noqa: E402
@@ -50,10 +58,45 @@ def render_default(folder: Path) -> Path:
     return out
 
 
-def bench(video: Path, frames: int, threads: bool):
-    """Rows (name, frames, wall s, CPU s) of one run: decode only, the whole stage without telemetry and,
-    when the clip's sidecar names its simulated race (the evaluation clips, ``--make``), the telemetry pass
-    of guided detection and the whole guided stage (the pass included), all on the same frames."""
+# the guided per-frame path's parts (module, function), timed inclusively in the main thread's CPU; nested:
+# ``detect_blobs`` holds the walk (``whole_pylon``), the outline (``describe_blob``) and, where the detector adds
+# them in detect_blobs, the sub-pixel ends (``subpixel_ends``)
+PARTS = (("vision.stage", "predict"), ("vision.stage", "detect_blobs"), ("vision.detect", "exposure_hsv"),
+         ("vision.detect", "scan_hsv"), ("vision.detect", "candidate_rois"), ("vision.detect", "_components"),
+         ("vision.detect", "_merge_groups"), ("vision.detect", "whole_pylon"), ("vision.detect", "describe_blob"),
+         ("vision.detect", "subpixel_ends"), ("vision.stage", "pylon_bearings"), ("vision.stage", "judge"),
+         ("vision.stage", "passages_of"))
+
+
+def _timed_parts():
+    """Wrap :data:`PARTS` with main-thread CPU accumulators; returns {name: [calls, CPU s]}."""
+    import importlib
+
+    acc = {}
+    for mod, name in PARTS:
+        m = importlib.import_module(mod)
+        f = getattr(m, name, None)
+        if f is None:
+            continue
+        acc[name] = [0, 0.0]
+
+        def timed(*a, _f=f, _acc=acc[name], **k):
+            c = time.thread_time()
+            try:
+                return _f(*a, **k)
+            finally:
+                _acc[0] += 1
+                _acc[1] += time.thread_time() - c
+
+        setattr(m, name, timed)
+    return acc
+
+
+def bench(video: Path, frames: int, threads: bool, stages=("none", "guided")):
+    """Rows (name, frames, wall s, CPU s) of one run: decode only, the whole stage without telemetry
+    (``stages`` "none") and, when the clip's sidecar names its simulated race (the evaluation clips, ``--make``;
+    ``stages`` "guided"), the telemetry pass of guided detection and the whole guided stage (the pass included),
+    all on the same frames; and the guided per-frame path's parts ({name: [calls, main-thread CPU s]})."""
     from pipeline.io.track import default_track_path, load_track
     from pipeline.stages.vision import course_of_track, pose_prior, telemetry_inputs
 
@@ -71,11 +114,13 @@ def bench(video: Path, frames: int, threads: bool):
     race = Path(meta["race"]) if "race" in meta else None
     track = load_track(race / "gates.yaml" if race is not None else default_track_path())
     course = course_of_track(track)
-    t0, c0 = time.perf_counter(), time.process_time()
-    res = run_vision(video, course, camera, offset, max_frames=frames)
-    rows.append(("whole stage, no telemetry", res.stats.frames_decoded, time.perf_counter() - t0,
-                 time.process_time() - c0))
-    if race is not None:
+    if "none" in stages:
+        t0, c0 = time.perf_counter(), time.process_time()
+        res = run_vision(video, course, camera, offset, max_frames=frames)
+        rows.append(("whole stage, no telemetry", res.stats.frames_decoded, time.perf_counter() - t0,
+                     time.process_time() - c0))
+    parts = {}
+    if race is not None and "guided" in stages:
         from pipeline.io.race_folder import load_race
         from pipeline.io.telemetry import load_telemetry
 
@@ -84,14 +129,54 @@ def bench(video: Path, frames: int, threads: bool):
         attitude, gps = telemetry_inputs(tel)
         end = meta["start"] + frames / float(meta["fps"])
         pose_prior(tel, until=end)  # compiles the filter kernels once (cached): not part of the timing
+        parts = _timed_parts()
+        import vision.stage as vstage  # the timed names
+
         t0, c0 = time.perf_counter(), time.process_time()
         pose, _ = pose_prior(tel, until=end)
         rows.append(("telemetry pass (Filter 3)", 0, time.perf_counter() - t0, time.process_time() - c0))
-        res = run_vision(video, course, camera, offset, attitude=attitude, gps=gps, pose=pose, max_frames=frames)
+        res = vstage.run_vision(video, course, camera, offset, attitude=attitude, gps=gps, pose=pose,
+                                max_frames=frames)
         dt, dc = time.perf_counter() - t0, time.process_time() - c0
         rows.append(("whole stage, guided", res.stats.frames_decoded, dt, dc))
         rows.append(("  of which per frame", res.stats.frames_decoded, dt - rows[-2][2], dc - rows[-2][3]))
-    return rows, camera
+        parts["fixes found"] = [len(res.fixes), 0.0]
+    return rows, camera, parts
+
+
+def print_bench(video: Path, camera, runs: dict) -> None:
+    """One table of ``runs`` ({label: (rows, parts)}, the same clip and frames) side by side: wall, CPU, fps
+    per CPU second, and each stage's speed against decoding, by wall time and by CPU time (the comparable
+    figure on a shared machine)."""
+    labels = list(runs)
+    print(f"\nclip {video.name}  {camera.width}x{camera.height}")
+    head = "".join(f" | {lab[:22]:>22} wall s  CPU s fps/CPU x dec wall x dec CPU" for lab in labels)
+    print(f"{'stage':<28} {'frames':>6}{head}")
+    names = [r[0] for r in runs[labels[0]][0]]
+    for i, name in enumerate(names):
+        n = runs[labels[0]][0][i][1]
+        line = f"{name:<28} {n:6d}"
+        for lab in labels:
+            rows = runs[lab][0]
+            _, n, dt, cpu = rows[i]
+            dec = rows[0]
+            if n:
+                line += (f" | {'':>22} {dt:6.2f} {cpu:6.2f} {n / cpu:7.1f} {(n / dt) / (dec[1] / dec[2]):10.3f}"
+                         f" {(n / cpu) / (dec[1] / dec[3]):9.3f}")
+            else:
+                line += f" | {'':>22} {dt:6.2f} {cpu:6.2f} {'':7} {'':10} {'':9}"
+        print(line)
+    if any(runs[lab][1] for lab in labels):
+        print("\nguided per-frame path, main-thread CPU s by part (inclusive; calls)")
+        keys = list(dict.fromkeys(k for lab in labels for k in runs[lab][1]))
+        for k in keys:
+            line = f"  {k:<26}"
+            for lab in labels:
+                calls, cpu = runs[lab][1].get(k, [0, float('nan')])
+                line += f" | {lab[:14]:>14} {cpu:7.2f} s {calls:6d}"
+            print(line)
+    print("x dec: the stage's frames per second over decoding's (wall, or CPU: frames per CPU second)")
+    print(f"load average {os.getloadavg()[0]:.2f} on {os.cpu_count()} cores (shared machine: taken under load)")
 
 
 MATCH_S = 0.5  # [s] a fix within this of a true passage is that passage's (gates are >= 3 s apart)
@@ -180,6 +265,11 @@ def main():
     ap.add_argument("--video", help="clip (default: render one at 1280x720)")
     ap.add_argument("--frames", type=int, default=180)
     ap.add_argument("--no-threads", action="store_true", help="single-threaded decoding")
+    ap.add_argument("--stages", default="none,guided", help="stages besides decoding: none (no telemetry), guided")
+    ap.add_argument("--against", type=Path, help="also run the bench on this checkout's code (e.g. main's worktree)"
+                                                 " in a subprocess: both side by side, the same clip and frames")
+    ap.add_argument("--repeat", type=int, default=1, help="runs (alternating with --against's): the least time kept")
+    ap.add_argument("--json", action="store_true", help=argparse.SUPPRESS)  # --against's subprocess
     ap.add_argument("--make", type=Path, help="render the evaluation clips into this folder")
     ap.add_argument("--score", type=Path, help="score the evaluation clips of this folder")
     ap.add_argument("--modes", default="guided,attitude,none",
@@ -195,24 +285,42 @@ def main():
     if args.score:
         score(args.score, tuple(args.modes.split(",")))
         return
+    stages = tuple(args.stages.split(","))
     with tempfile.TemporaryDirectory() as tmp:
         if args.video:
             video = Path(args.video)
         else:
             print("simulating and rendering a 1280x720 clip (telemetry 3-9 s) ...", flush=True)
             video = render_default(Path(tmp))
-        rows, camera = bench(video, args.frames, not args.no_threads)
-    print(f"\nclip {video.name}  {camera.width}x{camera.height}")
-    print(f"{'stage':<30} {'frames':>6} {'wall s':>8} {'fps':>8} {'CPU s':>8} {'fps/CPU':>8}")
-    for name, n, dt, cpu in rows:
-        fps = f"{n / dt:8.1f} {cpu:8.2f} {n / cpu:8.1f}" if n else f"{'':8} {cpu:8.2f} {'':8}"
-        print(f"{name:<30} {n:6d} {dt:8.2f} {fps}")
-    dec = rows[0][1] / rows[0][2]
-    for name, n, dt, _ in rows[1:]:
-        if n:
-            print(f"{name}: {n / dt / dec:.2f} x decode speed")
-    print("fps/CPU: frames per second of process CPU time (all threads), i.e. per core if one were free")
-    print(f"\nload average {os.getloadavg()[0]:.2f} on {os.cpu_count()} cores (shared machine: taken under load)")
+        runs: dict = {}
+        for _ in range(args.repeat):  # alternately, the least disturbed (smallest) figure of each kept
+            if args.against:
+                import subprocess
+
+                cmd = [sys.executable, str(Path(__file__).resolve()), "--video", str(video), "--frames",
+                       str(args.frames), "--stages", args.stages, "--json"]
+                cmd += ["--no-threads"] if args.no_threads else []
+                env = dict(os.environ, RACEPATH_BENCH_CODE=str(args.against.resolve()))
+                out = subprocess.run(cmd, env=env, cwd=str(args.against), check=True, capture_output=True, text=True)
+                rows, parts = json.loads(out.stdout.strip().splitlines()[-1])
+                _keep_least(runs, f"{args.against.name} (against)", [tuple(r) for r in rows], parts)
+            rows, camera, parts = bench(video, args.frames, not args.no_threads, stages)
+            if args.json:
+                print(json.dumps([rows, parts]))
+                return
+            _keep_least(runs, f"{CODE.name} (this)", rows, parts)
+    print_bench(video, camera, runs)
+
+
+def _keep_least(runs: dict, label: str, rows, parts) -> None:
+    """Per row the smallest wall and CPU time of the repeats, per part the smallest CPU (a shared machine only
+    ever adds time)."""
+    if label not in runs:
+        runs[label] = (list(rows), dict(parts))
+        return
+    old_rows, old_parts = runs[label]
+    runs[label] = ([(a[0], a[1], min(a[2], b[2]), min(a[3], b[3])) for a, b in zip(old_rows, rows, strict=True)],
+                   {k: [v[0], min(v[1], parts[k][1])] for k, v in old_parts.items()})
 
 
 if __name__ == "__main__":

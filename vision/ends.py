@@ -43,7 +43,7 @@ def subpixel_ends(planes: Planes, centre: np.ndarray, axis: np.ndarray, s_ends: 
     reach = min(REACH, 0.25 * length)  # the inner samples stay on the pylon's own half
     signs = np.array([-1.0, 1.0])
     bases = np.empty((2, 2))
-    for k, (sign, s_end) in enumerate(zip(signs, s_ends, strict=True)):
+    for k, s_end in enumerate(s_ends):
         t_end = 0.0
         if len(centre_line):
             rel = centre_line - centre
@@ -63,7 +63,8 @@ def _edge_offsets(planes: Planes, ends: np.ndarray, out_dirs: np.ndarray, reach:
     s = np.arange(-reach, reach + 0.5 * STEP, STEP)
     xy = ends[:, None, :] + s[None, :, None] * out_dirs[:, None, :]  # (2, S, 2)
     h, w = planes.shape
-    inside = ~(np.any(xy < 0.0, axis=(1, 2)) | np.any(xy[..., 0] > w - 1.0, axis=1) | np.any(xy[..., 1] > h - 1.0, axis=1))
+    inside = ~(np.any(xy < 0.0, axis=(1, 2)) | np.any(xy[..., 0] > w - 1.0, axis=1)
+               | np.any(xy[..., 1] > h - 1.0, axis=1))
     if not inside.any():
         return out  # a profile that leaves the image: that end is the image edge's (never measured as whole)
     v = _sample(planes, xy)  # (2, S, 3)
