@@ -68,6 +68,9 @@ PARTS = (("vision.stage", "predict"), ("vision.stage", "detect_blobs"), ("vision
          ("vision.stage", "passages_of"))
 
 
+_UNTIMED: dict = {}  # (module, name) -> the function before it was wrapped (a repeat wraps it afresh)
+
+
 def _timed_parts():
     """Wrap :data:`PARTS` with main-thread CPU accumulators; returns {name: [calls, CPU s]}."""
     import importlib
@@ -75,7 +78,7 @@ def _timed_parts():
     acc = {}
     for mod, name in PARTS:
         m = importlib.import_module(mod)
-        f = getattr(m, name, None)
+        f = _UNTIMED.setdefault((mod, name), getattr(m, name, None))
         if f is None:
             continue
         acc[name] = [0, 0.0]
@@ -316,7 +319,7 @@ def _keep_least(runs: dict, label: str, rows, parts) -> None:
     """Per row the smallest wall and CPU time of the repeats, per part the smallest CPU (a shared machine only
     ever adds time)."""
     if label not in runs:
-        runs[label] = (list(rows), dict(parts))
+        runs[label] = (list(rows), {k: list(v) for k, v in parts.items()})
         return
     old_rows, old_parts = runs[label]
     runs[label] = ([(a[0], a[1], min(a[2], b[2]), min(a[3], b[3])) for a, b in zip(old_rows, rows, strict=True)],
