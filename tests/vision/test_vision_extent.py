@@ -128,8 +128,25 @@ def test_sampling_more_points_than_a_remap_row_holds():
     from vision.planes import Planes
 
     rng = np.random.default_rng(0)
-    planes = Planes(rng.integers(0, 255, (H, W), dtype=np.uint8), rng.integers(0, 255, (H // 2, W // 2), dtype=np.uint8),
-                    rng.integers(0, 255, (H // 2, W // 2), dtype=np.uint8), False)
+    chroma = (H // 2, W // 2)
+    planes = Planes(rng.integers(0, 255, (H, W), dtype=np.uint8), rng.integers(0, 255, chroma, dtype=np.uint8),
+                    rng.integers(0, 255, chroma, dtype=np.uint8), False)
     xy = rng.uniform(0.0, 1.0, (40_001, 2)) * [W - 1, H - 1]
     chunks = np.concatenate([_sample(planes, c) for c in np.array_split(xy, 5)])
     assert np.array_equal(_sample(planes, xy), chunks)
+
+
+def test_sampling_many_lines_at_once_equals_sampling_them_point_by_point():
+    """The walk samples both ends' five probe lines in one call (2-D remap maps): the same values as the
+    points one line at a time, for any shape of the point array."""
+    from vision.extent import _sample
+
+    planes = _frame("banded")
+    rng = np.random.default_rng(1)
+    xy = np.stack([rng.uniform(-3.0, W + 2.0, (5, 2, 37)), rng.uniform(-3.0, H + 2.0, (5, 2, 37))], axis=-1)
+    many = _sample(planes, xy)
+    assert many.shape == (5, 2, 37, 3)
+    one_by_one = np.array([_sample(planes, p[None])[0] for p in xy.reshape(-1, 2)]).reshape(5, 2, 37, 3)
+    assert np.array_equal(many, one_by_one)
+    assert np.array_equal(_sample(planes, xy[0, 0]), many[0, 0])
+    assert _sample(planes, np.zeros((0, 2))).shape == (0, 3)
