@@ -16,6 +16,18 @@ correlated by ``RHO_CROSS`` (one azimuth is fitted to the pylon's whole centre l
 mounting (boresight) error ``MOUNT_SIGMA`` rotates both rays alike: J sigma_m^2 J^T with J the charts'
 derivative with respect to a small rotation.  It is a bias of the installation, entered as noise: a
 consider-like inflation that keeps the NEES honest while the pixel noise averages down.
+
+The altitude's slow error (``altitude_jacobian``, docs/estimation.md "The baro's slow error and the
+bearings"): the filters' altitude follows the baro, whose zero-setting offset and drift (the sensor specs'
+``baro_offset``, ``baro_drift``) are one error for the whole log and no state of the filters (the robust
+profile adds their variance to the estimate's vertical variance afterwards).  The bearings see the pylons'
+ends at their true heights above the water, so that error enters every bearing as J_z dz with J_z the
+charts' derivative with respect to the aircraft's down position.  Unmodelled, the filter explained it with
+pitch and range (measured: 0.3 -> 0.6 deg pitch error and 84-96 % horizontal 0.99 coverage in the
+Monte Carlo's jams; with the simulator's baro error set to 0, 100 %).  It is entered as a consider term
+var_eff J_z J_z^T, var_eff the error's white equivalent over the rows that share it: every row of the log
+(the offset is one constant), var_eff = N var(t), which leaves the bearings no weight along J_z, their
+information about azimuth, range and attitude otherwise untouched.
 """
 
 from __future__ import annotations
@@ -73,8 +85,33 @@ def bearings_frame(observations, camera) -> pd.DataFrame:
     return frame[keep].astype(BEARING_COLUMNS).reset_index(drop=True)
 
 
-def covariance(table: pd.DataFrame, mount_sigma: float = MOUNT_SIGMA) -> np.ndarray:
-    """R (n, 4, 4) [rad^2] of the table's rows in the chart of estimation.bearing (module docstring)."""
+def altitude_jacobian(base: np.ndarray, top: np.ndarray, height: np.ndarray, down: np.ndarray) -> np.ndarray:
+    """J_z (n, 4) [rad/m]: derivative of the charts (base 2, top 2; estimation.bearing) with respect to the
+    aircraft's down position, from the measured body-axis rays (n, 3), the pylon's height (n,) [m] and the
+    NED down direction in body axes (n, 3) (from the AHRS' roll and pitch).
+
+    Moving down by dz moves d = R^T (p - x_E) - l by -down dz, so each chart moves by -B down dz / rho
+    (B: its rows b1 b2, rho: the range to that end).  The ranges from the rays' elevations el above the
+    horizontal: the pylon's horizontal distance D = H / (tan el_top - tan el_base), rho = D / cos el
+    (a vertical pylon; an asymmetric cone's lean of a few metres changes J_z by that few percent)."""
+    from estimation.bearing import ray_basis
+
+    down = down / np.linalg.norm(down, axis=1, keepdims=True)
+    rays = [r / np.linalg.norm(r, axis=1, keepdims=True) for r in (base, top)]
+    sin_el = [np.clip(-np.sum(r * down, axis=1), -0.999, 0.999) for r in rays]
+    tan_el = [s / np.sqrt(1.0 - s**2) for s in sin_el]
+    dist = np.clip(height / np.maximum(tan_el[1] - tan_el[0], 1e-6), 1.0, 1e5)
+    out = []
+    for r, s in zip(rays, sin_el, strict=True):
+        rho = dist / np.sqrt(1.0 - s**2)
+        out.append(-np.einsum("nij,nj->ni", ray_basis(r)[:, :2], down) / rho[:, None])
+    return np.concatenate(out, axis=1)
+
+
+def covariance(table: pd.DataFrame, mount_sigma: float = MOUNT_SIGMA, altitude=None) -> np.ndarray:
+    """R (n, 4, 4) [rad^2] of the table's rows in the chart of estimation.bearing (module docstring).
+
+    ``altitude`` = (J_z (n, 4), var_eff (n,) [m^2]): the altitude's slow error as a consider term."""
     from estimation.bearing import ray_basis
 
     rays = [table[c].to_numpy(float) for c in (["base_x", "base_y", "base_z"], ["top_x", "top_y", "top_z"])]
@@ -101,7 +138,11 @@ def covariance(table: pd.DataFrame, mount_sigma: float = MOUNT_SIGMA) -> np.ndar
     R[:, 0:2, 2:4] = off
     R[:, 2:4, 0:2] = np.swapaxes(off, 1, 2)
     J = np.concatenate(jac, axis=1)  # (n, 4, 3)
-    return R + mount_sigma**2 * J @ np.swapaxes(J, 1, 2)
+    R = R + mount_sigma**2 * J @ np.swapaxes(J, 1, 2)
+    if altitude is not None:
+        J_z, var = altitude
+        R = R + np.asarray(var, dtype=float)[:, None, None] * np.einsum("ni,nj->nij", J_z, J_z)
+    return R
 
 
 def choose_frames(table: pd.DataFrame, every: int = EVERY) -> pd.DataFrame:
@@ -122,10 +163,22 @@ def rolling_shutter(rays: np.ndarray, dt: np.ndarray, t: np.ndarray, gyro) -> np
     return v / np.linalg.norm(v, axis=1, keepdims=True)
 
 
-def bearing_stream(table: pd.DataFrame, every: int = EVERY, mount_sigma: float = MOUNT_SIGMA, gyro=None):
+def down_in_body(t: np.ndarray, ahrs) -> np.ndarray:
+    """NED down in body axes (n, 3) at the times t from the AHRS ((m,) times, (m, 3) roll pitch yaw [rad]):
+    the third row of R_B^NED, [-sin pitch, sin roll cos pitch, cos roll cos pitch]."""
+    t_a, euler = ahrs
+    roll, pitch = (np.interp(t, t_a, np.unwrap(euler[:, i])) for i in (0, 1))
+    return np.stack([-np.sin(pitch), np.sin(roll) * np.cos(pitch), np.cos(roll) * np.cos(pitch)], axis=1)
+
+
+def bearing_stream(table: pd.DataFrame, every: int = EVERY, mount_sigma: float = MOUNT_SIGMA, gyro=None,
+                   altitude=None):
     """The estimators' stream (estimation.bearing) of a bearings table, or None for an empty one.  ``gyro``
     ((m,) times, (m, 3) body rates): each end's ray carried from its row time to the row's stamp
-    (:func:`rolling_shutter`; the gyro bias, ~0.2 deg/s, moves a ray by < 0.02 mrad over a 20 ms readout)."""
+    (:func:`rolling_shutter`; the gyro bias, ~0.2 deg/s, moves a ray by < 0.02 mrad over a 20 ms readout).
+    ``altitude`` = (ahrs ((m,) times, (m, 3) roll pitch yaw [rad]), variance: callable of the rows' times ->
+    (n,) [m^2], the filters' altitude's slow error): its consider term (module docstring), white-equivalent
+    over the n rows of the stream that share it."""
     from estimation.bearing import bearing_params
     from estimation.bearing import bearing_stream as make_stream
 
@@ -140,4 +193,10 @@ def bearing_stream(table: pd.DataFrame, every: int = EVERY, mount_sigma: float =
     p_top = table[["top_north", "top_east", "top_down"]].to_numpy(float)
     lever = table[["lever_x", "lever_y", "lever_z"]].to_numpy(float)
     params = bearing_params(base, top, p_base, p_top, np.eye(3), lever)  # rays already in body axes
-    return make_stream(t, params, covariance(table, mount_sigma))
+    alt = None
+    if altitude is not None:
+        ahrs, variance = altitude
+        J_z = altitude_jacobian(base, top, table["base_down"].to_numpy(float) - table["top_down"].to_numpy(float),
+                                down_in_body(t, ahrs))
+        alt = (J_z, len(table) * np.asarray(variance(t), dtype=float))  # one error shared by all n rows
+    return make_stream(t, params, covariance(table, mount_sigma, alt))

@@ -270,7 +270,13 @@ def build_problem(tel, fixes: pd.DataFrame | None, specs: SensorSpecs, profile: 
     if bearings is not None and len(bearings):
         from pipeline.stages.bearings import bearing_stream
 
-        bearing = bearing_stream(bearings, gyro=(t_u, u[:, 3:6]))
+        # the altitude's slow error the bearings see (pipeline.stages.bearings, module docstring): the baro's
+        # offset and drift, which the filters' altitude follows (the paper profile's white budget as well)
+        altitude = None
+        if from_baro and len(tel.ahrs):
+            t_start = float(t_u[0])
+            altitude = ((tel.ahrs.time, tel.ahrs.values), lambda t: specs.baro_bias_variance(t - t_start))
+        bearing = bearing_stream(bearings, gyro=(t_u, u[:, 3:6]), altitude=altitude)
     return Problem(t_u=t_u, u=u, streams=streams, camera=camera, x0=x0, Q1=specs.Q1(_rate(t_u)),
                    P0=initial_covariance(specs, wind, attitude=not len(tel.ahrs)), profile=profile, config=config,
                    baro_consider=None if profile == "paper" or not from_baro else (specs, float(t_u[0])),
