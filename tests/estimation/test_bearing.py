@@ -105,4 +105,10 @@ def test_a_wrongly_associated_pylon_is_rejected_by_the_gate(flight):
     assert wrong.sum() > 50
     assert not inn.accepted[wrong].any()  # every wrong sample refused ...
     assert inn.accepted[~wrong].mean() > 0.99  # ... and the right ones kept
-    assert res.rejected["bearing"] == int((~inn.accepted).sum())
+    # so the refused samples changed nothing: the path is the one of a run never given them
+    right = which != 0
+    clean = run_filter(f.t_u, f.u, f.streams() + [bearing.bearing_stream(t[right], p[right], R[right])], x0, P0, Q1,
+                       Q2, config=FilterConfig(gate_sigma=5.0))
+    k = np.searchsorted(res.time, f.t_u)  # every input stamp is a row of both runs' grids
+    k_clean = np.searchsorted(clean.time, f.t_u)
+    assert np.abs(res.x[k, 7:10] - clean.x[k_clean, 7:10]).max() < 1e-3  # measured 3e-5 m; ungated 186 m

@@ -65,3 +65,60 @@ def test_an_unresolved_tip_widens_only_the_tops_along_sigma():
     assert np.allclose(t["sigma_along_top"], [SIGMA_ALONG_PX * 2e-3, np.hypot(SIGMA_ALONG_PX, 3.0) * 2e-3])
     assert np.allclose(t["sigma_along_base"], SIGMA_ALONG_PX * 2e-3)
     assert np.allclose(t["sigma_cross_top"], SIGMA_CROSS_PX * 2e-3)
+
+
+def test_the_altitude_jacobian_is_the_charts_derivative_in_the_down_position():
+    from estimation import model
+
+    rng = np.random.default_rng(4)
+    ends = np.array([[90.0, 25.0, 0.0], [90.0, 25.0, -25.0]])
+    lever = np.zeros(3)
+    for _ in range(4):
+        x = np.zeros(16)
+        x[model.QUAT] = model.euler_to_quaternion(*(rng.normal(0.0, 0.4, 3) * [1.0, 0.3, 1.0]))
+        x[model.POS] = [0.0, 0.0, -15.0] + rng.normal(0.0, 3.0, 3)
+        R_bn = model.rotation_body_to_ned(x[model.QUAT])
+        rays = (ends - x[model.POS]) @ R_bn
+        params = bearing.bearing_params(rays[:1], rays[1:], ends[0], ends[1], np.eye(3), lever)[0]
+        step = np.zeros(16)
+        step[9] = 1e-3
+        fd = (bearing.h_bearing(x + step, params) - bearing.h_bearing(x - step, params)) / 2e-3
+        J = bstage.altitude_jacobian(rays[:1], rays[1:], np.array([25.0]), R_bn[2:3])[0]
+        assert np.allclose(J, fd, rtol=1e-4, atol=1e-9)
+        # the AHRS' roll and pitch give that down direction
+        euler = np.array([model.quaternion_to_euler(x[model.QUAT])])
+        assert np.allclose(bstage.down_in_body(np.array([1.0]), (np.array([0.0, 2.0]), np.repeat(euler, 2, 0))),
+                           R_bn[2:3], atol=1e-12)
+
+
+def test_a_baro_offset_the_filters_do_not_carry_leaves_the_bearing_aided_filter_consistent():
+    """The filter's altitude follows a 3 m baro offset (no state of it); the bearings see the true heights.
+    Without the consider term the filter explained the difference with pitch and range: horizontal
+    position + attitude NEES ~200 for 5 dof (seeds 0-2); with it ~5."""
+    import dataclasses
+
+    from estimation import attitude, model
+    from estimation.filters import FilterConfig, run_filter
+    from tests.support.bearing_flight import bearing_samples, gates
+    from tests.support.est_flight import filter_setup, make_flight
+
+    f = make_flight(14.0, seed=1)
+    f = dataclasses.replace(f, baro=f.baro + 3.0)
+    x0, P0, Q1, Q2 = filter_setup(f, seed=11)
+    t, p, R, _ = bearing_samples(f, np.random.default_rng(21), sigma_px=2.0)
+    t_gate, _ = gates(f)
+    far = t_gate[np.minimum(np.searchsorted(t_gate, t), len(t_gate) - 1)] - t >= 1.0  # ~80 m and more
+    t, p, R = t[far], p[far], R[far]
+    down = model.rotation_body_to_ned(f.truth_fn(t)[:, model.QUAT])[:, 2, :]
+    J = bstage.altitude_jacobian(p[:, 6:9], p[:, 15:18], p[:, 20] - p[:, 23], down)  # rows b0 of the bases
+    nees = {}
+    for name, RR in (("without", R), ("with", R + len(t) * 3.0**2 * np.einsum("ni,nj->nij", J, J))):
+        res = run_filter(f.t_u, f.u, f.streams() + [bearing.bearing_stream(t, p, RR)], x0, P0, Q1, Q2,
+                         config=FilterConfig(gate_sigma=5.0))
+        m = res.time > 3.0
+        err, C = attitude.error_chart(f.truth_fn(res.time[m]), res.x[m], res.P[m], model.QUAT)
+        k = [3, 4, 5, 6, 7]  # attitude, horizontal position
+        e, S = err[:, k], C[:, k][:, :, k]
+        nees[name] = float(np.mean(np.einsum("ki,ki->k", e, np.linalg.solve(S, e[..., None])[..., 0])))
+    assert nees["without"] > 50.0  # the case is what it says: the offset makes the filter overconfident
+    assert nees["with"] < 2.0 * 5, nees
