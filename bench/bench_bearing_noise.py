@@ -5,8 +5,9 @@ For each clip (a folder with clip.mp4 + clip.json sidecar pointing at its race f
 the rays from the simulator's true pose (truth_highrate, 500 Hz, at the row's time) to the same pylon
 points.  The error of each end, in the chart about the measured ray, is split across / along the pylon's
 image axis and converted to pixels with the lens' local scale.  Prints per clip: rows, the robust sigma
-(1.4826 MAD) and RMS of each component [px], the across-axis correlation of the two ends, the share of rows
-beyond 5 sigma (of the model), and the vision stage's time.
+(1.4826 MAD) and RMS of each component [px], its frame-to-frame variance factor g (``white_factor``), the
+across-axis correlation of the two ends, the share of rows beyond 5 sigma (of the model), and the vision
+stage's time.
 
     nice -n 10 python bench/bench_bearing_noise.py /work/vclips/clips/solid-noon-pinhole [...]
 """
@@ -80,7 +81,7 @@ def main():
     ap.add_argument("clips", nargs="+", type=Path)
     ap.add_argument("--save", type=Path, default=None, help="folder for each clip's bearings + errors CSV")
     args = ap.parse_args()
-    rows = []
+    rows, pooled = [], []
     for clip in args.clips:
         side = json.loads((clip / "clip.json").read_text())
         race = load_race(side["race"])
@@ -110,6 +111,9 @@ def main():
             r[f"{k}_rms"] = round(float(np.sqrt(np.mean(v**2))), 2)
         cross_raw = np.r_[e_raw["cross_base"], e_raw["cross_top"]]
         r["cross_rms_uncorrected"] = round(float(np.sqrt(np.mean(cross_raw**2))), 2)
+        for k, v in e.items():  # frame-to-frame correlation of each component (white equivalent g)
+            r[f"{k}_g"] = round(bstage.white_factor(table, v, 5 * (bstage.SIGMA_CROSS_PX if k.startswith("cross")
+                                                             else bstage.SIGMA_ALONG_PX)), 1)
         rho = np.corrcoef(e["cross_base"], e["cross_top"])[0, 1] if len(table) > 2 else np.nan
         r["rho_cross"] = round(float(rho), 2)
         sc, sa = 5 * bstage.SIGMA_CROSS_PX, 5 * bstage.SIGMA_ALONG_PX
@@ -117,8 +121,17 @@ def main():
                   | (np.abs(e["along_base"]) > sa) | (np.abs(e["along_top"]) > sa))
         r["beyond_5sigma"] = round(float(np.mean(beyond)), 3) if len(table) else np.nan
         rows.append(r)
+        pooled.append((table.assign(gate_id=clip.name + table["gate_id"].astype(str)), e))
         print(pd.DataFrame([r]).to_string(index=False), flush=True)
     print(pd.DataFrame(rows).to_string(index=False))
+    # pooled over the clips: rms and white equivalent sqrt(g) rms of each component (rows within 5 sigma)
+    table = pd.concat([p[0] for p in pooled], ignore_index=True)
+    for k in pooled[0][1]:
+        v = np.concatenate([p[1][k] for p in pooled])
+        clip_px = 5 * (bstage.SIGMA_CROSS_PX if k.startswith("cross") else bstage.SIGMA_ALONG_PX)
+        rms = float(np.sqrt(np.mean(v[np.abs(v) < clip_px] ** 2)))
+        g = bstage.white_factor(table, v, clip_px)
+        print(f"pooled {k}: rms {rms:.2f} px, g {g:.1f}, white equivalent {np.sqrt(g) * rms:.2f} px")
 
 
 if __name__ == "__main__":

@@ -49,14 +49,25 @@ from vision import bearings as vision_bearings
 SIGMA_CROSS_PX = 2.0
 SIGMA_ALONG_PX = vision_bearings.SIGMA_ALONG_PX  # the one definition, beside the vision's own use of it
 RHO_CROSS = 0.0
+# One frame's errors (across base, across top, along base, along top) [px]: what the Monte Carlo draws, white
+FRAME_PX = (SIGMA_CROSS_PX, SIGMA_CROSS_PX, SIGMA_ALONG_PX, SIGMA_ALONG_PX)
+# The detector's errors are correlated from frame to frame along a track (the same edge, glint or background
+# for many frames): a filter that takes every frame must use their white equivalent, sigma^2 (1 + 2 sum_k rho_k),
+# or it counts one error many times (cf. pipeline.io.sensor_specs.white_equivalent).  MEASURED once on the same
+# three TUNING clips (bench/bench_bearing_noise.py, white_factor: lags up to 15 frames = 0.5 s, rows within
+# 5 sigma of the model, pooled over the clips' tracks): rms 1.39 / 1.79 / 0.97 / 1.43 px, white equivalent
+# 2.26 / 5.85 / 1.62 / 2.44 px (day clips' variance factors 6-18, dusk's ~1) -> the R of the vision's bearings.
+WHITE_PX = (2.3, 5.9, 1.6, 2.4)
 # Boresight of a camera mount calibrated against a known target: 0.1 deg (1.7 mrad) -- at a 50 m pylon 9 cm
 MOUNT_SIGMA = np.radians(0.1)
 # Which frames: every EVERY-th frame of a pylon track (module docstring of choose_frames)
 EVERY = 1
 
 
-def bearings_frame(observations, camera) -> pd.DataFrame:
-    """vision.bearings.PylonBearingObs -> the bearings table (rays turned into body axes)."""
+def bearings_frame(observations, camera, sigmas_px=WHITE_PX) -> pd.DataFrame:
+    """vision.bearings.PylonBearingObs -> the bearings table (rays turned into body axes), with the pixel
+    sigmas ``sigmas_px`` (across base, across top, along base, along top): the white equivalent of the
+    detector's correlated errors (``WHITE_PX``), or ``FRAME_PX`` for white errors (the Monte Carlo's)."""
     if not observations:
         return empty_bearings()
     rot = np.asarray(camera.rotation, dtype=float)  # camera -> body
@@ -76,13 +87,37 @@ def bearings_frame(observations, camera) -> pd.DataFrame:
         "top_north": [o.top_ned[0] for o in observations], "top_east": [o.top_ned[1] for o in observations],
         "top_down": [o.top_ned[2] for o in observations],
         "lever_x": lever[:, 0], "lever_y": lever[:, 1], "lever_z": lever[:, 2],
-        "sigma_cross_base": SIGMA_CROSS_PX * k[:, 0, 0], "sigma_cross_top": SIGMA_CROSS_PX * k[:, 1, 0],
-        "sigma_along_base": SIGMA_ALONG_PX * k[:, 0, 1], "sigma_along_top": np.hypot(SIGMA_ALONG_PX, tip) * k[:, 1, 1],
+        "sigma_cross_base": sigmas_px[0] * k[:, 0, 0], "sigma_cross_top": sigmas_px[1] * k[:, 1, 0],
+        "sigma_along_base": sigmas_px[2] * k[:, 0, 1], "sigma_along_top": np.hypot(sigmas_px[3], tip) * k[:, 1, 1],
         "rho_cross": RHO_CROSS, "dt_base": [o.row_dt[0] for o in observations],
         "dt_top": [o.row_dt[1] for o in observations], "confidence": [o.confidence for o in observations],
     })  # fmt: skip
     keep = np.all(np.isfinite(frame.select_dtypes("number").to_numpy(float)), axis=1)
     return frame[keep].astype(BEARING_COLUMNS).reset_index(drop=True)
+
+
+WHITE_MAX_LAG = 15  # frames (0.5 s at 30 fps): the residuals' autocorrelation is < 0.2 beyond it on the tuning clips
+
+
+def white_factor(table: pd.DataFrame, err: np.ndarray, clip_px: float, max_lag: int = WHITE_MAX_LAG) -> float:
+    """Variance factor g = 1 + 2 sum_k rho_k (k = 1 .. max_lag frames) of one error component along each
+    pylon track (gate, lap, pylon; by frame, missing frames skipped): a filter that assimilates every frame
+    must use g sigma^2 per frame, or it counts one error g times (cf. pipeline.io.sensor_specs.white_equivalent).
+    Rows beyond ``clip_px`` (5 sigma of the model: the gate's) are left out.  Pooled: sums of lagged products
+    over all tracks."""
+    sums = np.zeros(max_lag + 1)
+    for _, g in table.assign(_e=err).groupby(["gate_id", "lap", "pylon"]):
+        g = g.sort_values("frame")
+        ok = np.abs(g["_e"].to_numpy()) < clip_px
+        fr = g["frame"].to_numpy()[ok]
+        if not len(fr):
+            continue
+        s = pd.Series(g["_e"].to_numpy()[ok], index=fr).reindex(range(fr[0], fr[-1] + 1)).to_numpy()
+        for k in range(min(max_lag + 1, len(s))):
+            a, b = s[: len(s) - k], s[k:]
+            m = np.isfinite(a) & np.isfinite(b)
+            sums[k] += float(np.sum(a[m] * b[m]))
+    return float(1.0 + 2.0 * sums[1:].sum() / sums[0]) if sums[0] > 0 else np.nan
 
 
 def altitude_jacobian(base: np.ndarray, top: np.ndarray, height: np.ndarray, down: np.ndarray) -> np.ndarray:

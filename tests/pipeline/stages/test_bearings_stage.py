@@ -55,16 +55,35 @@ def test_rolling_shutter_carries_each_end_to_the_stamp():
 def test_an_unresolved_tip_widens_only_the_tops_along_sigma():
     from types import SimpleNamespace
 
-    from pipeline.stages.bearings import SIGMA_ALONG_PX, SIGMA_CROSS_PX, bearings_frame
+    from pipeline.stages.bearings import FRAME_PX, WHITE_PX, bearings_frame
     from vision.bearings import PylonBearingObs
 
     ray = np.array([1.0, 0.0, 0.0])
     obs = [PylonBearingObs(0.1 * i, i, "G1", 1, 0, ray, ray, np.zeros(3), np.array([0.0, 0.0, -24.0]), 0.9,
                            np.full((2, 2), 2e-3), np.zeros(2), tip) for i, tip in enumerate((0.0, 3.0))]
-    t = bearings_frame(obs, SimpleNamespace(rotation=np.eye(3), lever_arm=np.zeros(3)))
-    assert np.allclose(t["sigma_along_top"], [SIGMA_ALONG_PX * 2e-3, np.hypot(SIGMA_ALONG_PX, 3.0) * 2e-3])
-    assert np.allclose(t["sigma_along_base"], SIGMA_ALONG_PX * 2e-3)
-    assert np.allclose(t["sigma_cross_top"], SIGMA_CROSS_PX * 2e-3)
+    cam = SimpleNamespace(rotation=np.eye(3), lever_arm=np.zeros(3))
+    for sig, t in ((WHITE_PX, bearings_frame(obs, cam)), (FRAME_PX, bearings_frame(obs, cam, FRAME_PX))):
+        assert np.allclose(t["sigma_along_top"], [sig[3] * 2e-3, np.hypot(sig[3], 3.0) * 2e-3])
+        assert np.allclose(t["sigma_along_base"], sig[2] * 2e-3)
+        assert np.allclose(t["sigma_cross_base"], sig[0] * 2e-3)
+        assert np.allclose(t["sigma_cross_top"], sig[1] * 2e-3)
+
+
+def test_white_factor_measures_the_variance_factor_of_frame_to_frame_correlated_errors():
+    """Along a track, errors correlated frame to frame (AR(1), rho = 0.8: variance factor 1 + 2 sum rho^k = 9)
+    average down 9 times slower than white ones: white_factor (how WHITE_PX was measured) finds that."""
+    rng = np.random.default_rng(3)
+    rows, err = [], []
+    for track in range(40):
+        e = np.zeros(90)
+        for k in range(1, 90):
+            e[k] = 0.8 * e[k - 1] + np.sqrt(1 - 0.8**2) * rng.normal()
+        rows += [{"gate_id": "G1", "lap": track, "pylon": 0, "frame": f} for f in range(90)]
+        err.append(e)
+    g = bstage.white_factor(pd.DataFrame(rows), np.concatenate(err), clip_px=10.0)
+    assert 7.0 < g < 10.0, g  # 9 less the lags beyond 15 frames (0.8^16: 3 %) and the finite tracks
+    white = np.concatenate([rng.normal(size=90) for _ in range(40)])
+    assert 0.7 < bstage.white_factor(pd.DataFrame(rows), white, clip_px=10.0) < 1.3  # white: 1
 
 
 def test_the_altitude_jacobian_is_the_charts_derivative_in_the_down_position():
