@@ -93,16 +93,18 @@ def identified_bearings(candidates, slots, course, camera, frame_times: dict[int
     Which frames: those of the passage's fitted window (the pair the passage was timed from), and before it
     the common frames of the two tracks as long as the pair's relative geometry continues smoothly:
     walking back frame by frame, the azimuth difference of the two pylons and each one's angular height
-    must lie within ``n_sigma`` of the straight-line extrapolation of the two later frames (noise of a
-    second difference: sqrt(6) x that of a value; the azimuth difference carries both pylons' ``sigma_az_px``,
-    an angular height both ends' ``sigma_end_px``; the gate's own motion over three frames is far below it).
+    must lie within ``n_sigma`` of the straight-line extrapolation of the two later frames a, b to it, c
+    (c - a - s (a - b) with s = (a - c) / (b - a) in frames: noise sqrt(1 + (1 + s)^2 + s^2) x that of a
+    value, sqrt(6) for consecutive frames, sqrt(26) across a gap of three; the azimuth difference carries
+    both pylons' ``sigma_az_px``, an angular height both ends' ``sigma_end_px``; the gate's own motion over
+    a few frames is far below it).
     A track that swapped objects (a far pylon of another gate, merged blobs) jumps there and is cut: the
     pair's relative geometry does not depend on the attitude, so this holds with GPS jammed too.
     """
     out = []
     f_px = float(camera.K[0, 0])
-    tol_az = n_sigma * np.sqrt(6.0) * np.sqrt(2.0) * sigma_az_px / f_px
-    tol_h = n_sigma * np.sqrt(6.0) * np.sqrt(2.0) * sigma_end_px / f_px
+    tol_az = n_sigma * np.sqrt(2.0) * sigma_az_px / f_px  # per unit of the extrapolation's noise factor
+    tol_h = n_sigma * np.sqrt(2.0) * sigma_end_px / f_px
     for cand, slot in zip(candidates, slots, strict=True):
         if slot < 0:
             continue
@@ -121,7 +123,8 @@ def identified_bearings(candidates, slots, course, camera, frame_times: dict[int
             if keep[0] - f > 3:  # a gap of more than two missed frames: the chain ends
                 break
             a, b, c = pairs[keep[0]].features, pairs[keep[1]].features, pairs[f].features
-            r = np.abs(c - (a + (keep[0] - f) / max(keep[1] - keep[0], 1) * (a - b)))
+            s = (keep[0] - f) / max(keep[1] - keep[0], 1)
+            r = np.abs(c - (a + s * (a - b))) / np.sqrt(1.0 + (1.0 + s) ** 2 + s**2)
             if r[0] > tol_az or r[1] > tol_h or r[2] > tol_h:
                 break
             keep.insert(0, f)

@@ -1,5 +1,6 @@
 """Per-frame bearings of identified pylons (vision/bearings.py): the rays, and which frames are used."""
 
+from dataclasses import replace
 from types import SimpleNamespace
 
 import numpy as np
@@ -125,3 +126,22 @@ def test_a_pylon_measured_short_beside_a_whole_one_is_not_used():
     cam, course, cand, times, *_ = _approach(veiled=0.4)
     out = identified_bearings([cand], [0], course, cam, times)
     assert len(whole) > 100 and len(out) < 0.1 * len(whole)
+
+
+def test_the_continuity_tolerance_grows_with_the_extrapolation_across_missed_frames():
+    """Two frames missed: the extrapolation across the gap (3 frames) has sqrt(26) x the noise of a value,
+    consecutive frames sqrt(6).  The pair's azimuth difference before the gap stepped by 25 sigma_az / f is
+    25 / sqrt(26) = 4.9 sigma across the gap (kept; the old fixed sqrt(6) made it 10 sigma and cut there)."""
+    cam, course, cand, times, *_ = _approach()
+    f_px = float(cam.K[0, 0])
+    gap = (40, 41)  # both tracks miss these frames
+    offset = 25.0 * 1.0 / f_px  # sigma_az_px = 1
+    for k, tr in enumerate((cand.gate.left, cand.gate.right)):
+        obs = [o for o in tr.obs if o.frame not in gap]
+        if k == 1:  # the right pylon's azimuth before the gap: the pair's azimuth difference steps
+            obs = [replace(o, azimuth=o.azimuth + offset) if o.frame < gap[0] else o for o in obs]
+        tr.obs[:] = obs
+    out = identified_bearings([cand], [0], course, cam, times)
+    frames = {b.frame for b in out}
+    assert min(frames) < gap[0]  # the chain reaches across the gap ...
+    assert not frames & set(gap)
