@@ -96,7 +96,7 @@ def bearings_frame(observations, camera, sigmas_px=WHITE_PX) -> pd.DataFrame:
     return frame[keep].astype(BEARING_COLUMNS).reset_index(drop=True)
 
 
-WHITE_MAX_LAG = 15  # frames (0.5 s at 30 fps): the residuals' autocorrelation is < 0.2 beyond it on the tuning clips
+WHITE_MAX_LAG = 15  # frames (0.5 s at 30 fps): the tuning clips' residual autocorrelation is <= 0.15 at 20 frames
 
 
 def white_factor(table: pd.DataFrame, err: np.ndarray, clip_px: float, max_lag: int = WHITE_MAX_LAG) -> float:
