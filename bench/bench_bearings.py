@@ -69,7 +69,7 @@ def run_seed(seed, track, variants, specs, every):
     tel = telemetry_from_frame(race.telemetry, track, f"seed {seed}")
     fixes = fixes_from_truth(race, np.random.default_rng([seed, 7]))
     table = bstage.choose_frames(bearings_from_truth(race, np.random.default_rng([seed, 11])), every)
-    problem = estimate.build_problem(tel, fixes, specs, bearings=table)
+    problem = estimate.build_problem(tel, fixes, specs, bearings=table, bearings_white=False)  # drawn white
     truth = truth_from_race(race)
     rows = []
     for key in variants:

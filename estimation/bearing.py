@@ -96,15 +96,16 @@ def h_bearing(x: np.ndarray, params: np.ndarray) -> np.ndarray:
     return np.concatenate(out, axis=-1)
 
 
-def bearing_stream(times, params, R, name: str = "bearing"):
-    """Stream of bearing samples: ``params (n, 27)`` (:func:`bearing_params`), ``R (n, 4, 4)`` [rad^2]."""
+def bearing_stream(times, params, R, name: str = "bearing", R_gate=None):
+    """Stream of bearing samples: ``params (n, 27)`` (:func:`bearing_params`), ``R (n, 4, 4)`` [rad^2];
+    ``R_gate (n, 4, 4)`` or None: what the gate judges a sample by (MeasurementStream.R_gate)."""
     from estimation.measurements import MeasurementStream
 
     params = np.asarray(params, dtype=float)
     if params.ndim != 2 or params.shape[1] != N_PARAMS:
         raise ValueError(f"stream {name!r}: params must have shape (n, {N_PARAMS}), got {params.shape}")
     n = params.shape[0]
-    return MeasurementStream(name, times, np.zeros((n, DIM)), R, MODEL, params=params)
+    return MeasurementStream(name, times, np.zeros((n, DIM)), R, MODEL, params=params, R_gate=R_gate)
 
 
 # the declared model (estimation.measurement_models): nonlinear, compiled twin bearing_point below

@@ -29,6 +29,12 @@ def _assimilate_kept(steps, x, P, y, y_hat, P_yy, P_xy, slices, keep):
     return steps.assimilate(x, P, y[r], y_hat[r], P_yy[np.ix_(r, r)], P_xy[:, r])[:2]
 
 
+def _gated(P_yy, batch):
+    """The innovation covariance the gate tests against: P_yy with each sample's R_gate in place of its R
+    (MeasurementStream.R_gate; the same P_yy where no stream has one)."""
+    return P_yy if batch.R_gate is None else P_yy + (batch.R_gate - batch.R)
+
+
 def _sequential(window, t, nu, S, batch, keep) -> bool:
     """The GPS consistency window (estimation.gps_monitor) on a GPS sample that passed the gate.
 
@@ -77,8 +83,8 @@ class _UKFEngine:
         y, y_hat, P_yy0, P_xy = self.steps.measure(x, P, batch)  # eq. (10), measurement part
         P_yy = P_yy0 + R
         nu = y - y_hat  # eq. (12)
-        keep = accepted_samples(nu, P_yy, batch.slices, batch.quat_slices, self.cfg.gate_sigma, batch.names,
-                                self.cfg.gate_exempt)
+        keep = accepted_samples(nu, _gated(P_yy, batch), batch.slices, batch.quat_slices, self.cfg.gate_sigma,
+                                batch.names, self.cfg.gate_exempt)
         _sequential(self.gps_test, t, nu, P_yy, batch, keep)
         x, P = _assimilate_kept(self.steps, x, P, y, y_hat, P_yy, P_xy, batch.slices, keep)  # eq. (11)
         return x, P, nu, P_yy, y_hat, keep
@@ -109,8 +115,8 @@ class _AUKFEngine(_UKFEngine):
         y, y_hat, P_yy0, P_xy = self.steps.measure(self.x, self.P, batch)
         nu = y - y_hat  # eq. (12)
         # the gate tests each sensor against its nominal R; a rejected GPS sample enters no window
-        keep = accepted_samples(nu, P_yy0 + batch.R, batch.slices, batch.quat_slices, self.cfg.gate_sigma,
-                                batch.names, self.cfg.gate_exempt)
+        keep = accepted_samples(nu, _gated(P_yy0 + batch.R, batch), batch.slices, batch.quat_slices,
+                                self.cfg.gate_sigma, batch.names, self.cfg.gate_exempt)
         _sequential(self.gps_test, t, nu, P_yy0 + batch.R, batch, keep)  # against the nominal R, as the gate
         R = batch.R.copy()
         if keep[[s.start for s in batch.slices].index(sl.start)]:
@@ -207,8 +213,8 @@ class _IMMEngine(_UKFEngine):
             keep_any = np.ones(len(batch.slices), dtype=bool)
         else:
             meas = [self._measure(j, batch, Rs[j]) for j in range(2)]
-            keeps = [accepted_samples(y - y_hat, P_yy, batch.slices, batch.quat_slices, cfg.gate_sigma, batch.names,
-                                      cfg.gate_exempt)
+            keeps = [accepted_samples(y - y_hat, _gated(P_yy, batch), batch.slices, batch.quat_slices, cfg.gate_sigma,
+                                      batch.names, cfg.gate_exempt)
                      for y, y_hat, P_yy, _ in meas]
             # model 1 (GPS good) also runs the sequential GPS test; model 2 (jammed) is the alternative it flags
             y0, y_hat0, P_yy_0, _ = meas[0]

@@ -61,6 +61,10 @@ class MeasurementStream:
     h: Callable[[np.ndarray], np.ndarray]
     quaternion: bool = False
     params: np.ndarray | None = None  # (n, k) per-sample parameters of h(x, params[j]) (bearings), or None
+    # (n, m, m) the covariance the innovation gate judges one sample by, or None (R): a stream whose R is the
+    # white equivalent of errors correlated from sample to sample (bearings) is weighed by it, but an outlier
+    # is one sample far outside its own noise (estimation.gating)
+    R_gate: np.ndarray | None = None
 
     def __post_init__(self):
         times = np.asarray(self.times, dtype=float)
@@ -97,6 +101,11 @@ class MeasurementStream:
             probe = np.asarray(self.h(x_probe))
         if probe.shape != (2, m):
             raise ValueError(f"stream {self.name!r}: h returns shape {probe.shape[1:]} for values of width {m}")
+        if self.R_gate is not None:
+            R_gate = np.asarray(self.R_gate, dtype=float)
+            if R_gate.shape != R.shape:
+                raise ValueError(f"stream {self.name!r}: R_gate must have the shape of R {R.shape}, got {R_gate.shape}")
+            object.__setattr__(self, "R_gate", R_gate)
         object.__setattr__(self, "times", times)
         object.__setattr__(self, "values", values)
         object.__setattr__(self, "R", R)
@@ -252,6 +261,7 @@ class MeasurementVector:
     adaptive_slice: slice | None
     models: tuple
     params: np.ndarray | None = None  # (b, k) parameters of the samples with per-sample h (bearings), in order
+    R_gate: np.ndarray | None = None  # (m, m) R of the gate where a stream has its own (MeasurementStream.R_gate)
 
 
 def _layout(streams, key, adaptive_name):
@@ -297,4 +307,11 @@ def stack_measurements(streams, items, adaptive_name: str = "gps", cache: dict |
         params = np.ascontiguousarray(rows, dtype=float)
         hs = [h if streams[s_idx].params is None else partial(h, params=streams[s_idx].params[j])
               for h, (s_idx, j) in zip(hs, items, strict=True)]
-    return MeasurementVector(names, [j for _, j in items], slices, quat, hs, y, R, adaptive_slice, models, params)
+    R_gate = None
+    if any(streams[s_idx].R_gate is not None for s_idx, _ in items):
+        R_gate = R.copy()
+        for sl, (s_idx, j) in zip(slices, items, strict=True):
+            if streams[s_idx].R_gate is not None:
+                R_gate[sl, sl] = streams[s_idx].R_gate[j]
+    return MeasurementVector(names, [j for _, j in items], slices, quat, hs, y, R, adaptive_slice, models, params,
+                             R_gate)

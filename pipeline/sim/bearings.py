@@ -7,7 +7,7 @@ the gate), when both of its ends project inside the image by ``MARGIN_PX`` and i
 detector's ``vision.bearings.MAX_SPAN`` (the frames the vision stage uses).  The true pose is taken at the
 frame's centre-row time (rolling shutter); the ends' pixels get the noise of pipeline.stages.bearings
 (across the pylon's image axis ``SIGMA_CROSS_PX`` with the two ends correlated by ``RHO_CROSS``, along it
-``SIGMA_ALONG_PX``, white from frame to frame: R from ``FRAME_PX``, not the video's white equivalent) and are
+``SIGMA_ALONG_PX``, white from frame to frame: estimated with ``bearings_white=False``) and are
 back-projected through the lens, so the rays carry the lens' local scale as the detector's do.  What the
 study leaves out: the detector's misses, the rolling-shutter spread between the two ends' rows and the
 errors' frame-to-frame correlation (measured on the rendered clips instead, bench/bench_bearing_noise.py).
@@ -64,7 +64,7 @@ def bearings_from_truth(race, rng: np.random.Generator, camera: Camera | None = 
     scales = pixel_scales(camera, np.array([o.base for o in obs]).reshape(-1, 3),
                           np.array([o.top for o in obs]).reshape(-1, 3))
     obs = [replace(o, rad_per_px=s, row_dt=np.zeros(2)) for o, s in zip(obs, scales, strict=True)]
-    return bstage.bearings_frame(sorted(obs, key=lambda o: (o.time, o.pylon)), camera, bstage.FRAME_PX)  # white
+    return bstage.bearings_frame(sorted(obs, key=lambda o: (o.time, o.pylon)), camera)
 
 
 def _pose(race, t):

@@ -64,10 +64,10 @@ MOUNT_SIGMA = np.radians(0.1)
 EVERY = 1
 
 
-def bearings_frame(observations, camera, sigmas_px=WHITE_PX) -> pd.DataFrame:
-    """vision.bearings.PylonBearingObs -> the bearings table (rays turned into body axes), with the pixel
-    sigmas ``sigmas_px`` (across base, across top, along base, along top): the white equivalent of the
-    detector's correlated errors (``WHITE_PX``), or ``FRAME_PX`` for white errors (the Monte Carlo's)."""
+def bearings_frame(observations, camera) -> pd.DataFrame:
+    """vision.bearings.PylonBearingObs -> the bearings table (rays turned into body axes), with one frame's
+    angular sigmas (``FRAME_PX`` through the lens' local scale)."""
+    sigmas_px = FRAME_PX
     if not observations:
         return empty_bearings()
     rot = np.asarray(camera.rotation, dtype=float)  # camera -> body
@@ -143,6 +143,16 @@ def altitude_jacobian(base: np.ndarray, top: np.ndarray, height: np.ndarray, dow
     return np.concatenate(out, axis=1)
 
 
+def white_table(table: pd.DataFrame, white=WHITE_PX) -> pd.DataFrame:
+    """The table with each sigma column scaled from one frame's (``FRAME_PX``) to its white equivalent ``white``
+    (an unresolved tip's part of the top's along sigma with it: its bias runs over tens of frames too)."""
+    out = table.copy()
+    for col, w, f in zip(["sigma_cross_base", "sigma_cross_top", "sigma_along_base", "sigma_along_top"], white,
+                         FRAME_PX, strict=True):
+        out[col] = out[col] * (w / f)
+    return out
+
+
 def covariance(table: pd.DataFrame, mount_sigma: float = MOUNT_SIGMA, altitude=None) -> np.ndarray:
     """R (n, 4, 4) [rad^2] of the table's rows in the chart of estimation.bearing (module docstring).
 
@@ -207,13 +217,16 @@ def down_in_body(t: np.ndarray, ahrs) -> np.ndarray:
 
 
 def bearing_stream(table: pd.DataFrame, every: int = EVERY, mount_sigma: float = MOUNT_SIGMA, gyro=None,
-                   altitude=None):
+                   altitude=None, white=WHITE_PX):
     """The estimators' stream (estimation.bearing) of a bearings table, or None for an empty one.  ``gyro``
     ((m,) times, (m, 3) body rates): each end's ray carried from its row time to the row's stamp
     (:func:`rolling_shutter`; the gyro bias, ~0.2 deg/s, moves a ray by < 0.02 mrad over a 20 ms readout).
     ``altitude`` = (ahrs ((m,) times, (m, 3) roll pitch yaw [rad]), variance: callable of the rows' times ->
     (n,) [m^2], the filters' altitude's slow error): its consider term (module docstring), white-equivalent
-    over the n rows of the stream that share it."""
+    over the n rows of the stream that share it.  ``white``: the white equivalent of the errors' frame-to-frame
+    correlation (``WHITE_PX``, the detector's; None: white errors, the Monte Carlo's), with which the samples
+    are weighed; the innovation gate judges each one by one frame's noise and one sample's share of the
+    altitude error (``R_gate``): an outlier is one frame far outside its own noise."""
     from estimation.bearing import bearing_params
     from estimation.bearing import bearing_stream as make_stream
 
@@ -228,10 +241,13 @@ def bearing_stream(table: pd.DataFrame, every: int = EVERY, mount_sigma: float =
     p_top = table[["top_north", "top_east", "top_down"]].to_numpy(float)
     lever = table[["lever_x", "lever_y", "lever_z"]].to_numpy(float)
     params = bearing_params(base, top, p_base, p_top, np.eye(3), lever)  # rays already in body axes
-    alt = None
+    alt = gate_alt = None
     if altitude is not None:
         ahrs, variance = altitude
         J_z = altitude_jacobian(base, top, table["base_down"].to_numpy(float) - table["top_down"].to_numpy(float),
                                 down_in_body(t, ahrs))
-        alt = (J_z, len(table) * np.asarray(variance(t), dtype=float))  # one error shared by all n rows
-    return make_stream(t, params, covariance(table, mount_sigma, alt))
+        var = np.asarray(variance(t), dtype=float)
+        alt, gate_alt = (J_z, len(table) * var), (J_z, var)  # one error shared by all n rows; one row's share
+    R = covariance(table if white is None else white_table(table, white), mount_sigma, alt)
+    R_gate = None if white is None and altitude is None else covariance(table, mount_sigma, gate_alt)
+    return make_stream(t, params, R, R_gate=R_gate)

@@ -213,9 +213,11 @@ def require_attitude(tel, what: str = "the vision") -> None:
 
 
 def build_problem(tel, fixes: pd.DataFrame | None, specs: SensorSpecs, profile: str = "robust",
-                  bearings: pd.DataFrame | None = None) -> Problem:
+                  bearings: pd.DataFrame | None = None, bearings_white: bool = True) -> Problem:
     """Inputs, measurement streams and the initial state of a telemetry log (+ camera fixes, + the pylon
-    bearings table of pipeline.io.bearings), for a profile."""
+    bearings table of pipeline.io.bearings), for a profile.  ``bearings_white``: the bearings' errors are the
+    detector's, correlated from frame to frame (weighed by their white equivalent, pipeline.stages.bearings);
+    False for errors drawn white (the Monte Carlo's truth-drawn bearings)."""
     config = profile_config(profile, specs)
     from estimation.measurements import ahrs_stream, baro_stream, camera_stream, gps_stream, tas_stream
 
@@ -276,7 +278,10 @@ def build_problem(tel, fixes: pd.DataFrame | None, specs: SensorSpecs, profile: 
         if from_baro and len(tel.ahrs):
             t_start = float(t_u[0])
             altitude = ((tel.ahrs.time, tel.ahrs.values), lambda t: specs.baro_bias_variance(t - t_start))
-        bearing = bearing_stream(bearings, gyro=(t_u, u[:, 3:6]), altitude=altitude)
+        from pipeline.stages.bearings import WHITE_PX
+
+        bearing = bearing_stream(bearings, gyro=(t_u, u[:, 3:6]), altitude=altitude,
+                                 white=WHITE_PX if bearings_white else None)
     return Problem(t_u=t_u, u=u, streams=streams, camera=camera, x0=x0, Q1=specs.Q1(_rate(t_u)),
                    P0=initial_covariance(specs, wind, attitude=not len(tel.ahrs)), profile=profile, config=config,
                    baro_consider=None if profile == "paper" or not from_baro else (specs, float(t_u[0])),

@@ -254,7 +254,8 @@ def _estimate(tel, vision: VisionOutput, specs: SensorSpecs, profile: str, varia
           f"{jobs} jobs)")
     with Progress(f"filtering ({profile})", n_tasks * max(len(pieces), 1)) as bar:
         return segments.estimate_pieces(tel, vision.fixes, specs, profile, variants, jobs=jobs,
-                                        bearings=vision.bearings, progress=lambda name: bar.update(note=name))
+                                        bearings=vision.bearings, bearings_white=vision.bearings_white,
+                                        progress=lambda name: bar.update(note=name))
 
 
 def previous_results(out: Path) -> list[str]:

@@ -79,8 +79,8 @@ def run_race(out, track, scenario, seed: int, laps, variants, specs, use_fixes: 
         from pipeline.sim.bearings import bearings_from_truth
 
         bearings = bearings_from_truth(race, np.random.default_rng([seed, 11]))
-    result = job.run_job(out, race.track, tel, VisionOutput(fixes=fixes, bearings=bearings), truth=truth,
-                         variants=variants,
+    vision = VisionOutput(fixes=fixes, bearings=bearings, bearings_white=False)  # drawn white
+    result = job.run_job(out, race.track, tel, vision, truth=truth, variants=variants,
                          specs=specs, jobs=1, notes=[f"Monte Carlo race, seed {seed}"], record=False)
     grid = np.arange(np.ceil(truth.time[0]), truth.time[-1], 1.0 / NEES_RATE)
     summary = result.evaluation.truth_summary.set_index("variant")

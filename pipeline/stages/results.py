@@ -157,3 +157,4 @@ class VisionOutput:
     stats: dict = field(default_factory=dict)
     messages: list[str] = field(default_factory=list)
     bearings: pd.DataFrame | None = None  # per-frame pylon bearings (pipeline.io.bearings), None: none measured
+    bearings_white: bool = True  # their errors correlated frame to frame (the detector's); False: drawn white

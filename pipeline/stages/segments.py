@@ -93,7 +93,7 @@ def _pieces(tel, gap: float) -> list[tuple[float, float]]:
 
 
 def estimate_pieces(tel, fixes, specs, profile: str, variants, jobs: int = 1, progress=None,
-                    bearings=None) -> dict[str, Estimate]:
+                    bearings=None, bearings_white: bool = True) -> dict[str, Estimate]:
     """run_variants over each piece of the log between IMU gaps, joined per variant: the filters' pieces are
     cut at gaps > IMU_GAP_MAX, Smoother 4's at any dropout (:func:`graph_gap`); camera fixes and pylon bearings
     (pipeline.io.bearings) go to the piece they fall in."""
@@ -111,7 +111,8 @@ def estimate_pieces(tel, fixes, specs, profile: str, variants, jobs: int = 1, pr
             fx = None if fixes is None or not len(fixes) else fixes[(fixes["time"] >= a) & (fixes["time"] <= b)]
             br = None if bearings is None or not len(bearings) else bearings[(bearings["time"] >= a)
                                                                            & (bearings["time"] <= b)]
-            problem = estimate_stage.build_problem(part, fx, specs, profile, bearings=br)
+            problem = estimate_stage.build_problem(part, fx, specs, profile, bearings=br,
+                                                   bearings_white=bearings_white)
             # a piece without camera fixes runs its variants without them (the whole log without any: run_variants
             # refuses the "+ G" variants as before)
             wanted = group if fx is None else [v for v in group if not v.camera or len(fx) > 0]

@@ -112,3 +112,26 @@ def test_a_wrongly_associated_pylon_is_rejected_by_the_gate(flight):
     k = np.searchsorted(res.time, f.t_u)  # every input stamp is a row of both runs' grids
     k_clean = np.searchsorted(clean.time, f.t_u)
     assert np.abs(res.x[k, 7:10] - clean.x[k_clean, 7:10]).max() < 1e-3  # measured 3e-5 m; ungated 186 m
+
+
+def test_the_gate_judges_a_sample_by_its_own_noise_not_its_white_equivalent(flight):
+    """Bearings weighed by the white equivalent of correlated errors (R x 100 here) but gated by one frame's
+    noise (R_gate): the second gate's rays 30 sigma off (both ends, across) are refused; gated by the
+    inflated R (3 of its sigma), they are let in."""
+    f, (x0, P0, Q1, Q2) = flight
+    t, p, R, which = bearing_samples(f, np.random.default_rng(2))
+    y = np.zeros((len(t), 4))
+    y[which == 1] = 30.0 * np.sqrt(R[0, 0, 0]) * np.array([1.0, 0.0, 1.0, 0.0])  # measured value off by 30 sigma
+    accepted = {}
+    for name, R_gate in (("own", R), ("inflated", None)):
+        stream = ms.MeasurementStream("bearing", t, y, 100.0 * R, bearing.MODEL, params=p, R_gate=R_gate)
+        res = run_filter(f.t_u, f.u, f.streams() + [stream], x0, P0, Q1, Q2, config=FilterConfig(gate_sigma=5.0))
+        inn = res.innovations["bearing"]
+        accepted[name] = inn.accepted[which[inn.index] == 1].mean()
+    assert accepted["own"] < 0.05, accepted
+    assert accepted["inflated"] > 0.9, accepted
+
+
+def test_a_stream_refuses_an_R_gate_of_another_shape():
+    with pytest.raises(ValueError, match="R_gate"):
+        bearing.bearing_stream(np.zeros(2), np.zeros((2, bearing.N_PARAMS)), np.eye(4), R_gate=np.eye(3))

@@ -55,18 +55,21 @@ def test_rolling_shutter_carries_each_end_to_the_stamp():
 def test_an_unresolved_tip_widens_only_the_tops_along_sigma():
     from types import SimpleNamespace
 
-    from pipeline.stages.bearings import FRAME_PX, WHITE_PX, bearings_frame
+    from pipeline.stages.bearings import FRAME_PX, WHITE_PX, bearings_frame, white_table
     from vision.bearings import PylonBearingObs
 
     ray = np.array([1.0, 0.0, 0.0])
     obs = [PylonBearingObs(0.1 * i, i, "G1", 1, 0, ray, ray, np.zeros(3), np.array([0.0, 0.0, -24.0]), 0.9,
                            np.full((2, 2), 2e-3), np.zeros(2), tip) for i, tip in enumerate((0.0, 3.0))]
-    cam = SimpleNamespace(rotation=np.eye(3), lever_arm=np.zeros(3))
-    for sig, t in ((WHITE_PX, bearings_frame(obs, cam)), (FRAME_PX, bearings_frame(obs, cam, FRAME_PX))):
-        assert np.allclose(t["sigma_along_top"], [sig[3] * 2e-3, np.hypot(sig[3], 3.0) * 2e-3])
-        assert np.allclose(t["sigma_along_base"], sig[2] * 2e-3)
-        assert np.allclose(t["sigma_cross_base"], sig[0] * 2e-3)
-        assert np.allclose(t["sigma_cross_top"], sig[1] * 2e-3)
+    t = bearings_frame(obs, SimpleNamespace(rotation=np.eye(3), lever_arm=np.zeros(3)))  # one frame's sigmas
+    sig = FRAME_PX
+    assert np.allclose(t["sigma_along_top"], [sig[3] * 2e-3, np.hypot(sig[3], 3.0) * 2e-3])
+    assert np.allclose(t["sigma_along_base"], sig[2] * 2e-3)
+    assert np.allclose(t["sigma_cross_base"], sig[0] * 2e-3) and np.allclose(t["sigma_cross_top"], sig[1] * 2e-3)
+    w = white_table(t)  # their white equivalent, the tip's part scaled with the top's along sigma
+    assert np.allclose(w["sigma_along_top"], [WHITE_PX[3] * 2e-3, np.hypot(1.0, 3.0 / sig[3]) * WHITE_PX[3] * 2e-3])
+    assert np.allclose(w["sigma_cross_top"], WHITE_PX[1] * 2e-3) and np.allclose(w["sigma_along_base"],
+                                                                                  WHITE_PX[2] * 2e-3)
 
 
 def test_white_factor_measures_the_variance_factor_of_frame_to_frame_correlated_errors():
