@@ -28,6 +28,10 @@ Monte Carlo's jams; with the simulator's baro error set to 0, 100 %).  It is ent
 var_eff J_z J_z^T, var_eff the error's white equivalent over the rows that share it: every row of the log
 (the offset is one constant), var_eff = N var(t), which leaves the bearings no weight along J_z, their
 information about azimuth, range and attitude otherwise untouched.
+
+The detector's errors are correlated from frame to frame along a track: the vision's bearings are weighed by
+their white equivalent (``WHITE_PX``, ``white_table``) and gated by one frame's noise (``R_gate`` of the
+stream: an outlier is one frame far outside its own noise); the table carries one frame's sigmas.
 """
 
 from __future__ import annotations
