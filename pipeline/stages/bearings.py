@@ -71,7 +71,6 @@ EVERY = 1
 def bearings_frame(observations, camera) -> pd.DataFrame:
     """vision.bearings.PylonBearingObs -> the bearings table (rays turned into body axes), with one frame's
     angular sigmas (``FRAME_PX`` through the lens' local scale)."""
-    sigmas_px = FRAME_PX
     if not observations:
         return empty_bearings()
     rot = np.asarray(camera.rotation, dtype=float)  # camera -> body
@@ -91,8 +90,8 @@ def bearings_frame(observations, camera) -> pd.DataFrame:
         "top_north": [o.top_ned[0] for o in observations], "top_east": [o.top_ned[1] for o in observations],
         "top_down": [o.top_ned[2] for o in observations],
         "lever_x": lever[:, 0], "lever_y": lever[:, 1], "lever_z": lever[:, 2],
-        "sigma_cross_base": sigmas_px[0] * k[:, 0, 0], "sigma_cross_top": sigmas_px[1] * k[:, 1, 0],
-        "sigma_along_base": sigmas_px[2] * k[:, 0, 1], "sigma_along_top": np.hypot(sigmas_px[3], tip) * k[:, 1, 1],
+        "sigma_cross_base": FRAME_PX[0] * k[:, 0, 0], "sigma_cross_top": FRAME_PX[1] * k[:, 1, 0],
+        "sigma_along_base": FRAME_PX[2] * k[:, 0, 1], "sigma_along_top": np.hypot(FRAME_PX[3], tip) * k[:, 1, 1],
         "rho_cross": RHO_CROSS, "dt_base": [o.row_dt[0] for o in observations],
         "dt_top": [o.row_dt[1] for o in observations], "confidence": [o.confidence for o in observations],
     })  # fmt: skip
