@@ -95,16 +95,15 @@ def identified_bearings(candidates, slots, course, camera, frame_times: dict[int
     walking back frame by frame, the azimuth difference of the two pylons and each one's angular height
     must lie within ``n_sigma`` of the straight-line extrapolation of the two later frames a, b to it, c
     (c - a - s (a - b) with s = (a - c) / (b - a) in frames: noise sqrt(1 + (1 + s)^2 + s^2) x that of a
-    value, sqrt(6) for consecutive frames, sqrt(26) across a gap of three; the azimuth difference carries
-    both pylons' ``sigma_az_px``, an angular height both ends' ``sigma_end_px``; the gate's own motion over
-    a few frames is far below it).
+    value, sqrt(6) for consecutive frames, sqrt(26) across a gap of three, each frame's value with its own
+    noise: the azimuth difference carries both pylons' ``sigma_az_px``, an angular height both ends'
+    ``sigma_end_px``, each pixel the lens' angle there (:func:`pixel_scales`: a fisheye's or a wide pinhole's
+    scale varies across the image); the gate's own motion over a few frames is far below it).
     A track that swapped objects (a far pylon of another gate, merged blobs) jumps there and is cut: the
     pair's relative geometry does not depend on the attitude, so this holds with GPS jammed too.
     """
     out = []
     f_px = float(camera.K[0, 0])
-    tol_az = n_sigma * np.sqrt(2.0) * sigma_az_px / f_px  # per unit of the extrapolation's noise factor
-    tol_h = n_sigma * np.sqrt(2.0) * sigma_end_px / f_px
     for cand, slot in zip(candidates, slots, strict=True):
         if slot < 0:
             continue
@@ -114,6 +113,7 @@ def identified_bearings(candidates, slots, course, camera, frame_times: dict[int
         frames = sorted(pairs)
         if not frames:
             continue
+        sd = _feature_sigmas(pairs, frames, camera, sigma_az_px, sigma_end_px)
         window = {int(f) for f in cand.window.frames}
         first = min((i for i, f in enumerate(frames) if f in window), default=len(frames))
         keep = [f for f in frames[first:] if f in window]
@@ -124,8 +124,8 @@ def identified_bearings(candidates, slots, course, camera, frame_times: dict[int
                 break
             a, b, c = pairs[keep[0]].features, pairs[keep[1]].features, pairs[f].features
             s = (keep[0] - f) / max(keep[1] - keep[0], 1)
-            r = np.abs(c - (a + s * (a - b))) / np.sqrt(1.0 + (1.0 + s) ** 2 + s**2)
-            if r[0] > tol_az or r[1] > tol_h or r[2] > tol_h:
+            noise = np.sqrt(sd[f] ** 2 + (1.0 + s) ** 2 * sd[keep[0]] ** 2 + s**2 * sd[keep[1]] ** 2)
+            if np.any(np.abs(c - (a + s * (a - b))) > n_sigma * noise):
                 break
             keep.insert(0, f)
             i -= 1
@@ -225,6 +225,17 @@ def _pairs(cand) -> dict[int, _Pair]:
         out[int(o2.frame)] = _Pair(np.array([np.angle(np.exp(1j * (a2 - a1))), o1.angular_height,
                                              o2.angular_height]), (o1, o2))
     return out
+
+
+def _feature_sigmas(pairs, frames, camera, sigma_az_px: float, sigma_end_px: float) -> dict:
+    """Per frame, the sigmas [rad] of the pair's features (azimuth difference, the two angular heights): the
+    pixel sigmas through the lens' local angle of a pixel at each end (across: the azimuth, along: the ends)."""
+    rays = np.array([[o.end_rays for o in pairs[f].obs] for f in frames])  # (F, pylon, end, 3)
+    k = pixel_scales(camera, rays[:, :, 0].reshape(-1, 3), rays[:, :, 1].reshape(-1, 3)).reshape(len(frames), 2, 2, 2)
+    az = sigma_az_px * k[:, :, :, 0].mean(axis=2)  # (F, pylon): one azimuth per pylon, across at its ends
+    height = sigma_end_px * np.sqrt(np.sum(k[:, :, :, 1] ** 2, axis=2))  # (F, pylon): both ends along
+    out = np.column_stack([np.hypot(az[:, 0], az[:, 1]), height[:, 0], height[:, 1]])
+    return dict(zip(frames, out, strict=True))
 
 
 def span(base: np.ndarray, top: np.ndarray) -> np.ndarray:

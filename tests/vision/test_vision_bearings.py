@@ -15,14 +15,14 @@ FPS = 30.0
 H = 25.0
 
 
-def _approach(swap_before=None, lean=0.0, size=(1280, 720), design=None, veiled=0.0):
+def _approach(swap_before=None, lean=0.0, size=(1280, 720), design=None, veiled=0.0, camera=None):
     """A straight level approach north at 80 m/s (camera 12 m above the water) to a 14 m gate 240 m ahead;
     obs of both pylons for 3 s.  ``swap_before`` [s]: before then the right track follows another
     object 6 m beside the pylon (a swap).  ``lean``: each axis leans inward by ``lean`` m per m of height (the
     asymmetric cone), measured on every frame as the detector does (slope across the line of sight).
     ``veiled``: the right pylon's lower part of that fraction of the height unseen in every frame (its base
     found at a ring: the sun's glare)."""
-    cam = Camera.default(size)
+    cam = camera or Camera.default(size)
     gate = make_gate("G1", "blue", np.array([[240.0, -7.0], [240.0, 7.0]]), H, np.array([1.0, 0.0]), design=design)
     course = Course({"G1": gate}, ((1, "G1"),))
     t = np.arange(0.0, 2.9, 1.0 / FPS)
@@ -145,3 +145,27 @@ def test_the_continuity_tolerance_grows_with_the_extrapolation_across_missed_fra
     frames = {b.frame for b in out}
     assert min(frames) < gap[0]  # the chain reaches across the gap ...
     assert not frames & set(gap)
+
+
+def test_the_continuity_tolerance_takes_the_lens_angle_of_a_pixel_where_the_pylons_are():
+    """A wide pinhole turned 40 deg right sees the gate 40 deg left of its axis, where a pixel across the
+    pylon is ~0.6 / f rad, not 1 / f.  A step of the pair's azimuth difference by 5.5 sigma of that local
+    noise's second difference (kept by a tolerance from 1 / f: 3.9 sigma there) cuts the chain; 0.7 of it
+    (3.9 sigma) does not."""
+    from vision.bearings import pixel_scales
+    from vision.camera import mount_rotation
+
+    cam = Camera.from_fov((1280, 720), 120.0, rotation=mount_rotation(0.0, -5.0, 40.0))
+    first = {}
+    for name, factor in (("step", 5.5), ("small", 0.7 * 5.5)):
+        cam_, course, cand, times, *_ = _approach(camera=cam)
+        o0, o1 = cand.gate.left.obs[39], cand.gate.right.obs[39]
+        k = pixel_scales(cam_, np.array([o0.end_rays[0], o1.end_rays[0]]), np.array([o0.end_rays[1], o1.end_rays[1]]))
+        sigma = np.hypot(k[0, :, 0].mean(), k[1, :, 0].mean())  # the azimuth difference's, 1 px per azimuth
+        assert sigma < 0.9 * np.sqrt(2.0) / cam_.K[0, 0]  # the case is what it says: finer than 1 / f
+        step = factor * np.sqrt(6.0) * sigma
+        tr = cand.gate.right
+        tr.obs[:] = [replace(o, azimuth=o.azimuth + step) if o.frame < 40 else o for o in tr.obs]
+        first[name] = min(b.frame for b in identified_bearings([cand], [0], course, cam_, times))
+    assert first["step"] == 40
+    assert first["small"] < 40
