@@ -59,9 +59,10 @@ FRAME_PX = (SIGMA_CROSS_PX, SIGMA_CROSS_PX, SIGMA_ALONG_PX, SIGMA_ALONG_PX)
 # for many frames): a filter that takes every frame must use their white equivalent, sigma^2 (1 + 2 sum_k rho_k),
 # or it counts one error many times (cf. pipeline.io.sensor_specs.white_equivalent).  MEASURED once on the same
 # three TUNING clips (bench/bench_bearing_noise.py, white_factor: lags up to 15 frames = 0.5 s, rows within
-# 5 sigma of the model, pooled over the clips' tracks): rms 1.39 / 1.79 / 0.97 / 1.43 px, white equivalent
-# 2.26 / 5.85 / 1.62 / 2.44 px (day clips' variance factors 6-18, dusk's ~1) -> the R of the vision's bearings.
-WHITE_PX = (2.3, 5.9, 1.6, 2.4)
+# 5 sigma of the model, pooled over the clips' tracks; 345 / 234 / 109 rows): rms 1.44 / 1.79 / 1.06 / 1.46 px,
+# white equivalent 2.45 / 5.85 / 1.59 / 2.42 px (day clips' variance factors 6-18, dusk's 0.1-1.6) -> the weights
+# of the vision's bearings.
+WHITE_PX = (2.5, 5.9, 1.6, 2.4)
 # Boresight of a camera mount calibrated against a known target: 0.1 deg (1.7 mrad) -- at a 50 m pylon 9 cm
 MOUNT_SIGMA = np.radians(0.1)
 # Which frames: every EVERY-th frame of a pylon track (module docstring of choose_frames)
