@@ -7,9 +7,10 @@ the gate), when both of its ends project inside the image by ``MARGIN_PX`` and i
 detector's ``vision.bearings.MAX_SPAN`` (the frames the vision stage uses).  The true pose is taken at the
 frame's centre-row time (rolling shutter); the ends' pixels get the noise of pipeline.stages.bearings
 (across the pylon's image axis ``SIGMA_CROSS_PX`` with the two ends correlated by ``RHO_CROSS``, along it
-``SIGMA_ALONG_PX``) and are back-projected through the lens, so the rays carry the lens' local scale as the
-detector's do.  What the study leaves out: the detector's misses and the rolling-shutter spread between
-the two ends' rows (measured on the rendered clips instead, bench/bench_bearing_noise.py).
+``SIGMA_ALONG_PX``, white from frame to frame: estimated with ``bearings_white=False``) and are
+back-projected through the lens, so the rays carry the lens' local scale as the detector's do.  What the
+study leaves out: the detector's misses, the rolling-shutter spread between the two ends' rows and the
+errors' frame-to-frame correlation (measured on the rendered clips instead, bench/bench_bearing_noise.py).
 """
 
 from __future__ import annotations

@@ -1,5 +1,6 @@
 """Per-frame bearings of identified pylons (vision/bearings.py): the rays, and which frames are used."""
 
+from dataclasses import replace
 from types import SimpleNamespace
 
 import numpy as np
@@ -14,14 +15,14 @@ FPS = 30.0
 H = 25.0
 
 
-def _approach(swap_before=None, lean=0.0, size=(1280, 720), design=None, veiled=0.0):
+def _approach(swap_before=None, lean=0.0, size=(1280, 720), design=None, veiled=0.0, camera=None):
     """A straight level approach north at 80 m/s (camera 12 m above the water) to a 14 m gate 240 m ahead;
     obs of both pylons for 3 s.  ``swap_before`` [s]: before then the right track follows another
     object 6 m beside the pylon (a swap).  ``lean``: each axis leans inward by ``lean`` m per m of height (the
     asymmetric cone), measured on every frame as the detector does (slope across the line of sight).
     ``veiled``: the right pylon's lower part of that fraction of the height unseen in every frame (its base
     found at a ring: the sun's glare)."""
-    cam = Camera.default(size)
+    cam = camera or Camera.default(size)
     gate = make_gate("G1", "blue", np.array([[240.0, -7.0], [240.0, 7.0]]), H, np.array([1.0, 0.0]), design=design)
     course = Course({"G1": gate}, ((1, "G1"),))
     t = np.arange(0.0, 2.9, 1.0 / FPS)
@@ -125,3 +126,46 @@ def test_a_pylon_measured_short_beside_a_whole_one_is_not_used():
     cam, course, cand, times, *_ = _approach(veiled=0.4)
     out = identified_bearings([cand], [0], course, cam, times)
     assert len(whole) > 100 and len(out) < 0.1 * len(whole)
+
+
+def test_the_continuity_tolerance_grows_with_the_extrapolation_across_missed_frames():
+    """Two frames missed: the extrapolation across the gap (3 frames) has sqrt(26) x the noise of a value,
+    consecutive frames sqrt(6).  The pair's azimuth difference before the gap stepped by 25 sigma_az / f is
+    25 / sqrt(26) = 4.9 sigma across the gap (kept; the old fixed sqrt(6) made it 10 sigma and cut there)."""
+    cam, course, cand, times, *_ = _approach()
+    f_px = float(cam.K[0, 0])
+    gap = (40, 41)  # both tracks miss these frames
+    offset = 25.0 * 1.0 / f_px  # sigma_az_px = 1
+    for k, tr in enumerate((cand.gate.left, cand.gate.right)):
+        obs = [o for o in tr.obs if o.frame not in gap]
+        if k == 1:  # the right pylon's azimuth before the gap: the pair's azimuth difference steps
+            obs = [replace(o, azimuth=o.azimuth + offset) if o.frame < gap[0] else o for o in obs]
+        tr.obs[:] = obs
+    out = identified_bearings([cand], [0], course, cam, times)
+    frames = {b.frame for b in out}
+    assert min(frames) < gap[0]  # the chain reaches across the gap ...
+    assert not frames & set(gap)
+
+
+def test_the_continuity_tolerance_takes_the_lens_angle_of_a_pixel_where_the_pylons_are():
+    """A wide pinhole turned 40 deg right sees the gate 40 deg left of its axis, where a pixel across the
+    pylon is ~0.6 / f rad, not 1 / f.  A step of the pair's azimuth difference by 5.5 sigma of that local
+    noise's second difference (kept by a tolerance from 1 / f: 3.9 sigma there) cuts the chain; 0.7 of it
+    (3.9 sigma) does not."""
+    from vision.bearings import pixel_scales
+    from vision.camera import mount_rotation
+
+    cam = Camera.from_fov((1280, 720), 120.0, rotation=mount_rotation(0.0, -5.0, 40.0))
+    first = {}
+    for name, factor in (("step", 5.5), ("small", 0.7 * 5.5)):
+        cam_, course, cand, times, *_ = _approach(camera=cam)
+        o0, o1 = cand.gate.left.obs[39], cand.gate.right.obs[39]
+        k = pixel_scales(cam_, np.array([o0.end_rays[0], o1.end_rays[0]]), np.array([o0.end_rays[1], o1.end_rays[1]]))
+        sigma = np.hypot(k[0, :, 0].mean(), k[1, :, 0].mean())  # the azimuth difference's, 1 px per azimuth
+        assert sigma < 0.9 * np.sqrt(2.0) / cam_.K[0, 0]  # the case is what it says: finer than 1 / f
+        step = factor * np.sqrt(6.0) * sigma
+        tr = cand.gate.right
+        tr.obs[:] = [replace(o, azimuth=o.azimuth + step) if o.frame < 40 else o for o in tr.obs]
+        first[name] = min(b.frame for b in identified_bearings([cand], [0], course, cam_, times))
+    assert first["step"] == 40
+    assert first["small"] < 40
