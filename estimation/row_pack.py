@@ -13,7 +13,7 @@ in Python), ``quat[k]``, ``thr[k]`` (the gate's chi-square threshold of its dof,
 :func:`estimation.gating.gate_threshold`; -1: not gated: no gate, or an exempt stream),
 ``R[roff[k]:roff[k] + dim[k]**2]`` (its R block, row-major), ``params[pidx[k]]`` (the bearing's 27
 parameters; pidx -1 for other streams).  ``python_row[r]``: the row holds a sample of the adaptive stream
-(GPS: AUKF-CS window, sequential test, IMM mixing run in Python, at 5 Hz) or an uncompiled model.
+(GPS: AUKF-CS window, sequential test, IMM mixing run in Python, at 5 Hz) or an uncompiled model, or a sample of a stream with its own gate covariance (``R_gate``).
 ``skipped[name]``: the stream's non-finite samples inside the grid (each pass visits every row once).
 """
 
@@ -107,6 +107,11 @@ def build_row_pack(g, streams, adaptive_name: str, gate_sigma, exempt) -> RowPac
     if adaptive:
         python_row[row[np.isin(stream, adaptive)]] = True
     python_row[row[code == UNCOMPILED]] = True
+    # a stream with its own gate covariance (MeasurementStream.R_gate: the bearings' one-frame noise) is gated by
+    # the engines' Python rows (engines._gated); the kernels' gate reads the pack's R only
+    own_gate = [i for i, s in enumerate(streams) if s.R_gate is not None]
+    if own_gate:
+        python_row[row[np.isin(stream, own_gate)]] = True
     return RowPack(row_start, stream, index, row, dim, flat[:-1].copy(), code, quat, thr, R, roff[:-1].copy(),
                    params, pidx, y, sel, sgn,
                    python_row, skipped)
