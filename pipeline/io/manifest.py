@@ -15,6 +15,10 @@ YAML::
       laps: 1                     # optional: the track's
       variants: [filter3, smoother3_g]   # optional: all 12
       fixes: truth                # truth (default: the vision's timing model) | none
+      sensors: specs.yaml         # optional: the filters' sensor specs (default: the built-in ones)
+      sim_noise: specs            # specs (default): the simulated sensors err as those specs say
+                                  #   (pipeline.sim.spec_noise; the credibility test) | scenario:
+                                  #   as the scenario file says (a world the filters do not assume)
 
 CSV: one row per flight, the same keys as columns (``name`` and ``telemetry`` required).
 Every error names the file and the flight or key.
@@ -29,12 +33,13 @@ from pathlib import Path
 import pandas as pd
 
 from pipeline.errors import RacepathError
-from pipeline.io.strict_yaml import read_yaml
+from pipeline.io.strict_yaml import brief, read_yaml
 
 FLIGHT_KEYS = {"name", "telemetry", "video", "camera", "video_offset", "fixes", "columns", "gates", "laps", "truth",
                "variants", "sensors"}
 PATH_KEYS = ("telemetry", "video", "camera", "fixes", "columns", "gates", "truth", "sensors")
-MC_KEYS = {"seeds", "scenarios", "gates", "laps", "variants", "fixes", "sensors"}
+MC_KEYS = {"seeds", "scenarios", "gates", "laps", "variants", "fixes", "sensors", "sim_noise"}
+SIM_NOISE = ("specs", "scenario")  # pipeline.stages.monte_carlo.run_race
 NAME = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.-]{0,99}$")
 MAX_RACES = 10_000
 
@@ -48,6 +53,7 @@ class MonteCarlo:
     variants: tuple[str, ...] | None = None
     fixes: str = "truth"
     sensors: Path | None = None
+    sim_noise: str = "specs"
 
 
 @dataclass(frozen=True)
@@ -135,12 +141,16 @@ def _monte_carlo(src: Path, data) -> MonteCarlo:
     fixes = str(data.get("fixes", "truth"))
     if fixes not in ("truth", "none"):
         raise RacepathError(f"{where}.fixes: 'truth' or 'none', got {fixes!r}")
+    sim_noise = data.get("sim_noise", SIM_NOISE[0])
+    if sim_noise not in SIM_NOISE:
+        raise RacepathError(f"{where}.sim_noise: {' or '.join(map(repr, SIM_NOISE))}, got {brief(sim_noise)}")
     variants = data.get("variants")
     return MonteCarlo(seeds, scenarios,
                       gates=_resolve(src.parent, data["gates"]) if data.get("gates") else None,
                       laps=_int(data["laps"], f"{where}.laps", 1, 10) if data.get("laps") is not None else None,
                       variants=tuple(map(str, variants)) if variants else None, fixes=fixes,
-                      sensors=_resolve(src.parent, data["sensors"]) if data.get("sensors") else None)
+                      sensors=_resolve(src.parent, data["sensors"]) if data.get("sensors") else None,
+                      sim_noise=sim_noise)
 
 
 def read_manifest(path: str | Path) -> Manifest:

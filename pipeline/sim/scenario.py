@@ -64,6 +64,8 @@ class ImuConfig:
     gyro_bias: tuple = _vec((0.004, -0.003, 0.002), -0.5, 0.5, "rad/s constant bias (p q r)")
     accel_bias_walk: float = _num(0.002, 0.0, 1.0, "m/s^2/sqrt(s) bias random-walk density")
     gyro_bias_walk: float = _num(2e-5, 0.0, 0.1, "rad/s/sqrt(s) bias random-walk density")
+    accel_scale_error: float = _num(0.0, 0.0, 0.1, "std of each entry of the accelerometer's scale and cross-axis "
+                                    "error matrix (fraction of the load; one draw per race)")
     accel_range: float = _num(16.0 * G0, 1.0, 1000.0, "m/s^2 saturation (+-)")
     gyro_range: float = _num(float(np.radians(2000.0)), 0.1, 100.0, "rad/s saturation (+-)")
 

@@ -25,6 +25,10 @@ def _random_walk(rng, n: int, dt: float, density: float, dim: int) -> np.ndarray
 def imu(t: np.ndarray, specific_force: np.ndarray, omega: np.ndarray, cfg: ImuConfig, rng):
     """Accelerometer and gyro: true + (constant + random-walk bias) + white noise, saturated.
 
+    With ``accel_scale_error`` s > 0 the accelerometer measures (I + E) f: E (3, 3) is drawn once per
+    race, every entry N(0, s^2) (diagonal: scale factors, off-diagonal: cross-axis sensitivity),
+    after the other draws, so a scenario without it draws the same numbers as before.
+
     Returns (measured (n, 6) [ax ay az p q r], bias (n, 6) true biases).
     """
     n = len(t)
@@ -35,6 +39,9 @@ def imu(t: np.ndarray, specific_force: np.ndarray, omega: np.ndarray, cfg: ImuCo
     noise = np.concatenate(
         [rng.normal(0.0, cfg.accel_noise, (n, 3)), rng.normal(0.0, cfg.gyro_noise, (n, 3))], axis=1
     )
+    if cfg.accel_scale_error > 0.0:
+        scale = np.eye(3) + rng.normal(0.0, cfg.accel_scale_error, (3, 3))
+        specific_force = specific_force @ scale.T
     measured = np.concatenate([specific_force, omega], axis=1) + bias + noise
     measured[:, :3] = np.clip(measured[:, :3], -cfg.accel_range, cfg.accel_range)
     measured[:, 3:] = np.clip(measured[:, 3:], -cfg.gyro_range, cfg.gyro_range)

@@ -48,11 +48,13 @@ def _clean(value):
     return value
 
 
-def _guarded(kind: str, spec: dict, out: str, work) -> dict:
-    """``work(folder) -> metrics`` unless the task is done; errors become the task's one-line result."""
+def _guarded(kind: str, spec: dict, out: str, work, same=None) -> dict:
+    """``work(folder) -> metrics`` unless the task is done with the spec's values of the keys of ``same``
+    (key -> the value of a result written before the key existed); errors become the task's one-line result."""
     os.environ.setdefault("RACEPATH_QUIET", "1")
     folder = Path(out) / spec["name"]
-    if (done := _done(folder)) is not None:
+    done = _done(folder)
+    if done is not None and all(done.get(k, old) == spec.get(k) for k, old in (same or {}).items()):
         return {**done, "resumed": True}
     head = {"name": spec["name"], "kind": kind}
     try:
@@ -94,10 +96,12 @@ def race_task(spec: dict, out: str) -> dict:
         scenario = load_scenario(spec["scenario"]) if spec.get("scenario") else None
         metrics = run_race(folder, track, scenario, spec["seed"], spec.get("laps"),
                            select_variants(spec.get("variants")), load_specs(spec.get("sensors")),
-                           spec.get("fixes", "truth") == "truth")
-        return {"seed": spec["seed"], "scenario_name": spec["scenario_name"], **metrics}
+                           spec.get("fixes", "truth") == "truth", sim_noise=spec["sim_noise"])
+        return {"seed": spec["seed"], "scenario_name": spec["scenario_name"], "sim_noise": spec["sim_noise"],
+                **metrics}
 
-    return _guarded("race", spec, out, work)
+    # a race done with the other noise is run again; before the key, every race had the scenario's
+    return _guarded("race", spec, out, work, same={"sim_noise": "scenario"})
 
 
 def tasks_of(manifest) -> list[tuple]:
@@ -112,7 +116,8 @@ def tasks_of(manifest) -> list[tuple]:
                                           "scenario": str(scen) if scen else None,
                                           "gates": str(mc.gates) if mc.gates else None, "laps": mc.laps,
                                           "variants": list(mc.variants) if mc.variants else None,
-                                          "fixes": mc.fixes, "sensors": str(mc.sensors) if mc.sensors else None}))
+                                          "fixes": mc.fixes, "sensors": str(mc.sensors) if mc.sensors else None,
+                                          "sim_noise": mc.sim_noise}))
     return tasks
 
 

@@ -53,8 +53,12 @@ def summary_frame(results: list[dict]) -> pd.DataFrame:
 def consistency_frame(results: list[dict]) -> pd.DataFrame:
     """Per scenario and variant: the average NEES over the N races at each grid second (Bar-Shalom's
     ANEES), the fraction of seconds inside the two-sided 99 % band chi2(3N)/N, its mean; and each
-    sensor's NIS averaged over every sample of every race against chi2(m n)/n."""
+    sensor's NIS per degree of freedom, averaged over every sample of every race (n samples of m dof),
+    against its 99 % band chi2(m n)/(m n).  ``sim_noise``: what the simulated sensors' errors came from."""
     races = [r for r in results if r.get("status") == "ok" and r["kind"] == "race"]
+    modes = {}
+    for r in races:
+        modes.setdefault(r["scenario_name"], set()).add(r.get("sim_noise", "scenario"))
     rows = []
     for (scen, key), group in _by_variant(races).items():
         n_races = len(group)
@@ -64,21 +68,34 @@ def consistency_frame(results: list[dict]) -> pd.DataFrame:
             for i, q in enumerate(nees["nees"]):
                 per_second.setdefault(i, []).append(q)
         full = np.array([np.mean(v) for v in per_second.values() if len(v) == n_races])
-        row = {"scenario": scen, "variant": key, "races": n_races, "anees_mean": float(np.mean(full)),
-               "anees_band_lo": lo, "anees_band_hi": hi,
+        row = {"scenario": scen, "sim_noise": "+".join(sorted(modes[scen])), "variant": key, "races": n_races,
+               "anees_mean": float(np.mean(full)), "anees_band_lo": lo, "anees_band_hi": hi,
                "anees_inside": float(np.mean((full >= lo) & (full <= hi))), "seconds": len(full)}
         sensors = sorted({s for g in group for s in g["nis"]})
         for s in sensors:
             items = [g["nis"][s] for g in group if s in g["nis"]]
             n = sum(i["n"] for i in items)
             dof = items[0]["dof"]
-            mean = sum(i["mean"] * i["n"] for i in items) / n
-            b = chi2.ppf([(1 - CONFIDENCE) / 2, (1 + CONFIDENCE) / 2], dof * n) / n
-            row[f"nis_{s}"] = mean
+            per_dof = sum(i["mean"] * i["n"] for i in items) / n / dof
+            b = chi2.ppf([(1 - CONFIDENCE) / 2, (1 + CONFIDENCE) / 2], dof * n) / (dof * n)
             row[f"nis_{s}_dof"] = dof
-            row[f"nis_{s}_inside"] = bool(b[0] <= mean <= b[1])
+            row[f"nis_{s}_per_dof"] = per_dof
+            row[f"nis_{s}_band_lo"], row[f"nis_{s}_band_hi"] = float(b[0]), float(b[1])
+            row[f"nis_{s}_inside"] = bool(b[0] <= per_dof <= b[1])
         rows.append(row)
     return pd.DataFrame(rows)
+
+
+def _nis_table(cons: pd.DataFrame) -> pd.DataFrame:
+    """The filters' NIS per dof, one column per sensor: 'value [band lo, hi]' (smoothers have no innovations)."""
+    sensors = [c[4:-8] for c in cons.columns if c.startswith("nis_") and c.endswith("_per_dof")]
+    table = cons[["scenario", "variant"]].copy()
+    for s in sensors:
+        v, lo, hi = (cons[f"nis_{s}{x}"] for x in ("_per_dof", "_band_lo", "_band_hi"))
+        dof = cons[f"nis_{s}_dof"]
+        table[f"{s} ({int(dof.dropna().iloc[0])} dof)"] = [
+            "" if a != a else f"{a:.3g} [{b:.3g}, {c:.3g}]" for a, b, c in zip(v, lo, hi, strict=True)]
+    return table[[bool(any(cell for cell in row[2:])) for row in table.itertuples(index=False)]]
 
 
 def _by_variant(races):
@@ -142,10 +159,18 @@ def write_batch_report(out: str | Path, results: list[dict], wall_s: float, work
         lines += ["## Monte Carlo: horizontal RMSE [m], 0.99 coverage, divergences", "",
                   pct.to_markdown(index=False, floatfmt=".3g"), ""]
     if len(cons):
+        modes = ", ".join(f"{s}: {m}" for s, m in dict(zip(cons["scenario"], cons["sim_noise"], strict=True)).items())
         lines += ["## Consistency (99 % chi-square bands)", "",
+                  f"Simulated sensors' errors from ({modes}): `specs` = drawn from the sensor specs the filters "
+                  "assume (a credibility test), `scenario` = the scenario's own (the filters' mismatch is measured "
+                  "too).", "",
                   "ANEES: position NEES averaged over the races at each second, against chi2(3N)/N; "
-                  "`anees_inside` is the fraction of seconds inside the band. NIS: every sample of every race.", "",
-                  cons.to_markdown(index=False, floatfmt=".3g"), ""]
+                  "`anees_inside` is the fraction of seconds inside the band.", "",
+                  cons[["scenario", "variant", "races", "anees_mean", "anees_band_lo", "anees_band_hi",
+                        "anees_inside", "seconds"]].to_markdown(index=False, floatfmt=".3g"), "",
+                  "NIS per degree of freedom over every sample of every race, [its 99 % band chi2(m n)/(m n)] "
+                  "(filters; all columns in batch_consistency.csv):", "",
+                  _nis_table(cons).to_markdown(index=False), ""]
     flights = summary[summary["kind"] == "flight"]
     if len(flights):
         lines += ["## Flights", "", flights.drop(columns=["kind", "scenario", "diverged"]).to_markdown(

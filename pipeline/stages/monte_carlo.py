@@ -64,11 +64,20 @@ def consistency(est, truth_time, truth_ned, grid) -> dict:
     return {"nees": nees.tolist(), "nis": nis, "diverged": _diverged(est)}
 
 
-def run_race(out, track, scenario, seed: int, laps, variants, specs, use_fixes: bool) -> dict:
-    """The race's metrics (module docstring); its run folder (tables, report, no .rrd) in ``out``."""
+def run_race(out, track, scenario, seed: int, laps, variants, specs, use_fixes: bool, sim_noise="specs") -> dict:
+    """The race's metrics (module docstring); its run folder (tables, report, no .rrd) in ``out``.
+
+    ``sim_noise`` "specs": the simulated sensors err as ``specs`` say (pipeline.sim.spec_noise, per-race
+    constants from the seed); "scenario": as ``scenario`` says.
+    """
     from pipeline.sim.race import simulate_race
+    from pipeline.sim.scenario import Scenario
     from pipeline.stages import job
 
+    if sim_noise == "specs":
+        from pipeline.sim.spec_noise import scenario_from_specs
+
+        scenario = scenario_from_specs(specs, scenario or Scenario(), np.random.default_rng([seed, 13]))
     race = simulate_race(track, scenario, seed=seed, laps=laps)
     tel = telemetry_from_frame(race.telemetry, race.track, source=f"simulated race seed {seed}")
     rng = np.random.default_rng([seed, 7])

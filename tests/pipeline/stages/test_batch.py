@@ -5,12 +5,15 @@ from pathlib import Path
 
 import pandas as pd
 import pytest
+from scipy.stats import chi2
 
 from pipeline import cli
 from pipeline.errors import RacepathError
 from pipeline.io.manifest import read_manifest
 from pipeline.io.telemetry import load_telemetry, write_telemetry
 from pipeline.io.track import load_track
+from pipeline.stages.batch import _guarded, tasks_of
+from pipeline.stages.batch_report import consistency_frame
 from tests.support.vision_race import race  # noqa: F401  (session fixture)
 
 WINDOWS = ((0.0, 12.0), (10.0, 22.0), (20.0, 32.0))
@@ -78,6 +81,7 @@ def test_a_second_run_resumes_without_running_finished_tasks_again(manifest, fir
     ("flights: [{name: ../up, telemetry: t.csv}]", r"must be letters, digits"),
     ("monte_carlo: {seeds: {from: 1, count: 20000}}", r"count must be a whole number in 1\.\.10000"),
     ("monte_carlo: {seeds: [1], fixes: video}", r"fixes: 'truth' or 'none'"),
+    ("monte_carlo: {seeds: [1], sim_noise: datasheet}", r"monte_carlo\.sim_noise: 'specs' or 'scenario', got 'datasheet'"),
     ("runs: []", r"needs 'flights'"),
 ])
 def test_a_bad_manifest_names_the_file_and_the_entry(tmp_path, text, message):
@@ -92,3 +96,48 @@ def test_a_csv_manifest_resolves_paths_beside_it(tmp_path):
     m = read_manifest(tmp_path / "m.csv")
     assert m.flights[0] == {"name": "r1", "telemetry": tmp_path / "logs" / "a.csv", "video_offset": "auto", "laps": 2}
     assert m.flights[1] == {"name": "r2", "telemetry": Path("/abs/b.csv")}
+
+
+def test_the_monte_carlo_draws_the_sensors_from_the_specs_unless_told(tmp_path):
+    path = tmp_path / "m.yaml"
+    path.write_text("monte_carlo: {seeds: [1]}")
+    assert read_manifest(path).monte_carlo.sim_noise == "specs"
+    path.write_text("monte_carlo: {seeds: [1], sim_noise: scenario}")
+    (task,) = tasks_of(read_manifest(path))
+    assert task[1]["sim_noise"] == "scenario"
+
+
+def test_a_race_done_with_the_other_noise_runs_again(tmp_path):
+    """Resume keys on the noise: a result of the scenario's noise (or of before the key) is not a specs race."""
+    calls = []
+
+    def work(folder):
+        calls.append(folder.name)
+        return {"sim_noise": spec["sim_noise"]}
+
+    spec = {"name": "mc-default-1", "sim_noise": "scenario"}
+    (tmp_path / "mc-default-1").mkdir()
+    (tmp_path / "mc-default-1" / "batch.json").write_text(json.dumps({"name": "mc-default-1", "status": "ok"}))
+    assert _guarded("race", spec, str(tmp_path), work, same={"sim_noise": "scenario"})["resumed"]  # before the key
+    spec["sim_noise"] = "specs"
+    assert _guarded("race", spec, str(tmp_path), work, same={"sim_noise": "scenario"}).get("resumed") is None
+    assert _guarded("race", spec, str(tmp_path), work, same={"sim_noise": "scenario"})["resumed"]
+    assert calls == ["mc-default-1"]
+
+
+def _race(name, sim_noise, nees, nis_mean, n):
+    return {"name": name, "kind": "race", "status": "ok", "scenario_name": "default", "sim_noise": sim_noise,
+            "variants": {"filter3": {"nees": nees, "nis": {"ahrs": {"mean": nis_mean, "n": n, "dof": 4}}}}}
+
+
+def test_the_consistency_table_gives_nis_per_dof_in_its_band_and_the_noise_source():
+    """Two races, AHRS NIS sums 4.0 and 4.4 over 4 dof and 1000 samples each: 1.05 per dof, band chi2(8000)/8000."""
+    cons = consistency_frame([_race("a", "specs", [3.0, 2.0], 4.0, 1000), _race("b", "specs", [3.0, 4.0], 4.4, 1000)])
+    row = cons.iloc[0]
+    assert row["sim_noise"] == "specs" and row["anees_mean"] == pytest.approx(3.0)
+    assert row["nis_ahrs_per_dof"] == pytest.approx(1.05)
+    lo, hi = chi2.ppf([0.005, 0.995], 8000) / 8000
+    assert (row["nis_ahrs_band_lo"], row["nis_ahrs_band_hi"]) == pytest.approx((lo, hi))
+    assert not row["nis_ahrs_inside"]  # 1.05 is above 1 + 2.58 sqrt(2 / 8000) = 1.041
+    mixed = consistency_frame([_race("a", "specs", [3.0], 4.0, 10), _race("b", "scenario", [3.0], 4.0, 10)])
+    assert mixed.iloc[0]["sim_noise"] == "scenario+specs"
