@@ -161,15 +161,17 @@ def write_batch_report(out: str | Path, results: list[dict], wall_s: float, work
     if len(cons):
         modes = ", ".join(f"{s}: {m}" for s, m in dict(zip(cons["scenario"], cons["sim_noise"], strict=True)).items())
         lines += ["## Consistency (99 % chi-square bands)", "",
-                  f"Simulated sensors' errors from ({modes}): `specs` = drawn from the sensor specs the filters "
-                  "assume (a credibility test), `scenario` = the scenario's own (the filters' mismatch is measured "
-                  "too).", "",
+                  f"Simulated sensors' errors (`sim_noise` per scenario; {modes}): `specs` = drawn from the sensor "
+                  "specs the filters assume (a credibility test), `scenario` = the scenario's own (the filters' "
+                  "mismatch with it is measured too).", "",
                   "ANEES: position NEES averaged over the races at each second, against chi2(3N)/N; "
                   "`anees_inside` is the fraction of seconds inside the band.", "",
                   cons[["scenario", "variant", "races", "anees_mean", "anees_band_lo", "anees_band_hi",
                         "anees_inside", "seconds"]].to_markdown(index=False, floatfmt=".3g"), "",
                   "NIS per degree of freedom over every sample of every race, [its 99 % band chi2(m n)/(m n)] "
-                  "(filters; all columns in batch_consistency.csv):", "",
+                  "(filters; all columns in batch_consistency.csv). Below the band by design where R carries the "
+                  "white equivalent of a correlated error (TAS: gusts; AHRS: the turn error; docs/estimation.md); "
+                  "the AHRS quaternion's 4 components carry 3 dof (consistent: 0.75 per component).", "",
                   _nis_table(cons).to_markdown(index=False), ""]
     flights = summary[summary["kind"] == "flight"]
     if len(flights):
