@@ -29,6 +29,7 @@ import dataclasses
 
 import numpy as np
 
+from pipeline.errors import RacepathError
 from pipeline.io.sensor_specs import SensorSpecs
 from pipeline.sim.scenario import Scenario
 
@@ -43,6 +44,12 @@ def gust_periods(tau: float) -> tuple[float, float]:
 
 def scenario_from_specs(specs: SensorSpecs, base: Scenario, rng: np.random.Generator) -> Scenario:
     """``base`` with its sensor and wind errors from ``specs``; per-race constants drawn from ``rng``."""
+    if specs.wind_gust_length <= 0.0:
+        raise RacepathError("sensor specs: wind_gust_length must be > 0 to simulate the gusts the filters assume "
+                            "(Monte Carlo sim_noise: specs)")
+    if specs.ahrs_turn_full <= specs.ahrs_turn_onset:
+        raise RacepathError("sensor specs: ahrs_turn_full must be above ahrs_turn_onset to simulate the AHRS turn "
+                            "error (Monte Carlo sim_noise: specs)")
     imu = base.imu
     rate = imu.rate
     imu = dataclasses.replace(

@@ -7,6 +7,7 @@ import pytest
 from scipy.integrate import quad
 
 from estimation import model
+from pipeline.errors import RacepathError
 from pipeline.io.sensor_specs import SensorSpecs
 from pipeline.io.track import default_track_path, load_track
 from pipeline.sim import sensors as sim_sensors
@@ -104,3 +105,10 @@ def test_the_gust_periods_hold_the_band_of_the_gauss_markov_variance():
     inside = quad(density, 1.0 / longest, 1.0 / shortest)[0]
     assert inside == pytest.approx(GUST_BAND[1] - GUST_BAND[0], rel=1e-6)
     assert quad(density, 0.0, np.inf)[0] == pytest.approx(1.0, rel=1e-6)
+
+
+@pytest.mark.parametrize(("values", "key"), [({"wind_gust_length": 0.0}, "wind_gust_length"),
+                                             ({"ahrs_turn_onset": 6.0, "ahrs_turn_full": 6.0}, "ahrs_turn_full")])
+def test_specs_the_simulator_cannot_follow_are_one_clear_error(values, key):
+    with pytest.raises(RacepathError, match=key):
+        scenario_from_specs(SensorSpecs(**values), Scenario(), np.random.default_rng(0))
