@@ -1,6 +1,7 @@
 """Wall time of one small Monte Carlo batch on 1 and on 2 Dask workers, side by side, and what a task moves.
 
-    nice -n 10 python bench/bench_batch.py [--races 8] [--first-seed 101] [--sim-noise specs] [--variants ...] [--out DIR]
+    nice -n 10 python bench/bench_batch.py [--races 8] [--first-seed 101] [--sim-noise specs]
+        [--variants ...] [--out DIR]
 
 The same batch (``--races`` seeds of the default track, 1 lap, fixes from the truth, every variant) runs
 twice into fresh folders, first on a LocalCluster of 1 worker, then of 2 (``pipeline.stages.batch.run_batch``),
@@ -22,8 +23,8 @@ import os
 import pickle
 import resource
 import shutil
-import tempfile
 import sys
+import tempfile
 import time
 from pathlib import Path
 
@@ -53,7 +54,7 @@ def _bytes(folder: Path) -> int:
 
 
 def main(argv=None) -> None:
-    from pipeline.io.manifest import MonteCarlo, Manifest
+    from pipeline.io.manifest import Manifest, MonteCarlo
     from pipeline.stages.batch import tasks_of
 
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
@@ -73,7 +74,8 @@ def main(argv=None) -> None:
         _run(dataclasses.replace(manifest, monte_carlo=dataclasses.replace(manifest.monte_carlo, seeds=seeds[:1])),
              scratch / "warm-up", 1)
         runs = [_run(manifest, scratch / f"w{n}", n) for n in (1, 2)]
-        print(f"{args.races} races (seeds {seeds[0]}-{seeds[-1]}, 1 lap, variants {' '.join(args.variants or ['all'])}, "
+        variants = " ".join(args.variants or ["all"])
+        print(f"{args.races} races (seeds {seeds[0]}-{seeds[-1]}, 1 lap, variants {variants}, "
               f"sim_noise {args.sim_noise}), "
               f"{os.cpu_count()} cores")
         print("| workers | wall [s] | workers' CPU [s] | load before | load after |")

@@ -53,10 +53,11 @@ def scenario_from_specs(specs: SensorSpecs, base: Scenario, rng: np.random.Gener
     imu = base.imu
     rate = imu.rate
     imu = dataclasses.replace(
-        imu, accel_noise=specs.accel_noise_density * np.sqrt(rate), gyro_noise=specs.gyro_noise_density * np.sqrt(rate),
+        imu, accel_noise=specs.accel_noise_density * np.sqrt(rate),
+        gyro_noise=specs.gyro_noise_density * np.sqrt(rate),
         accel_bias=tuple(map(float, rng.normal(0.0, specs.accel_bias_turn_on, 3))),
-        gyro_bias=tuple(map(float, rng.normal(0.0, specs.gyro_bias_turn_on, 3))), accel_bias_walk=0.0, gyro_bias_walk=0.0,
-        accel_scale_error=specs.accel_scale_error)
+        gyro_bias=tuple(map(float, rng.normal(0.0, specs.gyro_bias_turn_on, 3))),
+        accel_bias_walk=0.0, gyro_bias_walk=0.0, accel_scale_error=specs.accel_scale_error)
     ahrs = dataclasses.replace(
         base.ahrs, noise=(specs.ahrs_roll_pitch, specs.ahrs_roll_pitch, specs.ahrs_yaw),
         turn_error=tuple(map(float, rng.normal(0.0, specs.ahrs_turn_error, 3))), turn_threshold=specs.ahrs_turn_onset,

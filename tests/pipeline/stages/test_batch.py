@@ -81,7 +81,8 @@ def test_a_second_run_resumes_without_running_finished_tasks_again(manifest, fir
     ("flights: [{name: ../up, telemetry: t.csv}]", r"must be letters, digits"),
     ("monte_carlo: {seeds: {from: 1, count: 20000}}", r"count must be a whole number in 1\.\.10000"),
     ("monte_carlo: {seeds: [1], fixes: video}", r"fixes: 'truth' or 'none'"),
-    ("monte_carlo: {seeds: [1], sim_noise: datasheet}", r"monte_carlo\.sim_noise: 'specs' or 'scenario', got 'datasheet'"),
+    ("monte_carlo: {seeds: [1], sim_noise: datasheet}",
+     r"monte_carlo\.sim_noise: 'specs' or 'scenario', got 'datasheet'"),
     ("runs: []", r"needs 'flights'"),
 ])
 def test_a_bad_manifest_names_the_file_and_the_entry(tmp_path, text, message):
