@@ -13,7 +13,8 @@ in Python), ``quat[k]``, ``thr[k]`` (the gate's chi-square threshold of its dof,
 :func:`estimation.gating.gate_threshold`; -1: not gated: no gate, or an exempt stream),
 ``R[roff[k]:roff[k] + dim[k]**2]`` (its R block, row-major), ``params[pidx[k]]`` (the bearing's 27
 parameters; pidx -1 for other streams).  ``python_row[r]``: the row holds a sample of the adaptive stream
-(GPS: AUKF-CS window, sequential test, IMM mixing run in Python, at 5 Hz) or an uncompiled model, or a sample of a stream with its own gate covariance (``R_gate``).
+(GPS: AUKF-CS window, sequential test, IMM mixing run in Python, at 5 Hz) or an uncompiled model, or a sample
+of a stream with its own gate covariance (``R_gate``).
 ``skipped[name]``: the stream's non-finite samples inside the grid (each pass visits every row once).
 """
 

@@ -12,7 +12,6 @@ rest go on.  DIR gets one folder per task and the summary (batch_report.md and t
 from __future__ import annotations
 
 import time
-from pathlib import Path
 
 from pipeline.errors import RacepathError
 from pipeline.io.atomic import check_output_folder

@@ -18,7 +18,6 @@ from pipeline.io.strict_yaml import read_yaml
 from vision.camera import Camera
 from vision.decode import VideoError, probe
 
-
 # Farthest a cockpit or wing camera sits from the airplane's reference point [m]: half the span of the
 # largest race airplane (Edge 540 / MXS-R: 7.4 m span, 6.3 m long) is 3.7 m; 10 m is beyond any airframe.
 # A lever arm past it is a unit mistake (millimetres: [-400, 0, -500]).
@@ -36,11 +35,13 @@ def _camera_from(data, src: str) -> Camera:
     if not (0.0 <= cx <= camera.width and 0.0 <= cy <= camera.height):
         raise RacepathError(
             f"{src}: the principal point ({cx:g}, {cy:g}) lies outside the {camera.width}x{camera.height} image: "
-            "a lens's optical axis crosses its image (K = [[fx, 0, cx], [0, fy, cy], [0, 0, 1]] in pixels of this size)")
+            "a lens's optical axis crosses its image "
+            "(K = [[fx, 0, cx], [0, fy, cy], [0, 0, 1]] in pixels of this size)")
     if not 0.5 <= fx / fy <= 2.0:
         raise RacepathError(
             f"{src}: fx = {fx:g} and fy = {fy:g} px: pixels {fx / fy:.2f} times as wide as high; a video's pixels "
-            "are square or nearly (non-square DV pixels 0.9-1.2, anamorphic lenses up to 2): fx and fy of one calibration?")
+            "are square or nearly (non-square DV pixels 0.9-1.2, anamorphic lenses up to 2): "
+            "fx and fy of one calibration?")
     arm = float(np.linalg.norm(camera.lever_arm))
     if arm > MAX_LEVER_ARM:
         raise RacepathError(

@@ -101,7 +101,8 @@ def read_fixes(path: str | Path, track, speed_at, span: tuple[float, float] | No
                                 "is passed once per lap (wrong lap number?)")
         seen[(lap, gid)] = where.rsplit(" ", 1)[1]
         if span is not None and not span[0] <= t <= span[1]:
-            raise RacepathError(f"{where}: time {t:.3f} s lies outside the telemetry ({span[0]:.2f} to {span[1]:.2f} s): "
+            raise RacepathError(f"{where}: time {t:.3f} s lies outside the telemetry "
+                                f"({span[0]:.2f} to {span[1]:.2f} s): "
                                 "a fix from another flight, or on another clock (the video's: subtract its offset)")
         gate, normal = track.gate(gid), track.normal(gid)
         right = np.array([-normal[1], normal[0]])

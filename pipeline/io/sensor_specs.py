@@ -129,7 +129,8 @@ sensor specs").
 A YAML file with any subset of these keys (angles in degrees) overrides them:
 ``racepath run --sensors specs.yaml``.  Every value is a number >= 0; a sensor's noise, a noise density,
 ``innovation_gate`` and ``gps_hdop_nominal`` must be > 0 (``POSITIVE``: no sensor is exact), ``gps_latency``
-at most 1 s (``MAX_GPS_LATENCY``) and ``ahrs_turn_full`` above ``ahrs_turn_onset``; errors name the key.  Camera fixes carry their own covariance
+at most 1 s (``MAX_GPS_LATENCY``) and ``ahrs_turn_full`` above ``ahrs_turn_onset``; errors name the key.
+Camera fixes carry their own covariance
 from the vision stage.
 """
 
@@ -312,8 +313,9 @@ def load_specs(path: str | Path | None) -> SensorSpecs:
     specs = SensorSpecs(**values)
     if specs.gps_latency > MAX_GPS_LATENCY:
         raise RacepathError(
-            f"{path}: key 'gps_latency' = {specs.gps_latency:g} s, more than {MAX_GPS_LATENCY:g} s: a receiver delivers "
-            "each fix within its own fix period (1 s at 1 Hz, the slowest); more is a clock offset of the log")
+            f"{path}: key 'gps_latency' = {specs.gps_latency:g} s, more than {MAX_GPS_LATENCY:g} s: "
+            "a receiver delivers each fix within its own fix period (1 s at 1 Hz, the slowest); "
+            "more is a clock offset of the log")
     if specs.ahrs_turn_full <= specs.ahrs_turn_onset:
         raise RacepathError(f"{path}: key 'ahrs_turn_full' = {specs.ahrs_turn_full:g} g must exceed "
                             f"'ahrs_turn_onset' = {specs.ahrs_turn_onset:g} g (the error grows between them)")

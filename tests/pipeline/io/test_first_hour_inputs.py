@@ -52,7 +52,8 @@ def test_sensor_noise_or_divisor_of_zero_is_refused(tmp_path, key):
         load_specs(path)
 
 
-@pytest.mark.parametrize("key", ["gps_latency", "baro_drift", "gps_consistency_window", "wind_time_constant", "wind_gust_length",
+@pytest.mark.parametrize("key", ["gps_latency", "baro_drift", "gps_consistency_window", "wind_time_constant",
+                                 "wind_gust_length",
                                  "gps_jammed"])
 def test_zero_stays_allowed_where_it_means_off(tmp_path, key):
     path = tmp_path / "specs.yaml"
