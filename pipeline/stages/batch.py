@@ -51,7 +51,16 @@ def _clean(value):
 def _guarded(kind: str, spec: dict, out: str, work, same=None) -> dict:
     """``work(folder) -> metrics`` unless the task is done with the spec's values of the keys of ``same``
     (key -> the value of a result written before the key existed); errors become the task's one-line result."""
-    os.environ.setdefault("RACEPATH_QUIET", "1")
+    quiet = os.environ.get("RACEPATH_QUIET")
+    os.environ["RACEPATH_QUIET"] = quiet or "1"  # a task is quiet; run in the caller's process, it leaves it as it was
+    try:
+        return _guarded_quiet(kind, spec, out, work, same)
+    finally:
+        if quiet is None:
+            del os.environ["RACEPATH_QUIET"]
+
+
+def _guarded_quiet(kind, spec, out, work, same) -> dict:
     folder = Path(out) / spec["name"]
     done = _done(folder)
     if done is not None and all(done.get(k, old) == spec.get(k) for k, old in (same or {}).items()):
