@@ -92,24 +92,48 @@ key                    default      meaning and source
                                     profile): the mean wind changes by about one gust sigma
                                     (1.5 m/s) over a 5-minute race session, 1.5/sqrt(300)
 ``accel_scale_error``  0.005        unmodelled specific-force error of the IMU as a fraction of the
-                                    load, per axis: scale factor 0.5 % plus cross-axis sensitivity
+                                    load, per axis: scale factor 0.5 % and cross-axis sensitivity
                                     0.5 % (the datasheet class of factory-calibrated MEMS IMUs),
                                     neither estimated by the bias states (robust profile)
-``race_load``          10.0 g       load factor of a race turn (race airplanes pull 8-12 g)
-``manoeuvre_time``     3.0 s        duration of such a turn: the error above is a bias over it
-                                    (robust profile: the velocity process noise, ``velocity_walk``)
+``gyro_scale_error``   0.005        the same for the gyro: scale factor and cross-axis sensitivity, a fraction
+                                    of the rotation rate, per axis (robust profile, ``attitude_walk``)
+``manoeuvre_time``     3.0 s        duration of a race turn (a 180 deg turn at 8-12 g and 80 m/s takes
+                                    pi V / (n g) = 2-3 s): the correlation time of the velocity error
+                                    that error leaves (robust profile, ``velocity_error``)
 =====================  ===========  =====================================================
 
-Velocity process noise (robust profile, Q2 on the body velocities u, v): the paper's Q2 gives u, v
-1 (m/s)^2 per 50 Hz step, a 7 m/s/sqrt(s) random walk, with which the estimated velocity follows a
-100 m drag-off ramped in over 3 s (33 m/s) and the innovations stay white, so no test sees the
-ramp and the filter is locked out when it ends (docs/estimation.md, "Recovery").  What the IMU
-does not measure is its own scale and cross-axis errors at the load of a turn:
-a = sqrt(2) x ``accel_scale_error`` x ``race_load`` x g = 0.69 m/s^2, held over a turn of
-``manoeuvre_time`` T, changes the velocity by a T; as a random walk with that variance over T,
-its density is q = a^2 T = 1.44 (m/s)^2/s (``velocity_walk``), 0.029 (m/s)^2 per 50 Hz step, the
-same physics at any logger rate (Q2 is stated per second and scaled by the step).  The paper's w
-(0.32 (m/s)^2/s) is kept: the vertical is held by the baro.
+Velocity and position process noise (robust profile, Q2 of u, v, w and x_E, y_E, z_E; docs/estimation.md,
+"Dead-reckoning growth").  Eq. (7) is exact kinematics and the IMU's white noise is Q1; what the IMU does
+not measure is its scale-factor and cross-axis error, a fixed matrix S (entries of sigma s =
+``accel_scale_error``) times the specific force f.  Per axis its variance is s^2 (f_i^2 + sum_j f_j^2) =
+s^2 |f|^2 whatever the load's direction (the same for u, v and w: the vertical load of a turn is
+measured, only its scale error is not).  Integrated over a manoeuvre it is S times the velocity
+*change*: a velocity error bounded by s |dv| (a 180 deg turn reverses the velocity, |dv| = 2 V at the
+airspeed V), which the next turn back takes away; over a dead-reckoned gap the position error is
+S (p - p0 - v0 t), about s V t.  Not a random walk (the paper's Q2 and the last version's a^2 T,
+whose position sigma grows as t^1.5: 50 m after 24 s of a held-out jam against a 10 m real error),
+but a first-order Gauss-Markov velocity error (``velocity_error``): sigma_v = 2 s V per axis (0.8
+m/s at 80 m/s), correlation time tau = ``manoeuvre_time``.  Its position error has the variance
+2 sigma_v^2 tau^2 (t / tau - 1 + exp(-t / tau)) <= 2 sigma_v^2 tau t: the filter carries no extra
+states for it but that bound, a position random walk of density q_p = 2 sigma_v^2 tau
+(``position_walk``, 3.8 m^2/s at 80 m/s; Q2 of x_E, y_E, z_E = q_p x the step, any logger rate), exact
+for t >> tau and over by at most 2 sigma_v^2 tau^2 (3.4 m per axis) below it.  Over 10-30 s it is
+within 30 % of the constant-S growth s V t (4.9 / 7.6 / 10.1 m against 4.0 / 8.0 / 12.0 m per
+axis at 80 m/s).  Not modelled: the scale error times the gravity whose body direction a bank turns
+(s g T = 0.15 m/s per turn, 4 % of sigma_v^2).  The body velocities u, v, w get no walk of their own
+(a floor, ``estimate.Q2_FLOOR``): their error is the bounded one above, and the TAS, the baro and the
+GPS hold them.
+
+Attitude process noise (robust profile, Q2 of the quaternion): the gyro's white noise is Q1 and its bias
+the bias states; unmodelled is again its scale-factor and cross-axis error, sigma
+``gyro_scale_error`` per axis times the rotation: over a 180 deg turn the body turns by pi about its
+pitch axis (the roll into the bank and out of it cancel), an attitude error of sigma_a = s pi = 0.9
+deg per axis, bounded and reset by the next turn (Gauss-Markov, tau = ``manoeuvre_time``).  Its driving
+noise 2 sigma_a^2 / tau = 1.6e-4 rad^2/s (``attitude_walk``, 0.73 deg/sqrt(s)) is the quaternion's
+random walk; the AHRS holds the level the decay would.  A rotation's angle variance per axis is 4 x that
+of each quaternion component, so each component gets a quarter of it per second (the paper's 16e-6
+per 50 Hz step is 3.2 deg/sqrt(s), 20 x more, and through the heading it was the largest term of the
+dead-reckoned position sigma).  Not modelled: the gyro's g-sensitivity (MEMS 0.01-0.1 deg/s/g).
 
 Wind states (robust profile, ``estimation.model.WIND``): the states follow the *mean* wind (a random
 walk of density ``wind_walk``, prior sigma ``wind_speed`` per axis: a 99 % circle of 3 x 6 = 18 m/s);
@@ -175,7 +199,7 @@ class SensorSpecs:
     wind_gust_length: float = 150.0  # m, Dryden low-altitude turbulence length scale at 25-30 m
     wind_walk: float = 1.5 / np.sqrt(300.0)  # m/s/sqrt(s): the mean wind drifts one gust sigma in 5 min
     accel_scale_error: float = 0.005  # fraction of the load, per axis: scale factor and cross-axis each
-    race_load: float = 10.0  # g
+    gyro_scale_error: float = 0.005  # fraction of the rate, per axis: scale factor and cross-axis each
     manoeuvre_time: float = 3.0  # s
 
     def Q1(self, rate: float) -> np.ndarray:
@@ -210,16 +234,25 @@ class SensorSpecs:
         """Random-walk variances (2,) of the wind states over ``period`` s: ``wind_walk``^2 x period."""
         return np.full(2, self.wind_walk**2 * period)
 
-    def velocity_walk(self) -> float:
-        """Velocity random-walk density q [(m/s)^2/s] of u, v (robust profile): a^2 T (module doc).
+    def velocity_error(self, airspeed: float) -> tuple[float, float]:
+        """(sigma [m/s] per axis, tau [s]) of the Gauss-Markov velocity error of the IMU's scale and cross-axis
+        error (module doc): sigma = 2 ``accel_scale_error`` x ``airspeed`` (a 180 deg turn's velocity change),
+        tau = ``manoeuvre_time``."""
+        return 2.0 * self.accel_scale_error * max(float(airspeed), 0.0), float(self.manoeuvre_time)
 
-        a = sqrt(2) ``accel_scale_error`` ``race_load`` g (scale factor and cross-axis error, each
-        ``accel_scale_error`` of the load), a bias over a turn of T = ``manoeuvre_time`` s.
-        """
-        from estimation.constants import GRAVITY
+    def attitude_walk(self) -> float:
+        """Attitude random-walk density q [rad^2/s] per axis (robust profile): 2 sigma^2 / tau, the driving noise of
+        the Gauss-Markov attitude error the gyro's scale and cross-axis error leaves, sigma = ``gyro_scale_error``
+        x pi (a 180 deg turn's rotation; the roll into the bank and out of it cancel), tau = ``manoeuvre_time``;
+        the AHRS holds its level, which the Gauss-Markov decay would (module doc)."""
+        sigma = self.gyro_scale_error * np.pi
+        return float(2.0 * sigma * sigma / max(self.manoeuvre_time, 1e-9))
 
-        a = np.sqrt(2.0) * self.accel_scale_error * self.race_load * GRAVITY
-        return float(a * a * self.manoeuvre_time)
+    def position_walk(self, airspeed: float) -> float:
+        """Position random-walk density q_p [m^2/s] per NED axis (robust profile): 2 sigma_v^2 tau, the long-time
+        growth of the integrated :meth:`velocity_error` and an upper bound of it at every time (module doc)."""
+        sigma, tau = self.velocity_error(airspeed)
+        return float(2.0 * sigma * sigma * tau)
 
     def gps_offset(self) -> tuple[float, float]:
         """(sigma [m], tau [s]) of the jamming offset, a first-order Gauss-Markov process.

@@ -73,7 +73,10 @@ class Problem:
     bearings: object | None = None  # the pylon-bearing MeasurementStream ("+ B", pipeline.stages.bearings), or None
 
 
-def profile_config(profile: str, specs: SensorSpecs) -> dict:
+NOMINAL_AIRSPEED = 80.0  # m/s: a race airplane's speed (300 km/h) when no log is at hand (build_problem: the log's)
+
+
+def profile_config(profile: str, specs: SensorSpecs, airspeed: float = NOMINAL_AIRSPEED) -> dict:
     """FilterConfig keywords of an estimation profile.
 
     ``paper``: the paper's filters exactly (no gate, IMM model 2 = GPS R x100, model likelihood from
@@ -95,7 +98,7 @@ def profile_config(profile: str, specs: SensorSpecs) -> dict:
         # rejected, Filter 3 + G no better than Filter 3); vision drops its own outliers (misfit, association)
         return {"gate_sigma": float(specs.innovation_gate), "gate_exempt": ("camera",),
                 "imm_gps_scale": (specs.gps_jammed_noise / specs.gps) ** 2, "gps_offset": offset,
-                "imm_evidence": "all", "backward_imm_prior": "forward", "Q2": robust_Q2(specs),
+                "imm_evidence": "all", "backward_imm_prior": "forward", "Q2": robust_Q2(specs, airspeed),
                 "gps_window": float(specs.gps_consistency_window) or None}  # 0: the test off
     raise RacepathError(f"unknown estimation profile '{profile}' (choose from {', '.join(PROFILES)})")
 
@@ -105,31 +108,52 @@ def has_wind(profile: str) -> bool:
     return profile == "robust"
 
 
-POS_FLOOR = 1e-3  # m per q2_period step: the horizontal position's own process noise (robust_Q2)
+Q2_FLOOR = 1e-3  # m (m/s) per q2_period step: the body velocities' own process noise (robust_Q2)
 
 
-def robust_Q2(specs: SensorSpecs) -> np.ndarray:
-    """Q2 (18, 18) per q2_period: the paper's for the 16 states but the horizontal channel, and the specs'
-    wind random walk for w_N, w_E.
+def robust_Q2(specs: SensorSpecs, airspeed: float = NOMINAL_AIRSPEED) -> np.ndarray:
+    """Q2 (18, 18) per q2_period: the paper's for the biases, the specs' for the velocity, the position and the
+    attitude (``SensorSpecs.attitude_walk``, the gyro's scale and cross-axis error), and the specs' wind random
+    walk for w_N, w_E.
 
-    Horizontal channel (docs/estimation.md, "Recovery"): the paper's Q2 gives u, v a 7 m/s/sqrt(s) and
-    x_E, y_E a 5 m/sqrt(s) random walk, with which the estimate follows a drag-off of 33 m/s and its
-    innovations stay white.  Physically u, v err by what the IMU does not measure (the specs'
-    ``velocity_walk``: scale and cross-axis error at a race turn's load, 1.2 m/s/sqrt(s)), and the
-    position has no error of its own: eq. (7) is exact kinematics, the step's integration error
-    (linear input interpolation at 50 Hz under a 200 m/s^3 jerk) is ~1e-5 m per step.  Q2 on x_E, y_E is
-    POS_FLOOR^2 per step, a floor for the square root's conditioning far below anything GPS resolves.
-    The vertical (w, z_E) keeps the paper's: it is held by the baro and its NEES was measured ~1 with it.
+    Velocity and position (docs/estimation.md, "Dead-reckoning growth"; pipeline.io.sensor_specs): the
+    IMU's unmodelled scale and cross-axis error leaves a *bounded* velocity error, a first-order
+    Gauss-Markov process of sigma 2 s V per axis and correlation time ``manoeuvre_time``
+    (``SensorSpecs.velocity_error`` at ``airspeed`` V); its position error is bounded by a random walk of
+    density 2 sigma^2 tau (``SensorSpecs.position_walk``) on x_E, y_E, z_E, which is what they get.  The
+    body velocities u, v, w have no error source of their own beyond Q1 (eq. 7 is exact kinematics):
+    Q2_FLOOR^2 per step, a floor for the square root's conditioning.  The paper's gave u, v a 7 m/s/sqrt(s)
+    random walk (the estimate followed a 33 m/s drag-off with white innovations, "Recovery") and w
+    0.57 m/s/sqrt(s), a walk whose position sigma grows as t^1.5 in dead reckoning: 2-5 x the real error
+    over a 10-30 s GPS gap.
     """
     from estimation.filters import FilterConfig, paper_Q2
 
     Q2 = np.zeros((model.N_STATE_WIND, model.N_STATE_WIND))
     Q2[: model.N_STATE, : model.N_STATE] = paper_Q2()
-    Q2[0, 0] = Q2[1, 1] = specs.velocity_walk() * FilterConfig.q2_period  # u, v (eq. 3's first states)
-    h = np.r_[model.POS.start, model.POS.start + 1]  # x_E, y_E
-    Q2[h, h] = POS_FLOOR**2
+    v, p = np.arange(model.VEL.start, model.VEL.stop), np.arange(model.POS.start, model.POS.stop)
+    Q2[v, v] = Q2_FLOOR**2
+    Q2[p, p] = specs.position_walk(airspeed) * FilterConfig.q2_period
+    e = np.arange(model.QUAT.start, model.QUAT.stop)  # a rotation's angle variance per axis = 4 x a component's
+    Q2[e, e] = specs.attitude_walk() / 4.0 * FilterConfig.q2_period
     Q2[model.WIND, model.WIND] = np.diag(specs.wind_Q(FilterConfig.q2_period))
     return Q2
+
+
+def median_airspeed(tel) -> float:
+    """The log's median true airspeed [m/s]; without a pitot the median GPS ground speed (the wind is small
+    against a race's speed); NOMINAL_AIRSPEED when neither has two samples."""
+    tas = tel.tas.values[:, 0] if len(tel.tas) else np.empty(0)
+    tas = tas[np.isfinite(tas)]
+    if len(tas):
+        return float(np.median(tas))
+    ok = _finite_rows(tel.gps)
+    t, ne = tel.gps.time[ok], tel.gps.values[ok]
+    if len(t) < 2:
+        return NOMINAL_AIRSPEED
+    dt = np.diff(t)
+    good = dt > 0
+    return float(np.median(np.hypot(*(np.diff(ne, axis=0)[good] / dt[good, None]).T)))
 
 
 def _fit_line(t, y, t0):
@@ -216,7 +240,7 @@ def build_problem(tel, fixes: pd.DataFrame | None, specs: SensorSpecs, profile: 
                   bearings: pd.DataFrame | None = None) -> Problem:
     """Inputs, measurement streams and the initial state of a telemetry log (+ camera fixes, + the pylon
     bearings table of pipeline.io.bearings), for a profile."""
-    config = profile_config(profile, specs)
+    config = profile_config(profile, specs, median_airspeed(tel))
     from estimation.measurements import ahrs_stream, baro_stream, camera_stream, gps_stream, tas_stream
 
     for name in ("imu", "baro", "gps"):
@@ -293,9 +317,7 @@ def _tas_wind_sigma(tel, specs: SensorSpecs, wind: bool) -> float:
     rate = _rate(tel.tas.time)
     if not wind:
         return float(white_equivalent(specs.tas_wind_sigma(), specs.wind_time_constant, rate))
-    tas = tel.tas.values[:, 0]
-    airspeed = float(np.median(tas[np.isfinite(tas)])) if np.isfinite(tas).any() else 1.0
-    return specs.tas_gust_sigma(airspeed, rate)
+    return specs.tas_gust_sigma(median_airspeed(tel), rate)
 
 
 def gps_sigmas(tel, specs: SensorSpecs) -> np.ndarray:
