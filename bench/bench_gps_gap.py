@@ -9,8 +9,8 @@ sigma overstates the error), and the mean horizontal NEES e' P^-1 e (2 if honest
 
 The simulator's IMU has no scale-factor or cross-axis error (pipeline/sim/sensors.py); the filters
 budget for them at the specs (``accel_scale_error``, ``gyro_scale_error``).  ``--scale`` draws them per
-seed at the specs, a matrix I + S (every entry of S normal, sigma = the spec) applied to the logged
-accelerometer and gyro triads, so that the real error contains what the filter budgets for.
+seed at the specs (tests/support/gap_flight.py, ``with_scale_errors``), so that the real error contains
+what the filter budgets for.
 
     python bench/bench_gps_gap.py [--gates gates.yaml] [--seeds 1 .. 10] [--gap 30] [--at 10 20 30]
                                   [--variants filter1 filter3] [--scale] [--csv out.csv]
@@ -31,44 +31,16 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))  # this checkout
 from pipeline.io.sensor_specs import SensorSpecs, load_specs
 from pipeline.io.telemetry import telemetry_from_frame
 from pipeline.io.track import default_track_path, load_track
-from pipeline.sim.race import simulate_race
-from pipeline.sim.scenario import parse_scenario
 from pipeline.stages import estimate
 from pipeline.stages.results import VARIANT_BY_KEY
-
-
-def gap_race(track, seed: int, gap: float, laps: int):
-    """(race, gap start): a race without jammed windows and one GPS dropout of ``gap`` s."""
-    start = float(np.random.default_rng(7000 + seed).uniform(12.0, 20.0))
-    sc = parse_scenario({"gps": {"windows": [], "faults": [{"kind": "dropout", "start": start,
-                                                            "end": start + gap}]}}, "<bench gap>")
-    return simulate_race(track, sc, seed=seed, laps=laps), start
-
-
-SCALE_ERROR = 0.005  # per entry of S, accelerometer and gyro: the specs' default class (fixed: the truth, not the filter's)
-
-
-def with_scale_errors(frame: pd.DataFrame, seed: int) -> pd.DataFrame:
-    """The log's IMU triads times I + S, S drawn at SCALE_ERROR (module doc)."""
-    rng = np.random.default_rng(9000 + seed)
-    out = frame.copy()
-    for cols in (["ax", "ay", "az"], ["p", "q", "r"]):
-        s = SCALE_ERROR
-        M = np.eye(3) + rng.normal(0.0, s, (3, 3))
-        out[cols] = frame[cols].to_numpy(float) @ M.T
-    return out
+from tests.support.gap_flight import gap_errors, gap_race, with_scale_errors
 
 
 def gap_rows(est, race, start: float, at) -> list[dict]:
     """Per time ``start + a``: horizontal error, predicted sigma sqrt(trace P_NE), NEES."""
-    tr = race.truth
-    t = start + np.asarray(at, float)
-    true = np.column_stack([np.interp(t, tr["time"], tr[c]) for c in ("x_E", "y_E")])
-    d = est.position_at(t)[:, :2] - true
-    P = est.P_pos_at(t)[:, :2, :2]
-    nees = np.einsum("ki,kij,kj->k", d, np.linalg.inv(P), d)
-    return [{"at": float(a), "err": float(np.linalg.norm(d[k])), "sigma": float(np.sqrt(np.trace(P[k]))),
-             "nees": float(nees[k])} for k, a in enumerate(at)]
+    err, sigma, nees = gap_errors(est, race, start + np.asarray(at, float))
+    return [{"at": float(a), "err": float(err[k]), "sigma": float(sigma[k]), "nees": float(nees[k])}
+            for k, a in enumerate(at)]
 
 
 def run_seed(seed, track, specs, profile, gap, at, keys, laps, scale=False):

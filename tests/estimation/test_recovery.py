@@ -6,6 +6,7 @@ and the filter is locked out after it (> 100 m off 5 s later): these tests fail 
 
 from __future__ import annotations
 
+import numpy as np
 import pytest
 
 from estimation import model
@@ -64,13 +65,17 @@ def test_the_smoother_is_back_under_3m_within_5s_of_a_ramp_too():
     assert err[after].max() < 3.0 and inside.mean() >= 0.97
 
 
-def test_the_horizontal_process_noise_is_the_specs_physics_at_any_step():
+def test_the_kinematic_process_noise_is_the_specs_physics_at_any_step():
     from pipeline.io.sensor_specs import SensorSpecs
-    from pipeline.stages.estimate import robust_Q2
+    from pipeline.stages.estimate import Q2_FLOOR, robust_Q2
 
     specs = SensorSpecs()
-    Q2 = robust_Q2(specs)
-    assert Q2[0, 0] == Q2[1, 1] == pytest.approx(specs.velocity_walk() * 0.02)
-    assert specs.velocity_walk() == pytest.approx(2.0 * (0.005 * 10.0 * 9.80665) ** 2 * 3.0)  # a^2 T
-    assert SensorSpecs(race_load=5.0).velocity_walk() == pytest.approx(specs.velocity_walk() / 4.0)
-    assert Q2[7, 7] < 1e-4 * Q2[0, 0]  # no random walk of its own on the horizontal position (eq. 7 is exact)
+    Q2 = robust_Q2(specs, 80.0)
+    # the scale error's Gauss-Markov velocity error (2 s V, tau = T) carried as its position walk 2 sigma^2 tau,
+    # the same on the three NED axes; u, v, w only the floor
+    assert specs.velocity_error(80.0) == pytest.approx((2.0 * 0.005 * 80.0, 3.0))
+    np.testing.assert_allclose(np.diag(Q2)[7:10], 2.0 * 0.8**2 * 3.0 * 0.02)
+    np.testing.assert_allclose(np.diag(Q2)[0:3], Q2_FLOOR**2)
+    # the quaternion: a quarter of the gyro scale error's attitude walk 2 (s pi)^2 / T per component
+    np.testing.assert_allclose(np.diag(Q2)[3:7], 2.0 * (0.005 * np.pi) ** 2 / 3.0 / 4.0 * 0.02)
+    assert robust_Q2(specs, 40.0)[7, 7] == pytest.approx(Q2[7, 7] / 4.0)  # sigma_v^2 goes as V^2

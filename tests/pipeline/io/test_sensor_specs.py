@@ -10,8 +10,9 @@ from pipeline.errors import RacepathError
 from pipeline.io.sensor_specs import SensorSpecs, load_specs
 
 
-def _dead_reckoning_P(rate: float, duration: float = 2.0) -> np.ndarray:
-    """Covariance after ``duration`` s of pure dead reckoning (no measurement, no Q2) in level flight."""
+def _dead_reckoning_P(rate: float, duration: float = 2.0, Q2=None) -> np.ndarray:
+    """Covariance after ``duration`` s of pure dead reckoning (no measurement, no Q2 unless given) in level
+    flight."""
     t = np.arange(int(round(duration * rate)) + 1) / rate
     u = np.zeros((len(t), 6))
     u[:, 2] = -GRAVITY  # level, unaccelerated: the accelerometer reads -g along body z
@@ -19,7 +20,8 @@ def _dead_reckoning_P(rate: float, duration: float = 2.0) -> np.ndarray:
     x0[model.VEL] = [70.0, 0.0, 0.0]
     x0[model.QUAT] = [1.0, 0.0, 0.0, 0.0]
     P0 = np.diag(np.r_[np.full(3, 1e-6), np.full(4, 1e-10), np.full(3, 1e-6), np.full(6, 1e-12)])
-    res = run_filter(t, u, [], x0, P0, SensorSpecs().Q1(rate), np.zeros((16, 16)), config=FilterConfig())
+    Q2 = np.zeros((16, 16)) if Q2 is None else Q2
+    res = run_filter(t, u, [], x0, P0, SensorSpecs().Q1(rate), Q2, config=FilterConfig())
     return res.P[-1]
 
 
@@ -29,6 +31,32 @@ def test_q1_from_densities_gives_the_same_dead_reckoning_growth_at_50_and_200_hz
         v50, v200 = np.diagonal(P50)[block], np.diagonal(P200)[block]
         np.testing.assert_allclose(v200, v50, rtol=0.05)  # a per-sample Q1 held at 200 Hz gives a quarter
     assert np.diagonal(P50)[model.VEL][0] > 10 * 1e-6  # the input noise did grow it
+
+
+@pytest.mark.parametrize("rate", [25.0, 100.0, 400.0])
+def test_the_robust_q2_gives_the_specs_position_walk_at_any_logger_rate(rate):
+    from pipeline.stages.estimate import robust_Q2
+
+    # the attitude walk off: the filter's renormalisation of the quaternion takes a rate-dependent part of any
+    # additive quaternion Q2 (measured: 88 % of it kept at 50 Hz, 54 % at 400 Hz; docs/estimation.md)
+    specs, T = SensorSpecs(gyro_scale_error=0.0), 4.0
+    Q2 = robust_Q2(specs, 70.0)[:16, :16]  # the kinematic states (no wind: level flight, no TAS)
+    d50, d = np.diagonal(_dead_reckoning_P(50.0, T, Q2)), np.diagonal(_dead_reckoning_P(rate, T, Q2))
+    kin = np.r_[model.VEL.start:model.VEL.stop, model.POS.start:model.POS.stop]
+    np.testing.assert_allclose(d[kin], d50[kin], rtol=0.05)  # Q2 is per second: unscaled, 400 Hz would be 8 x
+    # the position walk is 2 sigma_v^2 tau, sigma_v = 2 s V: 2 (2 x 0.005 x 70)^2 x 3 = 2.94 m^2/s per axis
+    assert specs.position_walk(70.0) == pytest.approx(2.0 * (2.0 * 0.005 * 70.0) ** 2 * 3.0)
+    np.testing.assert_allclose(d[model.POS], specs.position_walk(70.0) * T, rtol=0.05)
+
+
+def test_the_attitude_walk_is_the_gyro_scale_error_over_a_turn():
+    from pipeline.stages.estimate import robust_Q2
+
+    specs = SensorSpecs()
+    assert specs.attitude_walk() == pytest.approx(2.0 * (0.005 * np.pi) ** 2 / 3.0)  # 2 (s pi)^2 / tau
+    assert SensorSpecs(manoeuvre_time=6.0).attitude_walk() == pytest.approx(specs.attitude_walk() / 2.0)
+    # a rotation's angle variance per axis is 4 x a quaternion component's: a quarter per component
+    np.testing.assert_allclose(np.diagonal(robust_Q2(specs))[model.QUAT], specs.attitude_walk() / 4.0 * 0.02)
 
 
 def test_q1_at_50_hz_is_the_per_sample_datasheet_figure():

@@ -175,13 +175,13 @@ def test_robust_profile_carries_the_wind_states_and_the_paper_profile_keeps_the_
     assert np.array_equal(robust.P0[:16, :16], paper.P0)
     np.testing.assert_allclose(np.diag(robust.P0)[16:], specs.wind_speed**2)
     Q2 = FilterConfig(**robust.config).Q2
-    # ... and the paper's Q2 but the horizontal channel (u, v; x_E, y_E: estimate.robust_Q2, the specs' physics)
-    h = [0, 1, 7, 8]
-    keep = np.ones(16, dtype=bool)
-    keep[h] = False
-    assert np.array_equal(Q2[:16, :16][np.ix_(keep, keep)], paper_Q2()[np.ix_(keep, keep)])
-    np.testing.assert_allclose(np.diag(Q2)[[0, 1]], specs.velocity_walk() * FilterConfig.q2_period)
-    assert np.all(np.diag(Q2)[[7, 8]] < 1e-4 * np.diag(paper_Q2())[[7, 8]])
+    # ... and the paper's Q2 but the kinematic channels (u, v, w; quaternion; x_E, y_E, z_E: estimate.robust_Q2,
+    # the specs' physics at the log's median airspeed)
+    spec = list(range(0, 10))
+    assert np.array_equal(Q2[10:16, 10:16], paper_Q2()[10:16, 10:16])
+    np.testing.assert_allclose(Q2[:16, :16][np.ix_(spec, spec)],
+                               estimate.robust_Q2(specs, estimate.median_airspeed(tel))[np.ix_(spec, spec)])
+    assert np.all(np.diag(Q2)[[7, 8]] < 1e-2 * np.diag(paper_Q2())[[7, 8]])
     np.testing.assert_allclose(np.diag(Q2)[16:], specs.wind_walk**2 * FilterConfig.q2_period)
     # TAS R: the pitot's noise and the gusts the wind states do not follow, not the steady wind
     tas_robust = next(s for s in robust.streams if s.name == "tas")
