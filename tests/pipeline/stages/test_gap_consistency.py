@@ -22,11 +22,10 @@ from tests.support.gap_flight import gap_errors, gap_race, with_scale_errors
 
 GAP, START = 20.0, 12.0  # s: a 20 s gap inside the 38 s lap
 AT = np.arange(5.0, GAP + 1e-9, 5.0)  # s into the gap
-# rms sigma / rms error over the gap's samples: 1 if honest.  With 2 seeds x 4 strongly correlated
-# samples the rms error has ~4 degrees of freedom (two 2-D errors): its 1 % quantile is
-# sqrt(chi2_4(0.01) / 4) = 0.19 of its mean... too wide to bound at 1 % alone, so OVERSTATE is the
-# factor the old Q2 exceeded on every one of bench/bench_gps_gap.py's windows (2.3-3.4 with scale errors,
-# 2.5-5.6 without) and the new one met on all (1.5-2.4): 2.5.
+# rms sigma / rms error over the gap's samples, 1 if honest.  The samples of one gap are strongly correlated:
+# two seeds give ~4 degrees of freedom (two 2-D errors), so even an honest filter exceeds 2.5 with ~4 %
+# probability (chi2_4 < 4 / 2.5^2).  2.5 is the stated bar, not honesty: this Q2 gives 2.0 on these seeds
+# (bench/bench_gps_gap.py --scale, 10 seeds: 1.5-2.4), the old one 4.1 (fails).
 OVERSTATE = 2.5
 SEEDS = (1, 2)
 
