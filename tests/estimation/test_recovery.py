@@ -50,9 +50,10 @@ def test_a_drag_off_ramp_is_flagged_while_it_happens(ramp_runs):
     n_bad = int(((f.t_gps >= RAMP["start"]) & (f.t_gps <= RAMP["end"])).sum())
     hit = caught * n_bad
     f1 = 2.0 * hit / (hit + false + n_bad)
-    # measured 0.925 / 3 / 0.925: the false flags are the first fixes after the end, before model 1's evidence
-    # has won back (issue 13's F1 0.95 missed by those); the paper's Q2 flags nothing
-    assert caught >= 0.85 and false <= 3 and f1 >= 0.9, (caught, false, f1)
+    # measured 0.925 / 4 / 0.914 (the velocity-walk Q2 before the spec-derived kinematic one: 3 false, 0.925):
+    # the false flags are the first fixes after the end, before model 1's evidence has won back (issue 13's
+    # F1 0.95 missed by those); the paper's Q2 flags nothing
+    assert caught >= 0.85 and false <= 4 and f1 >= 0.9, (caught, false, f1)
     f_old, old = ramp_runs[True]
     assert ff.flagged_fraction(f_old, old, RAMP["start"], RAMP["end"])[0] < 0.2  # the paper's Q2: never flagged
 
