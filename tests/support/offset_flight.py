@@ -1,7 +1,7 @@
 """The robust profile's filter on a short real-flight-like log with one GPS fault, 18 states.
 
 The synthetic flight of tests/support/est_flight.py with a steady wind (3, -4) m/s, tuned as the
-pipeline tunes a log: the robust profile's Q2 (``estimate.robust_Q2``: the specs' velocity random walk
+pipeline tunes a log: the robust profile's Q2 (``estimate.robust_Q2``: the specs' kinematic process noise
 and wind states, 18 states; ``paper_q2=True``: the paper's Q2 there, the code before it), TAS R = the gusts'
 white equivalent, GPS sigma 2.5 m (the specs'), and the robust profile's FilterConfig from the
 sensor specs.  ``offset=False`` is the same profile with IMM model 2 as it was before the GPS offset
