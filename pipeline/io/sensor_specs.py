@@ -119,8 +119,8 @@ states for it but that bound, a position random walk of density q_p = 2 sigma_v^
 (``position_walk``, 3.8 m^2/s at 80 m/s; Q2 of x_E, y_E, z_E = q_p x the step, any logger rate), exact
 for t >> tau and over by at most 2 sigma_v^2 tau^2 (3.4 m per axis) below it.  Over 10-30 s it is
 within 30 % of the constant-S growth s V t (5.2 / 8.1 / 10.2 m against 4.0 / 8.0 / 12.0 m per
-axis at 80 m/s; the bound 6.2 / 8.8 / 10.7 m).  Not modelled: the scale error times the gravity whose body direction a bank turns
-(s g T = 0.15 m/s per turn, 4 % of sigma_v^2).  The body velocities u, v, w get no walk of their own
+axis at 80 m/s; the bound 6.2 / 8.8 / 10.7 m).  Not modelled: the scale error times the gravity whose
+body direction a bank turns (s g T = 0.15 m/s per turn, 4 % of sigma_v^2).  The body velocities u, v, w get no walk of their own
 (a floor, ``estimate.Q2_FLOOR``): their error is the bounded one above, and the TAS, the baro and the
 GPS hold them.
 

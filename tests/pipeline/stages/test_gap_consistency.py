@@ -40,7 +40,7 @@ def gaps():
         problem = estimate.build_problem(tel, None, SensorSpecs(), "robust")
         est = estimate.run_variants(problem, [VARIANT_BY_KEY["filter1"]])["filter1"]
         out.append(gap_errors(est, race, start + AT))
-    return [np.concatenate(a) for a in zip(*out)]
+    return [np.concatenate(a) for a in zip(*out, strict=True)]
 
 
 def test_the_gap_sigma_bounds_the_real_error(gaps):
