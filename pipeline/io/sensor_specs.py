@@ -120,9 +120,9 @@ states for it but that bound, a position random walk of density q_p = 2 sigma_v^
 for t >> tau and over by at most 2 sigma_v^2 tau^2 (3.4 m per axis) below it.  Over 10-30 s it is
 within 30 % of the constant-S growth s V t (5.2 / 8.1 / 10.2 m against 4.0 / 8.0 / 12.0 m per
 axis at 80 m/s; the bound 6.2 / 8.8 / 10.7 m).  Not modelled: the scale error times the gravity whose
-body direction a bank turns (s g T = 0.15 m/s per turn, 4 % of sigma_v^2).  The body velocities u, v, w get no walk of their own
-(a floor, ``estimate.Q2_FLOOR``): their error is the bounded one above, and the TAS, the baro and the
-GPS hold them.
+body direction a bank turns (s g T = 0.15 m/s per turn, 4 % of sigma_v^2).  The body velocities u, v, w
+get no walk of their own (a floor, ``estimate.Q2_FLOOR``): their error is the bounded one above, and the
+TAS, the baro and the GPS hold them.
 
 Attitude process noise (robust profile, Q2 of the quaternion): the gyro's white noise is Q1 and its bias
 the bias states; unmodelled is again its scale-factor and cross-axis error, sigma
