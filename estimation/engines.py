@@ -9,12 +9,15 @@ from __future__ import annotations
 
 import numpy as np
 
-from estimation import adaptive, attitude, gps_offset, imm, model
+from estimation import adaptive, attitude, fastpass_kernels, gps_offset, imm, model
 from estimation.gating import accepted_samples, block_nis, rows_of
 from estimation.gps_monitor import make_window
 from estimation.gps_offset import GpsOffset
 from estimation.linalg import gaussian_log_likelihood
 from estimation.measurements import MeasurementVector
+
+if fastpass_kernels.AVAILABLE:
+    from estimation.fastpass_kernels import imm_rows, single_rows
 
 VARIANTS = ("ukf", "aukf", "imm")
 
@@ -68,6 +71,14 @@ class _UKFEngine:
 
     def forecast(self, u0, u1, dt, q1_scale, q2_scale):  # eq. (10), state part
         self.x, self.P = self.steps.forecast(self.x, self.P, u0, u1, dt, q1_scale, q2_scale)
+
+    def run_rows(self, p, r, r_end, d, ci):
+        """Rows r, r + d, ... in one compiled call up to the next row for Python (estimation.fastpass_kernels,
+        ``p``: estimation.filter_pass._Pass) or a full chunk: (status, next row, chunk fill)."""
+        st, r, ci, self.x, self.P = single_rows(
+            r, r_end, d, r != p.first, np.ascontiguousarray(self.x), np.ascontiguousarray(self.P), *p.grid,
+            *_kernel_consts(self.steps), *p.pack, p.python_row, *p.outputs, p.want_pred, *p.chunk, ci, *p.records)
+        return st, r, ci
 
     def _update(self, t, x, P, batch, R):
         """Measure, gate, assimilate the kept samples: (x, P, nu, P_yy, y_hat, keep)."""
@@ -153,7 +164,8 @@ class _IMMEngine(_UKFEngine):
             Q2[: self.n, : self.n] = steps.Q2  # no Q2 on b: gps_offset.propagate adds its noise
             self.steps_j = (steps, type(steps)(steps.Q1, Q2, steps.rule, steps.normalize))
             xa, Pa = gps_offset.prior(x0, P0, self.offset, cfg.gps_offset_prior)
-            self.xs, self.Ps, self.c = imm.imm_mix_offset([x0, xa], [P0, Pa], self.mu, self.Pi, self.offset)
+            self.xs, self.Ps, self.c = imm.imm_mix_offset([x0, xa], [P0, Pa], self.mu, self.Pi, self.offset,
+                                                                 steps.combine)
         self.log_lik = None  # (2,) model log-likelihoods of the data since the last mixing
 
     def offset_estimate(self):
@@ -179,6 +191,23 @@ class _IMMEngine(_UKFEngine):
             self.xs[j], self.Ps[j] = self.steps_j[j].forecast(self.xs[j], self.Ps[j], u0, u1, dt, q1_scale, q2_scale)
         if self.offset is not None:
             self.xs[1], self.Ps[1] = gps_offset.propagate(self.xs[1], self.Ps[1], dt, self.offset)
+
+    def run_rows(self, p, r, r_end, d, ci):
+        """Both models over rows r, r + d, ... in one compiled call (estimation.fastpass_kernels.imm_rows), up to
+        the next row for Python (an adaptive-stream epoch: evidence, mixing) or a full chunk."""
+        fa, fb = _kernel_consts(self.steps_j[0]), _kernel_consts(self.steps_j[1])
+        ll = np.zeros(2) if self.log_lik is None else np.array(self.log_lik, dtype=float)
+        tau, var = (1.0, 0.0) if self.offset is None else (float(self.offset.tau), self.offset.variance)
+        c = lambda a: np.ascontiguousarray(a, dtype=float)  # noqa: E731
+        st, r, ci, x1, P1, x2, P2, ll, has_ll = imm_rows(
+            r, r_end, d, r != p.first, c(self.xs[0]), c(self.Ps[0]), c(self.xs[1]), c(self.Ps[1]), c(self.c),
+            c(self.mu), ll, self.log_lik is not None, self.cfg.imm_evidence == "all", self.offset is not None, tau,
+            var, *p.grid, fa[0], fa[1], fb[1], *fa[2:5], *fb[2:5], fa[5], *fa[6:9], *fb[6:9], fa[9], fa[10], fa[11],
+            *p.pack, p.python_row, *p.outputs, p.pre["c"], p.post["model_prob"], p.want_pred, *p.chunk, ci,
+            *p.records)
+        self.xs[0], self.Ps[0], self.xs[1], self.Ps[1] = x1, P1, x2, P2
+        self.log_lik = ll if has_ll else None
+        return st, r, ci
 
     def _measure(self, j, batch, R):
         y, y_hat, P_yy0, P_xy = self.steps_j[j].measure(self.xs[j], self.Ps[j], batch)  # eq. (10)
@@ -241,7 +270,8 @@ class _IMMEngine(_UKFEngine):
             if self.offset is None:
                 self.xs, self.Ps, self.c = imm.imm_mix(self.xs, self.Ps, self.mu, self.Pi)  # step 1 of next cycle
             else:
-                self.xs, self.Ps, self.c = imm.imm_mix_offset(self.xs, self.Ps, self.mu, self.Pi, self.offset)
+                self.xs, self.Ps, self.c = imm.imm_mix_offset(self.xs, self.Ps, self.mu, self.Pi, self.offset,
+                                                              self.steps.combine)  # compiled or numpy
         return y - y_hat_c, S, R, keep_any
 
     def _flag_evidence(self, meas0, sl):
@@ -276,6 +306,13 @@ class _IMMEngine(_UKFEngine):
         self.log_lik = ll if self.log_lik is None else self.log_lik + ll
 
 
+def _kernel_consts(steps):
+    """A compiled steps object's constants in the kernels' order: SQ1, Q2, forecast weights (wm, wc, c, centre),
+    measurement weights (wm, wc, c, centre), normalize, g (estimation.fastukf.FastUKF)."""
+    f = steps.fast
+    return (f.SQ1, f.Q2, *f.wf, *f.wm, f.normalize, model.GRAVITY)
+
+
 _ENGINES = {"ukf": _UKFEngine, "aukf": _AUKFEngine, "imm": _IMMEngine}
 
 
@@ -285,7 +322,8 @@ def make_engine(variant: str, x0, P0, cfg, steps):
     Interface: ``forecast(u_start, u_end, dt, q1_scale, q2_scale)`` (:meth:`TimeGrid.step` gives
     the arguments), ``assimilate(t, vec) -> (nu, P_yy, R, accepted)`` for a MeasurementVector
     (accepted (n_samples,) bool: passed the innovation gate; IMM: in some model),
-    ``state() -> (x, P)`` (IMM: the combined estimate), and the variant's signals
+    ``state() -> (x, P)`` (IMM: the combined estimate), ``run_rows(pass, r, r_end, d, ci)`` (compiled backend:
+    a run of rows in one numba call, :mod:`estimation.fastpass_kernels`), and the variant's signals
     (``mu`` for the IMM, ``s_k``/``s_k_time`` lists for the AUKF-CS).  ``steps`` from
     :func:`estimation.steps.make_steps`; ``cfg`` an :class:`estimation.run.FilterConfig`.
     """
