@@ -312,12 +312,21 @@ def build_problem(tel, fixes: pd.DataFrame | None, specs: SensorSpecs, profile: 
                    bearings=bearing)
 
 
+def baro_consider_variance(problem: Problem, time) -> np.ndarray:
+    """The baro's slow error (offset, drift: ``SensorSpecs.baro_bias_variance``) that the robust profile adds
+    to a run's vertical variance at ``time`` [m^2] (no filter state carries it); 0 where the profile has none."""
+    time = np.asarray(time, dtype=float)
+    if problem.baro_consider is None:
+        return np.zeros_like(time)
+    specs, t_start = problem.baro_consider
+    return specs.baro_bias_variance(time - t_start)
+
+
 def _add_baro_consider(problem: Problem, est: Estimate) -> Estimate:
-    """The baro's slow error (offset, drift: ``SensorSpecs.baro_bias_variance``) on the vertical variance."""
+    """The baro's slow error on the vertical variance (:func:`baro_consider_variance`)."""
     if problem.baro_consider is not None:
-        specs, t_start = problem.baro_consider
         est.P_pos = np.array(est.P_pos, dtype=float, copy=True)
-        est.P_pos[:, 2, 2] += specs.baro_bias_variance(np.asarray(est.time) - t_start)
+        est.P_pos[:, 2, 2] += baro_consider_variance(problem, est.time)
     return est
 
 

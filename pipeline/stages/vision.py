@@ -142,7 +142,7 @@ def pose_prior(tel, specs=None, recovery: float = GuideParams().recovery,
     from estimation import model
     from estimation.constants import GRAVITY
     from pipeline.io.sensor_specs import SensorSpecs
-    from pipeline.stages.estimate import build_problem, forward
+    from pipeline.stages.estimate import baro_consider_variance, build_problem, forward
 
     specs = specs or SensorSpecs()
     if not len(tel.ahrs):
@@ -169,6 +169,10 @@ def pose_prior(tel, specs=None, recovery: float = GuideParams().recovery,
     tilt = np.hypot(np.radians(specs.ahrs_roll_pitch), turn)
     pos = np.asarray(res.x)[:, model.POS]
     cov = no_shrink_while_distrusted(np.asarray(res.P)[:, model.POS, model.POS], trusted)
+    # the altitude follows the baro, whose offset and drift no state carries: their variance (the specs') is on
+    # the vertical, as on every estimate (estimate._add_baro_consider); without it the water-plane test
+    # judged pylons against a height sigma of 0.65 m with the demo's baro 2-3 m off (its G9 passages lost)
+    cov[:, 2, 2] += baro_consider_variance(problem, res.time)
     return PosePrior(np.asarray(res.time), pos, cov, trusted, heading, tilt), None
 
 

@@ -41,6 +41,19 @@ def test_pose_prior_is_honest_where_trusted_and_distrusts_the_unreliable_window(
     assert np.all(np.isfinite(pose.cov)) and np.all(pose.heading_sigma > 0)
 
 
+def test_the_pose_priors_height_sigma_holds_the_baros_slow_error(race):  # noqa: F811
+    """The altitude follows the baro, whose offset and drift (specs: 2 m, 0.01 m/s) no state carries.  Without
+    them the prior's height sigma was 0.65-0.9 m with the height 2-3 m off (the simulated baro offset), and the
+    guided detector's water-plane test refused the demo's G9 pylons: 16 of 18 passages."""
+    r = load_race(race)
+    tel = load_telemetry(r.telemetry_path, r.track).between(*SPAN)
+    pose, _ = pose_prior(tel)
+    truth = pd.read_parquet(race / "truth.parquet")
+    z = np.interp(pose.time, truth.time.to_numpy(), truth.z_E.to_numpy())
+    m2 = (pose.position[:, 2] - z) ** 2 / pose.cov[:, 2, 2]
+    assert np.mean(m2 < 10.83) >= 0.999  # chi2(1) 99.9 %
+
+
 def test_the_covariance_does_not_shrink_within_a_distrusted_run():
     from pipeline.stages.vision import no_shrink_while_distrusted
 
