@@ -108,14 +108,20 @@ if AVAILABLE:
         return True, y_hat, P_yy, P_xy
 
     @_jit
-    def gate(nu, P_yy, a, b, dim, off, thr, keep):
-        """estimation.gating.accepted_samples: keep[k] = d^2 of sample k <= its threshold (thr < 0: not gated)."""
+    def gate(nu, P_yy, a, b, dim, off, thr, keep, Rs, Rgs, roff):
+        """estimation.gating.accepted_samples: keep[k] = d^2 of sample k <= its threshold (thr < 0: not gated),
+        against P_yy with the sample's gate R (``Rgs``, the pack's R_gate; = R for most streams) in place of its R
+        (estimation.engines._gated)."""
         for k in range(a, b):
             if thr[k] < 0.0:
                 keep[k - a] = True
                 continue
             o, d = off[k - a], dim[k]
-            ok, maha, _ = quadratic_logdet_kernel(nu[o:o + d].copy(), P_yy[o:o + d, o:o + d].copy())
+            S = P_yy[o:o + d, o:o + d].copy()
+            for i in range(d):
+                for j in range(d):
+                    S[i, j] = S[i, j] + (Rgs[roff[k] + i * d + j] - Rs[roff[k] + i * d + j])
+            ok, maha, _ = quadratic_logdet_kernel(nu[o:o + d].copy(), S)
             keep[k - a] = ok and maha <= thr[k]
 
     @_jit
@@ -207,7 +213,7 @@ if AVAILABLE:
                     time, u_grid, T_in, q2_period, SQ1, Q2, wfm, wfc, cf, centre_f, wmm, wmc, cm, centre_m,
                     normalize, grav,
                     row_start, dim, flat, code, quat, thr, Rs, roff, params_s, pidx, y_flat, sel_flat, sgn_flat,
-                    python_row,
+                    Rgs, python_row,
                     X_out, Ppos_out, Pdiag_out, at_meas, want_pred, cxp, cPp, cx, cP, ci,
                     rec_nu, rec_S, rec_R, rec_acc):
         """Filter 1 (and Filter 2 between adaptive-stream epochs) over rows r, r + d, ... (module docstring)."""
@@ -236,7 +242,7 @@ if AVAILABLE:
                 P_yy += R
                 nu = y - y_hat  # eq. (12)
                 keep = np.empty(b - a, dtype=np.bool_)
-                gate(nu, P_yy, a, b, dim, off, thr, keep)
+                gate(nu, P_yy, a, b, dim, off, thr, keep, Rs, Rgs, roff)
                 ok, xf, Pf = assimilate_kept(xf, Pf, y, y_hat, P_yy, P_xy, kept_rows(a, b, dim, off, keep),
                                              normalize)  # eq. (11); backward: y_{-k}, eq. (16)
                 if not ok or not _finite(xf, Pf):
@@ -286,7 +292,7 @@ if AVAILABLE:
                  time, u_grid, T_in, q2_period, SQ1, Q2a, Q2b, wfm_a, wfc_a, cf_a, wfm_b, wfc_b, cf_b, centre_f,
                  wmm_a, wmc_a, cm_a, wmm_b, wmc_b, cm_b, centre_m, normalize, grav,
                  row_start, dim, flat, code, quat, thr, Rs, roff, params_s, pidx, y_flat, sel_flat, sgn_flat,
-                 python_row,
+                 Rgs, python_row,
                  X_out, Ppos_out, Pdiag_out, at_meas, c_out, mu_out, want_pred, cxp, cPp, cx, cP, ci,
                  rec_nu, rec_S, rec_R, rec_acc):
         """Filter 3 between adaptive-stream epochs: both model-matched UKFs step each row in this one call
@@ -332,8 +338,8 @@ if AVAILABLE:
                 Pyy2 += R
                 k1 = np.empty(b - a, dtype=np.bool_)
                 k2 = np.empty(b - a, dtype=np.bool_)
-                gate(y1 - yh1, Pyy1, a, b, dim, off, thr, k1)
-                gate(y2 - yh2, Pyy2, a, b, dim, off, thr, k2)
+                gate(y1 - yh1, Pyy1, a, b, dim, off, thr, k1, Rs, Rgs, roff)
+                gate(y2 - yh2, Pyy2, a, b, dim, off, thr, k2, Rs, Rgs, roff)
                 keep = k1 | k2  # a sample every model rejects is an outlier: no evidence either way
                 if evidence_all:  # Bar-Shalom step 3, engines._IMMEngine._add_evidence
                     rows = kept_rows(a, b, dim, off, keep)

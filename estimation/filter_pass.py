@@ -184,8 +184,8 @@ def filter_pass(g: TimeGrid, streams, variant: str, x0, P0, Q1, Q2, cfg, backwar
     first, r_end = (K - 1, -1) if backward else (0, K)
     p = _Pass(first, (g.time, g.u_grid, g.T_in, g.q2_period),
               (pack.row_start, pack.dim, pack.flat, pack.code, pack.quat, pack.thr, pack.R, pack.roff, pack.params,
-               pack.pidx, pack.y, pack.sel, pack.sgn), pack.python_row, (x, P_pos, P_diag, at_meas), pre, post,
-              bool(sink.wants_pred),
+               pack.pidx, pack.y, pack.sel, pack.sgn, pack.R_gate), pack.python_row, (x, P_pos, P_diag, at_meas),
+              pre, post, bool(sink.wants_pred),
               (cxp, cPp, cx, cP), innov.arrays())
     compiled = steps.compiled
     layouts: dict = {}

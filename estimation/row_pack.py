@@ -13,8 +13,8 @@ in Python), ``quat[k]``, ``thr[k]`` (the gate's chi-square threshold of its dof,
 :func:`estimation.gating.gate_threshold`; -1: not gated: no gate, or an exempt stream),
 ``R[roff[k]:roff[k] + dim[k]**2]`` (its R block, row-major), ``params[pidx[k]]`` (the bearing's 27
 parameters; pidx -1 for other streams).  ``python_row[r]``: the row holds a sample of the adaptive stream
-(GPS: AUKF-CS window, sequential test, IMM mixing run in Python, at 5 Hz) or an uncompiled model, or a sample
-of a stream with its own gate covariance (``R_gate``).
+(GPS: AUKF-CS window, sequential test, IMM mixing run in Python, at 5 Hz) or an uncompiled model.  ``R_gate`` (laid out
+as ``R``): the R the gate judges each sample by (MeasurementStream.R_gate; R where a stream has none).
 ``skipped[name]``: the stream's non-finite samples inside the grid (each pass visits every row once).
 """
 
@@ -49,6 +49,7 @@ class RowPack:
     y: np.ndarray
     sel: np.ndarray
     sgn: np.ndarray
+    R_gate: np.ndarray
     python_row: np.ndarray
     skipped: dict
 
@@ -82,6 +83,7 @@ def build_row_pack(g, streams, adaptive_name: str, gate_sigma, exempt) -> RowPac
     sgn = np.empty(NY)
     roff = np.concatenate([[0], np.cumsum(dim * dim)]).astype(np.int64)
     R = np.empty(int(roff[-1]))
+    R_gate = np.empty(int(roff[-1]))
     has_params = np.array([s.params is not None for s in streams], dtype=bool)
     with_p = has_params[stream] if NS else np.zeros(0, dtype=bool)
     pidx = np.where(with_p, np.cumsum(with_p) - 1, -1).astype(np.int64)
@@ -99,6 +101,8 @@ def build_row_pack(g, streams, adaptive_name: str, gate_sigma, exempt) -> RowPac
         sel[cols] = info[s_idx][0]
         sgn[cols] = info[s_idx][1]
         R[roff[k][:, None] + np.arange(d * d)] = s.R[index[k]].reshape(-1, d * d)
+        R_g = s.R if s.R_gate is None else s.R_gate
+        R_gate[roff[k][:, None] + np.arange(d * d)] = R_g[index[k]].reshape(-1, d * d)
         if s.params is not None:
             params[pidx[k]] = s.params[index[k]]
         code[k], quat[k], thr[k] = info[s_idx][2], bool(s.quaternion), info[s_idx][3]
@@ -108,11 +112,5 @@ def build_row_pack(g, streams, adaptive_name: str, gate_sigma, exempt) -> RowPac
     if adaptive:
         python_row[row[np.isin(stream, adaptive)]] = True
     python_row[row[code == UNCOMPILED]] = True
-    # a stream with its own gate covariance (MeasurementStream.R_gate: the bearings' one-frame noise) is gated by
-    # the engines' Python rows (engines._gated); the kernels' gate reads the pack's R only
-    own_gate = [i for i, s in enumerate(streams) if s.R_gate is not None]
-    if own_gate:
-        python_row[row[np.isin(stream, own_gate)]] = True
     return RowPack(row_start, stream, index, row, dim, flat[:-1].copy(), code, quat, thr, R, roff[:-1].copy(),
-                   params, pidx, y, sel, sgn,
-                   python_row, skipped)
+                   params, pidx, y, sel, sgn, R_gate, python_row, skipped)

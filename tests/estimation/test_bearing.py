@@ -122,12 +122,16 @@ def test_the_gate_judges_a_sample_by_its_own_noise_not_its_white_equivalent(flig
     t, p, R, which = bearing_samples(f, np.random.default_rng(2))
     y = np.zeros((len(t), 4))
     y[which == 1] = 30.0 * np.sqrt(R[0, 0, 0]) * np.array([1.0, 0.0, 1.0, 0.0])  # measured value off by 30 sigma
-    accepted = {}
+    accepted, runs = {}, {}
     for name, R_gate in (("own", R), ("inflated", None)):
         stream = ms.MeasurementStream("bearing", t, y, 100.0 * R, bearing.MODEL, params=p, R_gate=R_gate)
-        res = run_filter(f.t_u, f.u, f.streams() + [stream], x0, P0, Q1, Q2, config=FilterConfig(gate_sigma=5.0))
-        inn = res.innovations["bearing"]
+        for backend in ("numba", "numpy"):  # the compiled rows' gate reads the row pack's R_gate (row_pack)
+            runs[name, backend] = run_filter(f.t_u, f.u, f.streams() + [stream], x0, P0, Q1, Q2,
+                                             config=FilterConfig(gate_sigma=5.0, backend=backend))
+        inn = runs[name, "numba"].innovations["bearing"]
         accepted[name] = inn.accepted[which[inn.index] == 1].mean()
+        assert np.array_equal(inn.accepted, runs[name, "numpy"].innovations["bearing"].accepted)
+        np.testing.assert_allclose(runs[name, "numba"].x, runs[name, "numpy"].x, rtol=0, atol=1e-9)
     assert accepted["own"] < 0.05, accepted
     assert accepted["inflated"] > 0.9, accepted
 
