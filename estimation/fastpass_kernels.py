@@ -174,18 +174,22 @@ if AVAILABLE:
             return False, x, P
         xm, Pm = forecast_kernel(x, L, SQ1, c1, Q2, abs(dt) / q2_period, u_grid[prev], u_grid[r], dt, wm, wc, c,
                                  centre, normalize, g)
-        return True, xm, Pm
+        return _finite(xm, Pm), xm, Pm  # non-finite: to the Python row, which names it
+
+    _EXP = np.int64(0x7FF0000000000000)  # IEEE 754 double: all exponent bits set = inf or NaN
+
+    @_jit
+    def _nonfinite_bits(a):
+        """Any inf or NaN in ``a``, from the bits: fastmath lets the compiler assume np.isfinite is always True."""
+        b = np.ascontiguousarray(a).reshape(-1).view(np.int64)
+        for i in range(b.shape[0]):
+            if b[i] & _EXP == _EXP:
+                return True
+        return False
 
     @_jit
     def _finite(x, P):
-        for i in range(x.shape[0]):
-            if not np.isfinite(x[i]):
-                return False
-        for i in range(P.shape[0]):
-            for j in range(P.shape[1]):
-                if not np.isfinite(P[i, j]):
-                    return False
-        return True
+        return not (_nonfinite_bits(x) or _nonfinite_bits(P))
 
     @_jit
     def _record(a, b, dim, flat, roff, off, nu, S, R, keep, rec_nu, rec_S, rec_R, rec_acc):

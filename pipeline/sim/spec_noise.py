@@ -44,7 +44,7 @@ def gust_periods(tau: float) -> tuple[float, float]:
 
 def scenario_from_specs(specs: SensorSpecs, base: Scenario, rng: np.random.Generator) -> Scenario:
     """``base`` with its sensor and wind errors from ``specs``; per-race constants drawn from ``rng``."""
-    if specs.wind_gust_length <= 0.0:
+    if specs.wind_gust_length <= 0.0 and specs.wind_gust > 0.0:
         raise RacepathError("sensor specs: wind_gust_length must be > 0 to simulate the gusts the filters assume "
                             "(Monte Carlo sim_noise: specs)")
     if specs.ahrs_turn_full <= specs.ahrs_turn_onset:
@@ -66,7 +66,8 @@ def scenario_from_specs(specs: SensorSpecs, base: Scenario, rng: np.random.Gener
                                drift=float(rng.normal(0.0, specs.baro_drift)))
     tas = dataclasses.replace(base.tas, noise=specs.tas, bias=0.0)
     gps = dataclasses.replace(base.gps, noise=specs.gps, alt_noise=specs.gps_vertical)
-    shortest, longest = gust_periods(specs.wind_gust_length / base.trajectory.speed)
+    shortest, longest = (gust_periods(specs.wind_gust_length / base.trajectory.speed) if specs.wind_gust > 0.0
+                         else (base.wind.gust_period_min, base.wind.gust_period_max))  # no gusts: periods unused
     north, east = rng.normal(0.0, specs.wind_speed, 2)
     wind = dataclasses.replace(base.wind, steady=(float(north), float(east), base.wind.steady[2]),
                                gust_std=specs.wind_gust, gust_period_min=shortest, gust_period_max=longest)

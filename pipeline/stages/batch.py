@@ -51,16 +51,7 @@ def _clean(value):
 def _guarded(kind: str, spec: dict, out: str, work, same=None) -> dict:
     """``work(folder) -> metrics`` unless the task is done with the spec's values of the keys of ``same``
     (key -> the value of a result written before the key existed); errors become the task's one-line result."""
-    quiet = os.environ.get("RACEPATH_QUIET")
-    os.environ["RACEPATH_QUIET"] = quiet or "1"  # a task is quiet; run in the caller's process, it leaves it as it was
-    try:
-        return _guarded_quiet(kind, spec, out, work, same)
-    finally:
-        if quiet is None:
-            del os.environ["RACEPATH_QUIET"]
-
-
-def _guarded_quiet(kind, spec, out, work, same) -> dict:
+    os.environ.setdefault("RACEPATH_QUIET", "1")  # per worker process, idempotent (threads share it)
     folder = Path(out) / spec["name"]
     done = _done(folder)
     if done is not None and all(done.get(k, old) == spec.get(k) for k, old in (same or {}).items()):

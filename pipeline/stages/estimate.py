@@ -133,7 +133,7 @@ def robust_Q2(specs: SensorSpecs, airspeed: float = NOMINAL_AIRSPEED) -> np.ndar
     Q2[: model.N_STATE, : model.N_STATE] = paper_Q2()
     v, p = np.arange(model.VEL.start, model.VEL.stop), np.arange(model.POS.start, model.POS.stop)
     Q2[v, v] = Q2_FLOOR**2
-    Q2[p, p] = specs.position_walk(airspeed) * FilterConfig.q2_period
+    Q2[p, p] = max(specs.position_walk(airspeed) * FilterConfig.q2_period, Q2_FLOOR**2)  # floor: a log at rest
     e = np.arange(model.QUAT.start, model.QUAT.stop)  # a rotation's angle variance per axis = 4 x a component's
     Q2[e, e] = specs.attitude_walk() / 4.0 * FilterConfig.q2_period
     Q2[model.WIND, model.WIND] = np.diag(specs.wind_Q(FilterConfig.q2_period))

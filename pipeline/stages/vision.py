@@ -312,7 +312,7 @@ def run_vision_stage(video: Path, track: Track, tel, video_offset: float, camera
              "frames_expected": s.frames_expected, "decode_errors": s.errors,
              "frames_with_pylons": res.frames_with_pylons, "fixes": len(fixes),
              "candidates": len(res.candidates), "rejected": dict(res.rejected),
-             "guided": dict(res.guide_counts), "bearings": len(res.bearings)}
+             "guided": dict(res.guide_counts), "bearings": len(bearings)}
     return VisionOutput(fixes=fixes, video=VideoInfo(str(video), video_offset,
                         frame_times + video_offset), detections=detections, regions=regions,
                         rejected=rejected, frame_times=frame_times,

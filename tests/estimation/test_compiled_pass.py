@@ -149,3 +149,15 @@ def test_the_row_pack_holds_each_rows_measurement_vector(robust_flight):
         np.testing.assert_array_equal(qs, rows.quat)
         np.testing.assert_array_equal(off, [s.start for s in vec.slices])
         assert pack.python_row[r] == (vec.adaptive_slice is not None)
+
+
+def test_the_compiled_finiteness_test_sees_nan_and_inf_despite_fastmath():
+    """The kernels are compiled with fastmath, under which LLVM may fold np.isfinite to True: the old test
+    never fired (a NaN state went on into the outputs).  It now reads the exponent bits."""
+    from estimation.fastpass_kernels import _finite
+
+    eye = np.eye(3)
+    assert _finite(np.ones(3), eye)
+    assert not _finite(np.array([1.0, np.nan, 0.0]), eye)
+    assert not _finite(np.ones(3), np.where(eye > 0, np.inf, 0.0))
+    assert not _finite(np.ones(3), -np.inf * eye)

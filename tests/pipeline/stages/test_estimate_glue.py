@@ -111,6 +111,7 @@ def test_robust_gps_sigma_follows_the_receivers_hdop_and_drops_fixes_without_a_s
 
 
 def test_a_factor_graph_that_gtsam_cannot_solve_leaves_out_smoother4_only(flight, monkeypatch, capsys):
+    monkeypatch.delenv("RACEPATH_QUIET", raising=False)  # a batch task run in this process sets it (batch._guarded)
     f, tel = flight
     problem = estimate.build_problem(tel, pd.DataFrame(), SensorSpecs())
 
