@@ -160,4 +160,4 @@ def test_the_compiled_finiteness_test_sees_nan_and_inf_despite_fastmath():
     assert _finite(np.ones(3), eye)
     assert not _finite(np.array([1.0, np.nan, 0.0]), eye)
     assert not _finite(np.ones(3), np.where(eye > 0, np.inf, 0.0))
-    assert not _finite(np.ones(3), -np.inf * eye)
+    assert not _finite(np.ones(3), np.where(eye > 0, -np.inf, 0.0))
