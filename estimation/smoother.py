@@ -34,7 +34,9 @@ IMM (Filter 3 / Smoother 3)
     jammed model instead of trusting the jammed GPS half).  Over a trailing jam (``imm_hold``,
     :func:`_trailing_jam`) the backward run holds the forward's model probabilities and starts on its
     end state: it is not independent of the forward there, so those rows are not fused (the smoothed
-    estimate is the forward one; docs/smoother.md, "No fusion over a trailing jam").  Smoothed model
+    estimate is the forward one; docs/smoother.md, "No fusion over a trailing jam").  A single model's
+    backward pass instead goes without the GPS its forward refused to the end (:func:`_without_gps_from`)
+    and every row is fused.  Smoothed model
     probabilities: mu^s_k(j) ~ mu^f_k(j) c^b_k(j) / pi(j), with mu^f the forward
     posterior and c^b the backward predicted probabilities (data after t_k) and pi the
     stationary distribution -- the two-filter rule for a discrete state, which neglects
@@ -267,6 +269,24 @@ def _trailing_rejection(innovations, g_time, window):
     return None if first is None else int(np.searchsorted(g_time, rec.time[first]))
 
 
+def _without_gps_from(g, streams, row):
+    """The grid of the backward pass: ``g`` without its GPS fixes from ``row`` on (``g`` if row is None).
+
+    Where a single-model forward filter ends refusing GPS (:func:`_trailing_rejection`), those fixes are what
+    its gate found inconsistent with everything before; a backward filter starting there from its
+    diffuse prior has nothing to judge them by, locks onto them (a 50-200 m jam) and carries the pull on into the
+    rows before (measured on the demo race: Smoother 1 + G 1.53 m against its filter's 1.26 m).  So the backward
+    pass goes without those fixes (they are not present, not skipped as non-finite): it dead-reckons from its
+    prior with every other sensor (the camera fixes are absolute and independent of the forward's data), stays
+    an estimate independent of the forward one, and eq. (17)-(18) apply on every row."""
+    names = [s.name for s in streams]
+    if row is None or "gps" not in names:
+        return g
+    keep = ~((g.item_stream == names.index("gps")) & (g.item_row >= row))
+    return dataclasses.replace(g, item_row=g.item_row[keep], item_stream=g.item_stream[keep],
+                               item_index=g.item_index[keep], _packs=[])
+
+
 def _stationary(Pi) -> np.ndarray:
     w, V = np.linalg.eig(np.asarray(Pi, dtype=float).T)
     v = np.real(V[:, np.argmin(np.abs(w - 1.0))])
@@ -342,7 +362,7 @@ def smooth(
         n = x0.shape[0]
         if xb0.shape != (n,) or Pb0.shape != (n, n):
             raise ValueError(f"backward_prior must be (x ({n},), P ({n}, {n})), the forward state's size")
-    cfg_b = cfg
+    cfg_b, g_b = cfg, g
     if variant == "imm" and cfg.backward_imm_prior == "forward":
         # the backward IMM starts in the mode the forward filter ended in (not gamma_0 inside a jammed window)
         cfg_b = dataclasses.replace(cfg, imm_prior=np.asarray(signals.model_prob[-1], dtype=float).copy())
@@ -350,14 +370,17 @@ def smooth(
             cfg_b = dataclasses.replace(cfg_b, gps_offset_prior=gps_offset.backward_prior(
                 signals.gps_offset_end, signals.P_pos[-1, :2, :2]),
                 imm_hold=_trailing_jam(g.time, signals.model_prob, cfg.gps_window or 1.0))
-    # over a trailing jam (imm_hold) the backward run is not independent of the forward: it holds the forward's
-    # model probabilities, starts on the forward's final mean and offset, and its only absolute reference is the
-    # jammed GPS.  Eq. (17)-(18) need independent estimates, so there the smoothed estimate is the forward one.
+    # over a trailing jam (imm_hold) the backward IMM is not independent of the forward: it holds the forward's
+    # model probabilities, starts on the forward's final mean and offset, and reads the jammed GPS through its
+    # offset states.  Eq. (17)-(18) need independent estimates, so there the smoothed estimate is the forward one.
+    # (Measured, 11-gate track seeds 42-46, telemetry only: a backward IMM without that GPS instead, as the single
+    # model below, gave Smoother 3 10.2 / 6.4 / 6.5 / 4.0 / 2.7 m against 9.4 / 5.7 / 3.4 / 3.4 / 4.1 m: it did not
+    # settle on the good GPS before the jam, and the smoothed covariance stayed the forward's.)
     forward_from = None if cfg_b.imm_hold is None else int(np.searchsorted(g.time, cfg_b.imm_hold[0]))
-    if variant != "imm" and cfg.gate_sigma is not None:  # the same for a single model, from its gate's decisions
-        forward_from = _trailing_rejection(signals.innovations, g.time, cfg.gps_window or 1.0)
+    if variant != "imm" and cfg.gate_sigma is not None:  # a single model: the GPS its gate refused to the end
+        g_b = _without_gps_from(g, streams, _trailing_rejection(signals.innovations, g.time, cfg.gps_window or 1.0))
     fuse = _Fuse(x_f, P_f, out_x, out_P, literal_paper, block, cfg.gate_sigma, forward_from)
-    result.backward, _, c_b = _run_pass(g, streams, variant, xb0, Pb0, Q1, Q2, cfg_b, backward=True, sink=fuse)
+    result.backward, _, c_b = _run_pass(g_b, streams, variant, xb0, Pb0, Q1, Q2, cfg_b, backward=True, sink=fuse)
     if variant == "imm":
         other = result.backward.model_prob if literal_paper else c_b
         result.model_prob = smoothed_model_probabilities(signals.model_prob, other, _stationary(cfg.imm_transition))

@@ -137,11 +137,14 @@ def test_a_flight_ending_in_a_long_jam_is_smoothed_no_worse_than_filtered():
 
 @pytest.mark.parametrize("variant", ["ukf", "aukf"])
 def test_a_single_model_smoother_is_no_worse_than_its_filter_over_a_trailing_jam(variant):
-    """The UKF / AUKF-CS smoothers on the same flight: the forward's gate refuses the jammed GPS to the end,
-    a backward filter started there from its diffuse prior takes the jammed GPS (its only absolute
-    reference), so over the trailing stretch of refused fixes the smoothed estimate is the forward one
-    (before: AUKF-CS smoother 42.6 m against its filter's 37.0 m; the UKF's fused backward happened to help
-    here, 85.1 against 97.8 m, so for it the test holds the rule, not the improvement)."""
+    """The UKF / AUKF-CS smoothers on the same flight: the forward's gate refuses the jammed GPS to the end.
+    A backward filter started there from its diffuse prior would take the jammed GPS (its only absolute
+    reference) and carry its pull into the rows before; so the backward pass goes without the GPS the forward
+    refused to the end and every row is fused.  Measured: UKF smoother 85.8 m against its filter's 90.5 m,
+    AUKF-CS 42.6 against 45.4 m; before the trailing stretch 0.74 / 0.71 m against 1.59 / 1.60 m.  Before
+    (the trailing rows the forward's, the rows before fused with a backward run that had followed the jam):
+    the smoother equalled the filter over the stretch, and on the demo race Smoother 1 + G was 1.53 m
+    against its filter's 1.26 m (now 0.84 m)."""
     from estimation.smoother import _trailing_rejection
 
     f, (x0, P0, Q1, Q2) = of.flight(45.0)
@@ -151,5 +154,8 @@ def test_a_single_model_smoother_is_no_worse_than_its_filter_over_a_trailing_jam
     err_s, _ = of.errors(f, res.time, res.x, res.P[:, model.POS, model.POS])
     start = _trailing_rejection(res.forward.innovations, res.time, of.SPECS.gps_consistency_window)
     assert start is not None and res.time[start] < 20.0  # the forward refused the jam: the case is what it says
-    np.testing.assert_array_equal(res.x[start:], res.forward.x[start:])
-    assert np.sqrt(np.mean(err_s**2)) <= np.sqrt(np.mean(err_f**2)) + 0.01
+    assert not np.any(res.backward.innovations["gps"].time >= res.time[start])  # the backward went without them
+    assert res.fusion_keep[start:].all(axis=1).mean() > 0.9  # the trailing rows are fused
+    rms = lambda e: np.sqrt(np.mean(e**2))  # noqa: E731
+    assert rms(err_s) < rms(err_f) and rms(err_s[start:]) < rms(err_f[start:])
+    assert rms(err_s[:start]) < 0.75 * rms(err_f[:start])  # the good stretch before is smoothed again
