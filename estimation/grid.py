@@ -112,8 +112,9 @@ def build_grid(t_u, u, streams, cfg) -> TimeGrid:
     item_row = np.repeat(np.searchsorted(grid, ev_time), counts[inside]).astype(np.int64)
     # length of the input interval that contains [grid[r], grid[r+1]]
     seg = np.clip(np.searchsorted(t_u, grid[:-1], side="right") - 1, 0, t_u.shape[0] - 2)
-    valid = [  # a sample is used only if its value and covariance are finite
-        np.all(np.isfinite(s.values), axis=1) & np.all(np.isfinite(s.R), axis=(1, 2)) for s in streams
+    valid = [  # a sample is used only if its value and covariances (the update's and the gate's) are finite
+        np.all(np.isfinite(s.values), axis=1) & np.all(np.isfinite(s.R), axis=(1, 2))
+        & (True if s.R_gate is None else np.all(np.isfinite(s.R_gate), axis=(1, 2))) for s in streams
     ]
     return TimeGrid(
         grid, at_input, item_row, events.stream[keep], events.sample[keep], interp_inputs(t_u, u, grid),

@@ -74,6 +74,9 @@ class Problem:
 
 
 NOMINAL_AIRSPEED = 80.0  # m/s: a race airplane's speed (300 km/h) when no log is at hand (build_problem: the log's)
+# m/s: below it nothing this tool serves flies: the clean stall speed of the slowest light aircraft (a Cessna 152,
+# 40 kt = 20.6 m/s); race and aerobatic airplanes stall at 55-60 kt.  A sample slower than it is on the ground.
+MIN_FLYING_SPEED = 20.0
 
 
 def profile_config(profile: str, specs: SensorSpecs, airspeed: float = NOMINAL_AIRSPEED) -> dict:
@@ -141,19 +144,28 @@ def robust_Q2(specs: SensorSpecs, airspeed: float = NOMINAL_AIRSPEED) -> np.ndar
 
 
 def median_airspeed(tel) -> float:
-    """The log's median true airspeed [m/s]; without a pitot the median GPS ground speed (the wind is small
-    against a race's speed); NOMINAL_AIRSPEED when neither has two samples."""
+    """The log's median true airspeed [m/s] while flying; without a pitot the median GPS ground speed (the wind
+    is small against a race's speed); NOMINAL_AIRSPEED when neither has two samples.
+
+    Only samples above MIN_FLYING_SPEED count (taxiing, the run-up and a pitot at rest are not flight; a
+    log that never exceeds it is taken whole): the speed is the scale of the velocity change a turn makes,
+    which the IMU's scale error turns into velocity error (robust_Q2)."""
     tas = tel.tas.values[:, 0] if len(tel.tas) else np.empty(0)
     tas = tas[np.isfinite(tas)]
     if len(tas):
-        return float(np.median(tas))
+        return _median_flying(tas)
     ok = _finite_rows(tel.gps)
     t, ne = tel.gps.time[ok], tel.gps.values[ok]
     if len(t) < 2:
         return NOMINAL_AIRSPEED
     dt = np.diff(t)
     good = dt > 0
-    return float(np.median(np.hypot(*(np.diff(ne, axis=0)[good] / dt[good, None]).T)))
+    return _median_flying(np.hypot(*(np.diff(ne, axis=0)[good] / dt[good, None]).T))
+
+
+def _median_flying(speed) -> float:
+    flying = speed[speed > MIN_FLYING_SPEED]
+    return float(np.median(flying if flying.size else speed))
 
 
 def _fit_line(t, y, t0):

@@ -192,6 +192,24 @@ def test_nan_measurement_skipped_and_counted(flight):
     assert np.all(np.isfinite(res.x)) and np.all(np.isfinite(res.P))
 
 
+def test_a_sample_whose_gate_covariance_is_not_finite_is_skipped_and_counted(flight):
+    """R_gate (a stream's own gate covariance, the bearings') is screened like R: before, a NaN in it reached the
+    gate (the compiled gate then refused the sample uncounted, the Python rows' chi-square test compared NaN)."""
+    import dataclasses
+
+    x0, P0, Q1, Q2 = filter_setup(flight)
+    gps = ms.gps_stream(flight.t_gps, flight.gps, SIG_GPS)
+    R_gate = gps.R.copy()
+    R_gate[[4, 9]] = np.nan
+    gps = dataclasses.replace(gps, R_gate=R_gate)
+    for backend in ("numba", "numpy"):
+        res = run_ukf(flight.t_u[:300], flight.u[:300], [gps], x0, P0, Q1, Q2,
+                      config=FilterConfig(gate_sigma=5.0, backend=backend))
+        assert res.skipped == {"gps": 2}, backend
+        assert 4 not in res.innovations["gps"].index and 9 not in res.innovations["gps"].index
+        assert np.all(np.isfinite(res.x)) and np.all(np.isfinite(res.P))
+
+
 def test_wrong_shapes_raise_clear_value_errors(flight):
     x0, P0, Q1, Q2 = filter_setup(flight)
     t, u = flight.t_u[:50], flight.u[:50]

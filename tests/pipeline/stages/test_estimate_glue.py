@@ -201,3 +201,22 @@ def test_robust_profile_carries_the_wind_states_and_the_paper_profile_keeps_the_
     smo = out["smoother1"]
     assert np.all(np.diagonal(smo.P_wind, axis1=1, axis2=2) <= np.diagonal(out["filter1"].P_wind, axis1=1, axis2=2)
                   * (1 + 1e-9))
+
+
+def test_the_median_airspeed_counts_only_flight_not_taxiing():
+    """A real log starts and ends on the ground: 6 min of taxi and run-up at 0-8 m/s, 4 min of flight at 70-90 m/s.
+    The robust Q2's velocity error scales with the speed flown (before: the median of every sample, 6 m/s here,
+    gave a velocity error 13x too small); a log that never flies is taken whole; GPS speed when there is no pitot."""
+    rng = np.random.default_rng(0)
+    ground, air = rng.uniform(0.0, 8.0, 360 * 50), rng.uniform(70.0, 90.0, 240 * 50)
+    t = np.arange(ground.size + air.size) / 50.0
+    speed = np.concatenate([ground[: ground.size // 2], air, ground[ground.size // 2:]])
+    empty = Signal(np.empty(0), np.empty((0, 2)))
+    tel = SimpleNamespace(tas=Signal(t, speed[:, None]), gps=empty)
+    assert estimate.median_airspeed(tel) == pytest.approx(80.0, abs=1.0)
+    tel = SimpleNamespace(tas=Signal(t[:1000], ground[:1000, None]), gps=empty)
+    assert estimate.median_airspeed(tel) == pytest.approx(np.median(ground[:1000]))
+    north = np.concatenate([[0.0], np.cumsum(speed[:-1] / 50.0)])[::10]
+    gps = Signal(t[::10], np.column_stack([north, 0 * north]))
+    tel = SimpleNamespace(tas=Signal(np.empty(0), np.empty((0, 1))), gps=gps)
+    assert estimate.median_airspeed(tel) == pytest.approx(80.0, abs=1.0)
