@@ -338,8 +338,8 @@ if AVAILABLE:
     @_jit
     def combine2_kernel(xa, xb, Pa, Pb, wa, wb):
         """estimation.imm.imm_combine of two models (weights wa, wb): quaternions sign-aligned to the more
-        probable model's, weighted mean with the quaternion renormalised, P = sum w_j (P_j + D_j D_j^T),
-        symmetrised."""
+        probable model's (the flipped model's quaternion rows and columns of P with them), weighted mean with
+        the quaternion renormalised, P = sum w_j (P_j + D_j D_j^T), symmetrised."""
         n = xa.shape[0]
         d = xa[3] * xb[3] + xa[4] * xb[4] + xa[5] * xb[5] + xa[6] * xb[6]
         sa, sb = 1.0, 1.0
@@ -350,9 +350,13 @@ if AVAILABLE:
                 sa = -1.0
         A = xa.copy()
         B = xb[:n].copy()
+        fa = np.ones(n)  # q -> -q flips the quaternion's covariance with every other state: P -> S P S
+        fb = np.ones(n)
         for i in range(3, 7):
             A[i] *= sa
             B[i] *= sb
+            fa[i] = sa
+            fb[i] = sb
         x = np.empty(n)
         for i in range(n):
             x[i] = wa * A[i] + wb * B[i]
@@ -365,7 +369,7 @@ if AVAILABLE:
         P = np.empty((n, n))
         for i in range(n):
             for j in range(i + 1):
-                v = 0.5 * (wa * (Pa[i, j] + Pa[j, i]) + wb * (Pb[i, j] + Pb[j, i]))
+                v = 0.5 * (wa * fa[i] * fa[j] * (Pa[i, j] + Pa[j, i]) + wb * fb[i] * fb[j] * (Pb[i, j] + Pb[j, i]))
                 v += wa * A[i] * A[j] + wb * B[i] * B[j]
                 P[i, j] = v
                 P[j, i] = v

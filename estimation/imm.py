@@ -41,7 +41,13 @@ PAPER_GPS_SCALE = 100.0  # model 2: GPS variances x100
 def imm_combine(xs: np.ndarray, Ps: np.ndarray, weights: np.ndarray):
     """Moment-matched combination sum_j w_j N(x_j, P_j) -> (x, P), quaternion-aware."""
     weights = np.asarray(weights, dtype=float)
-    xs = attitude.align_rows(xs, xs[int(np.argmax(weights)), model.QUAT], model.QUAT)
+    ref = xs[int(np.argmax(weights)), model.QUAT]
+    flip = xs[:, model.QUAT] @ ref < 0.0
+    xs = attitude.align_rows(xs, ref, model.QUAT)
+    if flip.any():  # q -> -q flips the quaternion's covariance with every other state: P_j -> S P_j S
+        s = np.ones(xs.shape)
+        s[flip, model.QUAT] = -1.0
+        Ps = Ps * s[:, :, None] * s[:, None, :]
     x = attitude.normalize(weights @ xs, model.QUAT)
     D = xs - x
     return x, symmetrize(np.tensordot(weights, Ps, axes=1) + (D.T * weights) @ D)

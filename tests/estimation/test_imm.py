@@ -4,7 +4,7 @@ a jammed GPS window on a synthetic flight."""
 import numpy as np
 import pytest
 
-from estimation import imm, model
+from estimation import fastukf, imm, model
 from estimation import measurements as ms
 from estimation.filters import FilterConfig, run_imm, run_ukf
 from estimation.linalg import gaussian_log_likelihood
@@ -74,13 +74,25 @@ def test_mixing_is_sign_invariant_and_renormalises_quaternions():
     P = A @ np.swapaxes(A, 1, 2) * 1e-3
     flipped = x.copy()
     flipped[1, model.QUAT] *= -1.0
+    S = np.ones(16)
+    S[model.QUAT] = -1.0
+    P_flipped = P.copy()  # the same estimate of model 2 written with -q: its quaternion rows and columns flip
+    P_flipped[1] = S[:, None] * P[1] * S[None, :]
     mu = np.array([0.7, 0.3])
-    for xs in (x, flipped):
-        xc, Pc = imm.imm_combine(xs, P, mu)
+    for xs, Ps in ((x, P), (flipped, P_flipped)):
+        xc, Pc = imm.imm_combine(xs, Ps, mu)
         assert np.isclose(np.linalg.norm(xc[model.QUAT]), 1.0)
-    np.testing.assert_allclose(imm.imm_combine(flipped, P, mu)[0], imm.imm_combine(x, P, mu)[0], atol=1e-15)
-    np.testing.assert_allclose(imm.imm_combine(flipped, P, mu)[1], imm.imm_combine(x, P, mu)[1], atol=1e-15)
-    x0, P0, c = imm.imm_mix(flipped, P, mu, imm.PAPER_TRANSITION)
+    # before, the flip left P's quaternion-position cross-covariances of model 2 with the wrong sign
+    np.testing.assert_allclose(imm.imm_combine(flipped, P_flipped, mu)[0], imm.imm_combine(x, P, mu)[0], atol=1e-15)
+    np.testing.assert_allclose(imm.imm_combine(flipped, P_flipped, mu)[1], imm.imm_combine(x, P, mu)[1], atol=1e-15)
+    if fastukf.available():  # the compiled combination flips the same way
+        for a in (0, 1):
+            w = mu[::-1] if a else mu
+            xk, Pk = fastukf.FastUKF.combine(flipped[0], flipped[1], P_flipped[0], P_flipped[1], w)
+            xr, Pr = imm.imm_combine(flipped, P_flipped, w)
+            np.testing.assert_allclose(xk, xr, atol=1e-14)
+            np.testing.assert_allclose(Pk, Pr, atol=1e-14)
+    x0, P0, c = imm.imm_mix(flipped, P_flipped, mu, imm.PAPER_TRANSITION)
     np.testing.assert_allclose(c, imm.PAPER_TRANSITION.T @ mu)
     # mixing then combining with c is the combination with mu (law of total covariance)
     xc_mix, Pc_mix = imm.imm_combine(x0, P0, c)
