@@ -30,20 +30,25 @@ def add_arguments(parser):
 
 
 def _check_study(mc, source) -> None:
-    """What every race of a Monte Carlo study shares - track, scenarios, sensor specs, variants - is read
-    before the cluster starts: a mistake in it would fail each race the same way, after minutes of work."""
+    """What every race of a Monte Carlo study shares - track, scenarios, sensor specs (and, with sim_noise
+    specs, the simulated sensors made from them), variants - is read before the cluster starts: a mistake in
+    it would fail each race the same way, after minutes of work."""
+    import numpy as np
+
     from pipeline.io.sensor_specs import load_specs
     from pipeline.io.track import load_track
-    from pipeline.sim.scenario import load_scenario
+    from pipeline.sim.scenario import Scenario, load_scenario
+    from pipeline.sim.spec_noise import scenario_from_specs
     from pipeline.stages.flight import select_variants
 
     try:
         if mc.gates:
             load_track(mc.gates)
-        for path in mc.scenarios.values():
-            if path is not None:
-                load_scenario(path)
-        load_specs(mc.sensors)
+        scenarios = [Scenario() if path is None else load_scenario(path) for path in mc.scenarios.values()]
+        specs = load_specs(mc.sensors)
+        if mc.sim_noise == "specs":  # the simulated sensors from the specs: what the specs must allow for it
+            for scenario in scenarios:
+                scenario_from_specs(specs, scenario, np.random.default_rng(0))
         select_variants(mc.variants)
     except RacepathError as exc:
         raise RacepathError(f"{source}: monte_carlo: {exc}") from None

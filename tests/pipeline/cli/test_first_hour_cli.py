@@ -30,6 +30,18 @@ def test_a_monte_carlo_study_with_a_missing_scenario_fails_before_its_races(tmp_
     assert code == 2 and len(err) == 1 and f"{tmp_path / 'nosuch.yaml'}: cannot read" in err[0], err
 
 
+def test_a_spec_noise_study_whose_specs_cannot_make_the_sensors_fails_before_its_races(tmp_path, capsys):
+    """sim_noise specs (the default) builds each race's simulated sensors from the specs; gusts with no
+    correlation length are valid specs for a filter but cannot be simulated.  Before: every race failed so."""
+    (tmp_path / "specs.yaml").write_text("wind_gust: 2.0\nwind_gust_length: 0\n")
+    manifest = tmp_path / "mc.yaml"
+    manifest.write_text("monte_carlo:\n  seeds: [1, 2]\n  laps: 1\n  sensors: specs.yaml\n")
+    code, err = _run(capsys, ["batch", manifest, "--out", tmp_path / "out", "--workers", "1"])
+    assert code == 2 and len(err) == 1, err
+    assert err[0].startswith(f"racepath batch: error: {manifest}: monte_carlo: sensor specs: wind_gust_length"), err
+    assert not (tmp_path / "out").exists()
+
+
 def test_an_unreachable_scheduler_is_one_line(tmp_path, capsys):
     """Before: ``--scheduler`` with a wrong address was an internal OSError / ValueError."""
     manifest = tmp_path / "m.yaml"
