@@ -41,7 +41,9 @@ def _residual_std(race) -> dict:
 
 
 def _expected(specs: SensorSpecs, rate: float) -> dict:
-    return {"accel": specs.accel_noise_density * np.sqrt(rate), "gyro": specs.gyro_noise_density * np.sqrt(rate),
+    """Each sensor's white sigma as the filters read it: the IMU's from the input noise Q1 the filters use."""
+    Q1 = specs.Q1(rate)
+    return {"accel": np.sqrt(Q1[0, 0]), "gyro": np.sqrt(Q1[3, 3]),
             "roll": specs.ahrs_roll_pitch, "pitch": specs.ahrs_roll_pitch, "yaw": specs.ahrs_yaw,
             "baro": specs.baro, "tas": specs.tas, "gps": specs.gps, "gps_vertical": specs.gps_vertical}
 
