@@ -47,6 +47,7 @@ REASONS = (
     "outside predicted regions",  # no pylon of its colour predicted at its azimuth
     "size inconsistent with range",  # the angular height gives a range off the predicted one
     "not on the water plane",  # base and top do not split the angular height as a standing pylon does
+    "another sighting of a pylon found whole",  # a 'part' of a pylon this frame already shows whole
 )
 
 
@@ -264,7 +265,20 @@ def judge(colours, bearings, whole, pred: Prediction, p: GuideParams, tan_sigma:
             continue
         j = int(np.argmin(np.where(ok, d_az / np.maximum(pred.sigma_az, 1e-12), np.inf)))
         out.append(Verdict(CONFIRMED, pred.gate_id[j], int(pred.index[j]), bool(partial[j])))
-    return out
+    return _one_sighting_per_pylon(out)
+
+
+def _one_sighting_per_pylon(verdicts: list[Verdict]) -> list[Verdict]:
+    """A pylon is one object: where a frame shows it whole (confirmed with both ends, size and range), a
+    second candidate confirmed only as a *part* of it is not that pylon - the whole one already holds all of
+    its parts (a part inside it is merged or dropped as a duplicate before judging), so the part lies beside
+    it: another object inside the pylon's predicted span (a far pylon's fragment, a boat, a roof).  Kept, it
+    starts a track of its own that then takes the pylon's next sighting (``solid-dusk-pinhole`` G3 lap 2: a
+    14 px blob 4 deg beside the right pylon, confirmed as its part, took the pylon's track and the passage
+    misfit)."""
+    whole = {(v.gate_id, v.index) for v in verdicts if v.status == CONFIRMED and v.gate_id and not v.partial}
+    return [Verdict(REASONS[3]) if v.status == CONFIRMED and v.partial and (v.gate_id, v.index) in whole else v
+            for v in verdicts]
 
 
 def trusted_mask(time: np.ndarray, flagged_times: np.ndarray, recovery: float) -> np.ndarray:

@@ -16,6 +16,10 @@ PAINT = {  # BGR, linear-ish reflectance of the pylon fabric and the stripes
     "white": (0.93, 0.93, 0.93),
     "dark": (0.13, 0.12, 0.13),
     "print": (0.45, 0.42, 0.40),  # a sponsor print on white fabric: mid grey at the distances that matter
+    # other hues of the two gate colours (the stress clips, bench/vision_stress.py: paints the detector was never
+    # tuned on): a lighter cyan-blue (hue ~200 deg, less saturated) and an orange-red (hue ~15 deg)
+    "cyan_blue": (0.85, 0.62, 0.25),
+    "orange_red": (0.12, 0.34, 0.90),
 }
 OWN = "own"  # a band painted in the pylon's own colour (the gate's blue or red)
 
@@ -89,6 +93,8 @@ class PylonStyle:
     )
     fabric: str = OWN
     asymmetric: bool = False
+    # the paint each gate colour is drawn with ((colour, paint name) pairs); absent: the colour's own PAINT
+    hues: tuple[tuple[str, str], ...] = ()
 
     def radius(self, height_fraction):
         return self.base_radius + (self.top_radius - self.base_radius) * np.clip(height_fraction, 0.0, 1.0)
@@ -101,11 +107,12 @@ class PylonStyle:
 
     def paint_table(self, colour: str, n: int = 512) -> np.ndarray:
         """(n, 3) BGR paint along the height (index = height fraction * (n - 1))."""
-        fabric = colour if self.fabric == OWN else self.fabric
+        own = dict(self.hues).get(colour, colour)
+        fabric = own if self.fabric == OWN else self.fabric
         table = np.tile(np.asarray(PAINT[fabric], dtype=np.float32), (n, 1))
         frac = np.linspace(0.0, 1.0, n)
         for lo, hi, paint in self.bands:
-            table[(frac >= lo) & (frac <= hi)] = PAINT[colour if paint == OWN else paint]
+            table[(frac >= lo) & (frac <= hi)] = PAINT[own if paint == OWN else paint]
         return table
 
     def to_dict(self) -> dict:
@@ -115,6 +122,7 @@ class PylonStyle:
             "fabric": self.fabric,
             "asymmetric": self.asymmetric,
             "bands": [list(b) for b in self.bands],
+            "hues": [list(h) for h in self.hues],
         }
 
 
