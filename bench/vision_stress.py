@@ -77,23 +77,24 @@ class StressSpec:
         return style
 
 
-# windows (seed-1 race, lap 1): G2 8.2 s and G3 12.1 s; G4 15.5 s, the high-g turn and G5 21.8 s
-EARLY, TURN = (5.5, 13.0), (13.5, 22.5)
-SPECS = (
-    StressSpec("h20-base6-banded", seed=1, window=EARLY, design="banded", lens="pinhole",
-               pylon_height=20.0, base_radius=3.0),
-    StressSpec("hues-solid-1080p", seed=2, window=EARLY, hues=OTHER_HUES, light="overcast", size=(1920, 1080)),
-    StressSpec("white-thin-540p-24fps", seed=3, window=TURN, design="white_thin", size=(960, 540), fps=24.0,
-               scenery="river"),
-    StressSpec("half-mbit-asymmetric", seed=4, window=EARLY, design="asymmetric", lens="pinhole",
-               bitrate=500_000, scenery="corniche"),
-    StressSpec("mount-off-pinhole", seed=1, window=TURN, lens="pinhole", mount_error_deg=(1.5, 1.0)),
-    StressSpec("offset-1frame-60fps", seed=2, window=EARLY, design="banded", light="low_sun", fps=60.0,
-               offset_error_frames=1.0, scenery="river"),
-    StressSpec("backlight-hues-banded", seed=3, window=EARLY, design="banded", hues=OTHER_HUES, lens="pinhole",
+# short windows (the render is the cost: ~0.3-1 s a frame at 1280x720-1920x1080 on a free core), each from
+# >= 3 s before its passages: G2 8.2 s, G3 12.1 s, G4 15.5 s of lap 1 (the four races within 40 ms of these)
+G2, G3, G4, G2_G3 = (5.2, 8.7), (9.0, 12.5), (12.5, 16.0), (5.5, 13.0)
+SPECS = (  # the order they are rendered in
+    StressSpec("backlight-hues-banded", seed=3, window=G2, design="banded", hues=OTHER_HUES, lens="pinhole",
                light="low_sun", env=dict(sun_azimuth_deg=0.0, sun_elevation_deg=3.0)),
-    StressSpec("haze-1200m-asymmetric", seed=4, window=TURN, design="asymmetric", light="overcast",
+    StressSpec("hues-solid-1080p", seed=2, window=G3, hues=OTHER_HUES, light="overcast", size=(1920, 1080)),
+    StressSpec("white-thin-540p-24fps", seed=3, window=(9.0, 16.0), design="white_thin", size=(960, 540), fps=24.0,
+               scenery="river"),
+    StressSpec("mount-off-pinhole", seed=1, window=G4, lens="pinhole", mount_error_deg=(1.5, 1.0)),
+    StressSpec("h20-base6-banded", seed=1, window=G2_G3, design="banded", lens="pinhole",
+               pylon_height=20.0, base_radius=3.0),
+    StressSpec("half-mbit-asymmetric", seed=4, window=G3, design="asymmetric", lens="pinhole",
+               bitrate=500_000, scenery="corniche"),
+    StressSpec("haze-1200m-asymmetric", seed=4, window=G4, design="asymmetric", light="overcast",
                env=dict(visibility_m=1200.0), scenery="river"),
+    StressSpec("offset-1frame-60fps-540p", seed=2, window=G3, design="banded", light="low_sun", fps=60.0,
+               size=(960, 540), offset_error_frames=1.0, scenery="river"),
 )
 
 
