@@ -78,7 +78,8 @@ def fit_window(
     w: PassageWindow, width: float, sigma_bearing: float, heading: float | None, p: TimingParams,
     rejected: Counter | None = None,
 ) -> PassageFit | None:
-    """Looming fit; ``heading`` = gate flight-direction azimuth when the azimuths are true (AHRS), else None.
+    """Looming fit; ``heading`` = gate flight-direction azimuth when the azimuths are true (AHRS), else None;
+    then the AHRS heading error (``p.ahrs_heading_sigma``) is the error both bearings of a frame share.
 
     A degenerate fit is None, its reason counted in ``rejected`` (vision.timing.FitRejected.reason)."""
     if heading is not None:
@@ -88,7 +89,8 @@ def fit_window(
     else:
         beta, psi = w.azimuths, None
     try:
-        return fit_passage(w.times, beta, width, sigma_bearing, psi)
+        return fit_passage(w.times, beta, width, sigma_bearing, psi,
+                           sigma_common=p.ahrs_heading_sigma if psi is not None else 0.0)
     except FitRejected as exc:
         if rejected is not None:
             rejected[exc.reason] += 1

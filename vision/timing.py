@@ -94,11 +94,18 @@ def fit_passage(
     sigma_beta: np.ndarray | float,
     psi: np.ndarray | None = None,
     iterations: int = 30,
+    sigma_common: float = 0.0,
 ) -> PassageFit:
     """Fit the looming model to bearings ``beta`` (n, 2) = (left, right) pylon [rad] at times ``t`` (n,).
 
     ``sigma_beta`` is the bearing noise [rad] (per frame or scalar), ``psi`` the camera heading
     relative to the gate normal per frame [rad] when known (AHRS), else it is fitted (2 more parameters).
+    ``sigma_common`` [rad]: with ``psi`` known, its error - the AHRS heading's, which turns both bearings of a
+    frame alike.  The two residuals of a frame then have the covariance s^2 I + h^2 1 1^T; the fit weighs
+    their difference (the gate's subtended angle: the looming, which times the crossing) by 1 / s^2 and their
+    sum (the camera's lateral position, and the heading error) by 1 / (s^2 + 2 h^2) (generalised least squares,
+    exact for any heading error, slow or fast).  Taken as 0 (exact heading), the heading's frame-to-frame noise
+    (~1 deg on a MEMS AHRS, 10 px at 1280 px) was fitted as if it were looming.
     Raises FitRejected (a ValueError with a ``reason``) when there are fewer frames than parameters, a
     non-finite input, or the fit is degenerate: every value of a returned PassageFit is finite.
     """
@@ -113,9 +120,18 @@ def fit_passage(
         raise FitRejected("non_finite_input", "non-finite bearing, time, noise or heading in the passage window")
     if np.ptp(t) <= 0:
         raise FitRejected("too_few_frames", "the passage window spans no time")
-    inv_s = np.repeat(1.0 / sb, 2)
+    h = float(sigma_common) if psi is not None else 0.0
+    if not (np.isfinite(h) and h >= 0):
+        raise FitRejected("non_finite_input", "non-finite common bearing error")
+    # per frame: the residuals' difference and sum over sqrt 2 (an orthogonal rotation: h = 0 is the plain fit)
+    inv_s = np.stack([1.0 / sb, 1.0 / np.sqrt(sb**2 + 2.0 * h**2)], axis=1).ravel()
     with np.errstate(all="ignore"):  # a degenerate window is caught by the checks below, not by warnings
         return _fit(t, beta, width, inv_s, psi, n_par, iterations)
+
+
+def _pair_rotation(r: np.ndarray) -> np.ndarray:
+    """(n, 2) left/right residuals -> (n, 2) their difference and sum over sqrt 2 (orthogonal)."""
+    return np.stack([r[:, 0] - r[:, 1], r[:, 0] + r[:, 1]], axis=1) / np.sqrt(2.0)
 
 
 def _fit(t, beta, width, inv_s, psi, n_par, iterations) -> PassageFit:
@@ -124,8 +140,8 @@ def _fit(t, beta, width, inv_s, psi, n_par, iterations) -> PassageFit:
         raise FitRejected("non_finite_fit", "no finite start for the passage fit")
 
     def residual(q):
-        diff = bearings_model(q, t, width, psi) - beta
-        return np.angle(np.exp(1j * diff)).ravel() * inv_s  # angles: wrapped (azimuths near +-pi, flying south)
+        diff = np.angle(np.exp(1j * (bearings_model(q, t, width, psi) - beta)))  # wrapped (flying south: +-pi)
+        return _pair_rotation(diff).ravel() * inv_s
 
     lam = 1e-3
     r = residual(p)
@@ -151,7 +167,12 @@ def _fit(t, beta, width, inv_s, psi, n_par, iterations) -> PassageFit:
             lam *= 10.0
     jac = np.stack([(residual(p + dp) - r) / dp[k] for k, dp in enumerate(np.diag(scale))], axis=1)
     dof = max(r.size - n_par, 1)
-    chi2_red = max(cost / dof, 1.0)  # inflate by the observed misfit, never deflate
+    # inflate by the observed misfit, never deflate: the misfit of both channels at the bearing noise s (the
+    # common error's spread included) - the weights choose the estimate, the bearings' whole scatter its
+    # uncertainty (with the sum channel's misfit left out, sigma_t was 2.8x too small on the evaluation clips:
+    # the frames' errors are neither independent nor only the AHRS heading's)
+    raw = r / inv_s * np.repeat(inv_s[0::2], 2)
+    chi2_red = max(float(raw @ raw) / dof, 1.0)
     try:
         cov = np.linalg.inv(jac.T @ jac) * chi2_red
     except np.linalg.LinAlgError:
