@@ -43,7 +43,7 @@ def _cone(img, north, east, bottom, top, r_bottom, r_top):
     cv2.fillConvexPoly(img, np.round(pts * 16).astype(np.int32), RED, lineType=cv2.LINE_AA, shift=4)
 
 
-def _frame(impostor=True, fragment=False):
+def _frame(impostor=True, fragment=False, beside=False):
     rng = np.random.default_rng(5)
     img = np.empty((H, W, 3), np.uint8)
     horizon = int(round(_project([[10000.0, 0.0, 0.0]])[0, 1]))
@@ -54,6 +54,8 @@ def _frame(impostor=True, fragment=False):
             _cone(img, 150.0, east, 25.0 * 2 / 3, 25.0, 0.5 + 2.0 * (1 / 3), 0.5)
         else:
             _cone(img, 150.0, east, 0.0, 25.0, 2.5, 0.5)
+    if beside:  # a red object 8 m right of the right pylon, 12-24 m above the water: inside its predicted span
+        _cone(img, 150.0, 15.0, 12.0, 24.0, 1.0, 1.0)
     if impostor:  # a red mast on a building on the bank, 40 deg to the right, 20 to 45 m above the water
         _cone(img, 100.0, 84.0, 20.0, 45.0, 1.2, 0.8)
     img = np.clip(img + rng.normal(0.0, 2.0, img.shape), 0, 255).astype(np.uint8)
@@ -150,6 +152,20 @@ def test_a_coloured_fragment_is_kept_as_part_of_its_predicted_pylon_with_its_ran
     # with the position 40 m off (and believed to 1 m) the fragment is nobody's part: rejected
     dets, _, fg = _observe(planes, _prior(offset=(0.0, 40.0, 0.0), sigma=1.0))
     assert not dets
+
+
+def test_a_part_beside_a_pylon_found_whole_is_not_that_pylon():
+    # both pylons whole, and a red object beside the right one inside its predicted span: the old judge
+    # confirmed it as a part of the right pylon (a second sighting of it, 3 deg off, that then took the
+    # pylon's track: solid-dusk-pinhole G3 lap 2); a pylon is one object, the frame already shows it whole
+    planes = _frame(impostor=False, beside=True)
+    assert len(_observe(planes)[0]) == 3  # the detector finds the object
+    dets, obs, fg = _observe(planes, _prior())
+    assert len(dets) == 2 and all(_is_pylon(d) for d in dets) and all(o.full_height for o in obs)
+    assert fg.partial == 0 and [why for _, why in fg.rejected] == [REASONS[3]]
+    # the fragment alone (the right pylon showing only its top third) is still that pylon's part
+    dets, obs, fg = _observe(_frame(impostor=False, fragment=True), _prior())
+    assert len(dets) == 2 and fg.partial == 1 and not fg.rejected
 
 
 def test_confirmed_verdicts_name_the_gate():

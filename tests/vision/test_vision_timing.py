@@ -155,3 +155,42 @@ def test_misfit_test_never_judges_against_less_than_the_assumed_bearing_noise():
     rejected = Counter()
     assert len(_consistent(cands, 2.0, rejected)) == 3 and rejected["misfit"] == 1  # 1.7 > 2 x median 0.65
     assert len(_consistent(cands, 2.0, Counter(), floor=1e-3)) == 4  # within 2 x the 1e-3 noise floor
+
+
+def test_known_heading_refit_weighs_the_error_both_bearings_share():
+    """The AHRS heading error turns both bearings of a frame alike (1 deg frame to frame, ~10 px at 1280 px):
+    the refit with the heading (``fit_window`` with the gate's direction) weighs their difference, the looming,
+    apart from their sum.  Over 100 off-centre passages with that noise it times them better than the plain
+    fit, which took the heading as exact (on the old code ``fit_window`` was that fit: ratio 1), and its sigma
+    is not too small."""
+    from vision.params import TimingParams
+    from vision.passages import PassageWindow, fit_window
+
+    rng = np.random.default_rng(6)
+    t = np.arange(0.0, 0.6, 1.0 / FPS)
+    t_c = 0.66
+    e_new, e_plain, z = [], [], []
+    for _ in range(100):
+        beta = bearings_model(np.array([t_c, 90.0, 5.0, 0.0]), t, WIDTH, np.zeros_like(t))
+        beta = beta + rng.normal(0.0, 1.0 / F_PX, beta.shape) + rng.normal(0.0, np.radians(1.0), (len(t), 1))
+        fit = fit_window(PassageWindow(t, beta, np.arange(len(t)), 0.8, len(t) - 1), WIDTH, 1.0 / F_PX, 0.0,
+                         TimingParams())
+        plain = fit_passage(t, beta, WIDTH, 1.0 / F_PX, psi=np.zeros_like(t))
+        e_new.append(fit.t_cross - t_c)
+        e_plain.append(plain.t_cross - t_c)
+        z.append((fit.t_cross - t_c) / fit.sigma_t)
+    rms_new, rms_plain = np.sqrt(np.mean(np.square(e_new))), np.sqrt(np.mean(np.square(e_plain)))
+    assert rms_new < 0.85 * rms_plain  # measured 1.31 against 1.70 ms
+    assert np.sqrt(np.mean(np.square(z))) < 1.0  # never overconfident
+
+
+def test_a_common_bearing_error_of_zero_is_the_plain_fit():
+    rng = np.random.default_rng(7)
+    t = np.arange(0.0, 0.6, 1.0 / FPS)
+    beta = bearings_model(np.array([0.66, 90.0, 2.0, -3.0]), t, WIDTH, np.zeros_like(t))
+    beta = beta + rng.normal(0.0, 1.0 / F_PX, beta.shape)
+    a = fit_passage(t, beta, WIDTH, 1.0 / F_PX, psi=np.zeros_like(t), sigma_common=0.0)
+    b = fit_passage(t, beta, WIDTH, 1.0 / F_PX, psi=np.zeros_like(t))
+    assert a == b
+    with pytest.raises(FitRejected):
+        fit_passage(t, beta, WIDTH, 1.0 / F_PX, psi=np.zeros_like(t), sigma_common=np.nan)
