@@ -26,6 +26,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
+import os
 import shutil
 import sys
 import time
@@ -33,8 +34,9 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
-sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / "bench"))
+# RACEPATH_BENCH_CODE=DIR scores with another checkout's code (e.g. main's worktree), as bench_vision.py does
+sys.path.insert(0, str(os.environ.get("RACEPATH_BENCH_CODE", ROOT)))
 
 from pipeline.sim.cockpit.scene import LIGHTS, NINTH, OWN, PYLON_DESIGNS, SCENERY, Environment  # noqa: E402
 from vision.camera import Camera, mount_rotation  # noqa: E402
