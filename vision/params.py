@@ -135,7 +135,8 @@ class TimingParams:
     lateral_margin: float = 0.5  # [fraction of half width] |lateral| <= (1 + margin) w/2 to pass between
     max_misfit_ratio: float = 2.0  # a passage fit whose residual RMS exceeds this x the clip's median is
     #                               dropped: variance ratio 4 > F(20, 20) at 99.9 % (3.4), ~20 frames a fit
-    ahrs_heading_sigma: float = 0.0175  # [rad] AHRS heading error (1 deg: MEMS AHRS in turns) in the lateral sigma
+    ahrs_heading_sigma: float = 0.0175  # [rad] AHRS heading error (1 deg: MEMS AHRS in turns) in the lateral sigma,
+    #                                     and the error both bearings of a frame share in the refit (vision.timing)
 
 
 @dataclass(frozen=True)
