@@ -97,3 +97,15 @@ def test_bit_rate_option_caps_the_file_size(tmp_path):
             w.write(f)
     size_bits = 8 * (tmp_path / "a.mp4").stat().st_size
     assert size_bits < 2.0 * 200_000  # one second of noise at 200 kbit/s (container overhead allowed)
+
+
+def test_other_hues_paint_a_gate_colour_with_another_paint():
+    from pipeline.sim.cockpit.scene import PAINT
+
+    solid = PYLON_DESIGNS["solid"]
+    other = dataclasses.replace(solid, hues=(("blue", "cyan_blue"),))
+    mid = 32  # half the height: the fabric, between the white rings
+    assert np.allclose(other.paint_table("blue", 64)[mid], PAINT["cyan_blue"])
+    assert np.allclose(solid.paint_table("blue", 64)[mid], PAINT["blue"])
+    assert np.allclose(other.paint_table("red", 64), solid.paint_table("red", 64))  # red keeps its own paint
+    assert other.to_dict()["hues"] == [["blue", "cyan_blue"]] and solid.to_dict()["hues"] == []
