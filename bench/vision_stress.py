@@ -38,9 +38,10 @@ sys.path.insert(0, str(ROOT / "bench"))
 # RACEPATH_BENCH_CODE=DIR scores with another checkout's code (e.g. main's worktree), as bench_vision.py does
 sys.path.insert(0, str(os.environ.get("RACEPATH_BENCH_CODE", ROOT)))
 
+from vision_clips import camera_of  # noqa: E402
+
 from pipeline.sim.cockpit.scene import LIGHTS, NINTH, OWN, PYLON_DESIGNS, SCENERY, Environment  # noqa: E402
 from vision.camera import Camera, mount_rotation  # noqa: E402
-from vision_clips import camera_of  # noqa: E402
 
 # a mostly white pylon: white fabric, the gate colour only on three thin bands (a tenth of a segment's height
 # each, the top one a segment) - the colour mask finds short pieces, the walk must bridge long white parts
