@@ -1,6 +1,16 @@
 """Peak memory and time of the two-filter smoother on a flight of 1 h at 100 Hz (360 000 grid points).
 
     nice -n 10 python bench/bench_smoother_long.py [--points 360000] [--variant ukf]
+    nice -n 10 python bench/bench_smoother_long.py --make DIR [--laps 88] [--rate 100]   # a simulated 1 h race
+    nice -n 10 python bench/bench_smoother_long.py --race DIR [--key smoother3]          # a variant on it
+
+``--make`` / ``--race`` (two processes, so the peak is the estimation's, not the simulator's): the race
+simulator (pipeline.sim.race, default track, clean GPS 5 Hz, IMU, AHRS, baro and TAS all at ``--rate``) flies
+``--laps`` laps (88 laps of the default track = 3968 s; the track's 50-lap limit, a guard on user input, is
+lifted for this bench only) in ~1-2 min, where the synthetic flight below takes ~50 min for as many points;
+``--race`` loads its telemetry only (no truth), builds the robust-profile problem (no camera fixes) and runs
+one variant through pipeline.stages.estimate.run_variants (a smoother runs its forward pass inside), printing
+ru_maxrss before and after and the CPU time.
 
 The flight is the model-consistent synthetic flight of the tests (tests/support/smoother_flight.py), IMU
 50 Hz with AHRS, TAS and baro at every IMU sample and GPS at 5 Hz (the worst case for the stored
@@ -29,11 +39,57 @@ def _rss_gb() -> float:
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1e6  # kB on Linux
 
 
+def make_race(out: Path, laps: int, rate: float) -> None:
+    import pipeline.sim.race as race_sim
+    from pipeline.io.race_folder import write_race
+    from pipeline.io.track import default_track_path, load_track
+    from pipeline.sim.scenario import parse_scenario
+
+    race_sim.MAX_LAPS = max(race_sim.MAX_LAPS, laps)  # this bench only (module docstring)
+    sc = parse_scenario({"gps": {"windows": []}, "imu": {"rate": rate}, "ahrs": {"rate": rate},
+                         "baro": {"rate": rate}, "tas": {"rate": rate}})
+    t0 = time.perf_counter()
+    write_race(race_sim.simulate_race(load_track(default_track_path()), sc, seed=1, laps=laps), out)
+    print(f"simulated {laps} laps at {rate:g} Hz in {time.perf_counter() - t0:.0f} s -> {out}")
+
+
+def run_race(folder: Path, key: str) -> None:
+    from pipeline.io.race_folder import load_race
+    from pipeline.io.sensor_specs import SensorSpecs
+    from pipeline.io.telemetry import load_telemetry
+    from pipeline.stages import estimate
+    from pipeline.stages.results import VARIANT_BY_KEY
+
+    race = load_race(folder)
+    tel = load_telemetry(race.telemetry_path, race.track)
+    del race
+    problem = estimate.build_problem(tel, None, SensorSpecs())
+    del tel
+    before = _rss_gb()
+    c0, t0 = time.process_time(), time.time()
+    est = estimate.run_variants(problem, [VARIANT_BY_KEY[key]], jobs=1)[key]
+    K = est.time.shape[0]
+    print(f"{key}: flight {problem.t_u[-1] - problem.t_u[0]:.0f} s, {len(problem.t_u)} IMU samples, {K} estimate "
+          f"rows; {time.process_time() - c0:.1f} s CPU, {time.time() - t0:.1f} s wall; peak RSS {_rss_gb():.2f} GB "
+          f"(before the variant {before:.2f} GB)", flush=True)
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--points", type=int, default=360_000)
     ap.add_argument("--variant", default="ukf", choices=["ukf", "aukf", "imm"])
+    ap.add_argument("--make", type=Path)
+    ap.add_argument("--laps", type=int, default=88)
+    ap.add_argument("--rate", type=float, default=100.0)
+    ap.add_argument("--race", type=Path)
+    ap.add_argument("--key", default="smoother3", help="variant key (pipeline.stages.results.VARIANTS)")
     args = ap.parse_args(argv)
+    if args.make or args.race:
+        if args.make:
+            make_race(args.make, args.laps, args.rate)
+        if args.race:
+            run_race(args.race, args.key)
+        return 0
     t0 = time.time()
     f = make_flights([1], args.points * DT, slow_rate=1.0 / DT)[0]
     streams = f.streams()
