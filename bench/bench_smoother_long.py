@@ -3,6 +3,7 @@
     nice -n 10 python bench/bench_smoother_long.py [--points 360000] [--variant ukf]
     nice -n 10 python bench/bench_smoother_long.py --make DIR [--laps 88] [--rate 100]   # a simulated 1 h race
     nice -n 10 python bench/bench_smoother_long.py --race DIR [--key smoother3]          # a variant on it
+    nice -n 10 python bench/bench_smoother_long.py --race DIR --repo /work/main          # another checkout's code
 
 ``--make`` / ``--race`` (two processes, so the peak is the estimation's, not the simulator's): the race
 simulator (pipeline.sim.race, default track, clean GPS 5 Hz, IMU, AHRS, baro and TAS all at ``--rate``) flies
@@ -29,6 +30,8 @@ import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
+if "--repo" in sys.argv:  # the same bench on another checkout (before / after)
+    ROOT = Path(sys.argv[sys.argv.index("--repo") + 1]).resolve()
 sys.path[:0] = [str(ROOT), str(ROOT / "tests")]
 
 from estimation import smoother  # noqa: E402
@@ -54,15 +57,14 @@ def make_race(out: Path, laps: int, rate: float) -> None:
 
 
 def run_race(folder: Path, key: str) -> None:
-    from pipeline.io.race_folder import load_race
     from pipeline.io.sensor_specs import SensorSpecs
     from pipeline.io.telemetry import load_telemetry
+    from pipeline.io.track import load_track
     from pipeline.stages import estimate
     from pipeline.stages.results import VARIANT_BY_KEY
 
-    race = load_race(folder)
-    tel = load_telemetry(race.telemetry_path, race.track)
-    del race
+    # the telemetry only: the race folder's truth tables (2 GB in memory for 1 h) are not the estimation's
+    tel = load_telemetry(folder / "telemetry.parquet", load_track(folder / "gates.yaml"))
     problem = estimate.build_problem(tel, None, SensorSpecs())
     del tel
     before = _rss_gb()
@@ -83,6 +85,7 @@ def main(argv=None) -> int:
     ap.add_argument("--rate", type=float, default=100.0)
     ap.add_argument("--race", type=Path)
     ap.add_argument("--key", default="smoother3", help="variant key (pipeline.stages.results.VARIANTS)")
+    ap.add_argument("--repo", help="run another checkout's code (read before the imports)")
     args = ap.parse_args(argv)
     if args.make or args.race:
         if args.make:

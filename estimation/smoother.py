@@ -292,6 +292,7 @@ def smooth(
     literal_paper: bool = False,
     backward_prior: tuple | BackwardPrior | None = None,
     forward: FilterResult | None = None,
+    consume_forward: bool = False,
     block: int = BLOCK,
 ) -> SmootherResult:
     """Smoother i of Table 1: ``variant`` = "ukf" | "aukf" | "imm" (Filter 1/2/3), ``method`` =
@@ -303,8 +304,9 @@ def smooth(
     ``backward_prior``: (x, P) of the backward filter at ``t_u[-1]``, or a
     :class:`BackwardPrior` of standard deviations; default :func:`default_backward_prior`.
     ``forward``: a forward :class:`FilterResult` of the same variant and data, to reuse
-    (it is not modified); otherwise the forward filter is run here and its covariance
-    buffer becomes the smoothed covariance (saves 2 kB per grid point).
+    (it is not modified, unless ``consume_forward``: then its covariance buffer ``forward.P`` becomes the
+    smoothed covariance, as when the forward filter is run here: 2.6 kB per grid point less at 18 states,
+    1 GB for 1 h at 100 Hz; the caller takes what it needs of forward.P first).
     ``block``: grid points per vectorised call -- eq. (17)-(18) fusion (two-filter, ~10 kB
     transient per point) or recomputed forecasts (URTS, at most 256, ~85 kB per point).
     """
@@ -328,7 +330,7 @@ def smooth(
             raise ValueError("forward result does not match this variant and data (direction, variant or grid differ)")
         signals, at_meas = FilterSignals.of(forward), forward.at_measurement.copy()
         x_f, P_f = forward.x, forward.P
-        out_P = np.empty_like(P_f)
+        out_P = P_f if consume_forward else np.empty_like(P_f)  # every row is read before it is written
     out_x = np.empty_like(x_f)
     result = SmootherResult(method, variant, literal_paper, g.time, out_x, out_P, g.at_input, at_meas, signals)
     if method == "urts":

@@ -426,11 +426,13 @@ def forward(problem: Problem, filter_name: str, camera: bool = False, bearings: 
 
 
 def _smoothed(problem: Problem, filter_name: str, camera: bool, forward, bearings: bool = False):
-    """Two-filter smoother over the forward run (estimation.smoother)."""
+    """Two-filter smoother over the forward run (estimation.smoother), written over the forward's covariance
+    buffer (``consume_forward``: the forward run's Estimates must be made before)."""
     from estimation import smoother
 
     return smoother.smooth(filter_name, problem.t_u, problem.u, _streams(problem, camera, bearings), problem.x0,
-                           problem.P0, Q1=problem.Q1, forward=forward, config=_config(problem))
+                           problem.P0, Q1=problem.Q1, forward=forward, consume_forward=True,
+                           config=_config(problem))
 
 
 def _job(args):
@@ -452,10 +454,12 @@ def _job(args):
         return {v.key: _add_baro_consider(problem, graph_variant.to_estimate(v, res, t)) for v in wanted}
     fwd = forward(problem, filter_name, camera, bearings)
     t1 = _time.perf_counter()
-    smo = _smoothed(problem, filter_name, camera, fwd, bearings) if any(v.smoothed for v in wanted) else None
-    t2 = _time.perf_counter()
-    return {v.key: _add_baro_consider(problem, _to_estimate(v, smo, t2 - t0) if v.smoothed
-                                      else _to_estimate(v, fwd, t1 - t0)) for v in wanted}
+    out = {v.key: _add_baro_consider(problem, _to_estimate(v, fwd, t1 - t0)) for v in wanted if not v.smoothed}
+    if any(v.smoothed for v in wanted):  # over fwd.P: the filter's Estimates above hold copies of what they need
+        smo = _smoothed(problem, filter_name, camera, fwd, bearings)
+        t2 = _time.perf_counter()
+        out.update({v.key: _add_baro_consider(problem, _to_estimate(v, smo, t2 - t0)) for v in wanted if v.smoothed})
+    return {v.key: out[v.key] for v in wanted}
 
 
 def _rejections(innovations) -> tuple[dict[str, int], dict[str, np.ndarray]]:
@@ -484,7 +488,7 @@ def _to_estimate(variant: Variant, res, runtime: float) -> Estimate:
     P = np.asarray(res.P)
     P_wind = P[:, model.WIND, model.WIND].copy() if model.has_wind(res.x) else None
     return Estimate(variant=variant, time=np.asarray(res.time), x=np.asarray(res.x),
-                    P_pos=P[:, model.POS, model.POS], innovations=innovations, s_k=s_k,
+                    P_pos=P[:, model.POS, model.POS].copy(), innovations=innovations, s_k=s_k,
                     model_prob=None if prob is None else np.asarray(prob), runtime_s=runtime, rejected=rejected,
                     rejected_backward=rejected_backward, rejected_time=rejected_time, P_wind=P_wind,
                     fusion_unfused=None if keep is None else int(np.count_nonzero(~keep.all(axis=1))))

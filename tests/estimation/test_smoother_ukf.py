@@ -270,3 +270,19 @@ def test_imm_smoother_flags_a_jammed_gps_window_and_beats_the_ukf_smoother_there
             err["imm_forward"] = np.linalg.norm(fwd.x[win, 7:10] - f.x_true[win, 7:10], axis=1).mean()
             assert sm.model_prob[win, 1].mean() > 0.9 and sm.model_prob[~win, 1].mean() < 0.1
     assert err["imm"] < err["imm_forward"] and err["imm"] < 0.5 * err["ukf"], err
+
+
+@pytest.mark.parametrize("method", ["two_filter", "urts"])
+def test_consume_forward_writes_the_smoothed_covariance_over_the_forwards_and_changes_nothing_else(method):
+    """The pipeline's smoother reuses the forward run's covariance buffer (2.6 kB per grid point at 18 states):
+    same smoothed result as with a buffer of its own, and forward.P is that result's P."""
+    f = make_flights([7], 4.0)[0]
+    args = _args(f)
+    fwd = filters.run_filter(*args)
+    own = smoother.smooth("ukf", *args, forward=fwd, method=method)
+    P_forward = fwd.P.copy()
+    reused = smoother.smooth("ukf", *args, forward=fwd, method=method, consume_forward=True)
+    assert reused.P is fwd.P and own.P is not fwd.P
+    np.testing.assert_array_equal(reused.x, own.x)
+    np.testing.assert_array_equal(reused.P, own.P)
+    assert not np.allclose(P_forward, own.P)  # the forward's covariance really was overwritten

@@ -201,3 +201,15 @@ def test_robust_profile_carries_the_wind_states_and_the_paper_profile_keeps_the_
     smo = out["smoother1"]
     assert np.all(np.diagonal(smo.P_wind, axis1=1, axis2=2) <= np.diagonal(out["filter1"].P_wind, axis1=1, axis2=2)
                   * (1 + 1e-9))
+
+
+def test_a_filter_run_beside_its_smoother_keeps_its_own_covariance(flight):
+    """The smoother is written over the forward run's covariance buffer (estimate._smoothed): the filter's
+    Estimate, made first, holds copies (a view of the buffer would hold the smoothed covariance)."""
+    _, tel = flight
+    problem = estimate.build_problem(tel, None, SensorSpecs())
+    both = estimate.run_variants(problem, [VARIANT_BY_KEY["filter1"], VARIANT_BY_KEY["smoother1"]])
+    alone = estimate.run_variants(problem, [VARIANT_BY_KEY["filter1"]])["filter1"]
+    np.testing.assert_array_equal(both["filter1"].P_pos, alone.P_pos)
+    np.testing.assert_array_equal(both["filter1"].P_wind, alone.P_wind)
+    assert not np.allclose(both["filter1"].P_pos, both["smoother1"].P_pos)
