@@ -39,7 +39,17 @@ from tests.support.smoother_flight import DT, make_flights  # noqa: E402
 
 
 def _rss_gb() -> float:
-    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1e6  # kB on Linux
+    """Peak resident memory of the process so far [GB] (ru_maxrss: kB on Linux)."""
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1e6
+
+
+def _rss_now_gb() -> float:
+    """Current resident memory [GB] (Linux /proc; the peak so far where it is missing)."""
+    try:
+        with open("/proc/self/status") as fh:
+            return next(int(ln.split()[1]) for ln in fh if ln.startswith("VmRSS:")) / 1e6
+    except (OSError, StopIteration):
+        return _rss_gb()
 
 
 def make_race(out: Path, laps: int, rate: float) -> None:
@@ -67,13 +77,13 @@ def run_race(folder: Path, key: str) -> None:
     tel = load_telemetry(folder / "telemetry.parquet", load_track(folder / "gates.yaml"))
     problem = estimate.build_problem(tel, None, SensorSpecs())
     del tel
-    before = _rss_gb()
+    before, held = _rss_gb(), _rss_now_gb()
     c0, t0 = time.process_time(), time.time()
     est = estimate.run_variants(problem, [VARIANT_BY_KEY[key]], jobs=1)[key]
     K = est.time.shape[0]
     print(f"{key}: flight {problem.t_u[-1] - problem.t_u[0]:.0f} s, {len(problem.t_u)} IMU samples, {K} estimate "
           f"rows; {time.process_time() - c0:.1f} s CPU, {time.time() - t0:.1f} s wall; peak RSS {_rss_gb():.2f} GB "
-          f"(before the variant {before:.2f} GB)", flush=True)
+          f"(before the variant: peak {before:.2f} GB while loading, {held:.2f} GB held)", flush=True)
 
 
 def main(argv=None) -> int:
