@@ -107,7 +107,7 @@ def main(argv=None) -> int:
         pstats.Stats(pr).sort_stats("tottime").print_stats(25)
         return 0
     wall, cpu, est = _run(prob, args.jobs, B)
-    nb = 0 if prob.bearings is None else int(np.sum(prob.bearings.times <= prob.t_u[-1]))
+    nb = 0 if prob.bearings is None else int((prob.bearings.times <= prob.t_u[-1]).sum())
     print(f"\n{len(est)}-variant job, {args.seconds:g} s race ({K} IMU samples"
           f"{f', {nb} pylon bearings' if B else ''}), jobs {args.jobs}: {wall:.2f} s wall, "
           f"{cpu:.2f} s CPU (all processes)")
