@@ -13,7 +13,8 @@ per-variant times are each task's own wall time (a smoother includes its forward
 ``--bearings``: the 12 variants and the four bearing variants (Filter 3 + B, Smoother 3 + B, Filter 3 + B + G,
 Smoother 3 + B + G), the per-frame pylon bearings drawn from the truth as the Monte Carlo does
 (pipeline.sim.bearings.bearings_from_truth, 30 fps, drawn white: ``bearings_white=False``); issue 18's cost bar
-is this job on a 2-min race <= 8 s on 2 cores.  ``--profile``: the 12 variants in this process under cProfile, the 25 functions of most own time.
+is this job on a 2-min race <= 8 s on 2 cores.  ``--profile``: the variants in this process under cProfile, the
+25 functions of most own time.
 Figures depend on the machine's load: the load average is printed with them.
 """
 
