@@ -220,9 +220,13 @@ if AVAILABLE:
             # sigma points x +- c S[:, col] (and the centre for the unscented rule)
             npts = 2 * n + (1 if centre else 0)
             Y = Yw[:npts * nl].reshape((npts, nl))
+            tas_only = codes.shape[0] == 1 and codes[0] == 0  # the common row: _tas called directly, no dispatch
             for pt in range(npts):
                 if centre and pt == 0:
-                    _nonlinear(x, codes, params, wind, Y[pt])
+                    if tas_only:
+                        Y[pt, 0] = _tas(x, wind)
+                    else:
+                        _nonlinear(x, codes, params, wind, Y[pt])
                     continue
                 col = pt - (1 if centre else 0)
                 sign = 1.0
@@ -231,7 +235,10 @@ if AVAILABLE:
                     sign = -1.0
                 for i in range(n):
                     Xp[i] = x[i] + sign * c * S[i, col]
-                _nonlinear(Xp, codes, params, wind, Y[pt])
+                if tas_only:
+                    Y[pt, 0] = _tas(Xp, wind)
+                else:
+                    _nonlinear(Xp, codes, params, wind, Y[pt])
             for k in range(nl):
                 ym[k] = 0.0
             for pt in range(npts):
