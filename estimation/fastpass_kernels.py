@@ -22,13 +22,12 @@ if AVAILABLE:
     import numba
 
     from estimation.fastukf_kernels import (
-        assimilate_into,
+        assimilate_kernel,
         cholesky,
         combine2_kernel,
-        forecast_into,
-        forecast_work,
-        measure_into,
-        quadratic_logdet_into,
+        forecast_kernel,
+        measure_kernel,
+        quadratic_logdet_kernel,
     )
 
     _jit = numba.njit(cache=True, fastmath=True, nogil=True, error_model="numpy")
@@ -37,82 +36,60 @@ if AVAILABLE:
     # from Python with the same signature (numba: "NRT_adapt_ndarray_to_python: 'descr' is NULL").  Not cached
     # themselves: their code is compiled into the cached kernels below.
     _inner = numba.njit(fastmath=True, nogil=True, error_model="numpy")
+    assimilate_kernel = _inner(assimilate_kernel.py_func)
     combine2_kernel = _inner(combine2_kernel.py_func)
+    measure_kernel = _inner(measure_kernel.py_func)
     _LOG_2PI = float(np.log(2.0 * np.pi))
 
     @_jit
-    def row_work(M, npar):
-        """Work arrays of a row's measurement vector up to M values (and M samples, M bearings): y, R (flat M x M),
-        sel, sgn, codes, first quaternion rows, bearing parameters, each sample's first row, the kept samples
-        of any model (allocated once per run of rows: :func:`row_vector` fills views of them)."""
-        return (np.empty(M), np.empty(M * M), np.empty(M, dtype=np.int64), np.empty(M), np.empty(M, dtype=np.int64),
-                np.empty(M, dtype=np.int64), np.empty((M, npar)), np.empty(M, dtype=np.int64),
-                np.empty(M, dtype=np.bool_))
-
-    @_jit
-    def model_work(n, M, npts):
-        """Work arrays of one model's measurement update up to M values on n states with npts measurement sigma
-        points: y_hat, P_yy, P_xy, the nonlinear rows, their sigma-point values, one point, their mean, the
-        Cholesky factor of P, the aligned y, nu, keep, the kept rows, the gate's block, A, L and z, the kept
-        rows' P_yy, P_xy, nu and Cholesky factor, K^T."""
-        return (np.empty(M), np.empty(M * M), np.empty(n * M), np.empty(M, dtype=np.int64), np.empty(npts * M),
-                np.empty(n), np.empty(M), np.empty(n * n), np.empty(M), np.empty(M), np.empty(M, dtype=np.bool_),
-                np.empty(M, dtype=np.int64), np.empty(M * M), np.empty(M * M), np.empty(M * M), np.empty(M),
-                np.empty(M * M), np.empty(n * M), np.empty(M), np.empty(M * M), np.empty(n * M))
-
-    @_jit
-    def row_size(r, row_start, dim):
-        """Length of row r's stacked vector."""
-        m = 0
-        for k in range(row_start[r], row_start[r + 1]):
-            m += dim[k]
-        return m
-
-    @_jit
-    def row_vector(r, row_start, dim, flat, code, quat, Rs, roff, params_s, pidx, y_flat, sel_flat, sgn_flat, RV):
-        """The stacked vector of row r into the work arrays RV (:func:`row_work`, large enough): y, block-diagonal
-        R, per row selected state and sign, the nonlinear codes in order, the first rows of the quaternion blocks,
-        the bearing parameters in order, the first row of each sample (estimation.measurements.stack_measurements,
-        fastukf.plan); returned as views of RV."""
+    def row_vector(r, row_start, dim, flat, code, quat, thr, Rs, roff, params_s, pidx, y_flat, sel_flat, sgn_flat):
+        """The stacked vector of row r: y, block-diagonal R, per row selected state and sign, the nonlinear
+        codes in order, the first rows of the quaternion blocks, the bearing parameters in order, the first
+        row of each sample (estimation.measurements.stack_measurements, fastukf.plan)."""
         a, b = row_start[r], row_start[r + 1]
-        yw, Rw, selw, sgnw, codew, qw, prm, offw, _ = RV
-        m = 0
+        m, nc, nq, nb = 0, 0, 0, 0
         for k in range(a, b):
             m += dim[k]
-        R = Rw[:m * m].reshape((m, m))
-        for i in range(m):
-            for j in range(m):
-                R[i, j] = 0.0
+            if code[k] >= 0:
+                nc += 1
+            if code[k] == 1:
+                nb += 1
+            if quat[k]:
+                nq += 1
+        y = np.empty(m)
+        R = np.zeros((m, m))
+        sel = np.empty(m, dtype=np.int64)
+        sgn = np.empty(m)
+        codes = np.empty(nc, dtype=np.int64)
+        qs = np.empty(nq, dtype=np.int64)
+        prm = np.empty((nb, params_s.shape[1]))
+        off = np.empty(b - a, dtype=np.int64)
         o, ic, iq, ib = 0, 0, 0, 0
         for k in range(a, b):
             d = dim[k]
-            offw[k - a] = o
+            off[k - a] = o
             for i in range(d):
-                yw[o + i] = y_flat[flat[k] + i]
-                selw[o + i] = sel_flat[flat[k] + i]
-                sgnw[o + i] = sgn_flat[flat[k] + i]
+                y[o + i] = y_flat[flat[k] + i]
+                sel[o + i] = sel_flat[flat[k] + i]
+                sgn[o + i] = sgn_flat[flat[k] + i]
                 for j in range(d):
                     R[o + i, o + j] = Rs[roff[k] + i * d + j]
             if code[k] >= 0:
-                codew[ic] = code[k]
+                codes[ic] = code[k]
                 ic += 1
             if code[k] == 1:
                 prm[ib, :] = params_s[pidx[k]]
                 ib += 1
             if quat[k]:
-                qw[iq] = o
+                qs[iq] = o
                 iq += 1
             o += d
-        return yw[:m], R, selw[:m], sgnw[:m], codew[:ic], qw[:iq], prm[:ib], offw[:b - a]
+        return y, R, sel, sgn, codes, qs, prm, off
 
     @_jit
-    def align(y, ref, qs, out):
-        """y with each quaternion block (first rows qs) flipped to ref's hemisphere into ``out`` (a view of it of
-        y's length returned; attitude.align_blocks)."""
-        m = y.shape[0]
-        yy = out[:m]
-        for i in range(m):
-            yy[i] = y[i]
+    def align(y, ref, qs):
+        """Copy of y with each quaternion block (first rows qs) flipped to ref's hemisphere (attitude.align_blocks)."""
+        yy = y.copy()
         for o in qs:
             if yy[o] * ref[o] + yy[o + 1] * ref[o + 1] + yy[o + 2] * ref[o + 2] + yy[o + 3] * ref[o + 3] < 0.0:
                 for i in range(4):
@@ -120,23 +97,18 @@ if AVAILABLE:
         return yy
 
     @_jit
-    def measure(x, P, sel, sgn, codes, m, wm, wc, c, centre, prm, MW):
-        """(ok, y_hat, P_yy without R, P_xy) as views of MW (:func:`model_work`): fastukf.FastUKF.measure (ok
-        False: P has no Cholesky factor where the nonlinear rows need one: the numpy fallback's clipped square
-        root)."""
+    def measure(x, P, sel, sgn, codes, m, wm, wc, c, centre, prm):
+        """(ok, y_hat, P_yy without R, P_xy): fastukf.FastUKF.measure (ok False: P has no Cholesky factor where
+        the nonlinear rows need one: the numpy fallback's clipped square root)."""
         n = x.shape[0]
-        y_hat = MW[0][:m]
-        P_yy = MW[1][:m * m].reshape((m, m))
-        P_xy = MW[2][:n * m].reshape((n, m))
-        S = MW[7][:n * n].reshape((n, n))
+        S = np.empty((n, n)) if codes.shape[0] > 0 else np.empty((0, 0))
         if codes.shape[0] > 0 and not cholesky(P, S):
-            return False, y_hat, P_yy, P_xy
-        measure_into(x, P, S, sel, sgn, codes, m, wm, wc, c, centre, prm, y_hat, P_yy, P_xy, MW[3], MW[4], MW[5],
-                     MW[6])
+            return False, np.empty(0), np.empty((0, 0)), np.empty((0, 0))
+        y_hat, P_yy, P_xy = measure_kernel(x, P, S, sel, sgn, codes, m, wm, wc, c, centre, prm)
         return True, y_hat, P_yy, P_xy
 
     @_jit
-    def gate(nu, P_yy, a, b, dim, off, thr, keep, Rs, Rgs, roff, MW):
+    def gate(nu, P_yy, a, b, dim, off, thr, keep, Rs, Rgs, roff):
         """estimation.gating.accepted_samples: keep[k] = d^2 of sample k <= its threshold (thr < 0: not gated),
         against P_yy with the sample's gate R (``Rgs``, the pack's R_gate; = R for most streams) in place of its R
         (estimation.engines._gated)."""
@@ -145,69 +117,64 @@ if AVAILABLE:
                 keep[k - a] = True
                 continue
             o, d = off[k - a], dim[k]
-            S = MW[12][:d * d].reshape((d, d))
+            S = P_yy[o:o + d, o:o + d].copy()
             for i in range(d):
                 for j in range(d):
-                    S[i, j] = P_yy[o + i, o + j] + (Rgs[roff[k] + i * d + j] - Rs[roff[k] + i * d + j])
-            ok, maha, _ = quadratic_logdet_into(nu[o:o + d], S, MW[13][:d * d].reshape((d, d)),
-                                                MW[14][:d * d].reshape((d, d)), MW[15][:d])
+                    S[i, j] = S[i, j] + (Rgs[roff[k] + i * d + j] - Rs[roff[k] + i * d + j])
+            ok, maha, _ = quadratic_logdet_kernel(nu[o:o + d].copy(), S)
             keep[k - a] = ok and maha <= thr[k]
 
     @_jit
-    def kept_rows(a, b, dim, off, keep, out):
-        """estimation.gating.rows_of: the rows of the kept samples, ascending (a view of ``out``)."""
+    def kept_rows(a, b, dim, off, keep):
+        """estimation.gating.rows_of: the rows of the kept samples, ascending."""
+        nr = 0
+        for k in range(a, b):
+            if keep[k - a]:
+                nr += dim[k]
+        rows = np.empty(nr, dtype=np.int64)
         i = 0
         for k in range(a, b):
             if keep[k - a]:
                 for j in range(dim[k]):
-                    out[i] = off[k - a] + j
+                    rows[i] = off[k - a] + j
                     i += 1
-        return out[:i]
+        return rows
 
     @_jit
-    def _kept(y, y_hat, P_yy, P_xy, rows, MW):
-        """The kept rows' nu (eq. 12), P_yy and P_xy as views of MW."""
+    def assimilate_kept(x, P, y, y_hat, P_yy, P_xy, rows, normalize):
+        """(ok, x, P): eq. (11) with the rows of the kept samples (engines._assimilate_kept with
+        fastukf.data_assimilation; ok False: that P_yy has no Cholesky factor, the numpy fallback's case)."""
         nr = rows.shape[0]
-        n = P_xy.shape[0]
-        Pyy = MW[16][:nr * nr].reshape((nr, nr))
-        Pxy = MW[17][:n * nr].reshape((n, nr))
-        nu = MW[18][:nr]
+        if nr == 0:
+            return True, x, P
+        n = x.shape[0]
+        Pyy = np.empty((nr, nr))
+        Pxy = np.empty((n, nr))
+        nu = np.empty(nr)
         for i in range(nr):
             nu[i] = y[rows[i]] - y_hat[rows[i]]  # eq. (12)
             for j in range(nr):
                 Pyy[i, j] = P_yy[rows[i], rows[j]]
             for j in range(n):
                 Pxy[j, i] = P_xy[j, rows[i]]
-        return nu, Pyy, Pxy
-
-    @_jit
-    def assimilate_kept(x, P, y, y_hat, P_yy, P_xy, rows, normalize, MW):
-        """ok: eq. (11) with the rows of the kept samples, in place on x, P (engines._assimilate_kept with
-        fastukf.data_assimilation; ok False, x and P untouched: that P_yy has no Cholesky factor, the numpy
-        fallback's case)."""
-        nr = rows.shape[0]
-        if nr == 0:
-            return True
-        nu, Pyy, Pxy = _kept(y, y_hat, P_yy, P_xy, rows, MW)
-        L = MW[19][:nr * nr].reshape((nr, nr))
+        L = np.empty((nr, nr))
         if not cholesky(Pyy, L):
-            return False
-        assimilate_into(x, P, nu, Pyy, Pxy, L, normalize, MW[20], x, P)
-        return True
+            return False, x, P
+        xn, Pn = assimilate_kernel(x, P, nu, Pyy, Pxy, L, normalize)
+        return True, xn, Pn
 
     @_jit
-    def forecast_step(x, P, prev, r, time, u_grid, T_in, q2_period, SQ1, Q2, wm, wc, c, centre, normalize, g, L, FW,
-                      xo, Po):
-        """ok: the step prev -> r (estimation.grid.TimeGrid.step, fastukf.FastUKF.forecast) into xo, Po (other
-        arrays than x, P); L (n, n) and FW (fastukf_kernels.forecast_work) are work arrays."""
+    def forecast_step(x, P, prev, r, time, u_grid, T_in, q2_period, SQ1, Q2, wm, wc, c, centre, normalize, g):
+        """(ok, x, P) of the step prev -> r (estimation.grid.TimeGrid.step, fastukf.FastUKF.forecast)."""
         dt = time[r] - time[prev]
         a = min(r, prev)
         c1 = np.sqrt(T_in[a] / abs(dt))
+        L = np.empty_like(P)
         if not cholesky(P, L):
-            return False
-        forecast_into(x, L, SQ1, c1, Q2, abs(dt) / q2_period, u_grid[prev], u_grid[r], dt, wm, wc, c, centre,
-                      normalize, g, FW, xo, Po)
-        return _finite(xo, Po)  # non-finite: to the Python row, which names it
+            return False, x, P
+        xm, Pm = forecast_kernel(x, L, SQ1, c1, Q2, abs(dt) / q2_period, u_grid[prev], u_grid[r], dt, wm, wc, c,
+                                 centre, normalize, g)
+        return _finite(xm, Pm), xm, Pm  # non-finite: to the Python row, which names it
 
     _EXP = np.int64(0x7FF0000000000000)  # IEEE 754 double: all exponent bits set = inf or NaN
 
@@ -246,12 +213,6 @@ if AVAILABLE:
                 Ppos_out[r, i, j] = P[7 + i, 7 + j]
 
     @_jit
-    def _state_buffers(x, P):
-        """Two (x, P) pairs the rows alternate between (a forecast never writes the state it reads)."""
-        n = x.shape[0]
-        return np.empty(n), np.empty((n, n)), np.empty(n), np.empty((n, n))
-
-    @_jit
     def single_rows(r, r_end, d, has_prev, x, P,
                     time, u_grid, T_in, q2_period, SQ1, Q2, wfm, wfc, cf, centre_f, wmm, wmc, cm, centre_m,
                     normalize, grav,
@@ -259,53 +220,35 @@ if AVAILABLE:
                     Rgs, python_row,
                     X_out, Ppos_out, Pdiag_out, at_meas, want_pred, cxp, cPp, cx, cP, ci,
                     rec_nu, rec_S, rec_R, rec_acc):
-        """Filter 1 (and Filter 2 between adaptive-stream epochs) over rows r, r + d, ... (module docstring).
-        Work arrays are allocated once per call (grown if a row's vector is longer), none per row."""
+        """Filter 1 (and Filter 2 between adaptive-stream epochs) over rows r, r + d, ... (module docstring)."""
         C = cx.shape[0]
-        n = x.shape[0]
-        L = np.empty((n, n))
-        FW = forecast_work(n, SQ1.shape[0], centre_f)
-        npts_m = 2 * n + (1 if centre_m else 0)
-        M = 16
-        RV = row_work(M, params_s.shape[1])
-        MW = model_work(n, M, npts_m)
-        xa, Pa, xb, Pb = _state_buffers(x, P)
-        flip = False
         while r != r_end and ci < C:
             if python_row[r]:
                 return 1, r, ci, x, P
-            xf, Pf = (xb, Pb) if flip else (xa, Pa)
+            xf, Pf = x, P
             if has_prev:
-                if not forecast_step(x, P, r - d, r, time, u_grid, T_in, q2_period, SQ1, Q2, wfm, wfc, cf, centre_f,
-                                     normalize, grav, L, FW, xf, Pf):  # eq. (10); backward: dt < 0, eq. (15)
+                ok, xf, Pf = forecast_step(x, P, r - d, r, time, u_grid, T_in, q2_period, SQ1, Q2, wfm, wfc, cf,
+                                           centre_f, normalize, grav)  # eq. (10); backward: dt < 0, eq. (15)
+                if not ok:
                     return 1, r, ci, x, P
-            else:
-                xf[:] = x
-                Pf[:, :] = P
             if want_pred:
                 cxp[ci] = xf
                 cPp[ci] = Pf
             a, b = row_start[r], row_start[r + 1]
             if b > a:
-                m = row_size(r, row_start, dim)
-                if m > M:
-                    M = m
-                    RV = row_work(M, params_s.shape[1])
-                    MW = model_work(n, M, npts_m)
-                y0, R, sel, sgn, codes, qs, prm, off = row_vector(r, row_start, dim, flat, code, quat, Rs, roff,
-                                                                  params_s, pidx, y_flat, sel_flat, sgn_flat, RV)
-                ok, y_hat, P_yy, P_xy = measure(xf, Pf, sel, sgn, codes, m, wmm, wmc, cm, centre_m, prm, MW)
+                y0, R, sel, sgn, codes, qs, prm, off = row_vector(r, row_start, dim, flat, code, quat, thr, Rs, roff,
+                                                                  params_s, pidx, y_flat, sel_flat, sgn_flat)
+                m = y0.shape[0]
+                ok, y_hat, P_yy, P_xy = measure(xf, Pf, sel, sgn, codes, m, wmm, wmc, cm, centre_m, prm)
                 if not ok:
                     return 1, r, ci, x, P
-                y = align(y0, y_hat, qs, MW[8])
+                y = align(y0, y_hat, qs)
                 P_yy += R
-                nu = MW[9][:m]
-                for i in range(m):
-                    nu[i] = y[i] - y_hat[i]  # eq. (12)
-                keep = MW[10][:b - a]
-                gate(nu, P_yy, a, b, dim, off, thr, keep, Rs, Rgs, roff, MW)
-                ok = assimilate_kept(xf, Pf, y, y_hat, P_yy, P_xy, kept_rows(a, b, dim, off, keep, MW[11]),
-                                     normalize, MW)  # eq. (11); backward: y_{-k}, eq. (16)
+                nu = y - y_hat  # eq. (12)
+                keep = np.empty(b - a, dtype=np.bool_)
+                gate(nu, P_yy, a, b, dim, off, thr, keep, Rs, Rgs, roff)
+                ok, xf, Pf = assimilate_kept(xf, Pf, y, y_hat, P_yy, P_xy, kept_rows(a, b, dim, off, keep),
+                                             normalize)  # eq. (11); backward: y_{-k}, eq. (16)
                 if not ok or not _finite(xf, Pf):
                     return 1, r, ci, x, P
                 _record(a, b, dim, flat, roff, off, nu, P_yy, R, keep, rec_nu, rec_S, rec_R, rec_acc)
@@ -315,7 +258,6 @@ if AVAILABLE:
             cP[ci] = Pf
             ci += 1
             x, P = xf, Pf
-            flip = not flip
             has_prev = True
             r += d
         return 0, r, ci, x, P
@@ -336,12 +278,16 @@ if AVAILABLE:
             P[i, i] += var * (1.0 - phi * phi)
 
     @_jit
-    def _log_lik(y, y_hat, P_yy, rows, MW):
+    def _log_lik(y, y_hat, P_yy, rows):
         """(ok, log N(nu; 0, S)) on the rows (linalg.gaussian_log_likelihood; ok False: S not positive definite)."""
         nr = rows.shape[0]
-        nu, S, _ = _kept(y, y_hat, P_yy, np.empty((0, 0)), rows, MW)
-        ok, maha, logdet = quadratic_logdet_into(nu, S, MW[13][:nr * nr].reshape((nr, nr)),
-                                                 MW[14][:nr * nr].reshape((nr, nr)), MW[15][:nr])
+        nu = np.empty(nr)
+        S = np.empty((nr, nr))
+        for i in range(nr):
+            nu[i] = y[rows[i]] - y_hat[rows[i]]
+            for j in range(nr):
+                S[i, j] = P_yy[rows[i], rows[j]]
+        ok, maha, logdet = quadratic_logdet_kernel(nu, S)
         return ok, -0.5 * maha - 0.5 * logdet - 0.5 * nr * _LOG_2PI
 
     @_jit
@@ -356,39 +302,25 @@ if AVAILABLE:
         """Filter 3 between adaptive-stream epochs: both model-matched UKFs step each row in this one call
         (engines._IMMEngine.forecast / assimilate without the adaptive block), the model evidence of every
         accepted sample summed into log_lik (``evidence_all``), the combined estimate (Bar-Shalom step 5) and
-        the mixture innovation recorded.  Returns (status, r, ci, x1, P1, x2, P2, log_lik, has_ll).  Work arrays
-        are allocated once per call, as in :func:`single_rows`."""
+        the mixture innovation recorded.  Returns (status, r, ci, x1, P1, x2, P2, log_lik, has_ll)."""
         C = cx.shape[0]
         n = x1.shape[0]
-        n2 = x2.shape[0]
         w0, w1 = c[0], c[1]
-        L1, L2 = np.empty((n, n)), np.empty((n2, n2))
-        FW1, FW2 = forecast_work(n, SQ1.shape[0], centre_f), forecast_work(n2, SQ1.shape[0], centre_f)
-        p1, p2 = 2 * n + (1 if centre_m else 0), 2 * n2 + (1 if centre_m else 0)
-        M = 16
-        RV = row_work(M, params_s.shape[1])
-        MW1, MW2 = model_work(n, M, p1), model_work(n2, M, p2)
-        xa1, Pa1, xb1, Pb1 = _state_buffers(x1, P1)
-        xa2, Pa2, xb2, Pb2 = _state_buffers(x2, P2)
-        flip = False
         while r != r_end and ci < C:
             if python_row[r]:
                 return 1, r, ci, x1, P1, x2, P2, log_lik, has_ll
-            a1, B1, a2, B2 = (xb1, Pb1, xb2, Pb2) if flip else (xa1, Pa1, xa2, Pa2)
+            a1, B1, a2, B2 = x1, P1, x2, P2
             if has_prev:
-                if not forecast_step(x1, P1, r - d, r, time, u_grid, T_in, q2_period, SQ1, Q2a, wfm_a, wfc_a, cf_a,
-                                     centre_f, normalize, grav, L1, FW1, a1, B1):  # eq. (10), model 1
+                ok, a1, B1 = forecast_step(x1, P1, r - d, r, time, u_grid, T_in, q2_period, SQ1, Q2a, wfm_a, wfc_a,
+                                           cf_a, centre_f, normalize, grav)  # eq. (10), model 1
+                if not ok:
                     return 1, r, ci, x1, P1, x2, P2, log_lik, has_ll
-                if not forecast_step(x2, P2, r - d, r, time, u_grid, T_in, q2_period, SQ1, Q2b, wfm_b, wfc_b, cf_b,
-                                     centre_f, normalize, grav, L2, FW2, a2, B2):  # eq. (10), model 2
+                ok, a2, B2 = forecast_step(x2, P2, r - d, r, time, u_grid, T_in, q2_period, SQ1, Q2b, wfm_b, wfc_b,
+                                           cf_b, centre_f, normalize, grav)  # eq. (10), model 2
+                if not ok:
                     return 1, r, ci, x1, P1, x2, P2, log_lik, has_ll
                 if has_offset:
                     offset_propagate(a2, B2, time[r] - time[r - d], tau, var)
-            else:
-                a1[:] = x1
-                B1[:, :] = P1
-                a2[:] = x2
-                B2[:, :] = P2
             xc, Pc = combine2_kernel(a1, a2[:n], B1, B2[:n, :n], w0, w1)
             if want_pred:
                 cxp[ci] = xc
@@ -397,36 +329,27 @@ if AVAILABLE:
             ll = log_lik.copy()
             hl = has_ll
             if b > a:
-                m = row_size(r, row_start, dim)
-                if m > M:
-                    M = m
-                    RV = row_work(M, params_s.shape[1])
-                    MW1, MW2 = model_work(n, M, p1), model_work(n2, M, p2)
-                y0, R, sel, sgn, codes, qs, prm, off = row_vector(r, row_start, dim, flat, code, quat, Rs, roff,
-                                                                  params_s, pidx, y_flat, sel_flat, sgn_flat, RV)
-                ok1, yh1, Pyy1, Pxy1 = measure(a1, B1, sel, sgn, codes, m, wmm_a, wmc_a, cm_a, centre_m, prm, MW1)
-                ok2, yh2, Pyy2, Pxy2 = measure(a2, B2, sel, sgn, codes, m, wmm_b, wmc_b, cm_b, centre_m, prm, MW2)
+                y0, R, sel, sgn, codes, qs, prm, off = row_vector(r, row_start, dim, flat, code, quat, thr, Rs, roff,
+                                                                  params_s, pidx, y_flat, sel_flat, sgn_flat)
+                m = y0.shape[0]
+                ok1, yh1, Pyy1, Pxy1 = measure(a1, B1, sel, sgn, codes, m, wmm_a, wmc_a, cm_a, centre_m, prm)
+                ok2, yh2, Pyy2, Pxy2 = measure(a2, B2, sel, sgn, codes, m, wmm_b, wmc_b, cm_b, centre_m, prm)
                 if not (ok1 and ok2):
                     return 1, r, ci, x1, P1, x2, P2, log_lik, has_ll
-                y1 = align(y0, yh1, qs, MW1[8])
-                y2 = align(y0, yh2, qs, MW2[8])
+                y1 = align(y0, yh1, qs)
+                y2 = align(y0, yh2, qs)
                 Pyy1 += R
                 Pyy2 += R
-                nu1, nu2 = MW1[9][:m], MW2[9][:m]
-                for i in range(m):
-                    nu1[i] = y1[i] - yh1[i]
-                    nu2[i] = y2[i] - yh2[i]
-                k1, k2 = MW1[10][:b - a], MW2[10][:b - a]
-                gate(nu1, Pyy1, a, b, dim, off, thr, k1, Rs, Rgs, roff, MW1)
-                gate(nu2, Pyy2, a, b, dim, off, thr, k2, Rs, Rgs, roff, MW2)
-                keep = RV[8][:b - a]
-                for i in range(b - a):
-                    keep[i] = k1[i] or k2[i]  # a sample every model rejects is an outlier: no evidence either way
+                k1 = np.empty(b - a, dtype=np.bool_)
+                k2 = np.empty(b - a, dtype=np.bool_)
+                gate(y1 - yh1, Pyy1, a, b, dim, off, thr, k1, Rs, Rgs, roff)
+                gate(y2 - yh2, Pyy2, a, b, dim, off, thr, k2, Rs, Rgs, roff)
+                keep = k1 | k2  # a sample every model rejects is an outlier: no evidence either way
                 if evidence_all:  # Bar-Shalom step 3, engines._IMMEngine._add_evidence
-                    rows = kept_rows(a, b, dim, off, keep, MW1[11])
+                    rows = kept_rows(a, b, dim, off, keep)
                     if rows.shape[0] > 0:
-                        okl1, l1 = _log_lik(y1, yh1, Pyy1, rows, MW1)
-                        okl2, l2 = _log_lik(y2, yh2, Pyy2, rows, MW2)
+                        okl1, l1 = _log_lik(y1, yh1, Pyy1, rows)
+                        okl2, l2 = _log_lik(y2, yh2, Pyy2, rows)
                         if not (okl1 and okl2):
                             return 1, r, ci, x1, P1, x2, P2, log_lik, has_ll
                         if hl:
@@ -435,19 +358,17 @@ if AVAILABLE:
                         else:
                             ll[0], ll[1] = l1, l2
                             hl = True
-                ok1 = assimilate_kept(a1, B1, y1, yh1, Pyy1, Pxy1, kept_rows(a, b, dim, off, k1, MW1[11]), normalize,
-                                      MW1)
-                ok2 = assimilate_kept(a2, B2, y2, yh2, Pyy2, Pxy2, kept_rows(a, b, dim, off, k2, MW2[11]), normalize,
-                                      MW2)
+                ok1, a1, B1 = assimilate_kept(a1, B1, y1, yh1, Pyy1, Pxy1, kept_rows(a, b, dim, off, k1), normalize)
+                ok2, a2, B2 = assimilate_kept(a2, B2, y2, yh2, Pyy2, Pxy2, kept_rows(a, b, dim, off, k2), normalize)
                 if not (ok1 and ok2 and _finite(a1, B1) and _finite(a2, B2)):
                     return 1, r, ci, x1, P1, x2, P2, log_lik, has_ll
                 # the IMM's combined innovation: moments of the two-component mixture of predictions
-                yr = align(y0, yh1 if w0 >= w1 else yh2, qs, RV[0])  # in place: y0 is not read after
-                yh1 = align(yh1, yr, qs, MW1[8])
-                yh2 = align(yh2, yr, qs, MW2[8])
-                nu = MW1[9][:m]
-                S = MW1[16][:m * m].reshape((m, m))
-                Rc = MW2[16][:m * m].reshape((m, m))
+                yr = align(y0, yh1 if w0 >= w1 else yh2, qs)
+                yh1 = align(yh1, yr, qs)
+                yh2 = align(yh2, yr, qs)
+                nu = np.empty(m)
+                S = np.empty((m, m))
+                Rc = np.empty((m, m))
                 for i in range(m):
                     nu[i] = yr[i] - (w0 * yh1[i] + w1 * yh2[i])
                     di = yh1[i] - yh2[i]
@@ -466,7 +387,6 @@ if AVAILABLE:
             cP[ci] = Pc
             ci += 1
             x1, P1, x2, P2 = a1, B1, a2, B2
-            flip = not flip
             log_lik, has_ll = ll, hl
             has_prev = True
             r += d

@@ -60,37 +60,18 @@ if AVAILABLE:
                                            pp, q, r, g)  # eq. (7): estimation.model's one definition
 
     @_jit
-    def forecast_work(n, m, centre):
-        """The work arrays of :func:`forecast_into` for n states, m input-noise columns: allocated once per run of
-        rows by the compiled pass (estimation.fastpass_kernels), not per step.  W starts at zero: forecast_into
-        writes only its input-noise columns, the same ones every step."""
-        npts = 2 * (n + m) + (1 if centre else 0)
-        return (np.empty((n, npts)), np.zeros((6, npts)), np.empty((10, npts)), np.empty((10, npts)),
-                np.empty((10, npts)), np.empty((10, npts)), np.empty((n, npts)), np.empty((n, npts)))
-
-    @_jit
     def forecast_kernel(x, S, SQ1, c1, Q2, q2s, u0, u1, dt, wm, wc, c, centre, normalize, g):
-        """eq. (10), state part (:func:`forecast_into` with its own work arrays): (x, P)."""
-        n = x.shape[0]
-        xm = np.empty(n)
-        P = np.empty((n, n))
-        forecast_into(x, S, SQ1, c1, Q2, q2s, u0, u1, dt, wm, wc, c, centre, normalize, g,
-                      forecast_work(n, SQ1.shape[0], centre), xm, P)
-        return xm, P
-
-    @_jit
-    def forecast_into(x, S, SQ1, c1, Q2, q2s, u0, u1, dt, wm, wc, c, centre, normalize, g, work, xm, P):
         """eq. (10), state part: augmented sigma points of N([x, 0], blockdiag(S S^T, c1^2 SQ1 SQ1^T)),
-        RK4 with linear input interpolation (estimation.model.rk4_step), mean into xm, covariance + q2s Q2 into P.
-        n = 16 or 18 states (the wind rows, like the bias rows, have zero derivative: only the 10 rows of eq. 7 are
-        integrated).  ``work``: :func:`forecast_work`."""
+        RK4 with linear input interpolation (estimation.model.rk4_step), mean, covariance + q2s Q2.
+        n = 16 or 18 states (the wind rows, like the bias rows, have zero derivative)."""
         n = x.shape[0]
         m = SQ1.shape[0]
         na = n + m
         npts = 2 * na + (1 if centre else 0)
         off = 1 if centre else 0
         umid = 0.5 * (u0 + u1)
-        X, W, k1, k2, k3, k4, Xt, Dw = work
+        X = np.empty((n, npts))
+        W = np.zeros((6, npts))
         for i in range(n):
             for p in range(npts):
                 X[i, p] = x[i]
@@ -102,6 +83,11 @@ if AVAILABLE:
                 for i in range(m):
                     W[i, off + col] = c * c1 * SQ1[i, col - n]
                     W[i, off + na + col] = -c * c1 * SQ1[i, col - n]
+        k1 = np.empty((10, npts))  # the 10 rows of eq. (7); bias (and wind) rows have zero derivative: eq. (8)
+        k2 = np.empty((10, npts))
+        k3 = np.empty((10, npts))
+        k4 = np.empty((10, npts))
+        Xt = np.empty((n, npts))
         _derivative(X, u0, W, g, k1)
         for i in range(10):
             for p in range(npts):
@@ -125,6 +111,7 @@ if AVAILABLE:
             qn = np.sqrt(X[3, p] ** 2 + X[4, p] ** 2 + X[5, p] ** 2 + X[6, p] ** 2)
             for i in range(3, 7):
                 X[i, p] /= qn
+        xm = np.zeros(n)
         for i in range(n):
             s = 0.0
             for p in range(npts):
@@ -137,9 +124,11 @@ if AVAILABLE:
         for i in range(n):
             for p in range(npts):
                 X[i, p] -= xm[i]
+        Dw = np.empty((n, npts))
         for i in range(n):
             for p in range(npts):
                 Dw[i, p] = wc[p] * X[i, p]
+        P = np.empty((n, n))
         for i in range(n):
             for j in range(i + 1):
                 s = 0.0
@@ -148,6 +137,8 @@ if AVAILABLE:
                 v = s + 0.5 * q2s * (Q2[i, j] + Q2[j, i])
                 P[i, j] = v
                 P[j, i] = v
+        return xm, P
+
 
     @_jit
     def _tas(X, wind):
@@ -178,22 +169,9 @@ if AVAILABLE:
 
     @_jit
     def measure_kernel(x, P, S, sel, sgn, codes, m, wm, wc, c, centre, params):
-        """y_hat, P_yy (without R), P_xy: :func:`measure_into` with its own work arrays."""
-        n = x.shape[0]
-        y_hat = np.empty(m)
-        P_xy = np.empty((n, m))
-        P_yy = np.empty((m, m))
-        npts = 2 * n + (1 if centre else 0)
-        measure_into(x, P, S, sel, sgn, codes, m, wm, wc, c, centre, params, y_hat, P_yy, P_xy,
-                     np.empty(m, dtype=np.int64), np.empty(npts * m), np.empty(n), np.empty(m))
-        return y_hat, P_yy, P_xy
-
-    @_jit
-    def measure_into(x, P, S, sel, sgn, codes, m, wm, wc, c, centre, params, y_hat, P_yy, P_xy, rows, Yw, Xp, ym):
-        """y_hat (m,), P_yy (m, m; without R), P_xy (n, m) written, under N(x, P), of the measurement vector whose row
-        a selects state ``sel[a]`` with sign ``sgn[a]`` (linear rows, estimation.measurement_models) or is nonlinear
-        (``sel[a] = -1``: the blocks ``codes`` of :func:`_nonlinear`, in row order).  Work arrays: ``rows`` (>= m,
-        int), ``Yw`` (>= (2n + 1) m), ``Xp`` (n), ``ym`` (>= m).
+        """y_hat, P_yy (without R), P_xy under N(x, P) of the measurement vector whose row a selects state
+        ``sel[a]`` with sign ``sgn[a]`` (linear rows, estimation.measurement_models) or is nonlinear
+        (``sel[a] = -1``: the blocks ``codes`` of :func:`_nonlinear`, in row order).
 
         Same numbers as the sigma-point transform of estimation.ukf.predict_measurements, computed
         as the UT is for these functions: exact moments for the linear rows (P_xy column = +-P[:, s],
@@ -203,6 +181,9 @@ if AVAILABLE:
         """
         n = x.shape[0]
         wind = n >= 18  # the wind states (and the IMM model 2's GPS offsets after them)
+        y_hat = np.empty(m)
+        P_xy = np.empty((n, m))
+        P_yy = np.empty((m, m))
         nl = 0
         for a in range(m):
             if sel[a] >= 0:
@@ -212,6 +193,7 @@ if AVAILABLE:
             else:
                 nl += 1
         if nl > 0:
+            rows = np.empty(nl, dtype=np.int64)
             k = 0
             for a in range(m):
                 if sel[a] < 0:
@@ -219,7 +201,8 @@ if AVAILABLE:
                     k += 1
             # sigma points x +- c S[:, col] (and the centre for the unscented rule)
             npts = 2 * n + (1 if centre else 0)
-            Y = Yw[:npts * nl].reshape((npts, nl))
+            Y = np.empty((npts, nl))
+            Xp = np.empty(n)
             tas_only = codes.shape[0] == 1 and codes[0] == 0  # the common row: _tas called directly, no dispatch
             for pt in range(npts):
                 if centre and pt == 0:
@@ -239,8 +222,7 @@ if AVAILABLE:
                     Y[pt, 0] = _tas(Xp, wind)
                 else:
                     _nonlinear(Xp, codes, params, wind, Y[pt])
-            for k in range(nl):
-                ym[k] = 0.0
+            ym = np.zeros(nl)
             for pt in range(npts):
                 for k in range(nl):
                     ym[k] += wm[pt] * Y[pt, k]
@@ -273,25 +255,15 @@ if AVAILABLE:
                     P_yy[a, b] = sgn[a] * P_xy[sel[a], b]
                 elif sel[b] >= 0:
                     P_yy[a, b] = sgn[b] * P_xy[sel[b], a]
+        return y_hat, P_yy, P_xy
 
     @_jit
     def assimilate_kernel(x_pred, P_pred, nu, P_yy, P_xy, L, normalize):
-        """K = P_xy P_yy^-1 via the Cholesky factor L of P_yy; x = x + K nu; P = P - K P_yy K^T
-        (:func:`assimilate_into` with its own arrays)."""
-        n = x_pred.shape[0]
-        x = np.empty(n)
-        P = np.empty((n, n))
-        assimilate_into(x_pred, P_pred, nu, P_yy, P_xy, L, normalize, np.empty(nu.shape[0] * n), x, P)
-        return x, P
-
-    @_jit
-    def assimilate_into(x_pred, P_pred, nu, P_yy, P_xy, L, normalize, KTw, x, P):
-        """eq. (11) into x (n,), P (n, n), which may be x_pred, P_pred themselves (each P entry is read before it
-        is written); ``KTw``: work array of >= m n."""
+        """K = P_xy P_yy^-1 via the Cholesky factor L of P_yy; x = x + K nu; P = P - K P_yy K^T."""
         n = x_pred.shape[0]
         m = nu.shape[0]
         # solve P_yy K^T = P_xy^T: forward then backward substitution, one column of K^T per state
-        KT = KTw[:m * n].reshape((m, n))
+        KT = np.empty((m, n))
         for col in range(n):
             for i in range(m):
                 s = P_xy[col, i]
@@ -303,16 +275,16 @@ if AVAILABLE:
                 for k in range(i + 1, m):
                     s -= L[k, i] * KT[k, col]
                 KT[i, col] = s / L[i, i]
+        x = x_pred.copy()
         for i in range(n):
-            v = x_pred[i]
             for k in range(m):
-                v += KT[k, i] * nu[k]
-            x[i] = v
+                x[i] += KT[k, i] * nu[k]
         if normalize:
             qn = np.sqrt(x[3] ** 2 + x[4] ** 2 + x[5] ** 2 + x[6] ** 2)
             for i in range(3, 7):
                 x[i] /= qn
         # K P_yy K^T = K P_xy^T (since K P_yy = P_xy), symmetric: lower triangle, mirrored
+        P = np.empty((n, n))
         for i in range(n):
             for j in range(i + 1):
                 s = 0.0
@@ -321,6 +293,7 @@ if AVAILABLE:
                 v = 0.5 * (P_pred[i, j] + P_pred[j, i]) - s
                 P[i, j] = v
                 P[j, i] = v
+        return x, P
 
     @_jit
     def update_kernel(x, P, y, R, sel, sgn, codes, quat, m, wm, wc, c, centre, normalize, params):
@@ -351,18 +324,15 @@ if AVAILABLE:
     def quadratic_logdet_kernel(nu, S):
         """(ok, nu^T S^-1 nu, log det S) of the symmetrised S through its Cholesky factor (ok False: not PD)."""
         m = nu.shape[0]
-        return quadratic_logdet_into(nu, S, np.empty((m, m)), np.empty((m, m)), np.empty(m))
-
-    @_jit
-    def quadratic_logdet_into(nu, S, A, L, z):
-        """:func:`quadratic_logdet_kernel` on work arrays A, L (m, m) and z (m,)."""
-        m = nu.shape[0]
+        A = np.empty((m, m))
         for i in range(m):
             for j in range(m):
                 A[i, j] = 0.5 * (S[i, j] + S[j, i])
+        L = np.empty((m, m))
         if not cholesky(A, L):
             return False, np.inf, 0.0
         maha, logdet = 0.0, 0.0
+        z = np.empty(m)
         for i in range(m):
             t = nu[i]
             for k in range(i):

@@ -14,7 +14,7 @@ import pytest
 
 from estimation import engines, fastukf, grid
 from estimation import measurements as ms
-from estimation.fastpass_kernels import row_vector, row_work
+from estimation.fastpass_kernels import row_vector
 from estimation.filters import FilterConfig, build_grid, run_filter
 from estimation.smoother import smooth
 from tests.support.est_flight import filter_setup, make_flight, with_wind_states
@@ -135,8 +135,8 @@ def test_the_row_pack_holds_each_rows_measurement_vector(robust_flight):
     for r in range(g.time.shape[0]):
         vec = g.measurement(r, streams, dict.fromkeys(pack.skipped, 0))
         y, R, sel, sgn, codes, qs, prm, off = row_vector.py_func(
-            r, pack.row_start, pack.dim, pack.flat, pack.code, pack.quat, pack.R, pack.roff, pack.params,
-            pack.pidx, pack.y, pack.sel, pack.sgn, row_work.py_func(16, pack.params.shape[1]))
+            r, pack.row_start, pack.dim, pack.flat, pack.code, pack.quat, pack.thr, pack.R, pack.roff, pack.params,
+            pack.pidx, pack.y, pack.sel, pack.sgn)
         if vec is None:
             assert y.size == 0
             continue
