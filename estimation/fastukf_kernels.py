@@ -83,10 +83,10 @@ if AVAILABLE:
                 for i in range(m):
                     W[i, off + col] = c * c1 * SQ1[i, col - n]
                     W[i, off + na + col] = -c * c1 * SQ1[i, col - n]
-        k1 = np.zeros((n, npts))  # bias (and wind) rows stay zero: eq. (8)
-        k2 = np.zeros((n, npts))
-        k3 = np.zeros((n, npts))
-        k4 = np.zeros((n, npts))
+        k1 = np.empty((10, npts))  # the 10 rows of eq. (7); bias (and wind) rows have zero derivative: eq. (8)
+        k2 = np.empty((10, npts))
+        k3 = np.empty((10, npts))
+        k4 = np.empty((10, npts))
         Xt = np.empty((n, npts))
         _derivative(X, u0, W, g, k1)
         for i in range(10):
@@ -203,9 +203,13 @@ if AVAILABLE:
             npts = 2 * n + (1 if centre else 0)
             Y = np.empty((npts, nl))
             Xp = np.empty(n)
+            tas_only = codes.shape[0] == 1 and codes[0] == 0  # the common row: _tas called directly, no dispatch
             for pt in range(npts):
                 if centre and pt == 0:
-                    _nonlinear(x, codes, params, wind, Y[pt])
+                    if tas_only:
+                        Y[pt, 0] = _tas(x, wind)
+                    else:
+                        _nonlinear(x, codes, params, wind, Y[pt])
                     continue
                 col = pt - (1 if centre else 0)
                 sign = 1.0
@@ -214,7 +218,10 @@ if AVAILABLE:
                     sign = -1.0
                 for i in range(n):
                     Xp[i] = x[i] + sign * c * S[i, col]
-                _nonlinear(Xp, codes, params, wind, Y[pt])
+                if tas_only:
+                    Y[pt, 0] = _tas(Xp, wind)
+                else:
+                    _nonlinear(Xp, codes, params, wind, Y[pt])
             ym = np.zeros(nl)
             for pt in range(npts):
                 for k in range(nl):

@@ -220,3 +220,15 @@ def test_the_median_airspeed_counts_only_flight_not_taxiing():
     gps = Signal(t[::10], np.column_stack([north, 0 * north]))
     tel = SimpleNamespace(tas=Signal(np.empty(0), np.empty((0, 1))), gps=gps)
     assert estimate.median_airspeed(tel) == pytest.approx(80.0, abs=1.0)
+
+
+def test_a_filter_run_beside_its_smoother_keeps_its_own_covariance(flight):
+    """The smoother is written over the forward run's covariance buffer (estimate._smoothed): the filter's
+    Estimate, made first, holds copies (a view of the buffer would hold the smoothed covariance)."""
+    _, tel = flight
+    problem = estimate.build_problem(tel, None, SensorSpecs())
+    both = estimate.run_variants(problem, [VARIANT_BY_KEY["filter1"], VARIANT_BY_KEY["smoother1"]])
+    alone = estimate.run_variants(problem, [VARIANT_BY_KEY["filter1"]])["filter1"]
+    np.testing.assert_array_equal(both["filter1"].P_pos, alone.P_pos)
+    np.testing.assert_array_equal(both["filter1"].P_wind, alone.P_wind)
+    assert not np.allclose(both["filter1"].P_pos, both["smoother1"].P_pos)
