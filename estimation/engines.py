@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from estimation import adaptive, attitude, fastpass_kernels, gps_offset, imm, model
+from estimation import adaptive, attitude, fastpass_kernels, gps_offset, imm, model, velocity_error
 from estimation.gating import accepted_samples, block_nis, rows_of
 from estimation.gps_monitor import make_window
 from estimation.gps_offset import GpsOffset
@@ -68,6 +68,7 @@ class _UKFEngine:
     def __init__(self, x0, P0, cfg, steps):
         self.x, self.P, self.cfg, self.steps = x0.copy(), P0.copy(), cfg, steps
         self.gps_test = make_window(cfg)  # sequential GPS test (robust profile); None: off
+        self.verr = _velocity_error(cfg, x0.shape[0])  # the velocity-error states (robust profile); None: none
 
     def end_signals(self) -> dict:
         return {}
@@ -77,6 +78,8 @@ class _UKFEngine:
 
     def forecast(self, u0, u1, dt, q1_scale, q2_scale):  # eq. (10), state part
         self.x, self.P = self.steps.forecast(self.x, self.P, u0, u1, dt, q1_scale, q2_scale)
+        if self.verr is not None:  # the velocity error's exact linear step (estimation.velocity_error)
+            velocity_error.propagate_inplace(self.x, self.P, float(dt), float(self.verr.tau), self.verr.variance)
 
     def run_rows(self, p, r, r_end, d, ci):
         """Rows r, r + d, ... in one compiled call up to the next row for Python (estimation.fastpass_kernels,
@@ -163,10 +166,10 @@ class _IMMEngine(_UKFEngine):
             xs, Ps = np.stack([x0, x0]), np.stack([P0, P0])
             self.xs, self.Ps, self.c = imm.imm_mix(xs, Ps, self.mu, self.Pi)  # start of the first cycle
         else:  # model 2 carries the GPS offset (estimation.gps_offset): its own steps on n + 2 states
-            if self.n != model.N_STATE_WIND:
+            if self.n not in (model.N_STATE_WIND, model.N_STATE_VERR):
                 raise ValueError(f"GPS offset states need the {model.N_STATE_WIND}-state model (with the wind), "
                                  f"got {self.n} states")
-            Q2 = np.zeros((model.N_STATE_OFFSET,) * 2)
+            Q2 = np.zeros((self.n + 2,) * 2)
             Q2[: self.n, : self.n] = steps.Q2  # no Q2 on b: gps_offset.propagate adds its noise
             self.steps_j = (steps, type(steps)(steps.Q1, Q2, steps.rule, steps.normalize))
             xa, Pa = gps_offset.prior(x0, P0, self.offset, cfg.gps_offset_prior)
@@ -195,6 +198,9 @@ class _IMMEngine(_UKFEngine):
     def forecast(self, u0, u1, dt, q1_scale, q2_scale):  # both model-matched filters, eq. (10)
         for j in range(2):
             self.xs[j], self.Ps[j] = self.steps_j[j].forecast(self.xs[j], self.Ps[j], u0, u1, dt, q1_scale, q2_scale)
+            if self.verr is not None:  # both models carry it (model 2's offset comes after it)
+                velocity_error.propagate_inplace(self.xs[j], self.Ps[j], float(dt), float(self.verr.tau),
+                                                 self.verr.variance)
         if self.offset is not None:
             self.xs[1], self.Ps[1] = gps_offset.propagate(self.xs[1], self.Ps[1], dt, self.offset)
 
@@ -310,6 +316,19 @@ class _IMMEngine(_UKFEngine):
         ll = np.array([gaussian_log_likelihood(y[rows] - y_hat[rows], P_yy[np.ix_(rows, rows)])
                        for y, y_hat, P_yy, _ in meas])
         self.log_lik = ll if self.log_lik is None else self.log_lik + ll
+
+
+def _velocity_error(cfg, n):
+    """The run's :class:`estimation.velocity_error.VelocityError` (``cfg.velocity_error``), or None; the states
+    must be there (n = 21) exactly when it is configured."""
+    if cfg.velocity_error is None:
+        if n == model.N_STATE_VERR:
+            raise ValueError(f"a {n}-state run carries the velocity-error states: FilterConfig.velocity_error "
+                             f"(sigma, tau) must be given")
+        return None
+    if n != model.N_STATE_VERR:
+        raise ValueError(f"the velocity-error states need the {model.N_STATE_VERR}-state model, got {n} states")
+    return velocity_error.VelocityError(*cfg.velocity_error)
 
 
 def _kernel_consts(steps):

@@ -29,6 +29,7 @@ if AVAILABLE:
         measure_kernel,
         quadratic_logdet_kernel,
     )
+    from estimation.velocity_error import propagate_inplace as velocity_error_propagate
 
     _jit = numba.njit(cache=True, fastmath=True, nogil=True, error_model="numpy")
     # Copies of the array-returning kernels that Python also calls, for calls from these kernels only: a cached
@@ -164,8 +165,11 @@ if AVAILABLE:
         return True, xn, Pn
 
     @_jit
-    def forecast_step(x, P, prev, r, time, u_grid, T_in, q2_period, SQ1, Q2, wm, wc, c, centre, normalize, g):
-        """(ok, x, P) of the step prev -> r (estimation.grid.TimeGrid.step, fastukf.FastUKF.forecast)."""
+    def forecast_step(x, P, prev, r, time, u_grid, T_in, q2_period, gm, SQ1, Q2, wm, wc, c, centre, normalize, g):
+        """(ok, x, P) of the step prev -> r (estimation.grid.TimeGrid.step, fastukf.FastUKF.forecast), then the
+        velocity error's linear step when ``gm`` = [tau, sigma^2] is not empty (engines: estimation.velocity_error;
+        numba's cache tracks this file only: after editing velocity_error.py delete estimation/__pycache__/*.nbi,
+        *.nbc)."""
         dt = time[r] - time[prev]
         a = min(r, prev)
         c1 = np.sqrt(T_in[a] / abs(dt))
@@ -174,6 +178,8 @@ if AVAILABLE:
             return False, x, P
         xm, Pm = forecast_kernel(x, L, SQ1, c1, Q2, abs(dt) / q2_period, u_grid[prev], u_grid[r], dt, wm, wc, c,
                                  centre, normalize, g)
+        if gm.shape[0] > 0:
+            velocity_error_propagate(xm, Pm, dt, gm[0], gm[1])
         return _finite(xm, Pm), xm, Pm  # non-finite: to the Python row, which names it
 
     _EXP = np.int64(0x7FF0000000000000)  # IEEE 754 double: all exponent bits set = inf or NaN
@@ -214,7 +220,7 @@ if AVAILABLE:
 
     @_jit
     def single_rows(r, r_end, d, has_prev, x, P,
-                    time, u_grid, T_in, q2_period, SQ1, Q2, wfm, wfc, cf, centre_f, wmm, wmc, cm, centre_m,
+                    time, u_grid, T_in, q2_period, gm, SQ1, Q2, wfm, wfc, cf, centre_f, wmm, wmc, cm, centre_m,
                     normalize, grav,
                     row_start, dim, flat, code, quat, thr, Rs, roff, params_s, pidx, y_flat, sel_flat, sgn_flat,
                     Rgs, python_row,
@@ -227,7 +233,7 @@ if AVAILABLE:
                 return 1, r, ci, x, P
             xf, Pf = x, P
             if has_prev:
-                ok, xf, Pf = forecast_step(x, P, r - d, r, time, u_grid, T_in, q2_period, SQ1, Q2, wfm, wfc, cf,
+                ok, xf, Pf = forecast_step(x, P, r - d, r, time, u_grid, T_in, q2_period, gm, SQ1, Q2, wfm, wfc, cf,
                                            centre_f, normalize, grav)  # eq. (10); backward: dt < 0, eq. (15)
                 if not ok:
                     return 1, r, ci, x, P
@@ -264,17 +270,17 @@ if AVAILABLE:
 
     @_jit
     def offset_propagate(x, P, dt, tau, var):
-        """estimation.gps_offset.propagate on the offset states 18-19, in place."""
+        """estimation.gps_offset.propagate on the offset states (the last two), in place."""
         phi = np.exp(-abs(dt) / tau)
         n = x.shape[0]
-        for i in range(18, 20):
+        for i in range(n - 2, n):
             x[i] *= phi
             for j in range(n):
                 P[i, j] *= phi
         for i in range(n):
-            for j in range(18, 20):
+            for j in range(n - 2, n):
                 P[i, j] *= phi
-        for i in range(18, 20):
+        for i in range(n - 2, n):
             P[i, i] += var * (1.0 - phi * phi)
 
     @_jit
@@ -293,7 +299,7 @@ if AVAILABLE:
     @_jit
     def imm_rows(r, r_end, d, has_prev, x1, P1, x2, P2, c, mu, log_lik, has_ll, evidence_all,
                  has_offset, tau, var,
-                 time, u_grid, T_in, q2_period, SQ1, Q2a, Q2b, wfm_a, wfc_a, cf_a, wfm_b, wfc_b, cf_b, centre_f,
+                 time, u_grid, T_in, q2_period, gm, SQ1, Q2a, Q2b, wfm_a, wfc_a, cf_a, wfm_b, wfc_b, cf_b, centre_f,
                  wmm_a, wmc_a, cm_a, wmm_b, wmc_b, cm_b, centre_m, normalize, grav,
                  row_start, dim, flat, code, quat, thr, Rs, roff, params_s, pidx, y_flat, sel_flat, sgn_flat,
                  Rgs, python_row,
@@ -311,11 +317,11 @@ if AVAILABLE:
                 return 1, r, ci, x1, P1, x2, P2, log_lik, has_ll
             a1, B1, a2, B2 = x1, P1, x2, P2
             if has_prev:
-                ok, a1, B1 = forecast_step(x1, P1, r - d, r, time, u_grid, T_in, q2_period, SQ1, Q2a, wfm_a, wfc_a,
+                ok, a1, B1 = forecast_step(x1, P1, r - d, r, time, u_grid, T_in, q2_period, gm, SQ1, Q2a, wfm_a, wfc_a,
                                            cf_a, centre_f, normalize, grav)  # eq. (10), model 1
                 if not ok:
                     return 1, r, ci, x1, P1, x2, P2, log_lik, has_ll
-                ok, a2, B2 = forecast_step(x2, P2, r - d, r, time, u_grid, T_in, q2_period, SQ1, Q2b, wfm_b, wfc_b,
+                ok, a2, B2 = forecast_step(x2, P2, r - d, r, time, u_grid, T_in, q2_period, gm, SQ1, Q2b, wfm_b, wfc_b,
                                            cf_b, centre_f, normalize, grav)  # eq. (10), model 2
                 if not ok:
                     return 1, r, ci, x1, P1, x2, P2, log_lik, has_ll

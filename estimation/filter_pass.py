@@ -25,7 +25,7 @@ from dataclasses import dataclass, fields
 
 import numpy as np
 
-from estimation import model
+from estimation import model, velocity_error
 from estimation.engines import make_engine
 from estimation.grid import TimeGrid
 from estimation.steps import make_steps
@@ -182,7 +182,9 @@ def filter_pass(g: TimeGrid, streams, variant: str, x0, P0, Q1, Q2, cfg, backwar
     cxp, cPp, cx, cP = np.empty((C, n)), np.empty((C, n, n)), np.empty((C, n)), np.empty((C, n, n))
     d = -1 if backward else 1
     first, r_end = (K - 1, -1) if backward else (0, K)
-    p = _Pass(first, (g.time, g.u_grid, g.T_in, g.q2_period),
+    verr = engine.verr  # the velocity error's constants travel with the grid's (fastpass_kernels.forecast_step)
+    gm = velocity_error.NONE if verr is None else verr.constants()
+    p = _Pass(first, (g.time, g.u_grid, g.T_in, g.q2_period, gm),
               (pack.row_start, pack.dim, pack.flat, pack.code, pack.quat, pack.thr, pack.R, pack.roff, pack.params,
                pack.pidx, pack.y, pack.sel, pack.sgn, pack.R_gate), pack.python_row, (x, P_pos, P_diag, at_meas),
               pre, post, bool(sink.wants_pred),

@@ -78,7 +78,9 @@ class FilterConfig:
     filter's final model probabilities); ``gps_window`` (s, needs ``gate_sigma``): the sequential
     GPS consistency test over that window (:mod:`estimation.gps_monitor`; IMM: model 1's);
     ``gps_offset`` = (sigma [m], tau [s]) or None: the IMM's model 2 estimates a Gauss-Markov GPS
-    position offset (:mod:`estimation.gps_offset`; needs the 18-state model with the wind).
+    position offset (:mod:`estimation.gps_offset`; needs the 18-state model with the wind);
+    ``velocity_error`` = (sigma [m/s], tau [s]) or None: the IMU's Gauss-Markov velocity error as three states
+    after the wind (:mod:`estimation.velocity_error`; needs the 21-state model).
     """
 
     sigma: SigmaRule = CUBATURE
@@ -98,6 +100,7 @@ class FilterConfig:
     backward_imm_prior: str = "gamma0"
     gps_window: float | None = None
     gps_offset: tuple | None = None
+    velocity_error: tuple | None = None  # (sigma [m/s], tau [s]): the velocity-error states (estimation.velocity_error)
     gps_offset_prior: tuple | None = None  # (mean (2,), cov (2, 2)) of model 2's offset at the start; None: stationary
     imm_hold: tuple | None = None  # (t_from, time (K,), mu (K, 2)): model probabilities held at mu(t) for t >= t_from
 
@@ -116,6 +119,12 @@ class FilterConfig:
             if len(self.gps_offset) != 2:
                 raise ValueError(f"gps_offset must be (sigma, tau) or None, got {self.gps_offset!r}")
             GpsOffset(*self.gps_offset)  # positive and finite, or ValueError
+        if self.velocity_error is not None:
+            from estimation.velocity_error import VelocityError
+
+            if len(self.velocity_error) != 2:
+                raise ValueError(f"velocity_error must be (sigma, tau) or None, got {self.velocity_error!r}")
+            VelocityError(*self.velocity_error)
 
     @property
     def P0(self) -> np.ndarray:
@@ -182,8 +191,8 @@ def _check_inputs(t_u, u, streams, x0, P0, Q1, Q2):
         raise ValueError("t_u must be strictly increasing")
     x0 = np.array(x0, dtype=float)
     if x0.ndim != 1 or x0.shape[0] not in model.STATE_SIZES or not np.all(np.isfinite(x0)):
-        raise ValueError(f"x0 must be a finite array of shape ({model.N_STATE},) or ({model.N_STATE_WIND},) "
-                         f"(with the wind), got {x0.shape}")
+        raise ValueError(f"x0 must be a finite array of shape ({model.N_STATE},), ({model.N_STATE_WIND},) "
+                         f"(with the wind) or ({model.N_STATE_VERR},) (and the velocity error), got {x0.shape}")
     n_x = x0.shape[0]
     qn = np.linalg.norm(x0[model.QUAT])
     if abs(qn - 1.0) > 1e-3:

@@ -8,7 +8,10 @@ State (eq. 3-4): ``[u v w e0 e1 e2 e3 x_E y_E z_E b_Ax b_Ay b_Az b_p b_q b_r]`` 
 optionally followed by the horizontal wind ``[w_N w_E]`` (n = 18, beyond the paper): the NED
 velocity of the air mass [m/s], a random walk (zero derivative, like the biases of eq. 8), which
 makes the pitot's TAS the norm of the *air*-relative velocity (:func:`h_tas`).  u v w stay the
-ground velocity in body axes, so every index of the 16-state model keeps its meaning.
+ground velocity in body axes, so every index of the 16-state model keeps its meaning.  The robust
+profile's filters append the IMU's velocity error ``[dv_N dv_E dv_D]`` (n = 21,
+:mod:`estimation.velocity_error`): zero derivative here, like the biases; its linear Gauss-Markov
+dynamics and its part of the position derivative are applied exactly after each forecast.
 Input (eq. 5):  ``[A_x,m A_y,m A_z,m p_m q_m r_m]`` (specific force in body FRD
 [m/s^2], body rates [rad/s]).  Quaternion scalar first, rotating body -> NED.
 
@@ -46,23 +49,30 @@ STATE_NAMES = (
 N_STATE_WIND = 18  # the 16 states + the horizontal wind
 WIND = slice(16, 18)  # w_N w_E, NED velocity of the air mass [m/s]
 WIND_NAMES = ("w_N", "w_E")
-STATE_SIZES = (N_STATE, N_STATE_WIND)
+# the robust profile's filters append the IMU's Gauss-Markov velocity error [dv_N dv_E dv_D] [m/s] to the
+# 18 states (estimation.velocity_error: it feeds the position, x_E_dot = R v + dv); the results carry the 18
+N_STATE_VERR = 21
+VERR = slice(18, 21)
+VERR_NAMES = ("dv_N", "dv_E", "dv_D")
+STATE_SIZES = (N_STATE, N_STATE_WIND, N_STATE_VERR)
 # the robust profile's IMM model 2 appends the GPS receiver's horizontal position offset [b_N b_E] [m]
-# to the 18 states (estimation.gps_offset); only that model's filter carries it, never a result
-N_STATE_OFFSET = 20
-OFFSET = slice(18, 20)
+# after the other states (estimation.gps_offset: 18 + 2 = 20, or 21 + 2 = 23 with the velocity error); only
+# that model's filter carries it, never a result; always the last two states
+N_STATE_OFFSET = 20  # the 18 states + the offset (a run without the velocity error)
+OFFSET = slice(-2, None)
 
 
 def state_names(n: int) -> tuple[str, ...]:
-    """Names of the n states (16: the paper's, 18: with the wind)."""
+    """Names of the n states (16: the paper's, 18: with the wind, 21: and the velocity error)."""
     if n not in STATE_SIZES:
-        raise ValueError(f"the state has {N_STATE} or {N_STATE_WIND} components, got {n}")
-    return STATE_NAMES + (WIND_NAMES if n == N_STATE_WIND else ())
+        raise ValueError(f"the state has {N_STATE}, {N_STATE_WIND} or {N_STATE_VERR} components, got {n}")
+    return STATE_NAMES + (WIND_NAMES if n >= N_STATE_WIND else ()) + (VERR_NAMES if n == N_STATE_VERR else ())
 
 
 def has_wind(x: np.ndarray) -> bool:
-    """True for states (..., 18) that carry the wind, and (..., 20): the IMM's model 2 with its GPS offsets."""
-    return np.shape(x)[-1] in (N_STATE_WIND, N_STATE_OFFSET)
+    """True for states (..., 18) that carry the wind, and the longer ones built on them (the velocity error, the
+    IMM's model 2 with its GPS offsets)."""
+    return np.shape(x)[-1] >= N_STATE_WIND
 INPUT_NAMES = ("A_x", "A_y", "A_z", "p", "q", "r")
 
 

@@ -80,6 +80,7 @@ from estimation.measurements import MeasurementStream
 from estimation.smoother_results import FilterSignals, SmootherResult
 from estimation.two_filter import two_filter_combine
 from estimation.urts import urts_pass
+from estimation.velocity_error import VelocityError
 
 __all__ = [
     "METHODS",
@@ -96,6 +97,7 @@ BLOCK = 512  # grid points combined per vectorised eq. (17)-(18) call in the bac
 FUSION_BLOCK_NAMES = ("velocity", "attitude", "position", "bias_acc", "bias_gyro")
 FUSION_BLOCKS = (slice(0, 3), slice(3, 6), slice(6, 9), slice(9, 12), slice(12, 15))
 WIND_BLOCK = slice(15, 17)  # error-state rows of the wind states (18-state runs)
+VERR_BLOCK = slice(17, 20)  # error-state rows of the velocity-error states (21-state runs)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -142,6 +144,8 @@ def default_backward_prior(x_end, P0_forward, prior: BackwardPrior = BackwardPri
     P[b, b] = prior.bias_inflation * np.diag(np.asarray(P0_forward, dtype=float))[b]
     if model.has_wind(x):  # the air mass's velocity: as uninformative as the airplane's
         P[model.WIND, model.WIND] = prior.velocity**2 * np.eye(2)
+    if x.shape[0] == model.N_STATE_VERR:  # the velocity error: the same (its decay brings it to its sigma in ~tau)
+        P[model.VERR, model.VERR] = prior.velocity**2 * np.eye(3)
     return x, P
 
 
@@ -179,7 +183,8 @@ class _Fuse:
         self.literal = literal_paper
         self.wants_pred = not literal_paper
         n = x_f.shape[-1]
-        blocks = FUSION_BLOCKS + ((WIND_BLOCK,) if n > model.N_STATE else ())
+        blocks = (FUSION_BLOCKS + ((WIND_BLOCK,) if n > model.N_STATE else ())
+                  + ((VERR_BLOCK,) if n > model.N_STATE_WIND else ()))
         self.gate = None if gate_sigma is None else (gate_sigma, blocks)
         self.keep = None if gate_sigma is None else np.ones((x_f.shape[0], len(blocks)), dtype=bool)
         self.bx = np.empty((block, n))
@@ -332,8 +337,9 @@ def smooth(
     out_x = np.empty_like(x_f)
     result = SmootherResult(method, variant, literal_paper, g.time, out_x, out_P, g.at_input, at_meas, signals)
     if method == "urts":
+        verr = None if cfg.velocity_error is None else VelocityError(*cfg.velocity_error)
         urts_pass(x_f, P_f, *_forward_steps(g), Q1, Q2, cfg.sigma, cfg.normalize_quaternion, out_x, out_P,
-                  block=min(block, 256))
+                  block=min(block, 256), verr=verr)
         return result
     if isinstance(backward_prior, BackwardPrior) or backward_prior is None:
         xb0, Pb0 = default_backward_prior(x_f[-1], P0, backward_prior or BackwardPrior())

@@ -26,7 +26,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from estimation import attitude, model
+from estimation import attitude, model, velocity_error
 from estimation.linalg import robust_sqrt, symmetrize
 from estimation.ukf import CUBATURE, SigmaRule, augmented_sigma_points, sigma_weights, weighted_mean_cov
 
@@ -49,13 +49,15 @@ def forecast_with_cross(x, P, u_start, u_end, dt, Q1, Q2, rule: SigmaRule = CUBA
 
 
 def forecast_with_cross_batch(x, P, u0, u1, dt, q1_scale, q2_scale, Q1, Q2, rule: SigmaRule = CUBATURE,
-                              normalize: bool = True):
+                              normalize: bool = True, verr=None):
     """:func:`forecast_with_cross` for B independent steps at once (the RTS pass's forecasts).
 
     x (B, 16), P (B, 16, 16), u0/u1 (B, 6), dt/q1_scale/q2_scale (B,): step b propagates
     N(x_b, P_b) with input noise ``q1_scale_b Q1`` and additive ``q2_scale_b Q2`` (Q1 None: no
-    input noise).  All B x npts sigma points go through one RK4 call.  Returns
-    x_pred (B, 16), P_pred (B, 16, 16), C (B, 16, 16).
+    input noise).  All B x npts sigma points go through one RK4 call; with ``verr``
+    (:class:`estimation.velocity_error.VelocityError`, 21 states) each step's velocity-error map follows, as in
+    the filters: x_pred <- F x_pred, P_pred <- F P_pred F^T + Q_d, C <- C F^T.  Returns
+    x_pred (B, n), P_pred (B, n, n), C (B, n, n).
     """
     B, n = x.shape
     try:
@@ -93,11 +95,15 @@ def forecast_with_cross_batch(x, P, u0, u1, dt, q1_scale, q2_scale, Q1, Q2, rule
     if Q2 is not None:
         P_pred = P_pred + np.asarray(q2_scale, dtype=float)[:, None, None] * Q2
     C = np.swapaxes((X - x[:, None, :]) * wc[:, None], 1, 2) @ D
+    if verr is not None:
+        for b in range(B):  # the filters' exact linear step after the forecast (estimation.velocity_error)
+            velocity_error.propagate_inplace(x_pred[b], P_pred[b], float(dt[b]), float(verr.tau), verr.variance)
+            velocity_error.transition_columns(C[b], float(dt[b]), verr)
     return x_pred, symmetrize(P_pred), C
 
 
 def urts_pass(x_f, P_f, u0, u1, dt, q1_scale, q2_scale, Q1, Q2, rule: SigmaRule = CUBATURE,
-              normalize: bool = True, out_x=None, out_P=None, block: int = 256):
+              normalize: bool = True, out_x=None, out_P=None, block: int = 256, verr=None):
     """Backward RTS recursion over forward filtered (x_f (K, 16), P_f (K, 16, 16)).
 
     The forward step k -> k+1 had inputs ``u0[k]``, ``u1[k]`` (K-1, 6), ``dt[k]`` and noise
@@ -105,7 +111,8 @@ def urts_pass(x_f, P_f, u0, u1, dt, q1_scale, q2_scale, Q1, Q2, rule: SigmaRule 
     The forecasts depend only on the forward estimates, so they are recomputed ``block``
     steps at a time in one vectorised call; only the cheap recursion is sequential.
     ``out_x``/``out_P`` receive the smoothed estimates (they may be ``x_f``/``P_f``: a block
-    is read before it is written).  Returns them.
+    is read before it is written).  ``verr``: the velocity-error states' model (21 states), or None.
+    Returns them.
     """
     K = x_f.shape[0]
     out_x = np.empty_like(x_f) if out_x is None else out_x
@@ -118,7 +125,7 @@ def urts_pass(x_f, P_f, u0, u1, dt, q1_scale, q2_scale, Q1, Q2, rule: SigmaRule 
         lo = max(0, hi - block)
         xk, Pk = x_f[lo:hi].copy(), P_f[lo:hi].copy()
         x_pred, P_pred, C = forecast_with_cross_batch(xk, Pk, u0[lo:hi], u1[lo:hi], dt[lo:hi], q1_scale[lo:hi],
-                                                      q2_scale[lo:hi], Q1, Q2, rule, normalize)
+                                                      q2_scale[lo:hi], Q1, Q2, rule, normalize, verr)
         try:  # smoother gains D_k = C_{k+1} (P^-_{k+1})^-1, all of the block at once
             D = np.swapaxes(np.linalg.solve(P_pred, np.swapaxes(C, 1, 2)), 1, 2)
         except np.linalg.LinAlgError:

@@ -84,8 +84,9 @@ def profile_config(profile: str, specs: SensorSpecs, airspeed: float = NOMINAL_A
     ``specs.innovation_gate`` sigma, model 2 = a GPS offset of the jamming budget (``specs.gps_offset()``,
     :mod:`estimation.gps_offset`) plus the jammed receiver's white noise ``specs.gps_jammed_noise``,
     model likelihood from every sensor, backward IMM from the forward filter's final model
-    probabilities, the sequential GPS test over ``specs.gps_consistency_window``, and the two wind states
-    (18 states: Q2 of :func:`robust_Q2`; docs/estimation.md, "Profiles").
+    probabilities, the sequential GPS test over ``specs.gps_consistency_window``, the two wind states and the
+    three velocity-error states (21 states: :func:`velocity_error`, Q2 of :func:`robust_Q2`; docs/estimation.md,
+    "Profiles").
     """
     if profile == "paper":
         return {}
@@ -93,13 +94,14 @@ def profile_config(profile: str, specs: SensorSpecs, airspeed: float = NOMINAL_A
         if not specs.gps_jammed_noise > 0:
             raise RacepathError("sensor specs: 'gps_jammed_noise' must be positive (the jammed GPS's white noise)")
         offset = specs.gps_offset() if specs.gps_jammed > 0 and specs.gps_jam_drift > 0 else None  # 0: states off
+        verr = velocity_error(specs, airspeed)
         # camera fixes are never gated: in a jammed window they are the absolute reference an over-
         # confident dead-reckoned state would otherwise veto (measured: 2 of 9 fixes of the 1-lap demo
         # rejected, Filter 3 + G no better than Filter 3); vision drops its own outliers (misfit, association)
         return {"gate_sigma": float(specs.innovation_gate), "gate_exempt": ("camera",),
                 "imm_gps_scale": (specs.gps_jammed_noise / specs.gps) ** 2, "gps_offset": offset,
-                "imm_evidence": "all", "backward_imm_prior": "forward", "Q2": robust_Q2(specs, airspeed),
-                "gps_window": float(specs.gps_consistency_window) or None}  # 0: the test off
+                "imm_evidence": "all", "backward_imm_prior": "forward", "Q2": robust_Q2(specs, verr is not None),
+                "velocity_error": verr, "gps_window": float(specs.gps_consistency_window) or None}  # 0: the test off
     raise RacepathError(f"unknown estimation profile '{profile}' (choose from {', '.join(PROFILES)})")
 
 
@@ -108,32 +110,42 @@ def has_wind(profile: str) -> bool:
     return profile == "robust"
 
 
-Q2_FLOOR = 1e-3  # m (m/s) per q2_period step: the body velocities' own process noise (robust_Q2)
+def velocity_error(specs: SensorSpecs, airspeed: float) -> tuple[float, float] | None:
+    """(sigma [m/s], tau [s]) of the robust profile's velocity-error states (``SensorSpecs.velocity_error`` at the
+    log's median ``airspeed``; estimation.velocity_error), or None when the specs give it no size (no scale
+    error, or a log at rest): then the filters carry 18 states."""
+    sigma, tau = specs.velocity_error(airspeed)
+    return (float(sigma), float(tau)) if sigma > 0 and tau > 0 else None
 
 
-def robust_Q2(specs: SensorSpecs, airspeed: float = NOMINAL_AIRSPEED) -> np.ndarray:
-    """Q2 (18, 18) per q2_period: the paper's for the biases, the specs' for the velocity, the position and the
-    attitude (``SensorSpecs.attitude_walk``, the gyro's scale and cross-axis error), and the specs' wind random
-    walk for w_N, w_E.
+Q2_FLOOR = 1e-3  # m (m/s) per q2_period step: the body velocities' and the position's own process noise (robust_Q2)
 
-    Velocity and position (docs/estimation.md, "Dead-reckoning growth"; pipeline.io.sensor_specs): the
+
+def robust_Q2(specs: SensorSpecs, verr: bool = True) -> np.ndarray:
+    """Q2 (21, 21) per q2_period (``verr``: the velocity-error states; (18, 18) without): the paper's for the
+    biases, the specs' for the attitude (``SensorSpecs.attitude_walk``, the gyro's scale and cross-axis error),
+    the specs' wind random walk for w_N, w_E, floors for the velocity and the position, none for the
+    velocity error (estimation.velocity_error adds its exact step noise).
+
+    Velocity and position (docs/estimation.md, "The velocity error as states"; pipeline.io.sensor_specs): the
     IMU's unmodelled scale and cross-axis error leaves a *bounded* velocity error, a first-order
     Gauss-Markov process of sigma 2 s V per axis and correlation time ``manoeuvre_time``
-    (``SensorSpecs.velocity_error`` at ``airspeed`` V); its position error is bounded by a random walk of
-    density 2 sigma^2 tau (``SensorSpecs.position_walk``) on x_E, y_E, z_E, which is what they get.  The
-    body velocities u, v, w have no error source of their own beyond Q1 (eq. 7 is exact kinematics):
-    Q2_FLOOR^2 per step, a floor for the square root's conditioning.  The paper's gave u, v a 7 m/s/sqrt(s)
+    (``SensorSpecs.velocity_error``), carried by the three velocity-error states that feed the position:
+    x_E, y_E, z_E get no walk of their own.  The body velocities u, v, w have no error source of their own
+    beyond Q1 (eq. 7 is exact kinematics).  Both get Q2_FLOOR^2 per step, a floor for the square root's
+    conditioning (a log at rest has no velocity error).  The paper's gave u, v a 7 m/s/sqrt(s)
     random walk (the estimate followed a 33 m/s drag-off with white innovations, "Recovery") and w
     0.57 m/s/sqrt(s), a walk whose position sigma grows as t^1.5 in dead reckoning: 2-5 x the real error
     over a 10-30 s GPS gap.
     """
     from estimation.filters import FilterConfig, paper_Q2
 
-    Q2 = np.zeros((model.N_STATE_WIND, model.N_STATE_WIND))
+    n = model.N_STATE_VERR if verr else model.N_STATE_WIND
+    Q2 = np.zeros((n, n))
     Q2[: model.N_STATE, : model.N_STATE] = paper_Q2()
     v, p = np.arange(model.VEL.start, model.VEL.stop), np.arange(model.POS.start, model.POS.stop)
     Q2[v, v] = Q2_FLOOR**2
-    Q2[p, p] = max(specs.position_walk(airspeed) * FilterConfig.q2_period, Q2_FLOOR**2)  # floor: a log at rest
+    Q2[p, p] = Q2_FLOOR**2
     e = np.arange(model.QUAT.start, model.QUAT.stop)  # a rotation's angle variance per axis = 4 x a component's
     Q2[e, e] = specs.attitude_walk() / 4.0 * FilterConfig.q2_period
     Q2[model.WIND, model.WIND] = np.diag(specs.wind_Q(FilterConfig.q2_period))
@@ -272,6 +284,9 @@ def build_problem(tel, fixes: pd.DataFrame | None, specs: SensorSpecs, profile: 
     wind = has_wind(profile)
     if wind:  # zero mean wind: its direction is unknown (P0: SensorSpecs.wind_P0)
         x0 = np.r_[x0, 0.0, 0.0]
+    verr = config.get("velocity_error")
+    if verr is not None:  # zero mean velocity error, its stationary sigma (initial_covariance)
+        x0 = np.r_[x0, 0.0, 0.0, 0.0]
     from_baro = getattr(tel, "altitude", "baro") == "baro"
     if not from_baro:  # no baro: the GNSS height, white at its own sigma (no baro offset/drift)
         alt_sigma = specs.gps_vertical
@@ -307,7 +322,8 @@ def build_problem(tel, fixes: pd.DataFrame | None, specs: SensorSpecs, profile: 
         bearing = bearing_stream(bearings, gyro=(t_u, u[:, 3:6]), altitude=altitude,
                                  white=WHITE_PX if bearings_white else None)
     return Problem(t_u=t_u, u=u, streams=streams, camera=camera, x0=x0, Q1=specs.Q1(_rate(t_u)),
-                   P0=initial_covariance(specs, wind, attitude=not len(tel.ahrs)), profile=profile, config=config,
+                   P0=initial_covariance(specs, wind, attitude=not len(tel.ahrs), velocity_error=verr),
+                   profile=profile, config=config,
                    baro_consider=None if profile == "paper" or not from_baro else (specs, float(t_u[0])),
                    bearings=bearing)
 
@@ -366,19 +382,24 @@ def _rate(t: np.ndarray) -> float:
     return 1.0 / float(np.median(np.diff(t))) if len(t) > 1 else 1.0
 
 
-def initial_covariance(specs: SensorSpecs, wind: bool = False, attitude: bool = False) -> np.ndarray:
+def initial_covariance(specs: SensorSpecs, wind: bool = False, attitude: bool = False,
+                       velocity_error: tuple | None = None) -> np.ndarray:
     """P_0|0: the paper's 5 Q2 for the kinematic states, the sensor's turn-on biases for the bias states,
     with ``wind`` (18 states) the specs' wind prior for w_N, w_E; with ``attitude`` (a log without an AHRS)
-    ATTITUDE_PRIOR per axis added on the quaternion (a rotation angle theta moves e1..e3 by theta / 2)."""
+    ATTITUDE_PRIOR per axis added on the quaternion (a rotation angle theta moves e1..e3 by theta / 2); with
+    ``velocity_error`` (sigma, tau) (21 states, needs ``wind``) the Gauss-Markov error's stationary sigma^2 per
+    axis (the error at the start is one draw of the process)."""
     from estimation.filters import FilterConfig
 
-    n = model.N_STATE_WIND if wind else model.N_STATE
+    n = model.N_STATE_VERR if velocity_error is not None else model.N_STATE_WIND if wind else model.N_STATE
     P0 = np.zeros((n, n))
     P0[: model.N_STATE, : model.N_STATE] = FilterConfig().P0
     b = np.r_[model.BIAS_ACC.start:model.BIAS_GYRO.stop]
     P0[b, b] = specs.bias_P0()
     if wind:
         P0[model.WIND, model.WIND] = np.diag(specs.wind_P0())
+    if velocity_error is not None:
+        P0[model.VERR, model.VERR] = velocity_error[0] ** 2 * np.eye(3)
     if attitude:
         P0[model.QUAT, model.QUAT] += np.eye(4) * (0.5 * np.radians(ATTITUDE_PRIOR)) ** 2
     return P0
@@ -483,7 +504,9 @@ def _to_estimate(variant: Variant, res, runtime: float) -> Estimate:
     keep = getattr(res, "fusion_keep", None)
     P = np.asarray(res.P)
     P_wind = P[:, model.WIND, model.WIND].copy() if model.has_wind(res.x) else None
-    return Estimate(variant=variant, time=np.asarray(res.time), x=np.asarray(res.x),
+    # the estimate's states: the 16 or 18 (the velocity-error states stay inside the filters)
+    x = np.asarray(res.x)[:, : model.N_STATE_WIND]
+    return Estimate(variant=variant, time=np.asarray(res.time), x=x,
                     P_pos=P[:, model.POS, model.POS], innovations=innovations, s_k=s_k,
                     model_prob=None if prob is None else np.asarray(prob), runtime_s=runtime, rejected=rejected,
                     rejected_backward=rejected_backward, rejected_time=rejected_time, P_wind=P_wind,

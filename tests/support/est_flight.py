@@ -127,6 +127,16 @@ def with_wind_states(x0, P0, Q2, wind_sigma, wind_walk_var=0.0):
     return np.r_[x0, 0.0, 0.0], P, Q
 
 
+def with_velocity_error(x0, P0, Q2, sigma):
+    """The 21-state form of an 18-state setup: the velocity-error states (estimation.velocity_error) at zero with
+    their stationary prior sigma ``sigma`` [m/s] and no Q2 (their step adds their noise)."""
+    n = model.N_STATE_VERR
+    P, Q = np.zeros((n, n)), np.zeros((n, n))
+    P[:18, :18], Q[:18, :18] = P0, Q2
+    P[model.VERR, model.VERR] = sigma**2 * np.eye(3)
+    return np.r_[x0, 0.0, 0.0, 0.0], P, Q
+
+
 def filter_setup(flight: Flight, seed=1, sig_att=SIG_ATT0):
     """Q1 from the IMU noise, a small Q2 for the interpolation error, and x0 ~ N(truth, P0)."""
     rng = np.random.default_rng(seed)
