@@ -142,14 +142,23 @@ if AVAILABLE:
 
     @_jit
     def _tas(X, wind):
-        """h_tas of one point X (n,): |V| or, with the wind states, |V - R^T [w_N, w_E, 0]| (estimation.model)."""
+        """h_tas of one point X (n,): |V| or, with the wind states, |V - R^T [w_N, w_E, 0]|, with the velocity-error
+        states (n = 21, or 23 with model 2's offset) |V - R^T [w_N - dv_N, w_E - dv_E, -dv_D]| (estimation.model)."""
         v0, v1, v2 = X[0], X[1], X[2]
         if wind:
             e0, e1, e2, e3 = X[3], X[4], X[5], X[6]
-            wn, we = X[16], X[17]
-            v0 -= wn * (e0 * e0 + e1 * e1 - e2 * e2 - e3 * e3) + we * 2.0 * (e1 * e2 + e0 * e3)
-            v1 -= wn * 2.0 * (e1 * e2 - e0 * e3) + we * (e0 * e0 - e1 * e1 + e2 * e2 - e3 * e3)
-            v2 -= wn * 2.0 * (e1 * e3 + e0 * e2) + we * 2.0 * (e2 * e3 - e0 * e1)
+            wn, we, wd = X[16], X[17], 0.0
+            n = X.shape[0]
+            if n == 21 or n == 23:
+                wn -= X[18]
+                we -= X[19]
+                wd = -X[20]
+            v0 -= (wn * (e0 * e0 + e1 * e1 - e2 * e2 - e3 * e3) + we * 2.0 * (e1 * e2 + e0 * e3)
+                   + wd * 2.0 * (e1 * e3 - e0 * e2))
+            v1 -= (wn * 2.0 * (e1 * e2 - e0 * e3) + we * (e0 * e0 - e1 * e1 + e2 * e2 - e3 * e3)
+                   + wd * 2.0 * (e2 * e3 + e0 * e1))
+            v2 -= (wn * 2.0 * (e1 * e3 + e0 * e2) + we * 2.0 * (e2 * e3 - e0 * e1)
+                   + wd * (e0 * e0 - e1 * e1 - e2 * e2 + e3 * e3))
         return np.sqrt(v0 * v0 + v1 * v1 + v2 * v2)
 
     @_jit

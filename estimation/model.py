@@ -69,6 +69,11 @@ def state_names(n: int) -> tuple[str, ...]:
     return STATE_NAMES + (WIND_NAMES if n >= N_STATE_WIND else ()) + (VERR_NAMES if n == N_STATE_VERR else ())
 
 
+def has_velocity_error(x: np.ndarray) -> bool:
+    """True for states (..., 21) that carry the velocity error, and (..., 23): the IMM's model 2 with its offsets."""
+    return np.shape(x)[-1] in (N_STATE_VERR, N_STATE_VERR + 2)
+
+
 def has_wind(x: np.ndarray) -> bool:
     """True for states (..., 18) that carry the wind, and the longer ones built on them (the velocity error, the
     IMM's model 2 with its GPS offsets)."""
@@ -188,11 +193,17 @@ def rk4_step(
 def _tas(x: np.ndarray) -> np.ndarray:
     """Pitot true airspeed: |V| (eq. 9, the paper: no wind) or, with the wind states,
     |V - R^T [w_N, w_E, 0]| (the air-relative velocity in body axes; the vertical wind is
-    zero-mean and left in the noise).  R = R_B^NED of the (not renormalised) quaternion."""
+    zero-mean and left in the noise); with the velocity-error states the true ground velocity is
+    V + R^T dv (the IMU-integrated V errs by -dv, estimation.velocity_error): |V - R^T [w_N - dv_N,
+    w_E - dv_E, -dv_D]|.  R = R_B^NED of the (not renormalised) quaternion."""
     vel = x[..., VEL]
     if has_wind(x):
         r = rotation_body_to_ned(x[..., QUAT])  # body -> NED; R^T w = w_N R[0, :] + w_E R[1, :]
-        vel = vel - x[..., 16:17] * r[..., 0, :] - x[..., 17:18] * r[..., 1, :]
+        wn, we = x[..., 16:17], x[..., 17:18]
+        if has_velocity_error(x):
+            wn, we = wn - x[..., 18:19], we - x[..., 19:20]
+            vel = vel + x[..., 20:21] * r[..., 2, :]
+        vel = vel - wn * r[..., 0, :] - we * r[..., 1, :]
     return np.linalg.norm(vel, axis=-1, keepdims=True)
 
 

@@ -504,13 +504,23 @@ def _to_estimate(variant: Variant, res, runtime: float) -> Estimate:
     keep = getattr(res, "fusion_keep", None)
     P = np.asarray(res.P)
     P_wind = P[:, model.WIND, model.WIND].copy() if model.has_wind(res.x) else None
-    # the estimate's states: the 16 or 18 (the velocity-error states stay inside the filters)
-    x = np.asarray(res.x)[:, : model.N_STATE_WIND]
+    x = exported_states(np.asarray(res.x))
     return Estimate(variant=variant, time=np.asarray(res.time), x=x,
                     P_pos=P[:, model.POS, model.POS], innovations=innovations, s_k=s_k,
                     model_prob=None if prob is None else np.asarray(prob), runtime_s=runtime, rejected=rejected,
                     rejected_backward=rejected_backward, rejected_time=rejected_time, P_wind=P_wind,
                     fusion_unfused=None if keep is None else int(np.count_nonzero(~keep.all(axis=1))))
+
+
+def exported_states(x: np.ndarray) -> np.ndarray:
+    """A run's states (K, n) as an estimate carries them: the 16 or 18, u v w the best estimate of the body-axis
+    ground velocity, which with the velocity-error states (21) is V + R^T dv (estimation.velocity_error: the
+    IMU-integrated V errs by -dv); the velocity-error states themselves stay inside the filters."""
+    out = np.array(x[:, : model.N_STATE_WIND], dtype=float)
+    if model.has_velocity_error(x):
+        R = model.rotation_body_to_ned(x[:, model.QUAT])
+        out[:, model.VEL] += np.einsum("kji,kj->ki", R, x[:, model.VERR])
+    return out
 
 
 def run_variants(problem: Problem, variants: Sequence[Variant] = VARIANTS, jobs: int = 1,

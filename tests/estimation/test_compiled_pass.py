@@ -17,16 +17,19 @@ from estimation import measurements as ms
 from estimation.fastpass_kernels import row_vector
 from estimation.filters import FilterConfig, build_grid, run_filter
 from estimation.smoother import smooth
-from tests.support.est_flight import filter_setup, make_flight, with_wind_states
+from tests.support.est_flight import filter_setup, make_flight, with_velocity_error, with_wind_states
 
 pytestmark = pytest.mark.skipif(not fastukf.available(), reason="numba not installed")
 
 ROBUST = FilterConfig(gate_sigma=5.0, gate_exempt=("camera",), imm_evidence="all", backward_imm_prior="forward",
                       gps_window=1.0, gps_offset=(30.0, 60.0), imm_gps_scale=100.0)
+VERR = (0.8, 3.0)  # the velocity-error states' (sigma, tau) of the 21-state runs (the specs' at 80 m/s)
 
 
-@pytest.fixture(scope="module")
-def robust_flight():
+@pytest.fixture(scope="module", params=[18, 21], ids=["18 states", "21 states"])
+def robust_flight(request):
+    """The robust profile's 18 states, and its 21 with the velocity-error states (ROBUST gets their config from
+    :func:`_config`)."""
     f = make_flight(3.0, seed=21, wind=(3.0, -4.0))
     gps = f.gps.copy()
     gps[f.t_gps > 2.0] += np.outer(f.t_gps[f.t_gps > 2.0] - 2.0, [12.0, 4.0])  # a drag-off ramp
@@ -37,7 +40,18 @@ def robust_flight():
                ms.baro_stream(f.t_u, f.baro, 1.0), ms.gps_stream(f.t_gps, gps, 2.0), fix]
     x0, P0, Q1, Q2 = filter_setup(f, seed=22)
     x0, P0, Q2 = with_wind_states(x0, P0, Q2, wind_sigma=6.0, wind_walk_var=1e-4)
+    if request.param == 21:
+        x0, P0, Q2 = with_velocity_error(x0, P0, Q2, VERR[0])
     return f, streams, x0, P0, Q1, Q2
+
+
+def _verr(Q2):
+    return VERR if Q2.shape[0] == 21 else None
+
+
+def _config(Q2, **kw):
+    """ROBUST with Q2 and, on 21 states, the velocity-error states."""
+    return dataclasses.replace(ROBUST, Q2=Q2, velocity_error=_verr(Q2), **kw)
 
 
 def _all_rows_in_python(monkeypatch):
@@ -58,7 +72,7 @@ def _assert_equal(a, b, atol=1e-9):
 @pytest.mark.parametrize("variant", ["ukf", "aukf", "imm"])
 def test_compiled_rows_equal_python_rows_and_numpy_in_filters_and_smoothers(robust_flight, variant, monkeypatch):
     f, streams, x0, P0, Q1, Q2 = robust_flight
-    cfg = dataclasses.replace(ROBUST, Q2=Q2)
+    cfg = _config(Q2)
 
     def runs(backend):
         c = dataclasses.replace(cfg, backend=backend)
@@ -100,7 +114,8 @@ def test_a_covariance_without_cholesky_factor_is_left_to_the_python_rows(robust_
     python_times = []
     real = engines._UKFEngine.assimilate
     monkeypatch.setattr(engines._UKFEngine, "assimilate", lambda self, t, b: python_times.append(t) or real(self, t, b))
-    runs = [run_filter(f.t_u, f.u, streams, x0, P0, Q1, Q2, config=FilterConfig(backend=b, Q2=Q2, gate_sigma=gate))
+    runs = [run_filter(f.t_u, f.u, streams, x0, P0, Q1, Q2, config=FilterConfig(backend=b, Q2=Q2, gate_sigma=gate,
+                                                                         velocity_error=_verr(Q2)))
             for b in ("numpy", "numba")]
     n_numpy = sum(1 for _ in runs[0].time[runs[0].at_measurement])
     assert len(python_times) > n_numpy  # the numba run stepped some rows in Python ...
@@ -117,7 +132,8 @@ def test_an_indefinite_innovation_covariance_is_rejected_by_the_gate_in_the_comp
     R = tas.R.copy()
     R[60] = -1e4
     streams = [streams[0], dataclasses.replace(tas, R=R), *streams[2:]]
-    runs = [run_filter(f.t_u, f.u, streams, x0, P0, Q1, Q2, config=FilterConfig(backend=b, Q2=Q2, gate_sigma=5.0))
+    runs = [run_filter(f.t_u, f.u, streams, x0, P0, Q1, Q2, config=FilterConfig(backend=b, Q2=Q2, gate_sigma=5.0,
+                                                                         velocity_error=_verr(Q2)))
             for b in ("numpy", "numba")]
     _assert_equal(runs[0], runs[1])
     assert not runs[1].innovations["tas"].accepted[60] and runs[1].innovations["tas"].accepted[59]

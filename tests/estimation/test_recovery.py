@@ -70,13 +70,18 @@ def test_the_kinematic_process_noise_is_the_specs_physics_at_any_step():
     from pipeline.io.sensor_specs import SensorSpecs
     from pipeline.stages.estimate import Q2_FLOOR, robust_Q2
 
+    from pipeline.stages.estimate import velocity_error
+
     specs = SensorSpecs()
-    Q2 = robust_Q2(specs, 80.0)
-    # the scale error's Gauss-Markov velocity error (2 s V, tau = T) carried as its position walk 2 sigma^2 tau,
-    # the same on the three NED axes; u, v, w only the floor
+    Q2 = robust_Q2(specs)
+    # the scale error's Gauss-Markov velocity error (2 s V, tau = T), the same on the three NED axes, is carried
+    # by the velocity-error states (no Q2: their exact step adds their noise); u, v, w and x_E, y_E, z_E only
+    # the floor
     assert specs.velocity_error(80.0) == pytest.approx((2.0 * 0.005 * 80.0, 3.0))
-    np.testing.assert_allclose(np.diag(Q2)[7:10], 2.0 * 0.8**2 * 3.0 * 0.02)
+    assert velocity_error(specs, 40.0) == pytest.approx((0.4, 3.0))  # sigma_v goes as V
+    assert velocity_error(specs, 0.0) is None and velocity_error(SensorSpecs(accel_scale_error=0.0), 80.0) is None
+    assert Q2.shape == (21, 21) and not Q2[model.VERR].any() and robust_Q2(specs, False).shape == (18, 18)
+    np.testing.assert_allclose(np.diag(Q2)[7:10], Q2_FLOOR**2)
     np.testing.assert_allclose(np.diag(Q2)[0:3], Q2_FLOOR**2)
     # the quaternion: a quarter of the gyro scale error's attitude walk 2 (s pi)^2 / T per component
     np.testing.assert_allclose(np.diag(Q2)[3:7], 2.0 * (0.005 * np.pi) ** 2 / 3.0 / 4.0 * 0.02)
-    assert robust_Q2(specs, 40.0)[7, 7] == pytest.approx(Q2[7, 7] / 4.0)  # sigma_v^2 goes as V^2

@@ -48,9 +48,10 @@ def streams_with_fault(f, fault):
 
 def robust_config(window=True, **kw) -> FilterConfig:
     """The robust profile's filter on these 16 states: without the GPS offset states (they need the wind
-    states, 18; tests/support/offset_flight.py has them), model 2 as white noise of the jamming budget."""
+    states, 18; tests/support/offset_flight.py has them) and the velocity-error states (21), model 2 as white
+    noise of the jamming budget."""
     specs = SensorSpecs()
-    cfg = FilterConfig(**{**profile_config("robust", specs), "gps_offset": None,
+    cfg = FilterConfig(**{**profile_config("robust", specs), "gps_offset": None, "velocity_error": None,
                           "imm_gps_scale": (specs.gps_jammed / specs.gps) ** 2}, **kw)
     return cfg if window else dataclasses.replace(cfg, gps_window=None)
 

@@ -1,9 +1,9 @@
-"""The robust profile's filter on a short real-flight-like log with one GPS fault, 18 states.
+"""The robust profile's filter on a short real-flight-like log with one GPS fault, 21 states.
 
 The synthetic flight of tests/support/est_flight.py with a steady wind (3, -4) m/s, tuned as the
-pipeline tunes a log: the robust profile's Q2 (``estimate.robust_Q2``: the specs' kinematic process noise
-and wind states, 18 states; ``paper_q2=True``: the paper's Q2 there, the code before it), TAS R = the gusts'
-white equivalent, GPS sigma 2.5 m (the specs'), and the robust profile's FilterConfig from the
+pipeline tunes a log: the robust profile's Q2 (``estimate.robust_Q2``: the specs' kinematic process noise,
+wind and velocity-error states, 21 states; ``paper_q2=True``: the paper's Q2 on 18 states, the code before
+it), TAS R = the gusts' white equivalent, GPS sigma 2.5 m (the specs'), and the robust profile's FilterConfig from the
 sensor specs.  ``offset=False`` is the same profile with IMM model 2 as it was before the GPS offset
 states: white GPS noise of the jamming budget (250 m).  No camera fixes.
 """
@@ -29,7 +29,8 @@ def flight(duration: float, paper_q2: bool = False):
     x0, P0, Q1, _ = ef.filter_setup(f, seed=6)
     xw, Pw, Qw = ef.with_wind_states(x0, P0, paper_Q2(), wind_sigma=SPECS.wind_speed,
                                      wind_walk_var=SPECS.wind_walk**2 * 0.02)
-    if not paper_q2:
+    if not paper_q2:  # the robust profile's 21 states: the velocity error at the profile's sigma (config)
+        xw, Pw, _ = ef.with_velocity_error(xw, Pw, Qw, profile_config("robust", SPECS)["velocity_error"][0])
         Qw = robust_Q2(SPECS)
     return f, (xw, Pw, Q1, Qw)
 
@@ -49,7 +50,10 @@ def streams(f, fault):
 
 
 def config(Q2, offset=True, **kw) -> FilterConfig:
-    cfg = FilterConfig(**{**profile_config("robust", SPECS), "Q2": Q2}, **kw)
+    prof = profile_config("robust", SPECS)
+    if Q2.shape[0] != prof["Q2"].shape[0]:  # the paper's Q2 on 18 states: no velocity-error states
+        prof["velocity_error"] = None
+    cfg = FilterConfig(**{**prof, "Q2": Q2}, **kw)
     if offset:
         return cfg
     return dataclasses.replace(cfg, gps_offset=None, imm_gps_scale=(SPECS.gps_jammed / SPECS.gps) ** 2)

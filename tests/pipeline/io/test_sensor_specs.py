@@ -10,18 +10,23 @@ from pipeline.errors import RacepathError
 from pipeline.io.sensor_specs import SensorSpecs, load_specs
 
 
-def _dead_reckoning_P(rate: float, duration: float = 2.0, Q2=None) -> np.ndarray:
+def _dead_reckoning_P(rate: float, duration: float = 2.0, Q2=None, verr=None) -> np.ndarray:
     """Covariance after ``duration`` s of pure dead reckoning (no measurement, no Q2 unless given) in level
-    flight."""
+    flight; ``verr`` (sigma, tau): with the velocity-error states (21 states: zero wind, the error at its
+    stationary sigma)."""
     t = np.arange(int(round(duration * rate)) + 1) / rate
     u = np.zeros((len(t), 6))
     u[:, 2] = -GRAVITY  # level, unaccelerated: the accelerometer reads -g along body z
-    x0 = np.zeros(model.N_STATE)
+    n = model.N_STATE if verr is None else model.N_STATE_VERR
+    x0 = np.zeros(n)
     x0[model.VEL] = [70.0, 0.0, 0.0]
     x0[model.QUAT] = [1.0, 0.0, 0.0, 0.0]
-    P0 = np.diag(np.r_[np.full(3, 1e-6), np.full(4, 1e-10), np.full(3, 1e-6), np.full(6, 1e-12)])
-    Q2 = np.zeros((16, 16)) if Q2 is None else Q2
-    res = run_filter(t, u, [], x0, P0, SensorSpecs().Q1(rate), Q2, config=FilterConfig())
+    P0 = np.diag(np.r_[np.full(3, 1e-6), np.full(4, 1e-10), np.full(3, 1e-6), np.full(6, 1e-12), np.full(n - 16, 1.0)])
+    if verr is not None:
+        P0[model.WIND, model.WIND] = 1e-12 * np.eye(2)
+        P0[model.VERR, model.VERR] = verr[0] ** 2 * np.eye(3)
+    Q2 = np.zeros((n, n)) if Q2 is None else Q2
+    res = run_filter(t, u, [], x0, P0, SensorSpecs().Q1(rate), Q2, config=FilterConfig(velocity_error=verr))
     return res.P[-1]
 
 
@@ -34,19 +39,27 @@ def test_q1_from_densities_gives_the_same_dead_reckoning_growth_at_50_and_200_hz
 
 
 @pytest.mark.parametrize("rate", [25.0, 100.0, 400.0])
-def test_the_robust_q2_gives_the_specs_position_walk_at_any_logger_rate(rate):
-    from pipeline.stages.estimate import robust_Q2
+def test_the_robust_velocity_error_states_give_the_gauss_markov_position_growth_at_any_logger_rate(rate):
+    from estimation.velocity_error import VelocityError, position_variance
+    from pipeline.stages.estimate import robust_Q2, velocity_error
 
     # the attitude walk off: the filter's renormalisation of the quaternion takes a rate-dependent part of any
     # additive quaternion Q2 (measured: 88 % of it kept at 50 Hz, 54 % at 400 Hz; docs/estimation.md)
     specs, T = SensorSpecs(gyro_scale_error=0.0), 4.0
-    Q2 = robust_Q2(specs, 70.0)[:16, :16]  # the kinematic states (no wind: level flight, no TAS)
-    d50, d = np.diagonal(_dead_reckoning_P(50.0, T, Q2)), np.diagonal(_dead_reckoning_P(rate, T, Q2))
+    verr = velocity_error(specs, 70.0)
+    Q2 = robust_Q2(specs)
+    d50 = np.diagonal(_dead_reckoning_P(50.0, T, Q2, verr))
+    d = np.diagonal(_dead_reckoning_P(rate, T, Q2, verr))
     kin = np.r_[model.VEL.start:model.VEL.stop, model.POS.start:model.POS.stop]
     np.testing.assert_allclose(d[kin], d50[kin], rtol=0.05)  # Q2 is per second: unscaled, 400 Hz would be 8 x
-    # the position walk is 2 sigma_v^2 tau, sigma_v = 2 s V: 2 (2 x 0.005 x 70)^2 x 3 = 2.94 m^2/s per axis
-    assert specs.position_walk(70.0) == pytest.approx(2.0 * (2.0 * 0.005 * 70.0) ** 2 * 3.0)
-    np.testing.assert_allclose(d[model.POS], specs.position_walk(70.0) * T, rtol=0.05)
+    # sigma_v = 2 s V = 2 x 0.005 x 70 = 0.7 m/s, tau = 3 s; the position variance of the integrated Gauss-Markov
+    # error 2 sigma^2 tau^2 (t / tau - 1 + exp(-t / tau)) (8.5 m^2 per axis at 4 s), not its long-time bound
+    # 2 sigma^2 tau t (11.8 m^2: the position walk the filters carried without the states)
+    assert verr == pytest.approx((0.7, 3.0))
+    gm = position_variance(T, VelocityError(*verr))
+    np.testing.assert_allclose(d[model.POS], gm + 1e-6, rtol=0.02)
+    assert gm < 0.75 * 2.0 * 0.7**2 * 3.0 * T
+    np.testing.assert_allclose(d[model.VERR], 0.7**2, rtol=1e-9)  # stationary
 
 
 def test_the_attitude_walk_is_the_gyro_scale_error_over_a_turn():

@@ -171,19 +171,23 @@ def test_robust_profile_carries_the_wind_states_and_the_paper_profile_keeps_the_
     assert paper.x0.shape == (16,) and paper.P0.shape == (16, 16) and "Q2" not in paper.config
     tas_paper = next(s for s in paper.streams if s.name == "tas")
     assert tas_paper.R[0, 0, 0] == pytest.approx(specs.tas**2 + specs.tas_wind_sigma() ** 2)
-    # robust: the wind appended at 16-17, everything before it unchanged
-    assert robust.x0.shape == (18,) and np.array_equal(robust.x0[:16], paper.x0) and not robust.x0[16:].any()
+    # robust: the wind appended at 16-17 and the velocity error at 18-20, everything before them unchanged
+    assert robust.x0.shape == (21,) and np.array_equal(robust.x0[:16], paper.x0) and not robust.x0[16:].any()
     assert np.array_equal(robust.P0[:16, :16], paper.P0)
-    np.testing.assert_allclose(np.diag(robust.P0)[16:], specs.wind_speed**2)
+    np.testing.assert_allclose(np.diag(robust.P0)[16:18], specs.wind_speed**2)
+    sigma_v = specs.velocity_error(estimate.median_airspeed(tel))[0]
+    np.testing.assert_allclose(np.diag(robust.P0)[18:], sigma_v**2)
+    assert robust.config["velocity_error"] == pytest.approx((sigma_v, specs.manoeuvre_time))
     Q2 = FilterConfig(**robust.config).Q2
     # ... and the paper's Q2 but the kinematic channels (u, v, w; quaternion; x_E, y_E, z_E: estimate.robust_Q2,
     # the specs' physics at the log's median airspeed)
     spec = list(range(0, 10))
     assert np.array_equal(Q2[10:16, 10:16], paper_Q2()[10:16, 10:16])
     np.testing.assert_allclose(Q2[:16, :16][np.ix_(spec, spec)],
-                               estimate.robust_Q2(specs, estimate.median_airspeed(tel))[np.ix_(spec, spec)])
-    assert np.all(np.diag(Q2)[[7, 8]] < 0.2 * np.diag(paper_Q2())[[7, 8]])  # 3.2 against 25 m^2/s
-    np.testing.assert_allclose(np.diag(Q2)[16:], specs.wind_walk**2 * FilterConfig.q2_period)
+                               estimate.robust_Q2(specs)[np.ix_(spec, spec)])
+    assert np.all(np.diag(Q2)[[7, 8]] < 0.2 * np.diag(paper_Q2())[[7, 8]])  # a floor against 25 m^2/s
+    np.testing.assert_allclose(np.diag(Q2)[16:18], specs.wind_walk**2 * FilterConfig.q2_period)
+    assert not Q2[18:].any()  # the velocity error's noise comes with its exact step
     # TAS R: the pitot's noise and the gusts the wind states do not follow, not the steady wind
     tas_robust = next(s for s in robust.streams if s.name == "tas")
     gust = specs.tas_gust_sigma(float(np.median(tel.tas.values)), 1.0 / np.median(np.diff(tel.tas.time)))
