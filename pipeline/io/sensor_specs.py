@@ -102,8 +102,8 @@ key                    default      meaning and source
                                     that error leaves (robust profile, ``velocity_error``)
 =====================  ===========  =====================================================
 
-Velocity and position process noise (robust profile, Q2 of u, v, w and x_E, y_E, z_E; docs/estimation.md,
-"Dead-reckoning growth").  Eq. (7) is exact kinematics and the IMU's white noise is Q1; what the IMU does
+Velocity and position process noise (robust profile: the velocity-error states; docs/estimation.md,
+"Dead-reckoning growth", "The velocity error as states").  Eq. (7) is exact kinematics and the IMU's white noise is Q1; what the IMU does
 not measure is its scale-factor and cross-axis error, a fixed matrix S (entries of sigma s =
 ``accel_scale_error``) times the specific force f.  Per axis its variance is s^2 (f_i^2 + sum_j f_j^2) =
 s^2 |f|^2 whatever the load's direction (the same for u, v and w: the vertical load of a turn is
@@ -113,16 +113,16 @@ airspeed V), which the next turn back takes away; over a dead-reckoned gap the p
 S (p - p0 - v0 t), about s V t.  Not a random walk (the paper's Q2 and the last version's a^2 T,
 whose position sigma grows as t^1.5: 50 m after 24 s of a held-out jam against a 10 m real error),
 but a first-order Gauss-Markov velocity error (``velocity_error``): sigma_v = 2 s V per axis (0.8
-m/s at 80 m/s), correlation time tau = ``manoeuvre_time``.  Its position error has the variance
-2 sigma_v^2 tau^2 (t / tau - 1 + exp(-t / tau)) <= 2 sigma_v^2 tau t: the filter carries no extra
-states for it but that bound, a position random walk of density q_p = 2 sigma_v^2 tau
-(``position_walk``, 3.8 m^2/s at 80 m/s; Q2 of x_E, y_E, z_E = q_p x the step, any logger rate), exact
-for t >> tau and over by at most 2 sigma_v^2 tau^2 (3.4 m per axis) below it.  Over 10-30 s it is
-within 30 % of the constant-S growth s V t (5.2 / 8.1 / 10.2 m against 4.0 / 8.0 / 12.0 m per
-axis at 80 m/s; the bound 6.2 / 8.8 / 10.7 m).  Not modelled: the scale error times the gravity whose
-body direction a bank turns (s g T = 0.15 m/s per turn, 4 % of sigma_v^2).  The body velocities u, v, w
-get no walk of their own (a floor, ``estimate.Q2_FLOOR``): their error is the bounded one above, and the
-TAS, the baro and the GPS hold them.
+m/s at 80 m/s), correlation time tau = ``manoeuvre_time``, carried by three filter states that feed the
+position (estimation.velocity_error, exactly discretised at any logger rate).  Its position error has the
+variance 2 sigma_v^2 tau^2 (t / tau - 1 + exp(-t / tau)); over 10-30 s it is within 30 % of the
+constant-S growth s V t (5.2 / 8.1 / 10.2 m against 4.0 / 8.0 / 12.0 m per axis at 80 m/s).  (Before
+the states, its long-time bound 2 sigma_v^2 tau t, a position random walk, stood in for it: the same
+growth, but white over a GPS interval, so a fix corrected the position and little of the velocity.)
+Not modelled: the scale error times the gravity whose body direction a bank turns (s g T = 0.15 m/s per
+turn, 4 % of sigma_v^2).  The body velocities u, v, w and the position get no walk of their own (a
+floor, ``estimate.Q2_FLOOR``): their error is the bounded one above, and the TAS, the baro and the GPS
+hold them.
 
 Attitude process noise (robust profile, Q2 of the quaternion): the gyro's white noise is Q1 and its bias
 the bias states; unmodelled is again its scale-factor and cross-axis error, sigma
@@ -250,12 +250,6 @@ class SensorSpecs:
         the AHRS holds its level, which the Gauss-Markov decay would (module doc)."""
         sigma = self.gyro_scale_error * np.pi
         return float(2.0 * sigma * sigma / max(self.manoeuvre_time, 1e-9))
-
-    def position_walk(self, airspeed: float) -> float:
-        """Position random-walk density q_p [m^2/s] per NED axis (robust profile): 2 sigma_v^2 tau, the long-time
-        growth of the integrated :meth:`velocity_error` and an upper bound of it at every time (module doc)."""
-        sigma, tau = self.velocity_error(airspeed)
-        return float(2.0 * sigma * sigma * tau)
 
     def gps_offset(self) -> tuple[float, float]:
         """(sigma [m], tau [s]) of the jamming offset, a first-order Gauss-Markov process.

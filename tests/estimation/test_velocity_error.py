@@ -136,6 +136,6 @@ def test_camera_fixes_correct_the_velocity_error_which_a_position_walk_cannot():
                               pos, v_ned))
     walk, states = np.array(walk), np.array(states)
     rms = lambda a: np.sqrt(np.mean(a**2))  # noqa: E731
-    # measured: 0.61 and 0.64 of the walk's (0.69 against 1.13 m/s, 1.75 against 2.72 m); 0.8 is the bar
+    # measured: 0.61 and 0.64 of the walk's (0.69 against 1.13 m/s, 1.75 against 2.74 m); 0.8 is the bar
     assert rms(states[:, 1]) < 0.8 * rms(walk[:, 1]), (states, walk)  # the velocity is corrected
     assert rms(states[:, 0]) < 0.8 * rms(walk[:, 0]), (states, walk)  # the path after the fixes drifts less
