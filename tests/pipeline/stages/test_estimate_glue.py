@@ -169,6 +169,7 @@ def test_robust_profile_carries_the_wind_states_and_the_paper_profile_keeps_the_
     robust = estimate.build_problem(tel, None, specs, "robust")
     # the paper profile: 16 states, the paper's Q2 and P0 bias block from the specs, TAS R with the wind budget
     assert paper.x0.shape == (16,) and paper.P0.shape == (16, 16) and "Q2" not in paper.config
+    assert "velocity_error" not in paper.config  # the paper's model: no velocity-error states
     tas_paper = next(s for s in paper.streams if s.name == "tas")
     assert tas_paper.R[0, 0, 0] == pytest.approx(specs.tas**2 + specs.tas_wind_sigma() ** 2)
     # robust: the wind appended at 16-17 and the velocity error at 18-20, everything before them unchanged
