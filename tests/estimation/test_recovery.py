@@ -68,9 +68,7 @@ def test_the_smoother_is_back_under_3m_within_5s_of_a_ramp_too():
 
 def test_the_kinematic_process_noise_is_the_specs_physics_at_any_step():
     from pipeline.io.sensor_specs import SensorSpecs
-    from pipeline.stages.estimate import Q2_FLOOR, robust_Q2
-
-    from pipeline.stages.estimate import velocity_error
+    from pipeline.stages.estimate import Q2_FLOOR, robust_Q2, velocity_error
 
     specs = SensorSpecs()
     Q2 = robust_Q2(specs)
