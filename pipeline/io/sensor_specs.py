@@ -105,8 +105,8 @@ key                    default      meaning and source
 Velocity and position process noise (robust profile: the velocity-error states; docs/estimation.md,
 "Dead-reckoning growth", "The velocity error as states").  Eq. (7) is exact kinematics and the IMU's
 white noise is Q1; what the IMU does not measure is its scale-factor and cross-axis error, a fixed
-matrix S (entries of sigma s = ``accel_scale_error``) times the specific force f.  Per axis its variance is s^2 (f_i^2 + sum_j f_j^2) =
-s^2 |f|^2 whatever the load's direction (the same for u, v and w: the vertical load of a turn is
+matrix S (entries of sigma s = ``accel_scale_error``) times the specific force f.  Per axis its variance
+is s^2 (f_i^2 + sum_j f_j^2) = s^2 |f|^2 whatever the load's direction (the same for u, v and w: the vertical load of a turn is
 measured, only its scale error is not).  Integrated over a manoeuvre it is S times the velocity
 *change*: a velocity error bounded by s |dv| (a 180 deg turn reverses the velocity, |dv| = 2 V at the
 airspeed V), which the next turn back takes away; over a dead-reckoned gap the position error is
