@@ -103,26 +103,25 @@ key                    default      meaning and source
 =====================  ===========  =====================================================
 
 Velocity and position process noise (robust profile: the velocity-error states; docs/estimation.md,
-"Dead-reckoning growth", "The velocity error as states").  Eq. (7) is exact kinematics and the IMU's
-white noise is Q1; what the IMU does not measure is its scale-factor and cross-axis error, a fixed
-matrix S (entries of sigma s = ``accel_scale_error``) times the specific force f.  Per axis its variance
-is s^2 (f_i^2 + sum_j f_j^2) = s^2 |f|^2 whatever the load's direction (the same for u, v and w: the vertical load of a turn is
-measured, only its scale error is not).  Integrated over a manoeuvre it is S times the velocity
+"Dead-reckoning growth", "The velocity error as states"). Eq. (7) is exact kinematics and the IMU's white
+noise is Q1; what the IMU does not measure is its scale-factor and cross-axis error, a fixed matrix S
+(entries of sigma s = ``accel_scale_error``) times the specific force f. Per axis its variance is s^2 (f_i^2
++ sum_j f_j^2) = s^2 |f|^2 whatever the load's direction (the same for u, v and w: the vertical load of a
+turn is measured, only its scale error is not). Integrated over a manoeuvre it is S times the velocity
 *change*: a velocity error bounded by s |dv| (a 180 deg turn reverses the velocity, |dv| = 2 V at the
-airspeed V), which the next turn back takes away; over a dead-reckoned gap the position error is
-S (p - p0 - v0 t), about s V t.  Not a random walk (the paper's Q2 and the last version's a^2 T,
-whose position sigma grows as t^1.5: 50 m after 24 s of a held-out jam against a 10 m real error),
-but a first-order Gauss-Markov velocity error (``velocity_error``): sigma_v = 2 s V per axis (0.8
-m/s at 80 m/s), correlation time tau = ``manoeuvre_time``, carried by three filter states that feed the
-position (estimation.velocity_error, exactly discretised at any logger rate).  Its position error has the
-variance 2 sigma_v^2 tau^2 (t / tau - 1 + exp(-t / tau)); over 10-30 s it is within 30 % of the
-constant-S growth s V t (5.2 / 8.1 / 10.2 m against 4.0 / 8.0 / 12.0 m per axis at 80 m/s).  (Before
-the states, its long-time bound 2 sigma_v^2 tau t, a position random walk, stood in for it: the same
-growth, but white over a GPS interval, so a fix corrected the position and little of the velocity.)
-Not modelled: the scale error times the gravity whose body direction a bank turns (s g T = 0.15 m/s per
-turn, 4 % of sigma_v^2).  The body velocities u, v, w and the position get no walk of their own (a
-floor, ``estimate.Q2_FLOOR``): their error is the bounded one above, and the TAS, the baro and the GPS
-hold them.
+airspeed V), which the next turn back takes away; over a dead-reckoned gap the position error is S (p - p0 -
+v0 t), about s V t. Not a random walk (the paper's Q2 and the last version's a^2 T, whose position sigma
+grows as t^1.5: 50 m after 24 s of a held-out jam against a 10 m real error), but a first-order Gauss-Markov
+velocity error (``velocity_error``): sigma_v = 2 s V per axis (0.8 m/s at 80 m/s), correlation time tau =
+``manoeuvre_time``, carried by three filter states that feed the position (estimation.velocity_error,
+exactly discretised at any logger rate). Its position error has the variance 2 sigma_v^2 tau^2 (t / tau - 1
++ exp(-t / tau)); over 10-30 s it is within 30 % of the constant-S growth s V t (5.2 / 8.1 / 10.2 m against
+4.0 / 8.0 / 12.0 m per axis at 80 m/s). (Before the states, its long-time bound 2 sigma_v^2 tau t, a
+position random walk, stood in for it: the same growth, but white over a GPS interval, so a fix corrected
+the position and little of the velocity.) Not modelled: the scale error times the gravity whose body
+direction a bank turns (s g T = 0.15 m/s per turn, 4 % of sigma_v^2). The body velocities u, v, w and the
+position get no walk of their own (a floor, ``estimate.Q2_FLOOR``): their error is the bounded one above,
+and the TAS, the baro and the GPS hold them.
 
 Attitude process noise (robust profile, Q2 of the quaternion): the gyro's white noise is Q1 and its bias
 the bias states; unmodelled is again its scale-factor and cross-axis error, sigma
