@@ -63,7 +63,8 @@ if AVAILABLE:
     def forecast_kernel(x, S, SQ1, c1, Q2, q2s, u0, u1, dt, wm, wc, c, centre, normalize, g):
         """eq. (10), state part: augmented sigma points of N([x, 0], blockdiag(S S^T, c1^2 SQ1 SQ1^T)),
         RK4 with linear input interpolation (estimation.model.rk4_step), mean, covariance + q2s Q2.
-        n = 16 or 18 states (the wind rows, like the bias rows, have zero derivative)."""
+        n = 16, 18 or 21 states (the wind and velocity-error rows, like the bias rows, have zero derivative; the
+        velocity error's own step follows the forecast: estimation.velocity_error)."""
         n = x.shape[0]
         m = SQ1.shape[0]
         na = n + m
