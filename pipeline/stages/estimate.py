@@ -7,11 +7,12 @@ Smoothers 1-3, each without and with the camera fixes ("+ G").  Results are
 converted into :class:`pipeline.results.Estimate`.
 
 Initial state at the first instant where IMU, AHRS, baro and GPS all have data:
-attitude from the AHRS sample there; NED velocity from a straight-line fit of the
-GPS track (and the baro altitude) over the first ``INIT_WINDOW`` seconds, turned by
-the AHRS heading change over the window and rotated into body axes (TAS along body
-x when GPS has too few fixes); position from a quadratic fit of the GPS track and
-the baro line evaluated at the start.  Biases start at zero.  P0: the paper's 5 Q2 for the
+attitude from the AHRS sample there; NED position and velocity at the start from a
+straight-line fit of the GPS track (and the baro altitude) over the first ``INIT_WINDOW``
+seconds after the displacement the IMU's acceleration (rotated by the AHRS attitude)
+makes over the window is taken off (:func:`_inertial_displacement`: the airplane may be
+pulling g already), the velocity rotated into body axes (TAS along body x when GPS has
+too few fixes).  Biases start at zero.  P0: the paper's 5 Q2 for the
 kinematic states, the turn-on biases of the sensor specs for the bias states
 (:func:`initial_covariance`; docs/estimation.md, "Tuning from the sensor specs").
 
@@ -218,15 +219,16 @@ def initial_state(tel, t0: float) -> np.ndarray:
     R = model.rotation_body_to_ned(e)
     if g.sum() >= MIN_INIT_FIXES:
         tg = tel.gps.time[g]
-        ne0, v_ne = _fit_line(tg, tel.gps.values[g], t0)
-        if len(tg) >= 5:  # a quadratic removes the chord's offset from a curving path at t0
-            ne0 = np.polynomial.polynomial.polyfit(tg - t0, tel.gps.values[g], 2)[0]
-        # the fitted slope is the mean velocity over the window; turn it by the AHRS heading change
-        # from the window's mean time back to t0 (the airplane may be turning already)
-        yaw_mid = np.unwrap(ahrs_v[(ahrs_t >= t0) & (ahrs_t <= tg[-1]), 2])
-        dpsi = (yaw_mid[0] - yaw_mid.mean()) if len(yaw_mid) else 0.0
-        c, s = np.cos(dpsi), np.sin(dpsi)
-        v_ne = np.array([c * v_ne[0] - s * v_ne[1], s * v_ne[0] + c * v_ne[1]])
+        D = _inertial_displacement(tel, t0, tg[-1])
+        if D is not None:  # p(t) - D(t) = p0 + v0 (t - t0) exactly: the line through it gives p0 and v0 at t0
+            ne0, v_ne = _fit_line(tg, tel.gps.values[g] - D(tg)[:, :2], t0)
+            if b.sum() >= 2:  # the baro altitude the same way (altitude = -z)
+                tb = tel.baro.time[b]
+                alt0, climb = _fit_line(tb, tel.baro.values[b, 0] + D(tb)[:, 2], t0)
+        else:
+            ne0, v_ne = _fit_line(tg, tel.gps.values[g], t0)
+            if len(tg) >= 5:  # a quadratic removes the chord's offset from a curving path at t0
+                ne0 = np.polynomial.polynomial.polyfit(tg - t0, tel.gps.values[g], 2)[0]
         x0[model.VEL] = R.T @ np.array([v_ne[0], v_ne[1], -climb])
     else:
         first = int(np.argmax(np.all(np.isfinite(tel.gps.values), axis=1)))
@@ -235,6 +237,35 @@ def initial_state(tel, t0: float) -> np.ndarray:
         x0[model.VEL] = [tas, 0.0, 0.0]
     x0[model.POS] = [ne0[0], ne0[1], -alt0]
     return x0
+
+
+def _inertial_displacement(tel, t0: float, t1: float):
+    """D(t) (n, 3) [m, NED]: the displacement the measured acceleration alone makes from t0 with zero initial
+    velocity, D(t) = int_t0^t (t - s) a(s) ds with a = R(AHRS attitude) f + g; None without IMU and AHRS samples
+    over [t0, t1].
+
+    A race airplane starting a log mid-turn pulls 5-9 g: over the fit window (INIT_WINDOW) its velocity turns and
+    changes by tens of m/s, so a straight line through the GPS fixes is the window's mean velocity, not the one at
+    t0 (measured: 5 m/s off on an excerpt that starts in a turn, against a P0 of 2.2 m/s).  With D subtracted
+    the fixes lie on p0 + v0 (t - t0) up to the IMU's and AHRS's errors: a turn-on accelerometer bias b adds
+    b T / 2 to v0 (0.3 m/s at 0.3 m/s^2), an attitude error of 1 deg on 6 g 1 m/s."""
+    imu = (tel.imu.time >= t0) & (tel.imu.time <= t1) & _finite_rows(tel.imu)
+    ahrs = _finite_rows(tel.ahrs) if len(tel.ahrs) else np.zeros(0, dtype=bool)
+    if imu.sum() < 2 or ahrs.sum() < 2:
+        return None
+    t = tel.imu.time[imu]
+    euler = np.column_stack([np.interp(t, tel.ahrs.time[ahrs], np.unwrap(tel.ahrs.values[ahrs, i]))
+                             for i in range(3)])
+    a = np.einsum("kij,kj->ki", model.rotation_body_to_ned(model.euler_to_quaternion(*euler.T)),
+                  tel.imu.values[imu, :3]) + np.array([0.0, 0.0, G0])
+    dt = np.diff(t)[:, None]
+    v = np.vstack([np.zeros(3), np.cumsum(0.5 * (a[1:] + a[:-1]) * dt, axis=0)])  # from rest at t[0]
+    d = np.vstack([np.zeros(3), np.cumsum(0.5 * (v[1:] + v[:-1]) * dt, axis=0)])
+
+    def D(times):  # t[0] is t0's IMU sample (t0: the first instant with every sensor)
+        return np.column_stack([np.interp(times, t, d[:, i]) for i in range(3)])
+
+    return D
 
 
 def _finite_rows(series) -> np.ndarray:

@@ -220,3 +220,34 @@ def test_the_median_airspeed_counts_only_flight_not_taxiing():
     gps = Signal(t[::10], np.column_stack([north, 0 * north]))
     tel = SimpleNamespace(tas=Signal(np.empty(0), np.empty((0, 1))), gps=gps)
     assert estimate.median_airspeed(tel) == pytest.approx(80.0, abs=1.0)
+
+
+def test_a_log_that_starts_mid_manoeuvre_gets_the_velocity_at_its_start():
+    """Logs cut anywhere in a race (40 starts over a lap, clean GPS): the initial velocity and position from the GPS
+    fit after the IMU's displacement over the window is taken off.  Before (a straight line turned by the heading
+    change): 6.7 m/s RMS (max 19.8) and 4.1 m; measured now 2.1 m/s (max 4.4) and 2.0 m.  The bars: the velocity
+    P0's 1 sigma per axis (the paper's 5 Q2: 2.2 m/s, 3.8 m/s in 3-D) and 3 m."""
+    import dataclasses
+
+    from estimation.filters import FilterConfig
+    from pipeline.io.telemetry import telemetry_from_frame
+    from pipeline.io.track import default_track_path, load_track
+    from pipeline.sim.race import simulate_race
+    from pipeline.sim.scenario import Scenario
+
+    track = load_track(default_track_path())
+    clean = dataclasses.replace(Scenario(), gps=dataclasses.replace(Scenario().gps, windows=()))
+    race = simulate_race(track, clean, seed=5, laps=1)
+    tel_all = telemetry_from_frame(race.telemetry, track, "race")
+    truth = race.truth
+    ev, ep = [], []
+    for start in np.arange(2.0, 30.0, 0.7):
+        tel = tel_all.between(start, start + 10.0)
+        t0 = max(tel.imu.time[0], tel.ahrs.time[0], tel.baro.time[0], tel.gps.time[0])
+        x0 = estimate.initial_state(tel, t0)
+        k = int(np.searchsorted(truth["time"].to_numpy(), t0))
+        ev.append(np.linalg.norm(x0[model.VEL] - truth[["u", "v", "w"]].to_numpy()[k]))
+        ep.append(np.linalg.norm(x0[model.POS][:2] - truth[["x_E", "y_E"]].to_numpy()[k]))
+    sigma_v = np.sqrt(np.diag(FilterConfig().P0)[model.VEL])
+    assert np.sqrt(np.mean(np.square(ev))) < np.sqrt(np.sum(sigma_v**2)), ev
+    assert np.sqrt(np.mean(np.square(ep))) < 3.0, ep
