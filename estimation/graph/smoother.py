@@ -37,6 +37,10 @@ class GraphConfig:
     imu_period: float = 0.02  # s
     bias_walk_acc: float = 2e-4  # (m/s^2)^2 / s
     bias_walk_gyro: float = 5e-9  # (rad/s)^2 / s
+    # the IMU's scale and cross-axis error as a walk of the bias states, (m/s^2)^2/s and (rad/s)^2/s, added to the
+    # walks above (docs/graph.md, "IMU scale error"; pipeline.stages.graph_variant.scale_error_walks); 0: none
+    scale_walk_acc: float = 0.0
+    scale_walk_gyro: float = 0.0
     integration_sigma: float = 1e-3  # m/sqrt(s), position integration noise: keeps the marginals well conditioned
     bias_sigmas: np.ndarray = field(default_factory=lambda: np.r_[np.full(3, 0.2), np.full(3, 0.0087)])
     ahrs_time_constant: float = 0.0  # s, AHRS error correlation time for a white equivalent R x 2 tau f (0: per sample)
@@ -62,6 +66,8 @@ class GraphConfig:
             raise ValueError(f"GraphConfig.kernel must be one of {factors.KERNELS}, got {self.kernel!r}")
         if not (self.keyframe_rate > 0 and self.window > 0 and self.margin >= 0):
             raise ValueError("GraphConfig: keyframe_rate and window must be > 0, margin >= 0")
+        if not (self.scale_walk_acc >= 0 and self.scale_walk_gyro >= 0):
+            raise ValueError("GraphConfig: scale_walk_acc and scale_walk_gyro must be >= 0")
         if not (self.gps_offset_sigma > 0 and self.gps_offset_tau > 0):
             raise ValueError("GraphConfig: gps_offset_sigma and gps_offset_tau must be > 0")
 
@@ -76,8 +82,9 @@ class GraphConfig:
                    bias_sigmas=np.sqrt(p0[model.BIAS_ACC.start:model.BIAS_GYRO.stop]), **kw)
 
     def imu_params(self) -> gtsam.PreintegrationCombinedParams:
-        return factors.imu_params(self.accel_sigma, self.gyro_sigma, self.imu_period, self.bias_walk_acc,
-                                  self.bias_walk_gyro, self.integration_sigma)
+        return factors.imu_params(self.accel_sigma, self.gyro_sigma, self.imu_period,
+                                  self.bias_walk_acc + self.scale_walk_acc, self.bias_walk_gyro + self.scale_walk_gyro,
+                                  self.integration_sigma)
 
 
 @dataclass(frozen=True)

@@ -71,6 +71,7 @@ class Problem:
     # robust profile: (SensorSpecs, t_start): the baro's slow error added to every estimate's vertical variance
     baro_consider: tuple | None = None
     bearings: object | None = None  # the pylon-bearing MeasurementStream ("+ B", pipeline.stages.bearings), or None
+    specs: SensorSpecs | None = None  # the sensor specs it was built from (Smoother 4's scale-error walk)
 
 
 NOMINAL_AIRSPEED = 80.0  # m/s: a race airplane's speed (300 km/h) when no log is at hand (build_problem: the log's)
@@ -309,7 +310,7 @@ def build_problem(tel, fixes: pd.DataFrame | None, specs: SensorSpecs, profile: 
     return Problem(t_u=t_u, u=u, streams=streams, camera=camera, x0=x0, Q1=specs.Q1(_rate(t_u)),
                    P0=initial_covariance(specs, wind, attitude=not len(tel.ahrs)), profile=profile, config=config,
                    baro_consider=None if profile == "paper" or not from_baro else (specs, float(t_u[0])),
-                   bearings=bearing)
+                   bearings=bearing, specs=specs)
 
 
 def baro_consider_variance(problem: Problem, time) -> np.ndarray:

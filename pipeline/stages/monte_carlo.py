@@ -5,7 +5,9 @@ vision stage as measured on rendered video (docs/vision.md: passage-time RMS 0.8
 the lateral position from the pylon bearings, 1 deg at ~30 m range = 0.5 m), and the same
 sigmas given to the filters, so the study tests the estimators, not the detector.
 Returned: per variant the truth metrics, the position NEES on a 1 Hz grid (for the average
-NEES over races), each sensor's mean NIS with its dimension, and divergence flags.
+NEES over races) with each grid second's flag "inside an unreliable-GPS window" (``nees_jammed``: the
+report's ANEES over the fault-free and the jammed seconds apart, docs/estimation.md, "Monte Carlo
+credibility"), each sensor's mean NIS with its dimension, and divergence flags.
 """
 
 from __future__ import annotations
@@ -71,6 +73,7 @@ def run_race(out, track, scenario, seed: int, laps, variants, specs, use_fixes: 
     constants from the seed); "scenario": as ``scenario`` says.
     """
     from pipeline.sim.race import simulate_race
+    from pipeline.stages.evaluate import in_windows
     from pipeline.sim.scenario import Scenario
     from pipeline.stages import job
 
@@ -96,7 +99,9 @@ def run_race(out, track, scenario, seed: int, laps, variants, specs, use_fixes: 
     per_variant = {}
     for key, est in result.estimates.items():
         row = summary.loc[key].to_dict()
-        row.update(consistency(est, truth.time, truth.ned, grid[(grid >= est.time[0]) & (grid <= est.time[-1])]))
+        g = grid[(grid >= est.time[0]) & (grid <= est.time[-1])]
+        row.update(consistency(est, truth.time, truth.ned, g))
+        row["nees_jammed"] = in_windows(g, truth.windows).tolist()
         row["runtime_s"] = float(est.runtime_s)
         per_variant[key] = row
     return {"variants": per_variant, "duration": float(truth.time[-1] - truth.time[0])}
