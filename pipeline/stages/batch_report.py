@@ -71,6 +71,7 @@ def consistency_frame(results: list[dict]) -> pd.DataFrame:
         row = {"scenario": scen, "sim_noise": "+".join(sorted(modes[scen])), "variant": key, "races": n_races,
                "anees_mean": float(np.mean(full)), "anees_band_lo": lo, "anees_band_hi": hi,
                "anees_inside": float(np.mean((full >= lo) & (full <= hi))), "seconds": len(full)}
+        row.update(_split_anees(group))
         sensors = sorted({s for g in group for s in g["nis"]})
         for s in sensors:
             items = [g["nis"][s] for g in group if s in g["nis"]]
@@ -84,6 +85,33 @@ def consistency_frame(results: list[dict]) -> pd.DataFrame:
             row[f"nis_{s}_inside"] = bool(b[0] <= per_dof <= b[1])
         rows.append(row)
     return pd.DataFrame(rows)
+
+
+def _split_anees(group: list[dict]) -> dict:
+    """ANEES over the fault-free seconds and over the seconds inside an unreliable-GPS window, apart.
+
+    A NEES test asks whether a filter's covariance is right for the world it models; inside a jam the truth
+    is outside the model of a filter without a GPS fault model (Filter 1 and 2 by design), so one average
+    over both mixes a consistency test with a fault test (docs/estimation.md, "Monte Carlo credibility").
+    At each grid second the races of that kind there (n of them) are averaged, against chi2(3 n)/n; the mean
+    over those seconds and the fraction inside their band.  NaN for races recorded without the flags."""
+    out = {}
+    if not all("nees_jammed" in g for g in group):
+        return {f"anees_{k}{x}": np.nan for k in ("clean", "jammed") for x in ("", "_inside", "_seconds")}
+    for kind, flag in (("clean", False), ("jammed", True)):
+        per_second: dict[int, list[float]] = {}
+        for g in group:
+            for i, (q, j) in enumerate(zip(g["nees"], g["nees_jammed"], strict=True)):
+                if j == flag:
+                    per_second.setdefault(i, []).append(q)
+        means = np.array([np.mean(v) for v in per_second.values()])
+        n = np.array([len(v) for v in per_second.values()])
+        lo, hi = (chi2.ppf([(1 - CONFIDENCE) / 2, (1 + CONFIDENCE) / 2], POS_DOF * n[:, None]).T / n
+                  if len(n) else (np.zeros(0), np.zeros(0)))
+        out[f"anees_{kind}"] = float(np.mean(means)) if len(means) else np.nan
+        out[f"anees_{kind}_inside"] = float(np.mean((means >= lo) & (means <= hi))) if len(means) else np.nan
+        out[f"anees_{kind}_seconds"] = len(means)
+    return out
 
 
 def _nis_table(cons: pd.DataFrame) -> pd.DataFrame:
@@ -168,6 +196,14 @@ def write_batch_report(out: str | Path, results: list[dict], wall_s: float, work
                   "`anees_inside` is the fraction of seconds inside the band.", "",
                   cons[["scenario", "variant", "races", "anees_mean", "anees_band_lo", "anees_band_hi",
                         "anees_inside", "seconds"]].to_markdown(index=False, floatfmt=".3g"), "",
+                  "The same apart: over the fault-free seconds (`clean`) and over the seconds inside an "
+                  "unreliable-GPS window (`jammed`), each second's races of that kind against their own band "
+                  "(`_inside`: the fraction of those seconds inside it). The NEES test is the `clean` one; a "
+                  "filter without a GPS fault model (Filter 1, 2) is outside its model in a jam by design, so its "
+                  "`jammed` figure measures the fault, not the covariance.", "",
+                  cons[["scenario", "variant", "anees_clean", "anees_clean_inside", "anees_clean_seconds",
+                        "anees_jammed", "anees_jammed_inside", "anees_jammed_seconds"]].to_markdown(
+                      index=False, floatfmt=".3g"), "",
                   "NIS per degree of freedom over every sample of every race, [its 99 % band chi2(m n)/(m n)] "
                   "(filters; all columns in batch_consistency.csv). Below the band by design where R carries the "
                   "white equivalent of a correlated error (TAS: gusts; AHRS: the turn error; docs/estimation.md); "

@@ -3,6 +3,7 @@
 import json
 from pathlib import Path
 
+import numpy as np
 import pandas as pd
 import pytest
 from scipy.stats import chi2
@@ -142,3 +143,21 @@ def test_the_consistency_table_gives_nis_per_dof_in_its_band_and_the_noise_sourc
     assert not row["nis_ahrs_inside"]  # 1.05 is above 1 + 2.58 sqrt(2 / 8000) = 1.041
     mixed = consistency_frame([_race("a", "specs", [3.0], 4.0, 10), _race("b", "scenario", [3.0], 4.0, 10)])
     assert mixed.iloc[0]["sim_noise"] == "scenario+specs"
+
+
+def test_the_anees_is_split_into_the_fault_free_and_the_jammed_seconds():
+    """Two races; second 1 is jammed in race a only, second 2 in both: each second's races of one kind averaged."""
+    a = _race("a", "specs", [3.0, 30.0, 60.0], 4.0, 10)
+    b = _race("b", "specs", [1.0, 5.0, 40.0], 4.0, 10)
+    a["variants"]["filter3"]["nees_jammed"] = [False, True, True]
+    b["variants"]["filter3"]["nees_jammed"] = [False, False, True]
+    row = consistency_frame([a, b]).iloc[0]
+    assert row["anees_mean"] == pytest.approx((2.0 + 17.5 + 50.0) / 3)  # every second, both races
+    assert row["anees_clean"] == pytest.approx((2.0 + 5.0) / 2)  # second 0: both races; second 1: race b
+    assert row["anees_clean_seconds"] == 2 and row["anees_jammed_seconds"] == 2
+    assert row["anees_jammed"] == pytest.approx((30.0 + 50.0) / 2)
+    lo1, hi1 = chi2.ppf([0.005, 0.995], 3) / 1  # second 1 of the clean kind: one race
+    assert lo1 <= 5.0 <= hi1 and row["anees_clean_inside"] == pytest.approx(1.0)
+    assert row["anees_jammed_inside"] == pytest.approx(0.0)  # 30 and 50 are above their bands
+    old = consistency_frame([_race("a", "specs", [3.0], 4.0, 10)]).iloc[0]  # a race recorded before the flags
+    assert np.isnan(old["anees_clean"]) and np.isnan(old["anees_jammed"])
