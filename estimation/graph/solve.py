@@ -11,6 +11,7 @@ from the previous solution), and graduated non-convexity "gnc_gm" / "gnc_tls"
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 
 import gtsam
@@ -137,7 +138,14 @@ def _gnc(graph, values, n_fixed, known, config, loss):
 
 
 def solve_window(d: WindowData, config) -> WindowResult:
-    """Solve the window's graph with ``config.kernel`` and read the keyframe marginals."""
+    """Solve the window's graph with ``config.kernel`` and read the keyframe marginals.
+
+    The IMU's scale-error walks (``config.scale_walk_acc`` / ``scale_walk_gyro``) enter the marginals only, as a
+    consider covariance: solved with them the IMU factors no longer hold the path against a held GPS fault (a 100 m
+    step held 10 s was followed by 92 m, frozen fixes captured it by 148 m) and the path was less accurate
+    (docs/graph.md, "IMU scale error")."""
+    marginal_config = config
+    config = dataclasses.replace(config, scale_walk_acc=0.0, scale_walk_gyro=0.0)
     values = _initial_values(d, config.offsets)
     g2, n_fixed, idx2 = _graph(d, config, "l2")
     result, it = _lm(g2, values, config)
@@ -155,9 +163,9 @@ def solve_window(d: WindowData, config) -> WindowResult:
         loss = gtsam.GncLossType.GM if kernel == "gnc_gm" else gtsam.GncLossType.TLS
         known = list(range(n_fixed)) + idx2[n:n + c]  # the camera fixes follow the GPS fixes
         result, weights = _gnc(g2, result, n_fixed, known, config, loss)
-    if kernel != "l2":  # marginals of the reweighted Gaussian graph at the solution
+    if kernel != "l2" or marginal_config != config:  # marginals of the reweighted Gaussian graph at the solution
         scale = np.where(weights > config.min_weight, 1.0 / np.maximum(weights, config.min_weight), np.inf)
-        final, _, _ = _graph(d, config, "l2", scale)
+        final, _, _ = _graph(d, marginal_config, "l2", scale)
     return _read(d, final, result, weights, it)
 
 

@@ -123,7 +123,10 @@ def test_smoother4_keeps_a_flight_that_ends_in_a_long_gps_gap_with_honest_ellips
     m = np.einsum("ki,kij,kj->k", d, np.linalg.inv(res.P_pos[:, :2, :2]), d)
     assert np.all(np.isfinite(res.P_pos)) and np.all(np.linalg.eigvalsh(res.P_pos[:, :2, :2]) > 0)
     sigma_end = np.sqrt(np.trace(res.P_pos[-1, :2, :2]))
-    assert 1.0 < sigma_end < 50.0, sigma_end  # grows in the gap (0.3 m with GPS), bounded by the IMU
+    # grows in the gap (0.3 m with GPS), bounded by the IMU: ~10 m without the IMU scale error's consider walk,
+    # 92 m with it (a walk of the bias states, unbounded over a gap where the physics is bounded: conservative,
+    # docs/graph.md "IMU scale error")
+    assert 1.0 < sigma_end < 150.0, sigma_end
     assert np.mean(m[gap] <= chi2.ppf(0.99, 2)) >= 0.95
 
 
