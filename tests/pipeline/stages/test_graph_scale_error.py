@@ -4,8 +4,8 @@
 One lap of the default track with clean GPS and the sensors drawn from the specs (``sim_noise: specs``,
 pipeline.sim.spec_noise: the accelerometer measures (I + E) f, E per entry N(0, 0.5 %^2)), camera fixes from
 the truth (the Monte Carlo's).  With the scale error as a walk of the bias states the 0.99 ellipses hold the
-truth and the horizontal NEES is about its 2 dof; without it (the graph before, the same race) the path is
-the same to decimetres but the ellipses are too small.
+truth and the horizontal NEES is about its 2 dof; without it (the graph before, the same race) the ellipses
+are too small.  The walks enter the marginals only (a consider covariance): the path is the same.
 """
 
 import numpy as np
@@ -67,4 +67,4 @@ def test_the_graph_covariance_holds_a_flight_with_an_imu_scale_error(flight):
     assert coverage >= 0.97, (coverage, nees)
     assert 0.5 < nees < 3.0  # 2 dof; a credible covariance, neither overconfident nor an inflated one
     assert old_coverage < 0.95 and old_nees > 3.0  # the graph without the walks: the ellipses were too small
-    assert rmse < 1.0 and old_rmse < 1.0  # the path itself stays at the decimetres of Smoother 4 + G
+    assert rmse == old_rmse < 1.0  # a consider covariance: the solve, hence the path, is the same to the bit
