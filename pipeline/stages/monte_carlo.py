@@ -73,9 +73,9 @@ def run_race(out, track, scenario, seed: int, laps, variants, specs, use_fixes: 
     constants from the seed); "scenario": as ``scenario`` says.
     """
     from pipeline.sim.race import simulate_race
-    from pipeline.stages.evaluate import in_windows
     from pipeline.sim.scenario import Scenario
     from pipeline.stages import job
+    from pipeline.stages.evaluate import in_windows
 
     if sim_noise == "specs":
         from pipeline.sim.spec_noise import scenario_from_specs
