@@ -190,12 +190,14 @@ def score_clip(video: Path, race: Path, with_telemetry: bool, guided: bool = Tru
     from pipeline.io.race_folder import load_race
     from pipeline.io.sidecar import video_offset_for
     from pipeline.io.telemetry import load_telemetry
-    from pipeline.stages.vision import run_vision_stage
+    from pipeline.stages.vision import course_of_track, run_vision_stage
+    from vision.passages import passage_horizon
 
     r = load_race(race)
     meta = json.loads(video.with_suffix(".json").read_text())
-    # a passage just after the last frame is still timed (extrapolated by up to max_extrapolation)
-    reach = meta["end"] + TimingParams().max_extrapolation
+    # a passage just after the last frame is still timed (extrapolated by up to the widest gate's horizon)
+    reach = meta["end"] + passage_horizon(max(g.width for g in course_of_track(r.track).gates.values()),
+                                          TimingParams())
     true = r.passages[(r.passages.time >= meta["start"]) & (r.passages.time <= reach)]
     tel = load_telemetry(r.telemetry_path, r.track) if with_telemetry else None
     t0 = time.perf_counter()

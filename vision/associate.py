@@ -31,7 +31,15 @@ dynamic programme aligns the two in order, so that
 - between consecutive matches on a leg without a maneuver, the distance flown (speed x
   time) is close to the straight-line gate distance (RBAR legs are nearly straight): a
   Gaussian cost on their ratio, so that a passage is not given to a nearer gate it
-  would have needed twice the time to reach,
+  would have needed twice the time to reach; on every leg, maneuver or not, the distance
+  flown is at least the course between the two gates (through the gates between them):
+  the same Gaussian cost below a ratio of 1, so that a passage is not given to a farther
+  gate it could not have reached at its measured speed,
+- without telemetry (no ``span``) nothing tells where in the race the video starts or
+  ends (an excerpt of lap 2 looks like one of lap 1, and the first frames may be anywhere
+  on the course): the slots before the first match and after the last are not counted as
+  missed gates; only gaps between matches are, and the gates are placed by colour and by
+  the distances flown between the passages,
 - among equal alignments the earliest slots win (a tie-break of 1e-3 per slot).
 """
 
@@ -105,8 +113,8 @@ def associate(
     speeds = np.array([c.speed for c in candidates])
     match = np.array([[_match_score(c, g, p) for g in gates] for c in candidates])
     match -= 1e-3 * np.arange(k)[None, :]  # tie-break: the earliest slots
-    if span is None:
-        return _align(match, times, along, turn, speeds, p)[1]
+    if span is None:  # no log: the video may start and end anywhere on the course (module docstring)
+        return _align(match, times, along, turn, speeds, p, free_ends=True)[1]
     # the log's coverage of the race, most constrained first (module docstring)
     reach_from = along[None, :] <= p.max_speed * (times[:, None] - span[0])  # the log starts before the race
     reach_to = (along[-1] - along[None, :]) <= p.max_speed * (span[1] - times[:, None])  # it ends after it
@@ -118,16 +126,20 @@ def associate(
     return next(result for score, result in aligned if score >= best - tie)
 
 
-def _align(match, times, along, turn, speeds, p: AssociationParams) -> tuple[float, list[int]]:
-    """The best order-preserving alignment of candidates to slots: (its score, slot per candidate or -1)."""
+def _align(match, times, along, turn, speeds, p: AssociationParams,
+           free_ends: bool = False) -> tuple[float, list[int]]:
+    """The best order-preserving alignment of candidates to slots: (its score, slot per candidate or -1).
+    ``free_ends``: the slots before the first match and after the last cost nothing (a video of an unknown
+    part of the race)."""
     m, k = match.shape
-    nothing = -p.cost_drop_candidate * m - p.cost_skip_slot * k  # every candidate dropped, every slot skipped
+    end_skip = 0.0 if free_ends else p.cost_skip_slot
+    nothing = -p.cost_drop_candidate * m - end_skip * k  # every candidate dropped, every slot skipped
     # best[i, j]: best score with candidate i matched to slot j, candidates before i all decided
     best = np.full((m, k), -np.inf)
     back = np.full((m, k, 2), -1, dtype=int)
     for i in range(m):
         # start: every earlier candidate dropped, every earlier slot skipped
-        best[i] = match[i] - p.cost_drop_candidate * i - p.cost_skip_slot * np.arange(k)
+        best[i] = match[i] - p.cost_drop_candidate * i - end_skip * np.arange(k)
         for i0 in range(i):
             dt = times[i] - times[i0]
             drop = p.cost_drop_candidate * (i - i0 - 1)
@@ -141,14 +153,17 @@ def _align(match, times, along, turn, speeds, p: AssociationParams) -> tuple[flo
                     ratio = v * dt / np.maximum(straight, 1.0)
                     z = np.maximum(ratio - p.leg_ratio, 0.0) / p.leg_ratio_sigma
                     leg = np.minimum(0.5 * z * z, p.leg_cost_cap)
+                    # flown >= the course between the gates, on every leg (the speed's error in the sigma)
+                    short = np.maximum(1.0 - ratio, 0.0) / p.leg_ratio_sigma
                     cand = cand - np.where(turn[j - 1] - np.r_[0, turn][: j] > 0, 0.0, leg)
+                    cand = cand - np.minimum(0.5 * short * short, p.leg_cost_cap)
                 j0 = int(np.argmax(cand))
                 score = cand[j0] + match[i, j]
                 if score > best[i, j]:
                     best[i, j] = score
                     back[i, j] = (i0, j0)
     # end: the remaining candidates dropped, the remaining slots skipped
-    final = best - p.cost_drop_candidate * (m - 1 - np.arange(m))[:, None] - p.cost_skip_slot * (k - 1 - np.arange(k))
+    final = best - p.cost_drop_candidate * (m - 1 - np.arange(m))[:, None] - end_skip * (k - 1 - np.arange(k))
     result = [-1] * m
     if not np.isfinite(final.max()) or final.max() < nothing:
         return nothing, result

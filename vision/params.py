@@ -29,6 +29,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
+from estimation.constants import GRAVITY
+
 
 @dataclass(frozen=True)
 class ColourRange:
@@ -130,8 +132,10 @@ class TimingParams:
     window: float = 0.8  # [s] bearings used before the pylons leave the image (~70 m at 90 m/s)
     min_frames: int = 5  # fewer fitted frames: no passage
     sigma_bearing_px: float = 1.0  # [px] bearing noise of a pylon centre line, converted with the focal length
-    max_extrapolation: float = 0.25  # [s] crossing at most this long after the last fitted frame
-    max_exit_range: float = 30.0  # [m] the pylons must leave the image closer than this to be a passage
+    # the crossing may lie at most tau = sqrt(w / a) after the last fitted frame (vision.passages.passage_horizon):
+    # in tau a pull at the race's load limit (10 g, the RBAR rules) moves the aircraft 1/2 a tau^2 = w / 2 sideways,
+    # so a camera the fit puts between the pylons cannot miss the gate by then (w = 14 m: 0.38 s, ~36 m at 95 m/s)
+    max_lateral_accel: float = 10.0 * GRAVITY  # [m/s^2]
     lateral_margin: float = 0.5  # [fraction of half width] |lateral| <= (1 + margin) w/2 to pass between
     max_misfit_ratio: float = 2.0  # a passage fit whose residual RMS exceeds this x the clip's median is
     #                               dropped: variance ratio 4 > F(20, 20) at 99.9 % (3.4), ~20 frames a fit

@@ -95,13 +95,21 @@ def fit_window(
         return None
 
 
+def passage_horizon(width: float, p: TimingParams) -> float:
+    """[s] how long after the last fitted frame a crossing may be extrapolated: tau = sqrt(w / a), in which the
+    hardest pull the race allows (``p.max_lateral_accel``) moves the aircraft 1/2 a tau^2 = w / 2 sideways - a
+    camera the fit puts between the pylons by then cannot leave the gate (an aircraft turning away from a gate
+    it will not pass, the case this bound is for, does so earlier).  The range at the last frame is v tau."""
+    return float(np.sqrt(width / p.max_lateral_accel))
+
+
 def is_passage(fit: PassageFit | None, w: PassageWindow, width: float, fps: float, p: TimingParams) -> bool:
-    """The fitted camera crosses the gate line between the pylons shortly after the last frame."""
+    """The fitted camera crosses the gate line between the pylons shortly after the last frame
+    (:func:`passage_horizon`)."""
     if fit is None or not np.isfinite(fit.t_cross) or not 10.0 < fit.speed < 200.0:
         return False
     dt = fit.t_cross - w.times[-1]
     return (
-        -1.0 / max(fps, 1.0) <= dt <= p.max_extrapolation
-        and fit.range_last <= p.max_exit_range
+        -1.0 / max(fps, 1.0) <= dt <= passage_horizon(width, p)
         and abs(fit.lateral) <= (1.0 + p.lateral_margin) * 0.5 * width
     )

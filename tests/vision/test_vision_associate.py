@@ -6,14 +6,15 @@ from vision.associate import Candidate, associate
 from vision.course import Course, make_gate
 
 
-def _course(laps=2):
-    # a 4-gate oval: two blue gates heading north, a red and a blue heading south
+def _course(laps=2, turns=(None, None)):
+    # a 4-gate oval: two blue gates heading north, a red and a blue heading south; ``turns``: the maneuvers
+    # declared after B and D (the oval's two 180 deg turns)
     north, south = np.array([1.0, 0.0]), np.array([-1.0, 0.0])
     gates = {
         "A": make_gate("A", "blue", np.array([[0.0, -7.0], [0.0, 7.0]]), 25.0, north),
-        "B": make_gate("B", "blue", np.array([[400.0, -7.0], [400.0, 7.0]]), 25.0, north),
+        "B": make_gate("B", "blue", np.array([[400.0, -7.0], [400.0, 7.0]]), 25.0, north, turns[0]),
         "C": make_gate("C", "red", np.array([[400.0, 293.0], [400.0, 307.0]]), 25.0, south),
-        "D": make_gate("D", "blue", np.array([[0.0, 293.0], [0.0, 307.0]]), 25.0, south),
+        "D": make_gate("D", "blue", np.array([[0.0, 293.0], [0.0, 307.0]]), 25.0, south, turns[1]),
     }
     seq = tuple((lap, g) for lap in range(1, laps + 1) for g in "ABCD")
     return Course(gates, seq)
@@ -24,12 +25,12 @@ COLOUR = {"A": "blue", "B": "blue", "C": "red", "D": "blue"}
 TIMES = np.array([0.0, 4.5, 11.0, 15.5, 22.0, 26.5, 33.0, 37.5])  # ~90 m/s, turns in between
 
 
-def _cands(slots, course, heading=True, gps=False):
+def _cands(slots, course, heading=True, gps=False, speed=np.nan):
     out = []
     for k in slots:
         lap, g = course.sequence[k]
         pos = course.gates[g].centre + 5.0 if gps else None
-        out.append(Candidate(TIMES[k], COLOUR[g], HEADING[g] if heading else np.nan, pos))
+        out.append(Candidate(TIMES[k], COLOUR[g], HEADING[g] if heading else np.nan, pos, speed))
     return out
 
 
@@ -44,12 +45,25 @@ def test_a_missed_gate_leaves_a_gap_and_is_not_invented():
     assert associate(_cands(slots, course), course) == slots
 
 
-def test_colour_alone_aligns_passages_around_a_missed_gate():
-    """Without telemetry (no heading): B missed; the red passage pins the alignment, the blue ones
-    around it fall on A and D, with B left as a gap."""
+def test_colour_and_distance_flown_align_passages_around_a_missed_gate():
+    """Without telemetry (no heading): B missed; the red passage pins the alignment and the distance flown
+    from the first blue one to it (90 m/s x 11 s: the 700 m of A-B-C, not the 300 m of B-C) puts that one on A,
+    with B left as a gap.  Without the speeds the video could as well start at B (nothing says where in the
+    race it starts): B, C, D, no gate missed."""
     course = _course()
     slots = [0, 2, 3]  # A, C, D of lap 1
-    assert associate(_cands(slots, course, heading=False), course) == slots
+    assert associate(_cands(slots, course, heading=False, speed=90.0), course) == slots
+    assert associate(_cands(slots, course, heading=False), course) == [1, 2, 3]
+
+
+def test_a_video_without_telemetry_may_start_anywhere_on_the_course():
+    """B, C, D of lap 1 at 90 m/s, no telemetry, the oval's turns declared: the first blue passage is B.  A (the
+    first slot) would need the 700 m of A-B-C in 6.5 s (585 m at the measured speed: shorter than the course)
+    and a missed B; the slots before the video's first passage are no missed gates (before, each cost one, the
+    585 m were only checked against 120 m/s, and A won)."""
+    course = _course(turns=("high_g_turn", "high_g_turn"))
+    slots = [1, 2, 3]
+    assert associate(_cands(slots, course, heading=False, speed=90.0), course) == slots
 
 
 def test_a_false_candidate_between_gates_is_dropped():

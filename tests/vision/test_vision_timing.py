@@ -155,3 +155,20 @@ def test_misfit_test_never_judges_against_less_than_the_assumed_bearing_noise():
     rejected = Counter()
     assert len(_consistent(cands, 2.0, rejected)) == 3 and rejected["misfit"] == 1  # 1.7 > 2 x median 0.65
     assert len(_consistent(cands, 2.0, Counter(), floor=1e-3)) == 4  # within 2 x the 1e-3 noise floor
+
+
+def test_a_crossing_is_extrapolated_as_far_as_a_10_g_pull_cannot_leave_the_gate():
+    """Pylons lost 0.33 s before the gate line (35 m out at 95 m/s: near pylons outlined late without telemetry):
+    a 10-g pull moves the aircraft 1/2 a t^2 = 5.3 m < w / 2 = 7 m in that time, so it still passes between the
+    pylons (before, 0.25 s and 30 m were the limit and the passage was lost); 0.45 s (9.9 m) is not a passage."""
+    from vision.passages import PassageWindow, is_passage, passage_horizon
+    from vision.params import TimingParams
+    from vision.timing import PassageFit
+
+    p = TimingParams()
+    assert abs(passage_horizon(14.0, p) - np.sqrt(14.0 / (10 * 9.80665))) < 1e-12
+    times = np.arange(20) / 30.0
+    w = PassageWindow(times, np.zeros((20, 2)), np.arange(20), 0.9, 19)
+    for dt, expected in ((0.33, True), (0.45, False)):
+        fit = PassageFit(times[-1] + dt, 0.005, 95.0, 0.5, 0.3, 0.0, 1e-3, 20, 95.0 * dt)
+        assert bool(is_passage(fit, w, 14.0, 30.0, p)) is expected
