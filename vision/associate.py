@@ -110,7 +110,9 @@ def associate(
     hop = np.r_[0.0, np.linalg.norm(np.diff(centres, axis=0), axis=1)]
     along = np.cumsum(hop)  # straight-line course distance to each slot [m]
     turn = np.cumsum([g.maneuver_after is not None for g in gates])  # maneuvers passed up to each slot
-    speeds = np.array([c.speed for c in candidates])
+    # a looming fit without the AHRS heading trades heading rate against speed (measured up to 144 m/s at a true
+    # 90): no race is flown faster than max_speed, so a faster fit says max_speed
+    speeds = np.minimum(np.array([c.speed for c in candidates]), p.max_speed)
     match = np.array([[_match_score(c, g, p) for g in gates] for c in candidates])
     match -= 1e-3 * np.arange(k)[None, :]  # tie-break: the earliest slots
     if span is None:  # no log: the video may start and end anywhere on the course (module docstring)

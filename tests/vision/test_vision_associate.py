@@ -127,3 +127,16 @@ def test_a_log_cut_around_one_passage_gives_its_gate_not_nothing():
     # is kept: D of lap 1, then lap 2
     slots = [3, 4, 5, 6, 7]
     assert associate(_cands(slots, course, gps=True), course, span=(TIMES[3] - 1.0, TIMES[7] + 1.0)) == slots
+
+
+def test_a_looming_speed_faster_than_any_race_does_not_misplace_the_gates():
+    """The default track's G3, G5, G7 (red, blue, red) without telemetry, fitted at 140 m/s (a fit without the
+    AHRS heading trades heading rate against speed: 131-144 m/s measured at a true 90).  Taken at face value,
+    the 6.6 s from G5 to G7 would be 920 m for a 600 m leg, and G7, G1 and G3 of the next lap fitted better;
+    no race is flown faster than 120 m/s (AssociationParams.max_speed): G3, G5, G7."""
+    from pipeline.io.track import default_track_path, load_track
+    from pipeline.stages.vision import course_of_track
+
+    course = course_of_track(load_track(default_track_path()))
+    cands = [Candidate(t, c, speed=140.0) for t, c in ((12.12, "red"), (21.93, "blue"), (28.50, "red"))]
+    assert [course.sequence[s] for s in associate(cands, course)] == [(1, "G3"), (1, "G5"), (1, "G7")]
