@@ -23,7 +23,7 @@ from vision.geometry import View, estimate_roll, pylon_bearings, rotation_from_e
 from vision.guide import CONFIRMED, PosePrior, Prediction, PriorAt, judge, predict
 from vision.horizon import horizon_attitude
 from vision.params import DetectorParams, GuideParams, TimingParams, TrackerParams
-from vision.passages import PassageWindow, fit_window, is_passage, passage_window
+from vision.passages import PassageWindow, fit_window, is_passage, passage_window, ranges_disagree
 from vision.planes import Planes, planes_from_yuv
 from vision.pylon_tracks import GateTrack, PylonObs, build_tracks, pair_tracks
 from vision.timing import PassageFit, lever_arm_correction
@@ -275,6 +275,11 @@ def find_candidates(
             continue
         w = passage_window(g, params.timing, leans.get(g.colour))
         if w is None:
+            continue
+        if ranges_disagree(g, w, widths[g.colour][1] * (1.0 + params.tracker.width_tolerance),
+                           float(np.median(heights)), params.tracker.range_sigma_rel):
+            if rejected is not None:
+                rejected["ranges_disagree"] += 1
             continue
         width = float(np.mean(widths[g.colour]))
         fit = fit_window(w, width, sigma, None, params.timing, rejected)
