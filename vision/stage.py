@@ -287,7 +287,13 @@ def find_candidates(
             continue
         heading = float(np.angle(np.exp(-1j * fit.heading))) if with_attitude else np.nan
         out.append(PassageCandidate(g, w, fit, heading))
-    return _consistent(_distinct(out, 1.0 / max(fps, 1.0)), params.timing.max_misfit_ratio, rejected, sigma)
+    distinct = _distinct(out, 1.0 / max(fps, 1.0))
+    if not with_attitude:
+        # without the AHRS the residuals are the roll estimated per frame and the fitted heading drift, larger in
+        # banked approaches (measured 1.6-12 mrad on the true passages of one clip): no clip-wide noise to test
+        # against; pairs of two pylons apart in range are dropped by ranges_disagree instead
+        return distinct
+    return _consistent(distinct, params.timing.max_misfit_ratio, rejected, sigma)
 
 
 def _consistent(cands: list[PassageCandidate], ratio: float, rejected: Counter | None,

@@ -200,3 +200,37 @@ def test_a_near_pylons_sighting_continues_its_own_track_not_a_far_pylons_young_o
     long = max(tracks, key=lambda t: len(t.obs))
     assert len(long.obs) == 26 and long.obs[-1].frame == 655  # the near pylon's track goes on
     assert sorted(len(t.obs) for t in tracks) == [2, 26]
+
+
+def _laps(noise):
+    """Three approaches to one gate (laps 4 s apart), bearing noise ``noise[i]`` [rad] on the i-th."""
+    rng = np.random.default_rng(7)
+    out = []
+    for lap, sigma in enumerate(noise):
+        t0 = 4.0 * lap
+        for k in range(int(1.2 * FPS), int(T_CROSS * FPS) + 1):
+            t = k / FPS
+            d = SPEED * (T_CROSS - t)
+            obs = []
+            for e in (-WIDTH / 2, WIDTH / 2):
+                az = np.arctan2(e - 1.0, d) + rng.normal(0.0, sigma)
+                if abs(az) > np.radians(55.0) or d <= 0:
+                    continue
+                h = PAINTED / d
+                obs.append(PylonObs(k + int(4 * FPS) * lap, t + t0, "blue", float(az), 0.5 * h, -0.5 * h, d > 25.0,
+                                    True, 0.9, (0, 0, 1, 1), len(obs)))
+            out.append(obs)
+    return out
+
+
+def test_the_misfit_test_applies_only_where_the_bearings_share_one_noise():
+    """With the AHRS the bearings of a clip share its pixel noise: a passage fitting worse than twice the clip's
+    typical one mixes two objects and is dropped.  Without it the level frame is the roll estimated per frame
+    (worse in banked approaches: 1.6-12 mrad measured on one clip's true passages), so there is no common noise
+    to judge by: all three are kept (before, the third was dropped without telemetry too)."""
+    gate = make_gate("G", "blue", np.array([[0.0, -WIDTH / 2], [0.0, WIDTH / 2]]), 25.0, np.array([1.0, 0.0]))
+    course = Course({"G": gate}, ((1, "G"), (2, "G"), (3, "G")))
+    frames = _laps([3e-4, 3e-4, 1e-2])  # 0.1, 0.1 and 3 px at the 640 px lens (a misfit: > 2 px)
+    with_ahrs = find_candidates(frames, course, Camera.default(), FPS, True, VisionParams())
+    without = find_candidates(frames, course, Camera.default(), FPS, False, VisionParams())
+    assert len(with_ahrs) == 2 and len(without) == 3
