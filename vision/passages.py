@@ -15,7 +15,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from vision.params import TimingParams
-from vision.pylon_tracks import GateTrack, PylonObs, pair_width
+from vision.pylon_tracks import GateTrack, PylonObs
 from vision.timing import FitRejected, PassageFit, fit_passage
 
 
@@ -93,20 +93,6 @@ def fit_window(
         if rejected is not None:
             rejected[exc.reason] += 1
         return None
-
-
-def ranges_disagree(gate: GateTrack, w: PassageWindow, max_width: float, height: float,
-                    range_sigma_rel: float) -> bool:
-    """Whether most of the window's frames where both pylons are seen whole put them farther apart in range
-    than one gate allows (the widest gate + 3 sigma of the range difference: the triangle inequality,
-    vision.pylon_tracks.pair_width).  A pylon partly hidden in a bank looks whole at a wrong size in some frames
-    (``pair_tracks`` takes such a frame as no evidence); two pylons whose ranges disagree in most frames are not
-    one gate (measured: a far pylon paired with one 200 m nearer, 12 of 13 frames, a false passage)."""
-    left = {o.frame: o for o in gate.left.obs}
-    right = {o.frame: o for o in gate.right.obs}
-    both = [(left[f], right[f]) for f in w.frames if left[f].full_height and right[f].full_height]
-    far = sum(not np.isfinite(pair_width(a, b, height, max_width, range_sigma_rel)[0]) for a, b in both)
-    return 2 * far > len(both)
 
 
 def passage_horizon(width: float, p: TimingParams) -> float:

@@ -23,7 +23,7 @@ from vision.geometry import View, estimate_roll, pylon_bearings, rotation_from_e
 from vision.guide import CONFIRMED, PosePrior, Prediction, PriorAt, judge, predict
 from vision.horizon import horizon_attitude
 from vision.params import DetectorParams, GuideParams, TimingParams, TrackerParams
-from vision.passages import PassageWindow, fit_window, is_passage, passage_window, ranges_disagree
+from vision.passages import PassageWindow, fit_window, is_passage, passage_window
 from vision.planes import Planes, planes_from_yuv
 from vision.pylon_tracks import GateTrack, PylonObs, build_tracks, pair_tracks
 from vision.timing import PassageFit, lever_arm_correction
@@ -276,11 +276,6 @@ def find_candidates(
         w = passage_window(g, params.timing, leans.get(g.colour))
         if w is None:
             continue
-        if ranges_disagree(g, w, widths[g.colour][1] * (1.0 + params.tracker.width_tolerance),
-                           float(np.median(heights)), params.tracker.range_sigma_rel):
-            if rejected is not None:
-                rejected["ranges_disagree"] += 1
-            continue
         width = float(np.mean(widths[g.colour]))
         fit = fit_window(w, width, sigma, None, params.timing, rejected)
         if not is_passage(fit, w, width, fps, params.timing):
@@ -291,7 +286,7 @@ def find_candidates(
     if not with_attitude:
         # without the AHRS the residuals are the roll estimated per frame and the fitted heading drift, larger in
         # banked approaches (measured 1.6-12 mrad on the true passages of one clip): no clip-wide noise to test
-        # against; pairs of two pylons apart in range are dropped by ranges_disagree instead
+        # against (docs/vision.md step 3)
         return distinct
     return _consistent(distinct, params.timing.max_misfit_ratio, rejected, sigma)
 

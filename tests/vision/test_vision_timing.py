@@ -173,30 +173,3 @@ def test_a_crossing_is_extrapolated_as_far_as_a_10_g_pull_cannot_leave_the_gate(
         fit = PassageFit(times[-1] + dt, 0.005, 95.0, 0.5, 0.3, 0.0, 1e-3, 20, 95.0 * dt)
         assert bool(is_passage(fit, w, 14.0, 30.0, p)) is expected
 
-
-def _gate_track(ranges_left, ranges_right, height=25.0):
-    from vision.pylon_tracks import GateTrack, PylonObs, PylonTrack
-
-    def obs(k, r, az):
-        tan_h = height / r  # angular height of a whole pylon at range r (top and base about the horizon)
-        return PylonObs(k, k / 30.0, "red", az, 0.2 * tan_h, -0.8 * tan_h, True, True, 0.9, (0, 0, 1, 1), 0)
-
-    left = PylonTrack(0, "red", [obs(k, r, -0.1) for k, r in enumerate(ranges_left)])
-    right = PylonTrack(1, "red", [obs(k, r, 0.1) for k, r in enumerate(ranges_right)])
-    return GateTrack(left, right, "red", np.arange(len(ranges_left)), len(ranges_left))
-
-
-def test_two_pylons_farther_apart_in_range_than_a_gate_in_most_frames_are_no_passage():
-    """A far pylon (270 -> 200 m) paired with a near one (60 m): 12 of 13 frames of the window put them farther
-    apart than the widest gate allows (the triangle inequality) - a false passage on `banded-overcast-pinhole`
-    before; a gate whose near pylon looks too small in a few frames (partly hidden in a bank) is still one."""
-    from vision.passages import PassageWindow, ranges_disagree
-
-    n = 13
-    w = PassageWindow(np.arange(n) / 30.0, np.zeros((n, 2)), np.arange(n), 0.9, n - 1)
-    far = _gate_track(np.linspace(270.0, 200.0, n), np.linspace(62.0, 56.0, n))
-    assert ranges_disagree(far, w, 14.0 * 1.45, 25.0, 0.1)
-    near = np.linspace(80.0, 40.0, n)
-    hidden = near.copy()
-    hidden[[3, 7, 9]] *= 4.0  # three frames of a partly hidden pylon: no evidence either way
-    assert not ranges_disagree(_gate_track(near, hidden), w, 14.0 * 1.45, 25.0, 0.1)
