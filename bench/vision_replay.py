@@ -133,8 +133,8 @@ def keep(folder: Path | None, out: Path, only: set[str] | None, clip: Path | Non
         with open(out / f"{name}.pkl", "wb") as fh:
             pickle.dump({"args": kept["args"], "true": _true(r, meta)}, fh)
         s = score_fixes(res.fixes, _true(r, meta))
-        print(f"{name:<30} {s['found']:>4}/{s['true']:<5} {s['by_gate']:>4} {s['false']:>5} {s['wrong']:>5} {s['rms_ms']:7.2f} "
-              f"{s['max_ms']:7.2f} {c1 - c0:10.2f} {c2 - c1:12.2f} {meta['frames']:6d}  {100 * whole:.0f} %",
+        print(f"{name:<30} {s['found']:>4}/{s['true']:<5} {s['by_gate']:>4} {s['false']:>5} {s['wrong']:>5} "
+              f"{s['rms_ms']:7.2f} {s['max_ms']:7.2f} {c1 - c0:10.2f} {c2 - c1:12.2f} {meta['frames']:6d}  {100 * whole:.0f} %",
               flush=True)
 
 
@@ -146,8 +146,8 @@ def replay(folder: Path, passages: bool) -> None:
         _, fixes, _, _ = vstage.passages_of(*d["args"])
         s = score_fixes(fixes, d["true"], passages, path.stem)
         tot = [a + s[k] for a, k in zip(tot, ("found", "true", "by_gate", "false", "wrong"), strict=True)]
-        print(f"{path.stem:<30} {s['found']:>4}/{s['true']:<5} {s['by_gate']:>4} {s['false']:>5} {s['wrong']:>5} {s['rms_ms']:7.2f} "
-              f"{s['max_ms']:7.2f}", flush=True)
+        print(f"{path.stem:<30} {s['found']:>4}/{s['true']:<5} {s['by_gate']:>4} {s['false']:>5} {s['wrong']:>5} "
+              f"{s['rms_ms']:7.2f} {s['max_ms']:7.2f}", flush=True)
     print(f"{'clip':<30} {'strict':>10} {'gate':>4} {'false':>5} {'wrong':>5}")
     print(f"{'all':<30} {tot[0]:>4}/{tot[1]:<5} {tot[2]:>4} {tot[3]:>5} {tot[4]:>5}")
 

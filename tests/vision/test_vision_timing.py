@@ -161,8 +161,8 @@ def test_a_crossing_is_extrapolated_as_far_as_a_10_g_pull_cannot_leave_the_gate(
     """Pylons lost 0.33 s before the gate line (35 m out at 95 m/s: near pylons outlined late without telemetry):
     a 10-g pull moves the aircraft 1/2 a t^2 = 5.3 m < w / 2 = 7 m in that time, so it still passes between the
     pylons (before, 0.25 s and 30 m were the limit and the passage was lost); 0.45 s (9.9 m) is not a passage."""
-    from vision.passages import PassageWindow, is_passage, passage_horizon
     from vision.params import TimingParams
+    from vision.passages import PassageWindow, is_passage, passage_horizon
     from vision.timing import PassageFit
 
     p = TimingParams()
