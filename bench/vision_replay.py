@@ -134,8 +134,8 @@ def keep(folder: Path | None, out: Path, only: set[str] | None, clip: Path | Non
             pickle.dump({"args": kept["args"], "true": _true(r, meta)}, fh)
         s = score_fixes(res.fixes, _true(r, meta))
         print(f"{name:<30} {s['found']:>4}/{s['true']:<5} {s['by_gate']:>4} {s['false']:>5} {s['wrong']:>5} "
-              f"{s['rms_ms']:7.2f} {s['max_ms']:7.2f} {c1 - c0:10.2f} {c2 - c1:12.2f} {meta['frames']:6d}  {100 * whole:.0f} %",
-              flush=True)
+              f"{s['rms_ms']:7.2f} {s['max_ms']:7.2f} {c1 - c0:10.2f} {c2 - c1:12.2f} {meta['frames']:6d}  "
+              f"{100 * whole:.0f} %", flush=True)
 
 
 def replay(folder: Path, passages: bool) -> None:
