@@ -232,7 +232,7 @@ def initial_state(tel, t0: float) -> np.ndarray:
     R = model.rotation_body_to_ned(e)
     if g.sum() >= MIN_INIT_FIXES:
         tg = tel.gps.time[g]
-        D = _inertial_displacement(tel, t0, tg[-1])
+        D = _inertial_displacement(tel, t0, t0 + INIT_WINDOW)  # the window of the GPS and baro fits
         if D is not None:  # p(t) - D(t) = p0 + v0 (t - t0) exactly: the line through it gives p0 and v0 at t0
             ne0, v_ne = _fit_line(tg, tel.gps.values[g] - D(tg)[:, :2], t0)
             if b.sum() >= 2:  # the baro altitude the same way (altitude = -z)

@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import numpy as np
 import pandas as pd
-import pytest
 import yaml
 
 from pipeline.io.race_folder import load_race
@@ -20,12 +19,6 @@ from tests.support.vision_race import race  # noqa: F401  (session fixture)
 SPAN = (14.0, 36.0)  # [s] around lap 1's unreliable window (21.9-31.6 s)
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "velocity-error states (docs/estimation.md, 'The velocity error as states'): the position walk no longer "
-    "inflates the GPS-aided sigma (1.35 against 1.9 m), which exposes the initial state's velocity error on this "
-    "excerpt that starts mid-turn: 5 m/s against P0's 2.2 m/s, still 3 m/s at 16.8 s with a velocity sigma of 1.0; "
-    "10 of 260 trusted samples (16.6-16.8 s) are outside the 99.9 % region (m2 up to 16.6). Not fixed: the "
-    "initial velocity's P0 (estimate.initial_covariance) needs the fit's error budget mid-turn"))
 def test_pose_prior_is_honest_where_trusted_and_distrusts_the_unreliable_window(race):  # noqa: F811
     r = load_race(race)
     tel = load_telemetry(r.telemetry_path, r.track).between(*SPAN)
