@@ -81,7 +81,7 @@ NOMINAL_AIRSPEED = 80.0  # m/s: a race airplane's speed (300 km/h) when no log i
 MIN_FLYING_SPEED = 20.0
 
 
-def profile_config(profile: str, specs: SensorSpecs, airspeed: float = NOMINAL_AIRSPEED) -> dict:
+def profile_config(profile: str, specs: SensorSpecs, airspeed: float = NOMINAL_AIRSPEED, ahrs: bool = True) -> dict:
     """FilterConfig keywords of an estimation profile.
 
     ``paper``: the paper's filters exactly (no gate, IMM model 2 = GPS R x100, model likelihood from
@@ -91,7 +91,11 @@ def profile_config(profile: str, specs: SensorSpecs, airspeed: float = NOMINAL_A
     model likelihood from every sensor, backward IMM from the forward filter's final model
     probabilities, the sequential GPS test over ``specs.gps_consistency_window``, the two wind states and the
     three velocity-error states (21 states: :func:`velocity_error`, Q2 of :func:`robust_Q2`; docs/estimation.md,
-    "Profiles").
+    "Profiles").  A log without an AHRS (``ahrs`` False) gets no velocity-error states but their long-time bound
+    as a position walk, 2 sigma^2 tau per axis (the model before the states): its attitude is observed only
+    through the GPS track, the UKF's attitude covariance is not credible there (measured on a clean 1-lap race:
+    2 deg of yaw sigma against a 7 deg error after 3 s), and with the states the position followed the wrong
+    attitude until the GPS was gated out (7 s; tests/pipeline/io/test_telemetry_field.py).
     """
     if profile == "paper":
         return {}
@@ -100,12 +104,15 @@ def profile_config(profile: str, specs: SensorSpecs, airspeed: float = NOMINAL_A
             raise RacepathError("sensor specs: 'gps_jammed_noise' must be positive (the jammed GPS's white noise)")
         offset = specs.gps_offset() if specs.gps_jammed > 0 and specs.gps_jam_drift > 0 else None  # 0: states off
         verr = velocity_error(specs, airspeed)
+        walk = 0.0
+        if not ahrs and verr is not None:  # the states' long-time bound instead: 2 sigma^2 tau
+            walk, verr = 2.0 * verr[0] ** 2 * verr[1], None
         # camera fixes are never gated: in a jammed window they are the absolute reference an over-
         # confident dead-reckoned state would otherwise veto (measured: 2 of 9 fixes of the 1-lap demo
         # rejected, Filter 3 + G no better than Filter 3); vision drops its own outliers (misfit, association)
         return {"gate_sigma": float(specs.innovation_gate), "gate_exempt": ("camera",),
                 "imm_gps_scale": (specs.gps_jammed_noise / specs.gps) ** 2, "gps_offset": offset,
-                "imm_evidence": "all", "backward_imm_prior": "forward", "Q2": robust_Q2(specs, verr is not None),
+                "imm_evidence": "all", "backward_imm_prior": "forward", "Q2": robust_Q2(specs, verr is not None, walk),
                 "velocity_error": verr, "gps_window": float(specs.gps_consistency_window) or None}  # 0: the test off
     raise RacepathError(f"unknown estimation profile '{profile}' (choose from {', '.join(PROFILES)})")
 
@@ -126,7 +133,7 @@ def velocity_error(specs: SensorSpecs, airspeed: float) -> tuple[float, float] |
 Q2_FLOOR = 1e-3  # m (m/s) per q2_period step: the body velocities' and the position's own process noise (robust_Q2)
 
 
-def robust_Q2(specs: SensorSpecs, verr: bool = True) -> np.ndarray:
+def robust_Q2(specs: SensorSpecs, verr: bool = True, position_walk: float = 0.0) -> np.ndarray:
     """Q2 (21, 21) per q2_period (``verr``: the velocity-error states; (18, 18) without): the paper's for the
     biases, the specs' for the attitude (``SensorSpecs.attitude_walk``, the gyro's scale and cross-axis error),
     the specs' wind random walk for w_N, w_E, floors for the velocity and the position, none for the
@@ -150,7 +157,7 @@ def robust_Q2(specs: SensorSpecs, verr: bool = True) -> np.ndarray:
     Q2[: model.N_STATE, : model.N_STATE] = paper_Q2()
     v, p = np.arange(model.VEL.start, model.VEL.stop), np.arange(model.POS.start, model.POS.stop)
     Q2[v, v] = Q2_FLOOR**2
-    Q2[p, p] = Q2_FLOOR**2
+    Q2[p, p] = max(position_walk * FilterConfig.q2_period, Q2_FLOOR**2)  # position_walk [m^2/s]: profile_config
     e = np.arange(model.QUAT.start, model.QUAT.stop)  # a rotation's angle variance per axis = 4 x a component's
     Q2[e, e] = specs.attitude_walk() / 4.0 * FilterConfig.q2_period
     Q2[model.WIND, model.WIND] = np.diag(specs.wind_Q(FilterConfig.q2_period))
@@ -298,7 +305,7 @@ def build_problem(tel, fixes: pd.DataFrame | None, specs: SensorSpecs, profile: 
     bearings table of pipeline.io.bearings), for a profile.  ``bearings_white``: the bearings' errors are the
     detector's, correlated from frame to frame (weighed by their white equivalent, pipeline.stages.bearings);
     False for errors drawn white (the Monte Carlo's truth-drawn bearings)."""
-    config = profile_config(profile, specs, median_airspeed(tel))
+    config = profile_config(profile, specs, median_airspeed(tel), ahrs=bool(len(tel.ahrs)))
     from estimation.measurements import ahrs_stream, baro_stream, camera_stream, gps_stream, tas_stream
 
     for name in ("imu", "baro", "gps"):
@@ -366,7 +373,8 @@ def build_problem(tel, fixes: pd.DataFrame | None, specs: SensorSpecs, profile: 
         bearing = bearing_stream(bearings, gyro=(t_u, u[:, 3:6]), altitude=altitude,
                                  white=WHITE_PX if bearings_white else None)
     return Problem(t_u=t_u, u=u, streams=streams, camera=camera, x0=x0, Q1=specs.Q1(_rate(t_u)),
-                   P0=initial_covariance(specs, wind, attitude=not len(tel.ahrs), velocity_error=verr),
+                   P0=initial_covariance(specs, wind, attitude=not len(tel.ahrs), velocity_error=verr,
+                                         speed=float(np.linalg.norm(x0[model.VEL]))),
                    profile=profile, config=config,
                    baro_consider=None if profile == "paper" or not from_baro else (specs, float(t_u[0])),
                    bearings=bearing, specs=specs)
@@ -427,10 +435,13 @@ def _rate(t: np.ndarray) -> float:
 
 
 def initial_covariance(specs: SensorSpecs, wind: bool = False, attitude: bool = False,
-                       velocity_error: tuple | None = None) -> np.ndarray:
+                       velocity_error: tuple | None = None, speed: float = NOMINAL_AIRSPEED) -> np.ndarray:
     """P_0|0: the paper's 5 Q2 for the kinematic states, the sensor's turn-on biases for the bias states,
     with ``wind`` (18 states) the specs' wind prior for w_N, w_E; with ``attitude`` (a log without an AHRS)
-    ATTITUDE_PRIOR per axis added on the quaternion (a rotation angle theta moves e1..e3 by theta / 2); with
+    ATTITUDE_PRIOR per axis added on the quaternion (a rotation angle theta moves e1..e3 by theta / 2) and the
+    body velocity's share of it: u, v, w are the GPS velocity rotated by that attitude, so an attitude error
+    theta turns them by speed x theta (14 m/s at 80 m/s and 10 deg; before, their 2.2 m/s held a 30 m/s error
+    and the GPS was gated out after 7 s: tests/pipeline/io/test_telemetry_field.py); with
     ``velocity_error`` (sigma, tau) (21 states, needs ``wind``) the Gauss-Markov error's stationary sigma^2 per
     axis (the error at the start is one draw of the process)."""
     from estimation.filters import FilterConfig
@@ -446,6 +457,7 @@ def initial_covariance(specs: SensorSpecs, wind: bool = False, attitude: bool = 
         P0[model.VERR, model.VERR] = velocity_error[0] ** 2 * np.eye(3)
     if attitude:
         P0[model.QUAT, model.QUAT] += np.eye(4) * (0.5 * np.radians(ATTITUDE_PRIOR)) ** 2
+        P0[model.VEL, model.VEL] += np.eye(3) * (speed * np.radians(ATTITUDE_PRIOR)) ** 2
     return P0
 
 
