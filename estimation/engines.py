@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from estimation import adaptive, attitude, fastpass_kernels, gps_offset, imm, model
+from estimation import adaptive, attitude, fastpass_kernels, gps_offset, gps_rollback, imm, model
 from estimation.gating import accepted_samples, block_nis, rows_of
 from estimation.gps_monitor import make_window
 from estimation.gps_offset import GpsOffset
@@ -51,6 +51,20 @@ def _sequential(window, t, nu, S, batch, keep) -> bool:
         return False
     keep[i] = False
     return True
+
+
+def _pulled(window, t, x, P_xy, P_yy, nu, batch, keep, flagged):
+    """The GPS fixes' corrections for the rollback (estimation.gps_rollback): an accepted fix is recorded
+    (``x`` its prior state); at an alarm of the test (``flagged`` and the window inconsistent) returns the
+    window's corrections (d, F) to undo, else None."""
+    sl = batch.adaptive_slice
+    if window is None or sl is None:
+        return None
+    if flagged:
+        return window.rollback.take(t) if window.inconsistent else None
+    if keep[[s.start for s in batch.slices].index(sl.start)]:
+        window.rollback.record(t, x, P_xy, P_yy, nu, sl)
+    return None
 
 
 class _UKFEngine:
@@ -96,8 +110,11 @@ class _UKFEngine:
         nu = y - y_hat  # eq. (12)
         keep = accepted_samples(nu, _gated(P_yy, batch), batch.slices, batch.quat_slices, self.cfg.gate_sigma,
                                 batch.names, self.cfg.gate_exempt)
-        _sequential(self.gps_test, t, nu, P_yy, batch, keep)
+        flagged = _sequential(self.gps_test, t, nu, P_yy, batch, keep)
+        pulled = _pulled(self.gps_test, t, x, P_xy, P_yy, nu, batch, keep, flagged)
         x, P = _assimilate_kept(self.steps, x, P, y, y_hat, P_yy, P_xy, batch.slices, keep)  # eq. (11)
+        if pulled is not None:  # the alarm: what the window's fixes pulled in, undone
+            x, P = gps_rollback.undo(x, P, *pulled)
         return x, P, nu, P_yy, y_hat, keep
 
     def assimilate(self, t, batch: MeasurementVector):
@@ -128,7 +145,7 @@ class _AUKFEngine(_UKFEngine):
         # the gate tests each sensor against its nominal R; a rejected GPS sample enters no window
         keep = accepted_samples(nu, _gated(P_yy0 + batch.R, batch), batch.slices, batch.quat_slices,
                                 self.cfg.gate_sigma, batch.names, self.cfg.gate_exempt)
-        _sequential(self.gps_test, t, nu, P_yy0 + batch.R, batch, keep)  # against the nominal R, as the gate
+        flagged = _sequential(self.gps_test, t, nu, P_yy0 + batch.R, batch, keep)  # against the nominal R, as the gate
         R = batch.R.copy()
         if keep[[s.start for s in batch.slices].index(sl.start)]:
             s_k = self.window.s_k(nu[sl])  # eq. (13) on the innovation eq. (12)
@@ -136,7 +153,10 @@ class _AUKFEngine(_UKFEngine):
             self.s_k.append(s_k)
             self.s_k_time.append(t)
         P_yy = P_yy0 + R
+        pulled = _pulled(self.gps_test, t, self.x, P_xy, P_yy, nu, batch, keep, flagged)
         self.x, self.P = _assimilate_kept(self.steps, self.x, self.P, y, y_hat, P_yy, P_xy, batch.slices, keep)
+        if pulled is not None:
+            self.x, self.P = gps_rollback.undo(self.x, self.P, *pulled)
         return nu, P_yy, R, keep
 
 
@@ -225,7 +245,7 @@ class _IMMEngine(_UKFEngine):
     def assimilate(self, t, batch):
         sl = batch.adaptive_slice
         cfg = self.cfg
-        Rs = []
+        Rs, pulled = [], None
         for j in range(2):
             R = batch.R
             if sl is not None:
@@ -246,11 +266,12 @@ class _IMMEngine(_UKFEngine):
                                       batch.names, cfg.gate_exempt)
                      for y, y_hat, P_yy, _ in meas]
             # model 1 (GPS good) also runs the sequential GPS test; model 2 (jammed) is the alternative it flags
-            y0, y_hat0, P_yy_0, _ = meas[0]
+            y0, y_hat0, P_yy_0, P_xy_0 = meas[0]
             flagged = _sequential(self.gps_test, t, y0 - y_hat0, P_yy_0, batch, keeps[0])
+            pulled = _pulled(self.gps_test, t, self.xs[0], P_xy_0, P_yy_0, y0 - y_hat0, batch, keeps[0], flagged)
             keep_any = keeps[0] | keeps[1]  # a sample every model rejects is an outlier: no evidence either way
             self._add_evidence(batch, meas, keep_any)
-            if flagged and self.log_lik is not None:
+            if flagged and self.gps_test.inconsistent and self.log_lik is not None:
                 self._flag_evidence(meas[0], sl)
             for j, (y, y_hat, P_yy, P_xy) in enumerate(meas):
                 self.xs[j], self.Ps[j] = _assimilate_kept(self.steps_j[j], self.xs[j], self.Ps[j], y, y_hat, P_yy,
@@ -267,17 +288,27 @@ class _IMMEngine(_UKFEngine):
         S = w[0] * P_yys[0] + w[1] * P_yys[1] + (w[0] * w[1]) * np.outer(d, d)
         R = w[0] * Rs[0] + w[1] * Rs[1]
         if sl is not None:
+            flag_before = self.mu[1] > 0.5
             if self.log_lik is not None:
                 self.mu = imm.imm_update_probabilities(self.c, self.log_lik)  # step 4
             if cfg.imm_hold is not None and t >= cfg.imm_hold[0]:  # the smoother's backward run in a trailing jam
                 t_h, mu_h = cfg.imm_hold[1], cfg.imm_hold[2]
                 self.mu = np.asarray(mu_h[min(int(np.searchsorted(t_h, t)), len(t_h) - 1)], dtype=float)
             self.log_lik = None
+            if self.gps_test is not None and not flag_before and self.mu[1] > 0.5 and pulled is None:
+                # the IMM's own decision that GPS went bad (e.g. a ramp's fix beyond the gate before the mean test
+                # fired): the same rollback; the fixes model 1 took at this epoch never reached model 2
+                pulled = self.gps_test.rollback.take(t, before=True)
             if self.offset is None:
                 self.xs, self.Ps, self.c = imm.imm_mix(self.xs, self.Ps, self.mu, self.Pi)  # step 1 of next cycle
             else:
                 self.xs, self.Ps, self.c = imm.imm_mix_offset(self.xs, self.Ps, self.mu, self.Pi, self.offset,
                                                               self.steps.combine)  # compiled or numpy
+            if pulled is not None:  # the test's alarm: what the window's fixes pulled in, undone in both models
+                undone = [gps_rollback.undo(self.xs[j], self.Ps[j], *pulled) for j in range(2)]
+                self.xs, self.Ps = [u[0] for u in undone], [u[1] for u in undone]
+                if self.offset is None:  # imm_mix's stacked arrays
+                    self.xs, self.Ps = np.stack(self.xs), np.stack(self.Ps)
         return y - y_hat_c, S, R, keep_any
 
     def _flag_evidence(self, meas0, sl):

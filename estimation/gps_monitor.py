@@ -40,6 +40,7 @@ from collections import deque
 import numpy as np
 
 from estimation.gating import block_nis, gate_threshold
+from estimation.gps_rollback import Rollback
 
 
 class ConsistencyWindow:
@@ -65,6 +66,8 @@ class ConsistencyWindow:
         self.window = float(window)
         self.threshold = gate_threshold(n_sigma, dof)
         self.enforced = False
+        self.inconsistent = False  # the last fix's window was inconsistent (an alarm, not re-acquisition)
+        self.rollback = Rollback(self.window)  # the accepted fixes' corrections, undone at an alarm
         self._last_ok = -np.inf  # stamp of the last accepted fix
         self._buf: deque = deque()
 
@@ -86,10 +89,12 @@ class ConsistencyWindow:
 
     def accept(self, t: float, nu: np.ndarray, S: np.ndarray, gate_passed: bool) -> bool:
         """Decision on one GPS fix (``gate_passed``: the per-sample gate's verdict); True = assimilate."""
+        self.inconsistent = False
         if not gate_passed:
             self._buf.clear()
             return False
         consistent = self.statistic(t, nu, S) <= self.threshold
+        self.inconsistent = self.enforced and not consistent
         spans = abs(t - self._buf[0][0]) >= 0.5 * self.window
         ok = consistent or not self.enforced
         if self.enforced and abs(t - self._last_ok) > self.window:  # re-acquisition after dead reckoning

@@ -1,0 +1,97 @@
+"""What a drag-off pulled in before the sequential GPS test fired: undone, and its doubt kept.
+
+The sequential test (:mod:`estimation.gps_monitor`) fires when the mean innovation of the last
+``window`` seconds of GPS is inconsistent.  The fixes of that window were assimilated while it was
+still consistent: under a drag-off ramp they were biased, and each moved the position (and the
+velocity, which the dead reckoning then integrates) towards the spoof.  On the bench's 33 m/s ramp
+that is 5-9 m of position and ~2 m/s of velocity, with the filter's sigma still ~2 m: the dead
+reckoning that follows starts off its ellipse and drifts further (measured in docs/estimation.md,
+"The drag-off ramp: undo at the alarm").
+
+At the alarm the window's fixes are suspects.  In the linear-Gaussian limit a fix k changed the
+state by  dx_k = K_k nu_k  and its covariance by  -K_k S_k K_k^T  (eq. 11); removing it takes both
+back.  Over the (at most ``window`` s) between the fix and the alarm the state error is carried by
+the kinematics of eq. (7): a position change stays, a velocity change dv (NED) adds dv (t_a - t_k)
+to the position.  So, per fix, in NED position and velocity (6 components):
+
+    d_k = Phi_k [K_p; R_k K_v] nu_k,    F_k = Phi_k [K_p; R_k K_v] S_k [..]^T Phi_k^T,
+    Phi_k = [[I, (t_a - t_k) I], [0, I]]
+
+(K_p, K_v the position and body-velocity rows of the fix's gain, R_k its body->NED rotation), and at
+the alarm  x <- x - J sum d_k,  P <- P + J (sum F_k) J^T  with J putting NED position into x_E y_E z_E
+and NED velocity into u v w through R_a^T.  Under a drag-off that is the dead reckoning from before
+the window with the covariance it had; under a false alarm (<= 0.01 per hour, the test's threshold)
+it is the same estimate without ~5 good fixes, with the covariance of having lost them: honest either
+way.  For the IMM's model 2 the offset follows the position (b <- b + d_p: the fixes' p + b is kept)
+and the doubt enters p and b with opposite signs.
+
+Approximations, stated: the gain is the GPS block's own (P_xy,g S_gg^-1: the instant's other samples,
+AHRS, TAS, baro, are nearly uncorrelated with the horizontal position); only position and velocity are
+undone (a fix's correction of the attitude, biases and wind is small over one window and enters the
+position only at second order in time); the fixes before the window passed consistent windows and
+are kept, so a ramp slow enough to stay consistent over each window is not undone (no test can tell
+it from the path).  No threshold of its own: the window and the alarm are the test's.
+"""
+
+from __future__ import annotations
+
+from collections import deque
+
+import numpy as np
+
+from estimation import model
+
+_POS, _VEL = np.arange(7, 10), np.arange(0, 3)
+
+
+class Rollback:
+    """The corrections of the fixes accepted over the last ``window`` s, and their removal at an alarm."""
+
+    def __init__(self, window: float):
+        self.window = float(window)
+        self._buf: deque = deque()  # (t, d (6,), F (6, 6)) per accepted fix, NED position and velocity
+
+    def _prune(self, t: float):
+        while self._buf and abs(t - self._buf[0][0]) > self.window + 1e-9:
+            self._buf.popleft()
+
+    def record(self, t: float, x: np.ndarray, P_xy: np.ndarray, S: np.ndarray, nu: np.ndarray, gps: slice):
+        """An accepted GPS fix at ``t``: its prior state ``x``, cross covariance ``P_xy`` (n, m), innovation
+        covariance ``S`` (m, m) and innovation ``nu`` (m,) of the stacked vector; ``gps`` its rows."""
+        self._prune(t)
+        Sg = S[gps, gps]
+        K = np.linalg.solve(Sg, P_xy[:, gps].T).T  # (n, 2): the fix's own gain
+        R = model.rotation_body_to_ned(x[model.QUAT])
+        K6 = np.vstack([K[_POS], R @ K[_VEL]])
+        self._buf.append((float(t), K6 @ nu[gps], K6 @ Sg @ K6.T))
+
+    def take(self, t: float, before: bool = False):
+        """(d (6,), F (6, 6)): the window's corrections carried to ``t`` (then forgotten), or None;
+        ``before``: only the fixes stamped before ``t``."""
+        self._prune(t)
+        buf = [b for b in self._buf if not (before and b[0] == t)]
+        self._buf.clear()
+        if not buf:
+            return None
+        d, F = np.zeros(6), np.zeros((6, 6))
+        for tk, dk, Fk in buf:
+            Phi = np.eye(6)
+            Phi[0:3, 3:6] = (t - tk) * np.eye(3)
+            d += Phi @ dk
+            F += Phi @ Fk @ Phi.T
+        return d, F
+
+
+def undo(x: np.ndarray, P: np.ndarray, d: np.ndarray, F: np.ndarray):
+    """New (x, P): the corrections ``d`` removed and their covariance ``F`` added (see the module doc);
+    a 20-state x (the IMM's model 2) keeps p + b: its offset b takes the horizontal position change."""
+    n = x.shape[0]
+    R = model.rotation_body_to_ned(x[model.QUAT])
+    G = np.zeros((n, 6))
+    G[_POS, 0:3] = -np.eye(3)
+    G[_VEL, 3:6] = -R.T
+    if n == model.N_STATE_OFFSET:
+        G[np.arange(18, 20), 0:2] = np.eye(2)
+    x = x + G @ d
+    P = P + G @ F @ G.T
+    return x, 0.5 * (P + P.T)
