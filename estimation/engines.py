@@ -295,6 +295,8 @@ class _IMMEngine(_UKFEngine):
                 t_h, mu_h = cfg.imm_hold[1], cfg.imm_hold[2]
                 self.mu = np.asarray(mu_h[min(int(np.searchsorted(t_h, t)), len(t_h) - 1)], dtype=float)
             self.log_lik = None
+            if self.gps_test is not None:  # model 1's correction reached the mixed estimates by its probability
+                self.gps_test.rollback.weigh_last(t, float(self.mu[0]))
             if self.gps_test is not None and not flag_before and self.mu[1] > 0.5 and pulled is None:
                 # the IMM's own decision that GPS went bad (e.g. a ramp's fix beyond the gate before the mean test
                 # fired): the same rollback; the fixes model 1 took at this epoch never reached model 2

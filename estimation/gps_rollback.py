@@ -65,6 +65,13 @@ class Rollback:
         K6 = np.vstack([K[_POS], R @ K[_VEL]])
         self._buf.append((float(t), K6 @ nu[gps], K6 @ Sg @ K6.T))
 
+    def weigh_last(self, t: float, w: float):
+        """The fix recorded at ``t`` reached the estimate with weight ``w`` (the IMM: model 1's posterior
+        probability, its share in the mixed and combined estimates): its d and F scaled by ``w``."""
+        if self._buf and self._buf[-1][0] == t:
+            tk, dk, Fk = self._buf[-1]
+            self._buf[-1] = (tk, w * dk, w * Fk)
+
     def take(self, t: float, before: bool = False):
         """(d (6,), F (6, 6)): the window's corrections carried to ``t`` (then forgotten), or None;
         ``before``: only the fixes stamped before ``t``."""
