@@ -61,7 +61,10 @@ def _pulled(window, t, x, P_xy, P_yy, nu, batch, keep, flagged):
     if window is None or sl is None:
         return None
     if flagged:
-        return window.rollback.take(t) if window.inconsistent else None
+        if not window.inconsistent:
+            return None
+        window.dead_reckon()  # GPS no longer trusted: the next fix is re-acquisition
+        return window.rollback.take(t)
     if keep[[s.start for s in batch.slices].index(sl.start)]:
         window.rollback.record(t, x, P_xy, P_yy, nu, sl)
     return None
@@ -271,8 +274,8 @@ class _IMMEngine(_UKFEngine):
             pulled = _pulled(self.gps_test, t, self.xs[0], P_xy_0, P_yy_0, y0 - y_hat0, batch, keeps[0], flagged)
             keep_any = keeps[0] | keeps[1]  # a sample every model rejects is an outlier: no evidence either way
             self._add_evidence(batch, meas, keep_any)
-            if flagged and self.gps_test.inconsistent and self.log_lik is not None:
-                self._flag_evidence(meas[0], sl)
+            if flagged and self.log_lik is not None:
+                self._flag_evidence(meas[0], sl, self.gps_test)
             for j, (y, y_hat, P_yy, P_xy) in enumerate(meas):
                 self.xs[j], self.Ps[j] = _assimilate_kept(self.steps_j[j], self.xs[j], self.Ps[j], y, y_hat, P_yy,
                                                           P_xy, batch.slices, keeps[j])  # eq. (11)
@@ -297,10 +300,12 @@ class _IMMEngine(_UKFEngine):
             self.log_lik = None
             if self.gps_test is not None:  # model 1's correction reached the mixed estimates by its probability
                 self.gps_test.rollback.weigh_last(t, float(self.mu[0]))
-            if self.gps_test is not None and not flag_before and self.mu[1] > 0.5 and pulled is None:
-                # the IMM's own decision that GPS went bad (e.g. a ramp's fix beyond the gate before the mean test
-                # fired): the same rollback; the fixes model 1 took at this epoch never reached model 2
-                pulled = self.gps_test.rollback.take(t, before=True)
+            if (self.gps_test is not None and pulled is None and not flag_before and self.mu[1] > 0.5
+                    and not keeps[0][[s.start for s in batch.slices].index(sl.start)]):
+                # model 1's gate refused the fix and the IMM decided GPS went bad (a ramp's fix beyond the gate
+                # before the mean test fired): the same rollback (a lone outlier moves no probability: none)
+                pulled = self.gps_test.rollback.take(t)
+                self.gps_test.dead_reckon()
             if self.offset is None:
                 self.xs, self.Ps, self.c = imm.imm_mix(self.xs, self.Ps, self.mu, self.Pi)  # step 1 of next cycle
             else:
@@ -313,17 +318,20 @@ class _IMMEngine(_UKFEngine):
                     self.xs, self.Ps = np.stack(self.xs), np.stack(self.Ps)
         return y - y_hat_c, S, R, keep_any
 
-    def _flag_evidence(self, meas0, sl):
-        """A GPS fix model 1 rejects by the sequential test counts for it as one on its gate.
+    def _flag_evidence(self, meas0, sl, window):
+        """A GPS fix model 1 rejects by the sequential test counts for it as one at the test's statistic.
 
-        Its density under model 1 is evaluated at the gate's normalised innovation instead of its
-        own d^2 (smaller: it passed the gate), i.e. log rho_1 -= (gate - d^2) / 2; the same rule
-        as a gated fix, whose d^2 is above the gate.  Without it a drag-off that model 1 follows
-        closely (d^2 ~ 10 per fix) would never favour model 2.
+        At an alarm its density under model 1 is evaluated at the gate's normalised innovation instead of
+        its own d^2 (smaller: it passed the gate), i.e. log rho_1 -= (gate - d^2) / 2; the same rule as a
+        gated fix, whose d^2 is above the gate.  Without it a drag-off that model 1 follows closely (d^2 ~ 10
+        per fix) would never favour model 2.  In re-acquisition (the window consistent but shorter than
+        half its length) at the window's own statistic T (<= the gate) when it exceeds d^2: the evidence
+        is the window's, a fix back on the path (T ~ d^2) counts as what it is, a drag-off still under way
+        as far off as its mean.
         """
         y, y_hat, P_yy, _ = meas0
-        gate = self.gps_test.threshold  # the 2-dof gate quantile
-        self.log_lik[0] -= 0.5 * (gate - min(block_nis(y[sl] - y_hat[sl], P_yy[sl, sl]), gate))
+        level = window.threshold if window.inconsistent else min(window.last_T, window.threshold)
+        self.log_lik[0] -= 0.5 * max(level - block_nis(y[sl] - y_hat[sl], P_yy[sl, sl]), 0.0)
 
     def _add_evidence(self, batch, meas, keep_any):
         """Bar-Shalom step 3: log rho_j of this instant's data, summed over the cycle (since the last mixing).

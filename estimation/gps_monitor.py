@@ -67,6 +67,7 @@ class ConsistencyWindow:
         self.threshold = gate_threshold(n_sigma, dof)
         self.enforced = False
         self.inconsistent = False  # the last fix's window was inconsistent (an alarm, not re-acquisition)
+        self.last_T = 0.0  # the last fix's window statistic T
         self.rollback = Rollback(self.window)  # the accepted fixes' corrections, undone at an alarm
         self._last_ok = -np.inf  # stamp of the last accepted fix
         self._buf: deque = deque()
@@ -93,7 +94,8 @@ class ConsistencyWindow:
         if not gate_passed:
             self._buf.clear()
             return False
-        consistent = self.statistic(t, nu, S) <= self.threshold
+        self.last_T = self.statistic(t, nu, S)
+        consistent = self.last_T <= self.threshold
         self.inconsistent = self.enforced and not consistent
         spans = abs(t - self._buf[0][0]) >= 0.5 * self.window
         ok = consistent or not self.enforced
@@ -104,6 +106,11 @@ class ConsistencyWindow:
         if ok:
             self._last_ok = float(t)
         return ok
+
+
+    def dead_reckon(self):
+        """GPS stopped being trusted (a rollback, estimation.gps_rollback): the next fix is re-acquisition."""
+        self._last_ok = -np.inf
 
 
 def make_window(cfg) -> ConsistencyWindow | None:
