@@ -36,8 +36,8 @@ def test_after_a_drag_off_ramp_the_filter_is_back_under_3m_within_5s_without_cam
     assert err[after].max() < 3.0, f"{err[after].max():.1f} m 5 s after the ramp"
     ramp = (res.time >= RAMP["start"]) & (res.time <= RAMP["end"])
     assert err[ramp].max() < 30.0  # dead reckoning once caught, not the 100 m of the spoof
-    # its ellipses hold the truth over the flight; inside the ramp 0.92 measured: the ~6 m the filter follows
-    # in the test's first second (its window) are outside the ellipse then (issue 13's 97 % missed there)
+    # its ellipses hold the truth over the flight; inside the ramp 0.975 measured (0.92 before the rollback,
+    # estimation/gps_rollback.py): the ~4 m the filter follows before the alarm are outside the ellipse then
     assert inside[~ramp].mean() >= 0.97 and inside[ramp].mean() >= 0.9
     f_old, old = ramp_runs[True]
     err_old, _ = of.errors(f_old, old.time, old.x, old.P[:, model.POS, model.POS])
@@ -50,9 +50,8 @@ def test_a_drag_off_ramp_is_flagged_while_it_happens(ramp_runs):
     n_bad = int(((f.t_gps >= RAMP["start"]) & (f.t_gps <= RAMP["end"])).sum())
     hit = caught * n_bad
     f1 = 2.0 * hit / (hit + false + n_bad)
-    # measured 0.925 / 4 / 0.914 (the velocity-walk Q2 before the spec-derived kinematic one: 3 false, 0.925):
-    # the false flags are the first fixes after the end, before model 1's evidence has won back (issue 13's
-    # F1 0.95 missed by those); the paper's Q2 flags nothing
+    # measured 0.925 / 0 / 0.961 (before re-acquisition counted at the window's statistic: 4 false, 0.914;
+    # tests/estimation/test_gps_rollback.py holds the 0.95); the paper's Q2 flags nothing
     assert caught >= 0.85 and false <= 4 and f1 >= 0.9, (caught, false, f1)
     f_old, old = ramp_runs[True]
     assert ff.flagged_fraction(f_old, old, RAMP["start"], RAMP["end"])[0] < 0.2  # the paper's Q2: never flagged
