@@ -300,12 +300,11 @@ class _IMMEngine(_UKFEngine):
             self.log_lik = None
             if self.gps_test is not None:  # model 1's correction reached the mixed estimates by its probability
                 self.gps_test.rollback.weigh_last(t, float(self.mu[0]))
-            if (self.gps_test is not None and pulled is None and not flag_before and self.mu[1] > 0.5
-                    and not keeps[0][[s.start for s in batch.slices].index(sl.start)]):
-                # model 1's gate refused the fix and the IMM decided GPS went bad (a ramp's fix beyond the gate
-                # before the mean test fired): the same rollback (a lone outlier moves no probability: none)
-                pulled = self.gps_test.rollback.take(t)
-                self.gps_test.dead_reckon()
+            if self.gps_test is not None and pulled is None:
+                refused = not keeps[0][[s.start for s in batch.slices].index(sl.start)]
+                pulled = self._switch_rollback(t, flag_before, refused)
+            elif pulled is not None:  # the test's alarm did it
+                self._pending = None
             if self.offset is None:
                 self.xs, self.Ps, self.c = imm.imm_mix(self.xs, self.Ps, self.mu, self.Pi)  # step 1 of next cycle
             else:
@@ -317,6 +316,24 @@ class _IMMEngine(_UKFEngine):
                 if self.offset is None:  # imm_mix's stacked arrays
                     self.xs, self.Ps = np.stack(self.xs), np.stack(self.Ps)
         return y - y_hat_c, S, R, keep_any
+
+    _pending = None  # stamp of a switch to model 2 on a fix model 1's gate refused, awaiting the next fix
+
+    def _switch_rollback(self, t, flag_before, refused):
+        """The rollback (estimation.gps_rollback) when the IMM itself decided GPS went bad on a fix model 1's gate
+        refused (a ramp's fix beyond the gate before the mean test fired), once the next fix confirms it
+        (refused again, model 2 still ahead): a lone outlier that moved the probability (300 m: inside model
+        2's offset budget) is followed by a good fix and triggers nothing (the outlier bar).  Then model 1
+        is in re-acquisition.  Returns (d, F) or None."""
+        pending, self._pending = self._pending, None
+        if pending is not None:
+            if not (refused and self.mu[1] > 0.5):
+                return None
+            self.gps_test.dead_reckon()
+            return self.gps_test.rollback.take(t, since=pending)
+        if not flag_before and self.mu[1] > 0.5 and refused:
+            self._pending = t
+        return None
 
     def _flag_evidence(self, meas0, sl, window):
         """A GPS fix model 1 rejects by the sequential test counts for it as one at the test's statistic.

@@ -72,11 +72,11 @@ class Rollback:
             tk, dk, Fk = self._buf[-1]
             self._buf[-1] = (tk, w * dk, w * Fk)
 
-    def take(self, t: float, before: bool = False):
-        """(d (6,), F (6, 6)): the window's corrections carried to ``t`` (then forgotten), or None;
-        ``before``: only the fixes stamped before ``t``."""
-        self._prune(t)
-        buf = [b for b in self._buf if not (before and b[0] == t)]
+    def take(self, t: float, since: float | None = None):
+        """(d (6,), F (6, 6)): the corrections of the window before ``since`` (default ``t``) carried to ``t``
+        (then forgotten), or None."""
+        self._prune(t if since is None else since)
+        buf = list(self._buf)
         self._buf.clear()
         if not buf:
             return None
