@@ -144,3 +144,17 @@ def test_a_slower_drag_off_is_not_taken_back_after_the_rollback(runs):
     ramp = (res.time >= 6.0) & (res.time <= 14.0)
     assert err[ramp].max() < 15.0 and err[res.time >= 19.0].max() < 3.0
     assert inside.mean() >= 0.97
+
+
+def test_a_300m_outlier_that_moves_the_model_probability_moves_no_estimate():
+    """Guard: a lone outlier inside model 2's offset budget (300 m, the budget's 1 sigma is 250 m) moves the
+    IMM's probability for one epoch; a first version rolled back on that switch and moved the estimate by
+    3 m (bench, Filter 3); the rollback waits for the next fix to confirm it."""
+    f, (x0, P0, Q1, Q2) = of.flight(12.0)
+    t_out = float(f.t_gps[np.searchsorted(f.t_gps, 6.0)])
+    runs = [run_filter(f.t_u, f.u, of.streams(f, fault), x0, P0, Q1, Q2, variant="imm", config=of.config(Q2))
+            for fault in ({"kind": "outlier", "time": t_out, "magnitude": 300.0},
+                          {"kind": "dropout", "start": t_out - 0.01, "end": t_out + 0.01})]
+    common = np.isin(runs[0].time, runs[1].time)  # the dropped fix's row is missing from the second grid
+    moved = np.linalg.norm(runs[0].x[common, 7:9] - runs[1].x[np.isin(runs[1].time, runs[0].time), 7:9], axis=1)
+    assert moved.max() < 0.5, f"{moved.max():.2f} m"
