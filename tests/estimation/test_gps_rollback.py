@@ -28,10 +28,10 @@ def _state(n=18):
     return x, P
 
 
-def _gps_update(x, P, nu, R=6.25 * np.eye(2)):
-    """A linear horizontal-position fix: (x+, P+, P_xy, S)."""
+def _gps_update(x, P, nu):
+    """A linear horizontal-position fix of sigma 2.5 m: (x+, P+, P_xy, S)."""
     P_xy = P[:, 7:9]
-    S = P[7:9, 7:9] + R
+    S = P[7:9, 7:9] + 6.25 * np.eye(2)
     K = np.linalg.solve(S, P_xy.T).T
     return x + K @ nu, P - K @ S @ K.T, P_xy, S
 
