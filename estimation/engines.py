@@ -302,7 +302,7 @@ class _IMMEngine(_UKFEngine):
                 self.gps_test.rollback.weigh_last(t, float(self.mu[0]))
             if self.gps_test is not None and pulled is None:
                 refused = not keeps[0][[s.start for s in batch.slices].index(sl.start)]
-                pulled = self._switch_rollback(t, flag_before, refused)
+                pulled = self._switch_rollback(t, flag_before, refused, (y0 - y_hat0)[sl])
             elif pulled is not None:  # the test's alarm did it
                 self._pending = None
             if self.offset is None:
@@ -317,22 +317,26 @@ class _IMMEngine(_UKFEngine):
                     self.xs, self.Ps = np.stack(self.xs), np.stack(self.Ps)
         return y - y_hat_c, S, R, keep_any
 
-    _pending = None  # stamp of a switch to model 2 on a fix model 1's gate refused, awaiting the next fix
+    _pending = None  # (stamp, innovation) of a switch to model 2 on a fix model 1's gate refused, awaiting the next
 
-    def _switch_rollback(self, t, flag_before, refused):
+    def _switch_rollback(self, t, flag_before, refused, nu):
         """The rollback (estimation.gps_rollback) when the IMM itself decided GPS went bad on a fix model 1's gate
         refused (a ramp's fix beyond the gate before the mean test fired), once the next fix confirms it
         (refused again, model 2 still ahead): a lone outlier that moved the probability (300 m: inside model
         2's offset budget) is followed by a good fix and triggers nothing (the outlier bar).  Then model 1
-        is in re-acquisition.  Returns (d, F) or None."""
+        is in re-acquisition.  Only the corrections' part along the refused fix's innovation ``nu`` (model 1's,
+        GPS rows) is undone: the fault's direction, the only one it can have pulled the earlier fixes in (a
+        jump after good GPS pulled nothing, and the cross-track information of the second before it is
+        kept; estimation.gps_rollback).  Returns (d, F) or None."""
         pending, self._pending = self._pending, None
         if pending is not None:
             if not (refused and self.mu[1] > 0.5):
                 return None
             self.gps_test.dead_reckon()
-            return self.gps_test.rollback.take(t, since=pending)
+            t_p, nu_p = pending
+            return self.gps_test.rollback.take(t, since=t_p, along=nu_p)
         if not flag_before and self.mu[1] > 0.5 and refused:
-            self._pending = t
+            self._pending = (t, np.array(nu, dtype=float))
         return None
 
     def _flag_evidence(self, meas0, sl, window):

@@ -31,6 +31,20 @@ undone (a fix's correction of the attitude, biases and wind is small over one wi
 position only at second order in time); the fixes before the window passed consistent windows and
 are kept, so a ramp slow enough to stay consistent over each window is not undone (no test can tell
 it from the path).  No threshold of its own: the window and the alarm are the test's.
+
+Along the fault only, when the fault's direction is known (the IMM's switch on a fix model 1's gate
+refused, :mod:`estimation.engines`): a fault that offsets the fixes along a horizontal direction u (a
+jump's, a drag-off's: the refused fix's innovation shows it) biases an earlier fix's innovation by
+b_k u and nothing else.  Split the fix into two scalars, a^T nu_k with a perpendicular to u (untouched
+by any b_k) and the rest; in the linear-Gaussian limit the fix's update is the sum of their two
+uncorrelated updates, and removing the second one leaves exactly the update by a^T nu_k:
+
+    d_k = K_k u (u^T S_k^-1 u)^-1 u^T S_k^-1 nu_k,    F_k = K_k u (u^T S_k^-1 u)^-1 u^T K_k^T
+
+(carried to the alarm by Phi_k as above; identity  S^-1 - a (a^T S a)^-1 a^T = S^-1 u (u^T S^-1 u)^-1
+u^T S^-1  for a . u = 0).  Under a drag-off this removes its pull (along u by construction) as the full
+undo does; under a jump after good GPS, which pulled nothing in before it, only the earlier fixes'
+information along u is given up, and the cross-track half is kept (measured in docs/estimation.md).
 """
 
 from __future__ import annotations
@@ -49,7 +63,7 @@ class Rollback:
 
     def __init__(self, window: float):
         self.window = float(window)
-        self._buf: deque = deque()  # (t, d (6,), F (6, 6)) per accepted fix, NED position and velocity
+        self._buf: deque = deque()  # (t, K6 (6, 2), nu (2,), S (2, 2), w) per accepted fix, NED position, velocity
 
     def _prune(self, t: float):
         while self._buf and abs(t - self._buf[0][0]) > self.window + 1e-9:
@@ -63,29 +77,35 @@ class Rollback:
         K = np.linalg.solve(Sg, P_xy[:, gps].T).T  # (n, 2): the fix's own gain
         R = model.rotation_body_to_ned(x[model.QUAT])
         K6 = np.vstack([K[_POS], R @ K[_VEL]])
-        self._buf.append((float(t), K6 @ nu[gps], K6 @ Sg @ K6.T))
+        self._buf.append((float(t), K6, np.array(nu[gps], dtype=float), Sg.copy(), 1.0))
 
     def weigh_last(self, t: float, w: float):
         """The fix recorded at ``t`` reached the estimate with weight ``w`` (the IMM: model 1's posterior
         probability, its share in the mixed and combined estimates): its d and F scaled by ``w``."""
         if self._buf and self._buf[-1][0] == t:
-            tk, dk, Fk = self._buf[-1]
-            self._buf[-1] = (tk, w * dk, w * Fk)
+            self._buf[-1] = self._buf[-1][:4] + (w,)
 
-    def take(self, t: float, since: float | None = None):
+    def take(self, t: float, since: float | None = None, along: np.ndarray | None = None):
         """(d (6,), F (6, 6)): the corrections of the window before ``since`` (default ``t``) carried to ``t``
-        (then forgotten), or None."""
+        (then forgotten), or None; with ``along`` (a horizontal NED direction, 2,) only their part along it
+        (the module doc)."""
         self._prune(t if since is None else since)
         buf = list(self._buf)
         self._buf.clear()
         if not buf:
             return None
         d, F = np.zeros(6), np.zeros((6, 6))
-        for tk, dk, Fk in buf:
+        for tk, K6, nu, S, w in buf:
+            if along is None:
+                dk, Fk = K6 @ nu, K6 @ S @ K6.T
+            else:
+                Si_u = np.linalg.solve(S, along)
+                Ku = K6 @ along
+                dk, Fk = Ku * (Si_u @ nu) / (along @ Si_u), np.outer(Ku, Ku) / (along @ Si_u)
             Phi = np.eye(6)
             Phi[0:3, 3:6] = (t - tk) * np.eye(3)
-            d += Phi @ dk
-            F += Phi @ Fk @ Phi.T
+            d += w * (Phi @ dk)
+            F += w * (Phi @ Fk @ Phi.T)
         return d, F
 
 
