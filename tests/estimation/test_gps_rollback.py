@@ -8,9 +8,10 @@ drag-off ramps of 100 m over 3 s (33 m/s, the bench's) and slower / faster ones.
 import numpy as np
 import pytest
 
-from estimation import model
+from estimation import gps_rollback, model
 from estimation.filters import run_filter
 from estimation.gps_rollback import Rollback, undo
+from pipeline.sim.faults import _direction
 from tests.support import fault_flight as ff
 from tests.support import offset_flight as of
 
@@ -59,6 +60,30 @@ def test_the_undo_takes_back_a_fix_and_what_its_velocity_correction_did_since_ex
     # the covariance of position and velocity is the one without the fix (the doubt given back)
     np.testing.assert_allclose(Pu[np.ix_(pv, pv)], Pb[np.ix_(pv, pv)], rtol=1e-9, atol=1e-9)
     assert rb.take(0.8) is None  # taken once
+
+
+def test_the_undo_along_a_direction_leaves_exactly_the_update_by_the_fixs_component_across_it():
+    """The rollback at the IMM's switch undoes only the part along the refused fix's innovation u: in the
+    linear limit the result is the filter that assimilated only a^T y of the fix (a perpendicular to u,
+    the component a fault along u cannot bias), to rounding."""
+    x0, P0 = _state()
+    nu = np.array([7.0, -3.0])
+    x1, P1, P_xy, S = _gps_update(x0, P0, nu)
+    rb = Rollback(1.0)
+    rb.record(0.0, x0, P_xy, S, nu, GPS)
+    u = np.array([np.cos(0.7), np.sin(0.7)])
+    a = np.array([-u[1], u[0]])
+    # the scalar fix a^T y: h = a^T H, its variance a^T S a
+    Pa = P_xy @ a
+    Ka = Pa / (a @ S @ a)
+    xs, Ps = x0 + Ka * (a @ nu), P0 - np.outer(Ka, Pa)
+    xa, Pa_ = _propagate(x1, P1, 0.6)
+    xb, Pb = _propagate(xs, Ps, 0.6)
+    xu, Pu = undo(xa, Pa_, *rb.take(0.6, along=u))
+    pv = np.r_[0:3, 7:10]
+    np.testing.assert_allclose(xu[pv], xb[pv], atol=1e-9)
+    np.testing.assert_allclose(Pu[np.ix_(pv, pv)], Pb[np.ix_(pv, pv)], rtol=1e-9, atol=1e-9)
+    assert np.linalg.norm(xu[7:9] - xa[7:9]) > 0.1  # something was undone
 
 
 def test_fixes_older_than_the_window_are_kept_and_model_2_keeps_p_plus_b():
@@ -158,3 +183,30 @@ def test_a_300m_outlier_that_moves_the_model_probability_moves_no_estimate():
     common = np.isin(runs[0].time, runs[1].time)  # the dropped fix's row is missing from the second grid
     moved = np.linalg.norm(runs[0].x[common, 7:9] - runs[1].x[np.isin(runs[1].time, runs[0].time), 7:9], axis=1)
     assert moved.max() < 0.5, f"{moved.max():.2f} m"
+
+
+def test_a_jump_after_good_gps_takes_back_nothing_across_it(monkeypatch):
+    """A fault that begins with a jump (150 m step) pulled nothing in before it: the rollback at the IMM's
+    switch gives up only the good fixes' component along the jump (what a fault along it could have biased;
+    exact in the linear limit, the test above) and keeps the one across it.  Branch ramp undid the whole
+    corrections of the second before the jump (held-out track, seed 43: 1.3 m more at the start of a 25 s
+    jam, drifting to +3 m)."""
+    takes = []
+    take = Rollback.take
+
+    def spy(self, t, **kw):
+        out = take(self, t, **kw)
+        if out is not None:
+            takes.append(kw.get("along"))
+        return out
+
+    monkeypatch.setattr(Rollback, "take", spy)
+    f, (x0, P0, Q1, Q2) = of.flight(12.0)
+    fault = {"kind": "step", "start": 6.0, "end": 12.0, "magnitude": 150.0}
+    run_filter(f.t_u, f.u, of.streams(f, fault), x0, P0, Q1, Q2, variant="imm", config=of.config(Q2))
+    assert takes, "no rollback at the jump's switch"
+    across = _direction(np.random.default_rng(0))[:2] @ np.array([[0.0, 1.0], [-1.0, 0.0]])
+    for u in takes:
+        assert u is not None, "the whole corrections undone"
+        # the refused fix's innovation is the jump + model 1's error (~2 m of 150): within ~1 deg of it
+        assert abs(across @ u) <= 0.05 * np.linalg.norm(u), (across @ u, u)
