@@ -88,11 +88,11 @@ class Rollback:
     def take(self, t: float, since: float | None = None, along: np.ndarray | None = None):
         """(d (6,), F (6, 6)): the corrections of the window before ``since`` (default ``t``) carried to ``t``
         (then forgotten), or None; with ``along`` (a horizontal NED direction, 2,) only their part along it
-        (the module doc)."""
+        (the module doc), and None unless they lean towards it (``leaning``)."""
         self._prune(t if since is None else since)
         buf = list(self._buf)
         self._buf.clear()
-        if not buf:
+        if not buf or (along is not None and leaning(buf, along) <= 1.0):
             return None
         d, F = np.zeros(6), np.zeros((6, 6))
         for tk, K6, nu, S, w in buf:
@@ -107,6 +107,17 @@ class Rollback:
             d += w * (Phi @ dk)
             F += w * (Phi @ Fk @ Phi.T)
         return d, F
+
+
+def leaning(buf, along: np.ndarray) -> float:
+    """z of the window's fixes along ``along``: their common bias along it by generalised least squares over
+    its standard error, sum_k u^T S_k^-1 nu_k / sqrt(sum_k u^T S_k^-1 u) (N(0, 1) for good fixes: a filter's
+    innovations are white).  Undoing a correction trades its bias for its noise; the trade lowers the mean
+    squared error iff the bias exceeds the noise (non-centrality > 1, the pretest estimator's MSE criterion),
+    so the rollback along u runs iff z > 1 (one-sided: a fault along u pulls the fixes towards +u)."""
+    num = sum(float(np.linalg.solve(S, along) @ nu) for _, _, nu, S, _ in buf)
+    info = sum(float(np.linalg.solve(S, along) @ along) for _, _, _, S, _ in buf)
+    return num / np.sqrt(info)
 
 
 def undo(x: np.ndarray, P: np.ndarray, d: np.ndarray, F: np.ndarray):

@@ -185,28 +185,47 @@ def test_a_300m_outlier_that_moves_the_model_probability_moves_no_estimate():
     assert moved.max() < 0.5, f"{moved.max():.2f} m"
 
 
-def test_a_jump_after_good_gps_takes_back_nothing_across_it(monkeypatch):
-    """A fault that begins with a jump (150 m step) pulled nothing in before it: the rollback at the IMM's
-    switch gives up only the good fixes' component along the jump (what a fault along it could have biased;
-    exact in the linear limit, the test above) and keeps the one across it.  Branch ramp undid the whole
-    corrections of the second before the jump (held-out track, seed 43: 1.3 m more at the start of a 25 s
-    jam, drifting to +3 m)."""
+def test_the_undo_along_a_direction_runs_only_when_the_fixes_lean_towards_it():
+    """Undoing trades a correction's bias for its noise: worth it iff the window's fixes lean towards the
+    fault by more than one standard error (z > 1, estimation.gps_rollback.leaning)."""
+    x0, P0 = _state()
+    _, _, P_xy, S = _gps_update(x0, P0, np.zeros(2))
+    u = np.array([0.6, 0.8])
+    a = np.array([-0.8, 0.6])
+    sd = np.sqrt(u @ np.linalg.solve(S, u)) ** -1  # one fix's standard error along u
+    for nu, undone in ((0.6 * sd * u, True),  # 5 fixes 0.6 sd towards the fault: z = 0.6 sqrt(5) = 1.34
+                       (0.4 * sd * u, False),  # z = 0.89: its noise would cost more than its bias
+                       (-3.0 * sd * u, False),  # away from the fault: not its pull
+                       (5.0 * a, False)):  # across it: z = 0
+        rb = Rollback(1.0)
+        for k in range(5):
+            rb.record(0.2 * k, x0, P_xy, S, nu, GPS)
+        assert (rb.take(1.0, along=u) is not None) == undone, (nu, undone)
+
+
+def test_a_jump_after_good_gps_leaves_the_good_second_before_it(monkeypatch):
+    """A fault that begins with a jump (150 m step) pulled nothing in before it: at the IMM's switch the
+    second of good fixes before the jump does not lean towards it, and nothing is undone (else only
+    along the jump).  Branch ramp undid the whole corrections of that second (held-out track, seed 43:
+    1.3 m more at the start of a 25 s jam, drifting to +3 m)."""
     takes = []
     take = Rollback.take
 
     def spy(self, t, **kw):
+        n = len(self._buf)
         out = take(self, t, **kw)
-        if out is not None:
-            takes.append(kw.get("along"))
+        if n and (kw.get("since") is not None or out is not None):  # the switch's call (or an alarm's undo)
+            takes.append((kw.get("along"), out))
         return out
 
     monkeypatch.setattr(Rollback, "take", spy)
     f, (x0, P0, Q1, Q2) = of.flight(12.0)
     fault = {"kind": "step", "start": 6.0, "end": 12.0, "magnitude": 150.0}
     run_filter(f.t_u, f.u, of.streams(f, fault), x0, P0, Q1, Q2, variant="imm", config=of.config(Q2))
-    assert takes, "no rollback at the jump's switch"
+    assert takes, "no switch on the jump"
     across = _direction(np.random.default_rng(0))[:2] @ np.array([[0.0, 1.0], [-1.0, 0.0]])
-    for u in takes:
+    for u, out in takes:
         assert u is not None, "the whole corrections undone"
         # the refused fix's innovation is the jump + model 1's error (~2 m of 150): within ~1 deg of it
         assert abs(across @ u) <= 0.05 * np.linalg.norm(u), (across @ u, u)
+        assert out is None, "good fixes undone"
