@@ -44,7 +44,9 @@ uncorrelated updates, and removing the second one leaves exactly the update by a
 (carried to the alarm by Phi_k as above; identity  S^-1 - a (a^T S a)^-1 a^T = S^-1 u (u^T S^-1 u)^-1
 u^T S^-1  for a . u = 0).  Under a drag-off this removes its pull (along u by construction) as the full
 undo does; under a jump after good GPS, which pulled nothing in before it, only the earlier fixes'
-information along u is given up, and the cross-track half is kept (measured in docs/estimation.md).
+information along u is given up, and the cross-track half is kept.  And only when the window's fixes
+lean towards u (``leaning``: z > 1, the MSE criterion of undoing a correction): a jump's window does
+not, and is kept whole (measured in docs/estimation.md, "The rollback at the switch").
 """
 
 from __future__ import annotations
