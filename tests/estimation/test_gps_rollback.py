@@ -8,7 +8,7 @@ drag-off ramps of 100 m over 3 s (33 m/s, the bench's) and slower / faster ones.
 import numpy as np
 import pytest
 
-from estimation import gps_rollback, model
+from estimation import model
 from estimation.filters import run_filter
 from estimation.gps_rollback import Rollback, undo
 from pipeline.sim.faults import _direction
