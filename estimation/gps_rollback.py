@@ -78,7 +78,10 @@ class Rollback:
         Sg = S[gps, gps]
         K = np.linalg.solve(Sg, P_xy[:, gps].T).T  # (n, 2): the fix's own gain
         R = model.rotation_body_to_ned(x[model.QUAT])
-        K6 = np.vstack([K[_POS], R @ K[_VEL]])
+        K_v = R @ K[_VEL]  # the ground velocity's correction (NED): R V, + dv with the velocity-error states
+        if model.has_velocity_error(x):
+            K_v = K_v + K[model.VERR]
+        K6 = np.vstack([K[_POS], K_v])
         self._buf.append((float(t), K6, np.array(nu[gps], dtype=float), Sg.copy(), 1.0))
 
     def weigh_last(self, t: float, w: float):
@@ -124,14 +127,16 @@ def leaning(buf, along: np.ndarray) -> float:
 
 def undo(x: np.ndarray, P: np.ndarray, d: np.ndarray, F: np.ndarray):
     """New (x, P): the corrections ``d`` removed and their covariance ``F`` added (see the module doc);
-    a 20-state x (the IMM's model 2) keeps p + b: its offset b takes the horizontal position change."""
+    the IMM's model 2 (the offset states last: 20 states, or 23 with the velocity-error states) keeps p + b: its
+    offset b takes the horizontal position change.  The ground velocity's correction is undone through the body
+    velocity V (the velocity-error states dv keep theirs: both enter the ground velocity alike)."""
     n = x.shape[0]
     R = model.rotation_body_to_ned(x[model.QUAT])
     G = np.zeros((n, 6))
     G[_POS, 0:3] = -np.eye(3)
     G[_VEL, 3:6] = -R.T
-    if n == model.N_STATE_OFFSET:
-        G[np.arange(18, 20), 0:2] = np.eye(2)
+    if n in (model.N_STATE_OFFSET, model.N_STATE_VERR + 2):
+        G[n - 2:n, 0:2] = np.eye(2)
     x = x + G @ d
     P = P + G @ F @ G.T
     return x, 0.5 * (P + P.T)

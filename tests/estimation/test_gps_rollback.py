@@ -86,8 +86,9 @@ def test_the_undo_along_a_direction_leaves_exactly_the_update_by_the_fixs_compon
     assert np.linalg.norm(xu[7:9] - xa[7:9]) > 0.1  # something was undone
 
 
-def test_fixes_older_than_the_window_are_kept_and_model_2_keeps_p_plus_b():
-    x0, P0 = _state(model.N_STATE_OFFSET)
+@pytest.mark.parametrize("n", [model.N_STATE_OFFSET, model.N_STATE_VERR + 2])  # model 2 without / with dv states
+def test_fixes_older_than_the_window_are_kept_and_model_2_keeps_p_plus_b(n):
+    x0, P0 = _state(n)
     rb = Rollback(1.0)
     _, _, P_xy, S = _gps_update(x0, P0, np.zeros(2))
     rb.record(0.0, x0, P_xy, S, np.array([5.0, 0.0]), GPS)
