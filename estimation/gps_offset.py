@@ -27,29 +27,16 @@ predicted GPS (y_hat, P_yy, P_xy of h = p over the 20 states) into model 2's.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import numpy as np
 
 from estimation import model
+from estimation.gauss_markov import GaussMarkov
 
 
-@dataclass(frozen=True)
-class GpsOffset:
+class GpsOffset(GaussMarkov):
     """First-order Gauss-Markov offset: ``sigma`` [m] per axis (stationary), ``tau`` [s] correlation time."""
 
-    sigma: float
-    tau: float
-
-    def __post_init__(self):
-        for name in ("sigma", "tau"):
-            v = getattr(self, name)
-            if not (np.isfinite(v) and v > 0):
-                raise ValueError(f"GPS offset {name} must be a positive number, got {v!r}")
-
-    @property
-    def variance(self) -> float:
-        return float(self.sigma) ** 2
+    WHAT = "GPS offset"
 
 
 def prior(x: np.ndarray, P: np.ndarray, off: GpsOffset, b=None):

@@ -32,32 +32,20 @@ numpy engines as it is).
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
 
 import numpy as np
 
+from estimation.gauss_markov import GaussMarkov
 from estimation.model import POS, VERR, kernel_too
 
 _P0, _V0 = POS.start, VERR.start  # first position and first velocity-error row (numba reads them as constants)
 SERIES_BELOW = 1e-3  # r = |dt| / tau below which f(r) is its series: the closed form cancels to ~eps / r^2
 
 
-@dataclass(frozen=True)
-class VelocityError:
+class VelocityError(GaussMarkov):
     """First-order Gauss-Markov velocity error: ``sigma`` [m/s] per NED axis (stationary), ``tau`` [s]."""
 
-    sigma: float
-    tau: float
-
-    def __post_init__(self):
-        for name in ("sigma", "tau"):
-            v = getattr(self, name)
-            if not (np.isfinite(v) and v > 0):
-                raise ValueError(f"velocity error {name} must be a positive number, got {v!r}")
-
-    @property
-    def variance(self) -> float:
-        return float(self.sigma) ** 2
+    WHAT = "velocity error"
 
     def constants(self) -> np.ndarray:
         """[tau, sigma^2]: what the compiled kernels read (an empty array there: no velocity error)."""
