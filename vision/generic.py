@@ -193,10 +193,12 @@ def _label_colours(labels, n, cb, cr, sb, sr, directions: dict[str, float], gp: 
 
 
 def generic_blobs(planes: Planes, colours, p: DetectorParams, horizontal: np.ndarray | None = None,
-                  gp: GenericParams | None = None) -> list[Blob]:
+                  gp: GenericParams | None = None, any_colour: str | None = None) -> list[Blob]:
     """Blobs of every thin object in contrast whose chroma is one of ``colours``, in full-resolution pixels,
     overlapping blobs of the pyramid levels deduplicated (the longest kept).  ``horizontal``: the unit image
-    direction of the world horizontal (from the last frame's roll), None when unknown."""
+    direction of the world horizontal (from the last frame's roll), None when unknown.  ``any_colour``: paint
+    unknown (the telemetry-guided fallback, vision.region_contrast): every thin object in contrast is a blob
+    of that name, whatever its chroma (a white pylon, one of the water's hue)."""
     gp = gp or GenericParams()
     k = across_kernel(gp.square, horizontal)
     down = None if horizontal is None else np.array([-horizontal[1], horizontal[0]])
@@ -217,7 +219,8 @@ def generic_blobs(planes: Planes, colours, p: DetectorParams, horizontal: np.nda
         if tall is not None:
             mask = cv2.morphologyEx(mask, cv2.MORPH_OPEN, tall)
         n, labels, stats, _ = cv2.connectedComponentsWithStats(mask, connectivity=8)
-        names = _label_colours(labels, n, cb, cr, sb, sr, directions, gp)
+        names = ([any_colour] * n if any_colour is not None
+                 else _label_colours(labels, n, cb, cr, sb, sr, directions, gp))
         long_side = np.maximum(stats[:, cv2.CC_STAT_WIDTH], stats[:, cv2.CC_STAT_HEIGHT]) * scale
         for i in range(1, n):
             if names[i] is None or long_side[i] < p.min_length or stats[i, cv2.CC_STAT_AREA] * scale**2 < p.min_area:

@@ -48,7 +48,9 @@ REASONS = (
     "size inconsistent with range",  # the angular height gives a range off the predicted one
     "not on the water plane",  # base and top do not split the angular height as a standing pylon does
     "another sighting of a pylon found whole",  # a 'part' of a pylon this frame already shows whole
+    "a part found by contrast alone",  # paint-agnostic (vision.region_contrast): only whole sightings are kept
 )
+PAINT_AGNOSTIC_PART = REASONS[4]
 
 
 @dataclass(frozen=True)

@@ -20,12 +20,13 @@ from vision.decode import DecodeStats, iter_frames, prefetch
 from vision.detect import Detection, detect_blobs, score_blob, with_ends
 from vision.generic import NAMED_SRGB, generic_blobs
 from vision.geometry import View, estimate_roll, pylon_bearings, rotation_from_euler
-from vision.guide import CONFIRMED, PosePrior, Prediction, PriorAt, judge, predict
+from vision.guide import CONFIRMED, PAINT_AGNOSTIC_PART, PosePrior, Prediction, PriorAt, judge, predict
 from vision.horizon import horizon_attitude
 from vision.params import DetectorParams, GuideParams, TimingParams, TrackerParams
 from vision.passages import PassageWindow, fit_window, is_passage, passage_window
 from vision.planes import Planes, planes_from_yuv
 from vision.pylon_tracks import GateTrack, PylonObs, build_tracks, pair_tracks
+from vision.region_contrast import region_blobs
 from vision.timing import PassageFit, lever_arm_correction
 
 
@@ -156,8 +157,8 @@ def frame_observations(
         if prediction is not None:
             regions = {c: prediction.box[[x == c for x in prediction.colour]] for c in set(prediction.colour)}
         blobs = detect_blobs(planes, colours, p, view.vertical_at, regions, ends=False)
-        if not blobs:
-            return [], [], prior_roll, fg
+        if not blobs and not (prediction is not None and prediction.trusted and prediction.inside.any()):
+            return [], [], prior_roll, fg  # nothing found and no region the paint-agnostic search may take
         roll = attitude_rpy[0]
     elif generic:
         # no attitude, generic: the level frame from the horizon (the last frame's roll where none is seen, pitch
@@ -201,12 +202,11 @@ def frame_observations(
     if not (generic and attitude_rpy is None):  # the colour windows' blobs: sub-pixel ends of those kept only
         scored = list(zip(with_ends(planes, [bl for bl, _ in scored], p), [c for _, c in scored], strict=True))
     bearings = pylon_bearings([bl for bl, _ in scored], view)
-    if fg is not None and scored:
-        m = 2.0 * guide[2].end_px  # an end this close to the image edge may be cut: not measured
-        whole = [not bl.touches_border and bl.box[0] >= m - 0.5 and bl.box[1] >= m - 0.5
-                 and bl.box[2] <= camera.width - 0.5 - m and bl.box[3] <= camera.height - 0.5 - m for bl, _ in scored]
-        verdicts = judge([bl.colour for bl, _ in scored], bearings, whole, prediction, guide[2],
-                         guide[2].end_px / float(camera.K[1, 1]))
+    if fg is not None and (scored or prediction.trusted):
+        verdicts = _judged(scored, bearings, prediction, camera, guide[2])
+        if prediction.trusted:
+            scored, bearings, verdicts = _paint_agnostic(planes, scored, bearings, verdicts, prediction, camera, view,
+                                                         p, guide[2], fg)
     else:
         verdicts = [None] * len(scored)
     dets, obs = [], []
@@ -226,6 +226,43 @@ def frame_observations(
                      blob.box, len(dets) - 1, b.tan_mid, b.lean, b.end_rays)
         )
     return dets, obs, roll, fg
+
+
+def _judged(scored, bearings, prediction, camera, gp: GuideParams):
+    """The guide's verdicts (vision.guide.judge) of scored blobs."""
+    m = 2.0 * gp.end_px  # an end this close to the image edge may be cut: not measured
+    whole = [not bl.touches_border and bl.box[0] >= m - 0.5 and bl.box[1] >= m - 0.5
+             and bl.box[2] <= camera.width - 0.5 - m and bl.box[3] <= camera.height - 0.5 - m for bl, _ in scored]
+    return judge([bl.colour for bl, _ in scored], bearings, whole, prediction, gp, gp.end_px / float(camera.K[1, 1]))
+
+
+def _paint_agnostic(planes, scored, bearings, verdicts, prediction, camera, view, p: DetectorParams, gp: GuideParams,
+                    fg: FrameGuide):
+    """Where the colour windows gave no whole sighting of a predicted pylon wholly inside the image, its region's
+    thin objects in contrast whatever their paint (vision.region_contrast); judged with the colour windows'
+    blobs (a whole sighting makes their parts of that pylon duplicates), and only a whole sighting of a pylon
+    not already seen whole is kept; the rest are rejected with their reason."""
+    seen = {(v.gate_id, v.index) for v in verdicts if v.status == CONFIRMED and v.gate_id and not v.partial}
+    which = [j for j in range(len(prediction.gate_id))
+             if prediction.inside[j] and (prediction.gate_id[j], int(prediction.index[j])) not in seen]
+    extra = region_blobs(planes, prediction, which, camera, view, p, gp) if which else []
+    if extra:
+        verticals = view.vertical_at(np.array([b.centre for b in extra]))
+        extra = [(b, c) for b, v in zip(extra, verticals, strict=True)
+                 if (c := score_blob(b, p, v)) >= p.min_confidence]
+    if not extra:
+        return scored, bearings, verdicts
+    n = len(scored)
+    scored = scored + extra
+    bearings = bearings + pylon_bearings([b for b, _ in extra], view)
+    verdicts = _judged(scored, bearings, prediction, camera, gp)
+    for i in range(n, len(scored)):
+        v = verdicts[i]
+        if v.status == CONFIRMED and (v.partial or (v.gate_id, v.index) in seen):
+            fg.rejected.append((Detection(*scored[i]), PAINT_AGNOSTIC_PART))
+            verdicts[i] = None
+    keep = [i for i in range(len(scored)) if i < n or verdicts[i] is not None]
+    return [scored[i] for i in keep], [bearings[i] for i in keep], [verdicts[i] for i in keep]
 
 
 def _design_leans(course: Course) -> dict[str, float | None]:
