@@ -13,7 +13,7 @@ import cv2
 import numpy as np
 import pytest
 
-from tests.vision.test_vision_guide import CAMERA, POSITION, H, W, _prior, _project
+from tests.vision.test_vision_guide import CAMERA, H, W, _prior, _project
 from vision.course import Course, make_gate
 from vision.geometry import View
 from vision.guide import predict
