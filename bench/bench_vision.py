@@ -223,14 +223,17 @@ def score_clip(video: Path, race: Path, with_telemetry: bool, guided: bool = Tru
             "fps": meta["frames"] / seconds, "frames": meta["frames"], "guided": out.stats.get("guided", {})}
 
 
-def score(folder: Path, modes=("guided", "attitude", "none")) -> None:
+def score(folder: Path, modes=("guided", "attitude", "none"), only=frozenset()) -> None:
     """Per clip and mode: ``guided`` (telemetry-guided detection, the default with telemetry), ``attitude``
-    (telemetry as attitude and GPS hints only, the detector unguided), ``none`` (no telemetry)."""
+    (telemetry as attitude and GPS hints only, the detector unguided), ``none`` (no telemetry).  ``only``: these
+    clip names (all when empty)."""
     import vision_clips as vc
 
     print(f"{'clip':<30} {'use':<6} {'telemetry':<9} {'found/true':>10} {'false':>5} {'wrong':>5} {'lap?':>4} "
           f"{'RMS ms':>7} {'max ms':>7} {'fps':>6}  guided candidates")
     for spec in vc.all_specs():
+        if only and spec.name not in only:
+            continue
         video = vc.clip_path(folder / "clips", spec)
         if not video.is_file():
             print(f"{spec.name:<30} not rendered")
@@ -277,6 +280,7 @@ def main():
     ap.add_argument("--score", type=Path, help="score the evaluation clips of this folder")
     ap.add_argument("--modes", default="guided,attitude,none",
                     help="--score: comma-separated modes (guided, attitude, none)")
+    ap.add_argument("--only", default="", help="--score: comma-separated clip names (all when empty)")
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--size", default="1280x720", help="WxH of --make (evaluation: 1280x720; smaller for development)")
     args = ap.parse_args()
@@ -286,7 +290,7 @@ def main():
         make(args.make, args.workers, (w, h))
         return
     if args.score:
-        score(args.score, tuple(args.modes.split(",")))
+        score(args.score, tuple(args.modes.split(",")), frozenset(filter(None, args.only.split(","))))
         return
     stages = tuple(args.stages.split(","))
     with tempfile.TemporaryDirectory() as tmp:
