@@ -240,7 +240,10 @@ def generic_blobs(planes: Planes, colours, p: DetectorParams, horizontal: np.nda
             blob = describe_blob(names[i], contour, size, p, area, pix)
             if blob is None or (down is not None and abs(float(blob.axis @ down)) < min_cos):
                 continue  # along the horizon (its staircase, a shore, a wake): the roll is known within max_tilt
-            if _tapered(blob, pix, gp) and score_blob(blob, p, None) > 0.0:
+            # paint unknown (the guided fallback): the taper is not judged - a mast is told from a pylon there by the
+            # guide's geometry (standing on the water, its angular height at the predicted range), and a near pylon
+            # whose white top or dark skirt has the background's contrast measures ~ 1.1 (hues-solid-1080p, 35 m)
+            if (any_colour is not None or _tapered(blob, pix, gp)) and score_blob(blob, p, None) > 0.0:
                 blobs.append(blob)
                 levels.append(scale)
     return _finest(blobs, levels)
