@@ -15,9 +15,12 @@ part found by contrast alone says only that something stands there: a mast, a bu
 The region is searched at the pyramid levels up to the first where the pylon's base, at the near end of
 its predicted range (``range - k sigma``), is thin (<= 4 level px: the opening's line of 5 level px removes
 it) and padded by that line so the morphology sees background on both sides.  A region is searched only
-where the pylon lies wholly inside the image (``Prediction.inside``: both ends measurable) and the position
-is trusted (which pylon it is comes from the position); blobs touching the searched crop's edge are cut
-(not a whole sighting) and dropped.  No new tunable: the generic detector's and the guide's.
+where the position is trusted (which pylon it is comes from the position).  Blobs cut by the searched crop's
+edge inside the frame are dropped.  Where the pylon lies wholly inside the image (``Prediction.inside``: both
+ends measurable) only blobs not touching the image edge are kept (judged whole: water plane, size, azimuth);
+where a predicted end is outside the image (the pylon near, leaving the image: the last frames before the
+passage) only blobs cut by the image edge are kept, judged on their azimuth alone as a colour blob cut so is.
+No new tunable: the generic detector's and the guide's.
 """
 
 from __future__ import annotations
@@ -71,7 +74,18 @@ def region_blobs(planes: Planes, pred: Prediction, which, camera, view, p: Detec
         down = view.vertical_at(centre)[0]
         horizontal = np.array([-down[1], down[0]])
         found = generic_blobs(crop, (), p, horizontal, replace(gp, levels=levels), any_colour=pred.colour[j])
-        out += [_shifted(b, cx0, cy0) for b in found if not b.touches_border]
+        cw, ch = cx1 - cx0, cy1 - cy0
+        for b in found:
+            # within one segmentation pixel of a crop edge inside the frame: cut by the crop, not by the image
+            bx0, by0, bx1, by1 = b.box
+            t = b.pixel
+            if ((cx0 > 0 and bx0 <= t - 0.5) or (cy0 > 0 and by0 <= t - 0.5)
+                    or (cx1 < 2 * w2 and bx1 >= cw - t - 0.5) or (cy1 < 2 * h2 and by1 >= ch - t - 0.5)):
+                continue
+            # a pylon wholly inside the image shows whole; one whose predicted end is outside it is cut by the
+            # image edge (its blob touches it) and is judged on its azimuth, as a colour blob cut so is
+            if b.touches_border != bool(pred.inside[j]):
+                out.append(_shifted(b, cx0, cy0))
     out.sort(key=lambda b: -b.length)
     kept: list[Blob] = []
     for b in out:

@@ -157,7 +157,7 @@ def frame_observations(
         if prediction is not None:
             regions = {c: prediction.box[[x == c for x in prediction.colour]] for c in set(prediction.colour)}
         blobs = detect_blobs(planes, colours, p, view.vertical_at, regions, ends=False)
-        if not blobs and not (prediction is not None and prediction.trusted and prediction.inside.any()):
+        if not blobs and not (prediction is not None and prediction.trusted and len(prediction.gate_id)):
             return [], [], prior_roll, fg  # nothing found and no region the paint-agnostic search may take
         roll = attitude_rpy[0]
     elif generic:
@@ -238,13 +238,12 @@ def _judged(scored, bearings, prediction, camera, gp: GuideParams):
 
 def _paint_agnostic(planes, scored, bearings, verdicts, prediction, camera, view, p: DetectorParams, gp: GuideParams,
                     fg: FrameGuide):
-    """Where the colour windows gave no whole sighting of a predicted pylon wholly inside the image, its region's
-    thin objects in contrast whatever their paint (vision.region_contrast); judged with the colour windows'
-    blobs (a whole sighting makes their parts of that pylon duplicates), and only a whole sighting of a pylon
-    not already seen whole is kept; the rest are rejected with their reason."""
+    """Where the colour windows gave no whole sighting of a predicted pylon (cut by the image edge: none), its
+    region's thin objects in contrast whatever their paint (vision.region_contrast); judged with the colour
+    windows' blobs (a whole sighting makes their parts of that pylon duplicates), and only a sighting of a
+    pylon not already seen, not a part, is kept; the rest are rejected with their reason."""
     seen = {(v.gate_id, v.index) for v in verdicts if v.status == CONFIRMED and v.gate_id and not v.partial}
-    which = [j for j in range(len(prediction.gate_id))
-             if prediction.inside[j] and (prediction.gate_id[j], int(prediction.index[j])) not in seen]
+    which = [j for j in range(len(prediction.gate_id)) if (prediction.gate_id[j], int(prediction.index[j])) not in seen]
     extra = region_blobs(planes, prediction, which, camera, view, p, gp) if which else []
     if extra:
         verticals = view.vertical_at(np.array([b.centre for b in extra]))
