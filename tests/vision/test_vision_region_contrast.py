@@ -16,7 +16,7 @@ import pytest
 from tests.vision.test_vision_guide import CAMERA, H, W, _prior, _project
 from vision.course import Course, make_gate
 from vision.geometry import View
-from vision.guide import predict
+from vision.guide import PAINT_AGNOSTIC_PART, REASONS, predict
 from vision.params import DetectorParams, GuideParams
 from vision.planes import planes_from_yuv
 from vision.region_contrast import region_blobs
@@ -33,7 +33,7 @@ def _course(colour):
                                    np.array([1.0, 0.0]))}, ((1, "G1"),))
 
 
-def _frame(paint=None):
+def _frame(paint=None, mast=False):
     rng = np.random.default_rng(7)
     img = np.empty((H, W, 3), np.uint8)
     horizon = int(round(_project([[10000.0, 0.0, 0.0]])[0, 1]))
@@ -44,6 +44,9 @@ def _frame(paint=None):
             pts = _project([[150.0, east - 2.5, 0.0], [150.0, east + 2.5, 0.0], [150.0, east + 0.5, -25.0],
                             [150.0, east - 0.5, -25.0]])
             cv2.fillConvexPoly(img, np.round(pts * 16).astype(np.int32), paint, lineType=cv2.LINE_AA, shift=4)
+    if mast:  # a pale grey mast between the pylons' positions, 14 to 24 m above the water: too short for a pylon
+        pts = _project([[150.0, -0.6, -14.0], [150.0, 0.6, -14.0], [150.0, 0.6, -24.0], [150.0, -0.6, -24.0]])
+        cv2.fillConvexPoly(img, np.round(pts * 16).astype(np.int32), (150, 150, 150), lineType=cv2.LINE_AA, shift=4)
     img = np.clip(img + rng.normal(0.0, 2.0, img.shape), 0, 255).astype(np.uint8)
     ycc = cv2.cvtColor(img, cv2.COLOR_BGR2YCrCb)
     cr = cv2.resize(ycc[..., 1], (W // 2, H // 2), interpolation=cv2.INTER_AREA)
@@ -82,3 +85,15 @@ def test_a_region_of_background_only_gives_no_candidate():
     assert region_blobs(planes, pred, [0, 1], CAMERA, view, DetectorParams(), GuideParams()) == []
     dets, _, fg = _observe(planes, "blue", guided=True)
     assert dets == [] and fg.rejected == []
+
+
+def test_a_thin_object_in_contrast_too_short_for_the_range_is_no_pylon():
+    # found by its contrast inside the predicted regions (no paint model tells it from a pylon), rejected by the
+    # guide's geometry: 10 m tall at the pylons' range (25 m), inside a pylon's span - a part found by contrast
+    # alone, which says only that something stands there
+    planes = _frame(None, mast=True)
+    view = View.from_attitude(CAMERA, 0.0, 0.0, 0.0)
+    pred = predict(_course("blue"), _prior(), view, CAMERA, GuideParams())
+    assert region_blobs(planes, pred, [0, 1], CAMERA, view, DetectorParams(), GuideParams())  # it is a candidate
+    dets, _, fg = _observe(planes, "blue", guided=True)
+    assert dets == [] and fg.rejected and {why for _, why in fg.rejected} <= {PAINT_AGNOSTIC_PART, REASONS[1]}
