@@ -156,6 +156,11 @@ class GuideParams:
     #                      (where the colour edges are) plus blur
     shortfall: float = 0.1  # fraction of the angular height the whole-pylon walk may miss at an end (its
     #                         completeness, measured on the tuning clip banded-overcast-pinhole: q10 0.91)
+    paint_agnostic: bool = False  # where the colour windows give no whole sighting of a predicted pylon, search its
+    #                               region for thin objects in contrast whatever their paint (vision.region_contrast).
+    #                               Off: measured (docs/vision.md) it finds passages of unseen paints on the stress
+    #                               set but times the low-sun clips worse (banded-low_sun-pinhole 6/6 0.99 ms ->
+    #                               5/6 3.95 ms RMS)
     min_range: float = 5.0  # [m] nearer pylons are not predicted: they fill the image (passage, cut by the edge)
     recovery: float = 3.0  # [s] the horizontal position is not trusted this long around any instant where
     #                        the filter flagged GPS unreliable (IMM model 2, or a GPS sample refused by the

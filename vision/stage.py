@@ -150,6 +150,7 @@ def frame_observations(
     view = View.from_attitude(camera, *attitude_rpy) if attitude_rpy is not None else None
     prediction = predict(guide[0], guide[1], view, camera, guide[2]) if guide is not None and view is not None else None
     fg = FrameGuide(prediction, []) if prediction is not None else None
+    agnostic = False
     if view is not None:
         # guided: only the predicted pylons' search regions are scanned (none predicted in view: nothing);
         # where GPS is flagged unreliable the regions grow with the position covariance (vision.guide)
@@ -157,7 +158,8 @@ def frame_observations(
         if prediction is not None:
             regions = {c: prediction.box[[x == c for x in prediction.colour]] for c in set(prediction.colour)}
         blobs = detect_blobs(planes, colours, p, view.vertical_at, regions, ends=False)
-        if not blobs and not (prediction is not None and prediction.trusted and len(prediction.gate_id)):
+        agnostic = prediction is not None and prediction.trusted and guide[2].paint_agnostic
+        if not blobs and not (agnostic and len(prediction.gate_id)):
             return [], [], prior_roll, fg  # nothing found and no region the paint-agnostic search may take
         roll = attitude_rpy[0]
     elif generic:
@@ -202,9 +204,9 @@ def frame_observations(
     if not (generic and attitude_rpy is None):  # the colour windows' blobs: sub-pixel ends of those kept only
         scored = list(zip(with_ends(planes, [bl for bl, _ in scored], p), [c for _, c in scored], strict=True))
     bearings = pylon_bearings([bl for bl, _ in scored], view)
-    if fg is not None and (scored or prediction.trusted):
+    if fg is not None and (scored or agnostic):
         verdicts = _judged(scored, bearings, prediction, camera, guide[2])
-        if prediction.trusted:
+        if agnostic:
             scored, bearings, verdicts = _paint_agnostic(planes, scored, bearings, verdicts, prediction, camera, view,
                                                          p, guide[2], fg)
     else:

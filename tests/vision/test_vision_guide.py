@@ -17,7 +17,7 @@ import numpy as np
 
 from vision.camera import Camera, mount_rotation
 from vision.course import Course, make_gate
-from vision.guide import CONFIRMED, PAINT_AGNOSTIC_PART, REASONS, PosePrior, trusted_mask
+from vision.guide import CONFIRMED, REASONS, PosePrior, trusted_mask
 from vision.params import DetectorParams, GuideParams
 from vision.planes import planes_from_yuv
 from vision.stage import frame_observations
@@ -146,8 +146,7 @@ def test_a_coloured_fragment_is_kept_as_part_of_its_predicted_pylon_with_its_ran
     assert len(unguided) == 2 and all(o.full_height for o in obs_old)  # old: a pylon 3x too far
     dets, obs, fg = _observe(planes, _prior())
     # inside the right pylon's predicted span: its azimuth is kept, its range only an upper bound
-    # (the paint-agnostic search finds the fragment again, a part only: not kept)
-    assert len(dets) == 2 and fg.partial == 1 and {why for _, why in fg.rejected} <= {PAINT_AGNOSTIC_PART}
+    assert len(dets) == 2 and fg.partial == 1 and not fg.rejected
     right = max(obs, key=lambda o: o.azimuth)
     assert not right.full_height and min(obs, key=lambda o: o.azimuth).full_height
     # with the position 40 m off (and believed to 1 m) the fragment is nobody's part: rejected
@@ -166,7 +165,7 @@ def test_a_part_beside_a_pylon_found_whole_is_not_that_pylon():
     assert fg.partial == 0 and [why for _, why in fg.rejected] == [REASONS[3]]
     # the fragment alone (the right pylon showing only its top third) is still that pylon's part
     dets, obs, fg = _observe(_frame(impostor=False, fragment=True), _prior())
-    assert len(dets) == 2 and fg.partial == 1 and {why for _, why in fg.rejected} <= {PAINT_AGNOSTIC_PART}
+    assert len(dets) == 2 and fg.partial == 1 and not fg.rejected
 
 
 def test_confirmed_verdicts_name_the_gate():

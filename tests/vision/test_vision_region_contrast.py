@@ -22,6 +22,8 @@ from vision.planes import planes_from_yuv
 from vision.region_contrast import region_blobs
 from vision.stage import frame_observations
 
+AGNOSTIC = GuideParams(paint_agnostic=True)  # off by default (vision.params.GuideParams.paint_agnostic)
+
 
 def _bgr(hue_deg, sat, val):
     hsv = np.uint8([[[round(hue_deg / 2), round(255 * sat), round(255 * val)]]])
@@ -55,7 +57,7 @@ def _frame(paint=None, mast=False):
 
 
 def _observe(planes, colour, guided):
-    guide = (_course(colour), _prior(), GuideParams()) if guided else None
+    guide = (_course(colour), _prior(), AGNOSTIC) if guided else None
     dets, obs, _, fg = frame_observations(planes, [colour], CAMERA, (0.0, 0.0, 0.0), 1.0, 0, DetectorParams(), None,
                                           guide)
     return dets, obs, fg
@@ -66,6 +68,8 @@ def _observe(planes, colour, guided):
 def test_a_pylon_of_an_unseen_hue_is_found_in_its_region_by_contrast(colour, paint):
     planes = _frame(paint)
     assert _observe(planes, colour, guided=False)[0] == []  # the colour windows find nothing of it
+    guide = (_course(colour), _prior(), GuideParams())
+    assert frame_observations(planes, [colour], CAMERA, (0.0, 0.0, 0.0), 1.0, 0, DetectorParams(), None, guide)[0] == []
     dets, obs, fg = _observe(planes, colour, guided=True)
     columns = _project([[150.0, -7.0, 0.0], [150.0, 7.0, 0.0]])[:, 0]
     assert len(dets) == 2 and all(o.full_height for o in obs)
