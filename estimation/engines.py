@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from estimation import adaptive, attitude, fastpass_kernels, gps_offset, imm, model
+from estimation import adaptive, attitude, fastpass_kernels, gps_offset, gps_rollback, imm, model, velocity_error
 from estimation.gating import accepted_samples, block_nis, rows_of
 from estimation.gps_monitor import make_window
 from estimation.gps_offset import GpsOffset
@@ -53,6 +53,23 @@ def _sequential(window, t, nu, S, batch, keep) -> bool:
     return True
 
 
+def _pulled(window, t, x, P_xy, P_yy, nu, batch, keep, flagged):
+    """The GPS fixes' corrections for the rollback (estimation.gps_rollback): an accepted fix is recorded
+    (``x`` its prior state); at an alarm of the test (``flagged`` and the window inconsistent) returns the
+    window's corrections (d, F) to undo, else None."""
+    sl = batch.adaptive_slice
+    if window is None or sl is None:
+        return None
+    if flagged:
+        if not window.inconsistent:
+            return None
+        window.dead_reckon()  # GPS no longer trusted: the next fix is re-acquisition
+        return window.rollback.take(t)
+    if keep[[s.start for s in batch.slices].index(sl.start)]:
+        window.rollback.record(t, x, P_xy, P_yy, nu, sl)
+    return None
+
+
 class _UKFEngine:
     """Filter 1: the UKF.  ``steps`` computes eq. (10)-(11) (numpy or compiled, same maths).
 
@@ -68,6 +85,7 @@ class _UKFEngine:
     def __init__(self, x0, P0, cfg, steps):
         self.x, self.P, self.cfg, self.steps = x0.copy(), P0.copy(), cfg, steps
         self.gps_test = make_window(cfg)  # sequential GPS test (robust profile); None: off
+        self.verr = _velocity_error(cfg, x0.shape[0])  # the velocity-error states (robust profile); None: none
 
     def end_signals(self) -> dict:
         return {}
@@ -77,6 +95,8 @@ class _UKFEngine:
 
     def forecast(self, u0, u1, dt, q1_scale, q2_scale):  # eq. (10), state part
         self.x, self.P = self.steps.forecast(self.x, self.P, u0, u1, dt, q1_scale, q2_scale)
+        if self.verr is not None:  # the velocity error's exact linear step (estimation.velocity_error)
+            velocity_error.propagate_inplace(self.x, self.P, float(dt), float(self.verr.tau), self.verr.variance)
 
     def run_rows(self, p, r, r_end, d, ci):
         """Rows r, r + d, ... in one compiled call up to the next row for Python (estimation.fastpass_kernels,
@@ -96,8 +116,11 @@ class _UKFEngine:
         nu = y - y_hat  # eq. (12)
         keep = accepted_samples(nu, _gated(P_yy, batch), batch.slices, batch.quat_slices, self.cfg.gate_sigma,
                                 batch.names, self.cfg.gate_exempt)
-        _sequential(self.gps_test, t, nu, P_yy, batch, keep)
+        flagged = _sequential(self.gps_test, t, nu, P_yy, batch, keep)
+        pulled = _pulled(self.gps_test, t, x, P_xy, P_yy, nu, batch, keep, flagged)
         x, P = _assimilate_kept(self.steps, x, P, y, y_hat, P_yy, P_xy, batch.slices, keep)  # eq. (11)
+        if pulled is not None:  # the alarm: what the window's fixes pulled in, undone
+            x, P = gps_rollback.undo(x, P, *pulled)
         return x, P, nu, P_yy, y_hat, keep
 
     def assimilate(self, t, batch: MeasurementVector):
@@ -128,7 +151,7 @@ class _AUKFEngine(_UKFEngine):
         # the gate tests each sensor against its nominal R; a rejected GPS sample enters no window
         keep = accepted_samples(nu, _gated(P_yy0 + batch.R, batch), batch.slices, batch.quat_slices,
                                 self.cfg.gate_sigma, batch.names, self.cfg.gate_exempt)
-        _sequential(self.gps_test, t, nu, P_yy0 + batch.R, batch, keep)  # against the nominal R, as the gate
+        flagged = _sequential(self.gps_test, t, nu, P_yy0 + batch.R, batch, keep)  # against the nominal R, as the gate
         R = batch.R.copy()
         if keep[[s.start for s in batch.slices].index(sl.start)]:
             s_k = self.window.s_k(nu[sl])  # eq. (13) on the innovation eq. (12)
@@ -136,7 +159,10 @@ class _AUKFEngine(_UKFEngine):
             self.s_k.append(s_k)
             self.s_k_time.append(t)
         P_yy = P_yy0 + R
+        pulled = _pulled(self.gps_test, t, self.x, P_xy, P_yy, nu, batch, keep, flagged)
         self.x, self.P = _assimilate_kept(self.steps, self.x, self.P, y, y_hat, P_yy, P_xy, batch.slices, keep)
+        if pulled is not None:
+            self.x, self.P = gps_rollback.undo(self.x, self.P, *pulled)
         return nu, P_yy, R, keep
 
 
@@ -163,10 +189,10 @@ class _IMMEngine(_UKFEngine):
             xs, Ps = np.stack([x0, x0]), np.stack([P0, P0])
             self.xs, self.Ps, self.c = imm.imm_mix(xs, Ps, self.mu, self.Pi)  # start of the first cycle
         else:  # model 2 carries the GPS offset (estimation.gps_offset): its own steps on n + 2 states
-            if self.n != model.N_STATE_WIND:
+            if self.n not in (model.N_STATE_WIND, model.N_STATE_VERR):
                 raise ValueError(f"GPS offset states need the {model.N_STATE_WIND}-state model (with the wind), "
                                  f"got {self.n} states")
-            Q2 = np.zeros((model.N_STATE_OFFSET,) * 2)
+            Q2 = np.zeros((self.n + 2,) * 2)
             Q2[: self.n, : self.n] = steps.Q2  # no Q2 on b: gps_offset.propagate adds its noise
             self.steps_j = (steps, type(steps)(steps.Q1, Q2, steps.rule, steps.normalize))
             xa, Pa = gps_offset.prior(x0, P0, self.offset, cfg.gps_offset_prior)
@@ -195,6 +221,9 @@ class _IMMEngine(_UKFEngine):
     def forecast(self, u0, u1, dt, q1_scale, q2_scale):  # both model-matched filters, eq. (10)
         for j in range(2):
             self.xs[j], self.Ps[j] = self.steps_j[j].forecast(self.xs[j], self.Ps[j], u0, u1, dt, q1_scale, q2_scale)
+            if self.verr is not None:  # both models carry it (model 2's offset comes after it)
+                velocity_error.propagate_inplace(self.xs[j], self.Ps[j], float(dt), float(self.verr.tau),
+                                                 self.verr.variance)
         if self.offset is not None:
             self.xs[1], self.Ps[1] = gps_offset.propagate(self.xs[1], self.Ps[1], dt, self.offset)
 
@@ -225,7 +254,7 @@ class _IMMEngine(_UKFEngine):
     def assimilate(self, t, batch):
         sl = batch.adaptive_slice
         cfg = self.cfg
-        Rs = []
+        Rs, pulled = [], None
         for j in range(2):
             R = batch.R
             if sl is not None:
@@ -246,12 +275,13 @@ class _IMMEngine(_UKFEngine):
                                       batch.names, cfg.gate_exempt)
                      for y, y_hat, P_yy, _ in meas]
             # model 1 (GPS good) also runs the sequential GPS test; model 2 (jammed) is the alternative it flags
-            y0, y_hat0, P_yy_0, _ = meas[0]
+            y0, y_hat0, P_yy_0, P_xy_0 = meas[0]
             flagged = _sequential(self.gps_test, t, y0 - y_hat0, P_yy_0, batch, keeps[0])
+            pulled = _pulled(self.gps_test, t, self.xs[0], P_xy_0, P_yy_0, y0 - y_hat0, batch, keeps[0], flagged)
             keep_any = keeps[0] | keeps[1]  # a sample every model rejects is an outlier: no evidence either way
             self._add_evidence(batch, meas, keep_any)
             if flagged and self.log_lik is not None:
-                self._flag_evidence(meas[0], sl)
+                self._flag_evidence(meas[0], sl, self.gps_test)
             for j, (y, y_hat, P_yy, P_xy) in enumerate(meas):
                 self.xs[j], self.Ps[j] = _assimilate_kept(self.steps_j[j], self.xs[j], self.Ps[j], y, y_hat, P_yy,
                                                           P_xy, batch.slices, keeps[j])  # eq. (11)
@@ -267,30 +297,68 @@ class _IMMEngine(_UKFEngine):
         S = w[0] * P_yys[0] + w[1] * P_yys[1] + (w[0] * w[1]) * np.outer(d, d)
         R = w[0] * Rs[0] + w[1] * Rs[1]
         if sl is not None:
+            flag_before = self.mu[1] > 0.5
             if self.log_lik is not None:
                 self.mu = imm.imm_update_probabilities(self.c, self.log_lik)  # step 4
             if cfg.imm_hold is not None and t >= cfg.imm_hold[0]:  # the smoother's backward run in a trailing jam
                 t_h, mu_h = cfg.imm_hold[1], cfg.imm_hold[2]
                 self.mu = np.asarray(mu_h[min(int(np.searchsorted(t_h, t)), len(t_h) - 1)], dtype=float)
             self.log_lik = None
+            if self.gps_test is not None:  # model 1's correction reached the mixed estimates by its probability
+                self.gps_test.rollback.weigh_last(t, float(self.mu[0]))
+            if self.gps_test is not None and pulled is None:
+                refused = not keeps[0][[s.start for s in batch.slices].index(sl.start)]
+                pulled = self._switch_rollback(t, flag_before, refused, (y0 - y_hat0)[sl])
+            elif pulled is not None:  # the test's alarm did it
+                self._pending = None
             if self.offset is None:
                 self.xs, self.Ps, self.c = imm.imm_mix(self.xs, self.Ps, self.mu, self.Pi)  # step 1 of next cycle
             else:
                 self.xs, self.Ps, self.c = imm.imm_mix_offset(self.xs, self.Ps, self.mu, self.Pi, self.offset,
                                                               self.steps.combine)  # compiled or numpy
+            if pulled is not None:  # the test's alarm: what the window's fixes pulled in, undone in both models
+                undone = [gps_rollback.undo(self.xs[j], self.Ps[j], *pulled) for j in range(2)]
+                self.xs, self.Ps = [u[0] for u in undone], [u[1] for u in undone]
+                if self.offset is None:  # imm_mix's stacked arrays
+                    self.xs, self.Ps = np.stack(self.xs), np.stack(self.Ps)
         return y - y_hat_c, S, R, keep_any
 
-    def _flag_evidence(self, meas0, sl):
-        """A GPS fix model 1 rejects by the sequential test counts for it as one on its gate.
+    _pending = None  # (stamp, innovation) of a switch to model 2 on a fix model 1's gate refused, awaiting the next
 
-        Its density under model 1 is evaluated at the gate's normalised innovation instead of its
-        own d^2 (smaller: it passed the gate), i.e. log rho_1 -= (gate - d^2) / 2; the same rule
-        as a gated fix, whose d^2 is above the gate.  Without it a drag-off that model 1 follows
-        closely (d^2 ~ 10 per fix) would never favour model 2.
+    def _switch_rollback(self, t, flag_before, refused, nu):
+        """The rollback (estimation.gps_rollback) when the IMM itself decided GPS went bad on a fix model 1's gate
+        refused (a ramp's fix beyond the gate before the mean test fired), once the next fix confirms it
+        (refused again, model 2 still ahead): a lone outlier that moved the probability (300 m: inside model
+        2's offset budget) is followed by a good fix and triggers nothing (the outlier bar).  Then model 1
+        is in re-acquisition.  Only the corrections' part along the refused fix's innovation ``nu`` (model 1's,
+        GPS rows) is undone: the fault's direction, the only one it can have pulled the earlier fixes in (a
+        jump after good GPS pulled nothing, and the cross-track information of the second before it is
+        kept; estimation.gps_rollback).  Returns (d, F) or None."""
+        pending, self._pending = self._pending, None
+        if pending is not None:
+            if not (refused and self.mu[1] > 0.5):
+                return None
+            self.gps_test.dead_reckon()
+            t_p, nu_p = pending
+            return self.gps_test.rollback.take(t, since=t_p, along=nu_p)
+        if not flag_before and self.mu[1] > 0.5 and refused:
+            self._pending = (t, np.array(nu, dtype=float))
+        return None
+
+    def _flag_evidence(self, meas0, sl, window):
+        """A GPS fix model 1 rejects by the sequential test counts for it as one at the test's statistic.
+
+        At an alarm its density under model 1 is evaluated at the gate's normalised innovation instead of
+        its own d^2 (smaller: it passed the gate), i.e. log rho_1 -= (gate - d^2) / 2; the same rule as a
+        gated fix, whose d^2 is above the gate.  Without it a drag-off that model 1 follows closely (d^2 ~ 10
+        per fix) would never favour model 2.  In re-acquisition (the window consistent but shorter than
+        half its length) at the window's own statistic T (<= the gate) when it exceeds d^2: the evidence
+        is the window's, a fix back on the path (T ~ d^2) counts as what it is, a drag-off still under way
+        as far off as its mean.
         """
         y, y_hat, P_yy, _ = meas0
-        gate = self.gps_test.threshold  # the 2-dof gate quantile
-        self.log_lik[0] -= 0.5 * (gate - min(block_nis(y[sl] - y_hat[sl], P_yy[sl, sl]), gate))
+        level = window.threshold if window.inconsistent else min(window.last_T, window.threshold)
+        self.log_lik[0] -= 0.5 * max(level - block_nis(y[sl] - y_hat[sl], P_yy[sl, sl]), 0.0)
 
     def _add_evidence(self, batch, meas, keep_any):
         """Bar-Shalom step 3: log rho_j of this instant's data, summed over the cycle (since the last mixing).
@@ -310,6 +378,19 @@ class _IMMEngine(_UKFEngine):
         ll = np.array([gaussian_log_likelihood(y[rows] - y_hat[rows], P_yy[np.ix_(rows, rows)])
                        for y, y_hat, P_yy, _ in meas])
         self.log_lik = ll if self.log_lik is None else self.log_lik + ll
+
+
+def _velocity_error(cfg, n):
+    """The run's :class:`estimation.velocity_error.VelocityError` (``cfg.velocity_error``), or None; the states
+    must be there (n = 21) exactly when it is configured."""
+    if cfg.velocity_error is None:
+        if n == model.N_STATE_VERR:
+            raise ValueError(f"a {n}-state run carries the velocity-error states: FilterConfig.velocity_error "
+                             f"(sigma, tau) must be given")
+        return None
+    if n != model.N_STATE_VERR:
+        raise ValueError(f"the velocity-error states need the {model.N_STATE_VERR}-state model, got {n} states")
+    return velocity_error.VelocityError(*cfg.velocity_error)
 
 
 def _kernel_consts(steps):

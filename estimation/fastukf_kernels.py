@@ -63,7 +63,8 @@ if AVAILABLE:
     def forecast_kernel(x, S, SQ1, c1, Q2, q2s, u0, u1, dt, wm, wc, c, centre, normalize, g):
         """eq. (10), state part: augmented sigma points of N([x, 0], blockdiag(S S^T, c1^2 SQ1 SQ1^T)),
         RK4 with linear input interpolation (estimation.model.rk4_step), mean, covariance + q2s Q2.
-        n = 16 or 18 states (the wind rows, like the bias rows, have zero derivative)."""
+        n = 16, 18 or 21 states (the wind and velocity-error rows, like the bias rows, have zero derivative; the
+        velocity error's own step follows the forecast: estimation.velocity_error)."""
         n = x.shape[0]
         m = SQ1.shape[0]
         na = n + m
@@ -83,10 +84,10 @@ if AVAILABLE:
                 for i in range(m):
                     W[i, off + col] = c * c1 * SQ1[i, col - n]
                     W[i, off + na + col] = -c * c1 * SQ1[i, col - n]
-        k1 = np.zeros((n, npts))  # bias (and wind) rows stay zero: eq. (8)
-        k2 = np.zeros((n, npts))
-        k3 = np.zeros((n, npts))
-        k4 = np.zeros((n, npts))
+        k1 = np.empty((10, npts))  # the 10 rows of eq. (7); bias (and wind) rows have zero derivative: eq. (8)
+        k2 = np.empty((10, npts))
+        k3 = np.empty((10, npts))
+        k4 = np.empty((10, npts))
         Xt = np.empty((n, npts))
         _derivative(X, u0, W, g, k1)
         for i in range(10):
@@ -142,14 +143,23 @@ if AVAILABLE:
 
     @_jit
     def _tas(X, wind):
-        """h_tas of one point X (n,): |V| or, with the wind states, |V - R^T [w_N, w_E, 0]| (estimation.model)."""
+        """h_tas of one point X (n,): |V| or, with the wind states, |V - R^T [w_N, w_E, 0]|, with the velocity-error
+        states (n = 21, or 23 with model 2's offset) |V - R^T [w_N - dv_N, w_E - dv_E, -dv_D]| (estimation.model)."""
         v0, v1, v2 = X[0], X[1], X[2]
         if wind:
             e0, e1, e2, e3 = X[3], X[4], X[5], X[6]
-            wn, we = X[16], X[17]
-            v0 -= wn * (e0 * e0 + e1 * e1 - e2 * e2 - e3 * e3) + we * 2.0 * (e1 * e2 + e0 * e3)
-            v1 -= wn * 2.0 * (e1 * e2 - e0 * e3) + we * (e0 * e0 - e1 * e1 + e2 * e2 - e3 * e3)
-            v2 -= wn * 2.0 * (e1 * e3 + e0 * e2) + we * 2.0 * (e2 * e3 - e0 * e1)
+            wn, we, wd = X[16], X[17], 0.0
+            n = X.shape[0]
+            if n == 21 or n == 23:
+                wn -= X[18]
+                we -= X[19]
+                wd = -X[20]
+            v0 -= (wn * (e0 * e0 + e1 * e1 - e2 * e2 - e3 * e3) + we * 2.0 * (e1 * e2 + e0 * e3)
+                   + wd * 2.0 * (e1 * e3 - e0 * e2))
+            v1 -= (wn * 2.0 * (e1 * e2 - e0 * e3) + we * (e0 * e0 - e1 * e1 + e2 * e2 - e3 * e3)
+                   + wd * 2.0 * (e2 * e3 + e0 * e1))
+            v2 -= (wn * 2.0 * (e1 * e3 + e0 * e2) + we * 2.0 * (e2 * e3 - e0 * e1)
+                   + wd * (e0 * e0 - e1 * e1 - e2 * e2 + e3 * e3))
         return np.sqrt(v0 * v0 + v1 * v1 + v2 * v2)
 
     @_jit
@@ -203,9 +213,13 @@ if AVAILABLE:
             npts = 2 * n + (1 if centre else 0)
             Y = np.empty((npts, nl))
             Xp = np.empty(n)
+            tas_only = codes.shape[0] == 1 and codes[0] == 0  # the common row: _tas called directly, no dispatch
             for pt in range(npts):
                 if centre and pt == 0:
-                    _nonlinear(x, codes, params, wind, Y[pt])
+                    if tas_only:
+                        Y[pt, 0] = _tas(x, wind)
+                    else:
+                        _nonlinear(x, codes, params, wind, Y[pt])
                     continue
                 col = pt - (1 if centre else 0)
                 sign = 1.0
@@ -214,7 +228,10 @@ if AVAILABLE:
                     sign = -1.0
                 for i in range(n):
                     Xp[i] = x[i] + sign * c * S[i, col]
-                _nonlinear(Xp, codes, params, wind, Y[pt])
+                if tas_only:
+                    Y[pt, 0] = _tas(Xp, wind)
+                else:
+                    _nonlinear(Xp, codes, params, wind, Y[pt])
             ym = np.zeros(nl)
             for pt in range(npts):
                 for k in range(nl):
@@ -338,8 +355,8 @@ if AVAILABLE:
     @_jit
     def combine2_kernel(xa, xb, Pa, Pb, wa, wb):
         """estimation.imm.imm_combine of two models (weights wa, wb): quaternions sign-aligned to the more
-        probable model's, weighted mean with the quaternion renormalised, P = sum w_j (P_j + D_j D_j^T),
-        symmetrised."""
+        probable model's (the flipped model's quaternion rows and columns of P with them), weighted mean with
+        the quaternion renormalised, P = sum w_j (P_j + D_j D_j^T), symmetrised."""
         n = xa.shape[0]
         d = xa[3] * xb[3] + xa[4] * xb[4] + xa[5] * xb[5] + xa[6] * xb[6]
         sa, sb = 1.0, 1.0
@@ -350,9 +367,13 @@ if AVAILABLE:
                 sa = -1.0
         A = xa.copy()
         B = xb[:n].copy()
+        fa = np.ones(n)  # q -> -q flips the quaternion's covariance with every other state: P -> S P S
+        fb = np.ones(n)
         for i in range(3, 7):
             A[i] *= sa
             B[i] *= sb
+            fa[i] = sa
+            fb[i] = sb
         x = np.empty(n)
         for i in range(n):
             x[i] = wa * A[i] + wb * B[i]
@@ -365,7 +386,7 @@ if AVAILABLE:
         P = np.empty((n, n))
         for i in range(n):
             for j in range(i + 1):
-                v = 0.5 * (wa * (Pa[i, j] + Pa[j, i]) + wb * (Pb[i, j] + Pb[j, i]))
+                v = 0.5 * (wa * fa[i] * fa[j] * (Pa[i, j] + Pa[j, i]) + wb * fb[i] * fb[j] * (Pb[i, j] + Pb[j, i]))
                 v += wa * A[i] * A[j] + wb * B[i] * B[j]
                 P[i, j] = v
                 P[j, i] = v

@@ -34,7 +34,9 @@ IMM (Filter 3 / Smoother 3)
     jammed model instead of trusting the jammed GPS half).  Over a trailing jam (``imm_hold``,
     :func:`_trailing_jam`) the backward run holds the forward's model probabilities and starts on its
     end state: it is not independent of the forward there, so those rows are not fused (the smoothed
-    estimate is the forward one; docs/smoother.md, "No fusion over a trailing jam").  Smoothed model
+    estimate is the forward one; docs/smoother.md, "No fusion over a trailing jam").  A single model's
+    backward pass instead goes without the GPS its forward refused to the end (:func:`_without_gps_from`)
+    and every row is fused.  Smoothed model
     probabilities: mu^s_k(j) ~ mu^f_k(j) c^b_k(j) / pi(j), with mu^f the forward
     posterior and c^b the backward predicted probabilities (data after t_k) and pi the
     stationary distribution -- the two-filter rule for a discrete state, which neglects
@@ -80,6 +82,7 @@ from estimation.measurements import MeasurementStream
 from estimation.smoother_results import FilterSignals, SmootherResult
 from estimation.two_filter import two_filter_combine
 from estimation.urts import urts_pass
+from estimation.velocity_error import VelocityError
 
 __all__ = [
     "METHODS",
@@ -96,6 +99,7 @@ BLOCK = 512  # grid points combined per vectorised eq. (17)-(18) call in the bac
 FUSION_BLOCK_NAMES = ("velocity", "attitude", "position", "bias_acc", "bias_gyro")
 FUSION_BLOCKS = (slice(0, 3), slice(3, 6), slice(6, 9), slice(9, 12), slice(12, 15))
 WIND_BLOCK = slice(15, 17)  # error-state rows of the wind states (18-state runs)
+VERR_BLOCK = slice(17, 20)  # error-state rows of the velocity-error states (21-state runs)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -142,6 +146,8 @@ def default_backward_prior(x_end, P0_forward, prior: BackwardPrior = BackwardPri
     P[b, b] = prior.bias_inflation * np.diag(np.asarray(P0_forward, dtype=float))[b]
     if model.has_wind(x):  # the air mass's velocity: as uninformative as the airplane's
         P[model.WIND, model.WIND] = prior.velocity**2 * np.eye(2)
+    if x.shape[0] == model.N_STATE_VERR:  # the velocity error: the same (its decay brings it to its sigma in ~tau)
+        P[model.VERR, model.VERR] = prior.velocity**2 * np.eye(3)
     return x, P
 
 
@@ -179,7 +185,8 @@ class _Fuse:
         self.literal = literal_paper
         self.wants_pred = not literal_paper
         n = x_f.shape[-1]
-        blocks = FUSION_BLOCKS + ((WIND_BLOCK,) if n > model.N_STATE else ())
+        blocks = (FUSION_BLOCKS + ((WIND_BLOCK,) if n > model.N_STATE else ())
+                  + ((VERR_BLOCK,) if n > model.N_STATE_WIND else ()))
         self.gate = None if gate_sigma is None else (gate_sigma, blocks)
         self.keep = None if gate_sigma is None else np.ones((x_f.shape[0], len(blocks)), dtype=bool)
         self.bx = np.empty((block, n))
@@ -267,6 +274,24 @@ def _trailing_rejection(innovations, g_time, window):
     return None if first is None else int(np.searchsorted(g_time, rec.time[first]))
 
 
+def _without_gps_from(g, streams, row):
+    """The grid of the backward pass: ``g`` without its GPS fixes from ``row`` on (``g`` if row is None).
+
+    Where a single-model forward filter ends refusing GPS (:func:`_trailing_rejection`), those fixes are what
+    its gate found inconsistent with everything before; a backward filter starting there from its
+    diffuse prior has nothing to judge them by, locks onto them (a 50-200 m jam) and carries the pull on into the
+    rows before (measured on the demo race: Smoother 1 + G 1.53 m against its filter's 1.26 m).  So the backward
+    pass goes without those fixes (they are not present, not skipped as non-finite): it dead-reckons from its
+    prior with every other sensor (the camera fixes are absolute and independent of the forward's data), stays
+    an estimate independent of the forward one, and eq. (17)-(18) apply on every row."""
+    names = [s.name for s in streams]
+    if row is None or "gps" not in names:
+        return g
+    keep = ~((g.item_stream == names.index("gps")) & (g.item_row >= row))
+    return dataclasses.replace(g, item_row=g.item_row[keep], item_stream=g.item_stream[keep],
+                               item_index=g.item_index[keep], _packs=[])
+
+
 def _stationary(Pi) -> np.ndarray:
     w, V = np.linalg.eig(np.asarray(Pi, dtype=float).T)
     v = np.real(V[:, np.argmin(np.abs(w - 1.0))])
@@ -292,6 +317,7 @@ def smooth(
     literal_paper: bool = False,
     backward_prior: tuple | BackwardPrior | None = None,
     forward: FilterResult | None = None,
+    consume_forward: bool = False,
     block: int = BLOCK,
 ) -> SmootherResult:
     """Smoother i of Table 1: ``variant`` = "ukf" | "aukf" | "imm" (Filter 1/2/3), ``method`` =
@@ -303,8 +329,9 @@ def smooth(
     ``backward_prior``: (x, P) of the backward filter at ``t_u[-1]``, or a
     :class:`BackwardPrior` of standard deviations; default :func:`default_backward_prior`.
     ``forward``: a forward :class:`FilterResult` of the same variant and data, to reuse
-    (it is not modified); otherwise the forward filter is run here and its covariance
-    buffer becomes the smoothed covariance (saves 2 kB per grid point).
+    (it is not modified, unless ``consume_forward``: then its covariance buffer ``forward.P`` becomes the
+    smoothed covariance, as when the forward filter is run here: 2.6 kB per grid point less at 18 states,
+    1 GB for 1 h at 100 Hz; the caller takes what it needs of forward.P first).
     ``block``: grid points per vectorised call -- eq. (17)-(18) fusion (two-filter, ~10 kB
     transient per point) or recomputed forecasts (URTS, at most 256, ~85 kB per point).
     """
@@ -328,12 +355,13 @@ def smooth(
             raise ValueError("forward result does not match this variant and data (direction, variant or grid differ)")
         signals, at_meas = FilterSignals.of(forward), forward.at_measurement.copy()
         x_f, P_f = forward.x, forward.P
-        out_P = np.empty_like(P_f)
+        out_P = P_f if consume_forward else np.empty_like(P_f)  # every row is read before it is written
     out_x = np.empty_like(x_f)
     result = SmootherResult(method, variant, literal_paper, g.time, out_x, out_P, g.at_input, at_meas, signals)
     if method == "urts":
+        verr = None if cfg.velocity_error is None else VelocityError(*cfg.velocity_error)
         urts_pass(x_f, P_f, *_forward_steps(g), Q1, Q2, cfg.sigma, cfg.normalize_quaternion, out_x, out_P,
-                  block=min(block, 256))
+                  block=min(block, 256), verr=verr)
         return result
     if isinstance(backward_prior, BackwardPrior) or backward_prior is None:
         xb0, Pb0 = default_backward_prior(x_f[-1], P0, backward_prior or BackwardPrior())
@@ -342,7 +370,7 @@ def smooth(
         n = x0.shape[0]
         if xb0.shape != (n,) or Pb0.shape != (n, n):
             raise ValueError(f"backward_prior must be (x ({n},), P ({n}, {n})), the forward state's size")
-    cfg_b = cfg
+    cfg_b, g_b = cfg, g
     if variant == "imm" and cfg.backward_imm_prior == "forward":
         # the backward IMM starts in the mode the forward filter ended in (not gamma_0 inside a jammed window)
         cfg_b = dataclasses.replace(cfg, imm_prior=np.asarray(signals.model_prob[-1], dtype=float).copy())
@@ -350,14 +378,17 @@ def smooth(
             cfg_b = dataclasses.replace(cfg_b, gps_offset_prior=gps_offset.backward_prior(
                 signals.gps_offset_end, signals.P_pos[-1, :2, :2]),
                 imm_hold=_trailing_jam(g.time, signals.model_prob, cfg.gps_window or 1.0))
-    # over a trailing jam (imm_hold) the backward run is not independent of the forward: it holds the forward's
-    # model probabilities, starts on the forward's final mean and offset, and its only absolute reference is the
-    # jammed GPS.  Eq. (17)-(18) need independent estimates, so there the smoothed estimate is the forward one.
+    # over a trailing jam (imm_hold) the backward IMM is not independent of the forward: it holds the forward's
+    # model probabilities, starts on the forward's final mean and offset, and reads the jammed GPS through its
+    # offset states.  Eq. (17)-(18) need independent estimates, so there the smoothed estimate is the forward one.
+    # (Measured, 11-gate track seeds 42-46, telemetry only: a backward IMM without that GPS instead, as the single
+    # model below, gave Smoother 3 10.2 / 6.4 / 6.5 / 4.0 / 2.7 m against 9.4 / 5.7 / 3.4 / 3.4 / 4.1 m: it did not
+    # settle on the good GPS before the jam, and the smoothed covariance stayed the forward's.)
     forward_from = None if cfg_b.imm_hold is None else int(np.searchsorted(g.time, cfg_b.imm_hold[0]))
-    if variant != "imm" and cfg.gate_sigma is not None:  # the same for a single model, from its gate's decisions
-        forward_from = _trailing_rejection(signals.innovations, g.time, cfg.gps_window or 1.0)
+    if variant != "imm" and cfg.gate_sigma is not None:  # a single model: the GPS its gate refused to the end
+        g_b = _without_gps_from(g, streams, _trailing_rejection(signals.innovations, g.time, cfg.gps_window or 1.0))
     fuse = _Fuse(x_f, P_f, out_x, out_P, literal_paper, block, cfg.gate_sigma, forward_from)
-    result.backward, _, c_b = _run_pass(g, streams, variant, xb0, Pb0, Q1, Q2, cfg_b, backward=True, sink=fuse)
+    result.backward, _, c_b = _run_pass(g_b, streams, variant, xb0, Pb0, Q1, Q2, cfg_b, backward=True, sink=fuse)
     if variant == "imm":
         other = result.backward.model_prob if literal_paper else c_b
         result.model_prob = smoothed_model_probabilities(signals.model_prob, other, _stationary(cfg.imm_transition))

@@ -7,11 +7,12 @@ Smoothers 1-3, each without and with the camera fixes ("+ G").  Results are
 converted into :class:`pipeline.results.Estimate`.
 
 Initial state at the first instant where IMU, AHRS, baro and GPS all have data:
-attitude from the AHRS sample there; NED velocity from a straight-line fit of the
-GPS track (and the baro altitude) over the first ``INIT_WINDOW`` seconds, turned by
-the AHRS heading change over the window and rotated into body axes (TAS along body
-x when GPS has too few fixes); position from a quadratic fit of the GPS track and
-the baro line evaluated at the start.  Biases start at zero.  P0: the paper's 5 Q2 for the
+attitude from the AHRS sample there; NED position and velocity at the start from a
+straight-line fit of the GPS track (and the baro altitude) over the first ``INIT_WINDOW``
+seconds after the displacement the IMU's acceleration (rotated by the AHRS attitude)
+makes over the window is taken off (:func:`_inertial_displacement`: the airplane may be
+pulling g already), the velocity rotated into body axes (TAS along body x when GPS has
+too few fixes).  Biases start at zero.  P0: the paper's 5 Q2 for the
 kinematic states, the turn-on biases of the sensor specs for the bias states
 (:func:`initial_covariance`; docs/estimation.md, "Tuning from the sensor specs").
 
@@ -71,12 +72,16 @@ class Problem:
     # robust profile: (SensorSpecs, t_start): the baro's slow error added to every estimate's vertical variance
     baro_consider: tuple | None = None
     bearings: object | None = None  # the pylon-bearing MeasurementStream ("+ B", pipeline.stages.bearings), or None
+    specs: SensorSpecs | None = None  # the sensor specs it was built from (Smoother 4's scale-error walk)
 
 
 NOMINAL_AIRSPEED = 80.0  # m/s: a race airplane's speed (300 km/h) when no log is at hand (build_problem: the log's)
+# m/s: below it nothing this tool serves flies: the clean stall speed of the slowest light aircraft (a Cessna 152,
+# 40 kt = 20.6 m/s); race and aerobatic airplanes stall at 55-60 kt.  A sample slower than it is on the ground.
+MIN_FLYING_SPEED = 20.0
 
 
-def profile_config(profile: str, specs: SensorSpecs, airspeed: float = NOMINAL_AIRSPEED) -> dict:
+def profile_config(profile: str, specs: SensorSpecs, airspeed: float = NOMINAL_AIRSPEED, ahrs: bool = True) -> dict:
     """FilterConfig keywords of an estimation profile.
 
     ``paper``: the paper's filters exactly (no gate, IMM model 2 = GPS R x100, model likelihood from
@@ -84,8 +89,13 @@ def profile_config(profile: str, specs: SensorSpecs, airspeed: float = NOMINAL_A
     ``specs.innovation_gate`` sigma, model 2 = a GPS offset of the jamming budget (``specs.gps_offset()``,
     :mod:`estimation.gps_offset`) plus the jammed receiver's white noise ``specs.gps_jammed_noise``,
     model likelihood from every sensor, backward IMM from the forward filter's final model
-    probabilities, the sequential GPS test over ``specs.gps_consistency_window``, and the two wind states
-    (18 states: Q2 of :func:`robust_Q2`; docs/estimation.md, "Profiles").
+    probabilities, the sequential GPS test over ``specs.gps_consistency_window``, the two wind states and the
+    three velocity-error states (21 states: :func:`velocity_error`, Q2 of :func:`robust_Q2`; docs/estimation.md,
+    "Profiles").  A log without an AHRS (``ahrs`` False) gets no velocity-error states but their long-time bound
+    as a position walk, 2 sigma^2 tau per axis (the model before the states): its attitude is observed only
+    through the GPS track, the UKF's attitude covariance is not credible there (measured on a clean 1-lap race:
+    2 deg of yaw sigma against a 7 deg error after 3 s), and with the states the position followed the wrong
+    attitude until the GPS was gated out (7 s; tests/pipeline/io/test_telemetry_field.py).
     """
     if profile == "paper":
         return {}
@@ -93,13 +103,17 @@ def profile_config(profile: str, specs: SensorSpecs, airspeed: float = NOMINAL_A
         if not specs.gps_jammed_noise > 0:
             raise RacepathError("sensor specs: 'gps_jammed_noise' must be positive (the jammed GPS's white noise)")
         offset = specs.gps_offset() if specs.gps_jammed > 0 and specs.gps_jam_drift > 0 else None  # 0: states off
+        verr = velocity_error(specs, airspeed)
+        walk = 0.0
+        if not ahrs and verr is not None:  # the states' long-time bound instead: 2 sigma^2 tau
+            walk, verr = 2.0 * verr[0] ** 2 * verr[1], None
         # camera fixes are never gated: in a jammed window they are the absolute reference an over-
         # confident dead-reckoned state would otherwise veto (measured: 2 of 9 fixes of the 1-lap demo
         # rejected, Filter 3 + G no better than Filter 3); vision drops its own outliers (misfit, association)
         return {"gate_sigma": float(specs.innovation_gate), "gate_exempt": ("camera",),
                 "imm_gps_scale": (specs.gps_jammed_noise / specs.gps) ** 2, "gps_offset": offset,
-                "imm_evidence": "all", "backward_imm_prior": "forward", "Q2": robust_Q2(specs, airspeed),
-                "gps_window": float(specs.gps_consistency_window) or None}  # 0: the test off
+                "imm_evidence": "all", "backward_imm_prior": "forward", "Q2": robust_Q2(specs, verr is not None, walk),
+                "velocity_error": verr, "gps_window": float(specs.gps_consistency_window) or None}  # 0: the test off
     raise RacepathError(f"unknown estimation profile '{profile}' (choose from {', '.join(PROFILES)})")
 
 
@@ -108,32 +122,42 @@ def has_wind(profile: str) -> bool:
     return profile == "robust"
 
 
-Q2_FLOOR = 1e-3  # m (m/s) per q2_period step: the body velocities' own process noise (robust_Q2)
+def velocity_error(specs: SensorSpecs, airspeed: float) -> tuple[float, float] | None:
+    """(sigma [m/s], tau [s]) of the robust profile's velocity-error states (``SensorSpecs.velocity_error`` at the
+    log's median ``airspeed``; estimation.velocity_error), or None when the specs give it no size (no scale
+    error, or a log at rest): then the filters carry 18 states."""
+    sigma, tau = specs.velocity_error(airspeed)
+    return (float(sigma), float(tau)) if sigma > 0 and tau > 0 else None
 
 
-def robust_Q2(specs: SensorSpecs, airspeed: float = NOMINAL_AIRSPEED) -> np.ndarray:
-    """Q2 (18, 18) per q2_period: the paper's for the biases, the specs' for the velocity, the position and the
-    attitude (``SensorSpecs.attitude_walk``, the gyro's scale and cross-axis error), and the specs' wind random
-    walk for w_N, w_E.
+Q2_FLOOR = 1e-3  # m (m/s) per q2_period step: the body velocities' and the position's own process noise (robust_Q2)
 
-    Velocity and position (docs/estimation.md, "Dead-reckoning growth"; pipeline.io.sensor_specs): the
+
+def robust_Q2(specs: SensorSpecs, verr: bool = True, position_walk: float = 0.0) -> np.ndarray:
+    """Q2 (21, 21) per q2_period (``verr``: the velocity-error states; (18, 18) without): the paper's for the
+    biases, the specs' for the attitude (``SensorSpecs.attitude_walk``, the gyro's scale and cross-axis error),
+    the specs' wind random walk for w_N, w_E, floors for the velocity and the position, none for the
+    velocity error (estimation.velocity_error adds its exact step noise).
+
+    Velocity and position (docs/estimation.md, "The velocity error as states"; pipeline.io.sensor_specs): the
     IMU's unmodelled scale and cross-axis error leaves a *bounded* velocity error, a first-order
     Gauss-Markov process of sigma 2 s V per axis and correlation time ``manoeuvre_time``
-    (``SensorSpecs.velocity_error`` at ``airspeed`` V); its position error is bounded by a random walk of
-    density 2 sigma^2 tau (``SensorSpecs.position_walk``) on x_E, y_E, z_E, which is what they get.  The
-    body velocities u, v, w have no error source of their own beyond Q1 (eq. 7 is exact kinematics):
-    Q2_FLOOR^2 per step, a floor for the square root's conditioning.  The paper's gave u, v a 7 m/s/sqrt(s)
+    (``SensorSpecs.velocity_error``), carried by the three velocity-error states that feed the position:
+    x_E, y_E, z_E get no walk of their own.  The body velocities u, v, w have no error source of their own
+    beyond Q1 (eq. 7 is exact kinematics).  Both get Q2_FLOOR^2 per step, a floor for the square root's
+    conditioning (a log at rest has no velocity error).  The paper's gave u, v a 7 m/s/sqrt(s)
     random walk (the estimate followed a 33 m/s drag-off with white innovations, "Recovery") and w
     0.57 m/s/sqrt(s), a walk whose position sigma grows as t^1.5 in dead reckoning: 2-5 x the real error
     over a 10-30 s GPS gap.
     """
     from estimation.filters import FilterConfig, paper_Q2
 
-    Q2 = np.zeros((model.N_STATE_WIND, model.N_STATE_WIND))
+    n = model.N_STATE_VERR if verr else model.N_STATE_WIND
+    Q2 = np.zeros((n, n))
     Q2[: model.N_STATE, : model.N_STATE] = paper_Q2()
     v, p = np.arange(model.VEL.start, model.VEL.stop), np.arange(model.POS.start, model.POS.stop)
     Q2[v, v] = Q2_FLOOR**2
-    Q2[p, p] = max(specs.position_walk(airspeed) * FilterConfig.q2_period, Q2_FLOOR**2)  # floor: a log at rest
+    Q2[p, p] = max(position_walk * FilterConfig.q2_period, Q2_FLOOR**2)  # position_walk [m^2/s]: profile_config
     e = np.arange(model.QUAT.start, model.QUAT.stop)  # a rotation's angle variance per axis = 4 x a component's
     Q2[e, e] = specs.attitude_walk() / 4.0 * FilterConfig.q2_period
     Q2[model.WIND, model.WIND] = np.diag(specs.wind_Q(FilterConfig.q2_period))
@@ -141,19 +165,28 @@ def robust_Q2(specs: SensorSpecs, airspeed: float = NOMINAL_AIRSPEED) -> np.ndar
 
 
 def median_airspeed(tel) -> float:
-    """The log's median true airspeed [m/s]; without a pitot the median GPS ground speed (the wind is small
-    against a race's speed); NOMINAL_AIRSPEED when neither has two samples."""
+    """The log's median true airspeed [m/s] while flying; without a pitot the median GPS ground speed (the wind
+    is small against a race's speed); NOMINAL_AIRSPEED when neither has two samples.
+
+    Only samples above MIN_FLYING_SPEED count (taxiing, the run-up and a pitot at rest are not flight; a
+    log that never exceeds it is taken whole): the speed is the scale of the velocity change a turn makes,
+    which the IMU's scale error turns into velocity error (robust_Q2)."""
     tas = tel.tas.values[:, 0] if len(tel.tas) else np.empty(0)
     tas = tas[np.isfinite(tas)]
     if len(tas):
-        return float(np.median(tas))
+        return _median_flying(tas)
     ok = _finite_rows(tel.gps)
     t, ne = tel.gps.time[ok], tel.gps.values[ok]
     if len(t) < 2:
         return NOMINAL_AIRSPEED
     dt = np.diff(t)
     good = dt > 0
-    return float(np.median(np.hypot(*(np.diff(ne, axis=0)[good] / dt[good, None]).T)))
+    return _median_flying(np.hypot(*(np.diff(ne, axis=0)[good] / dt[good, None]).T))
+
+
+def _median_flying(speed) -> float:
+    flying = speed[speed > MIN_FLYING_SPEED]
+    return float(np.median(flying if flying.size else speed))
 
 
 def _fit_line(t, y, t0):
@@ -206,15 +239,16 @@ def initial_state(tel, t0: float) -> np.ndarray:
     R = model.rotation_body_to_ned(e)
     if g.sum() >= MIN_INIT_FIXES:
         tg = tel.gps.time[g]
-        ne0, v_ne = _fit_line(tg, tel.gps.values[g], t0)
-        if len(tg) >= 5:  # a quadratic removes the chord's offset from a curving path at t0
-            ne0 = np.polynomial.polynomial.polyfit(tg - t0, tel.gps.values[g], 2)[0]
-        # the fitted slope is the mean velocity over the window; turn it by the AHRS heading change
-        # from the window's mean time back to t0 (the airplane may be turning already)
-        yaw_mid = np.unwrap(ahrs_v[(ahrs_t >= t0) & (ahrs_t <= tg[-1]), 2])
-        dpsi = (yaw_mid[0] - yaw_mid.mean()) if len(yaw_mid) else 0.0
-        c, s = np.cos(dpsi), np.sin(dpsi)
-        v_ne = np.array([c * v_ne[0] - s * v_ne[1], s * v_ne[0] + c * v_ne[1]])
+        D = _inertial_displacement(tel, t0, t0 + INIT_WINDOW)  # the window of the GPS and baro fits
+        if D is not None:  # p(t) - D(t) = p0 + v0 (t - t0) exactly: the line through it gives p0 and v0 at t0
+            ne0, v_ne = _fit_line(tg, tel.gps.values[g] - D(tg)[:, :2], t0)
+            if b.sum() >= 2:  # the baro altitude the same way (altitude = -z)
+                tb = tel.baro.time[b]
+                alt0, climb = _fit_line(tb, tel.baro.values[b, 0] + D(tb)[:, 2], t0)
+        else:
+            ne0, v_ne = _fit_line(tg, tel.gps.values[g], t0)
+            if len(tg) >= 5:  # a quadratic removes the chord's offset from a curving path at t0
+                ne0 = np.polynomial.polynomial.polyfit(tg - t0, tel.gps.values[g], 2)[0]
         x0[model.VEL] = R.T @ np.array([v_ne[0], v_ne[1], -climb])
     else:
         first = int(np.argmax(np.all(np.isfinite(tel.gps.values), axis=1)))
@@ -223,6 +257,35 @@ def initial_state(tel, t0: float) -> np.ndarray:
         x0[model.VEL] = [tas, 0.0, 0.0]
     x0[model.POS] = [ne0[0], ne0[1], -alt0]
     return x0
+
+
+def _inertial_displacement(tel, t0: float, t1: float):
+    """D(t) (n, 3) [m, NED]: the displacement the measured acceleration alone makes from t0 with zero initial
+    velocity, D(t) = int_t0^t (t - s) a(s) ds with a = R(AHRS attitude) f + g; None without IMU and AHRS samples
+    over [t0, t1].
+
+    A race airplane starting a log mid-turn pulls 5-9 g: over the fit window (INIT_WINDOW) its velocity turns and
+    changes by tens of m/s, so a straight line through the GPS fixes is the window's mean velocity, not the one at
+    t0 (measured: 5 m/s off on an excerpt that starts in a turn, against a P0 of 2.2 m/s).  With D subtracted
+    the fixes lie on p0 + v0 (t - t0) up to the IMU's and AHRS's errors: a turn-on accelerometer bias b adds
+    b T / 2 to v0 (0.3 m/s at 0.3 m/s^2), an attitude error of 1 deg on 6 g 1 m/s."""
+    imu = (tel.imu.time >= t0) & (tel.imu.time <= t1) & _finite_rows(tel.imu)
+    ahrs = _finite_rows(tel.ahrs) if len(tel.ahrs) else np.zeros(0, dtype=bool)
+    if imu.sum() < 2 or ahrs.sum() < 2:
+        return None
+    t = tel.imu.time[imu]
+    euler = np.column_stack([np.interp(t, tel.ahrs.time[ahrs], np.unwrap(tel.ahrs.values[ahrs, i]))
+                             for i in range(3)])
+    a = np.einsum("kij,kj->ki", model.rotation_body_to_ned(model.euler_to_quaternion(*euler.T)),
+                  tel.imu.values[imu, :3]) + np.array([0.0, 0.0, G0])
+    dt = np.diff(t)[:, None]
+    v = np.vstack([np.zeros(3), np.cumsum(0.5 * (a[1:] + a[:-1]) * dt, axis=0)])  # from rest at t[0]
+    d = np.vstack([np.zeros(3), np.cumsum(0.5 * (v[1:] + v[:-1]) * dt, axis=0)])
+
+    def D(times):  # t[0] is t0's IMU sample (t0: the first instant with every sensor)
+        return np.column_stack([np.interp(times, t, d[:, i]) for i in range(3)])
+
+    return D
 
 
 def _finite_rows(series) -> np.ndarray:
@@ -242,7 +305,7 @@ def build_problem(tel, fixes: pd.DataFrame | None, specs: SensorSpecs, profile: 
     bearings table of pipeline.io.bearings), for a profile.  ``bearings_white``: the bearings' errors are the
     detector's, correlated from frame to frame (weighed by their white equivalent, pipeline.stages.bearings);
     False for errors drawn white (the Monte Carlo's truth-drawn bearings)."""
-    config = profile_config(profile, specs, median_airspeed(tel))
+    config = profile_config(profile, specs, median_airspeed(tel), ahrs=bool(len(tel.ahrs)))
     from estimation.measurements import ahrs_stream, baro_stream, camera_stream, gps_stream, tas_stream
 
     for name in ("imu", "baro", "gps"):
@@ -272,6 +335,9 @@ def build_problem(tel, fixes: pd.DataFrame | None, specs: SensorSpecs, profile: 
     wind = has_wind(profile)
     if wind:  # zero mean wind: its direction is unknown (P0: SensorSpecs.wind_P0)
         x0 = np.r_[x0, 0.0, 0.0]
+    verr = config.get("velocity_error")
+    if verr is not None:  # zero mean velocity error, its stationary sigma (initial_covariance)
+        x0 = np.r_[x0, 0.0, 0.0, 0.0]
     from_baro = getattr(tel, "altitude", "baro") == "baro"
     if not from_baro:  # no baro: the GNSS height, white at its own sigma (no baro offset/drift)
         alt_sigma = specs.gps_vertical
@@ -307,9 +373,11 @@ def build_problem(tel, fixes: pd.DataFrame | None, specs: SensorSpecs, profile: 
         bearing = bearing_stream(bearings, gyro=(t_u, u[:, 3:6]), altitude=altitude,
                                  white=WHITE_PX if bearings_white else None)
     return Problem(t_u=t_u, u=u, streams=streams, camera=camera, x0=x0, Q1=specs.Q1(_rate(t_u)),
-                   P0=initial_covariance(specs, wind, attitude=not len(tel.ahrs)), profile=profile, config=config,
+                   P0=initial_covariance(specs, wind, attitude=not len(tel.ahrs), velocity_error=verr,
+                                         speed=float(np.linalg.norm(x0[model.VEL]))),
+                   profile=profile, config=config,
                    baro_consider=None if profile == "paper" or not from_baro else (specs, float(t_u[0])),
-                   bearings=bearing)
+                   bearings=bearing, specs=specs)
 
 
 def baro_consider_variance(problem: Problem, time) -> np.ndarray:
@@ -366,21 +434,30 @@ def _rate(t: np.ndarray) -> float:
     return 1.0 / float(np.median(np.diff(t))) if len(t) > 1 else 1.0
 
 
-def initial_covariance(specs: SensorSpecs, wind: bool = False, attitude: bool = False) -> np.ndarray:
+def initial_covariance(specs: SensorSpecs, wind: bool = False, attitude: bool = False,
+                       velocity_error: tuple | None = None, speed: float = NOMINAL_AIRSPEED) -> np.ndarray:
     """P_0|0: the paper's 5 Q2 for the kinematic states, the sensor's turn-on biases for the bias states,
     with ``wind`` (18 states) the specs' wind prior for w_N, w_E; with ``attitude`` (a log without an AHRS)
-    ATTITUDE_PRIOR per axis added on the quaternion (a rotation angle theta moves e1..e3 by theta / 2)."""
+    ATTITUDE_PRIOR per axis added on the quaternion (a rotation angle theta moves e1..e3 by theta / 2) and the
+    body velocity's share of it: u, v, w are the GPS velocity rotated by that attitude, so an attitude error
+    theta turns them by speed x theta (14 m/s at 80 m/s and 10 deg; before, their 2.2 m/s held a 30 m/s error
+    and the GPS was gated out after 7 s: tests/pipeline/io/test_telemetry_field.py); with
+    ``velocity_error`` (sigma, tau) (21 states, needs ``wind``) the Gauss-Markov error's stationary sigma^2 per
+    axis (the error at the start is one draw of the process)."""
     from estimation.filters import FilterConfig
 
-    n = model.N_STATE_WIND if wind else model.N_STATE
+    n = model.N_STATE_VERR if velocity_error is not None else model.N_STATE_WIND if wind else model.N_STATE
     P0 = np.zeros((n, n))
     P0[: model.N_STATE, : model.N_STATE] = FilterConfig().P0
     b = np.r_[model.BIAS_ACC.start:model.BIAS_GYRO.stop]
     P0[b, b] = specs.bias_P0()
     if wind:
         P0[model.WIND, model.WIND] = np.diag(specs.wind_P0())
+    if velocity_error is not None:
+        P0[model.VERR, model.VERR] = velocity_error[0] ** 2 * np.eye(3)
     if attitude:
         P0[model.QUAT, model.QUAT] += np.eye(4) * (0.5 * np.radians(ATTITUDE_PRIOR)) ** 2
+        P0[model.VEL, model.VEL] += np.eye(3) * (speed * np.radians(ATTITUDE_PRIOR)) ** 2
     return P0
 
 
@@ -426,11 +503,13 @@ def forward(problem: Problem, filter_name: str, camera: bool = False, bearings: 
 
 
 def _smoothed(problem: Problem, filter_name: str, camera: bool, forward, bearings: bool = False):
-    """Two-filter smoother over the forward run (estimation.smoother)."""
+    """Two-filter smoother over the forward run (estimation.smoother), written over the forward's covariance
+    buffer (``consume_forward``: the forward run's Estimates must be made before)."""
     from estimation import smoother
 
     return smoother.smooth(filter_name, problem.t_u, problem.u, _streams(problem, camera, bearings), problem.x0,
-                           problem.P0, Q1=problem.Q1, forward=forward, config=_config(problem))
+                           problem.P0, Q1=problem.Q1, forward=forward, consume_forward=True,
+                           config=_config(problem))
 
 
 def _job(args):
@@ -452,10 +531,12 @@ def _job(args):
         return {v.key: _add_baro_consider(problem, graph_variant.to_estimate(v, res, t)) for v in wanted}
     fwd = forward(problem, filter_name, camera, bearings)
     t1 = _time.perf_counter()
-    smo = _smoothed(problem, filter_name, camera, fwd, bearings) if any(v.smoothed for v in wanted) else None
-    t2 = _time.perf_counter()
-    return {v.key: _add_baro_consider(problem, _to_estimate(v, smo, t2 - t0) if v.smoothed
-                                      else _to_estimate(v, fwd, t1 - t0)) for v in wanted}
+    out = {v.key: _add_baro_consider(problem, _to_estimate(v, fwd, t1 - t0)) for v in wanted if not v.smoothed}
+    if any(v.smoothed for v in wanted):  # over fwd.P: the filter's Estimates above hold copies of what they need
+        smo = _smoothed(problem, filter_name, camera, fwd, bearings)
+        t2 = _time.perf_counter()
+        out.update({v.key: _add_baro_consider(problem, _to_estimate(v, smo, t2 - t0)) for v in wanted if v.smoothed})
+    return {v.key: out[v.key] for v in wanted}
 
 
 def _rejections(innovations) -> tuple[dict[str, int], dict[str, np.ndarray]]:
@@ -483,11 +564,23 @@ def _to_estimate(variant: Variant, res, runtime: float) -> Estimate:
     keep = getattr(res, "fusion_keep", None)
     P = np.asarray(res.P)
     P_wind = P[:, model.WIND, model.WIND].copy() if model.has_wind(res.x) else None
-    return Estimate(variant=variant, time=np.asarray(res.time), x=np.asarray(res.x),
-                    P_pos=P[:, model.POS, model.POS], innovations=innovations, s_k=s_k,
+    x = exported_states(np.asarray(res.x))
+    return Estimate(variant=variant, time=np.asarray(res.time), x=x,
+                    P_pos=P[:, model.POS, model.POS].copy(), innovations=innovations, s_k=s_k,
                     model_prob=None if prob is None else np.asarray(prob), runtime_s=runtime, rejected=rejected,
                     rejected_backward=rejected_backward, rejected_time=rejected_time, P_wind=P_wind,
                     fusion_unfused=None if keep is None else int(np.count_nonzero(~keep.all(axis=1))))
+
+
+def exported_states(x: np.ndarray) -> np.ndarray:
+    """A run's states (K, n) as an estimate carries them: the 16 or 18, u v w the best estimate of the body-axis
+    ground velocity, which with the velocity-error states (21) is V + R^T dv (estimation.velocity_error: the
+    IMU-integrated V errs by -dv); the velocity-error states themselves stay inside the filters."""
+    out = np.array(x[:, : model.N_STATE_WIND], dtype=float)
+    if model.has_velocity_error(x):
+        R = model.rotation_body_to_ned(x[:, model.QUAT])
+        out[:, model.VEL] += np.einsum("kji,kj->ki", R, x[:, model.VERR])
+    return out
 
 
 def run_variants(problem: Problem, variants: Sequence[Variant] = VARIANTS, jobs: int = 1,

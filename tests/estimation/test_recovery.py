@@ -36,8 +36,8 @@ def test_after_a_drag_off_ramp_the_filter_is_back_under_3m_within_5s_without_cam
     assert err[after].max() < 3.0, f"{err[after].max():.1f} m 5 s after the ramp"
     ramp = (res.time >= RAMP["start"]) & (res.time <= RAMP["end"])
     assert err[ramp].max() < 30.0  # dead reckoning once caught, not the 100 m of the spoof
-    # its ellipses hold the truth over the flight; inside the ramp 0.92 measured: the ~6 m the filter follows
-    # in the test's first second (its window) are outside the ellipse then (issue 13's 97 % missed there)
+    # its ellipses hold the truth over the flight; inside the ramp 0.975 measured (0.92 before the rollback,
+    # estimation/gps_rollback.py): the ~4 m the filter follows before the alarm are outside the ellipse then
     assert inside[~ramp].mean() >= 0.97 and inside[ramp].mean() >= 0.9
     f_old, old = ramp_runs[True]
     err_old, _ = of.errors(f_old, old.time, old.x, old.P[:, model.POS, model.POS])
@@ -50,9 +50,8 @@ def test_a_drag_off_ramp_is_flagged_while_it_happens(ramp_runs):
     n_bad = int(((f.t_gps >= RAMP["start"]) & (f.t_gps <= RAMP["end"])).sum())
     hit = caught * n_bad
     f1 = 2.0 * hit / (hit + false + n_bad)
-    # measured 0.925 / 4 / 0.914 (the velocity-walk Q2 before the spec-derived kinematic one: 3 false, 0.925):
-    # the false flags are the first fixes after the end, before model 1's evidence has won back (issue 13's
-    # F1 0.95 missed by those); the paper's Q2 flags nothing
+    # measured 0.925 / 0 / 0.961 (before re-acquisition counted at the window's statistic: 4 false, 0.914;
+    # tests/estimation/test_gps_rollback.py holds the 0.95); the paper's Q2 flags nothing
     assert caught >= 0.85 and false <= 4 and f1 >= 0.9, (caught, false, f1)
     f_old, old = ramp_runs[True]
     assert ff.flagged_fraction(f_old, old, RAMP["start"], RAMP["end"])[0] < 0.2  # the paper's Q2: never flagged
@@ -68,15 +67,18 @@ def test_the_smoother_is_back_under_3m_within_5s_of_a_ramp_too():
 
 def test_the_kinematic_process_noise_is_the_specs_physics_at_any_step():
     from pipeline.io.sensor_specs import SensorSpecs
-    from pipeline.stages.estimate import Q2_FLOOR, robust_Q2
+    from pipeline.stages.estimate import Q2_FLOOR, robust_Q2, velocity_error
 
     specs = SensorSpecs()
-    Q2 = robust_Q2(specs, 80.0)
-    # the scale error's Gauss-Markov velocity error (2 s V, tau = T) carried as its position walk 2 sigma^2 tau,
-    # the same on the three NED axes; u, v, w only the floor
+    Q2 = robust_Q2(specs)
+    # the scale error's Gauss-Markov velocity error (2 s V, tau = T), the same on the three NED axes, is carried
+    # by the velocity-error states (no Q2: their exact step adds their noise); u, v, w and x_E, y_E, z_E only
+    # the floor
     assert specs.velocity_error(80.0) == pytest.approx((2.0 * 0.005 * 80.0, 3.0))
-    np.testing.assert_allclose(np.diag(Q2)[7:10], 2.0 * 0.8**2 * 3.0 * 0.02)
+    assert velocity_error(specs, 40.0) == pytest.approx((0.4, 3.0))  # sigma_v goes as V
+    assert velocity_error(specs, 0.0) is None and velocity_error(SensorSpecs(accel_scale_error=0.0), 80.0) is None
+    assert Q2.shape == (21, 21) and not Q2[model.VERR].any() and robust_Q2(specs, False).shape == (18, 18)
+    np.testing.assert_allclose(np.diag(Q2)[7:10], Q2_FLOOR**2)
     np.testing.assert_allclose(np.diag(Q2)[0:3], Q2_FLOOR**2)
     # the quaternion: a quarter of the gyro scale error's attitude walk 2 (s pi)^2 / T per component
     np.testing.assert_allclose(np.diag(Q2)[3:7], 2.0 * (0.005 * np.pi) ** 2 / 3.0 / 4.0 * 0.02)
-    assert robust_Q2(specs, 40.0)[7, 7] == pytest.approx(Q2[7, 7] / 4.0)  # sigma_v^2 goes as V^2

@@ -194,3 +194,21 @@ def test_a_common_bearing_error_of_zero_is_the_plain_fit():
     assert a == b
     with pytest.raises(FitRejected):
         fit_passage(t, beta, WIDTH, 1.0 / F_PX, psi=np.zeros_like(t), sigma_common=np.nan)
+
+
+def test_a_crossing_is_extrapolated_as_far_as_a_10_g_pull_cannot_leave_the_gate():
+    """Pylons lost 0.33 s before the gate line (35 m out at 95 m/s: near pylons outlined late without telemetry):
+    a 10-g pull moves the aircraft 1/2 a t^2 = 5.3 m < w / 2 = 7 m in that time, so it still passes between the
+    pylons (before, 0.25 s and 30 m were the limit and the passage was lost); 0.45 s (9.9 m) is not a passage."""
+    from vision.params import TimingParams
+    from vision.passages import PassageWindow, is_passage, passage_horizon
+    from vision.timing import PassageFit
+
+    p = TimingParams()
+    assert abs(passage_horizon(14.0, p) - np.sqrt(14.0 / (10 * 9.80665))) < 1e-12
+    times = np.arange(20) / 30.0
+    w = PassageWindow(times, np.zeros((20, 2)), np.arange(20), 0.9, 19)
+    for dt, expected in ((0.33, True), (0.45, False)):
+        fit = PassageFit(times[-1] + dt, 0.005, 95.0, 0.5, 0.3, 0.0, 1e-3, 20, 95.0 * dt)
+        assert bool(is_passage(fit, w, 14.0, 30.0, p)) is expected
+

@@ -169,21 +169,26 @@ def test_robust_profile_carries_the_wind_states_and_the_paper_profile_keeps_the_
     robust = estimate.build_problem(tel, None, specs, "robust")
     # the paper profile: 16 states, the paper's Q2 and P0 bias block from the specs, TAS R with the wind budget
     assert paper.x0.shape == (16,) and paper.P0.shape == (16, 16) and "Q2" not in paper.config
+    assert "velocity_error" not in paper.config  # the paper's model: no velocity-error states
     tas_paper = next(s for s in paper.streams if s.name == "tas")
     assert tas_paper.R[0, 0, 0] == pytest.approx(specs.tas**2 + specs.tas_wind_sigma() ** 2)
-    # robust: the wind appended at 16-17, everything before it unchanged
-    assert robust.x0.shape == (18,) and np.array_equal(robust.x0[:16], paper.x0) and not robust.x0[16:].any()
+    # robust: the wind appended at 16-17 and the velocity error at 18-20, everything before them unchanged
+    assert robust.x0.shape == (21,) and np.array_equal(robust.x0[:16], paper.x0) and not robust.x0[16:].any()
     assert np.array_equal(robust.P0[:16, :16], paper.P0)
-    np.testing.assert_allclose(np.diag(robust.P0)[16:], specs.wind_speed**2)
+    np.testing.assert_allclose(np.diag(robust.P0)[16:18], specs.wind_speed**2)
+    sigma_v = specs.velocity_error(estimate.median_airspeed(tel))[0]
+    np.testing.assert_allclose(np.diag(robust.P0)[18:], sigma_v**2)
+    assert robust.config["velocity_error"] == pytest.approx((sigma_v, specs.manoeuvre_time))
     Q2 = FilterConfig(**robust.config).Q2
     # ... and the paper's Q2 but the kinematic channels (u, v, w; quaternion; x_E, y_E, z_E: estimate.robust_Q2,
     # the specs' physics at the log's median airspeed)
     spec = list(range(0, 10))
     assert np.array_equal(Q2[10:16, 10:16], paper_Q2()[10:16, 10:16])
     np.testing.assert_allclose(Q2[:16, :16][np.ix_(spec, spec)],
-                               estimate.robust_Q2(specs, estimate.median_airspeed(tel))[np.ix_(spec, spec)])
-    assert np.all(np.diag(Q2)[[7, 8]] < 0.2 * np.diag(paper_Q2())[[7, 8]])  # 3.2 against 25 m^2/s
-    np.testing.assert_allclose(np.diag(Q2)[16:], specs.wind_walk**2 * FilterConfig.q2_period)
+                               estimate.robust_Q2(specs)[np.ix_(spec, spec)])
+    assert np.all(np.diag(Q2)[[7, 8]] < 0.2 * np.diag(paper_Q2())[[7, 8]])  # a floor against 25 m^2/s
+    np.testing.assert_allclose(np.diag(Q2)[16:18], specs.wind_walk**2 * FilterConfig.q2_period)
+    assert not Q2[18:].any()  # the velocity error's noise comes with its exact step
     # TAS R: the pitot's noise and the gusts the wind states do not follow, not the steady wind
     tas_robust = next(s for s in robust.streams if s.name == "tas")
     gust = specs.tas_gust_sigma(float(np.median(tel.tas.values)), 1.0 / np.median(np.diff(tel.tas.time)))
@@ -201,3 +206,65 @@ def test_robust_profile_carries_the_wind_states_and_the_paper_profile_keeps_the_
     smo = out["smoother1"]
     assert np.all(np.diagonal(smo.P_wind, axis1=1, axis2=2) <= np.diagonal(out["filter1"].P_wind, axis1=1, axis2=2)
                   * (1 + 1e-9))
+
+
+def test_the_median_airspeed_counts_only_flight_not_taxiing():
+    """A real log starts and ends on the ground: 6 min of taxi and run-up at 0-8 m/s, 4 min of flight at 70-90 m/s.
+    The robust Q2's velocity error scales with the speed flown (before: the median of every sample, 6 m/s here,
+    gave a velocity error 13x too small); a log that never flies is taken whole; GPS speed when there is no pitot."""
+    rng = np.random.default_rng(0)
+    ground, air = rng.uniform(0.0, 8.0, 360 * 50), rng.uniform(70.0, 90.0, 240 * 50)
+    t = np.arange(ground.size + air.size) / 50.0
+    speed = np.concatenate([ground[: ground.size // 2], air, ground[ground.size // 2:]])
+    empty = Signal(np.empty(0), np.empty((0, 2)))
+    tel = SimpleNamespace(tas=Signal(t, speed[:, None]), gps=empty)
+    assert estimate.median_airspeed(tel) == pytest.approx(80.0, abs=1.0)
+    tel = SimpleNamespace(tas=Signal(t[:1000], ground[:1000, None]), gps=empty)
+    assert estimate.median_airspeed(tel) == pytest.approx(np.median(ground[:1000]))
+    north = np.concatenate([[0.0], np.cumsum(speed[:-1] / 50.0)])[::10]
+    gps = Signal(t[::10], np.column_stack([north, 0 * north]))
+    tel = SimpleNamespace(tas=Signal(np.empty(0), np.empty((0, 1))), gps=gps)
+    assert estimate.median_airspeed(tel) == pytest.approx(80.0, abs=1.0)
+
+
+def test_a_filter_run_beside_its_smoother_keeps_its_own_covariance(flight):
+    """The smoother is written over the forward run's covariance buffer (estimate._smoothed): the filter's
+    Estimate, made first, holds copies (a view of the buffer would hold the smoothed covariance)."""
+    _, tel = flight
+    problem = estimate.build_problem(tel, None, SensorSpecs())
+    both = estimate.run_variants(problem, [VARIANT_BY_KEY["filter1"], VARIANT_BY_KEY["smoother1"]])
+    alone = estimate.run_variants(problem, [VARIANT_BY_KEY["filter1"]])["filter1"]
+    np.testing.assert_array_equal(both["filter1"].P_pos, alone.P_pos)
+    np.testing.assert_array_equal(both["filter1"].P_wind, alone.P_wind)
+    assert not np.allclose(both["filter1"].P_pos, both["smoother1"].P_pos)
+
+
+def test_a_log_that_starts_mid_manoeuvre_gets_the_velocity_at_its_start():
+    """Logs cut anywhere in a race (40 starts over a lap, clean GPS): the initial velocity and position from the GPS
+    fit after the IMU's displacement over the window is taken off.  Before (a straight line turned by the heading
+    change): 6.7 m/s RMS (max 19.8) and 4.1 m; measured now 2.1 m/s (max 4.4) and 2.0 m.  The bars: the velocity
+    P0's 1 sigma per axis (the paper's 5 Q2: 2.2 m/s, 3.8 m/s in 3-D) and 3 m."""
+    import dataclasses
+
+    from estimation.filters import FilterConfig
+    from pipeline.io.telemetry import telemetry_from_frame
+    from pipeline.io.track import default_track_path, load_track
+    from pipeline.sim.race import simulate_race
+    from pipeline.sim.scenario import Scenario
+
+    track = load_track(default_track_path())
+    clean = dataclasses.replace(Scenario(), gps=dataclasses.replace(Scenario().gps, windows=()))
+    race = simulate_race(track, clean, seed=5, laps=1)
+    tel_all = telemetry_from_frame(race.telemetry, track, "race")
+    truth = race.truth
+    ev, ep = [], []
+    for start in np.arange(2.0, 30.0, 0.7):
+        tel = tel_all.between(start, start + 10.0)
+        t0 = max(tel.imu.time[0], tel.ahrs.time[0], tel.baro.time[0], tel.gps.time[0])
+        x0 = estimate.initial_state(tel, t0)
+        k = int(np.searchsorted(truth["time"].to_numpy(), t0))
+        ev.append(np.linalg.norm(x0[model.VEL] - truth[["u", "v", "w"]].to_numpy()[k]))
+        ep.append(np.linalg.norm(x0[model.POS][:2] - truth[["x_E", "y_E"]].to_numpy()[k]))
+    sigma_v = np.sqrt(np.diag(FilterConfig().P0)[model.VEL])
+    assert np.sqrt(np.mean(np.square(ev))) < np.sqrt(np.sum(sigma_v**2)), ev
+    assert np.sqrt(np.mean(np.square(ep))) < 3.0, ep
