@@ -78,10 +78,10 @@ class Rollback:
         Sg = S[gps, gps]
         K = np.linalg.solve(Sg, P_xy[:, gps].T).T  # (n, 2): the fix's own gain
         R = model.rotation_body_to_ned(x[model.QUAT])
-        K_v = R @ K[_VEL]  # the ground velocity's correction (NED): R V, + dv with the velocity-error states
-        if model.has_velocity_error(x):
-            K_v = K_v + K[model.VERR]
-        K6 = np.vstack([K[_POS], K_v])
+        # the body velocity's correction in NED; with the velocity-error states a fix also corrects dv, which is
+        # not undone: it decays with its own tau (undone through V instead it would become a lasting opposite
+        # bias, since V does not decay; undoing it exactly needs its own rows, carried by tau (1 - phi): not done)
+        K6 = np.vstack([K[_POS], R @ K[_VEL]])
         self._buf.append((float(t), K6, np.array(nu[gps], dtype=float), Sg.copy(), 1.0))
 
     def weigh_last(self, t: float, w: float):
@@ -128,8 +128,7 @@ def leaning(buf, along: np.ndarray) -> float:
 def undo(x: np.ndarray, P: np.ndarray, d: np.ndarray, F: np.ndarray):
     """New (x, P): the corrections ``d`` removed and their covariance ``F`` added (see the module doc);
     the IMM's model 2 (the offset states last: 20 states, or 23 with the velocity-error states) keeps p + b: its
-    offset b takes the horizontal position change.  The ground velocity's correction is undone through the body
-    velocity V (the velocity-error states dv keep theirs: both enter the ground velocity alike)."""
+    offset b takes the horizontal position change.  The velocity-error states dv keep their corrections (record)."""
     n = x.shape[0]
     R = model.rotation_body_to_ned(x[model.QUAT])
     G = np.zeros((n, 6))

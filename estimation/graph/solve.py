@@ -145,6 +145,7 @@ def solve_window(d: WindowData, config) -> WindowResult:
     step held 10 s was followed by 92 m, frozen fixes captured it by 148 m) and the path was less accurate
     (docs/graph.md, "IMU scale error")."""
     marginal_config = config
+    walks = bool(config.scale_walk_acc or config.scale_walk_gyro)  # (not config ==: its ndarray field)
     config = dataclasses.replace(config, scale_walk_acc=0.0, scale_walk_gyro=0.0)
     values = _initial_values(d, config.offsets)
     g2, n_fixed, idx2 = _graph(d, config, "l2")
@@ -163,7 +164,7 @@ def solve_window(d: WindowData, config) -> WindowResult:
         loss = gtsam.GncLossType.GM if kernel == "gnc_gm" else gtsam.GncLossType.TLS
         known = list(range(n_fixed)) + idx2[n:n + c]  # the camera fixes follow the GPS fixes
         result, weights = _gnc(g2, result, n_fixed, known, config, loss)
-    if kernel != "l2" or marginal_config != config:  # marginals of the reweighted Gaussian graph at the solution
+    if kernel != "l2" or walks:  # marginals of the reweighted Gaussian graph at the solution
         scale = np.where(weights > config.min_weight, 1.0 / np.maximum(weights, config.min_weight), np.inf)
         final, _, _ = _graph(d, marginal_config, "l2", scale)
     return _read(d, final, result, weights, it)

@@ -44,6 +44,8 @@ def scale_error_walks(specs, airspeed: float) -> tuple[float, float]:
     tau, a rate error sigma_w = s_g pi / tau, walk 2 sigma_w^2 / tau (1.8e-5 (rad/s)^2/s).  docs/graph.md, "IMU
     scale error"."""
     sigma_v, tau = specs.velocity_error(airspeed)
+    if not tau > 0:  # manoeuvre_time 0: no scale-error process (as estimate.velocity_error: no states)
+        return 0.0, 0.0
     sigma_w = specs.gyro_scale_error * np.pi / tau
     return float(2.0 * sigma_v**2 / tau**3), float(2.0 * sigma_w**2 / tau)
 

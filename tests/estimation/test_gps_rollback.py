@@ -230,3 +230,18 @@ def test_a_jump_after_good_gps_leaves_the_good_second_before_it(monkeypatch):
         # the refused fix's innovation is the jump + model 1's error (~2 m of 150): within ~1 deg of it
         assert abs(across @ u) <= 0.05 * np.linalg.norm(u), (across @ u, u)
         assert out is None, "good fixes undone"
+
+
+def test_a_correction_of_the_velocity_error_states_is_not_turned_into_a_body_velocity_bias():
+    """A fix whose gain went into dv only (the velocity-error states): undone through V it would leave a lasting
+    opposite bias on V (V does not decay, dv does: a review finding, -0.48 m/s 15 s later); dv keeps it instead."""
+    x0, P0 = _state(model.N_STATE_VERR)
+    P_xy = np.zeros((model.N_STATE_VERR, 2))
+    P_xy[model.VERR.start:model.VERR.start + 2] = np.eye(2)  # the fix correlates with dv_N, dv_E only
+    S = 4.0 * np.eye(2)
+    rb = Rollback(1.0)
+    rb.record(0.0, x0, P_xy, S, np.array([2.0, 0.0]), GPS)
+    d, F = rb.take(0.5)
+    xu, _ = undo(x0, P0, d, F)
+    np.testing.assert_array_equal(xu[model.VEL], x0[model.VEL])
+    np.testing.assert_array_equal(xu[model.VERR], x0[model.VERR])

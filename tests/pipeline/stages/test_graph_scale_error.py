@@ -34,6 +34,9 @@ def test_the_scale_error_walks_are_the_specs_gauss_markov_increments():
     assert acc2 == pytest.approx(4 * acc) and gyro2 == pytest.approx(gyro)  # the velocity change scales with V
     none = SensorSpecs(accel_scale_error=0.0, gyro_scale_error=0.0)
     assert graph_variant.scale_error_walks(none, 80.0) == (0.0, 0.0)
+    # manoeuvre_time 0 is valid specs (the filters then carry no velocity-error states): no walk, no
+    # ZeroDivisionError (before: Smoother 4 failed with an internal error, every race of a batch after minutes)
+    assert graph_variant.scale_error_walks(SensorSpecs(manoeuvre_time=0.0), 80.0) == (0.0, 0.0)
 
 
 @pytest.fixture(scope="module")
