@@ -273,11 +273,11 @@ def _inertial_displacement(tel, t0: float, t1: float):
     ahrs = _finite_rows(tel.ahrs) if len(tel.ahrs) else np.zeros(0, dtype=bool)
     if imu.sum() < 2 or ahrs.sum() < 2:
         return None
+    from estimation.graph.initial import slerp_quaternions
+
     t = tel.imu.time[imu]
-    euler = np.column_stack([np.interp(t, tel.ahrs.time[ahrs], np.unwrap(tel.ahrs.values[ahrs, i]))
-                             for i in range(3)])
-    a = np.einsum("kij,kj->ki", model.rotation_body_to_ned(model.euler_to_quaternion(*euler.T)),
-                  tel.imu.values[imu, :3]) + np.array([0.0, 0.0, G0])
+    q = slerp_quaternions(tel.ahrs.time[ahrs], model.euler_to_quaternion(*tel.ahrs.values[ahrs].T), t)
+    a = np.einsum("kij,kj->ki", model.rotation_body_to_ned(q), tel.imu.values[imu, :3]) + np.array([0.0, 0.0, G0])
     dt = np.diff(t)[:, None]
     v = np.vstack([np.zeros(3), np.cumsum(0.5 * (a[1:] + a[:-1]) * dt, axis=0)])  # from rest at t[0]
     d = np.vstack([np.zeros(3), np.cumsum(0.5 * (v[1:] + v[:-1]) * dt, axis=0)])
