@@ -46,7 +46,7 @@ def _sequential(window, t, nu, S, batch, keep) -> bool:
     sl = batch.adaptive_slice
     if window is None or sl is None:
         return False
-    i = [s.start for s in batch.slices].index(sl.start)
+    i = batch.adaptive_index
     if window.accept(t, nu[sl], S[sl, sl], bool(keep[i])) or not keep[i]:
         return False
     keep[i] = False
@@ -65,7 +65,7 @@ def _pulled(window, t, x, P_xy, P_yy, nu, batch, keep, flagged):
             return None
         window.dead_reckon()  # GPS no longer trusted: the next fix is re-acquisition
         return window.rollback.take(t)
-    if keep[[s.start for s in batch.slices].index(sl.start)]:
+    if keep[batch.adaptive_index]:
         window.rollback.record(t, x, P_xy, P_yy, nu, sl)
     return None
 
@@ -153,7 +153,7 @@ class _AUKFEngine(_UKFEngine):
                                 self.cfg.gate_sigma, batch.names, self.cfg.gate_exempt)
         flagged = _sequential(self.gps_test, t, nu, P_yy0 + batch.R, batch, keep)  # against the nominal R, as the gate
         R = batch.R.copy()
-        if keep[[s.start for s in batch.slices].index(sl.start)]:
+        if keep[batch.adaptive_index]:
             s_k = self.window.s_k(nu[sl])  # eq. (13) on the innovation eq. (12)
             R[sl, sl] = adaptive.scaled_covariance(R[sl, sl], s_k)  # eq. (14), GPS block only
             self.s_k.append(s_k)
@@ -307,7 +307,7 @@ class _IMMEngine(_UKFEngine):
             if self.gps_test is not None:  # model 1's correction reached the mixed estimates by its probability
                 self.gps_test.rollback.weigh_last(t, float(self.mu[0]))
             if self.gps_test is not None and pulled is None:
-                refused = not keeps[0][[s.start for s in batch.slices].index(sl.start)]
+                refused = not keeps[0][batch.adaptive_index]
                 pulled = self._switch_rollback(t, flag_before, refused, (y0 - y_hat0)[sl])
             elif pulled is not None:  # the test's alarm did it
                 self._pending = None
@@ -368,7 +368,7 @@ class _IMMEngine(_UKFEngine):
         """
         sl = batch.adaptive_slice
         if self.cfg.imm_evidence == "gps":
-            if sl is None or not keep_any[[s.start for s in batch.slices].index(sl.start)]:
+            if sl is None or not keep_any[batch.adaptive_index]:
                 return
             rows = np.arange(sl.start, sl.stop)
         else:

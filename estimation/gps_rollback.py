@@ -57,8 +57,6 @@ import numpy as np
 
 from estimation import model
 
-_POS, _VEL = np.arange(7, 10), np.arange(0, 3)
-
 
 class Rollback:
     """The corrections of the fixes accepted over the last ``window`` s, and their removal at an alarm."""
@@ -81,7 +79,7 @@ class Rollback:
         # the body velocity's correction in NED; with the velocity-error states a fix also corrects dv, which is
         # not undone: it decays with its own tau (undone through V instead it would become a lasting opposite
         # bias, since V does not decay; undoing it exactly needs its own rows, carried by tau (1 - phi): not done)
-        K6 = np.vstack([K[_POS], R @ K[_VEL]])
+        K6 = np.vstack([K[model.POS], R @ K[model.VEL]])
         self._buf.append((float(t), K6, np.array(nu[gps], dtype=float), Sg.copy(), 1.0))
 
     def weigh_last(self, t: float, w: float):
@@ -132,8 +130,8 @@ def undo(x: np.ndarray, P: np.ndarray, d: np.ndarray, F: np.ndarray):
     n = x.shape[0]
     R = model.rotation_body_to_ned(x[model.QUAT])
     G = np.zeros((n, 6))
-    G[_POS, 0:3] = -np.eye(3)
-    G[_VEL, 3:6] = -R.T
+    G[model.POS, 0:3] = -np.eye(3)
+    G[model.VEL, 3:6] = -R.T
     if n in (model.N_STATE_OFFSET, model.N_STATE_VERR + 2):
         G[n - 2:n, 0:2] = np.eye(2)
     x = x + G @ d

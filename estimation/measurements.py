@@ -274,6 +274,12 @@ class MeasurementVector:
     params: np.ndarray | None = None  # (b, k) parameters of the samples with per-sample h (bearings), in order
     R_gate: np.ndarray | None = None  # (m, m) R of the gate where a stream has its own (MeasurementStream.R_gate)
 
+    @property
+    def adaptive_index(self) -> int | None:
+        """The adaptive stream's sample among ``slices`` (its entry of a per-sample keep mask), or None."""
+        sl = self.adaptive_slice
+        return None if sl is None else [s.start for s in self.slices].index(sl.start)
+
 
 def _layout(streams, key, adaptive_name):
     names, slices, quat, hs = [], [], [], []

@@ -50,7 +50,7 @@ REASONS = (
     "another sighting of a pylon found whole",  # a 'part' of a pylon this frame already shows whole
     "a part found by contrast alone",  # paint-agnostic (vision.region_contrast): only whole sightings are kept
 )
-PAINT_AGNOSTIC_PART = REASONS[4]
+ANOTHER_SIGHTING, PAINT_AGNOSTIC_PART = REASONS[3], REASONS[4]
 
 
 @dataclass(frozen=True)
@@ -279,7 +279,7 @@ def _one_sighting_per_pylon(verdicts: list[Verdict]) -> list[Verdict]:
     14 px blob 4 deg beside the right pylon, confirmed as its part, took the pylon's track and the passage
     misfit)."""
     whole = {(v.gate_id, v.index) for v in verdicts if v.status == CONFIRMED and v.gate_id and not v.partial}
-    return [Verdict(REASONS[3]) if v.status == CONFIRMED and v.partial and (v.gate_id, v.index) in whole else v
+    return [Verdict(ANOTHER_SIGHTING) if v.status == CONFIRMED and v.partial and (v.gate_id, v.index) in whole else v
             for v in verdicts]
 
 
